@@ -1,0 +1,49 @@
+# CitySeam: `make demo` and `make test` install whatever is missing first (make setup).
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+APT_PACKAGES := freecad-python3 freecad python3-gdal gdal-bin python3-pyshp python3-venv python3-pip \
+	xvfb xauth openfoam gmsh
+STAMP := $(VENV)/.cityseam-setup
+FREECAD_MOD := $(HOME)/.local/share/FreeCAD/Mod
+
+.PHONY: setup apt venv demo test test-fast bench clean
+
+setup: apt $(STAMP) link
+
+apt:
+	@missing=""; for p in $(APT_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "Installing Debian packages:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q --no-install-recommends $$missing; \
+	fi
+
+$(STAMP): requirements.txt requirements-test.txt pyproject.toml
+	@test -x $(PY) || /usr/bin/python3 -m venv --system-site-packages $(VENV)
+	$(PY) -m pip install -q --upgrade "pip==24.3.1"
+	$(PY) -m pip install -q -r requirements-test.txt
+	$(PY) -m pip install -q --no-build-isolation --no-deps -e .
+	@touch $(STAMP)
+
+link:
+	@mkdir -p $(FREECAD_MOD)
+	@if [ ! -e $(FREECAD_MOD)/CitySeam ]; then ln -s $(CURDIR) $(FREECAD_MOD)/CitySeam; \
+	  echo "Linked the workbench: $(FREECAD_MOD)/CitySeam -> $(CURDIR)"; fi
+
+demo: setup
+	$(VENV)/bin/cityseam run samples/okc/okc.toml --out out/okc
+
+test: setup
+	$(PY) -m pytest -q tests
+
+test-fast: setup
+	$(PY) -m pytest -q -m "not slow" tests
+
+bench: setup
+	$(PY) bench/run_all.py
+
+clean:
+	rm -rf out .pytest_cache

@@ -1,0 +1,268 @@
+"""The run configuration (TOML): schema, defaults and up-front validation.
+
+Every problem is collected and reported at once, naming the key, the value and what is
+allowed; unknown keys are errors. Paths are resolved relative to the config file.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from typing import Any, Callable, Optional
+
+from .model import CitySeamError
+
+
+class ConfigError(CitySeamError):
+    """One or more problems in a configuration; ``problems`` lists them all."""
+
+    def __init__(self, source: str, problems: list[str]):
+        self.source = source
+        self.problems = problems
+        lines = "\n".join(f"  - {p}" for p in problems)
+        super().__init__(f"{source}: {len(problems)} problem(s) in the configuration:\n{lines}")
+
+
+@dataclass(frozen=True)
+class Key:
+    """One configuration key: its type, default and constraint."""
+
+    kind: str  # "str" | "float" | "int" | "bool" | "path" | "list[str]" | "bbox" | "float?" | "point"
+    default: Any
+    doc: str
+    choices: Optional[tuple] = None
+    check: Optional[Callable[[Any], Optional[str]]] = None  # returns a message if invalid
+
+
+def _positive(v):
+    return None if v > 0 else "must be > 0"
+
+
+def _non_negative(v):
+    return None if v >= 0 else "must be >= 0"
+
+
+def _fraction(v):
+    return None if 0 < v < 1 else "must be between 0 and 1 (exclusive)"
+
+
+def _angle(v):
+    return None if 0 <= v <= 360 else "must be between 0 and 360 degrees"
+
+
+FORMATS_BUILDINGS = ("step", "stl", "stl_binary", "obj", "brep")
+FORMATS_MESH = ("openfoam", "fluent", "gmsh", "vtu", "stl", "step", "vol")
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "project": {
+        "name": Key("str", "", "a name for the site (defaults to the config file's stem)"),
+        "crs": Key("str", "", "target projected CRS, e.g. EPSG:26914; default: the source CRS if projected, else the local UTM zone"),
+        "precision": Key("float", 0.001, "snap grid (m) for all geometry", check=_positive),
+    },
+    "footprints": {
+        "path": Key("path", None, "footprint file (shapefile, GeoPackage, GeoJSON, OSM PBF, any OGR source)"),
+        "layer": Key("str", "", "layer name for multi-layer sources"),
+        "crs": Key("str", "", "CRS to assign when the file has none (never assumed silently)"),
+        "height_field": Key("str", "", "attribute holding the height (top above ground)"),
+        "height_scale": Key("float", 1.0, "factor applied to heights (0.3048 for feet)", check=_positive),
+        "floors_field": Key("str", "", "fallback: attribute holding the number of floors"),
+        "floor_height": Key("float", 3.0, "metres per floor for floors_field", check=_positive),
+        "default_height": Key("float", 0.0, "height when none is found; 0 rejects such features", check=_non_negative),
+        "base_field": Key("str", "", "attribute holding the height above ground where a part starts"),
+        "building_id_field": Key("str", "", "attribute grouping several polygons into one building"),
+        "clip": Key("bbox", [], "optional [xmin, ymin, xmax, ymax] in the target CRS"),
+        "ground_reference": Key("str", "min", "roof = ground under the footprint + height", choices=("min", "mean", "max", "centroid")),
+    },
+    "buildings": {
+        "engine": Key("str", "walk", "union engine", choices=("walk", "occ", "crosscheck")),
+        "non_manifold": Key("str", "separate", "where parts meet only along an edge or at a vertex", choices=("separate", "bridge")),
+    },
+    "terrain": {
+        "dem": Key("path", "", "DEM raster (ESRI ARC Grid, ASCII grid, GeoTIFF, any GDAL raster); omit for flat ground"),
+        "band": Key("int", 1, "raster band", check=_positive),
+        "crs": Key("str", "", "CRS to assign when the raster has none"),
+        "flat_elevation": Key("float", 0.0, "ground elevation (m) when no DEM is given"),
+        "near_edge": Key("float", 2.0, "target edge length (m) along building outlines", check=_positive),
+        "max_edge": Key("float", 50.0, "largest terrain edge (m), far from buildings", check=_positive),
+        "grading": Key("float", 0.3, "how fast sizes grow away from buildings", check=_fraction),
+        "margin": Key("float", 50.0, "terrain extent beyond the buildings (m) when no domain is set", check=_non_negative),
+    },
+    "domain": {
+        "enabled": Key("bool", True, "close the domain and build the volume mesh"),
+        "guideline": Key("str", "cost732", "domain sizing guideline", choices=("cost732", "aij", "manual")),
+        "wind_from": Key("float", 180.0, "degrees clockwise from north the wind comes from", check=_angle),
+        "shape": Key("str", "rectangle", "domain shape", choices=("rectangle", "round")),
+        "inlet": Key("float", 5.0, "inlet distance in multiples of H (manual)", check=_non_negative),
+        "outlet": Key("float", 15.0, "outlet distance in multiples of H (manual)", check=_non_negative),
+        "lateral": Key("float", 5.0, "lateral distance in multiples of H (manual)", check=_non_negative),
+        "top": Key("float", 5.0, "top distance above the tallest building in multiples of H (manual)", check=_positive),
+        "max_blockage": Key("float", 0.03, "largest allowed blockage ratio", check=_fraction),
+        "flat_margin": Key("float", 0.0, "width (m) of the flat ring at the edge; 0 = automatic", check=_non_negative),
+        "patch_per_building": Key("bool", False, "one patch per building instead of one 'buildings' patch"),
+    },
+    "mesh": {
+        "engine": Key("str", "netgen", "volume mesher", choices=("netgen",)),
+        "building_size": Key("float", 2.0, "cell size (m) on buildings", check=_positive),
+        "terrain_size": Key("float", 5.0, "cell size (m) on the terrain", check=_positive),
+        "max_size": Key("float", 60.0, "largest cell size (m)", check=_positive),
+        "grading": Key("float", 0.3, "growth rate of cell sizes", check=_fraction),
+        "boundary_layers": Key("int", 0, "prism layers on terrain and buildings", check=_non_negative),
+        "first_layer": Key("float", 0.2, "first boundary-layer height (m)", check=_positive),
+        "optimize_steps": Key("int", 3, "Netgen volume optimisation steps", check=_non_negative),
+        "threads": Key("int", 2, "Netgen threads", check=_positive),
+        "formats": Key("list[str]", list(FORMATS_MESH), "mesh export formats", choices=FORMATS_MESH),
+    },
+    "case": {
+        "enabled": Key("bool", True, "write a ready-to-run OpenFOAM case"),
+        "u_ref": Key("float", 2.0, "reference wind speed (m/s) at z_ref", check=_positive),
+        "z_ref": Key("float", 10.0, "reference height (m)", check=_positive),
+        "z0": Key("float", 0.1, "aerodynamic roughness length (m)", check=_positive),
+        "source": Key("point", [], "tracer release point [x, y, z] in the target CRS; default: upwind of the centre"),
+        "iterations": Key("int", 500, "simpleFoam iterations in the case", check=_positive),
+    },
+    "output": {
+        "dir": Key("path", "out", "output folder"),
+        "formats": Key("list[str]", ["step", "stl", "obj"], "building export formats", choices=FORMATS_BUILDINGS),
+    },
+}
+
+
+class Config:
+    """A validated configuration: ``cfg["footprints"]["path"]``, plus where it came from."""
+
+    def __init__(self, data: dict, source: str, base_dir: str):
+        self.data = data
+        self.source = source
+        self.base_dir = base_dir
+
+    def __getitem__(self, section: str) -> dict:
+        return self.data[section]
+
+    @property
+    def name(self) -> str:
+        return self.data["project"]["name"] or os.path.splitext(os.path.basename(self.source))[0]
+
+    def has_terrain(self) -> bool:
+        return bool(self.data["terrain"]["dem"])
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(self.data)
+
+
+def _check_value(section: str, name: str, key: Key, value: Any, base_dir: str, problems: list[str]):
+    where = f"[{section}] {name} = {value!r}"
+    kind = key.kind
+    if kind in ("str", "path"):
+        if not isinstance(value, str):
+            problems.append(f"{where}: must be a string")
+            return None
+        if kind == "path" and value:
+            value = os.path.normpath(os.path.join(base_dir, os.path.expanduser(value)))
+    elif kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            problems.append(f"{where}: must be a number")
+            return None
+        value = float(value)
+    elif kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            problems.append(f"{where}: must be a whole number")
+            return None
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            problems.append(f"{where}: must be true or false")
+            return None
+    elif kind == "list[str]":
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            problems.append(f"{where}: must be a list of strings")
+            return None
+        bad = [v for v in value if key.choices and v not in key.choices]
+        if bad:
+            problems.append(f"{where}: unknown {bad}; allowed: {list(key.choices)}")
+            return None
+        return list(value)
+    elif kind in ("bbox", "point"):
+        n = 4 if kind == "bbox" else 3
+        if not isinstance(value, list) or (value and (len(value) != n or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))):
+            problems.append(f"{where}: must be [] or a list of {n} numbers")
+            return None
+        value = [float(v) for v in value]
+        if kind == "bbox" and value and not (value[0] < value[2] and value[1] < value[3]):
+            problems.append(f"{where}: must be [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax")
+            return None
+        return value
+    if key.choices and value not in key.choices:
+        problems.append(f"{where}: allowed values are {list(key.choices)}")
+        return None
+    if key.check:
+        msg = key.check(value)
+        if msg:
+            problems.append(f"{where}: {msg}")
+            return None
+    return value
+
+
+def defaults() -> dict:
+    """The default value of every key (footprints.path has none)."""
+    return {s: {k: copy.deepcopy(key.default) for k, key in keys.items()} for s, keys in SCHEMA.items()}
+
+
+def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Config:
+    """Validate a configuration given as nested dicts (as parsed from TOML)."""
+    problems: list[str] = []
+    data = defaults()
+    if not isinstance(raw, dict):
+        raise ConfigError(source, ["the configuration must be a table"])
+    for section, values in raw.items():
+        if section not in SCHEMA:
+            problems.append(f"[{section}]: unknown section; allowed: {list(SCHEMA)}")
+            continue
+        if not isinstance(values, dict):
+            problems.append(f"[{section}]: must be a table")
+            continue
+        for name, value in values.items():
+            key = SCHEMA[section].get(name)
+            if key is None:
+                problems.append(f"[{section}] {name}: unknown key; allowed: {sorted(SCHEMA[section])}")
+                continue
+            checked = _check_value(section, name, key, value, base_dir, problems)
+            if checked is not None:
+                data[section][name] = checked
+    for section in data:
+        for name, key in SCHEMA[section].items():
+            if key.kind == "path" and data[section][name] and name not in raw.get(section, {}):
+                data[section][name] = os.path.normpath(os.path.join(base_dir, data[section][name]))
+    fp = data["footprints"]
+    if not fp["path"]:
+        problems.append("[footprints] path: required (the footprint file)")
+    elif not os.path.exists(fp["path"]):
+        problems.append(f"[footprints] path = {raw.get('footprints', {}).get('path')!r}: file not found ({fp['path']})")
+    if not (fp["height_field"] or fp["floors_field"] or fp["default_height"] > 0):
+        problems.append("[footprints]: give height_field, floors_field or a default_height > 0, "
+                        "otherwise no building has a height")
+    dem = data["terrain"]["dem"]
+    if dem and not os.path.exists(dem):
+        problems.append(f"[terrain] dem = {raw.get('terrain', {}).get('dem')!r}: file not found ({dem})")
+    t = data["terrain"]
+    if t["near_edge"] > t["max_edge"]:
+        problems.append(f"[terrain] near_edge = {t['near_edge']} must not exceed max_edge = {t['max_edge']}")
+    m = data["mesh"]
+    if m["building_size"] > m["max_size"] or m["terrain_size"] > m["max_size"]:
+        problems.append(f"[mesh] building_size and terrain_size must not exceed max_size = {m['max_size']}")
+    if problems:
+        raise ConfigError(source, problems)
+    return Config(data, source, base_dir)
+
+
+def load(path: str) -> Config:
+    """Read and validate a TOML configuration file; raises ConfigError listing every problem."""
+    try:
+        with open(path, "rb") as fh:
+            raw = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(path, ["file not found"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path, [f"not valid TOML: {exc}"]) from None
+    return from_dict(raw, source=path, base_dir=os.path.dirname(os.path.abspath(path)))

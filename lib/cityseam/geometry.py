@@ -1,0 +1,148 @@
+"""Pure array geometry shared by every stage: polygon measures, face triangulation, mesh checks.
+
+Shapes: points (n,2) or (n,3) float64; triangles (m,3) int64. Units: metres.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def ring_area(ring: np.ndarray) -> float:
+    """Signed area (m^2) of an open 2D ring (n,2): positive when counter-clockwise."""
+    x, y = ring[:, 0], ring[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def polygon_area(shell: np.ndarray, holes=()) -> float:
+    """Area (m^2) of a polygon with holes, orientation ignored."""
+    return abs(ring_area(shell)) - sum(abs(ring_area(h)) for h in holes)
+
+
+def face_normal(points: np.ndarray) -> np.ndarray:
+    """Newell normal (unit) of a planar 3D loop (n,3); its direction follows the loop's orientation."""
+    p = np.asarray(points, float)
+    q = np.roll(p, -1, axis=0)
+    n = np.array([
+        np.sum((p[:, 1] - q[:, 1]) * (p[:, 2] + q[:, 2])),
+        np.sum((p[:, 2] - q[:, 2]) * (p[:, 0] + q[:, 0])),
+        np.sum((p[:, 0] - q[:, 0]) * (p[:, 1] + q[:, 1])),
+    ])
+    length = np.linalg.norm(n)
+    return n / length if length > 0 else n
+
+
+def _plane_basis(normal: np.ndarray):
+    """Two unit vectors (u, v) with u x v = normal."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(a, normal)
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    return u, v
+
+
+def triangulate_faces(vertices: np.ndarray, faces) -> np.ndarray:
+    """Triangulate planar polygonal faces with holes (ear clipping, mapbox_earcut).
+
+    vertices (n,3); faces: list of faces, each a list of loops (index arrays), outer loop first
+    counter-clockwise seen from outside, holes clockwise. Returns (m,3) int64 triangles with the
+    orientation of the outer loop (outward when the faces are).
+    """
+    import mapbox_earcut as earcut
+
+    out = []
+    for face in faces:
+        outer = np.asarray(face[0], dtype=np.int64)
+        if len(face) == 1 and len(outer) == 3:
+            out.append(outer[None, :])
+            continue
+        normal = face_normal(vertices[outer])
+        u, v = _plane_basis(normal)
+        loops = [np.asarray(loop, dtype=np.int64) for loop in face]
+        idx = np.concatenate(loops)
+        pts = vertices[idx]
+        uv = np.stack([pts @ u, pts @ v], axis=1)
+        ends = np.cumsum([len(loop) for loop in loops]).astype(np.uint32)
+        tri = np.asarray(earcut.triangulate_float64(uv, ends), dtype=np.int64).reshape(-1, 3)
+        if len(tri) == 0:
+            continue
+        tri = idx[tri]
+        # earcut's orientation is not guaranteed: make each triangle agree with the face normal
+        a, b, c = vertices[tri[:, 0]], vertices[tri[:, 1]], vertices[tri[:, 2]]
+        flip = np.einsum("ij,j->i", np.cross(b - a, c - a), normal) < 0
+        tri[flip] = tri[flip][:, [0, 2, 1]]
+        out.append(tri)
+    if not out:
+        return np.zeros((0, 3), dtype=np.int64)
+    return np.concatenate(out).astype(np.int64)
+
+
+def edge_use(faces: np.ndarray):
+    """Undirected edges (k,2) sorted, and how many triangles use each (k,)."""
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e.sort(axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    return edges, counts
+
+
+def boundary_edges(faces: np.ndarray) -> np.ndarray:
+    """Edges (k,2) used by exactly one triangle."""
+    edges, counts = edge_use(faces)
+    return edges[counts == 1]
+
+
+def is_watertight(faces: np.ndarray) -> bool:
+    """True when every edge is shared by exactly two triangles."""
+    if len(faces) == 0:
+        return False
+    _, counts = edge_use(faces)
+    return bool(np.all(counts == 2))
+
+
+def is_consistently_oriented(faces: np.ndarray) -> bool:
+    """True when every directed edge occurs at most once (neighbours traverse shared edges oppositely)."""
+    d = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    _, counts = np.unique(d, axis=0, return_counts=True)
+    return bool(np.all(counts == 1))
+
+
+def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Signed volume (m^3) enclosed by a closed triangle mesh: positive when outward oriented."""
+    a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Areas (m,) of the triangles (m^2)."""
+    a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Qt = 2 r_inscribed / R_circumscribed per triangle (m,): 1 for equilateral, 0 for degenerate.
+
+    With side lengths a, b, c: r = A / s and R = abc / (4A), so Qt = 8 A^2 / (s abc)
+    = (b+c-a)(c+a-b)(a+b-c) / (abc).
+    """
+    p0, p1, p2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    a = np.linalg.norm(p1 - p2, axis=1)
+    b = np.linalg.norm(p2 - p0, axis=1)
+    c = np.linalg.norm(p0 - p1, axis=1)
+    abc = a * b * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = (b + c - a) * (c + a - b) * (a + b - c) / abc
+    q = np.where(abc > 0, q, 0.0)
+    return np.clip(q, 0.0, 1.0)
+
+
+def quality_summary(q: np.ndarray) -> dict:
+    """The report's Qt statistics: mean, min, p5, count below 0.3 and below 0.1."""
+    if len(q) == 0:
+        return {"count": 0, "mean": None, "min": None, "p5": None, "below_0_3": 0, "below_0_1": 0}
+    return {
+        "count": int(len(q)),
+        "mean": float(np.mean(q)),
+        "min": float(np.min(q)),
+        "p5": float(np.percentile(q, 5)),
+        "below_0_3": int(np.sum(q < 0.3)),
+        "below_0_1": int(np.sum(q < 0.1)),
+    }
