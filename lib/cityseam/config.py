@@ -71,6 +71,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "floor_height": Key("float", 3.0, "metres per floor for floors_field", check=_positive),
         "default_height": Key("float", 0.0, "height when none is found; 0 rejects such features", check=_non_negative),
         "base_field": Key("str", "", "attribute holding the height above ground where a part starts"),
+        "base_floors_field": Key("str", "", "fallback for base_field: floors below the part (OSM building:min_level) x floor_height"),
+        "id_field": Key("str", "", "attribute used as the feature id in reports (default: the record number / OSM id)"),
         "building_id_field": Key("str", "", "attribute grouping several polygons into one building"),
         "clip": Key("bbox", [], "optional [xmin, ymin, xmax, ymax] in the target CRS"),
         "ground_reference": Key("str", "min", "roof = ground under the footprint + height", choices=("min", "mean", "max", "centroid")),
