@@ -1,0 +1,133 @@
+"""The command line: ``cityseam run CONFIG.toml [--out DIR]`` and ``cityseam check CONFIG.toml``.
+
+Exit codes: 0 success, 1 bad input or configuration (with the messages), 2 internal error.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import traceback
+
+from . import __version__
+from .model import Cancelled, CitySeamError
+
+EXIT_OK, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2
+
+
+class ProgressPrinter:
+    """The progress callback of the CLI: a tqdm bar per stage on a terminal, plain lines otherwise."""
+
+    def __init__(self, stream=None, tty: bool | None = None):
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.stage = None
+        self.bar = None
+        self.last_decile = -1
+
+    def __call__(self, message: str, fraction: float) -> None:
+        stage, _, detail = message.partition(":")
+        detail = detail.strip()
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            self.last_decile = -1
+            if self.tty:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=100, desc=f"{stage:<12}", file=self.stream, leave=True,
+                                bar_format="{desc} {bar} {percentage:3.0f}% {elapsed} {postfix}")
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        if self.bar is not None:
+            self.bar.n = int(round(100 * fraction))
+            if detail and detail not in ("start", "done"):
+                self.bar.set_postfix_str(detail[:40], refresh=False)
+            self.bar.refresh()
+        else:
+            decile = int(fraction * 10)
+            if decile > self.last_decile:
+                self.last_decile = decile
+                print(f"[{stage}] {100 * fraction:3.0f}% {detail}".rstrip(), file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _print_accounting(summary: dict, out) -> None:
+    print(f"footprints: {summary['input']} in, {summary['used']} used, {summary['repaired']} repaired, "
+          f"{summary['rejected']} rejected", file=out)
+    by_reason = summary.get("by_reason") or {}
+    for reason, count in sorted(by_reason.items(), key=lambda kv: -kv[1])[:12]:
+        print(f"  {count:6d}  {reason}", file=out)
+
+
+def _print_run_summary(result, out) -> None:
+    rep = result.report
+    _print_accounting(rep["footprints"], out)
+    b = rep.get("buildings", {})
+    if b:
+        print(f"buildings:  {b.get('count')} from {b.get('clusters')} clusters, engine {b.get('engine')}, "
+              f"volume {b.get('volume_m3', 0):,.0f} m3, failed clusters: {len(b.get('failed_clusters', []))}", file=out)
+    s = rep.get("surface", {})
+    if s:
+        qt = s.get("qt", {})
+        print(f"surface:    {s.get('triangles')} triangles, {s.get('boundary_loops')} boundary loop(s), "
+              f"Qt mean {qt.get('mean', 0):.3f} min {qt.get('min', 0):.3f}", file=out)
+    m = rep.get("mesh", {})
+    if m:
+        print(f"mesh:       {m.get('tetrahedra')} tetrahedra, patches {', '.join(m.get('patches', {}))}", file=out)
+    t = rep.get("timings_s", {})
+    print("timings:    " + ", ".join(f"{k} {v:.2f}s" for k, v in t.items() if k not in ("total",)), file=out)
+    print(f"\nOutputs in {result.outdir}:", file=out)
+    for p in result.outputs:
+        print(f"  {os.path.relpath(p, result.outdir)}", file=out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="cityseam", description=(
+        "Seamless, watertight terrain-and-building surfaces and CFD volume meshes from GIS footprints and DEMs."))
+    parser.add_argument("--version", action="version", version=f"cityseam {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_run = sub.add_parser("run", help="run the configured pipeline and write the outputs and report.json")
+    p_run.add_argument("config", help="the site configuration (TOML)")
+    p_run.add_argument("--out", help="output folder (default: [output] dir of the config)")
+    p_run.add_argument("--quiet", action="store_true", help="no progress output")
+    p_check = sub.add_parser("check", help="validate the config and the inputs; print the accounting")
+    p_check.add_argument("config", help="the site configuration (TOML)")
+    args = parser.parse_args(argv)
+
+    from . import config as config_mod
+    from . import pipeline
+
+    progress = ProgressPrinter()
+    try:
+        cfg = config_mod.load(args.config)
+        if args.command == "check":
+            summary = pipeline.check(cfg, progress=progress)
+            progress.close()
+            _print_accounting(summary, sys.stdout)
+            print(f"config OK: {args.config}")
+            return EXIT_OK
+        result = pipeline.run(cfg, args.out, progress=(lambda m, f: None) if args.quiet else progress)
+        progress.close()
+        _print_run_summary(result, sys.stdout)
+        return EXIT_OK
+    except CitySeamError as exc:
+        progress.close()
+        print(f"cityseam: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except Cancelled as exc:
+        progress.close()
+        print(f"cityseam: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        progress.close()
+        print("cityseam: interrupted", file=sys.stderr)
+        return EXIT_INTERNAL
+    except Exception:
+        progress.close()
+        print("cityseam: internal error (please report it with this trace):", file=sys.stderr)
+        traceback.print_exc()
+        return EXIT_INTERNAL

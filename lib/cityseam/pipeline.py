@@ -1,0 +1,153 @@
+"""The orchestrator: read -> footprints -> union -> domain -> terrain + stitch -> close -> volume mesh -> export.
+
+Each ``stage_*`` function takes plain data and returns plain data, so the CLI, the FreeCAD
+document objects and the macros all call the same functions. :func:`run` chains them, times
+them, writes every output atomically and the run report (report.json, rejected.geojson).
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+import numpy as np
+
+from .config import Config
+from .model import CancelToken, CitySeamError, no_progress
+from .report import Report
+from .tolerances import Tolerances
+
+
+@dataclass
+class Site:
+    """Everything a run has produced so far (stages fill it in order)."""
+
+    cfg: Config
+    tol: Tolerances
+    footprints: Any = None  # footprints.FootprintSet
+    buildings: list = field(default_factory=list)  # list[model.Building]
+    spec: Any = None  # domain.DomainSpec
+    ground: Any = None  # terrain.Ground
+    surface: Any = None  # model.Surface (terrain + buildings, one open loop)
+    closed: Any = None  # model.Surface (closed domain boundary)
+    vmesh: Any = None  # volume_mesh.VolumeMesh
+
+
+@dataclass
+class RunResult:
+    report: dict
+    outputs: list[str]
+    site: Site
+    outdir: str
+
+
+def tolerances(cfg: Config) -> Tolerances:
+    """The run's tolerances, all derived from [project] precision."""
+    return Tolerances.from_precision(cfg["project"]["precision"])
+
+
+def _check(cancel: Optional[CancelToken]) -> None:
+    if cancel is not None:
+        cancel.check()
+
+
+def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
+    """Read, reproject, validate and repair the footprints (every feature accounted for)."""
+    from .footprints import load_footprints
+
+    return load_footprints(cfg["footprints"], cfg["project"], tol, progress)
+
+
+def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, cancel=None):
+    """Cluster touching footprints and unite each cluster with the configured engine."""
+    from .union import unite
+    from .union.cluster import cluster_footprints
+
+    clusters = cluster_footprints(fset.footprints, tol)
+    _check(cancel)
+    options = {"non_manifold": cfg["buildings"]["non_manifold"]}
+    return unite(clusters, cfg["buildings"]["engine"], tol, options, progress, cancel)
+
+
+def footprint_extent(fset) -> tuple[float, float, float, float]:
+    """(xmin, ymin, xmax, ymax) of all used footprints in the local frame."""
+    if not fset.footprints:
+        raise CitySeamError(f"{fset.source}: no usable footprints (see the report for why each was rejected)")
+    pts = np.concatenate([fp.shell for fp in fset.footprints])
+    return (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()), float(pts[:, 1].max()))
+
+
+def stage_export_buildings(cfg: Config, site: Site, outdir: str) -> list[str]:
+    """Write the building solids in the [output] formats."""
+    from .export import write_buildings
+
+    return write_buildings(site.buildings, outdir, cfg["output"]["formats"], site.footprints.frame, cfg.name)
+
+
+class _Stages:
+    """Runs and times the stages into a Report."""
+
+    def __init__(self, report: Report, progress):
+        self.report = report
+        self.progress = progress
+
+    def __call__(self, name: str, func, *args, **kwargs):
+        self.progress(f"{name}: start", 0.0)
+        with self.report.timed(name):
+            out = func(*args, **kwargs)
+        self.progress(f"{name}: done", 1.0)
+        return out
+
+
+def check(cfg: Config, progress=no_progress) -> dict:
+    """Validate the inputs and return the footprint accounting, without building geometry."""
+    tol = tolerances(cfg)
+    fset = stage_footprints(cfg, tol, progress)
+    summary = fset.summary()
+    summary["frame"] = fset.frame.to_dict()
+    return summary
+
+
+def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
+        cancel: Optional[CancelToken] = None) -> RunResult:
+    """Run the configured pipeline; write outputs and report.json into ``outdir``.
+
+    On failure report.json is still written (status "failed" with the error) and the
+    exception propagates; no output file is ever left half-written.
+    """
+    outdir = os.path.abspath(outdir or cfg["output"]["dir"])
+    os.makedirs(outdir, exist_ok=True)
+    report = Report(cfg.source, cfg.to_dict())
+    tol = tolerances(cfg)
+    site = Site(cfg=cfg, tol=tol)
+    stage = _Stages(report, progress)
+    outputs: list[str] = []
+    t_start = time.perf_counter()
+    try:
+        site.footprints = stage("footprints", stage_footprints, cfg, tol, progress)
+        report.section("frame", site.footprints.frame.to_dict())
+        report.section("footprints", site.footprints.summary())
+        from .footprints import write_rejected_geojson
+
+        rejected_path = os.path.join(outdir, "rejected.geojson")
+        write_rejected_geojson(site.footprints.records, rejected_path)
+        outputs.append(rejected_path)
+        _check(cancel)
+
+        site.buildings, brep = stage("buildings", stage_buildings, cfg, site.footprints, tol, progress, cancel)
+        report.section("buildings", brep)
+        _check(cancel)
+
+        outputs += stage("export", stage_export_buildings, cfg, site, outdir)
+        report.add_outputs(outputs)
+        report.finish("ok")
+    except BaseException as exc:
+        report.add_outputs(outputs)
+        report.finish("cancelled" if type(exc).__name__ == "Cancelled" else "failed", f"{type(exc).__name__}: {exc}")
+        report.write(os.path.join(outdir, "report.json"))
+        raise
+    report.data["timings_s"]["wall"] = round(time.perf_counter() - t_start, 4)
+    report_path = report.write(os.path.join(outdir, "report.json"))
+    outputs.append(report_path)
+    return RunResult(report=report.data, outputs=outputs, site=site, outdir=outdir)

@@ -1,0 +1,73 @@
+"""The configuration: defaults, up-front validation that reports every problem at once."""
+import os
+
+import pytest
+
+from cityseam import config
+from conftest import OKC_SHP, OKC_TOML
+
+
+def test_okc_sample_config_is_valid():
+    cfg = config.load(OKC_TOML)
+    assert cfg["footprints"]["path"] == os.path.abspath(OKC_SHP)
+    assert cfg["footprints"]["height_field"] == "AVGHT_M"
+    assert cfg["project"]["precision"] == 0.001
+    assert cfg.name == "okc"
+    # output dir resolved relative to the config file
+    assert cfg["output"]["dir"] == os.path.join(os.path.dirname(OKC_TOML), "out")
+
+
+def test_every_problem_is_reported_at_once(tmp_path):
+    raw = {
+        "project": {"precision": -1, "colour": "red"},
+        "footprints": {"path": "missing.shp", "height_scale": "tall"},
+        "buildings": {"engine": "magic"},
+        "output": {"formats": ["step", "dwg"]},
+        "nonsense": {},
+    }
+    with pytest.raises(config.ConfigError) as err:
+        config.from_dict(raw, source="bad.toml", base_dir=str(tmp_path))
+    problems = err.value.problems
+    text = "\n".join(problems)
+    assert "[project] precision = -1: must be > 0" in text
+    assert "[project] colour: unknown key" in text
+    assert "[footprints] height_scale = 'tall': must be a number" in text
+    assert "[buildings] engine = 'magic': allowed values are ['walk', 'occ', 'crosscheck']" in text
+    assert "unknown ['dwg']" in text
+    assert "[nonsense]: unknown section" in text
+    assert "file not found" in text
+    assert "give height_field, floors_field or a default_height > 0" in text
+    assert len(problems) == 8
+    assert str(err.value).startswith("bad.toml: 8 problem(s)")
+
+
+def test_no_height_source_is_an_error(tmp_path):
+    shp = tmp_path / "a.shp"
+    shp.write_bytes(b"")
+    with pytest.raises(config.ConfigError, match="height_field, floors_field or a default_height"):
+        config.from_dict({"footprints": {"path": str(shp)}}, base_dir=str(tmp_path))
+
+
+def test_bad_toml_names_the_file(tmp_path):
+    p = tmp_path / "broken.toml"
+    p.write_text("[project\nname=1")
+    with pytest.raises(config.ConfigError, match="(?s)broken.toml.*not valid TOML"):
+        config.load(str(p))
+
+
+def test_bbox_and_consistency_checks(tmp_path):
+    raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M", "clip": [10, 0, 5, 1]},
+           "terrain": {"near_edge": 80.0, "max_edge": 50.0}}
+    with pytest.raises(config.ConfigError) as err:
+        config.from_dict(raw, base_dir=str(tmp_path))
+    text = "\n".join(err.value.problems)
+    assert "xmin < xmax" in text
+    assert "near_edge = 80.0 must not exceed max_edge = 50.0" in text
+
+
+def test_every_key_has_a_doc_and_a_valid_default():
+    for section, keys in config.SCHEMA.items():
+        for name, key in keys.items():
+            assert key.doc, f"{section}.{name} has no doc"
+            if key.choices and key.kind == "str":
+                assert key.default in key.choices, f"{section}.{name}"

@@ -1,0 +1,56 @@
+"""Array geometry on hand cases with exact answers."""
+import numpy as np
+
+from cityseam import geometry as g
+
+
+def unit_cube():
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
+    faces = [[[0, 3, 2, 1]], [[4, 5, 6, 7]], [[0, 1, 5, 4]], [[1, 2, 6, 5]], [[2, 3, 7, 6]], [[3, 0, 4, 7]]]
+    return v, faces
+
+
+def test_ring_area_sign():
+    sq = np.array([[0, 0], [2, 0], [2, 3], [0, 3]], float)
+    assert g.ring_area(sq) == 6.0
+    assert g.ring_area(sq[::-1]) == -6.0
+    assert g.polygon_area(sq, [np.array([[1, 1], [1, 2], [1.5, 2], [1.5, 1]], float)]) == 5.5
+
+
+def test_cube_triangulation_is_closed_oriented_unit_volume():
+    v, faces = unit_cube()
+    tri = g.triangulate_faces(v, faces)
+    assert tri.shape == (12, 3)
+    assert g.is_watertight(tri)
+    assert g.is_consistently_oriented(tri)
+    assert abs(g.signed_volume(v, tri) - 1.0) < 1e-12
+    assert abs(g.triangle_areas(v, tri).sum() - 6.0) < 1e-12
+
+
+def test_face_with_hole_triangulates_to_its_area():
+    # a 4x4 square top face with a 2x2 hole, at z = 1
+    outer = [[0, 0], [4, 0], [4, 4], [0, 4]]
+    hole = [[1, 1], [1, 3], [3, 3], [3, 1]]  # clockwise
+    v = np.array([[x, y, 1.0] for x, y in outer + hole])
+    tri = g.triangulate_faces(v, [[np.arange(4), np.arange(4, 8)]])
+    assert abs(g.triangle_areas(v, tri).sum() - 12.0) < 1e-12
+    n = np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]])
+    assert np.all(n[:, 2] > 0)  # oriented like the outer loop (up)
+
+
+def test_open_mesh_is_not_watertight():
+    v, faces = unit_cube()
+    tri = g.triangulate_faces(v, faces[1:])
+    assert not g.is_watertight(tri)
+    assert len(g.boundary_edges(tri)) == 4
+
+
+def test_triangle_quality_hand_values():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0.5, np.sqrt(3) / 2, 0], [0, 1, 0], [2, 0, 0]], float)
+    q = g.triangle_quality(v, np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4]]))
+    assert abs(q[0] - 1.0) < 1e-12           # equilateral
+    # right isosceles: r = (2 - sqrt 2)/2, R = sqrt(2)/2 -> Qt = 2r/R = 2(sqrt 2 - 1)
+    assert abs(q[1] - 2 * (np.sqrt(2) - 1)) < 1e-12
+    assert q[2] == 0.0                        # collinear
+    s = g.quality_summary(q)
+    assert s["count"] == 3 and s["below_0_1"] == 1 and s["min"] == 0.0
