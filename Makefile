@@ -7,7 +7,7 @@ APT_PACKAGES := freecad-python3 freecad python3-gdal gdal-bin python3-pyshp pyth
 STAMP := $(VENV)/.cityseam-setup
 FREECAD_MOD := $(HOME)/.local/share/FreeCAD/Mod
 
-.PHONY: setup apt venv demo test test-fast bench clean
+.PHONY: setup apt link demo test test-fast bench clean
 
 setup: apt $(STAMP) link
 
@@ -30,8 +30,11 @@ $(STAMP): requirements.txt requirements-test.txt pyproject.toml
 
 link:
 	@mkdir -p $(FREECAD_MOD)
-	@if [ ! -e $(FREECAD_MOD)/CitySeam ]; then ln -s $(CURDIR) $(FREECAD_MOD)/CitySeam; \
-	  echo "Linked the workbench: $(FREECAD_MOD)/CitySeam -> $(CURDIR)"; fi
+	@if [ -L $(FREECAD_MOD)/CitySeam ] || [ ! -e $(FREECAD_MOD)/CitySeam ]; then \
+	  if [ "$$(readlink $(FREECAD_MOD)/CitySeam)" != "$(CURDIR)" ]; then \
+	    ln -sfn $(CURDIR) $(FREECAD_MOD)/CitySeam; \
+	    echo "Linked the workbench: $(FREECAD_MOD)/CitySeam -> $(CURDIR)"; fi; \
+	else echo "Note: $(FREECAD_MOD)/CitySeam is a folder, not a link: left alone"; fi
 
 demo: setup
 	$(VENV)/bin/cityseam run samples/okc/okc.toml --out out/okc
