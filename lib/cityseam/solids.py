@@ -1,0 +1,258 @@
+"""Building prisms as plain arrays and as OpenCASCADE B-rep solids, and the way back.
+
+A footprint (shell CCW, holes CW, local frame, metres) extruded from ``z0 + base`` to ``z0 + top``
+is a closed prism. :func:`prism` gives it as a :class:`~cityseam.model.Polyhedron` (numpy arrays,
+no FreeCAD); :func:`prism_solid` as a valid ``Part.Solid``. :func:`polyhedron_to_solid` turns any
+closed planar-faced polyhedron into a ``Part.Solid`` with shared edges (what STEP needs), and
+:func:`shape_to_polyhedra` reads planar OCC shapes (e.g. a fused cluster) back into polyhedra.
+
+Face layout of a prism (the same in the arrays and in the solid):
+  face 0: bottom, outward normal -z (outer loop = shell reversed, hole loops = holes reversed);
+  face 1: top, outward normal +z (outer loop = shell, hole loops = holes);
+  faces 2..: one quad per ring edge, shell edges first, then each hole's edges, in ring order.
+So a prism of a footprint with rings of n0, n1, ... vertices has 2 + n0 + n1 + ... faces.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import face_normal, polygon_area, ring_area
+from .model import CitySeamError, Footprint, Polyhedron
+
+__all__ = ["prism", "prism_solid", "prism_volume", "polyhedron_to_solid", "shape_to_polyhedra",
+           "polyhedron_volume", "polyhedron_area"]
+
+
+def _rings(fp: Footprint) -> list[np.ndarray]:
+    """The footprint's rings (shell first, then holes) as (n,2) float64 arrays."""
+    rings = [np.asarray(fp.shell, dtype=np.float64)[:, :2]]
+    rings += [np.asarray(h, dtype=np.float64)[:, :2] for h in fp.holes]
+    for r in rings:
+        if len(r) < 3:
+            raise CitySeamError(f"footprint {fp.key}: a ring has {len(r)} vertices (at least 3 needed)")
+    if not fp.top > fp.base:
+        raise CitySeamError(f"footprint {fp.key}: top {fp.top} m is not above base {fp.base} m")
+    return rings
+
+
+def prism(fp: Footprint, z0: float = 0.0) -> Polyhedron:
+    """The closed prism of ``fp`` from ``z0 + fp.base`` to ``z0 + fp.top`` (metres).
+
+    Returns a Polyhedron with vertices (2N,3) float64 -- the N ring vertices (shell, then holes,
+    in ring order) at the bottom, then the same N at the top -- and 2 + N faces laid out as in
+    the module docstring, every outer loop counter-clockwise seen from outside.
+    """
+    rings = _rings(fp)
+    xy = np.concatenate(rings)
+    n = len(xy)
+    zb, zt = z0 + float(fp.base), z0 + float(fp.top)
+    vertices = np.empty((2 * n, 3), dtype=np.float64)
+    vertices[:n, :2] = xy
+    vertices[:n, 2] = zb
+    vertices[n:, :2] = xy
+    vertices[n:, 2] = zt
+    starts = np.cumsum([0] + [len(r) for r in rings])
+    loops = [np.arange(starts[i], starts[i + 1], dtype=np.int64) for i in range(len(rings))]
+    bottom = [loop[::-1].copy() for loop in loops]
+    top = [loop + n for loop in loops]
+    faces: list[list[np.ndarray]] = [bottom, top]
+    for loop in loops:
+        nxt = np.roll(loop, -1)
+        # quad (b_i, b_j, t_j, t_i) faces the right-hand side of the edge i -> j: outside for the
+        # CCW shell, and into the courtyard (away from the solid) for a CW hole
+        quads = np.stack([loop, nxt, nxt + n, loop + n], axis=1)
+        faces.extend([q] for q in quads)
+    return Polyhedron(vertices=vertices, faces=faces)
+
+
+def prism_volume(fp: Footprint) -> float:
+    """Volume (m^3) of the prism of ``fp``: polygon area (holes subtracted) x (top - base)."""
+    return polygon_area(np.asarray(fp.shell, float), [np.asarray(h, float) for h in fp.holes]) * (
+        float(fp.top) - float(fp.base))
+
+
+def _vec(p):
+    from .occ import app
+
+    return app().Vector(float(p[0]), float(p[1]), float(p[2]))
+
+
+def _polygon_wire(Part, ring2d: np.ndarray, z: float):
+    pts = [_vec((x, y, z)) for x, y in ring2d]
+    return Part.makePolygon(pts + [pts[0]])
+
+
+def prism_solid(fp: Footprint, z0: float = 0.0):
+    """The prism of ``fp`` as a valid ``Part.Solid`` with positive volume (same faces as :func:`prism`).
+
+    Built as the planar face (shell with hole wires) at ``z0 + base`` extruded by ``top - base``.
+    Raises CitySeamError when OpenCASCADE does not accept the footprint.
+    """
+    from .occ import part
+
+    Part = part()
+    rings = _rings(fp)
+    zb = z0 + float(fp.base)
+    try:
+        wires = [_polygon_wire(Part, r, zb) for r in rings]
+        face = Part.Face(wires)
+        solid = face.extrude(_vec((0.0, 0.0, float(fp.top) - float(fp.base))))
+    except Exception as exc:  # OCC raises Part.OCCError / RuntimeError
+        raise CitySeamError(f"footprint {fp.key}: OpenCASCADE cannot build its prism: {exc}") from exc
+    if solid.ShapeType != "Solid":
+        solids = solid.Solids
+        if len(solids) != 1:
+            raise CitySeamError(f"footprint {fp.key}: extrusion gave {len(solids)} solids")
+        solid = solids[0]
+    if solid.Volume < 0:
+        solid.reverse()
+    if not solid.isValid() or solid.Volume <= 0:
+        raise CitySeamError(f"footprint {fp.key}: its prism is not a valid solid (volume {solid.Volume})")
+    return solid
+
+
+def polyhedron_to_solid(poly: Polyhedron):
+    """A ``Part.Solid`` from a closed polyhedron with planar polygon faces (loops as in Polyhedron).
+
+    Every vertex and every undirected edge becomes one OCC vertex / edge shared by the faces
+    using it, so the shell is closed without sewing. Faces are oriented by their outer loop
+    (counter-clockwise seen from outside). Raises CitySeamError when the result is not a valid
+    solid with positive volume.
+    """
+    from .occ import part
+
+    Part = part()
+    V = np.asarray(poly.vertices, dtype=np.float64)
+    occ_vertices: dict[int, object] = {}
+    occ_edges: dict[tuple[int, int], object] = {}
+
+    def vertex(i: int):
+        v = occ_vertices.get(i)
+        if v is None:
+            v = occ_vertices[i] = Part.Vertex(_vec(V[i]))
+        return v
+
+    def edge(a: int, b: int):
+        key = (a, b) if a < b else (b, a)
+        e = occ_edges.get(key)
+        if e is None:
+            e = occ_edges[key] = Part.Edge(vertex(key[0]), vertex(key[1]))
+        return e
+
+    faces = []
+    try:
+        for fi, face in enumerate(poly.faces):
+            wires = []
+            for loop in face:
+                loop = [int(i) for i in loop]
+                wires.append(Part.Wire([edge(loop[k], loop[(k + 1) % len(loop)]) for k in range(len(loop))]))
+            f = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
+            n = face_normal(V[np.asarray(face[0], dtype=np.int64)])
+            u0, _, v0, _ = f.ParameterRange
+            fn = f.normalAt(u0, v0)
+            if fn.x * n[0] + fn.y * n[1] + fn.z * n[2] < 0:
+                f.reverse()
+            faces.append(f)
+        solid = Part.Solid(Part.Shell(faces))
+    except CitySeamError:
+        raise
+    except Exception as exc:
+        raise CitySeamError(f"polyhedron with {len(poly.faces)} faces: OpenCASCADE cannot build a solid: {exc}") from exc
+    if solid.Volume < 0:
+        solid.reverse()
+    if not solid.isValid() or solid.Volume <= 0:
+        raise CitySeamError(f"polyhedron with {len(poly.faces)} faces is not a valid closed solid "
+                            f"(volume {solid.Volume:.6g} m^3)")
+    return solid
+
+
+def _index_vertices(vertices):
+    """Buckets of (OCC vertex, index) by hashCode, for topological identity look-ups."""
+    buckets: dict[int, list] = {}
+    for i, v in enumerate(vertices):
+        buckets.setdefault(v.hashCode(), []).append((v, i))
+    return buckets
+
+
+def _lookup(buckets, v) -> int:
+    for w, i in buckets.get(v.hashCode(), ()):
+        if w.isSame(v):
+            return i
+    raise CitySeamError("OpenCASCADE shape: a face vertex is not a vertex of its shell")
+
+
+def shape_to_polyhedra(shape) -> list[Polyhedron]:
+    """Planar OCC faces -> one Polyhedron per shell of ``shape`` (a Solid, Compound, Shell ...).
+
+    Vertices are the shell's topological vertices, (n,3) float64 in the shape's coordinates;
+    each face becomes a list of loops from its wires, the outer loop first and counter-clockwise
+    seen from the side the OCC face normal points to (outside, for a solid's outer shell), the
+    holes clockwise. Shells are taken in the order OCC lists them (solids first, their shells in
+    order; an inner void shell keeps OCC's orientation, i.e. its faces point into the void).
+    Raises CitySeamError for a non-planar face.
+    """
+    shells = []
+    for solid in shape.Solids:
+        shells.extend(solid.Shells)
+    if not shells:
+        shells = list(shape.Shells)
+    out = []
+    for shell in shells:
+        occ_vertices = shell.Vertexes
+        buckets = _index_vertices(occ_vertices)
+        V = np.array([[v.X, v.Y, v.Z] for v in occ_vertices], dtype=np.float64).reshape(-1, 3)
+        faces = []
+        for f in shell.Faces:
+            if "Plane" not in type(f.Surface).__name__:
+                raise CitySeamError(f"OpenCASCADE shape: face of type {type(f.Surface).__name__} is not planar")
+            u0, _, v0, _ = f.ParameterRange
+            fn = f.normalAt(u0, v0)
+            fn = np.array([fn.x, fn.y, fn.z])
+            outer = f.OuterWire
+            wires = [outer] + [w for w in f.Wires if not w.isSame(outer)]
+            loops = []
+            for k, w in enumerate(wires):
+                idx = np.array([_lookup(buckets, v) for v in w.OrderedVertexes], dtype=np.int64)
+                if len(idx) < 3:
+                    continue
+                ccw = float(np.dot(face_normal(V[idx]), fn)) > 0
+                if ccw != (k == 0):
+                    idx = idx[::-1].copy()
+                loops.append(idx)
+            if loops:
+                faces.append(loops)
+        out.append(Polyhedron(vertices=V, faces=faces))
+    return out
+
+
+def polyhedron_volume(poly: Polyhedron) -> float:
+    """Signed volume (m^3) of a closed polyhedron (positive when its faces point outward)."""
+    V = np.asarray(poly.vertices, float)
+    total = 0.0
+    for face in poly.faces:
+        for loop in face:
+            p = V[np.asarray(loop, dtype=np.int64)]
+            # divergence theorem on the (planar, possibly non-convex) loop: sum over the fan triangles
+            # from p[0], which is exact for any planar polygon (signed areas cancel where needed)
+            a = p[0]
+            b, c = p[1:-1], p[2:]
+            total += float(np.einsum("j,ij->", a, np.cross(b, c)))
+    return total / 6.0
+
+
+def polyhedron_area(poly: Polyhedron) -> float:
+    """Surface area (m^2) of a polyhedron: per face |outer loop| minus its holes (planar faces)."""
+    V = np.asarray(poly.vertices, float)
+    total = 0.0
+    for face in poly.faces:
+        n = face_normal(V[np.asarray(face[0], dtype=np.int64)])
+        for k, loop in enumerate(face):
+            p = V[np.asarray(loop, dtype=np.int64)]
+            a = 0.5 * float(np.dot(np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0), n))
+            total += abs(a) if k == 0 else -abs(a)
+    return total
+
+
+def footprint_area(fp: Footprint) -> float:
+    """Ground area (m^2) of a footprint, holes subtracted."""
+    return abs(ring_area(np.asarray(fp.shell, float))) - sum(abs(ring_area(np.asarray(h, float))) for h in fp.holes)

@@ -1,0 +1,122 @@
+"""Prisms as arrays and as B-rep solids: hand cases with exact volumes, areas and face counts."""
+import numpy as np
+import pytest
+
+from cityseam.geometry import is_consistently_oriented, is_watertight, signed_volume
+from cityseam.model import CitySeamError, Footprint, Polyhedron
+from cityseam.solids import (polyhedron_area, polyhedron_to_solid, polyhedron_volume, prism, prism_solid,
+                             prism_volume, shape_to_polyhedra)
+
+
+def square(x0, y0, s):
+    return np.array([[x0, y0], [x0 + s, y0], [x0 + s, y0 + s], [x0, y0 + s]], dtype=float)
+
+
+def fp(shell, base=0.0, top=10.0, holes=(), fid="a"):
+    return Footprint(fid=fid, building_id=fid, shell=np.asarray(shell, float), holes=[np.asarray(h, float) for h in holes],
+                     base=base, top=top)
+
+
+COURTYARD = fp(square(0, 0, 10), 0.0, 5.0, holes=[square(3, 3, 4)[::-1]])  # 100 - 16 = 84 m^2
+L_SHAPE = fp([[0, 0], [6, 0], [6, 2], [2, 2], [2, 5], [0, 5]], 0.0, 3.0)  # 6*2 + 2*3 = 18 m^2
+
+
+def test_prism_cube_arrays_exact():
+    p = prism(fp(square(0, 0, 2), 1.0, 3.0))
+    assert p.vertices.shape == (8, 3)
+    assert len(p.faces) == 6  # bottom, top, 4 walls
+    assert np.allclose(p.vertices[:4, 2], 1.0) and np.allclose(p.vertices[4:, 2], 3.0)
+    tri = p.triangles()
+    assert len(tri) == 12
+    assert is_watertight(tri) and is_consistently_oriented(tri)
+    assert signed_volume(p.vertices, tri) == pytest.approx(8.0, abs=1e-12)
+    assert polyhedron_volume(p) == pytest.approx(8.0, abs=1e-12)
+    assert polyhedron_area(p) == pytest.approx(24.0, abs=1e-12)
+    # bottom faces down, top up
+    from cityseam.geometry import face_normal
+    assert np.allclose(face_normal(p.vertices[p.faces[0][0]]), [0, 0, -1])
+    assert np.allclose(face_normal(p.vertices[p.faces[1][0]]), [0, 0, 1])
+    # first wall: edge (0,0)->(2,0), outward -y
+    assert np.allclose(face_normal(p.vertices[p.faces[2][0]]), [0, -1, 0])
+
+
+def test_prism_z0_shift():
+    p = prism(fp(square(0, 0, 1), 0.0, 2.0), z0=100.0)
+    assert p.vertices[:, 2].min() == 100.0 and p.vertices[:, 2].max() == 102.0
+
+
+def test_prism_courtyard_arrays():
+    p = prism(COURTYARD)
+    assert len(p.faces) == 2 + 4 + 4
+    assert len(p.faces[0]) == 2 and len(p.faces[1]) == 2  # bottom and top carry the hole loop
+    tri = p.triangles()
+    assert is_watertight(tri) and is_consistently_oriented(tri)
+    assert signed_volume(p.vertices, tri) == pytest.approx(84.0 * 5.0, abs=1e-9)
+    assert prism_volume(COURTYARD) == pytest.approx(420.0, abs=1e-12)
+    # area: 2 * 84 (caps) + 40 * 5 (outer walls) + 16 * 5 (courtyard walls)
+    assert polyhedron_area(p) == pytest.approx(168.0 + 200.0 + 80.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("f, volume, nfaces, area", [
+    (fp(square(0, 0, 2), 1.0, 3.0), 8.0, 6, 24.0),
+    (L_SHAPE, 54.0, 8, 2 * 18.0 + 22.0 * 3.0),
+    (COURTYARD, 420.0, 10, 448.0),
+    (fp([[0, 0], [4, 0], [0, 3]], 5.0, 6.0), 6.0, 5, 2 * 6.0 + 12.0 * 1.0),
+])
+def test_prism_solid_exact(Part, f, volume, nfaces, area):
+    s = prism_solid(f)
+    assert s.ShapeType == "Solid" and s.isValid()
+    assert s.Volume == pytest.approx(volume, rel=1e-12)
+    assert s.Area == pytest.approx(area, rel=1e-12)
+    assert len(s.Faces) == nfaces == len(prism(f).faces)
+    bb = s.BoundBox
+    assert (bb.ZMin, bb.ZMax) == pytest.approx((f.base, f.top))
+
+
+@pytest.mark.parametrize("f", [fp(square(0, 0, 2), 1.0, 3.0), L_SHAPE, COURTYARD])
+def test_polyhedron_to_solid_round_trip(Part, f):
+    p = prism(f)
+    s = polyhedron_to_solid(p)
+    assert s.isValid() and s.Volume == pytest.approx(prism_volume(f), rel=1e-12)
+    assert len(s.Faces) == len(p.faces)
+    assert len(s.Edges) == len(p.vertices) // 2 * 3  # ring edges at bottom, top, and the verticals
+    back = shape_to_polyhedra(s)
+    assert len(back) == 1
+    q = back[0]
+    assert len(q.vertices) == len(p.vertices) and len(q.faces) == len(p.faces)
+    tri = q.triangles()
+    assert is_watertight(tri) and is_consistently_oriented(tri)
+    assert signed_volume(q.vertices, tri) == pytest.approx(prism_volume(f), rel=1e-12)
+    assert polyhedron_area(q) == pytest.approx(s.Area, rel=1e-12)
+
+
+def test_shape_to_polyhedra_holes_are_clockwise(Part):
+    q = shape_to_polyhedra(prism_solid(COURTYARD))[0]
+    from cityseam.geometry import face_normal
+    caps = [f for f in q.faces if len(f) == 2]
+    assert len(caps) == 2
+    for face in caps:
+        n_outer = face_normal(q.vertices[face[0]])
+        n_hole = face_normal(q.vertices[face[1]])
+        assert np.dot(n_outer, n_hole) == pytest.approx(-1.0)
+
+
+def test_inverted_polyhedron_is_oriented(Part):
+    p = prism(L_SHAPE)
+    inverted = Polyhedron(p.vertices, [[loop[::-1] for loop in face] for face in p.faces])
+    assert polyhedron_volume(inverted) == pytest.approx(-54.0)
+    s = polyhedron_to_solid(inverted)
+    assert s.isValid() and s.Volume == pytest.approx(54.0)
+
+
+def test_open_polyhedron_is_rejected(Part):
+    p = prism(fp(square(0, 0, 1)))
+    with pytest.raises(CitySeamError):
+        polyhedron_to_solid(Polyhedron(p.vertices, p.faces[:-1]))
+
+
+def test_bad_footprints_are_rejected():
+    with pytest.raises(CitySeamError, match="not above"):
+        prism(fp(square(0, 0, 1), 5.0, 5.0))
+    with pytest.raises(CitySeamError, match="vertices"):
+        prism(fp([[0, 0], [1, 0]]))
