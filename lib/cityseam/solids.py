@@ -20,7 +20,7 @@ from .geometry import face_normal, polygon_area, ring_area
 from .model import CitySeamError, Footprint, Polyhedron
 
 __all__ = ["prism", "prism_solid", "prism_volume", "polyhedron_to_solid", "shape_to_polyhedra",
-           "polyhedron_volume", "polyhedron_area"]
+           "polyhedron_volume", "polyhedron_area", "ground_outlines", "footprint_area"]
 
 
 def _rings(fp: Footprint) -> list[np.ndarray]:
@@ -256,3 +256,28 @@ def polyhedron_area(poly: Polyhedron) -> float:
 def footprint_area(fp: Footprint) -> float:
     """Ground area (m^2) of a footprint, holes subtracted."""
     return abs(ring_area(np.asarray(fp.shell, float))) - sum(abs(ring_area(np.asarray(h, float))) for h in fp.holes)
+
+
+def ground_outlines(polyhedra: list[Polyhedron], z_ground: float, eps: float) -> list[np.ndarray]:
+    """The loops of the downward faces lying on the ground, seen from above.
+
+    A face is on the ground when all its vertices are within ``eps`` (m) of ``z_ground`` and its
+    outward normal points down. Returns (n,3) float64 loops with z set exactly to ``z_ground``:
+    outer loops counter-clockwise and holes clockwise seen from above (the polyhedron's face
+    loops, which are seen from below, reversed). Parts floating above the ground give none.
+    Order: the polyhedra's order, then face order, outer loop before its holes.
+    """
+    out = []
+    for poly in polyhedra:
+        V = np.asarray(poly.vertices, float)
+        for face in poly.faces:
+            outer = np.asarray(face[0], dtype=np.int64)
+            if np.any(np.abs(V[outer, 2] - z_ground) > eps):
+                continue
+            if face_normal(V[outer])[2] >= 0:
+                continue
+            for loop in face:
+                p = V[np.asarray(loop, dtype=np.int64)[::-1]].copy()
+                p[:, 2] = z_ground
+                out.append(p)
+    return out

@@ -1,0 +1,88 @@
+"""Run a union engine over all clusters, containing failures per cluster.
+
+A cluster the engine cannot unite is reported (its id and why) and kept as separate solids --
+one Building per member prism, with a note -- and the run goes on (City4CFD's per-building
+failure containment). ``cityseam.union`` re-exports :func:`unite`.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+from ..model import Building, Cancelled, CancelToken, CitySeamError, Cluster, no_progress
+from ..solids import ground_outlines, polyhedron_area, prism, prism_volume
+from ..tolerances import Tolerances
+
+__all__ = ["unite", "separate_buildings"]
+
+GROUND_Z = 0.0
+
+
+def separate_buildings(cluster: Cluster, tol: Tolerances, why: str) -> list[Building]:
+    """The members of ``cluster`` as separate prisms, one Building each (bid ``<cid>.<k>``).
+
+    Building.shape is left None (exporters build solids from the arrays when needed).
+    A member whose prism cannot be built at all is left out and named in the notes of the others.
+    """
+    out = []
+    lost = []
+    for k, fp in enumerate(cluster.footprints):
+        try:
+            poly = prism(fp)
+        except CitySeamError as exc:
+            lost.append(f"{fp.key} ({exc})")
+            continue
+        out.append(Building(bid=f"{cluster.cid}.{k}", members=[fp.key], polyhedra=[poly], volume=prism_volume(fp),
+                            area=polyhedron_area(poly), engine="separate",
+                            bottom_outlines=ground_outlines([poly], GROUND_Z, tol.precision),
+                            notes=[f"cluster {cluster.cid} could not be united: {why}; kept as separate solids"]))
+    if lost:
+        for b in out:
+            b.notes.append("members without a solid: " + ", ".join(lost))
+    return out
+
+
+def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, progress=no_progress,
+          cancel: Optional[CancelToken] = None) -> tuple[list[Building], dict]:
+    """Unite every cluster with the named engine.
+
+    Returns (buildings in cluster order, report) with report = {"engine", "count" (buildings),
+    "clusters", "failed_clusters" (cluster ids), "failures" ([{"cluster", "members", "reason"}]),
+    "volume_m3", "area_m2" (boundary surface area), "separate_solids"}.
+    Raises KeyError for an unknown engine name and Cancelled when ``cancel`` is set.
+    """
+    from . import UnionFailed, get_engine
+
+    eng = get_engine(engine)
+    buildings: list[Building] = []
+    failures = []
+    n = len(clusters)
+    step = max(1, n // 200)
+    progress(f"union ({engine}): {n} clusters", 0.0)
+    for i, cluster in enumerate(clusters):
+        if cancel is not None:
+            cancel.check()
+        try:
+            buildings.append(eng.unite_cluster(cluster, tol, options))
+        except Cancelled:
+            raise
+        except (UnionFailed, CitySeamError) as exc:
+            why = str(exc)
+            failures.append({"cluster": cluster.cid, "members": [fp.key for fp in cluster.footprints], "reason": why})
+            buildings.extend(separate_buildings(cluster, tol, why))
+        except Exception as exc:  # an engine bug must not lose the whole city: report it per cluster
+            why = f"{type(exc).__name__}: {exc}"
+            failures.append({"cluster": cluster.cid, "members": [fp.key for fp in cluster.footprints], "reason": why})
+            buildings.extend(separate_buildings(cluster, tol, why))
+        if (i + 1) % step == 0 or i + 1 == n:
+            progress(f"union ({engine}): {i + 1}/{n} clusters", (i + 1) / n)
+    report = {
+        "engine": engine,
+        "count": len(buildings),
+        "clusters": n,
+        "failed_clusters": [f["cluster"] for f in failures],
+        "failures": failures,
+        "volume_m3": float(sum(b.volume for b in buildings)),
+        "area_m2": float(sum(b.area for b in buildings)),
+        "separate_solids": int(sum(len(b.shape.Solids) if b.shape is not None else len(b.polyhedra) for b in buildings)),
+    }
+    return buildings, report
