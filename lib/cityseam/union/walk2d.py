@@ -1,0 +1,706 @@
+"""The 2D boundary walk (Camelli, Lien et al. 2012, section 3.1.1) on the snap grid, exact.
+
+All geometry here is in *grid units*: int64 coordinates, a coordinate being
+``round(x / tol.precision)`` in the local frame. Every predicate (orientation, point on segment,
+angular order) is evaluated exactly in integers; the only inexact step is the position of a
+proper crossing of two segments, which is snap-rounded to the nearest grid point
+(``floor(v + 1/2)`` of the exact rational, so the same crossing gives the same point whichever
+pair of segments produced it). Segments moved by rounding are checked again (a bounded number of
+rounds; more raises :class:`cityseam.union.UnionFailed`).
+
+The walk. The input rings are cut at each other's intersections into *pieces* (an arrangement;
+candidate pairs come from a uniform grid index, so only segments whose boxes share a cell are
+tested). Each piece carries, per input label (polygon), its winding contribution: the number of
+times the label's rings run along it one way minus the other. At every vertex the walk leaves on
+the outgoing piece making the smallest clockwise angle with the piece it came in on (the largest
+right turn, measured from the reversed incoming direction), which traces each face of the
+arrangement with the face on its left; started from the rightmost vertex on the piece whose
+outward side faces +x it is exactly the paper's outer-boundary walk. Winding numbers are carried
+across pieces from the unbounded face, so each face knows which labels cover it (non-zero rule:
+bow-ties count both lobes). The boundary of any selection of faces (the union: covered by any
+label; a roof level: covered below and not above) is then walked again with the same
+smallest-clockwise-turn rule restricted to boundary pieces, which splits loops that only touch at
+a vertex into separate simple loops. Outer loops come out counter-clockwise, holes clockwise.
+
+Degenerate input handled exactly: shared and collinear overlapping edges (their contributions add
+up on one piece and cancel where two polygons meet), duplicates, a vertex on another polygon's
+edge (T-junctions), touching at a vertex, self-intersecting rings, zero-area rings, open
+polychains (reported and left out: they bound no area).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ..tolerances import Tolerances
+
+GRID_LIMIT = 2 ** 40  # |grid coordinate| bound: keeps every orientation product inside int64
+MAX_ROUNDS = 8  # snap-rounding rounds before a cluster is given up
+
+
+class WalkError(Exception):
+    """The walk could not finish (grid overflow, snap rounding did not settle, open shell)."""
+
+
+# ------------------------------------------------------------------------------------------------
+# grid and exact predicates
+# ------------------------------------------------------------------------------------------------
+
+def to_grid(points: np.ndarray, tol: Tolerances) -> np.ndarray:
+    """Snap (n,d) metre coordinates to int64 grid units (multiples of tol.precision)."""
+    g = np.round(np.asarray(points, dtype=float) / tol.precision)
+    if g.size and np.abs(g).max() >= GRID_LIMIT:
+        raise WalkError(f"coordinates too far from the local origin for the {tol.precision} m grid")
+    return g.astype(np.int64)
+
+
+def from_grid(points: np.ndarray, tol: Tolerances) -> np.ndarray:
+    """Grid units back to metres (float64)."""
+    return np.asarray(points, dtype=np.float64) * tol.precision
+
+
+def _cross(ax, ay, bx, by):
+    return ax * by - ay * bx
+
+
+def _orient(px, py, qx, qy, rx, ry):
+    """Sign-exact orientation (q - p) x (r - p) in int64 (inputs int64 arrays)."""
+    return (qx - px) * (ry - py) - (qy - py) * (rx - px)
+
+
+def _round_div(num: int, den: int) -> int:
+    """floor(num / den + 1/2) for Python ints, den > 0."""
+    return (2 * num + den) // (2 * den)
+
+
+def _half(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """Angular half-plane rank consistent with atan2 order on (-pi, pi]."""
+    return np.where(dy < 0, 0, np.where(dy > 0, 2, np.where(dx > 0, 1, 3)))
+
+
+# ------------------------------------------------------------------------------------------------
+# candidate pairs from a uniform grid
+# ------------------------------------------------------------------------------------------------
+
+def _cells(lo: np.ndarray, hi: np.ndarray, cell: int):
+    """Cells covered by boxes lo..hi (n,2): (owner index, cell key) arrays."""
+    i0 = lo // cell
+    i1 = hi // cell
+    wx = i1[:, 0] - i0[:, 0] + 1
+    wy = i1[:, 1] - i0[:, 1] + 1
+    counts = wx * wy
+    owner = np.repeat(np.arange(len(lo)), counts)
+    start = np.repeat(np.cumsum(counts) - counts, counts)
+    local = np.arange(int(counts.sum())) - start
+    w = wx[owner]
+    ix = i0[owner, 0] + local % w
+    iy = i0[owner, 1] + local // w
+    return owner, ix * (1 << 31) + iy
+
+
+def _pairs_in_groups(key: np.ndarray, owner: np.ndarray):
+    """All pairs (i, j) of owners sharing a key (i < j, unique)."""
+    order = np.lexsort((owner, key))
+    k = key[order]
+    o = owner[order]
+    n = len(k)
+    if n < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    brk = np.flatnonzero(np.diff(k)) + 1
+    starts = np.concatenate([[0], brk])
+    ends = np.concatenate([brk, [n]])
+    size = ends - starts
+    grp_end = np.repeat(ends, size)
+    pos = np.arange(n)
+    c = grp_end - pos - 1
+    total = int(c.sum())
+    if total == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    first = np.repeat(pos, c)
+    second = first + 1 + (np.arange(total) - np.repeat(np.cumsum(c) - c, c))
+    a, b = o[first], o[second]
+    lo_, hi_ = np.minimum(a, b), np.maximum(a, b)
+    keep = lo_ != hi_
+    pk = np.unique(lo_[keep] * (1 << 32) + hi_[keep])
+    return pk >> 32, pk & ((1 << 32) - 1)
+
+
+def box_pairs(lo: np.ndarray, hi: np.ndarray):
+    """Pairs (i, j), i < j, of closed int64 boxes lo..hi (n,2) that overlap or touch."""
+    n = len(lo)
+    if n < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    ext = np.maximum(hi - lo, 0).max(axis=1)
+    span = (hi.max(axis=0) - lo.min(axis=0)).max()
+    cell = int(max(1, np.percentile(ext, 75) * 2, span / max(1.0, np.sqrt(n)) / 4))
+    for _ in range(40):
+        i0 = lo // cell
+        i1 = hi // cell
+        counts = (i1[:, 0] - i0[:, 0] + 1) * (i1[:, 1] - i0[:, 1] + 1)
+        if counts.sum() <= 6 * n + 64:
+            break
+        cell *= 2
+    owner, key = _cells(lo, hi, cell)
+    i, j = _pairs_in_groups(key, owner)
+    ok = np.all(lo[i] <= hi[j], axis=1) & np.all(lo[j] <= hi[i], axis=1)
+    return i[ok], j[ok]
+
+
+# ------------------------------------------------------------------------------------------------
+# arrangement of weighted directed segments
+# ------------------------------------------------------------------------------------------------
+
+@dataclass
+class Segments:
+    """Weighted directed segments: a row per (segment, label) contribution.
+
+    a, b: (m,2) int64 endpoints; label: (m,) int64; weight: (m,) int64 (+1 along a ring).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    label: np.ndarray
+    weight: np.ndarray
+
+    @classmethod
+    def from_rings(cls, rings: list[np.ndarray], labels: list[int]) -> "Segments":
+        """Rings: open (n,2) int64 loops (last vertex joins the first); one label per ring."""
+        aa, bb, ll = [], [], []
+        for ring, lab in zip(rings, labels):
+            r = np.asarray(ring, dtype=np.int64)
+            if len(r) < 2:
+                continue
+            aa.append(r)
+            bb.append(np.roll(r, -1, axis=0))
+            ll.append(np.full(len(r), lab, dtype=np.int64))
+        if not aa:
+            z = np.zeros((0, 2), np.int64)
+            return cls(z, z.copy(), np.zeros(0, np.int64), np.zeros(0, np.int64))
+        a, b, lab = np.concatenate(aa), np.concatenate(bb), np.concatenate(ll)
+        return cls(a, b, lab, np.ones(len(a), np.int64))
+
+
+def _split_round(seg: Segments):
+    """One round: cut every segment at every point of contact with another. Returns (rows, inexact)."""
+    a, b = seg.a, seg.b
+    n = len(a)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    i, j = box_pairs(lo, hi)
+    ev_seg, ev_x, ev_y = [], [], []
+    inexact = False
+    if len(i):
+        p1, p2, q1, q2 = a[i], b[i], a[j], b[j]
+        d1 = np.sign(_orient(q1[:, 0], q1[:, 1], q2[:, 0], q2[:, 1], p1[:, 0], p1[:, 1]))
+        d2 = np.sign(_orient(q1[:, 0], q1[:, 1], q2[:, 0], q2[:, 1], p2[:, 0], p2[:, 1]))
+        d3 = np.sign(_orient(p1[:, 0], p1[:, 1], p2[:, 0], p2[:, 1], q1[:, 0], q1[:, 1]))
+        d4 = np.sign(_orient(p1[:, 0], p1[:, 1], p2[:, 0], p2[:, 1], q2[:, 0], q2[:, 1]))
+
+        def on_interior(pt, s0, s1, d):
+            # pt collinear with s0 s1 (d == 0) and strictly between them
+            v = s1 - s0
+            t0 = np.einsum("ij,ij->i", pt - s0, v)
+            t1 = np.einsum("ij,ij->i", pt - s1, -v)
+            return (d == 0) & (t0 > 0) & (t1 > 0)
+
+        for pt, owner_pts, s0, s1, d, target in (
+            (q1, j, p1, p2, d3, i), (q2, j, p1, p2, d4, i),
+            (p1, i, q1, q2, d1, j), (p2, i, q1, q2, d2, j),
+        ):
+            m = on_interior(pt, s0, s1, d)
+            if m.any():
+                ev_seg.append(target[m])
+                ev_x.append(pt[m, 0])
+                ev_y.append(pt[m, 1])
+        proper = (d1 * d2 < 0) & (d3 * d4 < 0)
+        if proper.any():
+            # exact rational crossing, snap-rounded in Python integers
+            pi = np.flatnonzero(proper)
+            px_, py_ = [], []
+            for k in pi:
+                ax_, ay_ = int(p1[k, 0]), int(p1[k, 1])
+                bx_, by_ = int(p2[k, 0]), int(p2[k, 1])
+                cx_, cy_ = int(q1[k, 0]), int(q1[k, 1])
+                ex_, ey_ = int(q2[k, 0]), int(q2[k, 1])
+                o1 = (ex_ - cx_) * (ay_ - cy_) - (ey_ - cy_) * (ax_ - cx_)
+                o2 = (ex_ - cx_) * (by_ - cy_) - (ey_ - cy_) * (bx_ - cx_)
+                den = o1 - o2
+                numx = ax_ * den + (bx_ - ax_) * o1
+                numy = ay_ * den + (by_ - ay_) * o1
+                if den < 0:
+                    den, numx, numy = -den, -numx, -numy
+                rx, ry = _round_div(numx, den), _round_div(numy, den)
+                if rx * den != numx or ry * den != numy:
+                    inexact = True
+                px_.append(rx)
+                py_.append(ry)
+            px_ = np.asarray(px_, np.int64)
+            py_ = np.asarray(py_, np.int64)
+            for target in (i[pi], j[pi]):
+                ev_seg.append(target)
+                ev_x.append(px_)
+                ev_y.append(py_)
+    # assemble: endpoints + events, sorted along each segment
+    sid = np.concatenate([np.arange(n), np.arange(n)] + ev_seg).astype(np.int64)
+    xs = np.concatenate([a[:, 0], b[:, 0]] + ev_x).astype(np.int64)
+    ys = np.concatenate([a[:, 1], b[:, 1]] + ev_y).astype(np.int64)
+    kind = np.concatenate([np.zeros(n, np.int64), np.full(n, 2, np.int64),
+                           np.ones(len(sid) - 2 * n, np.int64)])
+    v = b[sid] - a[sid]
+    t = (xs - a[sid, 0]) * v[:, 0] + (ys - a[sid, 1]) * v[:, 1]
+    t = np.where(kind == 0, np.iinfo(np.int64).min, np.where(kind == 2, np.iinfo(np.int64).max, t))
+    order = np.lexsort((ys, xs, t, sid))
+    sid, xs, ys = sid[order], xs[order], ys[order]
+    same = sid[1:] == sid[:-1]
+    ax, ay, bx, by = xs[:-1][same], ys[:-1][same], xs[1:][same], ys[1:][same]
+    owner = sid[:-1][same]
+    keep = (ax != bx) | (ay != by)
+    ax, ay, bx, by, owner = ax[keep], ay[keep], bx[keep], by[keep], owner[keep]
+    rows = Segments(np.stack([ax, ay], 1), np.stack([bx, by], 1), seg.label[owner], seg.weight[owner])
+    return rows, inexact
+
+
+@dataclass
+class Arrangement:
+    """A planar arrangement of non-crossing pieces with winding contributions.
+
+    points: (nv,2) int64 vertices. piece_u, piece_v: (ne,) vertex indices (piece direction u -> v).
+    contrib_piece, contrib_label, contrib_delta: sparse (k,) contributions: label's rings run along
+    the piece (u -> v) delta times net.
+    Half-edge h = 2 e runs u -> v, h = 2 e + 1 runs v -> u; the face on a half-edge's left is its cycle.
+    nxt: (2 ne,) next half-edge of the same face (smallest clockwise turn); cycle: (2 ne,) cycle id.
+    """
+
+    points: np.ndarray
+    piece_u: np.ndarray
+    piece_v: np.ndarray
+    contrib_piece: np.ndarray
+    contrib_label: np.ndarray
+    contrib_delta: np.ndarray
+    nxt: np.ndarray = field(default=None)
+    cycle: np.ndarray = field(default=None)
+    n_cycles: int = 0
+    rank: np.ndarray = field(default=None)  # angular rank of each half-edge around its origin
+    component: np.ndarray = field(default=None)  # per vertex
+    cycle_labels: list = field(default=None)  # per cycle: dict label -> winding (non-zero only)
+
+    @property
+    def n_pieces(self) -> int:
+        return len(self.piece_u)
+
+    def origin(self) -> np.ndarray:
+        h = np.arange(2 * self.n_pieces)
+        return np.where(h % 2 == 0, self.piece_u[h // 2], self.piece_v[h // 2])
+
+    def target(self) -> np.ndarray:
+        h = np.arange(2 * self.n_pieces)
+        return np.where(h % 2 == 0, self.piece_v[h // 2], self.piece_u[h // 2])
+
+
+def build_arrangement(seg: Segments, max_rounds: int = MAX_ROUNDS) -> Arrangement:
+    """Cut the segments into non-crossing pieces, trace the faces and their windings."""
+    rows = seg
+    for _ in range(max_rounds):
+        rows, inexact = _split_round(rows)
+        if not inexact:
+            break
+    else:
+        rows, inexact = _split_round(rows)
+        if inexact:
+            raise WalkError(f"snap rounding did not settle after {max_rounds + 1} rounds")
+    # vertices and canonical pieces
+    pts_all = np.concatenate([rows.a, rows.b])
+    if len(pts_all) == 0:
+        z = np.zeros(0, np.int64)
+        arr = Arrangement(np.zeros((0, 2), np.int64), z, z, z, z, z)
+        arr.nxt, arr.cycle, arr.rank, arr.component, arr.cycle_labels = z, z, z, z, []
+        return arr
+    points, inv = np.unique(pts_all, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    m = len(rows.a)
+    ia, ib = inv[:m], inv[m:]
+    u, v = np.minimum(ia, ib), np.maximum(ia, ib)
+    sign = np.where(ia == u, 1, -1)
+    nv = len(points)
+    pkey = u * nv + v
+    ukeys, pidx = np.unique(pkey, return_inverse=True)
+    pidx = pidx.reshape(-1)
+    # per (piece, label) net delta
+    nl = int(rows.label.max()) + 1 if len(rows.label) else 1
+    ckey = pidx * nl + rows.label
+    ck, cinv = np.unique(ckey, return_inverse=True)
+    delta = np.zeros(len(ck), np.int64)
+    np.add.at(delta, cinv.reshape(-1), sign * rows.weight)
+    nz = delta != 0
+    ck, delta = ck[nz], delta[nz]
+    cpiece, clabel = ck // nl, ck % nl
+    # keep only pieces with some non-zero contribution
+    used = np.unique(cpiece)
+    remap = np.full(len(ukeys), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    pu, pv = ukeys[used] // nv, ukeys[used] % nv
+    # drop unused vertices
+    vused = np.unique(np.concatenate([pu, pv]))
+    vmap = np.full(nv, -1, np.int64)
+    vmap[vused] = np.arange(len(vused))
+    arr = Arrangement(points[vused], vmap[pu], vmap[pv], remap[cpiece], clabel, delta)
+    _trace(arr)
+    _windings(arr)
+    return arr
+
+
+def _angular_order(points, origin, target):
+    """Half-edges sorted counter-clockwise around their origin (exact): order array, rank array."""
+    d = points[target] - points[origin]
+    dx, dy = d[:, 0], d[:, 1]
+    half = _half(dx, dy)
+    ang = np.arctan2(dy.astype(float), dx.astype(float))
+    order = np.lexsort((ang, half, origin))
+    # exact check of neighbours in the same half plane around the same origin
+    o = origin[order]
+    same = (o[1:] == o[:-1]) & (half[order][1:] == half[order][:-1])
+    if same.any():
+        k = np.flatnonzero(same)
+        c = _cross(dx[order][k], dy[order][k], dx[order][k + 1], dy[order][k + 1])
+        if np.any(c <= 0):
+            # float angles misordered nearly parallel directions: sort those vertices exactly
+            import functools
+
+            bad = np.unique(o[k[c <= 0]])
+            for vtx in bad:
+                sl = np.flatnonzero(o == vtx)
+                hs = list(order[sl])
+
+                def cmp(h1, h2):
+                    if half[h1] != half[h2]:
+                        return -1 if half[h1] < half[h2] else 1
+                    cr = int(dx[h1]) * int(dy[h2]) - int(dy[h1]) * int(dx[h2])
+                    return -1 if cr > 0 else (1 if cr < 0 else 0)
+
+                hs.sort(key=functools.cmp_to_key(cmp))
+                order[sl] = hs
+    rank = np.empty(len(order), np.int64)
+    rank[order] = np.arange(len(order))
+    return order, rank
+
+
+def _trace(arr: Arrangement) -> None:
+    """next(h) = the outgoing half-edge at h's target making the smallest clockwise turn."""
+    ne = arr.n_pieces
+    origin, target = arr.origin(), arr.target()
+    order, rank = _angular_order(arr.points, origin, target)
+    o_sorted = origin[order]
+    nv = len(arr.points)
+    start = np.searchsorted(o_sorted, np.arange(nv), side="left")
+    end = np.searchsorted(o_sorted, np.arange(nv), side="right")
+    twin = np.arange(2 * ne) ^ 1
+    r = rank[twin]  # position of twin in the sorted list (its origin = target of h)
+    vt = target
+    prev = np.where(r == start[vt], end[vt] - 1, r - 1)  # predecessor = next clockwise
+    nxt = order[prev]
+    n_c, cyc = connected_components(
+        coo_matrix((np.ones(2 * ne), (np.arange(2 * ne), nxt)), shape=(2 * ne, 2 * ne)), directed=True,
+        connection="strong")
+    arr.nxt, arr.cycle, arr.n_cycles, arr.rank = nxt, cyc.astype(np.int64), int(n_c), rank
+    n_comp, comp = connected_components(
+        coo_matrix((np.ones(ne), (arr.piece_u, arr.piece_v)), shape=(nv, nv)), directed=False)
+    arr.component = comp.astype(np.int64)
+
+
+def _point_winding(arr: Arrangement, pt, pieces: np.ndarray) -> dict:
+    """Winding numbers (label -> w) of the grid point ``pt`` against the given pieces (pt on none)."""
+    if len(pieces) == 0:
+        return {}
+    a = arr.points[arr.piece_u[pieces]]
+    b = arr.points[arr.piece_v[pieces]]
+    px, py = int(pt[0]), int(pt[1])
+    o = (b[:, 0] - a[:, 0]) * (py - a[:, 1]) - (b[:, 1] - a[:, 1]) * (px - a[:, 0])
+    up = (a[:, 1] <= py) & (b[:, 1] > py) & (o > 0)
+    down = (b[:, 1] <= py) & (a[:, 1] > py) & (o < 0)
+    s = up.astype(np.int64) - down.astype(np.int64)  # winding of the piece as u -> v
+    if not s.any():
+        return {}
+    hit = np.flatnonzero(s)
+    pos = np.full(arr.n_pieces, -1, np.int64)
+    pos[pieces[hit]] = hit
+    sel = pos[arr.contrib_piece]
+    m = sel >= 0
+    out: dict = {}
+    for lab, dl, ss in zip(arr.contrib_label[m], arr.contrib_delta[m], s[sel[m]]):
+        out[int(lab)] = out.get(int(lab), 0) + int(dl) * int(ss)
+    return {k: w for k, w in out.items() if w != 0}
+
+
+def _windings(arr: Arrangement) -> None:
+    """Winding vector of every cycle: from each component's outer cycle across pieces (BFS)."""
+    ne, nc = arr.n_pieces, arr.n_cycles
+    if ne == 0:
+        arr.cycle_labels = []
+        return
+    origin = arr.origin()
+    pts = arr.points
+    comp_v = arr.component
+    n_comp = int(comp_v.max()) + 1
+    # rightmost (max x, then max y) vertex of each component
+    order = np.lexsort((pts[:, 1], pts[:, 0], comp_v))
+    last = np.searchsorted(comp_v[order], np.arange(n_comp), side="right") - 1
+    rv = order[last]
+    # the outer cycle passes r on the outgoing half-edge whose left sector contains +x
+    target = arr.target()
+    d = pts[target] - pts[origin]
+    ang_pos = (d[:, 1] > 0) | ((d[:, 1] == 0) & (d[:, 0] < 0))  # angle in (0, pi]
+    hs_by_rank = np.empty(2 * ne, np.int64)
+    hs_by_rank[arr.rank] = np.arange(2 * ne)
+    o_sorted = origin[hs_by_rank]
+    start = np.searchsorted(o_sorted, rv, side="left")
+    end = np.searchsorted(o_sorted, rv, side="right")
+    outer_cycle = np.empty(n_comp, np.int64)
+    for c in range(n_comp):
+        hs = hs_by_rank[start[c]:end[c]]
+        neg = ~ang_pos[hs]
+        h = hs[np.flatnonzero(neg)[-1]] if neg.any() else hs[-1]
+        outer_cycle[c] = arr.cycle[h]
+    # windings of outer cycles: point-in-polygon of r against the other components that hold it
+    comp_piece = comp_v[arr.piece_u]
+    lo = np.full((n_comp, 2), np.iinfo(np.int64).max)
+    hi = np.full((n_comp, 2), np.iinfo(np.int64).min)
+    np.minimum.at(lo, comp_v, pts)
+    np.maximum.at(hi, comp_v, pts)
+    outer_w: list[dict] = [dict() for _ in range(n_comp)]
+    if n_comp > 1:
+        ci, cj = box_pairs(lo, hi)
+        pieces_of = None
+        for x, y in ((ci, cj), (cj, ci)):
+            # x's r strictly inside y's box
+            r = pts[rv[x]]
+            ins = np.all(r > lo[y], axis=1) & np.all(r < hi[y], axis=1)
+            for cx, cy in zip(x[ins], y[ins]):
+                if pieces_of is None:
+                    po = np.argsort(comp_piece, kind="stable")
+                    bounds = np.searchsorted(comp_piece[po], np.arange(n_comp + 1))
+                    pieces_of = (po, bounds)
+                po, bounds = pieces_of
+                w = _point_winding(arr, pts[rv[cx]], po[bounds[cy]:bounds[cy + 1]])
+                for k, val in w.items():
+                    outer_w[cx][k] = outer_w[cx].get(k, 0) + val
+    # per half-edge contribution dict (label -> delta as the half-edge direction)
+    cdelta: dict = {}
+    for p, lab, dl in zip(arr.contrib_piece.tolist(), arr.contrib_label.tolist(), arr.contrib_delta.tolist()):
+        cdelta.setdefault(p, []).append((lab, dl))
+    # BFS over cycles: w(left of h) = w(left of twin) + delta(h)
+    cyc = arr.cycle
+    by_cycle = np.argsort(cyc, kind="stable")
+    cb = np.searchsorted(cyc[by_cycle], np.arange(nc + 1))
+    labels: list = [None] * nc
+    for c in range(n_comp):
+        root = int(outer_cycle[c])
+        if labels[root] is not None:
+            continue
+        labels[root] = {k: v for k, v in outer_w[c].items() if v}
+        stack = [root]
+        while stack:
+            cc = stack.pop()
+            wc = labels[cc]
+            for h in by_cycle[cb[cc]:cb[cc + 1]].tolist():
+                t = h ^ 1
+                ct = int(cyc[t])
+                if labels[ct] is not None:
+                    continue
+                # w(ct) = w(cc) + delta(t); delta(t) = -delta(piece) if t odd
+                w = dict(wc)
+                sgn = 1 if t % 2 == 0 else -1
+                for lab, dl in cdelta.get(h >> 1, ()):
+                    nwv = w.get(lab, 0) + sgn * dl
+                    if nwv:
+                        w[lab] = nwv
+                    else:
+                        w.pop(lab, None)
+                labels[ct] = w
+                stack.append(ct)
+    arr.cycle_labels = [lab if lab is not None else {} for lab in labels]
+
+
+# ------------------------------------------------------------------------------------------------
+# boundary loops of a selection of faces
+# ------------------------------------------------------------------------------------------------
+
+def boundary_loops(arr: Arrangement, group: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """Walk the boundaries of face selections.
+
+    group: (2 ne,) int64, per half-edge the selection it bounds (face on its left selected, face on
+    its right not), or -1. Returns [(group, half-edge indices in walking order)], each loop
+    simple (loops touching at a vertex are split there), region on the left of every half-edge.
+    """
+    hs = np.flatnonzero(group >= 0)
+    if len(hs) == 0:
+        return []
+    origin, target = arr.origin(), arr.target()
+    g = group[hs]
+    # outgoing boundary half-edges sorted by (group, origin vertex, angular rank)
+    key_o = np.lexsort((arr.rank[hs], origin[hs], g))
+    sh = hs[key_o]
+    sg, so, sr = group[sh], origin[sh], arr.rank[sh]
+    # for each boundary h: among (g, target(h)) block, the last rank < rank(twin), cyclic
+    tv = target[hs]
+    tr = arr.rank[hs ^ 1]
+    nv = len(arr.points) + 1
+    big = 2 * arr.n_pieces + 1
+    comb = (sg * nv + so) * big + sr
+    q = (g * nv + tv) * big + tr
+    blk_lo = np.searchsorted(comb, (g * nv + tv) * big, side="left")
+    blk_hi = np.searchsorted(comb, (g * nv + tv + 1) * big, side="left")
+    if np.any(blk_hi <= blk_lo):
+        raise WalkError("open boundary: a boundary piece ends where no boundary piece leaves")
+    pos = np.searchsorted(comb, q, side="left") - 1
+    pos = np.where(pos < blk_lo, blk_hi - 1, pos)
+    nxt_local = np.searchsorted(hs, sh[pos])  # index into hs
+    n = len(hs)
+    n_l, lab = connected_components(coo_matrix((np.ones(n), (np.arange(n), nxt_local)), shape=(n, n)),
+                                    directed=True, connection="strong")
+    # order each loop by following nxt from its smallest half-edge (deterministic)
+    loops = []
+    first = np.full(n_l, -1, np.int64)
+    order = np.argsort(lab, kind="stable")
+    bounds = np.searchsorted(lab[order], np.arange(n_l + 1))
+    for L in range(n_l):
+        members = order[bounds[L]:bounds[L + 1]]
+        k = int(members.min())
+        first[L] = k
+        seq = np.empty(len(members), np.int64)
+        for s in range(len(members)):
+            seq[s] = k
+            k = int(nxt_local[k])
+        if k != first[L]:
+            raise WalkError("boundary walk did not close")
+        loops.append((int(g[seq[0]]), hs[seq]))
+    loops.sort(key=lambda t: (t[0], int(t[1][0])))
+    return loops
+
+
+def loop_area2(points: np.ndarray) -> int:
+    """Twice the signed area of an integer loop (n,2), exact (Python int)."""
+    x = points[:, 0].astype(object)
+    y = points[:, 1].astype(object)
+    return int(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _contains_doubled(loop: np.ndarray, px2: int, py2: int) -> int:
+    """Winding number of the point (px2/2, py2/2) in the integer loop (n,2); point not on the loop."""
+    a = loop * 2
+    b = np.roll(a, -1, axis=0)
+    o = (b[:, 0] - a[:, 0]) * (py2 - a[:, 1]) - (b[:, 1] - a[:, 1]) * (px2 - a[:, 0])
+    up = (a[:, 1] <= py2) & (b[:, 1] > py2) & (o > 0)
+    down = (b[:, 1] <= py2) & (a[:, 1] > py2) & (o < 0)
+    return int(up.sum() - down.sum())
+
+
+def assemble_polygons(loops: list[np.ndarray]) -> list[tuple[np.ndarray, list[np.ndarray]]]:
+    """Group simple loops (region on the left) into polygons: [(outer CCW, [holes CW])].
+
+    Each hole goes to the smallest outer loop around it (exact, on a doubled grid).
+    """
+    outers, holes = [], []
+    for lp in loops:
+        a2 = loop_area2(lp)
+        if a2 > 0:
+            outers.append((lp, a2))
+        elif a2 < 0:
+            holes.append(lp)
+    result = [(o, []) for o, _ in outers]
+    if not holes:
+        return result
+    olo = np.array([o.min(axis=0) for o, _ in outers]) if outers else np.zeros((0, 2))
+    ohi = np.array([o.max(axis=0) for o, _ in outers]) if outers else np.zeros((0, 2))
+    for h in holes:
+        px2, py2 = int(h[0, 0] + h[1, 0]), int(h[0, 1] + h[1, 1])  # an edge midpoint, doubled
+        best, best_area = -1, None
+        for k, (o, a2) in enumerate(outers):
+            if not (2 * olo[k, 0] <= px2 <= 2 * ohi[k, 0] and 2 * olo[k, 1] <= py2 <= 2 * ohi[k, 1]):
+                continue
+            if _contains_doubled(o, px2, py2) != 0 and (best_area is None or a2 < best_area):
+                best, best_area = k, a2
+        if best < 0:
+            raise WalkError("a hole loop lies in no outer loop")
+        result[best][1].append(h)
+    return result
+
+
+# ------------------------------------------------------------------------------------------------
+# the public 2D union
+# ------------------------------------------------------------------------------------------------
+
+@dataclass
+class Union2D:
+    """The boundary of a 2D union, in metres.
+
+    polygons: [(outer (n,2) CCW, [holes (k,2) CW])], one per connected piece of the union's
+    interior (pieces touching at a vertex are separate polygons).
+    open_chains: indices of input chains left out because they are open.
+    """
+
+    polygons: list[tuple[np.ndarray, list[np.ndarray]]]
+    open_chains: list[int]
+
+    @property
+    def area(self) -> float:
+        from ..geometry import ring_area
+
+        return sum(ring_area(o) + sum(ring_area(h) for h in hs) for o, hs in self.polygons)
+
+
+def union_polygons(polygons, tol: Tolerances, with_holes: bool = True,
+                   closed: Optional[list[bool]] = None) -> Union2D:
+    """Boundary of the union of polygons by the 2D walk.
+
+    polygons: a list whose items are rings ((n,2) arrays, metres; a repeated first vertex is
+    dropped) or (shell, [holes]) tuples. closed: per item, False marks an open polychain (it is
+    reported in ``open_chains`` and bounds nothing). with_holes=False returns outer loops only.
+    Raises WalkError when snap rounding does not settle.
+    """
+    rings, labels, open_chains = [], [], []
+    for k, item in enumerate(polygons):
+        if closed is not None and not closed[k]:
+            open_chains.append(k)
+            continue
+        parts = [item[0], *item[1]] if isinstance(item, tuple) else [item]
+        for r in parts:
+            g = to_grid(np.asarray(r, float)[:, :2], tol)
+            if len(g) > 1 and np.array_equal(g[0], g[-1]):
+                g = g[:-1]
+            rings.append(g)
+            labels.append(k)
+    arr = build_arrangement(Segments.from_rings(rings, labels))
+    if arr.n_pieces == 0:
+        return Union2D([], open_chains)
+    inside = np.array([bool(w) for w in arr.cycle_labels])
+    hin = inside[arr.cycle]
+    hout = inside[arr.cycle[np.arange(2 * arr.n_pieces) ^ 1]]
+    group = np.where(hin & ~hout, 0, -1).astype(np.int64)
+    loops = boundary_loops(arr, group)
+    origin = arr.origin()
+    int_loops = [arr.points[origin[hs]] for _, hs in loops]
+    polys = assemble_polygons([simplify_loop(lp) for lp in int_loops])
+    out = []
+    for o, hs in polys:
+        if not with_holes:
+            hs = []
+        out.append((from_grid(o, tol), [from_grid(h, tol) for h in hs]))
+    out.sort(key=lambda p: (-p[0][:, 0].max(), -p[0][:, 1].max()))
+    return Union2D(out, open_chains)
+
+
+def simplify_loop(loop: np.ndarray) -> np.ndarray:
+    """Drop vertices where a loop (n,2 int) goes straight on (exact)."""
+    lp = loop
+    while len(lp) > 3:
+        p, nx = np.roll(lp, 1, axis=0), np.roll(lp, -1, axis=0)
+        c = _cross(lp[:, 0] - p[:, 0], lp[:, 1] - p[:, 1], nx[:, 0] - lp[:, 0], nx[:, 1] - lp[:, 1])
+        dot = (lp[:, 0] - p[:, 0]) * (nx[:, 0] - lp[:, 0]) + (lp[:, 1] - p[:, 1]) * (nx[:, 1] - lp[:, 1])
+        straight = (c == 0) & (dot > 0)
+        if not straight.any():
+            break
+        lp = lp[~straight]
+    return lp
