@@ -207,34 +207,13 @@ OKC_PRISM_VOLUME = 6_275_793.0  # about (issue 2); the exact sum depends on the 
 
 
 def okc_footprints():
-    """The OKC footprints in the local frame: cityseam.footprints when present, else read with pyshp.
-
-    The fallback mirrors the ingest: origin = the floor of the bounding box minimum, coordinates
-    snapped to the 1 mm grid, closing vertex dropped, shells made counter-clockwise.
-    """
-    from conftest import OKC_SHP, OKC_TOML
-    try:
-        from cityseam.footprints import load_footprints
-    except ImportError:
-        load_footprints = None
-    if load_footprints is not None:
-        from cityseam import config
-        cfg = config.load(OKC_TOML)
-        fset = load_footprints(cfg["footprints"], cfg["project"], TOL)
-        return fset.footprints, fset.frame
-    import shapefile
-    from cityseam.model import Frame
-    r = shapefile.Reader(OKC_SHP)
-    origin = np.floor(np.array(r.bbox[:2]))
-    fps = []
-    for i, (shape, rec) in enumerate(zip(r.shapes(), r.records())):
-        assert list(shape.parts) == [0]
-        pts = TOL.snap(np.array(shape.points) - origin)[:-1]
-        if ring_area(pts) < 0:
-            pts = pts[::-1].copy()
-        fps.append(Footprint(fid=str(i), building_id=str(i), shell=pts, holes=[], base=0.0, top=float(rec[0])))
-    frame = Frame(crs_wkt="", crs_name="NAD83 / UTM zone 14N", origin=(float(origin[0]), float(origin[1])), epsg=26914)
-    return fps, frame
+    """The OKC footprints in the local frame and the frame, through the ingest (samples/okc/okc.toml)."""
+    from conftest import OKC_TOML
+    from cityseam import config
+    from cityseam.footprints import load_footprints
+    cfg = config.load(OKC_TOML)
+    fset = load_footprints(cfg["footprints"], cfg["project"], TOL)
+    return fset.footprints, fset.frame
 
 
 @pytest.fixture(scope="module")
