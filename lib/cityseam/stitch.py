@@ -1,0 +1,990 @@
+"""Stitching: terrain TIN + building shells -> one seamless, watertight, oriented surface.
+
+Method (Camelli, Lien et al. 2012, §3.2, with quality meshing instead of the paper's plain
+retriangulation):
+
+1. Every building is placed on the ground: z0 = the ground reference (min/mean/max/centroid of
+   the ground under its footprint); its bottom faces (z = 0) are dropped, the vertices of its
+   bottom outlines move to the ground height, so every wall reaches exactly down to the terrain.
+2. Every polyhedron edge and every terrain-boundary edge becomes a *curve*, discretised once
+   (graded by the size field h = min(max_edge, near_edge + grading * distance to the nearest
+   bottom outline)) and shared by the two surfaces on its sides: the seam curves (bottom
+   outlines) are shared by the terrain and the walls, so the seam is conforming by construction
+   (no T-junctions, gaps or overlaps), on slopes and ridges alike, because seam points get their
+   height from the ground in both.
+3. The terrain (boundary polygon minus the bottom outlines, courtyards kept) and every remaining
+   building face (in its own plane: a wall is a 2D domain whose bottom edge follows the terrain)
+   are meshed as 2D domains with their boundary points fixed. Where the mesher still inserts a
+   boundary point (it refines near very short edges), the point is added to the shared curve and
+   the face on the other side is re-meshed (or, for the terrain, its boundary triangle is split).
+4. The surface is checked every run: one boundary loop, every other edge in exactly two
+   triangles, consistent orientation, no degenerate triangles, no self-intersection between
+   triangles of different patches (terrain/buildings, floating parts) found through a spatial grid.
+
+Triangulator: Netgen's 2D mesher (netgen.geom2d; LGPL, results freely usable), always in a
+child process (cityseam.child) because the pipeline process may hold FreeCAD's OpenCASCADE.
+Measured (bench/bench_surface.py): mean Qt about 0.93 on graded terrains and walls, where
+Delaunay refinement with a 30 degree minimum angle (Shewchuk's Triangle, non-commercial licence)
+typically reaches about 0.85; Netgen's advancing front + smoothing costs about 30k triangles/s,
+so the surface stage is Netgen-bound. Two child processes mesh the terrain and the building
+faces at the same time.
+
+Shapes: xy (n,2), points (n,3) float64 in the local frame (m); faces (m,3) int64.
+"""
+from __future__ import annotations
+
+import math
+import re
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .geometry import (edge_use, face_normal, triangle_areas, triangle_quality, quality_summary,
+                       _plane_basis)
+from .model import Building, Cancelled, CitySeamError, Surface, no_progress
+from .tolerances import Tolerances
+
+TRIANGULATOR = "netgen.geom2d"
+
+
+# ----------------------------------------------------------------------------------------------
+# the Netgen job (runs in a child process)
+# ----------------------------------------------------------------------------------------------
+
+def mesh_domains_job(arrays: dict, params: dict) -> dict:
+    """Child-process entry: mesh several 2D domains with fixed boundary points (Netgen).
+
+    arrays: uv (P,2) points of all domains; maxh (P,) local size at each point; pt_off (D+1,)
+    offsets of each domain's points; seg (S,2) segments in domain-local point indices, domain
+    on the left; seg_off (D+1,); dom_maxh (D,) largest size per domain.
+    params: {"grading": float, "optsteps": int}.
+    Returns out_uv (Q,2), out_pt_off (D+1,), out_tri (T,3) domain-local, out_tri_off (D+1,) and
+    info {"failed": [[domain, message], ...]}.
+    """
+    from netgen.geom2d import SplineGeometry
+    import netgen.meshing as nm
+
+    from .child import report_progress
+
+    nm.SetMessageImportance(0)
+    uv, maxh = arrays["uv"], arrays["maxh"]
+    pt_off, seg, seg_off, dom_maxh = arrays["pt_off"], arrays["seg"], arrays["seg_off"], arrays["dom_maxh"]
+    grading = float(params["grading"])
+    optsteps = int(params.get("optsteps", 3))
+    n_dom = len(pt_off) - 1
+    out_uv, out_tri, out_pt_off, out_tri_off, failed = [], [], [0], [0], []
+    for d in range(n_dom):
+        if d % 200 == 0:
+            report_progress(d / max(n_dom, 1), f"meshing {n_dom} domains")
+        p = uv[pt_off[d]:pt_off[d + 1]]
+        h = maxh[pt_off[d]:pt_off[d + 1]]
+        s = seg[seg_off[d]:seg_off[d + 1]]
+        try:
+            geo = SplineGeometry()
+            ids = [geo.AppendPoint(float(x), float(y), maxh=float(hh)) for (x, y), hh in zip(p, h)]
+            for a, b in s:
+                geo.Append(["line", ids[a], ids[b]], leftdomain=1, rightdomain=0)
+            mesh = geo.GenerateMesh(maxh=float(dom_maxh[d]), grading=grading, optsteps2d=optsteps)
+            q = np.array([pt.p for pt in mesh.Points()], dtype=float)[:, :2]
+            t = np.array([[v.nr for v in el.vertices] for el in mesh.Elements2D()], dtype=np.int64) - 1
+            if t.size == 0:
+                raise RuntimeError("no triangles")
+        except Exception as exc:  # Netgen raises its own exception types
+            failed.append([d, str(exc)[:200]])
+            q = np.zeros((0, 2))
+            t = np.zeros((0, 3), dtype=np.int64)
+        out_uv.append(q)
+        out_tri.append(t.reshape(-1, 3))
+        out_pt_off.append(out_pt_off[-1] + len(q))
+        out_tri_off.append(out_tri_off[-1] + len(t))
+    report_progress(1.0, "meshed")
+    return {
+        "out_uv": np.concatenate(out_uv) if out_uv else np.zeros((0, 2)),
+        "out_pt_off": np.array(out_pt_off, dtype=np.int64),
+        "out_tri": np.concatenate(out_tri) if out_tri else np.zeros((0, 3), dtype=np.int64),
+        "out_tri_off": np.array(out_tri_off, dtype=np.int64),
+        "info": {"failed": failed},
+    }
+
+
+# ----------------------------------------------------------------------------------------------
+# data structures
+# ----------------------------------------------------------------------------------------------
+
+@dataclass
+class _Curve:
+    """A straight edge shared by one or two domains, discretised by parameters t in [0, 1]."""
+
+    a: int  # global vertex ids of the ends
+    b: int
+    on_ground: bool  # seam / terrain boundary: z of inner points = ground(xy)
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # inner parameters, sorted
+    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # their global ids
+
+
+@dataclass
+class _Domain:
+    """A 2D domain: the terrain (xy) or one planar building face (its own u,v basis)."""
+
+    kind: str  # "terrain" | "face"
+    patch: int
+    loops: list  # list of loops; a loop is a list of (curve index, forward: bool)
+    origin: np.ndarray = None  # (3,) point of the plane (faces)
+    u: np.ndarray = None
+    v: np.ndarray = None
+    normal: np.ndarray = None
+    maxh: float = 50.0
+    result: tuple = None  # (uv (q,2), tri (t,3), gid (q,) global ids or -1)
+
+
+class _Points:
+    """The growing global vertex table."""
+
+    def __init__(self):
+        self.chunks: list[np.ndarray] = []
+        self.n = 0
+
+    def add(self, p: np.ndarray) -> np.ndarray:
+        p = np.asarray(p, dtype=float).reshape(-1, 3)
+        ids = np.arange(self.n, self.n + len(p), dtype=np.int64)
+        self.chunks.append(p)
+        self.n += len(p)
+        return ids
+
+    def array(self) -> np.ndarray:
+        return np.concatenate(self.chunks) if self.chunks else np.zeros((0, 3))
+
+
+def patch_word(bid: str) -> str:
+    """'building_<bid>' as an OpenFOAM word (letters, digits, underscores)."""
+    w = re.sub(r"[^A-Za-z0-9_]", "_", str(bid))
+    return f"building_{w}"
+
+
+# ----------------------------------------------------------------------------------------------
+# placement: the ground reference
+# ----------------------------------------------------------------------------------------------
+
+def _footprint_polygon(b: Building, bottoms: list[list[np.ndarray]]):
+    """The building's ground footprint as a shapely geometry (bottom faces, else the hull)."""
+    import shapely
+
+    polys = []
+    for loops in bottoms:
+        shell = loops[0][:, :2]
+        holes = [h[:, :2] for h in loops[1:]]
+        polys.append(shapely.Polygon(shell, holes))
+    if polys:
+        return shapely.make_valid(shapely.union_all(polys))
+    pts = np.concatenate([p.vertices[:, :2] for p in b.polyhedra])
+    return shapely.MultiPoint(pts).convex_hull
+
+
+def ground_reference(geom, ground, how: str, spacing: float) -> float:
+    """Reference ground height (m) under a footprint: "min" | "mean" | "max" | "centroid".
+
+    Samples the footprint's vertices and a grid of interior points ``spacing`` (m) apart.
+    """
+    import shapely
+
+    if how == "centroid":
+        c = geom.centroid
+        if not geom.covers(c):
+            c = geom.representative_point()
+        return float(ground.sample(np.array([[c.x, c.y]]))[0])
+    xmin, ymin, xmax, ymax = geom.bounds
+    spacing = max(spacing, max(xmax - xmin, ymax - ymin) / 200.0, 1e-3)
+    gx = np.arange(xmin + spacing / 2, xmax, spacing)
+    gy = np.arange(ymin + spacing / 2, ymax, spacing)
+    pts = [shapely.get_coordinates(geom.boundary) if geom.geom_type != "Point" else np.zeros((0, 2))]
+    if len(gx) and len(gy):
+        X, Y = np.meshgrid(gx, gy)
+        X, Y = X.ravel(), Y.ravel()
+        inside = shapely.contains_xy(geom, X, Y)
+        pts.append(np.stack([X[inside], Y[inside]], axis=1))
+    pts = np.concatenate([p for p in pts if len(p)]) if any(len(p) for p in pts) else np.array(
+        [[geom.centroid.x, geom.centroid.y]])
+    z = ground.sample(pts)
+    return float({"min": np.min, "max": np.max, "mean": np.mean}[how](z))
+
+
+# ----------------------------------------------------------------------------------------------
+# the surface
+# ----------------------------------------------------------------------------------------------
+
+def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_terrain: dict,
+                  cfg_fp: dict, tol: Tolerances, progress=no_progress, cancel=None) -> tuple[Surface, dict]:
+    """The seamless surface of terrain and buildings, and the report's "surface" section.
+
+    buildings: united buildings at base 0 (polyhedra + bottom outlines); ground: anything with
+    ``sample((n,2)) -> (n,)``; boundary: (k,2) CCW polygon (local frame), the terrain's outer
+    edge, whose vertices are kept; cfg_terrain: near_edge, max_edge, grading; cfg_fp:
+    ground_reference. Raises CitySeamError when a building lies outside the boundary or the
+    result fails its checks badly (the report still lists every count).
+    """
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    near = float(cfg_terrain.get("near_edge", 2.0))
+    hmax = float(cfg_terrain.get("max_edge", 50.0))
+    grading = float(cfg_terrain.get("grading", 0.3))
+    how = cfg_fp.get("ground_reference", "min")
+    res = (getattr(ground, "report", {}) or {}).get("resolution_m") or near
+    boundary = np.asarray(boundary, dtype=float).reshape(-1, 2)
+    if len(boundary) < 3:
+        raise CitySeamError("terrain boundary: needs at least 3 vertices")
+    from .geometry import ring_area
+    if ring_area(boundary) <= 0:
+        boundary = boundary[::-1]
+    notes: list[str] = []
+
+    def check_cancel():
+        if cancel is not None and cancel.cancelled:
+            raise Cancelled("cancelled by the user")
+
+    # ---------------- 1. placement -----------------------------------------------------------
+    progress("placing buildings on the ground", 0.0)
+    import shapely
+
+    bpoly = shapely.Polygon(boundary)
+    P = _Points()
+    curves: list[_Curve] = []
+    curve_key: dict[tuple[int, int], int] = {}
+    ground_vid: dict[tuple[int, int], int] = {}  # snapped (x, y) of bottom vertices -> global id
+    domains: list[_Domain] = []
+    seam_dir: list[tuple[int, bool]] = []  # terrain loops: (curve, forward) with the terrain on the left
+    patch_names = ["terrain"]
+    used_names = {"terrain"}
+    lifted = []
+    building_info = []
+    q = tol.precision
+
+    def curve_of(a: int, b: int, on_ground: bool) -> tuple[int, bool]:
+        key = (a, b) if a < b else (b, a)
+        ci = curve_key.get(key)
+        if ci is None:
+            ci = len(curves)
+            curves.append(_Curve(a=key[0], b=key[1], on_ground=on_ground))
+            curve_key[key] = ci
+        elif on_ground:
+            curves[ci].on_ground = True
+        return ci, a == key[0]
+
+    for b in buildings:
+        check_cancel()
+        name = patch_word(b.bid)
+        k = 1
+        while name in used_names:
+            k += 1
+            name = f"{patch_word(b.bid)}_{k}"
+        used_names.add(name)
+        patch_id = len(patch_names)
+        patch_names.append(name)
+
+        # bottom faces: horizontal at z = 0, facing down
+        per_poly = []
+        bottoms = []
+        for poly in b.polyhedra:
+            V = np.asarray(poly.vertices, float)
+            is_bottom = []
+            for face in poly.faces:
+                idx = np.concatenate([np.asarray(l) for l in face])
+                flat0 = bool(np.all(np.abs(V[idx, 2]) <= tol.precision))
+                is_bottom.append(flat0 and face_normal(V[np.asarray(face[0])])[2] < -0.5)
+                if is_bottom[-1]:
+                    bottoms.append([V[np.asarray(l)] for l in face])
+            per_poly.append((poly, V, is_bottom))
+        fp_geom = _footprint_polygon(b, bottoms)
+        if not bpoly.contains(fp_geom):
+            raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
+                                f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
+        z0 = ground_reference(fp_geom, ground, how, spacing=max(res / 2.0, near))
+        lift = _needed_lift(per_poly, ground, z0, res, max(0.1 * near, 10 * tol.min_edge), tol)
+        if lift > 0:
+            z0 += lift
+            lifted.append({"building": b.bid, "lift_m": round(float(lift), 3)})
+        building_info.append({"building": b.bid, "patch": name, "z0": float(z0)})
+
+        # ---------------- 2. vertices, curves and face domains --------------------------------
+        for poly, V, is_bottom in per_poly:
+            bottom_v = np.abs(V[:, 2]) <= tol.precision
+            gid = np.full(len(V), -1, dtype=np.int64)
+            # bottom vertices: merged by snapped xy (shared with the terrain), height from the ground
+            bi = np.nonzero(bottom_v)[0]
+            if len(bi):
+                keys = [tuple(k) for k in np.round(V[bi, :2] / q).astype(np.int64).tolist()]
+                fresh = {}
+                for j, kk in zip(bi, keys):
+                    if kk not in ground_vid and kk not in fresh:
+                        fresh[kk] = j
+                if fresh:
+                    js = np.array(list(fresh.values()))
+                    ids = P.add(np.c_[V[js, :2], ground.sample(V[js, :2])])
+                    for kk, g in zip(fresh, ids.tolist()):
+                        ground_vid[kk] = g
+                gid[bi] = [ground_vid[kk] for kk in keys]
+            oi = np.nonzero(~bottom_v)[0]
+            if len(oi):
+                gid[oi] = P.add(V[oi] + np.array([0.0, 0.0, z0]))
+            # seam curves: directed edges of the bottom faces not shared by two bottom faces
+            directed = {}
+            for face, bot in zip(poly.faces, is_bottom):
+                if not bot:
+                    continue
+                for loop in face:
+                    loop = gid[np.asarray(loop)]
+                    for i in range(len(loop)):
+                        a_, b_ = int(loop[i]), int(loop[(i + 1) % len(loop)])
+                        if a_ == b_:
+                            continue
+                        if (b_, a_) in directed:
+                            del directed[(b_, a_)]
+                        else:
+                            directed[(a_, b_)] = True
+            for a_, b_ in directed:
+                # the bottom face is seen from below: the terrain lies to the left seen from above
+                seam_dir.append(curve_of(a_, b_, True))
+            for face, bot in zip(poly.faces, is_bottom):
+                if bot:
+                    continue
+                outer = np.asarray(face[0])
+                n = face_normal(V[outer])
+                if np.linalg.norm(n) < 0.5:
+                    notes.append(f"building {b.bid}: a face without area was skipped")
+                    continue
+                u, v = _plane_basis(n)
+                loops = []
+                for loop in face:
+                    g = gid[np.asarray(loop)]
+                    g = g[g != np.roll(g, 1)]
+                    if len(g) < 3:
+                        continue
+                    loops.append([curve_of(int(g[i]), int(g[(i + 1) % len(g)]), False) for i in range(len(g))])
+                if not loops:
+                    continue
+                origin = V[outer[0]] + np.array([0, 0, z0])
+                domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
+                                       normal=n, maxh=hmax))
+        n_given = len(b.bottom_outlines)
+        n_found = sum(len(l) for l in bottoms)
+        if n_given and n_given != n_found:
+            notes.append(f"building {b.bid}: {n_found} bottom loop(s) in the polyhedra, "
+                         f"{n_given} bottom outline loop(s) given")
+
+    # terrain boundary: vertices kept, curves on the ground
+    bids = P.add(np.c_[boundary, ground.sample(boundary)])
+    terrain_loop = [curve_of(int(bids[i]), int(bids[(i + 1) % len(bids)]), True) for i in range(len(bids))]
+    seam_curves = [c for c, _ in seam_dir]
+    domains.insert(0, _Domain(kind="terrain", patch=0, loops=[terrain_loop, seam_dir], maxh=hmax))
+    timings["place"] = time.perf_counter() - t_start
+
+    # ---------------- 3. size field and curve discretisation ----------------------------------
+    t0 = time.perf_counter()
+    X = P.array()
+    size = _SizeField(X, curves, seam_curves, near, hmax, grading)
+    _discretise(curves, X, P, ground, size)
+    timings["discretise"] = time.perf_counter() - t0
+    check_cancel()
+
+    # ---------------- 4. meshing rounds -----------------------------------------------------
+    t0 = time.perf_counter()
+    stats = {"inserted_boundary_points": 0, "remeshed_faces": 0, "split_triangles": 0, "fallback_faces": 0}
+    todo = list(range(len(domains)))
+    optsteps = 3
+    for rnd in range(3):
+        if not todo:
+            break
+        X = P.array()
+        _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes)
+        inserted = _harvest(domains, todo, curves, P, ground, tol)
+        stats["inserted_boundary_points"] += sum(len(v) for v in inserted.values())
+        if rnd == 2 or not inserted:
+            break
+        changed = set(inserted)
+        todo = [d for d, dom in enumerate(domains) if dom.kind == "face" and
+                any(ci in changed for loop in dom.loops for ci, _ in loop) and _misses(dom, curves)]
+        stats["remeshed_faces"] += len(todo)
+    timings["mesh"] = time.perf_counter() - t0
+
+    # ---------------- 5. assembly ------------------------------------------------------------
+    t0 = time.perf_counter()
+    X = P.array()
+    verts = [X]
+    faces, patch = [], []
+    nv = len(X)
+    for dom in domains:
+        uv, tri, gid = dom.result
+        tri = _split_t_junctions(tri, gid, curves, dom, stats)
+        new = gid < 0
+        if new.any():
+            gid = gid.copy()
+            gid[new] = np.arange(nv, nv + int(new.sum()))
+            verts.append(_lift(dom, uv[new], ground))
+            nv += int(new.sum())
+        # gid may have grown with split vertices (already global)
+        t = np.where(tri >= 0, gid[np.clip(tri, 0, None)], -tri - 1) if tri.size else tri
+        faces.append(t)
+        patch.append(np.full(len(t), dom.patch, dtype=np.int64))
+    V = np.concatenate(verts)
+    F = np.concatenate(faces).astype(np.int64)
+    Pt = np.concatenate(patch)
+    # orient: terrain up, faces along their outward normal
+    F = _orient(V, F, Pt, domains, [len(f) for f in faces])
+    V, F = _compact(V, F)
+    surface = Surface(vertices=V, faces=F, patch=Pt, patch_names=patch_names)
+    timings["assemble"] = time.perf_counter() - t0
+
+    # ---------------- 6. checks and report -----------------------------------------------------
+    t0 = time.perf_counter()
+    report = check_surface(surface, tol)
+    timings["check"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
+    report.update({
+        "triangulator": TRIANGULATOR,
+        "buildings": len(buildings),
+        "ground_reference": how,
+        "lifted": lifted,
+        "seam": stats,
+        "notes": notes,
+        "timings": {k: round(v, 3) for k, v in timings.items()},
+    })
+    report["qt"] = quality_groups(surface)
+    progress("surface done", 1.0)
+    return surface, report
+
+
+class _SizeField:
+    """h(p) = min(max_edge, near_edge + grading * d(p)), d = 3D distance to the nearest seam."""
+
+    def __init__(self, X, curves, seam_curves, near, hmax, grading):
+        from scipy.spatial import cKDTree
+
+        self.near, self.hmax, self.grading = near, hmax, grading
+        pts = []
+        for ci in set(seam_curves):
+            c = curves[ci]
+            A, B = X[c.a], X[c.b]
+            n = max(2, int(math.ceil(np.linalg.norm(B - A) / (near / 2))) + 1)
+            s = np.linspace(0, 1, n)[:, None]
+            pts.append(A * (1 - s) + B * s)
+        self.tree = cKDTree(np.concatenate(pts)) if pts else None
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
+        p = np.asarray(p, float).reshape(-1, 3)
+        if self.tree is None:
+            return np.full(len(p), self.hmax)
+        d, _ = self.tree.query(p)
+        return np.minimum(self.hmax, self.near + self.grading * d)
+
+
+def _curve_xyz(c: _Curve, X: np.ndarray, t: np.ndarray, ground) -> np.ndarray:
+    """(k,3) points at parameters t on a curve (on the ground: xy interpolated, z from the ground)."""
+    t = np.asarray(t, float)[:, None]
+    p = X[c.a] * (1 - t) + X[c.b] * t
+    if c.on_ground and len(p):
+        p[:, 2] = ground.sample(p[:, :2])
+    return p
+
+
+def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
+    """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed."""
+    for c in curves:
+        A, B = X[c.a], X[c.b]
+        L = float(np.linalg.norm(B - A))
+        m = max(3, min(400, int(L / max(size.near / 4, 1e-6)) + 1))
+        s = np.linspace(0, 1, m)
+        h = size(A[None, :] * (1 - s[:, None]) + B[None, :] * s[:, None])
+        dens = L / np.maximum(h, 1e-9)
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (dens[1:] + dens[:-1]) * np.diff(s))])
+        n = int(max(1, round(cum[-1])))
+        if n <= 1:
+            continue
+        t = np.interp(np.arange(1, n) * cum[-1] / n, cum, s)
+        c.t = t
+        c.ids = P.add(_curve_xyz(c, X, t, ground))
+
+
+def _curve_chain(c: _Curve, forward: bool) -> np.ndarray:
+    """Global ids along a curve in the loop's direction, both ends included."""
+    ids = np.concatenate([[c.a], c.ids, [c.b]]).astype(np.int64)
+    return ids if forward else ids[::-1]
+
+
+def _project(dom: _Domain, p: np.ndarray) -> np.ndarray:
+    """3D points (k,3) -> the domain's 2D coordinates (k,2)."""
+    if dom.kind == "terrain":
+        return p[:, :2].copy()
+    d = p - dom.origin
+    return np.stack([d @ dom.u, d @ dom.v], axis=1)
+
+
+def _lift(dom: _Domain, uv: np.ndarray, ground) -> np.ndarray:
+    """The domain's 2D coordinates (k,2) -> 3D points (terrain: heights from the ground)."""
+    if dom.kind == "terrain":
+        return np.c_[uv, ground.sample(uv)]
+    return dom.origin + uv[:, :1] * dom.u + uv[:, 1:2] * dom.v
+
+
+def _domain_input(dom: _Domain, curves, X):
+    """The domain's boundary: global ids (k,), local segments (s,2), segment owners [(curve, fwd, j)]."""
+    gids, segs, owner = [], [], []
+    local: dict[int, int] = {}
+    for loop in dom.loops:
+        for ci, fwd in loop:
+            ids = _curve_chain(curves[ci], fwd).tolist()
+            for g in ids:
+                if g not in local:
+                    local[g] = len(gids)
+                    gids.append(g)
+            for j in range(len(ids) - 1):
+                segs.append((local[ids[j]], local[ids[j + 1]]))
+                owner.append((ci, fwd, j))
+    return np.array(gids, dtype=np.int64), np.array(segs, dtype=np.int64).reshape(-1, 2), owner
+
+
+def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes):
+    """Mesh the domains ``todo`` with Netgen in two child processes (terrain | faces)."""
+    from .child import run_in_child
+
+    inputs = {}
+    for d in todo:
+        dom = domains[d]
+        gids, segs, owner = _domain_input(dom, curves, X)
+        uv = _project(dom, X[gids])
+        # local size: the size field, never below 1.25 x the adjacent boundary pieces
+        h = size(X[gids])
+        seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
+        adj = np.zeros(len(gids))
+        np.maximum.at(adj, segs[:, 0], seglen)
+        np.maximum.at(adj, segs[:, 1], seglen)
+        h = np.maximum(h, 1.25 * adj)
+        if dom.kind == "face":
+            span = float(np.max(np.ptp(uv, axis=0)))
+            dmax = min(size.hmax, max(float(h.max()), 1e-3), max(span, 1e-3))
+        else:
+            dmax = size.hmax
+        inputs[d] = (gids, segs, owner, uv, h, dmax)
+
+    groups = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
+    groups = [g for g in groups if g]
+
+    def run(group):
+        uv = np.concatenate([inputs[d][3] for d in group])
+        maxh = np.concatenate([inputs[d][4] for d in group])
+        pt_off = np.cumsum([0] + [len(inputs[d][3]) for d in group]).astype(np.int64)
+        seg = np.concatenate([inputs[d][1] for d in group])
+        seg_off = np.cumsum([0] + [len(inputs[d][1]) for d in group]).astype(np.int64)
+        dom_maxh = np.array([inputs[d][5] for d in group], dtype=float)
+        frac_name = "terrain" if domains[group[0]].kind == "terrain" else f"{len(group)} building faces"
+        out, info = run_in_child("cityseam.stitch:mesh_domains_job",
+                                 {"uv": uv, "maxh": maxh, "pt_off": pt_off, "seg": seg, "seg_off": seg_off,
+                                  "dom_maxh": dom_maxh},
+                                 {"grading": grading, "optsteps": optsteps},
+                                 progress=lambda m, f: progress(f"meshing {frac_name}", f), cancel=cancel)
+        return group, out, info
+
+    with ThreadPoolExecutor(max_workers=len(groups)) as ex:
+        results = list(ex.map(run, groups))
+    for group, out, info in results:
+        failed = {int(d): msg for d, msg in info.get("failed", [])}
+        for k, d in enumerate(group):
+            gids, segs, owner, uv_in, _, _ = inputs[d]
+            uv = out["out_uv"][out["out_pt_off"][k]:out["out_pt_off"][k + 1]]
+            tri = out["out_tri"][out["out_tri_off"][k]:out["out_tri_off"][k + 1]]
+            dom = domains[d]
+            if k in failed:
+                if dom.kind == "terrain":
+                    raise CitySeamError(f"terrain meshing failed (Netgen): {failed[k]}")
+                # fallback: ear clipping of the boundary points (watertight, lower quality)
+                uv, tri = _earcut(uv_in, segs, dom)
+                stats["fallback_faces"] += 1
+                notes.append(f"face of patch {dom.patch}: Netgen failed ({failed[k]}); ear clipping used")
+            dom.result = (uv, tri, None, gids, segs, owner, uv_in)
+
+
+def _earcut(uv_in, segs, dom):
+    """Ear-clipping triangulation of a domain's boundary loops (k,2) -> (uv, tri)."""
+    import mapbox_earcut as earcut
+
+    nxt = dict(zip(segs[:, 0].tolist(), segs[:, 1].tolist()))
+    seen, loops = set(), []
+    for s in segs[:, 0]:
+        if s in seen:
+            continue
+        loop, cur = [], int(s)
+        while cur not in seen:
+            seen.add(cur)
+            loop.append(cur)
+            cur = nxt[cur]
+        loops.append(loop)
+    from .geometry import ring_area
+    loops.sort(key=lambda l: -abs(ring_area(uv_in[l])))
+    idx = np.concatenate([np.array(l) for l in loops])
+    ends = np.cumsum([len(l) for l in loops]).astype(np.uint32)
+    tri = np.asarray(earcut.triangulate_float64(uv_in[idx], ends), dtype=np.int64).reshape(-1, 3)
+    return uv_in.copy(), idx[tri]
+
+
+def _needed_lift(per_poly, ground, z0, res, clear, tol: Tolerances) -> float:
+    """Metres to raise a building so no wall's bottom (on the ground) reaches the wall's top and
+    no floating downward face is closer than ``clear`` to the ground below it."""
+    lift = 0.0
+    for poly, V, is_bottom in per_poly:
+        bottom_v = np.abs(V[:, 2]) <= tol.precision
+        for face, bot in zip(poly.faces, is_bottom):
+            if bot:
+                continue
+            idx = np.concatenate([np.asarray(l) for l in face])
+            on_g = bottom_v[idx]
+            loop = np.asarray(face[0])
+            if on_g.any() and not on_g.all():
+                top = V[idx[~on_g], 2].min()
+                samples = [V[idx[on_g], :2]]
+                for i in range(len(loop)):
+                    a_, b_ = loop[i], loop[(i + 1) % len(loop)]
+                    if bottom_v[a_] and bottom_v[b_]:
+                        L = float(np.linalg.norm(V[b_, :2] - V[a_, :2]))
+                        n = max(2, int(math.ceil(L / max(res / 2, 0.5))) + 1)
+                        s = np.linspace(0, 1, n)[:, None]
+                        samples.append(V[a_, :2] * (1 - s) + V[b_, :2] * s)
+                gmax = float(ground.sample(np.concatenate(samples)).max())
+                lift = max(lift, gmax - (z0 + top - clear))
+            elif not on_g.any():
+                P3 = V[loop]
+                if face_normal(P3)[2] < -0.5:  # a floating face looking down
+                    g = float(ground.sample(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)])).max())
+                    lift = max(lift, g - (z0 + P3[:, 2].min() - clear))
+    return lift
+
+
+def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict:
+    """Map mesh points to global ids; boundary points the mesher inserted become curve points.
+
+    Sets dom.result = (uv (q,2), tri (t,3), gid (q,)) with gid = -1 for interior points.
+    Points inserted on the same curve from its two sides closer than 20 % of the local spacing
+    are merged. Returns {curve index: number of points added}.
+    """
+    from scipy.spatial import cKDTree
+
+    X = P.array()
+    pending: dict[int, list[tuple[float, int, int]]] = {}  # curve -> [(t, domain, local point)]
+    for d in todo:
+        dom = domains[d]
+        uv, tri, _, gids, segs, owner, uv_in = dom.result
+        gid = np.full(len(uv), -1, dtype=np.int64)
+        if len(uv):
+            scale = max(1.0, float(np.abs(uv_in).max()))
+            dist, j = cKDTree(uv_in).query(uv)
+            hit = dist <= 1e-9 * scale
+            gid[hit] = gids[j[hit]]
+        newb = np.zeros(0, dtype=np.int64)
+        if len(tri):
+            e, cnt = edge_use(tri)
+            bverts = np.unique(e[cnt == 1])
+            newb = bverts[gid[bverts] < 0]
+        if len(newb):
+            A = uv_in[segs[:, 0]]
+            B = uv_in[segs[:, 1]]
+            kq = min(8, len(segs))
+            _, cand = cKDTree(0.5 * (A + B)).query(uv[newb], k=kq)
+            cand = np.asarray(cand).reshape(len(newb), kq)
+            for r, pidx in enumerate(newb.tolist()):
+                p = uv[pidx]
+                a, b = A[cand[r]], B[cand[r]]
+                ab = b - a
+                sp = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-30), 0, 1)
+                dd = np.linalg.norm(a + sp[:, None] * ab - p, axis=1)
+                k = int(np.argmin(dd))
+                ci, fwd, j = owner[int(cand[r][k])]
+                c = curves[ci]
+                ts = np.concatenate([[0.0], c.t, [1.0]])
+                if fwd:
+                    t = ts[j] + sp[k] * (ts[j + 1] - ts[j])
+                else:
+                    m = len(ts) - 1 - j
+                    t = ts[m] - sp[k] * (ts[m] - ts[m - 1])
+                pending.setdefault(ci, []).append((float(t), d, pidx))
+        dom.result = (uv, tri, gid)
+    added: dict[int, int] = {}
+    for ci, items in pending.items():
+        c = curves[ci]
+        L = max(float(np.linalg.norm(X[c.b] - X[c.a])), 1e-12)
+        allt = np.concatenate([[0.0], c.t, [1.0]])
+        items.sort()
+        groups: list[list] = []
+        for t, d, pidx in items:
+            k = int(np.searchsorted(allt, t))
+            gap = (allt[min(k, len(allt) - 1)] - allt[max(k - 1, 0)]) * L
+            if groups and abs(groups[-1][-1][0] - t) * L < max(0.2 * gap, tol.min_edge) and \
+                    all(g[1] != d for g in groups[-1]):
+                groups[-1].append((t, d, pidx))
+            else:
+                groups.append([(t, d, pidx)])
+        new_t = np.array([np.mean([g[0] for g in grp]) for grp in groups])
+        ids = P.add(_curve_xyz(c, X, new_t, ground))
+        for grp, g in zip(groups, ids.tolist()):
+            for _, d, pidx in grp:
+                domains[d].result[2][pidx] = g
+        tt = np.concatenate([c.t, new_t])
+        ii = np.concatenate([c.ids, ids]).astype(np.int64)
+        order = np.argsort(tt)
+        c.t, c.ids = tt[order], ii[order]
+        added[ci] = len(new_t)
+    return added
+
+
+def _misses(dom: _Domain, curves) -> bool:
+    """True when a curve of the domain has points its current mesh does not contain."""
+    if dom.result is None or len(dom.result) != 3:
+        return True
+    have = set(dom.result[2][dom.result[2] >= 0].tolist())
+    for loop in dom.loops:
+        for ci, _ in loop:
+            if not set(curves[ci].ids.tolist()) <= have:
+                return True
+    return False
+
+
+def _split_t_junctions(tri, gid, curves, dom, stats):
+    """Split boundary triangles where a curve has points the domain's mesh lacks.
+
+    tri (t,3) local indices; returns triangles whose entries are local indices (>= 0) or
+    encoded global ids (-g-1) for the inserted curve points.
+    """
+    if not len(tri):
+        return tri
+    wanted = {}
+    for loop in dom.loops:
+        for ci, _ in loop:
+            c = curves[ci]
+            if len(c.ids):
+                wanted[ci] = c
+    if not wanted:
+        return tri
+    have = gid[gid >= 0]
+    missing = set()
+    for c in wanted.values():
+        m = set(c.ids.tolist()) - set(have.tolist())
+        missing |= m
+    if not missing:
+        return tri
+    # position of every curve point along its curve
+    where = {}
+    for ci, c in wanted.items():
+        allid = np.concatenate([[c.a], c.ids, [c.b]])
+        allt = np.concatenate([[0.0], c.t, [1.0]])
+        for g, t in zip(allid.tolist(), allt.tolist()):
+            where.setdefault(g, []).append((ci, t))
+    out = []
+    changed = 0
+    for t3 in tri:
+        g3 = gid[t3]
+        done = False
+        for k in range(3):
+            a, b, c_ = t3[k], t3[(k + 1) % 3], t3[(k + 2) % 3]
+            ga, gb = g3[k], g3[(k + 1) % 3]
+            if ga < 0 or gb < 0 or ga not in where or gb not in where:
+                continue
+            common = {ci for ci, _ in where[ga]} & {ci for ci, _ in where[gb]}
+            for ci in common:
+                cc = curves[ci]
+                ta = next(t for cj, t in where[ga] if cj == ci)
+                tb = next(t for cj, t in where[gb] if cj == ci)
+                lo, hi = min(ta, tb), max(ta, tb)
+                inner = [(t, g) for t, g in zip(cc.t.tolist(), cc.ids.tolist()) if lo < t < hi and g in missing]
+                if not inner:
+                    continue
+                inner.sort(reverse=ta > tb)
+                chain = [a] + [-g - 1 for _, g in inner] + [b]
+                for i in range(len(chain) - 1):
+                    out.append([chain[i], chain[i + 1], c_])
+                done = True
+                changed += len(inner)
+                break
+            if done:
+                break
+        if not done:
+            out.append(list(t3))
+    stats["split_triangles"] += changed
+    return np.array(out, dtype=np.int64)
+
+
+def _orient(V, F, Pt, domains, counts):
+    """Flip triangles so terrain normals point up and face triangles along the face normal."""
+    F = F.copy()
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    want = np.zeros((len(F), 3))
+    off = 0
+    for dom, k in zip(domains, counts):
+        want[off:off + k] = [0, 0, 1] if dom.kind == "terrain" else dom.normal
+        off += k
+    flip = np.einsum("ij,ij->i", n, want) < 0
+    F[flip] = F[flip][:, [0, 2, 1]]
+    return F
+
+
+def _compact(V, F):
+    """Drop unused vertices; returns (V', F')."""
+    used = np.unique(F)
+    remap = np.full(len(V), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return V[used], remap[F]
+
+
+# ----------------------------------------------------------------------------------------------
+# checks
+# ----------------------------------------------------------------------------------------------
+
+def boundary_loops(faces: np.ndarray) -> int:
+    """Number of closed boundary loops (connected components of the edges used once)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e, cnt = edge_use(faces)
+    be = e[cnt == 1]
+    if len(be) == 0:
+        return 0
+    nodes, inv = np.unique(be, return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    g = coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])), shape=(len(nodes), len(nodes)))
+    n, _ = connected_components(g, directed=False)
+    return int(n)
+
+
+def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: float,
+                       eps: float = 1e-9, max_pairs: int = 20_000_000) -> int:
+    """Pairs of triangles of different patches that cross each other (sharing no vertex).
+
+    Candidate pairs come from a uniform grid (cell, m) over the triangles' boxes; each pair is
+    tested exactly with 6 segment-triangle tests. Returns the number of crossing pairs.
+    """
+    lo = np.minimum(np.minimum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
+    hi = np.maximum(np.maximum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
+    # only triangles near buildings matter: terrain triangles far from any building are skipped
+    bmask = patch != 0
+    if not bmask.any():
+        return 0
+    base = lo.min(axis=0)
+    ilo = np.floor((lo - base) / cell).astype(np.int64)
+    ihi = np.floor((hi - base) / cell).astype(np.int64)
+    span = ihi - ilo + 1
+    ncell = np.prod(span, axis=1)
+    # cap cells per triangle (big roof/terrain triangles): coarser grid if needed
+    tri_ids = np.repeat(np.arange(len(F)), ncell)
+    if len(tri_ids) > 4 * max_pairs // 10:
+        return self_intersections(V, F, patch, cell * 2, eps, max_pairs)
+    start = np.repeat(np.cumsum(ncell) - ncell, ncell)
+    local = np.arange(len(tri_ids)) - start
+    sx, sy = span[tri_ids, 0], span[tri_ids, 1]
+    cx = ilo[tri_ids, 0] + local % sx
+    cy = ilo[tri_ids, 1] + (local // sx) % sy
+    cz = ilo[tri_ids, 2] + local // (sx * sy)
+    key = (cx * 1_000_003 + cy) * 1_000_033 + cz
+    order = np.argsort(key, kind="stable")
+    key, tri_ids = key[order], tri_ids[order]
+    bounds = np.flatnonzero(np.diff(key)) + 1
+    starts = np.concatenate([[0], bounds])
+    ends = np.concatenate([bounds, [len(key)]])
+    pa, pb = [], []
+    total = 0
+    for s, e in zip(starts, ends):
+        if e - s < 2:
+            continue
+        ids = tri_ids[s:e]
+        if not bmask[ids].any():
+            continue
+        i, j = np.triu_indices(len(ids), 1)
+        a, b = ids[i], ids[j]
+        keep = patch[a] != patch[b]
+        pa.append(a[keep])
+        pb.append(b[keep])
+        total += int(keep.sum())
+        if total > max_pairs:
+            break
+    if not pa:
+        return 0
+    a = np.concatenate(pa)
+    b = np.concatenate(pb)
+    pairs = np.unique(np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1), axis=0)
+    a, b = pairs[:, 0], pairs[:, 1]
+    ov = np.all((lo[a] <= hi[b] + eps) & (lo[b] <= hi[a] + eps), axis=1)
+    a, b = a[ov], b[ov]
+    share = np.zeros(len(a), dtype=bool)
+    for i in range(3):
+        for j in range(3):
+            share |= F[a, i] == F[b, j]
+    a, b = a[~share], b[~share]
+    if len(a) == 0:
+        return 0
+    hit = np.zeros(len(a), dtype=bool)
+    for s, t in ((a, b), (b, a)):
+        T0, T1, T2 = V[F[t, 0]], V[F[t, 1]], V[F[t, 2]]
+        for k in range(3):
+            P0 = V[F[s, k]]
+            P1 = V[F[s, (k + 1) % 3]]
+            hit |= _segment_hits_triangle(P0, P1, T0, T1, T2, eps)
+    return int(hit.sum())
+
+
+def _segment_hits_triangle(P0, P1, A, B, C, eps):
+    """Vectorised Moller-Trumbore: segment P0-P1 crosses the inside of triangle ABC (strictly)."""
+    d = P1 - P0
+    e1 = B - A
+    e2 = C - A
+    h = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, h)
+    scale = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * np.linalg.norm(d, axis=1)
+    ok = np.abs(det) > 1e-12 * np.maximum(scale, 1e-300)
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = P0 - A
+    u = np.einsum("ij,ij->i", s, h) * inv
+    qv = np.cross(s, e1)
+    v = np.einsum("ij,ij->i", d, qv) * inv
+    t = np.einsum("ij,ij->i", e2, qv) * inv
+    tol = 1e-7
+    return ok & (u > tol) & (v > tol) & (u + v < 1 - tol) & (t > tol) & (t < 1 - tol)
+
+
+def check_surface(surface: Surface, tol: Tolerances) -> dict:
+    """The every-run checks: counts for the report (see module docstring)."""
+    V, F = surface.vertices, surface.faces
+    e, cnt = edge_use(F)
+    d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    _, dcnt = np.unique(d, axis=0, return_counts=True)
+    q = triangle_quality(V, F)
+    area = triangle_areas(V, F)
+    degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
+    cell = max(4.0 * float(np.median(np.sqrt(area))) if len(area) else 1.0, 1.0)
+    return {
+        "triangles": int(len(F)),
+        "vertices": int(len(V)),
+        "boundary_loops": boundary_loops(F),
+        "boundary_edges": int(np.sum(cnt == 1)),
+        "non_manifold_edges": int(np.sum(cnt > 2)),
+        "inconsistent_edges": int(np.sum(dcnt > 1)),
+        "self_intersections": self_intersections(V, F, surface.patch, cell),
+        "degenerate": degenerate,
+    }
+
+
+def triangle_kinds(surface: Surface) -> np.ndarray:
+    """(m,) 0 = terrain, 1 = wall (|n_z| < 0.1), 2 = roof/other building faces."""
+    V, F = surface.vertices, surface.faces
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    nz = np.abs(n[:, 2]) / np.maximum(np.linalg.norm(n, axis=1), 1e-300)
+    kind = np.where(nz < 0.1, 1, 2)
+    kind[surface.patch == 0] = 0
+    return kind
+
+
+def quality_groups(surface: Surface) -> dict:
+    """Qt statistics overall and per terrain / walls / roofs / buildings."""
+    q = triangle_quality(surface.vertices, surface.faces)
+    kind = triangle_kinds(surface)
+    out = quality_summary(q)
+    out["terrain"] = quality_summary(q[kind == 0])
+    out["walls"] = quality_summary(q[kind == 1])
+    out["roofs"] = quality_summary(q[kind == 2])
+    out["buildings"] = quality_summary(q[kind > 0])
+    return out
