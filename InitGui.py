@@ -1,25 +1,33 @@
-# CitySeam FreeCAD workbench registration (GUI). Commands are imported lazily on activation.
+# CitySeam FreeCAD workbench registration (GUI). Everything heavy is imported on activation.
 import FreeCADGui
 
 
 class CitySeamWorkbench(FreeCADGui.Workbench):
+    """Seamless terrain-and-building surfaces and CFD volume meshes from GIS data."""
+
     MenuText = "CitySeam"
-    ToolTip = "Seamless terrain-and-building surfaces and CFD meshes from GIS data"
+    ToolTip = "Seamless, watertight terrain-and-building surfaces and CFD meshes from GIS footprints and DEMs"
 
     def __init__(self):
-        import os
-        import FreeCAD
-        base = os.path.join(FreeCAD.getUserAppDataDir(), "Mod", "CitySeam")
-        for cand in (base, os.path.dirname(os.path.realpath(FreeCAD.__file__)) if hasattr(FreeCAD, "__file__") else base):
-            icon = os.path.join(cand, "freecad_workbench", "icons", "CitySeam.svg")
-            if os.path.exists(icon):
-                self.__class__.Icon = icon
-                break
+        import freecad_workbench
+        self.__class__.Icon = freecad_workbench.icon("CitySeam")
 
     def Initialize(self):
-        from freecad_workbench import commands
+        from freecad_workbench import commands, preferences
+        commands.register()
         self.appendToolbar("CitySeam", commands.TOOLBAR)
         self.appendMenu("CitySeam", commands.MENU)
+        preferences.register()
+
+    def Activated(self):
+        pass
+
+    def Deactivated(self):
+        pass
+
+    def ContextMenu(self, recipient):
+        from freecad_workbench import commands
+        self.appendContextMenu("CitySeam", commands.CONTEXT)
 
     def GetClassName(self):
         return "Gui::PythonWorkbench"

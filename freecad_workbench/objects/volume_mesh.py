@@ -1,0 +1,91 @@
+"""Volume mesh: tetrahedra filling the closed domain (pipeline.stage_volume_mesh, Netgen in a child process).
+
+FemMesh: the tetrahedra plus the boundary triangles, one mesh group per patch (inlet, outlet,
+sides, top, ground, buildings); the view colours the boundary faces by patch.
+"""
+import shutil
+import tempfile
+
+import numpy as np
+
+from . import base, meshutil
+
+
+def to_fem_mesh(vmesh):
+    """A Fem.FemMesh of a library VolumeMesh.
+
+    vmesh.points (n,3) m; tets (k,4) int64 0-based; bfaces (b,3) int64; bpatch (b,) into patch_names.
+    Returns (FemMesh, {patch: [face element ids]}).
+    """
+    import Fem
+
+    fm = Fem.FemMesh()
+    pts = np.asarray(vmesh.points, dtype=float)
+    for i, (x, y, z) in enumerate(pts.tolist()):
+        fm.addNode(x, y, z, i + 1)
+    for t in (np.asarray(vmesh.tets, dtype=np.int64) + 1).tolist():
+        fm.addVolume(t)
+    groups = {}
+    names = list(vmesh.patch_names)
+    bpatch = np.asarray(vmesh.bpatch, dtype=np.int64)
+    for f, pid in zip((np.asarray(vmesh.bfaces, dtype=np.int64) + 1).tolist(), bpatch.tolist()):
+        eid = fm.addFace(f)
+        groups.setdefault(names[pid], []).append(eid)
+    for name, ids in groups.items():
+        gid = fm.addGroup(name, "Face")
+        fm.addGroupElements(gid, ids)
+    return fm, groups
+
+
+class VolumeMeshProxy(base.StageProxy):
+    Type = "CitySeam::VolumeMesh"
+    NOUN = "volume_mesh"
+    SECTIONS = ("mesh",)
+    LINKS = (("ClosedDomain", "the closed domain boundary to fill with tetrahedra", True),)
+    OUTPUTS = (
+        ("App::PropertyInteger", "Nodes", "mesh nodes"),
+        ("App::PropertyInteger", "Tetrahedra", "tetrahedral cells"),
+        ("App::PropertyStringList", "PatchNames", "boundary patches"),
+        ("App::PropertyIntegerList", "PatchCounts", "boundary faces per patch, in PatchNames order"),
+    )
+
+    def compute(self, cfg, tol, inputs, progress, cancel):
+        (closed,) = inputs
+        workdir = tempfile.mkdtemp(prefix="cityseam-mesh-")
+        try:
+            return base.stage_function("stage_volume_mesh")(cfg, closed, workdir, progress, cancel)
+        finally:
+            shutil.rmtree(workdir, ignore_errors=True)
+
+    def apply(self, obj, vmesh):
+        fm, groups = to_fem_mesh(vmesh)
+        obj.FemMesh = fm
+        obj.Nodes = int(len(vmesh.points))
+        obj.Tetrahedra = int(len(vmesh.tets))
+        obj.PatchNames = list(groups)
+        obj.PatchCounts = [len(v) for v in groups.values()]
+        rep = dict(getattr(vmesh, "report", None) or {})
+        rep.update({"nodes": obj.Nodes, "tetrahedra": obj.Tetrahedra,
+                    "patches": {k: len(v) for k, v in groups.items()}})
+        base.set_report(obj, rep)
+        if obj.ViewObject is not None and hasattr(obj.ViewObject, "Proxy"):
+            colors = {}
+            for i, (name, ids) in enumerate(groups.items()):
+                c = meshutil.patch_color(name, i)
+                for eid in ids:
+                    colors[eid] = c
+            try:
+                obj.ViewObject.ElementColor = colors
+            except Exception:  # colouring is cosmetic
+                pass
+
+
+def make_volume_mesh(doc, closed, seed=None, name: str = "VolumeMesh"):
+    """A tetrahedral VolumeMesh of the closed domain ``closed``."""
+    obj = doc.addObject("Fem::FemMeshObjectPython", name)
+    VolumeMeshProxy(obj, seed)
+    obj.ClosedDomain = closed
+    obj.Label = "Volume mesh"
+    base.add_to_site(obj, base.find_site(closed))
+    base.attach_view_provider(obj, "volume_mesh")
+    return obj

@@ -1,0 +1,1 @@
+"""View providers of the CitySeam objects (imported only when FreeCAD.GuiUp)."""

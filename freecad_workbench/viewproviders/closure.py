@@ -1,0 +1,10 @@
+from .base import MeshViewProvider as _Base
+
+
+class ViewProvider(_Base):
+    ICON = "CitySeam_Domain"
+    TASKPANEL = None
+
+    def setup(self, vobj):
+        super().setup(vobj)
+        vobj.Transparency = 60

@@ -1,0 +1,6 @@
+from .base import MeshViewProvider as _Base
+
+
+class ViewProvider(_Base):
+    ICON = "CitySeam_Surface"
+    TASKPANEL = "surface"
