@@ -1,0 +1,62 @@
+"""Volume-mesh exports through a registry of writers, each keeping the patch names and types.
+
+Stage: ... -> volume mesh -> **export**. ``write_mesh(vm, outdir, formats, frame, name)`` calls one
+writer per format; a writer is ``fn(vm, outdir, frame, name) -> list[str]`` (the paths it wrote,
+every file through :mod:`cityseam.io_util`). Register more with :func:`register`.
+
+Formats: openfoam (constant/polyMesh with a minimal case around it), fluent (ASCII .msh, one named
+face zone per patch), gmsh (2.2 ASCII with $PhysicalNames), vtu (patch and cell data), stl
+(multi-solid ASCII, one solid per patch, and binary), step (the fluid domain through FreeCAD in
+its own child process), vol (Netgen, in a child process).
+"""
+from __future__ import annotations
+
+import re
+from typing import Callable
+
+from ..model import CitySeamError
+
+Writer = Callable[..., list]
+WRITERS: dict[str, Writer] = {}
+
+
+def register(name: str):
+    """Decorator: register ``fn(vm, outdir, frame, name) -> list[str]`` as the writer of a format."""
+    def deco(fn):
+        WRITERS[name] = fn
+        return fn
+    return deco
+
+
+def foam_word(name: str) -> str:
+    """A valid OpenFOAM word (also a safe STL solid / Fluent zone name): letters, digits, _ . - only."""
+    w = re.sub(r"[^A-Za-z0-9_.\-]", "_", name)
+    if not w or not w[0].isalpha():
+        w = "p_" + w
+    return w
+
+
+def patch_words(names: list[str]) -> list[str]:
+    """foam_word of every patch name, made unique."""
+    out: list[str] = []
+    for n in names:
+        w = foam_word(n)
+        base, k = w, 1
+        while w in out:
+            k += 1
+            w = f"{base}_{k}"
+        out.append(w)
+    return out
+
+
+def write_mesh(vm, outdir: str, formats: list[str], frame, name: str) -> list[str]:
+    """Write ``vm`` in every format of ``formats`` into ``outdir``; return the paths written."""
+    from . import fluent, gmsh, netgen_vol, openfoam, step, stl, vtu  # noqa: F401  (register the writers)
+
+    unknown = [f for f in formats if f not in WRITERS]
+    if unknown:
+        raise CitySeamError(f"[mesh] formats: unknown {unknown}; allowed: {sorted(WRITERS)}")
+    paths: list[str] = []
+    for fmt in formats:
+        paths += WRITERS[fmt](vm, outdir, frame, name)
+    return paths
