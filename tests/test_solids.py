@@ -120,3 +120,27 @@ def test_bad_footprints_are_rejected():
         prism(fp(square(0, 0, 1), 5.0, 5.0))
     with pytest.raises(CitySeamError, match="vertices"):
         prism(fp([[0, 0], [1, 0]]))
+
+
+@pytest.mark.parametrize("f", [fp(square(0, 0, 2), 1.0, 3.0), L_SHAPE, COURTYARD, fp(square(0, 0, 1), 0.0005, 2.0)])
+def test_closed_forms_agree_with_the_arrays(f):
+    from cityseam.solids import ground_outlines, prism_area, prism_ground_outlines
+    p = prism(f)
+    assert prism_area(f) == pytest.approx(polyhedron_area(p), rel=1e-12)
+    a = prism_ground_outlines(f, 0.0, 0.001)
+    b = ground_outlines([p], 0.0, 0.001)
+    assert len(a) == len(b) == (1 + len(f.holes) if f.base <= 0.001 else 0)
+    for x, y in zip(a, b):
+        assert np.array_equal(x, y)
+    assert prism_ground_outlines(fp(square(0, 0, 1), 0.5, 2.0), 0.0, 0.001) == []
+
+
+def test_prism_solid_checks(Part):
+    s = prism_solid(COURTYARD, check=True)
+    assert s.isValid() and s.Volume == pytest.approx(420.0)
+    # a clockwise shell still gives an upward face and a positive volume
+    cw = fp(square(0, 0, 2)[::-1], 0.0, 1.0)
+    assert prism_solid(cw, check=True).Volume == pytest.approx(4.0)
+    # a "hole" outside the shell: the face is not the polygon the footprint claims
+    with pytest.raises(CitySeamError):
+        prism_solid(fp(square(0, 0, 10), 0.0, 1.0, holes=[square(20, 0, 2)[::-1]]))

@@ -20,7 +20,8 @@ from .geometry import face_normal, polygon_area, ring_area
 from .model import CitySeamError, Footprint, Polyhedron
 
 __all__ = ["prism", "prism_solid", "prism_volume", "polyhedron_to_solid", "shape_to_polyhedra",
-           "polyhedron_volume", "polyhedron_area", "ground_outlines", "footprint_area"]
+           "polyhedron_volume", "polyhedron_area", "ground_outlines", "footprint_area",
+           "prism_area", "prism_ground_outlines"]
 
 
 def _rings(fp: Footprint) -> list[np.ndarray]:
@@ -71,6 +72,25 @@ def prism_volume(fp: Footprint) -> float:
         float(fp.top) - float(fp.base))
 
 
+def prism_area(fp: Footprint) -> float:
+    """Boundary surface area (m^2) of the prism of ``fp``: 2 x polygon area + all ring perimeters x height."""
+    rings = [np.asarray(fp.shell, float)[:, :2]] + [np.asarray(h, float)[:, :2] for h in fp.holes]
+    perimeter = sum(float(np.linalg.norm(np.roll(r, -1, axis=0) - r, axis=1).sum()) for r in rings)
+    return 2.0 * polygon_area(rings[0], rings[1:]) + perimeter * (float(fp.top) - float(fp.base))
+
+
+def prism_ground_outlines(fp: Footprint, z_ground: float, eps: float) -> list[np.ndarray]:
+    """Ground outlines of one prism (as :func:`ground_outlines` would find them): the shell (CCW) and
+    holes (CW) as (n,3) loops at ``z_ground`` when the prism starts within ``eps`` of it, else []."""
+    if abs(float(fp.base)) > eps:
+        return []
+    out = []
+    for r in [fp.shell] + list(fp.holes):
+        r = np.asarray(r, float)[:, :2]
+        out.append(np.column_stack([r, np.full(len(r), float(z_ground))]))
+    return out
+
+
 def _vec(p):
     from .occ import app
 
@@ -82,10 +102,14 @@ def _polygon_wire(Part, ring2d: np.ndarray, z: float):
     return Part.makePolygon(pts + [pts[0]])
 
 
-def prism_solid(fp: Footprint, z0: float = 0.0):
-    """The prism of ``fp`` as a valid ``Part.Solid`` with positive volume (same faces as :func:`prism`).
+def prism_solid(fp: Footprint, z0: float = 0.0, check: bool = False):
+    """The prism of ``fp`` as a ``Part.Solid`` with positive volume (same faces as :func:`prism`).
 
-    Built as the planar face (shell with hole wires) at ``z0 + base`` extruded by ``top - base``.
+    Built as the planar face (shell with hole wires) at ``z0 + base``, oriented up, extruded by
+    ``top - base``. Such an extrusion is valid whenever its face is, so instead of OCC's check of
+    the whole solid (about 1 ms a prism, most of the cost) the face is checked: it must be valid and
+    its area equal the polygon's (holes subtracted). ``check=True`` adds the solid's ``isValid()``
+    and volume.
     Raises CitySeamError when OpenCASCADE does not accept the footprint.
     """
     from .occ import part
@@ -95,8 +119,20 @@ def prism_solid(fp: Footprint, z0: float = 0.0):
     zb = z0 + float(fp.base)
     try:
         wires = [_polygon_wire(Part, r, zb) for r in rings]
-        face = Part.Face(wires)
+        face = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
+        area = polygon_area(rings[0], rings[1:])
+        if not face.isValid():
+            raise CitySeamError(f"footprint {fp.key}: OpenCASCADE finds its polygon invalid "
+                                f"(rings crossing or holes outside the shell)")
+        if abs(face.Area - area) > 1e-9 * max(area, 1.0):
+            raise CitySeamError(f"footprint {fp.key}: OpenCASCADE face area {face.Area} m^2 differs from the "
+                                f"polygon area {area} m^2 (rings crossing or holes outside the shell)")
+        u0, _, v0, _ = face.ParameterRange
+        if face.normalAt(u0, v0).z < 0:
+            face.reverse()
         solid = face.extrude(_vec((0.0, 0.0, float(fp.top) - float(fp.base))))
+    except CitySeamError:
+        raise
     except Exception as exc:  # OCC raises Part.OCCError / RuntimeError
         raise CitySeamError(f"footprint {fp.key}: OpenCASCADE cannot build its prism: {exc}") from exc
     if solid.ShapeType != "Solid":
@@ -104,10 +140,10 @@ def prism_solid(fp: Footprint, z0: float = 0.0):
         if len(solids) != 1:
             raise CitySeamError(f"footprint {fp.key}: extrusion gave {len(solids)} solids")
         solid = solids[0]
-    if solid.Volume < 0:
-        solid.reverse()
-    if not solid.isValid() or solid.Volume <= 0:
-        raise CitySeamError(f"footprint {fp.key}: its prism is not a valid solid (volume {solid.Volume})")
+    if check:
+        volume = solid.Volume
+        if not solid.isValid() or abs(volume - prism_volume(fp)) > 1e-9 * max(volume, 1.0):
+            raise CitySeamError(f"footprint {fp.key}: its prism is not a valid solid (volume {volume} m^3)")
     return solid
 
 

@@ -18,7 +18,8 @@ import numpy as np
 
 from ..geometry import is_watertight
 from ..model import Building, CitySeamError, Cluster
-from ..solids import ground_outlines, polyhedron_area, polyhedron_volume, prism, prism_solid, prism_volume, shape_to_polyhedra
+from ..solids import (ground_outlines, polyhedron_volume, prism, prism_area, prism_ground_outlines, prism_solid,
+                      prism_volume, shape_to_polyhedra)
 from ..tolerances import Tolerances
 from . import UnionFailed, register_engine
 
@@ -85,8 +86,8 @@ class OccEngine:
         except CitySeamError as exc:
             raise UnionFailed(f"cluster {cluster.cid}: {exc}") from exc
         return Building(bid=cluster.cid, members=[fp.key], polyhedra=[poly], volume=prism_volume(fp),
-                        area=polyhedron_area(poly), engine=self.name, shape=solid,
-                        bottom_outlines=ground_outlines([poly], GROUND_Z, tol.precision))
+                        area=prism_area(fp), engine=self.name, shape=solid,
+                        bottom_outlines=prism_ground_outlines(fp, GROUND_Z, tol.precision))
 
     @staticmethod
     def _outer_solids(fused, cid: str, notes: list[str]):

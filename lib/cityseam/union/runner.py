@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Optional
 
 from ..model import Building, Cancelled, CancelToken, CitySeamError, Cluster, no_progress
-from ..solids import ground_outlines, polyhedron_area, prism, prism_volume
+from ..solids import prism, prism_area, prism_ground_outlines, prism_volume
 from ..tolerances import Tolerances
 
 __all__ = ["unite", "separate_buildings"]
@@ -32,8 +32,8 @@ def separate_buildings(cluster: Cluster, tol: Tolerances, why: str) -> list[Buil
             lost.append(f"{fp.key} ({exc})")
             continue
         out.append(Building(bid=f"{cluster.cid}.{k}", members=[fp.key], polyhedra=[poly], volume=prism_volume(fp),
-                            area=polyhedron_area(poly), engine="separate",
-                            bottom_outlines=ground_outlines([poly], GROUND_Z, tol.precision),
+                            area=prism_area(fp), engine="separate",
+                            bottom_outlines=prism_ground_outlines(fp, GROUND_Z, tol.precision),
                             notes=[f"cluster {cluster.cid} could not be united: {why}; kept as separate solids"]))
     if lost:
         for b in out:
