@@ -41,8 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import (edge_use, face_normal, triangle_areas, triangle_quality, quality_summary,
-                       _plane_basis)
+from .geometry import _plane_basis, edge_use, face_normal, triangle_areas, triangle_quality
 from .model import Building, Cancelled, CitySeamError, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -398,7 +397,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         X = P.array()
         _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes)
         inserted = _harvest(domains, todo, curves, P, ground, tol)
-        stats["inserted_boundary_points"] += sum(len(v) for v in inserted.values())
+        stats["inserted_boundary_points"] += sum(inserted.values())
         if rnd == 2 or not inserted:
             break
         changed = set(inserted)
@@ -449,7 +448,9 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         "notes": notes,
         "timings": {k: round(v, 3) for k, v in timings.items()},
     })
-    report["qt"] = quality_groups(surface)
+    from .quality import qt_statistics
+
+    report["qt"] = qt_statistics(surface)
     progress("surface done", 1.0)
     return surface, report
 
@@ -966,25 +967,3 @@ def check_surface(surface: Surface, tol: Tolerances) -> dict:
         "self_intersections": self_intersections(V, F, surface.patch, cell),
         "degenerate": degenerate,
     }
-
-
-def triangle_kinds(surface: Surface) -> np.ndarray:
-    """(m,) 0 = terrain, 1 = wall (|n_z| < 0.1), 2 = roof/other building faces."""
-    V, F = surface.vertices, surface.faces
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    nz = np.abs(n[:, 2]) / np.maximum(np.linalg.norm(n, axis=1), 1e-300)
-    kind = np.where(nz < 0.1, 1, 2)
-    kind[surface.patch == 0] = 0
-    return kind
-
-
-def quality_groups(surface: Surface) -> dict:
-    """Qt statistics overall and per terrain / walls / roofs / buildings."""
-    q = triangle_quality(surface.vertices, surface.faces)
-    kind = triangle_kinds(surface)
-    out = quality_summary(q)
-    out["terrain"] = quality_summary(q[kind == 0])
-    out["walls"] = quality_summary(q[kind == 1])
-    out["roofs"] = quality_summary(q[kind == 2])
-    out["buildings"] = quality_summary(q[kind > 0])
-    return out
