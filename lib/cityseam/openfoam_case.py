@@ -96,7 +96,7 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
     u_ref, z_ref, z0 = float(cfg_case["u_ref"]), float(cfg_case["z_ref"]), float(cfg_case["z0"])
     iters = int(cfg_case.get("iterations", 500))
     words = patch_words(vm.patch_names)
-    w = spec.wind
+    w = np.round(spec.wind, 12) + 0.0  # no 1e-17 components, no -0
     flow = np.array([w[0], w[1], 0.0])
     pts = np.asarray(vm.points, float)
     z_ground = spec.z_flat if spec.z_flat is not None else float(
@@ -108,9 +108,9 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
         raise CitySeamError(f"[case] source = {cfg_case.get('source')}: the release point "
                             f"{source.round(2).tolist()} (local frame) is outside the domain")
     topo = face_topology(vm)
-    abl = (f"    flowDir         ({flow[0]:.9g} {flow[1]:.9g} 0);\n    zDir            (0 0 1);\n"
-           f"    Uref            {u_ref:g};\n    Zref            {z_ref:g};\n    z0              uniform {z0:g};\n"
-           f"    zGround         uniform {z_ground:.6g};\n")
+    abl = (f"        flowDir         ({flow[0]:.9g} {flow[1]:.9g} 0);\n        zDir            (0 0 1);\n"
+           f"        Uref            {u_ref:g};\n        Zref            {z_ref:g};\n"
+           f"        z0              uniform {z0:g};\n        zGround         uniform {z_ground:.6g};\n")
 
     def bc(field: str, name: str, i: int) -> str:
         ptype = vm.patch_types.get(name, "patch")
@@ -129,9 +129,9 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
             }[field]
         if name == "inlet":
             return {
-                "U": "        type            atmBoundaryLayerInletVelocity;\n" + abl.replace("    ", "        ", 1).replace("\n    ", "\n        ") + "        value           uniform (0 0 0);\n",
-                "k": "        type            atmBoundaryLayerInletK;\n" + abl.replace("    ", "        ", 1).replace("\n    ", "\n        ") + "        value           uniform 0.1;\n",
-                "epsilon": "        type            atmBoundaryLayerInletEpsilon;\n" + abl.replace("    ", "        ", 1).replace("\n    ", "\n        ") + "        value           uniform 0.01;\n",
+                "U": "        type            atmBoundaryLayerInletVelocity;\n" + abl + "        value           uniform (0 0 0);\n",
+                "k": "        type            atmBoundaryLayerInletK;\n" + abl + "        value           uniform 0.1;\n",
+                "epsilon": "        type            atmBoundaryLayerInletEpsilon;\n" + abl + "        value           uniform 0.01;\n",
                 "p": "        type            zeroGradient;\n",
                 "nut": "        type            calculated;\n        value           uniform 0;\n",
                 "s": "        type            fixedValue;\n        value           uniform 0;\n",

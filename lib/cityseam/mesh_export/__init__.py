@@ -11,6 +11,7 @@ its own child process), vol (Netgen, in a child process).
 """
 from __future__ import annotations
 
+import os
 import re
 from typing import Callable
 
@@ -59,4 +60,22 @@ def write_mesh(vm, outdir: str, formats: list[str], frame, name: str) -> list[st
     paths: list[str] = []
     for fmt in formats:
         paths += WRITERS[fmt](vm, outdir, frame, name)
+    if frame is not None and paths:
+        paths.append(write_frame_json(vm, os.path.join(outdir, f"{name}_mesh.frame.json"), frame, paths))
     return paths
+
+
+def write_frame_json(vm, path: str, frame, files: list[str]) -> str:
+    """The sidecar saying which frame the mesh coordinates are in, with the patch names and types."""
+    import json
+
+    from ..io_util import atomic_open
+
+    with atomic_open(path, "w", encoding="utf-8", newline="\n") as fh:
+        json.dump({"units": "m", "frame": frame.to_dict(), "crs_wkt": frame.crs_wkt,
+                   "note": "coordinates are local: x = X - origin[0], y = Y - origin[1] in the CRS; z as in the CRS",
+                   "patches": [{"name": n, "type": vm.patch_types.get(n)} for n in vm.patch_names],
+                   "files": sorted(os.path.relpath(p, os.path.dirname(path)) for p in files)},
+                  fh, indent=1, sort_keys=True)
+        fh.write("\n")
+    return path
