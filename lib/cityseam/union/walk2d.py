@@ -527,56 +527,57 @@ def _windings(arr: Arrangement) -> None:
 # boundary loops of a selection of faces
 # ------------------------------------------------------------------------------------------------
 
-def boundary_loops(arr: Arrangement, group: np.ndarray) -> list[tuple[int, np.ndarray]]:
+def boundary_loops(arr: Arrangement, hs: np.ndarray, g: np.ndarray) -> list[tuple[int, np.ndarray]]:
     """Walk the boundaries of face selections.
 
-    group: (2 ne,) int64, per half-edge the selection it bounds (face on its left selected, face on
-    its right not), or -1. Returns [(group, half-edge indices in walking order)], each loop
-    simple (loops touching at a vertex are split there), region on the left of every half-edge.
+    hs, g: (k,) int64 pairs: half-edge hs[i] bounds selection g[i] (the face on its left is in the
+    selection, the face on its right is not); a half-edge may bound several selections.
+    Returns [(selection, half-edge indices in walking order)], each loop simple (loops touching at
+    a vertex are split there: the walk takes the smallest clockwise turn), region on the left.
     """
-    hs = np.flatnonzero(group >= 0)
+    hs = np.asarray(hs, np.int64)
+    g = np.asarray(g, np.int64)
     if len(hs) == 0:
         return []
     origin, target = arr.origin(), arr.target()
-    g = group[hs]
-    # outgoing boundary half-edges sorted by (group, origin vertex, angular rank)
-    key_o = np.lexsort((arr.rank[hs], origin[hs], g))
-    sh = hs[key_o]
-    sg, so, sr = group[sh], origin[sh], arr.rank[sh]
-    # for each boundary h: among (g, target(h)) block, the last rank < rank(twin), cyclic
-    tv = target[hs]
-    tr = arr.rank[hs ^ 1]
+    # entries sorted by (selection, origin vertex, angular rank)
     nv = len(arr.points) + 1
     big = 2 * arr.n_pieces + 1
-    comb = (sg * nv + so) * big + sr
-    q = (g * nv + tv) * big + tr
-    blk_lo = np.searchsorted(comb, (g * nv + tv) * big, side="left")
-    blk_hi = np.searchsorted(comb, (g * nv + tv + 1) * big, side="left")
+    comb_all = (g * nv + origin[hs]) * big + arr.rank[hs]
+    srt = np.argsort(comb_all, kind="stable")
+    hs, g = hs[srt], g[srt]
+    comb = comb_all[srt]
+    if np.any(np.diff(comb) == 0):
+        raise WalkError("a half-edge bounds the same selection twice")
+    # next of entry i: in block (g, target), the last rank below rank(twin), cyclic
+    tv = target[hs]
+    base = (g * nv + tv) * big
+    blk_lo = np.searchsorted(comb, base, side="left")
+    blk_hi = np.searchsorted(comb, base + big, side="left")
     if np.any(blk_hi <= blk_lo):
         raise WalkError("open boundary: a boundary piece ends where no boundary piece leaves")
-    pos = np.searchsorted(comb, q, side="left") - 1
-    pos = np.where(pos < blk_lo, blk_hi - 1, pos)
-    nxt_local = np.searchsorted(hs, sh[pos])  # index into hs
+    pos = np.searchsorted(comb, base + arr.rank[hs ^ 1], side="left") - 1
+    nxt = np.where(pos < blk_lo, blk_hi - 1, pos)
     n = len(hs)
-    n_l, lab = connected_components(coo_matrix((np.ones(n), (np.arange(n), nxt_local)), shape=(n, n)),
+    if np.unique(nxt).size != n:
+        raise WalkError("boundary walk is not a set of loops (a vertex is entered more than left)")
+    n_l, lab = connected_components(coo_matrix((np.ones(n), (np.arange(n), nxt)), shape=(n, n)),
                                     directed=True, connection="strong")
-    # order each loop by following nxt from its smallest half-edge (deterministic)
-    loops = []
-    first = np.full(n_l, -1, np.int64)
     order = np.argsort(lab, kind="stable")
     bounds = np.searchsorted(lab[order], np.arange(n_l + 1))
+    loops = []
+    nxt_l = nxt.tolist()
     for L in range(n_l):
         members = order[bounds[L]:bounds[L + 1]]
-        k = int(members.min())
-        first[L] = k
-        seq = np.empty(len(members), np.int64)
-        for s in range(len(members)):
-            seq[s] = k
-            k = int(nxt_local[k])
-        if k != first[L]:
-            raise WalkError("boundary walk did not close")
-        loops.append((int(g[seq[0]]), hs[seq]))
-    loops.sort(key=lambda t: (t[0], int(t[1][0])))
+        k0 = int(members.min())
+        seq = [k0]
+        k = nxt_l[k0]
+        while k != k0:
+            seq.append(k)
+            k = nxt_l[k]
+            if len(seq) > len(members):
+                raise WalkError("boundary walk did not close")
+        loops.append((int(g[k0]), hs[np.asarray(seq)]))
     return loops
 
 
@@ -597,35 +598,43 @@ def _contains_doubled(loop: np.ndarray, px2: int, py2: int) -> int:
     return int(up.sum() - down.sum())
 
 
-def assemble_polygons(loops: list[np.ndarray]) -> list[tuple[np.ndarray, list[np.ndarray]]]:
-    """Group simple loops (region on the left) into polygons: [(outer CCW, [holes CW])].
+def assemble_indices(loops: list[np.ndarray]) -> list[tuple[int, list[int]]]:
+    """Group simple integer loops (region on the left) into polygons: [(outer index, [hole indices])].
 
-    Each hole goes to the smallest outer loop around it (exact, on a doubled grid).
+    Outer loops have positive area, holes negative; each hole goes to the smallest outer loop
+    around it (exact, on a doubled grid). Zero-area loops are left out.
     """
     outers, holes = [], []
-    for lp in loops:
+    for k, lp in enumerate(loops):
         a2 = loop_area2(lp)
         if a2 > 0:
-            outers.append((lp, a2))
+            outers.append((k, a2))
         elif a2 < 0:
-            holes.append(lp)
-    result = [(o, []) for o, _ in outers]
+            holes.append(k)
+    result = [(k, []) for k, _ in outers]
     if not holes:
         return result
-    olo = np.array([o.min(axis=0) for o, _ in outers]) if outers else np.zeros((0, 2))
-    ohi = np.array([o.max(axis=0) for o, _ in outers]) if outers else np.zeros((0, 2))
-    for h in holes:
+    olo = np.array([loops[k].min(axis=0) for k, _ in outers]).reshape(-1, 2)
+    ohi = np.array([loops[k].max(axis=0) for k, _ in outers]).reshape(-1, 2)
+    for hk in holes:
+        h = loops[hk]
         px2, py2 = int(h[0, 0] + h[1, 0]), int(h[0, 1] + h[1, 1])  # an edge midpoint, doubled
+        cand = np.flatnonzero((2 * olo[:, 0] <= px2) & (px2 <= 2 * ohi[:, 0])
+                              & (2 * olo[:, 1] <= py2) & (py2 <= 2 * ohi[:, 1]))
         best, best_area = -1, None
-        for k, (o, a2) in enumerate(outers):
-            if not (2 * olo[k, 0] <= px2 <= 2 * ohi[k, 0] and 2 * olo[k, 1] <= py2 <= 2 * ohi[k, 1]):
-                continue
-            if _contains_doubled(o, px2, py2) != 0 and (best_area is None or a2 < best_area):
-                best, best_area = k, a2
+        for i in cand.tolist():
+            k, a2 = outers[i]
+            if (best_area is None or a2 < best_area) and _contains_doubled(loops[k], px2, py2) != 0:
+                best, best_area = i, a2
         if best < 0:
             raise WalkError("a hole loop lies in no outer loop")
-        result[best][1].append(h)
+        result[best][1].append(hk)
     return result
+
+
+def assemble_polygons(loops: list[np.ndarray]) -> list[tuple[np.ndarray, list[np.ndarray]]]:
+    """Like :func:`assemble_indices`, returning the loops themselves: [(outer CCW, [holes CW])]."""
+    return [(loops[o], [loops[h] for h in hs]) for o, hs in assemble_indices(loops)]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -678,8 +687,8 @@ def union_polygons(polygons, tol: Tolerances, with_holes: bool = True,
     inside = np.array([bool(w) for w in arr.cycle_labels])
     hin = inside[arr.cycle]
     hout = inside[arr.cycle[np.arange(2 * arr.n_pieces) ^ 1]]
-    group = np.where(hin & ~hout, 0, -1).astype(np.int64)
-    loops = boundary_loops(arr, group)
+    hs = np.flatnonzero(hin & ~hout)
+    loops = boundary_loops(arr, hs, np.zeros(len(hs), np.int64))
     origin = arr.origin()
     int_loops = [arr.points[origin[hs]] for _, hs in loops]
     polys = assemble_polygons([simplify_loop(lp) for lp in int_loops])

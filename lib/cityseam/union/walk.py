@@ -1,0 +1,134 @@
+"""The walk union engine ("walk"): the method's exact external-boundary walk, no OpenCASCADE.
+
+:class:`WalkEngine` unites one cluster through :func:`cityseam.union.walk3d.unite_prisms` and
+returns a :class:`~cityseam.model.Building` with polyhedra (closed, outward, 2-manifold shells
+with coplanar faces merged), the exact volume, the boundary area, ground outlines and notes.
+:meth:`WalkEngine.unite_clusters` does many clusters in one walk (one arrangement for all: the
+fast path for whole cities) and gives the same Buildings.
+
+Options: ``non_manifold`` = "separate" (default: parts touching only along an edge or at a vertex
+stay separate shells) or "bridge" (each such contact closed by a prism one grid step wide).
+``shape`` = True also builds an OpenCASCADE Part.Solid / Part.Compound (Building.shape).
+A cluster the walk cannot do raises :class:`~cityseam.union.UnionFailed` (the runner falls back).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import Building, Cluster
+from ..tolerances import Tolerances
+from . import UnionFailed, register_engine
+from .walk2d import WalkError
+from .walk3d import GridPrism, PrismUnion, grid_prisms, unite_prisms
+
+__all__ = ["WalkEngine"]
+
+NON_MANIFOLD = ("separate", "bridge")
+
+
+def _check_options(options: dict) -> str:
+    nm = (options or {}).get("non_manifold", "separate")
+    if nm not in NON_MANIFOLD:
+        raise UnionFailed(f"non_manifold = {nm!r}: allowed {NON_MANIFOLD}")
+    return nm
+
+
+def _shape(polyhedra):
+    from ..occ import part
+    from ..solids import polyhedron_to_solid
+
+    Part = part()
+    solids = [polyhedron_to_solid(p) for p in polyhedra]
+    return solids[0] if len(solids) == 1 else Part.Compound(solids)
+
+
+def _building(cid: str, cluster: Cluster, res: PrismUnion, options: dict) -> Building:
+    if not res.polyhedra:
+        raise UnionFailed(f"cluster {cid}: the walk found no solid (every part has zero area or height)")
+    b = Building(bid=cid, members=[fp.key for fp in cluster.footprints], polyhedra=res.polyhedra,
+                 volume=res.volume, area=res.area, engine="walk", bottom_outlines=res.bottom_outlines,
+                 notes=list(res.notes))
+    if options.get("shape"):
+        try:
+            b.shape = _shape(res.polyhedra)
+        except Exception as exc:  # OCC refuses the B-rep: the arrays are still right
+            b.notes.append(f"no OpenCASCADE solid: {exc}")
+    return b
+
+
+class WalkEngine:
+    """Unite clusters with the exact boundary walk (see the module docstring)."""
+
+    name = "walk"
+
+    def unite_cluster(self, cluster: Cluster, tol: Tolerances, options: dict) -> Building:
+        """The union of ``cluster`` (Building.engine = "walk"). Raises UnionFailed."""
+        options = options or {}
+        nm = _check_options(options)
+        if not cluster.footprints:
+            raise UnionFailed(f"cluster {cluster.cid} is empty")
+        try:
+            res = unite_prisms(grid_prisms(cluster.footprints, tol), tol, non_manifold=nm)
+        except WalkError as exc:
+            raise UnionFailed(f"cluster {cluster.cid}: walk failed: {exc}") from exc
+        return _building(cluster.cid, cluster, res, options)
+
+    def unite_clusters(self, clusters: list[Cluster], tol: Tolerances, options: dict) -> list:
+        """Unite many clusters in one walk; returns per cluster a Building or the UnionFailed raised.
+
+        Clusters must not touch each other (cluster_footprints guarantees it). When the joint walk
+        fails, each cluster is walked alone so that only the bad one fails.
+        """
+        options = options or {}
+        nm = _check_options(options)
+        prisms: list[GridPrism] = []
+        owner: list[int] = []
+        for ci, cl in enumerate(clusters):
+            try:
+                gp = grid_prisms(cl.footprints, tol)
+            except WalkError:
+                gp = []
+            prisms += gp
+            owner += [ci] * len(gp)
+        try:
+            res = unite_prisms(prisms, tol, non_manifold=nm)
+        except WalkError:
+            out = []
+            for cl in clusters:
+                try:
+                    out.append(self.unite_cluster(cl, tol, options))
+                except UnionFailed as exc:
+                    out.append(exc)
+            return out
+        owner_a = np.asarray(owner, np.int64)
+        per: list[list[int]] = [[] for _ in clusters]
+        for s, labs in enumerate(res.shell_labels):
+            cs = set(owner_a[labs].tolist()) if labs else set()
+            if len(cs) != 1:
+                return [self._alone(cl, tol, options) for cl in clusters]
+            per[cs.pop()].append(s)
+        out = []
+        for ci, cl in enumerate(clusters):
+            shells = per[ci]
+            if not shells:
+                out.append(self._alone(cl, tol, options))
+                continue
+            polys = [res.polyhedra[s] for s in shells]
+            sub = PrismUnion(polys, [res.shell_labels[s] for s in shells],
+                             sum(res.shell_volumes[s] for s in shells), sum(res.shell_areas[s] for s in shells),
+                             [lp for s in shells for lp in res.shell_outlines[s]],
+                             [n for s in shells for n in res.shell_notes[s]])
+            try:
+                out.append(_building(cl.cid, cl, sub, options))
+            except UnionFailed as exc:
+                out.append(exc)
+        return out
+
+    def _alone(self, cl, tol, options):
+        try:
+            return self.unite_cluster(cl, tol, options)
+        except UnionFailed as exc:
+            return exc
+
+
+register_engine("walk", WalkEngine)

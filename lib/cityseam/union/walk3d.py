@@ -1,0 +1,641 @@
+"""The 3D boundary walk for unions of vertical prisms (building parts), exact on the snap grid.
+
+Input: footprints (a polygon with holes, extruded from ``base`` to ``top``), the parts of one or
+many building clusters. Output: the closed, outward-oriented boundary shells of their union, with
+coplanar adjacent faces merged into planar polygons with holes, and the ground outlines.
+
+How (paper section 3.1.2, specialised to the facets city parts have: every facet is vertical or
+horizontal). All facets' traces on the ground are cut against each other once, in one exact 2D
+arrangement (:mod:`.walk2d`): every wall of the result stands on a piece of it and every roof or
+floor is a union of its faces, so one snap rounding serves every facet and the facets meet
+exactly. Each face of the arrangement knows the parts over it, hence the set of heights it is
+solid at (a union of z-intervals). Then:
+
+* a wall stands on a piece wherever exactly one side is solid (the solid side's interval set
+  minus the other's), facing the empty side;
+* a roof lies at the upper end, a floor at the lower end, of each interval of a face; the roof
+  (floor) polygons at one level are the boundaries of those faces, walked with the 2D rule;
+* walls in one plane facing one way are merged by a second 2D walk in the plane's (p, z)
+  coordinates (all planes at once, side by side);
+* vertices where another facet's corner lies on an edge are inserted (T-junctions closed), and
+  vertices where the surface runs straight on are removed;
+* shells are collected by walking from facet to facet across edges; where more than two facets
+  meet at an edge (parts touching along an edge), the walk continues on the facet with the
+  smallest dihedral angle through the solid, which keeps the touching parts separate shells
+  (non_manifold = "separate"); vertices shared that way are split per shell;
+* shells with negative volume bound enclosed voids (never reached from outside): left out, the
+  void counts as solid. Open courtyards are not enclosed and stay.
+
+non_manifold = "bridge" closes each edge or vertex contact with a bridge prism one grid step wide
+and runs the walk again. Every such place is reported in the notes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from math import gcd
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ..geometry import is_consistently_oriented, is_watertight, signed_volume, triangulate_faces
+from ..model import Footprint, Polyhedron
+from ..tolerances import Tolerances
+from .walk2d import (Segments, WalkError, assemble_indices, boundary_loops, build_arrangement, from_grid,
+                     loop_area2, to_grid)
+
+__all__ = ["PrismUnion", "unite_prisms", "GridPrism"]
+
+
+@dataclass
+class GridPrism:
+    """A prism: rings on the grid (list of (n,2) int64: shell CCW first, holes CW), base < top (metres).
+
+    Heights need no grid: the walk only compares them (they become ranks among the distinct levels).
+    """
+
+    rings: list[np.ndarray]
+    base: float
+    top: float
+
+
+@dataclass
+class PrismUnion:
+    """The union's boundary in metres.
+
+    polyhedra: closed shells (one per manifold piece). shell_labels: per shell, the indices of the
+    input prisms whose solid it bounds. volume (m^3, enclosed voids counted as solid), area (m^2).
+    bottom_outlines: ground loops (n,3) at z = 0, outer CCW, holes CW (seen from above).
+    notes: non-manifold places, voids, bridges.
+    """
+
+    polyhedra: list[Polyhedron]
+    shell_labels: list[list[int]]
+    volume: float
+    area: float
+    bottom_outlines: list[np.ndarray]
+    notes: list[str] = field(default_factory=list)
+    nonmanifold: list[tuple] = field(default_factory=list)  # grid places: ("edge", a, b) / ("vertex", p)
+    shell_volumes: list[float] = field(default_factory=list)
+    shell_areas: list[float] = field(default_factory=list)
+    shell_outlines: list[list[np.ndarray]] = field(default_factory=list)
+    shell_notes: list[list[str]] = field(default_factory=list)
+
+
+def grid_prisms(footprints: list[Footprint], tol: Tolerances) -> list[GridPrism]:
+    """Footprints to grid prisms (rings snapped, repeated closing vertex dropped)."""
+    out = []
+    for fp in footprints:
+        rings = []
+        for r in [fp.shell, *fp.holes]:
+            g = to_grid(np.asarray(r, float)[:, :2], tol)
+            if len(g) > 1 and np.array_equal(g[0], g[-1]):
+                g = g[:-1]
+            rings.append(g)
+        out.append(GridPrism(rings, float(fp.base), float(fp.top)))
+    return out
+
+
+def _merge_intervals(ivs):
+    ivs = sorted(ivs)
+    out = []
+    for a, b in ivs:
+        if out and a <= out[-1][1]:
+            if b > out[-1][1]:
+                out[-1][1] = b
+        else:
+            out.append([a, b])
+    return [(a, b) for a, b in out]
+
+
+def _minus(A, B):
+    """Interval set difference A \\ B (sorted disjoint closed intervals; measure-zero parts dropped)."""
+    out = []
+    for a, b in A:
+        cur = a
+        for c, d in B:
+            if d <= cur or c >= b:
+                continue
+            if c > cur:
+                out.append((cur, c))
+            cur = max(cur, d)
+            if cur >= b:
+                break
+        if cur < b:
+            out.append((cur, b))
+    return out
+
+
+def unite_prisms(prisms: list[GridPrism], tol: Tolerances, non_manifold: str = "separate",
+                 check: bool = True) -> PrismUnion:
+    """Boundary of the union of grid prisms (see the module docstring). Raises WalkError."""
+    res = _unite(prisms, tol, check)
+    if non_manifold == "bridge" and res.nonmanifold:
+        bridges = _bridges(res.nonmanifold, tol.precision)
+        res2 = _unite(list(prisms) + bridges, tol, check)
+        n_in = len(prisms)
+        res2.shell_labels = [[k for k in lab if k < n_in] for lab in res2.shell_labels]
+        res2.notes = [n.replace("non-manifold", "bridged non-manifold") for n in res.notes] + [
+            n for n in res2.notes if "non-manifold" in n and "bridged" not in n]
+        res2.notes += [n for n in res.notes if "non-manifold" not in n]
+        return res2
+    return res
+
+
+def _bridges(places, step: float) -> list[GridPrism]:
+    """Bridge prisms one grid step wide over each non-manifold edge / vertex (places: xy grid, z metres)."""
+    out = []
+    for place in places:
+        if place[0] == "edge":
+            a, b = np.asarray(place[1]), np.asarray(place[2])
+            if a[0] == b[0] and a[1] == b[1]:  # vertical edge
+                x, y = int(a[0]), int(a[1])
+                sq = np.array([[x - 1, y - 1], [x + 1, y - 1], [x + 1, y + 1], [x - 1, y + 1]], np.int64)
+                out.append(GridPrism([sq], float(min(a[2], b[2])), float(max(a[2], b[2]))))
+            else:  # horizontal edge at z
+                d = (b - a)[:2].astype(float)
+                n = np.array([-d[1], d[0]]) / np.hypot(*d)
+                o = np.round(n).astype(np.int64)
+                if not o.any():
+                    o = np.sign(np.round(n * 2)).astype(np.int64)
+                e = np.round(d / np.hypot(*d)).astype(np.int64)
+                p0, p1 = a[:2] - e, b[:2] + e
+                ring = np.array([p0 - o, p1 - o, p1 + o, p0 + o], np.int64)
+                if loop_area2(ring) < 0:
+                    ring = ring[::-1].copy()
+                z = float(a[2])
+                out.append(GridPrism([ring], max(0.0, z - step), z + step))
+        else:
+            p = np.asarray(place[1])
+            x, y, z = int(p[0]), int(p[1]), float(p[2])
+            sq = np.array([[x - 1, y - 1], [x + 1, y - 1], [x + 1, y + 1], [x - 1, y + 1]], np.int64)
+            out.append(GridPrism([sq], max(0.0, z - step), z + step))
+    return out
+
+
+def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
+    notes: list[str] = []
+    rings, labels = [], []
+    for k, pr in enumerate(prisms):
+        if pr.top <= pr.base:
+            notes.append(f"prism {k}: no height on the {tol.precision} m grid, left out")
+            continue
+        for r in pr.rings:
+            rings.append(r)
+            labels.append(k)
+    arr = build_arrangement(Segments.from_rings(rings, labels))
+    if arr.n_pieces == 0:
+        return PrismUnion([], [], 0.0, 0.0, [], notes)
+    zf = np.array([[p.base, p.top] for p in prisms], np.float64).reshape(-1, 2)
+    zl, zr = np.unique(zf, return_inverse=True)  # the distinct levels (m); heights as ranks from here on
+    zr = zr.reshape(-1, 2)
+    base, top = zr[:, 0].astype(np.int64), zr[:, 1].astype(np.int64)
+    ground = int(np.searchsorted(zl, 0.0)) if np.any(zl == 0.0) else -1
+    nc = arr.n_cycles
+    # z-interval set of every face (cycle) of the arrangement, from the prisms over it
+    iv = [_merge_intervals([(int(base[k]), int(top[k])) for k in w]) if w else [] for w in arr.cycle_labels]
+    origin, target = arr.origin(), arr.target()
+    pts = arr.points
+    cyc_l = arr.cycle.tolist()
+    # exact volume: sum over cycles of (twice the signed area) x (solid height)
+    cr = (pts[origin, 0].astype(object) * pts[target, 1].astype(object)
+          - pts[target, 0].astype(object) * pts[origin, 1].astype(object))
+    area2 = [0] * nc
+    for c, v in zip(cyc_l, cr.tolist()):
+        area2[c] += v
+    vol2 = sum(area2[c] * sum(float(zl[b] - zl[a]) for a, b in iv[c]) for c in range(nc) if iv[c])
+    # ---- roofs (kind 0) and floors (kind 1): per level, the boundary of the faces ending there
+    levels: dict = {}
+    hsel, gsel = [], []
+    tops = [set(b for _, b in ivc) for ivc in iv]
+    bots = [set(a for a, _ in ivc) for ivc in iv]
+    for h in range(2 * arr.n_pieces):
+        c, ct = cyc_l[h], cyc_l[h ^ 1]
+        for kind, sets in ((0, tops), (1, bots)):
+            for z in sorted(sets[c] - sets[ct]):
+                g = levels.get((z, kind))
+                if g is None:
+                    g = levels[(z, kind)] = len(levels)
+                hsel.append(h)
+                gsel.append(g)
+    loops = boundary_loops(arr, np.asarray(hsel, np.int64), np.asarray(gsel, np.int64))
+    level_of = {g: zk for zk, g in levels.items()}
+    by_group: dict = {}
+    for g, hs in loops:
+        z, kind = level_of[g]
+        labs = set()
+        for h in hs.tolist():
+            for k in arr.cycle_labels[cyc_l[h]]:
+                if (top[k] == z) if kind == 0 else (base[k] == z):
+                    labs.add(k)
+        by_group.setdefault(g, []).append((pts[origin[hs]], labs))
+    faces: list[list[np.ndarray]] = []  # each: list of (n,3) int64 loops, outer first, CCW from outside
+    normals: list[tuple] = []
+    face_labels: list[set] = []
+    bottom0: set = set()
+    for g in sorted(by_group, key=lambda g: level_of[g]):
+        z, kind = level_of[g]
+        lps = [lp for lp, _ in by_group[g]]
+        for o, hs in assemble_indices(lps):
+            loops3 = []
+            for k in [o, *hs]:
+                l3 = np.column_stack([lps[k], np.full(len(lps[k]), z, np.int64)])
+                loops3.append(l3 if kind == 0 else l3[::-1].copy())
+            if kind == 1 and z == ground:
+                bottom0.add(len(faces))
+            faces.append(loops3)
+            normals.append((0, 0, 1) if kind == 0 else (0, 0, -1))
+            face_labels.append(by_group[g][o][1])
+    # ---- walls: per half-edge, the heights where the face on its left is solid and the right one not
+    wall_h, wall_z0, wall_z1 = [], [], []
+    for e in range(arr.n_pieces):
+        L, R = iv[cyc_l[2 * e]], iv[cyc_l[2 * e + 1]]
+        if L == R:
+            continue
+        for h, A, B in ((2 * e, L, R), (2 * e + 1, R, L)):
+            for z0, z1 in _minus(A, B):
+                wall_h.append(h)
+                wall_z0.append(z0)
+                wall_z1.append(z1)
+    wall_faces, wall_normals = _merge_walls(arr, np.asarray(wall_h, np.int64), np.asarray(wall_z0, np.int64),
+                                            np.asarray(wall_z1, np.int64))
+    faces += wall_faces
+    normals += wall_normals
+    face_labels += [set() for _ in wall_faces]
+    # ---- conformity: corners lying on vertical edges inserted; straight-on vertices dropped
+    faces = _insert_vertical(faces)
+    faces = _drop_straight(faces)
+    # ---- shells: walk facet to facet, smallest dihedral angle through the solid at shared edges
+    shells, places = _shells(faces, normals)
+    polyhedra, shell_labels, shell_vol, shell_area, shell_out, shell_notes = [], [], [], [], [], []
+    voids = []
+    volume_voids = 0.0
+    def metres(vg):
+        vg = np.asarray(vg)
+        m = np.empty(vg.shape, np.float64)
+        m[..., :2] = from_grid(vg[..., :2], tol)
+        m[..., 2] = zl[vg[..., 2].astype(np.int64)]
+        return m
+
+    for verts_g, sfaces, fidx in shells:
+        verts_m = metres(verts_g)
+        tri = triangulate_faces(verts_m, sfaces)
+        if check and not (is_watertight(tri) and is_consistently_oriented(tri)):
+            raise WalkError("a shell is not closed after the walk (internal error)")
+        vol = signed_volume(verts_m, tri)
+        if vol < 0:
+            voids.append((verts_g.min(axis=0), verts_g.max(axis=0), -vol))
+            volume_voids += vol
+            continue
+        polyhedra.append(Polyhedron(vertices=verts_m, faces=sfaces))
+        labs = set()
+        for f in fidx:
+            labs |= face_labels[f]
+        shell_labels.append(sorted(labs))
+        shell_vol.append(vol)
+        shell_area.append(_faces_area(verts_m, sfaces))
+        shell_out.append([verts_m[lp[::-1]] for f, floops in zip(fidx, sfaces) if f in bottom0 for lp in floops])
+        shell_notes.append([])
+    boxes = [(p.vertices.min(axis=0), p.vertices.max(axis=0)) for p in polyhedra]
+
+    def owner(pt_m):
+        for k, (lo, hi) in enumerate(boxes):
+            if np.all(pt_m >= lo - 1e-9) and np.all(pt_m <= hi + 1e-9):
+                return k
+        return None
+
+    for lo, hi, v in voids:
+        c = (metres(lo) + metres(hi)) / 2.0
+        k = owner(c)
+        msg = (f"enclosed void of {v:.3f} m^3 near ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m left out "
+               "(counted as solid)")
+        notes.append(msg)
+        if k is not None:
+            shell_notes[k].append(msg)
+    for place in places:
+        xyz = metres(place[1])
+        if place[0] == "edge":
+            xyz2 = metres(place[2])
+            msg = ("non-manifold edge (parts touch along an edge) from ({:.3f}, {:.3f}, {:.3f}) to "
+                   "({:.3f}, {:.3f}, {:.3f}) m: kept as separate shells".format(*xyz, *xyz2))
+        else:
+            msg = ("non-manifold vertex (parts touch at a point) at ({:.3f}, {:.3f}, {:.3f}) m: "
+                   "kept as separate shells".format(*xyz))
+        notes.append(msg)
+        k = owner(xyz)
+        if k is not None:
+            shell_notes[k].append(msg)
+    volume = vol2 / 2.0 * tol.precision ** 2 - volume_voids
+    places = [(p[0], *[[int(q[0]), int(q[1]), float(zl[q[2]])] for q in p[1:]]) for p in places]
+    bottom_outlines = [lp for so in shell_out for lp in so]
+    return PrismUnion(polyhedra, shell_labels, float(volume), float(sum(shell_area)), bottom_outlines, notes,
+                      places, shell_vol, shell_area, shell_out, shell_notes)
+
+
+def _faces_area(vertices: np.ndarray, faces) -> float:
+    total = 0.0
+    for face in faces:
+        n = np.zeros(3)
+        for lp in face:
+            p = vertices[lp]
+            n += np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0)
+        total += 0.5 * float(np.linalg.norm(n))
+    return total
+
+
+def _merge_walls(arr, wall_h, z0, z1):
+    """Merge the wall rectangles of each plane (line and facing) by a 2D walk in (p, z).
+
+    Returns (faces, normals): faces as lists of (n,3) int64 loops CCW seen from outside.
+    """
+    if len(wall_h) == 0:
+        return [], []
+    origin, target = arr.origin(), arr.target()
+    P = arr.points
+    o, t = origin[wall_h], target[wall_h]
+    d = P[t] - P[o]
+    g = np.gcd(np.abs(d[:, 0]), np.abs(d[:, 1]))
+    dr = d // g[:, None]
+    c = dr[:, 0] * P[o, 1] - dr[:, 1] * P[o, 0]
+    keys, gi = np.unique(np.column_stack([dr, c]), axis=0, return_inverse=True)
+    gi = gi.reshape(-1)
+    G = len(keys)
+    axis_g = np.where(np.abs(keys[:, 0]) >= np.abs(keys[:, 1]), 0, 1)
+    ax = axis_g[gi]
+    po, pt = P[o, ax], P[t, ax]
+    plo, phi = np.minimum(po, pt), np.maximum(po, pt)
+    pmin = np.full(G, np.iinfo(np.int64).max)
+    np.minimum.at(pmin, gi, plo)
+    pmax = np.full(G, np.iinfo(np.int64).min)
+    np.maximum.at(pmax, gi, phi)
+    W = int((pmax - pmin).max()) + 3
+    H = int(z1.max()) + 3
+    ncols = int(np.ceil(np.sqrt(G)))
+    col, row = np.arange(G) % ncols, np.arange(G) // ncols
+    X0 = col[gi] * W + (plo - pmin[gi]) + 1
+    X1 = col[gi] * W + (phi - pmin[gi]) + 1
+    Z0 = row[gi] * H + z0 + 1
+    Z1 = row[gi] * H + z1 + 1
+    a = np.concatenate([np.column_stack([X0, Z0]), np.column_stack([X1, Z0]),
+                        np.column_stack([X1, Z1]), np.column_stack([X0, Z1])])
+    b = np.concatenate([np.column_stack([X1, Z0]), np.column_stack([X1, Z1]),
+                        np.column_stack([X0, Z1]), np.column_stack([X0, Z0])])
+    m = len(a)
+    arr2 = build_arrangement(Segments(a, b, np.zeros(m, np.int64), np.ones(m, np.int64)))
+    inside = np.array([bool(w) for w in arr2.cycle_labels])
+    h2 = np.arange(2 * arr2.n_pieces)
+    hs = np.flatnonzero(inside[arr2.cycle] & ~inside[arr2.cycle[h2 ^ 1]])
+    loops = boundary_loops(arr2, hs, np.zeros(len(hs), np.int64))
+    o2 = arr2.origin()
+    lps = [arr2.points[o2[hh]] for _, hh in loops]
+    # (group, p) -> (x, y) from the wall ends
+    key_xy = np.concatenate([gi * W + (po - pmin[gi]), gi * W + (pt - pmin[gi])])
+    xy = np.concatenate([P[o], P[t]])
+    uk, ui = np.unique(key_xy, return_index=True)
+    uxy = xy[ui]
+    faces, normals = [], []
+    for oi, his in assemble_indices(lps):
+        first = lps[oi][0]
+        cg = (int(first[0]) - 1) // W
+        rg = (int(first[1]) - 1) // H
+        grp = rg * ncols + cg
+        keep = (axis_g[grp] == 0 and keys[grp, 0] > 0) or (axis_g[grp] == 1 and keys[grp, 1] > 0)
+        loops3 = []
+        for k in [oi, *his]:
+            lp = lps[k]
+            p = lp[:, 0] - 1 - cg * W  # p - pmin
+            z = lp[:, 1] - 1 - rg * H
+            q = np.searchsorted(uk, grp * W + p)
+            if np.any(q >= len(uk)) or np.any(uk[np.minimum(q, len(uk) - 1)] != grp * W + p):
+                raise WalkError("a merged wall corner has no ground point (internal error)")
+            l3 = np.column_stack([uxy[q], z])
+            loops3.append(l3 if keep else l3[::-1].copy())
+        faces.append(loops3)
+        normals.append((int(keys[grp, 1]), int(-keys[grp, 0]), 0))
+    return faces, normals
+
+
+def _insert_vertical(faces):
+    """Insert into every vertical edge the corners of other faces lying on it (closes T-junctions)."""
+    allv = np.concatenate([lp for f in faces for lp in f])
+    xyu, xyi = np.unique(allv[:, :2], axis=0, return_inverse=True)
+    xyi = xyi.reshape(-1)
+    ZB = int(allv[:, 2].max()) + 2
+    keys = np.unique(xyi * ZB + allv[:, 2])
+    out = []
+    pos = 0
+    for f in faces:
+        nf = []
+        for lp in f:
+            n = len(lp)
+            ids = xyi[pos:pos + n]
+            pos += n
+            nid = np.roll(ids, -1)
+            z, zn = lp[:, 2], np.roll(lp[:, 2], -1)
+            vert = (ids == nid) & (z != zn)
+            if not vert.any():
+                nf.append(lp)
+                continue
+            lo, hi = np.minimum(z, zn), np.maximum(z, zn)
+            k0 = np.searchsorted(keys, ids * ZB + lo, side="right")
+            k1 = np.searchsorted(keys, ids * ZB + hi, side="left")
+            cnt = np.where(vert, k1 - k0, 0)
+            if not cnt.any():
+                nf.append(lp)
+                continue
+            rows = []
+            for i in range(n):
+                rows.append(lp[i:i + 1])
+                if cnt[i] > 0:
+                    zs = keys[k0[i]:k1[i]] - ids[i] * ZB
+                    if z[i] > zn[i]:
+                        zs = zs[::-1]
+                    ins = np.empty((len(zs), 3), np.int64)
+                    ins[:, 0], ins[:, 1], ins[:, 2] = lp[i, 0], lp[i, 1], zs
+                    rows.append(ins)
+            nf.append(np.concatenate(rows))
+        out.append(nf)
+    return out
+
+
+def _drop_straight(faces):
+    """Remove vertices with exactly two neighbours in line with them (the surface goes straight on)."""
+    allv = np.concatenate([lp for f in faces for lp in f])
+    V, vid = np.unique(allv, axis=0, return_inverse=True)
+    vid = vid.reshape(-1)
+    starts, pos = [], 0
+    for f in faces:
+        for lp in f:
+            starts.append((pos, len(lp)))
+            pos += len(lp)
+    nxt = np.concatenate([np.roll(vid[s:s + n], -1) for s, n in starts])
+    e = np.unique(np.sort(np.column_stack([vid, nxt]), axis=1), axis=0)
+    nb = np.concatenate([e, e[:, ::-1]])
+    nb = nb[np.lexsort((nb[:, 1], nb[:, 0]))]
+    deg = np.bincount(nb[:, 0], minlength=len(V))
+    cand = np.flatnonzero(deg == 2)
+    removable = np.zeros(len(V), bool)
+    if len(cand):
+        first = np.searchsorted(nb[:, 0], cand)
+        n1, n2 = nb[first, 1], nb[first + 1, 1]
+        u = V[cand] - V[n1]
+        w = V[n2] - V[cand]
+        cr = np.cross(u, w)
+        straight = ~cr.any(axis=1) & (np.einsum("ij,ij->i", u, w) > 0)
+        removable[cand[straight]] = True
+    if not removable.any():
+        return faces
+    out, k = [], 0
+    for f in faces:
+        nf = []
+        for lp in f:
+            s, n = starts[k]
+            k += 1
+            keep = ~removable[vid[s:s + n]]
+            if keep.sum() < 3:
+                raise WalkError("a face collapsed while removing straight vertices (internal error)")
+            nf.append(lp[keep])
+        out.append(nf)
+    return out
+
+
+def _icross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _idot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _pair_around_edge(uses, d, normals_of):
+    """Pair the face uses of one edge: each with its neighbour across the solid (smallest dihedral).
+
+    uses: list of (use id, direction sign +1 along d / -1, face id). Returns list of (use, use).
+    """
+    import functools
+
+    ws = []
+    for u, sgn, f in uses:
+        n = normals_of[f]
+        t = (sgn * d[0], sgn * d[1], sgn * d[2])
+        ws.append(_icross(n, t))  # into the face, perpendicular to the edge
+    r = ws[0]
+
+    def half(w):
+        s = _idot(_icross(r, w), d)
+        return 0 if (s > 0 or (s == 0 and _idot(r, w) > 0)) else 1
+
+    def cmp(i, j):
+        hi_, hj = half(ws[i]), half(ws[j])
+        if hi_ != hj:
+            return -1 if hi_ < hj else 1
+        s = _idot(_icross(ws[i], ws[j]), d)
+        return -1 if s > 0 else (1 if s < 0 else 0)
+
+    order = sorted(range(len(uses)), key=functools.cmp_to_key(cmp))
+    inside = [_idot(_icross(d, ws[i]), normals_of[uses[i][2]]) < 0 for i in order]
+    if inside.count(True) * 2 != len(order):
+        raise WalkError("faces around a non-manifold edge do not alternate (internal error)")
+    s0 = inside.index(True)
+    pairs = []
+    k = len(order)
+    for j in range(0, k, 2):
+        a_, b_ = order[(s0 + j) % k], order[(s0 + j + 1) % k]
+        if not inside[(s0 + j) % k] or uses[a_][1] == uses[b_][1]:
+            raise WalkError("faces around a non-manifold edge do not alternate (internal error)")
+        pairs.append((uses[a_][0], uses[b_][0]))
+    return pairs
+
+
+def _shells(faces, normals):
+    """Split the faces into shells and give every shell its own vertices.
+
+    Returns ([(vertices (n,3) int64, faces as index loops, face ids)], non-manifold places).
+    """
+    loop_face, loop_len = [], []
+    for fi, f in enumerate(faces):
+        for lp in f:
+            loop_face.append(fi)
+            loop_len.append(len(lp))
+    loop_len = np.asarray(loop_len, np.int64)
+    allv = np.concatenate([lp for f in faces for lp in f])
+    V, vid = np.unique(allv, axis=0, return_inverse=True)
+    vid = vid.reshape(-1)
+    nco = len(vid)
+    lstart = np.cumsum(loop_len) - loop_len
+    loop_of = np.repeat(np.arange(len(loop_len)), loop_len)
+    local = np.arange(nco) - lstart[loop_of]
+    nxt_corner = lstart[loop_of] + (local + 1) % loop_len[loop_of]
+    face_of = np.asarray(loop_face, np.int64)[loop_of]
+    a, b = vid, vid[nxt_corner]  # use u = corner u -> next corner
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    ekey = lo * len(V) + hi
+    order = np.argsort(ekey, kind="stable")
+    ek = ekey[order]
+    brk = np.flatnonzero(np.diff(ek)) + 1
+    starts = np.concatenate([[0], brk])
+    ends = np.concatenate([brk, [len(ek)]])
+    cnt = ends - starts
+    partner = np.full(nco, -1, np.int64)
+    two = cnt == 2
+    u1, u2 = order[starts[two]], order[starts[two] + 1]
+    if np.any(a[u1] == a[u2]):
+        raise WalkError("two faces run along an edge the same way (internal error)")
+    partner[u1], partner[u2] = u2, u1
+    places = []
+    normals_of = [tuple(int(x) for x in n) for n in normals]
+    for s, e_ in zip(starts[~two], ends[~two]):
+        us = order[s:e_].tolist()
+        if len(us) % 2:
+            raise WalkError("an edge of the boundary is used by an odd number of faces (internal error)")
+        ua, ub = int(lo[us[0]]), int(hi[us[0]])
+        d = tuple(int(x) for x in (V[ub] - V[ua]))
+        uses = [(u, 1 if a[u] == ua else -1, int(face_of[u])) for u in us]
+        for p, q in _pair_around_edge(uses, d, normals_of):
+            partner[p], partner[q] = q, p
+        places.append(("edge", V[ua].tolist(), V[ub].tolist()))
+    nf = len(faces)
+    _, shell_of = connected_components(coo_matrix((np.ones(nco), (face_of, face_of[partner])), shape=(nf, nf)),
+                                       directed=False)
+    # corners: the start of use u is the end of its partner
+    rows = np.concatenate([np.arange(nco), nxt_corner])
+    cols = np.concatenate([nxt_corner[partner], partner])
+    _, corner_comp = connected_components(coo_matrix((np.ones(2 * nco), (rows, cols)), shape=(nco, nco)),
+                                          directed=False)
+    # non-manifold vertices: one point, several corner groups in one shell or across shells
+    pairs = np.unique(np.column_stack([vid, corner_comp]), axis=0)
+    multi = np.flatnonzero(np.bincount(pairs[:, 0], minlength=len(V)) > 1)
+    on_edge = set()
+    for pl in places:
+        on_edge.add(tuple(pl[1]))
+        on_edge.add(tuple(pl[2]))
+    for v in multi.tolist():
+        if tuple(V[v].tolist()) not in on_edge:
+            places.append(("vertex", V[v].tolist()))
+    out = []
+    n_sh = int(shell_of.max()) + 1
+    loops_by_face: list[list[int]] = [[] for _ in range(nf)]
+    for li, fi in enumerate(loop_face):
+        loops_by_face[fi].append(li)
+    faces_of_shell: list[list[int]] = [[] for _ in range(n_sh)]
+    for fi in range(nf):
+        faces_of_shell[shell_of[fi]].append(fi)
+    for sh in range(n_sh):
+        fids = faces_of_shell[sh]
+        comp_ids = {}
+        sfaces = []
+        for fi in fids:
+            fl = []
+            for li in loops_by_face[fi]:
+                cc = corner_comp[lstart[li]:lstart[li] + loop_len[li]].tolist()
+                fl.append(np.asarray([comp_ids.setdefault(c, len(comp_ids)) for c in cc], np.int64))
+            sfaces.append(fl)
+        inv = np.empty(len(comp_ids), np.int64)
+        first_corner = {}
+        for li_ in (li for fi in fids for li in loops_by_face[fi] for li_ in [li]):
+            for k in range(lstart[li_], lstart[li_] + loop_len[li_]):
+                first_corner.setdefault(int(corner_comp[k]), k)
+        for c, i in comp_ids.items():
+            inv[i] = vid[first_corner[c]]
+        out.append((V[inv], sfaces, fids))
+    return out, places
