@@ -42,12 +42,14 @@ def _shape(polyhedra):
     return solids[0] if len(solids) == 1 else Part.Compound(solids)
 
 
-def _building(cid: str, cluster: Cluster, res: PrismUnion, options: dict) -> Building:
+def _building(cid: str, cluster: Cluster, res: PrismUnion, options: dict, tol: Tolerances) -> Building:
     if not res.polyhedra:
         raise UnionFailed(f"cluster {cid}: the walk found no solid (every part has zero area or height)")
     b = Building(bid=cid, members=[fp.key for fp in cluster.footprints], polyhedra=res.polyhedra,
                  volume=res.volume, area=res.area, engine="walk", bottom_outlines=res.bottom_outlines,
                  notes=list(res.notes))
+    if res.rounded:
+        b.notes.append(f"{res.rounded} crossing point(s) of part outlines snap-rounded to the {tol.precision} m grid")
     if options.get("shape"):
         try:
             b.shape = _shape(res.polyhedra)
@@ -63,6 +65,10 @@ class WalkEngine:
 
     def unite_cluster(self, cluster: Cluster, tol: Tolerances, options: dict) -> Building:
         """The union of ``cluster`` (Building.engine = "walk"). Raises UnionFailed."""
+        return self.unite_cluster_detail(cluster, tol, options)[0]
+
+    def unite_cluster_detail(self, cluster: Cluster, tol: Tolerances, options: dict):
+        """(Building, the walk's PrismUnion with its counters, e.g. .rounded). Raises UnionFailed."""
         options = options or {}
         nm = _check_options(options)
         if not cluster.footprints:
@@ -71,7 +77,7 @@ class WalkEngine:
             res = unite_prisms(grid_prisms(cluster.footprints, tol), tol, non_manifold=nm)
         except WalkError as exc:
             raise UnionFailed(f"cluster {cluster.cid}: walk failed: {exc}") from exc
-        return _building(cluster.cid, cluster, res, options)
+        return _building(cluster.cid, cluster, res, options, tol), res
 
     def unite_clusters(self, clusters: list[Cluster], tol: Tolerances, options: dict) -> list:
         """Unite many clusters in one walk; returns per cluster a Building or the UnionFailed raised.
@@ -119,7 +125,7 @@ class WalkEngine:
                              [lp for s in shells for lp in res.shell_outlines[s]],
                              [n for s in shells for n in res.shell_notes[s]])
             try:
-                out.append(_building(cl.cid, cl, sub, options))
+                out.append(_building(cl.cid, cl, sub, options, tol))
             except UnionFailed as exc:
                 out.append(exc)
         return out

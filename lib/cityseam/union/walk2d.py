@@ -185,13 +185,15 @@ class Segments:
 
 
 def _split_round(seg: Segments):
-    """One round: cut every segment at every point of contact with another. Returns (rows, inexact)."""
+    """One round: cut every segment at every point of contact with another.
+
+    Returns (rows, number of crossings that were snap-rounded)."""
     a, b = seg.a, seg.b
     n = len(a)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     i, j = box_pairs(lo, hi)
     ev_seg, ev_x, ev_y = [], [], []
-    inexact = False
+    inexact = 0
     if len(i):
         p1, p2, q1, q2 = a[i], b[i], a[j], b[j]
         d1 = np.sign(_orient(q1[:, 0], q1[:, 1], q2[:, 0], q2[:, 1], p1[:, 0], p1[:, 1]))
@@ -234,7 +236,7 @@ def _split_round(seg: Segments):
                     den, numx, numy = -den, -numx, -numy
                 rx, ry = _round_div(numx, den), _round_div(numy, den)
                 if rx * den != numx or ry * den != numy:
-                    inexact = True
+                    inexact += 1
                 px_.append(rx)
                 py_.append(ry)
             px_ = np.asarray(px_, np.int64)
@@ -286,6 +288,7 @@ class Arrangement:
     rank: np.ndarray = field(default=None)  # angular rank of each half-edge around its origin
     component: np.ndarray = field(default=None)  # per vertex
     cycle_labels: list = field(default=None)  # per cycle: dict label -> winding (non-zero only)
+    rounded: int = 0  # crossings snap-rounded to the grid (0: the arrangement is exact)
 
     @property
     def n_pieces(self) -> int:
@@ -303,8 +306,10 @@ class Arrangement:
 def build_arrangement(seg: Segments, max_rounds: int = MAX_ROUNDS) -> Arrangement:
     """Cut the segments into non-crossing pieces, trace the faces and their windings."""
     rows = seg
+    rounded = 0
     for _ in range(max_rounds):
         rows, inexact = _split_round(rows)
+        rounded += inexact
         if not inexact:
             break
     else:
@@ -346,7 +351,7 @@ def build_arrangement(seg: Segments, max_rounds: int = MAX_ROUNDS) -> Arrangemen
     vused = np.unique(np.concatenate([pu, pv]))
     vmap = np.full(nv, -1, np.int64)
     vmap[vused] = np.arange(len(vused))
-    arr = Arrangement(points[vused], vmap[pu], vmap[pv], remap[cpiece], clabel, delta)
+    arr = Arrangement(points[vused], vmap[pu], vmap[pv], remap[cpiece], clabel, delta, rounded=rounded)
     _trace(arr)
     _windings(arr)
     return arr

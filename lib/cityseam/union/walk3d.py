@@ -80,6 +80,7 @@ class PrismUnion:
     shell_areas: list[float] = field(default_factory=list)
     shell_outlines: list[list[np.ndarray]] = field(default_factory=list)
     shell_notes: list[list[str]] = field(default_factory=list)
+    rounded: int = 0  # crossings of part outlines snap-rounded to the grid
 
 
 def grid_prisms(footprints: list[Footprint], tol: Tolerances) -> list[GridPrism]:
@@ -329,7 +330,7 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     places = [(p[0], *[[int(q[0]), int(q[1]), float(zl[q[2]])] for q in p[1:]]) for p in places]
     bottom_outlines = [lp for so in shell_out for lp in so]
     return PrismUnion(polyhedra, shell_labels, float(volume), float(sum(shell_area)), bottom_outlines, notes,
-                      places, shell_vol, shell_area, shell_out, shell_notes)
+                      places, shell_vol, shell_area, shell_out, shell_notes, arr.rounded)
 
 
 def _faces_area(vertices: np.ndarray, faces) -> float:
