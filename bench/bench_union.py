@@ -163,8 +163,17 @@ def tile(fps: list[Footprint], n: int) -> list[Footprint]:
 # ---- stages -------------------------------------------------------------------------------------
 
 def extrude(fps):
+    """Prisms as arrays and as solids; footprints OCC refuses are counted, not fatal."""
+    from cityseam.model import CitySeamError
     from cityseam.solids import prism, prism_solid
-    return [prism(f) for f in fps], [prism_solid(f) for f in fps]
+    polys, solids, refused = [], [], 0
+    for f in fps:
+        polys.append(prism(f))
+        try:
+            solids.append(prism_solid(f))
+        except CitySeamError:
+            refused += 1
+    return polys, solids, refused
 
 
 def peer_multifuse(solids, tol):
@@ -172,28 +181,34 @@ def peer_multifuse(solids, tol):
     return fused
 
 
-def run_site(label, fps, tol, reader, t_ingest, m_ingest, peer: bool, rows):
+def run_site(label, fps, tol, reader, t_ingest, m_ingest, peer: bool):
     from cityseam.union.cluster import cluster_footprints
     from cityseam.union.runner import unite
 
-    (polys, solids), t_ex, m_ex = measure(extrude, fps)
+    (polys, solids, refused), t_ex, m_ex = measure(extrude, fps)
     clusters, t_cl, m_cl = measure(cluster_footprints, fps, tol)
     (buildings, rep), t_un, m_un = measure(unite, clusters, "occ", tol, {})
     sizes = np.array([len(c.footprints) for c in clusters])
     info = (f"{len(fps)} prisms, {len(clusters)} clusters (largest {sizes.max()}, {int((sizes > 1).sum())} with >1), "
-            f"{rep['count']} buildings, failed {len(rep['failed_clusters'])}, V = {rep['volume_m3']:.1f} m^3")
+            f"{rep['count']} buildings, failed {len(rep['failed_clusters'])}, V = {rep['volume_m3']:.1f} m^3"
+            + (f", {refused} prisms refused by OCC" if refused else ""))
     t_peer = m_peer = None
     if peer:
         fused, t_peer, m_peer = measure(peer_multifuse, solids, tol)
         info += f"; peer V = {fused.Volume:.1f} m^3 ({len(fused.Solids)} solids)"
         del fused
-    rows.append((label, "ingest" + (f" ({reader})" if reader else ""), t_ingest, m_ingest, None))
-    rows.append((label, "extrude", t_ex, m_ex, None))
-    rows.append((label, "cluster", t_cl, m_cl, None))
-    rows.append((label, "union (occ engine)", t_un, m_un, (t_un / t_peer) if t_peer else None))
+    row(label, "ingest" + (f" ({reader})" if reader else ""), t_ingest, m_ingest, None)
+    row(label, "extrude", t_ex, m_ex, None)
+    row(label, "cluster", t_cl, m_cl, None)
+    row(label, "union (occ engine)", t_un, m_un, (t_un / t_peer) if t_peer else None)
     if peer:
-        rows.append((label, "peer: plain multiFuse", t_peer, m_peer, 1.0))
+        row(label, "peer: plain multiFuse", t_peer, m_peer, 1.0)
     return info, rep
+
+
+def row(label, stage, t, m, ratio):
+    r = f"{ratio:7.3f}" if ratio is not None else ""
+    print(f"{label:<12} {stage:<28} {t:9.3f} {m:9.0f} {r:>7}", flush=True)
 
 
 def main(argv=None):
@@ -208,25 +223,22 @@ def main(argv=None):
     from cityseam.occ import part
     part()
     tol = Tolerances.from_precision(0.001)
-    rows, infos = [], []
+    infos = []
+    print(f"{'set':<12} {'stage':<28} {'wall s':>9} {'peak MiB':>9} {'ratio':>7}")
+    print("-" * 69, flush=True)
 
     (okc, reader), t, m = measure(ingest, "okc", OKC_SHP, tol)
-    infos.append(("OKC", run_site("OKC", okc, tol, reader, t, m, not args.no_peer, rows)[0]))
+    infos.append(("OKC", run_site("OKC", okc, tol, reader, t, m, not args.no_peer)[0]))
     if args.tiles > 0:
         tiled, t, m = measure(tile, okc, args.tiles)
         infos.append((f"OKC {args.tiles}x{args.tiles}",
-                      run_site(f"OKC {args.tiles}x{args.tiles}", tiled, tol, "tiling", t, m, not args.no_peer, rows)[0]))
+                      run_site(f"OKC {args.tiles}x{args.tiles}", tiled, tol, "tiling", t, m, not args.no_peer)[0]))
         del tiled
     if not args.no_boston:
         path = args.boston or (BOSTON if os.path.exists(BOSTON) else BOSTON_SHARED)
         (boston, reader), t, m = measure(ingest, "boston", path, tol)
-        infos.append(("Boston", run_site("Boston", boston, tol, reader, t, m, args.boston_peer, rows)[0]))
+        infos.append(("Boston", run_site("Boston", boston, tol, reader, t, m, args.boston_peer)[0]))
 
-    print(f"{'set':<12} {'stage':<28} {'wall s':>9} {'peak MiB':>9} {'ratio':>7}")
-    print("-" * 69)
-    for label, stage, t, m, ratio in rows:
-        r = f"{ratio:7.3f}" if ratio is not None else ""
-        print(f"{label:<12} {stage:<28} {t:9.3f} {m:9.0f} {r:>7}")
     print()
     for label, info in infos:
         print(f"{label}: {info}")

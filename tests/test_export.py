@@ -208,3 +208,16 @@ def test_okc_exports(Part, outdir):
         assert is_watertight(t) and is_consistently_oriented(t)
         total += signed_volume(v, t)
     assert total == pytest.approx(rep["volume_m3"], rel=1e-9)
+
+
+def test_open_shell_is_exported_as_faces(Part, outdir, caplog):
+    p = prism(fp("box", rect(0, 0, 1, 1), 0, 1))
+    open_box = Building(bid="open", members=["box"], polyhedra=[Polyhedron(p.vertices, p.faces[:-1])],
+                        volume=0.0, area=5.0, engine="walk")
+    with caplog.at_level("WARNING", logger="cityseam.export"):
+        paths = write_buildings([open_box], outdir, ["step"], FRAME, "demo")
+    assert "exported as faces" in caplog.text
+    shape = Part.read(paths[0])
+    assert len(shape.Solids) == 0 and len(shape.Faces) == 5
+    # a single building is written as the only product (FreeCAD makes no assembly for one object)
+    assert re.findall(r"PRODUCT\('([^']*)'", open(paths[0], encoding="latin-1").read()) == ["open"]

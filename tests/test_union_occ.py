@@ -249,3 +249,10 @@ def test_okc_multifuse_agrees(Part, okc_union):
     fused = solids[0].multiFuse(solids[1:], TOL.fuzzy)
     assert len(fused.Solids) == 155
     assert fused.Volume == pytest.approx(rep["volume_m3"], rel=1e-9)
+
+
+def test_unite_reports_notes_and_solids(Part):
+    fps = HAND["corner"][0] + [fp("lone", rect(100, 0, 110, 10), 0, 4)]
+    buildings, rep = unite(cluster_footprints(fps, TOL), "occ", TOL, {})
+    assert rep["count"] == 2 and rep["solids"] == 3
+    assert [n["building"] for n in rep["notes"]] == ["c00000"] and "separate solids" in rep["notes"][0]["note"]

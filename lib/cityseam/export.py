@@ -19,6 +19,7 @@ An exporter is ``fn(buildings, path, frame, name) -> None``; add one with :func:
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 from typing import Callable
@@ -30,6 +31,8 @@ from .model import Building, CitySeamError, Frame
 
 __all__ = ["EXPORTERS", "FILE_NAMES", "register_exporter", "write_buildings", "building_triangles",
            "building_solid", "frame_line"]
+
+log = logging.getLogger(__name__)
 
 Exporter = Callable[[list, str, Frame, str], None]
 EXPORTERS: dict[str, Exporter] = {}
@@ -79,16 +82,27 @@ def building_triangles(b: Building) -> tuple[np.ndarray, np.ndarray]:
 
 
 def building_solid(b: Building):
-    """The building as an OCC shape: its .shape, else a Solid (or Compound) built from its polyhedra."""
+    """The building as an OCC shape: its .shape, else a Solid (or Compound) built from its polyhedra.
+
+    A shell that OpenCASCADE does not accept as a solid is exported as its faces (a Compound of
+    planar faces), with a logged warning, rather than lost from the file.
+    """
     if b.shape is not None:
         return b.shape
     from .occ import part
-    from .solids import polyhedron_to_solid
+    from .solids import polyhedron_faces, polyhedron_to_solid
 
-    solids = [polyhedron_to_solid(p) for p in b.polyhedra]
-    if not solids:
+    Part = part()
+    shapes = []
+    for k, p in enumerate(b.polyhedra):
+        try:
+            shapes.append(polyhedron_to_solid(p))
+        except CitySeamError as exc:
+            log.warning("building %s, shell %d: exported as faces, not a solid: %s", b.bid, k, exc)
+            shapes.append(Part.Compound(polyhedron_faces(p)))
+    if not shapes:
         raise CitySeamError(f"building {b.bid}: no shells to export")
-    return solids[0] if len(solids) == 1 else part().Compound(solids)
+    return shapes[0] if len(shapes) == 1 else Part.Compound(shapes)
 
 
 def _normals(v: np.ndarray, t: np.ndarray) -> np.ndarray:

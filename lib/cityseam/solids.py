@@ -21,7 +21,7 @@ from .model import CitySeamError, Footprint, Polyhedron
 
 __all__ = ["prism", "prism_solid", "prism_volume", "polyhedron_to_solid", "shape_to_polyhedra",
            "polyhedron_volume", "polyhedron_area", "ground_outlines", "footprint_area",
-           "prism_area", "prism_ground_outlines"]
+           "prism_area", "prism_ground_outlines", "polyhedron_faces"]
 
 
 def _rings(fp: Footprint) -> list[np.ndarray]:
@@ -124,7 +124,7 @@ def prism_solid(fp: Footprint, z0: float = 0.0, check: bool = False):
         if not face.isValid():
             raise CitySeamError(f"footprint {fp.key}: OpenCASCADE finds its polygon invalid "
                                 f"(rings crossing or holes outside the shell)")
-        if abs(face.Area - area) > 1e-9 * max(area, 1.0):
+        if abs(face.Area - area) > 1e-7 * max(area, 1.0):  # OCC integrates areas to ~1e-8 relative
             raise CitySeamError(f"footprint {fp.key}: OpenCASCADE face area {face.Area} m^2 differs from the "
                                 f"polygon area {area} m^2 (rings crossing or holes outside the shell)")
         u0, _, v0, _ = face.ParameterRange
@@ -147,14 +147,9 @@ def prism_solid(fp: Footprint, z0: float = 0.0, check: bool = False):
     return solid
 
 
-def polyhedron_to_solid(poly: Polyhedron):
-    """A ``Part.Solid`` from a closed polyhedron with planar polygon faces (loops as in Polyhedron).
-
-    Every vertex and every undirected edge becomes one OCC vertex / edge shared by the faces
-    using it, so the shell is closed without sewing. Faces are oriented by their outer loop
-    (counter-clockwise seen from outside). Raises CitySeamError when the result is not a valid
-    solid with positive volume.
-    """
+def _occ_faces(poly: Polyhedron):
+    """Part.Face per polyhedron face, sharing one OCC vertex/edge per polyhedron vertex/edge,
+    each oriented by its outer loop (counter-clockwise seen from outside)."""
     from .occ import part
 
     Part = part()
@@ -176,22 +171,43 @@ def polyhedron_to_solid(poly: Polyhedron):
         return e
 
     faces = []
+    for face in poly.faces:
+        wires = []
+        for loop in face:
+            loop = [int(i) for i in loop]
+            wires.append(Part.Wire([edge(loop[k], loop[(k + 1) % len(loop)]) for k in range(len(loop))]))
+        f = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
+        n = face_normal(V[np.asarray(face[0], dtype=np.int64)])
+        u0, _, v0, _ = f.ParameterRange
+        fn = f.normalAt(u0, v0)
+        if fn.x * n[0] + fn.y * n[1] + fn.z * n[2] < 0:
+            f.reverse()
+        faces.append(f)
+    return faces
+
+
+def polyhedron_faces(poly: Polyhedron) -> list:
+    """The polyhedron's faces as Part.Face objects with shared edges (no solid is made)."""
     try:
-        for fi, face in enumerate(poly.faces):
-            wires = []
-            for loop in face:
-                loop = [int(i) for i in loop]
-                wires.append(Part.Wire([edge(loop[k], loop[(k + 1) % len(loop)]) for k in range(len(loop))]))
-            f = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
-            n = face_normal(V[np.asarray(face[0], dtype=np.int64)])
-            u0, _, v0, _ = f.ParameterRange
-            fn = f.normalAt(u0, v0)
-            if fn.x * n[0] + fn.y * n[1] + fn.z * n[2] < 0:
-                f.reverse()
-            faces.append(f)
+        return _occ_faces(poly)
+    except Exception as exc:
+        raise CitySeamError(f"polyhedron with {len(poly.faces)} faces: OpenCASCADE cannot build its faces: {exc}") from exc
+
+
+def polyhedron_to_solid(poly: Polyhedron):
+    """A ``Part.Solid`` from a closed polyhedron with planar polygon faces (loops as in Polyhedron).
+
+    Every vertex and every undirected edge becomes one OCC vertex / edge shared by the faces
+    using it, so the shell is closed without sewing. Faces are oriented by their outer loop
+    (counter-clockwise seen from outside). Raises CitySeamError when the result is not a valid
+    solid with positive volume.
+    """
+    from .occ import part
+
+    Part = part()
+    faces = polyhedron_faces(poly)
+    try:
         solid = Part.Solid(Part.Shell(faces))
-    except CitySeamError:
-        raise
     except Exception as exc:
         raise CitySeamError(f"polyhedron with {len(poly.faces)} faces: OpenCASCADE cannot build a solid: {exc}") from exc
     if solid.Volume < 0:

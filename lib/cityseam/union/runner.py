@@ -47,7 +47,8 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
 
     Returns (buildings in cluster order, report) with report = {"engine", "count" (buildings),
     "clusters", "failed_clusters" (cluster ids), "failures" ([{"cluster", "members", "reason"}]),
-    "volume_m3", "area_m2" (boundary surface area), "separate_solids"}.
+    "volume_m3", "area_m2" (boundary surface area), "notes" ([{"building", "note"}]: separate solids,
+    filled voids, fallbacks), "solids" (closed solids in all buildings)}.
     Raises KeyError for an unknown engine name and Cancelled when ``cancel`` is set.
     """
     from . import UnionFailed, get_engine
@@ -83,6 +84,7 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
         "failures": failures,
         "volume_m3": float(sum(b.volume for b in buildings)),
         "area_m2": float(sum(b.area for b in buildings)),
-        "separate_solids": int(sum(len(b.shape.Solids) if b.shape is not None else len(b.polyhedra) for b in buildings)),
+        "notes": [{"building": b.bid, "note": n} for b in buildings for n in b.notes],
+        "solids": int(sum(len(b.shape.Solids) if b.shape is not None else len(b.polyhedra) for b in buildings)),
     }
     return buildings, report
