@@ -454,8 +454,11 @@ def _repair_polygon(shell: np.ndarray, holes: list[np.ndarray], tol: Tolerances,
     return parts
 
 
-def polygon_rings(polys) -> list[tuple[np.ndarray, list[np.ndarray]]]:
-    """(shell (n,2) open CCW, [holes (k,2) open CW]) of each shapely polygon (vectorized)."""
+def polygon_rings(polys, tol: Optional[Tolerances] = None) -> list[tuple[np.ndarray, list[np.ndarray]]]:
+    """(shell (n,2) open CCW, [holes (k,2) open CW]) of each shapely polygon (vectorized).
+
+    With ``tol`` the coordinates are snapped to its grid.
+    """
     import shapely
 
     polys = np.asarray(polys, dtype=object)
@@ -463,6 +466,8 @@ def polygon_rings(polys) -> list[tuple[np.ndarray, list[np.ndarray]]]:
         return []
     ext = shapely.get_exterior_ring(polys)
     xy, idx = shapely.get_coordinates(ext, return_index=True)
+    if tol is not None:
+        xy = tol.snap(xy)
     cuts = np.flatnonzero(np.diff(idx)) + 1
     shells = np.split(xy, cuts)
     ccw = shapely.is_ccw(ext)
@@ -476,6 +481,8 @@ def polygon_rings(polys) -> list[tuple[np.ndarray, list[np.ndarray]]]:
         for i in range(int(nint[j])):
             ring = shapely.get_interior_ring(polys[j], i)
             h = shapely.get_coordinates(ring)[:-1]
+            if tol is not None:
+                h = tol.snap(h)
             holes.append(h[::-1].copy() if shapely.is_ccw(ring) else h)
         out.append((sh, holes))
     return out
@@ -565,9 +572,6 @@ def _geometries(works: list[_Work], origin: np.ndarray, tol: Tolerances) -> None
         rings_in = _polygon_rings(w)
         if rings_in is None:
             continue
-        if any(not np.isfinite(r).all() for rings in rings_in for r in rings):
-            w.rec.reject(X_NONFINITE)
-            continue
         for pi, rings in enumerate(rings_in):
             for ri, r in enumerate(rings):
                 arrays.append(r)
@@ -579,6 +583,21 @@ def _geometries(works: list[_Work], origin: np.ndarray, tol: Tolerances) -> None
     starts = np.zeros(len(lens), dtype=np.int64)
     starts[1:] = np.cumsum(lens)[:-1]
     coords = tol.snap(np.concatenate(arrays) - origin)
+    finite = np.isfinite(coords).all(axis=1)
+    if not finite.all():  # reject the features with a non-finite vertex, drop their rings
+        bad_ring = np.bincount(np.repeat(np.arange(len(lens)), lens)[~finite], minlength=len(lens)) > 0
+        bad_works = {meta[k][0] for k in np.flatnonzero(bad_ring)}
+        for wi in sorted(bad_works):
+            works[wi].rec.reject(X_NONFINITE)
+        keep = [k for k, m in enumerate(meta) if m[0] not in bad_works]
+        if not keep:
+            return
+        arrays = [arrays[k] for k in keep]
+        meta = [meta[k] for k in keep]
+        lens = lens[keep]
+        starts = np.zeros(len(lens), dtype=np.int64)
+        starts[1:] = np.cumsum(lens)[:-1]
+        coords = tol.snap(np.concatenate(arrays) - origin)
     big = lens >= 4
     clean = np.zeros(len(lens), bool)
     area = np.zeros(len(lens))
@@ -812,12 +831,12 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
                 g["crs"] = crs_member
             w.rec.geometry = g
         elif not w.represented:
-            taken.extend((w, k, p) for k, p in enumerate(w.polys))
-    rings = polygon_rings([p for _, _, p in taken])
+            for k, p in enumerate(w.polys):
+                taken.append((w, k, p))
+    rings = polygon_rings([p for _, _, p in taken], tol)
     for (w, k, _), (shell, holes) in zip(taken, rings):
-        footprints.append(Footprint(fid=w.rec.fid, building_id=w.building_id, shell=tol.snap(shell),
-                                    holes=[tol.snap(h) for h in holes], base=float(w.base),
-                                    top=float(w.top), part=k))
+        footprints.append(Footprint(fid=w.rec.fid, building_id=w.building_id, shell=shell, holes=holes,
+                                    base=float(w.base), top=float(w.top), part=k))
     progress("validating footprints", 1.0)
     return FootprintSet(frame=rr.frame, footprints=footprints, records=[w.rec for w in works], source=rr.source,
                         source_crs=rr.source_crs, source_crs_wkt=rr.source_crs_wkt, driver=rr.driver,

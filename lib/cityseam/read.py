@@ -118,8 +118,8 @@ def signed_area(ring: np.ndarray) -> float:
     """Signed shoelace area (m^2, or the CRS's units) of a ring (n,2), closed or open; > 0 when CCW."""
     if len(ring) < 3:
         return 0.0
-    x, y = ring[:, 0] - ring[0, 0], ring[:, 1] - ring[0, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    x, y = ring[:, 0] - ring[0, 0], ring[:, 1] - ring[0, 1]  # relative to vertex 0: its closing terms vanish
+    return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1]))
 
 
 def _srs_from_text(text: str, what: str):
@@ -243,37 +243,40 @@ def _contains_ring(outer: np.ndarray, inner: np.ndarray) -> bool:
 
 
 def group_rings(rings: list[np.ndarray], outer_cw: bool = True) -> tuple[list[list[np.ndarray]], bool]:
-    """Group the rings of one shapefile record into polygons by orientation and containment.
+    """Group the rings of one shapefile record into polygons by nesting, checking the orientation.
 
-    rings: (n,2) arrays. outer_cw: the format's convention (shapefile: outer rings clockwise).
-    Returns (polygons as [shell, hole, ...] lists, fixed) where ``fixed`` says a ring had to be
-    re-oriented: a record with no outer-oriented ring at all is flipped as a whole; a hole-oriented
-    ring inside no outer ring becomes an outer ring.
+    rings: (n,2) arrays. outer_cw: the format's convention (shapefile: outer rings clockwise, holes
+    counter-clockwise). A ring inside an even number of other rings is an outer ring, inside an odd
+    number a hole of the smallest ring containing it (GDAL's reading too). Returns (polygons as
+    [shell, hole, ...] lists, fixed): ``fixed`` says some ring's orientation disagreed with its role.
     """
     if not rings:
         return [], False
     sign = -1.0 if outer_cw else 1.0
-    areas = [signed_area(r) * sign for r in rings]  # > 0: outer by the convention
-    fixed = False
-    if all(a < 0 for a in areas):
-        areas = [-a for a in areas]
-        fixed = True
+    outer_by_orientation = [signed_area(r) * sign >= 0 for r in rings]
     if len(rings) == 1:
-        return [[rings[0]]], fixed
-    shells = [i for i, a in enumerate(areas) if a >= 0]
-    groups = {i: [rings[i]] for i in shells}
-    for j, a in enumerate(areas):
-        if a >= 0:
-            continue
-        best, best_area = None, math.inf
-        for i in shells:
-            if abs(areas[i]) < best_area and abs(areas[i]) > abs(a) and _contains_ring(rings[i], rings[j]):
-                best, best_area = i, abs(areas[i])
-        if best is None:
+        return [[rings[0]]], not outer_by_orientation[0]
+    n = len(rings)
+    size = [abs(signed_area(r)) for r in rings]
+    lo = [r.min(axis=0) if len(r) else np.zeros(2) for r in rings]
+    hi = [r.max(axis=0) if len(r) else np.zeros(2) for r in rings]
+    order = sorted(range(n), key=lambda i: -size[i])
+    parent: list[Optional[int]] = [None] * n
+    depth = [0] * n
+    for pos, j in enumerate(order):
+        for i in order[:pos]:  # larger rings first: the last container found is the smallest
+            if size[i] > size[j] and np.all(lo[i] <= lo[j]) and np.all(hi[j] <= hi[i]) \
+                    and _contains_ring(rings[i], rings[j]):
+                parent[j] = i
+        depth[j] = 0 if parent[j] is None else depth[parent[j]] + 1
+    groups: dict[int, list[np.ndarray]] = {}
+    for j in order:
+        if depth[j] % 2 == 0:
             groups[j] = [rings[j]]
-            fixed = True
-        else:
-            groups[best].append(rings[j])
+    for j in order:
+        if depth[j] % 2 == 1:
+            groups[parent[j]].append(rings[j])
+    fixed = any(outer_by_orientation[i] != (depth[i] % 2 == 0) for i in range(n))
     return [groups[i] for i in sorted(groups)], fixed
 
 

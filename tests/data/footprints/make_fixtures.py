@@ -180,7 +180,7 @@ def write_osm():
         ways.append((wid, [node(i, j) for i, j in ij], tags))
 
     # building 1: 4 x 2 cells; parts: left half (levels 3), right half starts at level 2 (levels 5)
-    way(1, [(0, 0), (4, 0), (4, 2), (0, 2), (0, 0)], {"building": "yes", "building:levels": "3"})
+    way(1, [(0, 0), (4, 0), (4, 2), (0, 2), (0, 0)], {"building": "yes", "height": "12"})
     way(2, [(0, 0), (2, 0), (2, 2), (0, 2), (0, 0)], {"building:part": "yes", "building:levels": "3"})
     way(3, [(2, 0), (4, 0), (4, 2), (2, 2), (2, 0)],
         {"building:part": "yes", "building:levels": "5", "building:min_level": "2"})
