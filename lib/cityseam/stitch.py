@@ -270,8 +270,12 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             curves[ci].on_ground = True
         return ci, a == key[0]
 
-    for b in buildings:
+    prepared = [_prepare(b, tol) for b in buildings]
+    excluded = _touching(buildings, prepared, tol)
+    for b, (per_poly, bottoms, fp_geom) in zip(buildings, prepared):
         check_cancel()
+        if b.bid in excluded:
+            continue
         name = patch_word(b.bid)
         k = 1
         while name in used_names:
@@ -280,21 +284,6 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         used_names.add(name)
         patch_id = len(patch_names)
         patch_names.append(name)
-
-        # bottom faces: horizontal at z = 0, facing down
-        per_poly = []
-        bottoms = []
-        for poly in b.polyhedra:
-            V = np.asarray(poly.vertices, float)
-            is_bottom = []
-            for face in poly.faces:
-                idx = np.concatenate([np.asarray(l) for l in face])
-                flat0 = bool(np.all(np.abs(V[idx, 2]) <= tol.precision))
-                is_bottom.append(flat0 and face_normal(V[np.asarray(face[0])])[2] < -0.5)
-                if is_bottom[-1]:
-                    bottoms.append([V[np.asarray(l)] for l in face])
-            per_poly.append((poly, V, is_bottom))
-        fp_geom = _footprint_polygon(b, bottoms)
         if not bpoly.contains(fp_geom):
             raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
                                 f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
@@ -444,6 +433,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         "buildings": len(buildings),
         "ground_reference": how,
         "lifted": lifted,
+        "excluded": [{"building": k, "reason": v} for k, v in excluded.items()],
         "seam": stats,
         "notes": notes,
         "timings": {k: round(v, 3) for k, v in timings.items()},
@@ -490,20 +480,32 @@ def _curve_xyz(c: _Curve, X: np.ndarray, t: np.ndarray, ground) -> np.ndarray:
 
 def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed."""
-    for c in curves:
-        A, B = X[c.a], X[c.b]
-        L = float(np.linalg.norm(B - A))
-        m = max(3, min(400, int(L / max(size.near / 4, 1e-6)) + 1))
-        s = np.linspace(0, 1, m)
-        h = size(A[None, :] * (1 - s[:, None]) + B[None, :] * s[:, None])
-        dens = L / np.maximum(h, 1e-9)
-        cum = np.concatenate([[0.0], np.cumsum(0.5 * (dens[1:] + dens[:-1]) * np.diff(s))])
+    if not curves:
+        return
+    A = X[[c.a for c in curves]]
+    B = X[[c.b for c in curves]]
+    L = np.linalg.norm(B - A, axis=1)
+    m = np.clip((L / max(size.near / 4, 1e-6)).astype(np.int64) + 1, 3, 400)
+    off = np.concatenate([[0], np.cumsum(m)])
+    cid = np.repeat(np.arange(len(curves)), m)
+    s = (np.arange(off[-1]) - off[cid]) / (m[cid] - 1)
+    h = size(A[cid] * (1 - s[:, None]) + B[cid] * s[:, None])
+    dens = L[cid] / np.maximum(h, 1e-9)
+    for k, c in enumerate(curves):
+        sk, dk = s[off[k]:off[k + 1]], dens[off[k]:off[k + 1]]
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (dk[1:] + dk[:-1]) * np.diff(sk))])
         n = int(max(1, round(cum[-1])))
         if n <= 1:
             continue
-        t = np.interp(np.arange(1, n) * cum[-1] / n, cum, s)
-        c.t = t
-        c.ids = P.add(_curve_xyz(c, X, t, ground))
+        c.t = np.interp(np.arange(1, n) * cum[-1] / n, cum, sk)
+    todo = [c for c in curves if len(c.t)]
+    if todo:
+        pts = np.concatenate([_curve_xyz(c, X, c.t, ground) for c in todo])
+        ids = P.add(pts)
+        k = 0
+        for c in todo:
+            c.ids = ids[k:k + len(c.t)]
+            k += len(c.t)
 
 
 def _curve_chain(c: _Curve, forward: bool) -> np.ndarray:
@@ -625,6 +627,61 @@ def _earcut(uv_in, segs, dom):
     ends = np.cumsum([len(l) for l in loops]).astype(np.uint32)
     tri = np.asarray(earcut.triangulate_float64(uv_in[idx], ends), dtype=np.int64).reshape(-1, 3)
     return uv_in.copy(), idx[tri]
+
+
+def _prepare(b: Building, tol: Tolerances):
+    """(per polyhedron (poly, vertices, is_bottom per face), bottom faces as 3D loops, footprint)."""
+    per_poly = []
+    bottoms = []
+    for poly in b.polyhedra:
+        V = np.asarray(poly.vertices, float)
+        is_bottom = []
+        for face in poly.faces:
+            idx = np.concatenate([np.asarray(l) for l in face])
+            flat0 = bool(np.all(np.abs(V[idx, 2]) <= tol.precision))
+            is_bottom.append(flat0 and face_normal(V[np.asarray(face[0])])[2] < -0.5)
+            if is_bottom[-1]:
+                bottoms.append([V[np.asarray(l)] for l in face])
+        per_poly.append((poly, V, is_bottom))
+    return per_poly, bottoms, _footprint_polygon(b, bottoms)
+
+
+def _touching(buildings, prepared, tol: Tolerances) -> dict[str, str]:
+    """Buildings whose ground footprints share more than a point with another building's.
+
+    Separate buildings must not touch (touching prisms are one cluster, united); when a union
+    failed, the runner keeps the members as separate touching solids, which cannot be stitched
+    into one manifold surface. Greedily keeps the largest of each touching group and returns
+    {excluded building id: reason}.
+    """
+    import shapely
+
+    geoms = [p[2] if p[1] else None for p in prepared]
+    idx = [i for i, g in enumerate(geoms) if g is not None and not g.is_empty]
+    if len(idx) < 2:
+        return {}
+    tree = shapely.STRtree([geoms[i] for i in idx])
+    pairs = tree.query([geoms[i] for i in idx], predicate="intersects")
+    touch: dict[int, set] = {}
+    for a, b in zip(*pairs):
+        if a >= b:
+            continue
+        ia, ib = idx[a], idx[b]
+        inter = geoms[ia].intersection(geoms[ib])
+        if inter.area > 0 or inter.length > tol.min_edge:
+            touch.setdefault(ia, set()).add(ib)
+            touch.setdefault(ib, set()).add(ia)
+    out: dict[str, str] = {}
+    kept: set[int] = set()
+    for i in sorted(touch, key=lambda i: -geoms[i].area):
+        hit = touch[i] & kept
+        if hit:
+            other = buildings[min(hit)].bid
+            out[buildings[i].bid] = (f"its footprint touches or overlaps building {other} (their union failed); "
+                                     f"left out of the seamless surface")
+        else:
+            kept.add(i)
+    return out
 
 
 def _needed_lift(per_poly, ground, z0, res, clear, tol: Tolerances) -> float:
@@ -763,23 +820,25 @@ def _split_t_junctions(tri, gid, curves, dom, stats):
                 wanted[ci] = c
     if not wanted:
         return tri
-    have = gid[gid >= 0]
-    missing = set()
-    for c in wanted.values():
-        m = set(c.ids.tolist()) - set(have.tolist())
-        missing |= m
-    if not missing:
+    have = set(gid[gid >= 0].tolist())
+    short = {ci: c for ci, c in wanted.items() if any(g not in have for g in c.ids.tolist())}
+    if not short:
         return tri
-    # position of every curve point along its curve
-    where = {}
-    for ci, c in wanted.items():
+    missing = {g for c in short.values() for g in c.ids.tolist() if g not in have}
+    # position of every point of those curves along its curve
+    where: dict[int, list] = {}
+    for ci, c in short.items():
         allid = np.concatenate([[c.a], c.ids, [c.b]])
         allt = np.concatenate([[0.0], c.t, [1.0]])
         for g, t in zip(allid.tolist(), allt.tolist()):
             where.setdefault(g, []).append((ci, t))
-    out = []
+    keys = np.fromiter(where.keys(), dtype=np.int64)
+    cand = np.isin(gid[tri], keys).sum(axis=1) >= 2
+    wanted = short
+    out = [tri[~cand]]
+    extra = []
     changed = 0
-    for t3 in tri:
+    for t3 in tri[cand]:
         g3 = gid[t3]
         done = False
         for k in range(3):
@@ -799,16 +858,17 @@ def _split_t_junctions(tri, gid, curves, dom, stats):
                 inner.sort(reverse=ta > tb)
                 chain = [a] + [-g - 1 for _, g in inner] + [b]
                 for i in range(len(chain) - 1):
-                    out.append([chain[i], chain[i + 1], c_])
+                    extra.append([chain[i], chain[i + 1], c_])
                 done = True
                 changed += len(inner)
                 break
             if done:
                 break
         if not done:
-            out.append(list(t3))
+            extra.append(list(t3))
     stats["split_triangles"] += changed
-    return np.array(out, dtype=np.int64)
+    out.append(np.array(extra, dtype=np.int64).reshape(-1, 3))
+    return np.concatenate(out).astype(np.int64)
 
 
 def _orient(V, F, Pt, domains, counts):
