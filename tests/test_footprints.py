@@ -113,7 +113,7 @@ def test_rules_exact_geometry(rules_set):
     assert area(by["small_hole"][0]) == pytest.approx(100.0, abs=1e-9) and by["small_hole"][0].holes == []
     assert len(by["short_edge"][0].shell) == 4 and len(by["repeated_vertex"][0].shell) == 4
     assert len(by["unclosed_ring"][0].shell) == 4 and area(by["unclosed_ring"][0]) == 100.0
-    assert area(by["cw_shell"][0]) == 100.0 and area(by["closed_line"][0]) == 100.0
+    assert area(by["cw_shell"][0]) == 100.0 and area(by["closed_line"][0]) == 100.0  # re-oriented CCW
     # local frame: origin (500000, 5000000); feature k sits at x = 100 k
     assert sp.shell[:, 0].min() == pytest.approx(100.0 * k)
     # building_id_field groups polygons
@@ -219,9 +219,19 @@ def test_rejected_geojson_round_trip(rules_set, tmp_path):
     assert got[rec_by_name(rules_set)["open_line"].fid].GetGeometryRef().GetGeometryName() == "LINESTRING"
 
 
+def test_rfc7946_orientation_is_checked():
+    fs = load(os.path.join(FIX, "lonlat.geojson"), height_field="h")
+    assert [(r.status, r.reasons) for r in fs.records] == [
+        (USED, []), (USED, []), (REPAIRED, ["ring orientation fixed"])]
+    check_invariants(fs)
+    # same true size whatever the orientation: 0.0001 deg squares at the same latitude
+    areas = [area(f) for f in fs.footprints]
+    assert areas[0] == pytest.approx(areas[2], rel=1e-4) and 95 < areas[0] < 110
+
+
 def test_rejected_geojson_from_lonlat_keeps_source_crs(tmp_path):
     fs = load(os.path.join(FIX, "lonlat.geojson"), height_field="h", clip=[0, 0, 1, 1])
-    assert [r.status for r in fs.records] == [REJECTED, REJECTED]
+    assert [r.status for r in fs.records] == [REJECTED] * 3
     path = str(tmp_path / "rejected.geojson")
     write_rejected_geojson(fs.records, path)
     doc = json.load(open(path))

@@ -166,6 +166,36 @@ def test_project_crs_overrides_and_must_be_metric_projected():
         read(os.path.join(FIX, "lonlat.geojson"), project_crs="EPSG:999999", height_field="h")
 
 
+@pytest.mark.parametrize("epsg, scale", [(3857, 1.0), (2249, 0.3048006096)])
+def test_mercator_and_feet_sources_go_to_utm(tmp_path, epsg, scale):
+    """Web Mercator metres are 1/cos(lat) too long and feet are not metres: both go to UTM."""
+    from osgeo import ogr, osr
+
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(epsg)
+    srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    wgs = osr.SpatialReference()
+    wgs.ImportFromEPSG(4326)
+    wgs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    x, y, _ = osr.CoordinateTransformation(wgs, srs).TransformPoint(-71.06, 42.36)  # Boston
+    path = str(tmp_path / "f.gpkg")
+    ds = ogr.GetDriverByName("GPKG").CreateDataSource(path)
+    lyr = ds.CreateLayer("b", srs, ogr.wkbPolygon)
+    f = ogr.Feature(lyr.GetLayerDefn())
+    d = 100.0
+    f.SetGeometry(ogr.CreateGeometryFromWkt(f"POLYGON (({x} {y},{x + d} {y},{x + d} {y + d},{x} {y + d},{x} {y}))"))
+    lyr.CreateFeature(f)
+    ds = None
+    rr = read(path, default_height=5.0)
+    assert rr.frame.epsg == 32619 and rr.reprojected
+    ring = rr.raw[0].rings[0][0]
+    side = np.linalg.norm(ring[1] - ring[0])
+    if epsg == 3857:
+        assert side == pytest.approx(d * math.cos(math.radians(42.36)), rel=2e-3)
+    else:
+        assert side == pytest.approx(d * scale, rel=2e-3)
+
+
 def test_utm_zone_numbers():
     assert utm_epsg(24.94, 60.17) == 32635
     assert utm_epsg(18.42, -33.92) == 32734

@@ -7,8 +7,9 @@ Readers:
   counter-clockwise, each hole inside its outer ring); a ring that breaks it is re-oriented and
   the feature gets the note ``ring orientation fixed``.
 * everything else through GDAL/OGR (GeoJSON, GeoPackage, FlatGeobuf, GML, KML, OSM PBF/XML, ...).
-  GeoJSON defines an orientation too (RFC 7946: outer counter-clockwise, holes clockwise) and is
-  checked the same way; formats without a convention (GeoPackage, OSM) are re-oriented silently.
+  RFC 7946 GeoJSON (lon/lat) defines an orientation too (outer counter-clockwise, holes clockwise)
+  and is checked the same way; sources without a convention (GeoPackage, OSM, GeoJSON 2008 with a
+  projected ``crs``) are re-oriented silently.
 * OSM (``.osm``/``.osm.pbf``) with CitySeam's ``osmconf.ini`` (closed ``building:part`` ways are
   areas). Tags outside the fixed columns arrive in ``other_tags`` (hstore); they are parsed and
   exposed as ordinary attributes, so ``height``, ``min_height``, ``building:levels`` and
@@ -21,7 +22,8 @@ without a CRS and without an assignment is an error; a source whose CRS contradi
 assignment is an error too). Target CRS: ``[project] crs`` if given, else the source CRS when it
 is projected in metres, else the UTM zone (WGS 84, EPSG:326xx north / 327xx south) of the data's
 centre. Coordinates are transformed with OSR in traditional GIS order (x = easting/longitude).
-Geographic coordinates are never used as geometry.
+Geographic coordinates are never used as geometry. A Mercator source (e.g. Web Mercator EPSG:3857,
+whose lengths are 1/cos(latitude) too long) or one in feet also goes to the UTM zone.
 
 The local frame: :class:`cityseam.model.Frame` with ``origin`` = the lower-left corner of the data's
 bounding box (target CRS) rounded down to a multiple of 100 m; the later stages subtract it so that
@@ -45,7 +47,8 @@ log = logging.getLogger(__name__)
 
 OSMCONF = os.path.join(os.path.dirname(os.path.abspath(__file__)), "osmconf.ini")
 ORIGIN_STEP = 100.0  # m: the local origin is the data's lower-left corner rounded down to this
-OSM_FILTER = "building IS NOT NULL OR \"building:part\" IS NOT NULL"
+OSM_FILTER = ("(building IS NOT NULL AND building <> 'no') OR "
+              "(\"building:part\" IS NOT NULL AND \"building:part\" <> 'no')")
 
 # The reader's remarks on a feature, turned into repair reasons by the footprints module.
 NOTE_ORIENTATION = "ring orientation fixed"
@@ -157,6 +160,16 @@ def crs_label(srs) -> str:
 
 def _is_metric_projected(srs) -> bool:
     return bool(srs.IsProjected()) and abs(srs.GetLinearUnits() - 1.0) < 1e-12
+
+
+def _is_mercator(srs) -> bool:
+    """Normal-aspect Mercator (incl. Web Mercator EPSG:3857): metres on paper, scale 1/cos(lat) in fact."""
+    return (srs.GetAttrValue("PROJECTION") or "").lower().startswith(("mercator", "popular_visualisation"))
+
+
+def _source_is_good_target(srs) -> bool:
+    """A projected source CRS in metres that is not a Mercator (whose scale error is ~30 % at 40 deg)."""
+    return _is_metric_projected(srs) and not _is_mercator(srs)
 
 
 def utm_epsg(lon: float, lat: float) -> int:
@@ -533,7 +546,9 @@ def _read_ogr(path: str, cfg_fp: dict, progress):
             raise CitySeamError(f"{path}: GDAL cannot open it as a vector source ({err or 'unknown format'})")
         driver = ds.GetDriver().ShortName
         osm = driver == "OSM"
-        geojson = driver in ("GeoJSON", "GeoJSONSeq")
+        # RFC 7946 (WGS 84 lon/lat) defines ring orientation; GeoJSON 2008 (with a projected crs) does not
+        srs0 = None if osm else _choose_layer(ds, path, cfg_fp.get("layer") or "").GetSpatialRef()
+        geojson = driver in ("GeoJSON", "GeoJSONSeq") and (srs0 is None or bool(srs0.IsGeographic()))
         layers: list = []
         if osm:
             wanted = cfg_fp.get("layer") or ""
@@ -639,7 +654,7 @@ def read_features(cfg_fp: dict, project: dict, tol: Tolerances, progress=no_prog
         if not _is_metric_projected(target):
             raise CitySeamError(f"[project] crs = {wanted!r}: must be a projected CRS in metres "
                                 f"(e.g. a UTM zone); {crs_label(target)} is not")
-    elif _is_metric_projected(srs):
+    elif _source_is_good_target(srs):
         target = srs
     else:
         if not finite.any():

@@ -6,10 +6,12 @@ rules.geojson  one feature per validation rule, in EPSG:32633 (metres), each 10 
                100 m apart from the next (feature k at x = X0 + 100 k); property ``name`` says which
                rule it exercises, ``expect`` the status, ``reason`` the expected reason code, ``h`` the
                height, ``base`` the base. Areas are exact on paper (see tests/test_footprints.py).
-lonlat.geojson two squares in WGS 84 lon/lat (RFC 7946, no crs member) in Cape Town (UTM 34S).
+lonlat.geojson three squares in WGS 84 lon/lat (RFC 7946, no crs member) in Cape Town (UTM 34S);
+               the third is clockwise (against RFC 7946).
 shp_*.shp      shapefiles written with pyshp: rings in the shapefile convention and against it.
 parts.osm      an OSM XML city block: a building outline with two building:part ways (one starting
-               at level 2), a free-standing building, and an unclosed building way.
+               at level 2), a free-standing building, an unclosed building way, and two areas that
+               are not buildings (building=no, a park).
 """
 from __future__ import annotations
 
@@ -56,7 +58,9 @@ def rules():
                                               [0, 0]]]})
     add("bowtie", "repaired", "self-intersection repaired",
         {"type": "Polygon", "coordinates": [[[0, 0], [10, 10], [10, 0], [0, 10], [0, 0]]]})
-    add("cw_shell", "repaired", "ring orientation fixed", {"type": "Polygon", "coordinates": [sq(0, 0, ccw=False)]})
+    # GeoJSON 2008 with a projected crs has no orientation rule: a CW shell is re-oriented silently
+    # (RFC 7946 lon/lat GeoJSON has one: see lonlat.geojson)
+    add("cw_shell", "used", "", {"type": "Polygon", "coordinates": [sq(0, 0, ccw=False)]})
     add("hole_outside", "repaired", "hole outside shell removed",
         {"type": "Polygon", "coordinates": [sq(0, 0), sq(20, 0, 2, ccw=False)]})
     add("small_hole", "repaired", "small hole removed",
@@ -115,7 +119,9 @@ def write_lonlat():
 
     feats = [{"type": "Feature", "properties": {"h": 9}, "geometry": {"type": "Polygon", "coordinates": [ll(18.42, -33.92)]}},
              {"type": "Feature", "properties": {"h": 6},
-              "geometry": {"type": "Polygon", "coordinates": [ll(18.4203, -33.92)]}}]
+              "geometry": {"type": "Polygon", "coordinates": [ll(18.4203, -33.92)]}},
+             {"type": "Feature", "properties": {"h": 4},  # clockwise: against RFC 7946
+              "geometry": {"type": "Polygon", "coordinates": [ll(18.4206, -33.92)[::-1]]}}]
     with open(os.path.join(HERE, "lonlat.geojson"), "w") as fh:
         json.dump({"type": "FeatureCollection", "features": feats}, fh)
 
@@ -188,6 +194,9 @@ def write_osm():
     way(4, [(6, 0), (8, 0), (8, 2), (6, 2), (6, 0)], {"building": "yes", "height": "15 m"})
     # way 5: a building outline that does not close
     way(5, [(10, 0), (12, 0), (12, 2), (10, 2)], {"building": "yes", "height": "9"})
+    # way 6: building=no (not a building) and way 7: a park: neither is a footprint
+    way(6, [(14, 0), (16, 0), (16, 2), (14, 2), (14, 0)], {"building": "no", "amenity": "shelter"})
+    way(7, [(0, 4), (16, 4), (16, 8), (0, 8), (0, 4)], {"leisure": "park"})
     lines = ["<?xml version='1.0' encoding='UTF-8'?>", "<osm version='0.6' generator='make_fixtures.py'>"]
     for nid, (lon, lat) in sorted(nodes.items()):
         lines.append(f"  <node id='{nid}' version='1' lat='{lat:.7f}' lon='{lon:.7f}'/>")
