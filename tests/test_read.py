@@ -9,7 +9,7 @@ import shapefile
 from conftest import DATA, OKC_SHP
 from cityseam import config
 from cityseam.model import CitySeamError
-from cityseam.read import group_rings, parse_hstore, read_features, signed_area, utm_epsg
+from cityseam.read import group_rings, parse_hstore, read_features, signed_area, source_fields, utm_epsg
 from cityseam.tolerances import Tolerances
 
 FIX = os.path.join(DATA, "footprints")
@@ -276,6 +276,20 @@ def test_osm_fixture_reads_the_unclosed_way_too():
     assert w5.geom_type == "LineString"
     w3 = next(f for f in rr.raw if f.fid == "way/3")
     assert w3.attributes["building:part"] == "yes" and w3.attributes["building:min_level"] == "2"
+
+
+def test_source_fields_include_osm_tags():
+    names = source_fields(os.path.join(FIX, "parts.osm"))
+    assert {"building", "building:part", "building:levels", "building:min_level", "height"} <= set(names)
+    assert "other_tags" not in names
+    assert source_fields(OKC_SHP) == ["AVGHT_M"]
+
+
+def test_empty_source_is_an_error(tmp_path):
+    path = tmp_path / "empty.geojson"
+    path.write_text('{"type": "FeatureCollection", "features": []}')
+    with pytest.raises(CitySeamError, match="empty.geojson: no features"):
+        read(str(path), height_field="")
 
 
 def test_osm_tag_absent_everywhere(tmp_path):

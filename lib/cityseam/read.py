@@ -625,6 +625,9 @@ def read_features(cfg_fp: dict, project: dict, tol: Tolerances, progress=no_prog
         feats, srs, driver, layers, fields, absent = _read_shapefile(path, cfg_fp, progress)
     else:
         feats, srs, driver, layers, fields, absent, warnings = _read_ogr(path, cfg_fp, progress)
+    if not feats:
+        what = "no building or building:part features" if driver == "OSM" else "no features"
+        raise CitySeamError(f"{path}: {what} in layer(s) {', '.join(layers)}")
     _unique_ids(feats)
 
     # --- source CRS
@@ -718,6 +721,17 @@ def read_features(cfg_fp: dict, project: dict, tol: Tolerances, progress=no_prog
     return ReadResult(frame=frame, raw=raw, source_crs=crs_label(srs), source=path,
                       source_crs_wkt=srs.ExportToWkt(), driver=driver, layers=layers, notes=notes,
                       fields=fields, absent_fields=absent, reprojected=not same, warnings=warnings)
+
+
+def source_fields(path: str, layer: str = "") -> list[str]:
+    """The attribute names a footprint source offers (for OSM: the columns and every tag seen).
+
+    For GUIs and `cityseam check` hints; raises CitySeamError like :func:`read_features`.
+    """
+    cfg = {"path": path, "layer": layer}
+    if path.lower().endswith(".shp"):
+        return _read_shapefile(path, cfg, no_progress)[4]
+    return _read_ogr(path, cfg, no_progress)[4]
 
 
 def _geojson_source(f: _Src) -> Optional[dict]:
