@@ -91,7 +91,7 @@ class NewSite(_Command):
 
 
 def new_site_from_config(path):
-    """Create the site and its footprints and buildings, then run them in the worker."""
+    """Create the site and its footprints and buildings, then run them in the worker (returns its panel)."""
     from cityseam import config as cs_config
     try:
         cs_config.load(path)
@@ -104,8 +104,7 @@ def new_site_from_config(path):
     _run(f"cs_objs = cs_site.load_site(App.getDocument({doc.Name!r}), {path!r}, "
          "stages=('footprints', 'buildings'))")
     buildings = find("buildings", doc)
-    run_in_worker(buildings, "CitySeam: new site")
-    return buildings
+    return run_in_worker(buildings, "CitySeam: new site")
 
 
 def run_in_worker(target, title, force=False):

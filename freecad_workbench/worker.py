@@ -88,6 +88,8 @@ class JobRunner(QtCore.QObject):
         self.thread = None
         self.token = None
         self.target = None
+        self.history = []  # the log lines (kept after the panel is closed)
+        self.outcome = None  # None while pending or running; then True (done) or False (failed/cancelled)
         self._steps = []
         self.t0 = 0.0
         self._last_msg = ""
@@ -95,6 +97,10 @@ class JobRunner(QtCore.QObject):
         self.timer.setInterval(250)
         self.timer.timeout.connect(self._tick)
         widget.cancel_button.clicked.connect(self.cancel)
+
+    def _log(self, text):
+        self.history.append(text)
+        self.widget.append(text)
 
     @property
     def running(self) -> bool:
@@ -104,6 +110,7 @@ class JobRunner(QtCore.QObject):
         """Start the stages ``target`` needs. Returns False (after telling the user) on a config error."""
         if self.running:
             return False
+        self.outcome = None
         self.target = target
         self.widget.log.clear()
         try:
@@ -114,10 +121,10 @@ class JobRunner(QtCore.QObject):
         self.t0 = time.monotonic()
         self._steps = steps
         if not steps:
-            self.widget.append("Everything is up to date; applying.")
+            self._log("Everything is up to date; applying.")
             self._recompute_and_finish()
             return True
-        self.widget.append("Stages to run: " + ", ".join(s.label for s in steps))
+        self._log("Stages to run: " + ", ".join(s.label for s in steps))
         self.token = CancelToken()
         self.thread = _Thread(steps, self.token)
         self.thread.progressed.connect(self._progress)
@@ -134,7 +141,7 @@ class JobRunner(QtCore.QObject):
     def cancel(self):
         if self.token is not None:
             self.token.cancel()
-            self.widget.append("Cancelling at the next checkpoint...")
+            self._log("Cancelling at the next checkpoint...")
             self.widget.cancel_button.setEnabled(False)
 
     def _tick(self):
@@ -145,7 +152,7 @@ class JobRunner(QtCore.QObject):
         self.widget.status.setText(message)
         if message != self._last_msg:
             self._last_msg = message
-            self.widget.append(f"[{time.monotonic() - self.t0:7.1f} s] {message}")
+            self._log(f"[{time.monotonic() - self.t0:7.1f} s] {message}")
 
     def _failed(self, message, details, cancelled):
         self._error = (message, details, cancelled)
@@ -160,7 +167,8 @@ class JobRunner(QtCore.QObject):
             message, details, cancelled = self._error
             if cancelled:
                 self.widget.status.setText("Cancelled.")
-                self.widget.append("Cancelled; the document was not changed.")
+                self._log("Cancelled; the document was not changed.")
+                self.outcome = False
                 if self.on_done:
                     self.on_done(False)
                 return
@@ -183,14 +191,15 @@ class JobRunner(QtCore.QObject):
         self.widget.bar.setValue(1000)
         self._tick()
         self.widget.status.setText(f"Done in {time.monotonic() - self.t0:.1f} s.")
-        self.widget.append("Done.")
+        self._log("Done.")
         self._finish(True)
 
     def _finish(self, ok, message="", details=""):
         if not ok:
             self.widget.status.setText("Failed: " + message.splitlines()[0] if message else "Failed.")
-            self.widget.append(message)
+            self._log(message)
             show_error(message, details)
+        self.outcome = bool(ok)
         if self.on_done:
             self.on_done(ok)
 

@@ -51,9 +51,18 @@ _DIR_KEYS = {("output", "dir")}
 STATUS_GROUP = "Result"
 
 
+# names FreeCAD objects already use, or that the stage objects use for results
+_RESERVED = {"Shape", "Mesh", "FemMesh", "Placement", "Label", "Label2", "Visibility", "Proxy", "Name",
+             "ExpressionEngine", "Status", "Report", "Group", "Outputs", "Volume", "Count", "Area"}
+
+
 def prop_name(section: str, key: str) -> str:
-    """The property name of config key [section] key (height_field -> HeightField)."""
-    return _RENAMES.get((section, key)) or "".join(p[:1].upper() + p[1:] for p in key.split("_"))
+    """The property name of config key [section] key (height_field -> HeightField; [domain] shape ->
+    DomainShape where the plain name is taken by FreeCAD or a result)."""
+    if (section, key) in _RENAMES:
+        return _RENAMES[(section, key)]
+    name = "".join(p[:1].upper() + p[1:] for p in key.split("_"))
+    return section.capitalize() + name if name in _RESERVED else name
 
 
 def prop_type(section: str, key: str, spec) -> str:
@@ -149,6 +158,7 @@ class StageProxy:
     Type = "CitySeam::Stage"
     NOUN = "stage"
     HAS_STAGE = True  # False for the site: it only holds settings
+    RESTORABLE = False  # True: restore() rebuilds the result exactly from the saved geometry
     SECTIONS: tuple = ()  # config sections owned by this object
     LINKS: tuple = ()  # (property, tooltip, required)
     OUTPUTS: tuple = ()  # (type, property, tooltip) read-only results
@@ -181,6 +191,8 @@ class StageProxy:
                 "the stage's report (JSON), shown by CitySeam > Quality report", hidden=True)
         declare(obj, "App::PropertyFloat", "ElapsedSeconds", STATUS_GROUP,
                 "wall time of the last stage run (s)", read_only=True)
+        declare(obj, "App::PropertyString", "Signature", STATUS_GROUP,
+                "hash of the inputs the shown result was made from", hidden=True)
 
     def onDocumentRestored(self, obj):
         self._cache = None
@@ -214,8 +226,12 @@ class StageProxy:
         return [name for name, _doc, req in self.LINKS if req and getattr(obj, name, None) is None]
 
     def step_inputs(self, obj) -> list:
-        """The proxies whose results ``compute`` receives (default: the linked inputs)."""
-        return [up.Proxy if up is not None else None for up in self.upstream(obj)]
+        """The objects whose results ``compute`` receives, in order (default: the linked inputs)."""
+        return self.upstream(obj)
+
+    def restore(self, obj):
+        """Rebuild the library result from the geometry saved in the document (RESTORABLE only)."""
+        raise NotImplementedError
 
     def result(self):
         """The cached library result (None if not computed in this session)."""
@@ -235,9 +251,10 @@ class StageProxy:
         t0 = time.perf_counter()
         try:
             steps = plan(obj)
-            own = [s for s in steps if s.obj is obj]
+            own = [s for s in steps if s.obj.Name == obj.Name]
             run_steps(steps, console_progress(obj.Label), None)
             self.apply(obj, self.result())
+            obj.Signature = self._cache[0] if self._cache else ""
             if own:
                 obj.ElapsedSeconds = round(time.perf_counter() - t0, 3)
             obj.Status = "ok"
@@ -324,19 +341,41 @@ class Step:
 
 
 def plan(obj, force: bool = False) -> list[Step]:
-    """The stages (dependencies first) whose cached result is missing or stale. GUI thread only."""
+    """The stages (dependencies first) that must run so that ``obj`` has a fresh result.
+
+    Demand-driven: a stage whose cached result matches its signature is not run, nor is anything
+    it depends on; a restorable stage (the volume mesh) whose saved geometry matches its inputs
+    is read back from the document instead of being recomputed. GUI thread only.
+    """
     from cityseam import pipeline
 
-    steps = []
-    for o in chain(obj):
+    steps: list[Step] = []
+    seen: set = set()
+
+    def need(o, forced):
+        if o is None or o.Name in seen or not isinstance(getattr(o, "Proxy", None), StageProxy):
+            return
+        seen.add(o.Name)
         p = o.Proxy
         if not p.HAS_STAGE:
-            continue
+            return
         sig = signature(o)
-        if p.cached(sig) and not (force and o is obj):
-            continue
+        if not forced and p.cached(sig):
+            return
+        if not forced and p.RESTORABLE and getattr(o, "Signature", "") == sig:
+            try:
+                p._cache = (sig, p.restore(o))
+                return
+            except Exception as exc:  # fall back to recomputing it
+                FreeCAD.Console.PrintLog(f"CitySeam {o.Label}: not restored ({exc}); recomputing\n")
+        inputs = p.step_inputs(o)
+        for up in inputs:
+            need(up, False)
         cfg = build_config(o)
-        steps.append(Step(o, p, o.Label, cfg, pipeline.tolerances(cfg), sig, p.step_inputs(o)))
+        steps.append(Step(o, p, o.Label, cfg, pipeline.tolerances(cfg), sig,
+                          [up.Proxy if up is not None else None for up in inputs]))
+
+    need(obj, force)
     return steps
 
 

@@ -15,7 +15,7 @@ class ClosureProxy(base.StageProxy):
 
     def compute(self, cfg, tol, inputs, progress, cancel):
         sres, spec = inputs
-        return base.stage_function("stage_close")(cfg, sres["surface"], spec)
+        return base.stage_function("stage_close")(cfg, sres["surface"], spec, tol)
 
     def apply(self, obj, closed):
         facts = meshutil.apply_surface(obj, closed)

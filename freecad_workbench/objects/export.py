@@ -7,7 +7,7 @@ import os
 
 from . import base
 
-NOUN_ORDER = ("footprints", "buildings", "domain", "surface", "closure", "volume_mesh")
+NOUN_ORDER = ("footprints", "buildings", "domain", "surface", "volume_mesh")  # what the writers use
 
 
 class ExportProxy(base.StageProxy):
@@ -20,32 +20,16 @@ class ExportProxy(base.StageProxy):
                ("App::PropertyPath", "WrittenTo", "the output folder of the last export"))
 
     def step_inputs(self, obj):
-        found = {o.Proxy.NOUN: o.Proxy for o in base.chain(obj.Source)} if obj.Source else {}
+        found = {o.Proxy.NOUN: o for o in base.chain(obj.Source)} if obj.Source else {}
         return [found.get(n) for n in NOUN_ORDER]
 
     def compute(self, cfg, tol, inputs, progress, cancel):
-        from cityseam import pipeline
-
         r = dict(zip(NOUN_ORDER, inputs))
-        site = pipeline.Site(cfg=cfg, tol=tol)
-        if r["buildings"] is not None:
-            site.footprints = r["buildings"]["fset"]
-            site.buildings = r["buildings"]["buildings"]
-        elif r["footprints"] is not None:
-            site.footprints = r["footprints"]
-        site.spec = r["domain"]
-        if r["surface"] is not None:
-            site.ground = r["surface"]["ground"]
-            site.surface = r["surface"]["surface"]
-        site.closed = r["closure"]
-        site.vmesh = r["volume_mesh"]
+        site = site_from_results(cfg, tol, r)
         outdir = cfg["output"]["dir"]
         os.makedirs(outdir, exist_ok=True)
-        progress(f"writing to {outdir}", 0.1)
-        if hasattr(pipeline, "stage_export"):
-            paths = pipeline.stage_export(cfg, site, outdir)
-        else:
-            paths = pipeline.stage_export_buildings(cfg, site, outdir)
+        progress(f"writing to {outdir}", 0.05)
+        paths = export_site(cfg, site, outdir, r, progress)
         return {"outdir": outdir, "outputs": [str(p) for p in paths]}
 
     def apply(self, obj, result):
@@ -62,3 +46,60 @@ def make_export(doc, source, seed=None, name: str = "Export"):
     base.add_to_site(obj, base.find_site(source))
     base.attach_view_provider(obj, "export")
     return obj
+
+
+def site_from_results(cfg, tol, r: dict):
+    """A cityseam.pipeline.Site from the stage objects' results ({noun: result})."""
+    from cityseam import pipeline
+
+    site = pipeline.Site(cfg=cfg, tol=tol)
+    if r.get("buildings") is not None:
+        site.footprints = r["buildings"]["fset"]
+        site.buildings = r["buildings"]["buildings"]
+    elif r.get("footprints") is not None:
+        site.footprints = r["footprints"]
+    site.spec = r.get("domain")
+    if r.get("surface") is not None:
+        site.ground = r["surface"]["ground"]
+        site.surface = r["surface"]["surface"]
+    site.closed = r.get("closure")
+    site.vmesh = r.get("volume_mesh")
+    return site
+
+
+def export_site(cfg, site, outdir: str, r: dict, progress) -> list:
+    """The export stage: what `cityseam run` writes for the stages this site has, and report.json."""
+    from cityseam import pipeline
+    from cityseam.report import Report
+
+    if hasattr(pipeline, "stage_export"):
+        return list(pipeline.stage_export(cfg, site, outdir))
+    from cityseam.footprints import write_rejected_geojson
+
+    report = Report(cfg.source, cfg.to_dict())
+    paths = []
+    if site.footprints is not None:
+        report.section("frame", site.footprints.frame.to_dict())
+        report.section("footprints", site.footprints.summary())
+        rejected = os.path.join(outdir, "rejected.geojson")
+        write_rejected_geojson(site.footprints.records, rejected)
+        paths.append(rejected)
+    if site.buildings:
+        report.section("buildings", r["buildings"]["report"] or {})
+        progress("buildings", 0.2)
+        paths += pipeline.stage_export_buildings(cfg, site, outdir)
+    if site.surface is not None:
+        srep = r["surface"]["report"] or {}
+        report.section("surface", srep)
+        progress("surface", 0.4)
+        paths += pipeline.stage_export_surface(cfg, site, outdir, srep, report.data.get("footprints", {}))
+    if site.spec is not None:
+        report.section("domain", site.spec.report())
+    if site.vmesh is not None:
+        report.section("mesh", site.vmesh.report())
+        progress("volume mesh", 0.6)
+        paths += pipeline.stage_export_mesh(cfg, site, outdir)
+    report.add_outputs(paths)
+    report.finish("ok")
+    paths.append(report.write(os.path.join(outdir, "report.json")))
+    return paths

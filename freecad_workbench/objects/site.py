@@ -74,3 +74,38 @@ def load_site(doc=None, config_path: str = "", stages=("footprints", "buildings"
         last = objs.get("volume_mesh") or objs.get("surface") or objs.get("buildings") or fp
         objs["export"] = export.make_export(doc, last, seed=seed)
     return objs
+
+
+def document_from_run(doc, config_path: str, run_result, outdir: str):
+    """Stage objects for a finished ``pipeline.run`` (its results primed, so nothing runs twice).
+
+    run_result: cityseam.pipeline.RunResult. The objects get every property from the config
+    (with [output] dir = ``outdir``), their caches the run's results; recompute only applies them.
+    """
+    from . import base as _base
+
+    s = run_result.site
+    stages = ["footprints", "buildings"]
+    if s.spec is not None:
+        stages.append("domain")
+    if s.surface is not None:
+        stages.append("surface")
+    if s.closed is not None:
+        stages.append("closure")
+    if s.vmesh is not None:
+        stages.append("volume_mesh")
+    objs = load_site(doc, config_path, stages=tuple(stages))
+    objs["site"].OutputDir = outdir
+    rep = run_result.report
+    results = {
+        "footprints": s.footprints,
+        "buildings": {"fset": s.footprints, "buildings": s.buildings, "report": rep.get("buildings", {})},
+        "domain": s.spec,
+        "surface": {"ground": s.ground, "surface": s.surface, "report": rep.get("surface", {}), "spec": s.spec},
+        "closure": s.closed,
+        "volume_mesh": s.vmesh,
+    }
+    for noun, obj in objs.items():
+        if noun in results:
+            obj.Proxy._cache = (_base.signature(obj), results[noun])
+    return objs

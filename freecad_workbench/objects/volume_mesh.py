@@ -37,6 +37,31 @@ def to_fem_mesh(vmesh):
     return fm, groups
 
 
+def from_fem_mesh(fm):
+    """The library VolumeMesh of a FemMesh made by :func:`to_fem_mesh` (after a document reopens)."""
+    from cityseam.domain import patch_type
+    from cityseam.volume_mesh import VolumeMesh
+
+    node_ids = sorted(fm.Nodes)
+    index = {nid: i for i, nid in enumerate(node_ids)}
+    nodes = fm.Nodes
+    points = np.array([[nodes[n].x, nodes[n].y, nodes[n].z] for n in node_ids], dtype=float)
+    tets = np.array([[index[n] for n in fm.getElementNodes(e)] for e in fm.Volumes], dtype=np.int64).reshape(-1, 4)
+    names, bfaces, bpatch = [], [], []
+    for gid in fm.Groups:
+        if fm.getGroupElementType(gid) != "Face":
+            continue
+        names.append(fm.getGroupName(gid))
+        for e in fm.getGroupElements(gid):
+            bfaces.append([index[n] for n in fm.getElementNodes(e)])
+            bpatch.append(len(names) - 1)
+    if not names or not len(tets):
+        raise ValueError("the saved FemMesh has no tetrahedra or no patch groups")
+    return VolumeMesh(points=points, tets=tets, bfaces=np.array(bfaces, dtype=np.int64).reshape(-1, 3),
+                      bpatch=np.array(bpatch, dtype=np.int64), patch_names=names,
+                      patch_types={n: patch_type(n) for n in names})
+
+
 class VolumeMeshProxy(base.StageProxy):
     Type = "CitySeam::VolumeMesh"
     NOUN = "volume_mesh"
@@ -48,6 +73,11 @@ class VolumeMeshProxy(base.StageProxy):
         ("App::PropertyStringList", "PatchNames", "boundary patches"),
         ("App::PropertyIntegerList", "PatchCounts", "boundary faces per patch, in PatchNames order"),
     )
+
+    RESTORABLE = True  # the FemMesh keeps nodes (double precision), tets and patch groups exactly
+
+    def restore(self, obj):
+        return from_fem_mesh(obj.FemMesh)
 
     def compute(self, cfg, tol, inputs, progress, cancel):
         (closed,) = inputs
@@ -64,7 +94,8 @@ class VolumeMeshProxy(base.StageProxy):
         obj.Tetrahedra = int(len(vmesh.tets))
         obj.PatchNames = list(groups)
         obj.PatchCounts = [len(v) for v in groups.values()]
-        rep = dict(getattr(vmesh, "report", None) or {})
+        rep = getattr(vmesh, "report", None)
+        rep = dict((rep() if callable(rep) else rep) or {})
         rep.update({"nodes": obj.Nodes, "tetrahedra": obj.Tetrahedra,
                     "patches": {k: len(v) for k, v in groups.items()}})
         base.set_report(obj, rep)

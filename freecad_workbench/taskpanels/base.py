@@ -144,6 +144,7 @@ class SettingsForm:
     def __init__(self, obj, title, icon, hints=None):
         self.obj = obj
         self.widget = QtGui.QWidget()
+        self.widget.setMinimumWidth(380)  # paths and messages need the room; the dock widens
         self.widget.setWindowTitle(title)
         self.widget.setWindowIcon(QtGui.QIcon(icon))
         outer = QtGui.QVBoxLayout(self.widget)

@@ -1,0 +1,187 @@
+"""Run inside the FreeCAD GUI (under Xvfb) by tests/test_workbench_gui.py.
+
+Activates the workbench, runs its commands on the OKC sample through the worker, opens and
+accepts a task panel, saves screenshots, and writes what it found to $CITYSEAM_GUI_RESULT (JSON).
+Environment: CITYSEAM_GUI_OUT (screenshot folder), CITYSEAM_CONFIG (the OKC config),
+CITYSEAM_GUI_STAGES ("buildings" or "all": how far to go).
+"""
+import json
+import os
+import time
+import traceback
+
+import FreeCAD
+import FreeCADGui
+
+OUT = os.environ["CITYSEAM_GUI_OUT"]
+RESULT = os.environ["CITYSEAM_GUI_RESULT"]
+CONFIG = os.environ["CITYSEAM_CONFIG"]
+STAGES = os.environ.get("CITYSEAM_GUI_STAGES", "buildings")
+result = {"ok": False, "steps": [], "screenshots": [], "errors": []}
+
+
+def pump(seconds=0.2):
+    from PySide import QtGui
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        QtGui.QApplication.processEvents()
+        time.sleep(0.02)
+
+
+def wait_for(runner, timeout=600.0):
+    """Keep the GUI alive until the worker has finished; record how responsive it stayed
+    (max_gap_s: the longest time the event loop was blocked)."""
+    from PySide import QtGui
+    t0 = time.monotonic()
+    gaps = []
+    last = time.monotonic()
+    while runner.outcome is None and time.monotonic() - t0 < timeout:
+        QtGui.QApplication.processEvents()
+        now = time.monotonic()
+        gaps.append(now - last)
+        last = now
+        time.sleep(0.02)
+    pump(0.5)
+    return {"seconds": round(time.monotonic() - t0, 2), "max_gap_s": round(max(gaps or [0.0]), 3)}
+
+
+def shot_view(name):
+    FreeCADGui.Selection.clearSelection()
+    FreeCADGui.SendMsgToActiveView("ViewFit")
+    FreeCADGui.activeDocument().activeView().viewIsometric()
+    FreeCADGui.SendMsgToActiveView("ViewFit")
+    pump(0.3)
+    path = os.path.join(OUT, name)
+    FreeCADGui.ActiveDocument.ActiveView.saveImage(path, 1280, 900, "White")
+    result["screenshots"].append(path)
+
+
+def shot_window(name):
+    """The main window as the X server shows it (QWidget.grab misses the OpenGL 3D view)."""
+    from PySide import QtGui
+    from PySide import QtCore
+    FreeCADGui.Selection.clearSelection()
+    mw = FreeCADGui.getMainWindow()
+    dock = mw.findChild(QtGui.QDockWidget, "Combo View")
+    if dock is not None and hasattr(mw, "resizeDocks"):
+        mw.resizeDocks([dock], [440], QtCore.Qt.Horizontal)
+    FreeCADGui.SendMsgToActiveView("ViewFit")
+    pump(0.5)
+    path = os.path.join(OUT, name)
+    screen = QtGui.QApplication.primaryScreen() if hasattr(QtGui.QApplication, "primaryScreen") else None
+    pix = screen.grabWindow(mw.winId()) if screen is not None else mw.grab()
+    if pix.isNull():
+        pix = mw.grab()
+    if screen is not None:  # the part on the screen (the window may be wider than 1280 px)
+        geo = screen.geometry()
+        pix = pix.copy(0, 0, min(pix.width(), geo.width()), min(pix.height(), geo.height()))
+    pix.save(path)
+    result["screenshots"].append(path)
+
+
+def icon_sheet(name):
+    """All command icons rendered by Qt on one strip (to look at them)."""
+    from PySide import QtCore, QtGui
+    import freecad_workbench
+    from freecad_workbench import commands
+    names = ["CitySeam"] + commands.TOOLBAR
+    img = QtGui.QImage(72 * len(names), 72, QtGui.QImage.Format_ARGB32)
+    img.fill(QtGui.QColor("white"))
+    p = QtGui.QPainter(img)
+    for i, n in enumerate(names):
+        QtGui.QIcon(freecad_workbench.icon(n)).paint(p, QtCore.QRect(72 * i + 4, 4, 64, 64))
+    p.end()
+    path = os.path.join(OUT, name)
+    img.save(path)
+    result["screenshots"].append(path)
+
+
+try:
+    from PySide import QtGui
+    mw = FreeCADGui.getMainWindow()
+    mw.showNormal()
+    mw.setGeometry(0, 0, 1280, 900)
+    result["window"] = [mw.width(), mw.height(), mw.minimumSizeHint().width()]
+    FreeCADGui.activateWorkbench("CitySeamWorkbench")
+    pump(0.5)
+    result["workbench"] = FreeCADGui.activeWorkbench().name()
+    from freecad_workbench import commands
+    result["commands"] = [c for c in commands.TOOLBAR if c in FreeCADGui.listCommands()]
+    icon_sheet("icons.png")
+
+    # New site from config: the command's own function (the file dialog is the only part skipped)
+    FreeCAD.newDocument("okc")
+    panel = commands.new_site_from_config(CONFIG)
+    result["steps"].append(["new site", wait_for(panel.runner)])
+    result["new_site_log"] = panel.runner.history
+    doc = FreeCAD.ActiveDocument
+    b = commands.find("buildings")
+    fp = commands.find("footprints")
+    result["footprints"] = {"input": fp.Input, "used": fp.Used, "rejected": fp.Rejected, "status": fp.Status}
+    result["buildings"] = {"count": b.Count, "volume": b.Volume, "solids": len(b.Shape.Solids),
+                           "valid": b.Shape.isValid(), "status": b.Status}
+    fp.ViewObject.Visibility = False
+    shot_view("buildings.png")
+
+    # open the Buildings task panel (as a double click does), change the engine, accept
+    FreeCADGui.Selection.clearSelection()
+    FreeCADGui.Selection.addSelection(b)
+    FreeCADGui.runCommand("CitySeam_Buildings")
+    pump(0.5)
+    dlg = FreeCADGui.Control.activeDialog()
+    result["buildings_panel_open"] = bool(dlg)
+    from freecad_workbench.taskpanels import base as tp_base
+    tp = tp_base_panel = None
+    import freecad_workbench.taskpanels.buildings as tp_b
+    # the active task panel object is reachable through the view provider's last setEdit
+    shot_window("buildings_taskpanel.png")
+    FreeCADGui.Control.closeDialog()
+    pump(0.2)
+
+    # the footprints panel: in-place validation of a bad value, then a good one, then OK
+    from freecad_workbench.taskpanels.footprints import TaskPanel as FootprintsPanel
+    fpanel = FootprintsPanel(fp)
+    FreeCADGui.Control.showDialog(fpanel)
+    pump(0.3)
+    fpanel.settings.fields[("footprints", "height_scale")].editor.setText("-2")
+    problems = fpanel.settings.validate()
+    result["validation_bad"] = problems
+    result["validation_label"] = fpanel.settings.fields[("footprints", "height_scale")].message.text()
+    shot_window("footprints_validation.png")
+    fpanel.settings.fields[("footprints", "height_scale")].editor.setText("1")
+    result["validation_good"] = fpanel.settings.validate()
+    fpanel.settings.fields[("footprints", "floor_height")].editor.setText("3.5")
+    fpanel.accept()
+    result["steps"].append(["footprints panel accept", wait_for(fpanel.runner)])
+    result["floor_height_after"] = fp.FloorHeight
+    result["panel_closed"] = not bool(FreeCADGui.Control.activeDialog())
+
+    if STAGES == "all":
+        panel = commands.run_all()
+        result["steps"].append(["run all", wait_for(panel.runner, 900)])
+        for noun in ("domain", "surface", "closure", "volume_mesh", "export"):
+            o = commands.find(noun)
+            result[noun] = {"status": o.Status if o else None}
+        closure = commands.find("closure")
+        if closure is not None and closure.Status == "ok":
+            result["closure"]["watertight"] = closure.Watertight
+            closure.ViewObject.Visibility = False
+            commands.find("domain").ViewObject.Visibility = True
+            shot_view("surface.png")
+            vm = commands.find("volume_mesh")
+            if vm is not None and vm.Status == "ok":
+                result["volume_mesh"]["tets"] = vm.Tetrahedra
+                for o in doc.Objects:
+                    o.ViewObject.Visibility = o is vm
+                shot_view("volume_mesh.png")
+        ex = commands.find("export")
+        if ex is not None:
+            result["export"]["outputs"] = list(ex.Outputs)
+    doc.saveAs(os.path.join(OUT, "gui_site.FCStd"))
+    result["ok"] = True
+except Exception:
+    result["errors"].append(traceback.format_exc())
+finally:
+    with open(RESULT, "w") as fh:
+        json.dump(result, fh, indent=1, default=str)
+    os._exit(0)

@@ -1,0 +1,71 @@
+"""The CitySeam workbench in the real FreeCAD GUI under Xvfb (a subprocess): commands on OKC,
+the worker, a task panel with in-place validation, screenshots in tests/output/gui/."""
+import os
+
+import pytest
+
+from workbench_helpers import OKC_TOML, ROOT, SCRIPTS, have, library_stages, run_freecad
+
+pytestmark = [pytest.mark.gui,
+              pytest.mark.skipif(not (have("freecad") and have("xvfb-run")), reason="needs freecad and xvfb-run")]
+
+SHOTS = os.path.join(ROOT, "tests", "output", "gui")
+
+
+def _image_is_not_blank(path):
+    from PIL import Image
+    img = Image.open(path).convert("L")
+    lo, hi = img.getextrema()
+    colours = len(set(img.resize((160, 112)).getdata()))
+    return hi - lo > 60 and colours > 8
+
+
+@pytest.fixture(scope="module")
+def gui_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("gui")
+    os.makedirs(SHOTS, exist_ok=True)
+    full = {"stage_domain", "stage_surface", "stage_close", "stage_volume_mesh", "stage_export"} <= library_stages()
+    proc, res = run_freecad(tmp, os.path.join(SCRIPTS, "gui_okc.py"), {
+        "CITYSEAM_CONFIG": OKC_TOML, "CITYSEAM_GUI_OUT": SHOTS,
+        "CITYSEAM_GUI_STAGES": "all" if full else "buildings"}, gui=True, timeout=1200)
+    assert res is not None, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert res["ok"], "\n".join(res["errors"])
+    return res
+
+
+def test_workbench_activates_with_every_command(gui_run):
+    assert gui_run["workbench"] == "CitySeamWorkbench"
+    expected = {"CitySeam_NewSite", "CitySeam_ImportFootprints", "CitySeam_ImportTerrain", "CitySeam_Buildings",
+                "CitySeam_Surface", "CitySeam_Domain", "CitySeam_VolumeMesh", "CitySeam_QualityReport",
+                "CitySeam_Export", "CitySeam_RunAll"}
+    assert expected <= set(gui_run["commands"])
+
+
+def test_new_site_runs_in_the_worker_and_builds_okc(gui_run):
+    assert gui_run["footprints"]["input"] == 155 and gui_run["footprints"]["rejected"] == 0
+    b = gui_run["buildings"]
+    assert b["status"] == "ok" and b["valid"] and b["solids"] >= b["count"] > 0
+    assert b["volume"] == pytest.approx(6_275_793, rel=1e-4)
+
+
+def test_task_panel_validates_in_place_and_accepts(gui_run):
+    assert gui_run["buildings_panel_open"]
+    assert any("height_scale" in p for p in gui_run["validation_bad"])
+    assert "> 0" in gui_run["validation_label"]  # the library's rule, shown beside the field
+    assert gui_run["validation_good"] == []
+    assert gui_run["floor_height_after"] == pytest.approx(3.5)
+    assert gui_run["panel_closed"]
+
+
+def test_screenshots_show_something(gui_run):
+    for path in gui_run["screenshots"]:
+        assert os.path.getsize(path) > 2000, path
+        assert _image_is_not_blank(path), path
+
+
+def test_full_chain_in_the_gui(gui_run):
+    if "volume_mesh" not in gui_run:
+        pytest.skip("the library has no surface / domain / mesh stages yet")
+    assert gui_run["closure"]["status"] == "ok" and gui_run["closure"]["watertight"]
+    assert gui_run["volume_mesh"]["status"] == "ok" and gui_run["volume_mesh"]["tets"] > 0
+    assert gui_run["export"]["status"] == "ok" and gui_run["export"]["outputs"]
