@@ -406,3 +406,54 @@ def test_bad_source_errors_name_the_file(tmp_path):
     with pytest.raises(CitySeamError) as e:
         load(RULES, height_field="height_m")
     assert RULES in str(e.value) and "height_m" in str(e.value) and "available fields" in str(e.value)
+
+
+# ---------------------------------------------------------------- robustness
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_coord = st.integers(min_value=0, max_value=40).map(lambda v: v * 0.5)
+_ring = st.lists(st.tuples(_coord, _coord), min_size=1, max_size=12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(rings=st.lists(_ring, min_size=1, max_size=3), closed=st.booleans())
+def test_any_ring_soup_ends_valid_or_rejected(rings, closed):
+    """Random rings (self-intersecting, repeated, collinear, holes anywhere) never crash the
+    validator; every feature gets exactly one status and every output polygon is valid."""
+    frame = Frame("", "EPSG:32633", (0.0, 0.0), 32633)
+    arrs = []
+    for r in rings:
+        a = np.asarray(r, float) + 1000.0
+        if closed and len(a) > 1:
+            a = np.vstack([a, a[:1]])
+        arrs.append(a)
+    raw = [RawFeature("f", [arrs], {"h": 5}, "Polygon")]
+    fs = validate(ReadResult(frame=frame, raw=raw, source_crs="EPSG:32633", source="mem"),
+                  fp("mem", height_field="h"), TOL)
+    (r,) = fs.records
+    assert r.status in (USED, REPAIRED, REJECTED)
+    assert all(reason_code(x) in REASONS for x in r.reasons), r.reasons
+    if r.status == REJECTED:
+        assert fs.footprints == [] and r.reasons
+    else:
+        assert fs.footprints
+        check_invariants(fs)
+        # the result covers no more than the outer ring's valid area, plus the slivers of removed
+        # spikes: removing a vertex with angle < a between edges u, w adds < |u| |w| sin(a) / 2
+        a = arrs[0]
+        if len(a) >= 3:
+            outer = shapely.make_valid(shapely.Polygon(a))
+            got = shapely.union_all([shapely.Polygon(f.shell, f.holes) for f in fs.footprints])
+            e = np.linalg.norm(np.diff(np.vstack([a, a[:1]]), axis=0), axis=1)
+            slivers = 0.5 * np.sin(np.radians(TOL.spike_angle_deg)) * float(np.sum(e * np.roll(e, 1)))
+            assert got.difference(shapely.buffer(outer, 0.01)).area <= slivers + 1e-6
+
+
+def test_progress_reports_both_stages():
+    calls = []
+    load_footprints(fp(RULES, height_field="h"), PROJECT, TOL, progress=lambda m, f: calls.append((m, f)))
+    stages = [m for m, _ in calls]
+    assert "reading footprints" in stages and "validating footprints" in stages
+    assert all(0.0 <= f <= 1.0 for _, f in calls)
+    assert calls[-1] == ("validating footprints", 1.0)
