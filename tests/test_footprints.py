@@ -353,6 +353,23 @@ def test_helsinki_parts_above_ground_have_base():
     assert {r.fid for r in represented} <= part_bids
     # every reason is in the vocabulary
     assert set(s["by_reason"]) <= set(REASONS)
+    # the 23 GEOS-invalid polygons of the extract (self-intersections, ways cut by the extract's
+    # boundary) are each repaired or rejected with a geometric reason
+    assert_invalid_accounted(read_features(fp(HELSINKI, height_field="height"), PROJECT, TOL), fs, 23)
+
+
+GEOMETRIC = set(REASONS) - {"no height", "default height used", "duplicate of", "represented by its building:part features"}
+
+
+def assert_invalid_accounted(rr, fs, expected):
+    recs = {r.fid: r for r in fs.records}
+    invalid = [f.fid for f in rr.raw if any(len(p[0]) < 4 or not shapely.Polygon(p[0], p[1:]).is_valid
+                                            for p in f.rings)]
+    assert len(invalid) == expected
+    for fid in invalid:
+        r = recs[fid]
+        assert r.status in (REPAIRED, REJECTED), fid
+        assert any(reason_code(x) in GEOMETRIC for x in r.reasons), (fid, r.reasons)
 
 
 @pytest.fixture(scope="module")
@@ -373,15 +390,7 @@ def test_boston_accounting_and_invalid_polygons(boston_raw):
     assert all(r.status == REJECTED and r.attributes["stories"] == 0 for r in no_height)
     assert "stories = 0 (unknown)" in no_height[0].reasons[0]
     # the 12 GDAL-invalid polygons are repaired or rejected, each with a geometric reason
-    recs = {r.fid: r for r in fs.records}
-    invalid = [f.fid for f in boston_raw.raw
-               if not shapely.Polygon(f.rings[0][0], f.rings[0][1:]).is_valid]
-    assert len(invalid) == 12
-    geometric = set(REASONS) - {"no height", "default height used", "duplicate of"}
-    for fid in invalid:
-        r = recs[fid]
-        assert r.status in (REPAIRED, REJECTED), fid
-        assert any(reason_code(x) in geometric for x in r.reasons), (fid, r.reasons)
+    assert_invalid_accounted(boston_raw, fs, 12)
     assert set(s["by_reason"]) <= set(REASONS)
     check_invariants(fs)
 

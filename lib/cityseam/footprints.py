@@ -667,7 +667,8 @@ def _geometries(works: list[_Work], origin: np.ndarray, tol: Tolerances) -> None
             rec.repair(n)
         if not got:
             if degenerate.get(wi):
-                rec.reject(X_DEGENERATE + ": fewer than 3 distinct vertices")
+                read = max((len(p[0]) for p in w.raw.rings if p), default=0)
+                rec.reject(f"{X_DEGENERATE}: fewer than 3 distinct vertices ({read} read)")
             else:
                 rec.reject(f"{X_AREA}: 0 m2 < {tol.min_area:g} m2")
             continue
