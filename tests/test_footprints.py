@@ -156,12 +156,13 @@ def test_height_scale_applies_to_plain_numbers_only():
 def test_clip_rejects_outside_and_cuts_straddlers():
     x0, y0 = 500000.0, 5000000.0
     fs = rules(clip=[x0 - 50, y0 - 50, x0 + 105, y0 + 50])
+    assert fs.frame.origin == (x0 - 100, y0 - 100)  # the clip box's corner, rounded down to 100 m
     by = rec_by_name(fs)
     assert by["ok_square"].status == USED
     assert by["courtyard"].status == REPAIRED and by["courtyard"].reasons == ["clipped to clip box"]
     cy = [f for f in fs.footprints if f.fid == by["courtyard"].fid]
     assert len(cy) == 1 and area(cy[0]) == pytest.approx(150.0, abs=1e-9)  # 5 m x 30 m; the courtyard is cut off
-    assert cy[0].shell[:, 0].max() == pytest.approx(105.0)
+    assert cy[0].shell[:, 0].max() == pytest.approx(205.0)  # x0 + 105 in the local frame
     for name in ("spike", "floors_only", "cw_shell"):
         assert by[name].status == REJECTED and by[name].reasons[-1] == "outside clip"
     check_invariants(fs)

@@ -26,8 +26,9 @@ Geographic coordinates are never used as geometry. A Mercator source (e.g. Web M
 whose lengths are 1/cos(latitude) too long) or one in feet also goes to the UTM zone.
 
 The local frame: :class:`cityseam.model.Frame` with ``origin`` = the lower-left corner of the data's
-bounding box (target CRS) rounded down to a multiple of 100 m; the later stages subtract it so that
-coordinates keep their precision (the footprints module applies it).
+bounding box (target CRS) -- or of ``[footprints] clip`` when one is given -- rounded down to a
+multiple of 100 m; the later stages subtract it so that coordinates keep their precision (the
+footprints module applies it).
 """
 from __future__ import annotations
 
@@ -693,7 +694,11 @@ def read_features(cfg_fp: dict, project: dict, tol: Tolerances, progress=no_prog
 
     # --- local frame
     good = np.isfinite(target_coords).all(axis=1) if len(target_coords) else np.zeros(0, bool)
-    if good.any():
+    clip = cfg_fp.get("clip") or []
+    if clip:
+        origin = (float(math.floor(clip[0] / ORIGIN_STEP) * ORIGIN_STEP),
+                  float(math.floor(clip[1] / ORIGIN_STEP) * ORIGIN_STEP))
+    elif good.any():
         lo = target_coords[good].min(axis=0)
         origin = (float(math.floor(lo[0] / ORIGIN_STEP) * ORIGIN_STEP),
                   float(math.floor(lo[1] / ORIGIN_STEP) * ORIGIN_STEP))
