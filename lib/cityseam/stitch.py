@@ -184,7 +184,7 @@ def _footprint_polygon(b: Building, bottoms: list[list[np.ndarray]]):
 def ground_reference(geom, ground, how: str, spacing: float) -> float:
     """Reference ground height (m) under a footprint: "min" | "mean" | "max" | "centroid".
 
-    Samples the footprint's vertices and a grid of interior points ``spacing`` (m) apart.
+    Samples the footprint's boundary every spacing/4 and a grid of interior points ``spacing`` (m) apart.
     """
     import shapely
 
@@ -197,7 +197,8 @@ def ground_reference(geom, ground, how: str, spacing: float) -> float:
     spacing = max(spacing, max(xmax - xmin, ymax - ymin) / 200.0, 1e-3)
     gx = np.arange(xmin + spacing / 2, xmax, spacing)
     gy = np.arange(ymin + spacing / 2, ymax, spacing)
-    pts = [shapely.get_coordinates(geom.boundary) if geom.geom_type != "Point" else np.zeros((0, 2))]
+    pts = [shapely.get_coordinates(shapely.segmentize(geom.boundary, spacing / 4))
+           if geom.geom_type != "Point" else np.zeros((0, 2))]
     if len(gx) and len(gy):
         X, Y = np.meshgrid(gx, gy)
         X, Y = X.ravel(), Y.ravel()
@@ -272,6 +273,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     prepared = [_prepare(b, tol) for b in buildings]
     excluded = _touching(buildings, prepared, tol)
+    gaps = _hairline_gaps(buildings, prepared, excluded, max(tol.min_edge, 0.05 * near))
     for b, (per_poly, bottoms, fp_geom) in zip(buildings, prepared):
         check_cancel()
         if b.bid in excluded:
@@ -420,6 +422,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     # orient: terrain up, faces along their outward normal
     F = _orient(V, F, Pt, domains, [len(f) for f in faces])
     V, F = _compact(V, F)
+    F, Pt, repaired = _repair_t_junctions(V, F, Pt, tol)
+    stats["t_junctions_repaired"] = repaired
     surface = Surface(vertices=V, faces=F, patch=Pt, patch_names=patch_names)
     timings["assemble"] = time.perf_counter() - t0
 
@@ -434,6 +438,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         "ground_reference": how,
         "lifted": lifted,
         "excluded": [{"building": k, "reason": v} for k, v in excluded.items()],
+        "hairline_gaps": gaps,
         "seam": stats,
         "notes": notes,
         "timings": {k: round(v, 3) for k, v in timings.items()},
@@ -684,6 +689,29 @@ def _touching(buildings, prepared, tol: Tolerances) -> dict[str, str]:
     return out
 
 
+def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
+    """Pairs of buildings whose footprints are closer than ``width`` (m) without touching.
+
+    The terrain strip between them can only be meshed with sliver triangles; these pairs are
+    reported (the footprint clustering should snap them together).
+    """
+    import shapely
+
+    idx = [i for i, p in enumerate(prepared) if p[1] and buildings[i].bid not in excluded]
+    if len(idx) < 2:
+        return []
+    geoms = [prepared[i][2] for i in idx]
+    tree = shapely.STRtree(geoms)
+    a, b = tree.query(geoms, predicate="dwithin", distance=width)
+    out = []
+    for i, j in zip(a.tolist(), b.tolist()):
+        if i < j:
+            d = float(geoms[i].distance(geoms[j]))
+            if d > 0:
+                out.append({"buildings": [buildings[idx[i]].bid, buildings[idx[j]].bid], "gap_m": round(d, 4)})
+    return out
+
+
 def _needed_lift(per_poly, ground, z0, res, clear, tol: Tolerances) -> float:
     """Metres to raise a building so no wall's bottom (on the ground) reaches the wall's top and
     no floating downward face is closer than ``clear`` to the ground below it."""
@@ -834,7 +862,8 @@ def _split_t_junctions(tri, gid, curves, dom, stats):
             where.setdefault(g, []).append((ci, t))
     keys = np.fromiter(where.keys(), dtype=np.int64)
     cand = np.isin(gid[tri], keys).sum(axis=1) >= 2
-    wanted = short
+    e, cnt = edge_use(tri)
+    bset = {tuple(x) for x in e[cnt == 1].tolist()}  # only the domain's own boundary edges are split
     out = [tri[~cand]]
     extra = []
     changed = 0
@@ -844,7 +873,7 @@ def _split_t_junctions(tri, gid, curves, dom, stats):
         for k in range(3):
             a, b, c_ = t3[k], t3[(k + 1) % 3], t3[(k + 2) % 3]
             ga, gb = g3[k], g3[(k + 1) % 3]
-            if ga < 0 or gb < 0 or ga not in where or gb not in where:
+            if ga < 0 or gb < 0 or ga not in where or gb not in where or (min(a, b), max(a, b)) not in bset:
                 continue
             common = {ci for ci, _ in where[ga]} & {ci for ci, _ in where[gb]}
             for ci in common:
@@ -869,6 +898,66 @@ def _split_t_junctions(tri, gid, curves, dom, stats):
     stats["split_triangles"] += changed
     out.append(np.array(extra, dtype=np.int64).reshape(-1, 3))
     return np.concatenate(out).astype(np.int64)
+
+
+def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
+    """Split triangles whose open edge (u, w) has other open-edge vertices lying on it.
+
+    A safety net after assembly: open edges other than the terrain's outer edge come in collinear
+    chains (a T-junction); the triangle on the long side is split at the chain's vertices.
+    Returns (faces, patch, number of splits).
+    """
+    total = 0
+    for _ in range(rounds):
+        e, cnt = edge_use(F)
+        be = e[cnt == 1]
+        if not len(be):
+            break
+        bv = np.unique(be)
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(V[bv])
+        splits = {}
+        for u, w in be.tolist():
+            a, b = V[u], V[w]
+            L = float(np.linalg.norm(b - a))
+            if L <= 0:
+                continue
+            cand = tree.query_ball_point(0.5 * (a + b), 0.5 * L + 1e-9)
+            inner = []
+            for k in cand:
+                v = int(bv[k])
+                if v in (u, w):
+                    continue
+                t = float(np.dot(V[v] - a, b - a) / (L * L))
+                off = float(np.linalg.norm(a + t * (b - a) - V[v]))
+                if 1e-9 < t < 1 - 1e-9 and off <= max(10 * tol.precision, 1e-6 * L):
+                    inner.append((t, v))
+            if inner:
+                splits[(u, w)] = [v for _, v in sorted(inner)]
+        if not splits:
+            break
+        keep = np.ones(len(F), dtype=bool)
+        newF, newP = [], []
+        for i, t3 in enumerate(F.tolist()):
+            for k in range(3):
+                u, w, c = t3[k], t3[(k + 1) % 3], t3[(k + 2) % 3]
+                key = (min(u, w), max(u, w))
+                if key in splits:
+                    chain = splits.pop(key)
+                    chain = chain if u < w else chain[::-1]
+                    pts = [u] + chain + [w]
+                    for j in range(len(pts) - 1):
+                        newF.append([pts[j], pts[j + 1], c])
+                        newP.append(Pt[i])
+                    keep[i] = False
+                    total += len(chain)
+                    break
+        if not newF:
+            break
+        F = np.concatenate([F[keep], np.array(newF, dtype=np.int64)])
+        Pt = np.concatenate([Pt[keep], np.array(newP, dtype=np.int64)])
+    return F, Pt, total
 
 
 def _orient(V, F, Pt, domains, counts):

@@ -1,0 +1,236 @@
+"""The seamless surface: watertight with one boundary loop, oriented, no self-intersection, conforming seams.
+
+Hand cases use Buildings made from prisms of disjoint footprints (a Building is then the prism and its
+bottom outline the footprint ring at z = 0); OKC uses all 155 footprints on the constructed terrain.
+"""
+import os
+
+import numpy as np
+import pytest
+
+from conftest import OKC_SHP, SAMPLES
+from cityseam.geometry import edge_use, is_consistently_oriented, ring_area, signed_volume, triangle_quality
+from cityseam.model import Building, Footprint
+from cityseam.solids import prism, prism_volume
+from cityseam.stitch import build_surface, patch_word
+from cityseam.terrain import FlatGround
+from cityseam.tolerances import Tolerances
+
+TOL = Tolerances()
+TCFG = {"near_edge": 2.0, "max_edge": 50.0, "grading": 0.3}
+
+
+def building(bid, shell, top, holes=(), base=0.0):
+    fp = Footprint(fid=bid, building_id=bid, shell=np.array(shell, float),
+                   holes=[np.array(h, float) for h in holes], base=base, top=top)
+    outl = [np.c_[fp.shell, np.zeros(len(fp.shell))]] + [np.c_[h, np.zeros(len(h))] for h in fp.holes]
+    return Building(bid=bid, members=[bid], polyhedra=[prism(fp)], volume=prism_volume(fp), area=0.0,
+                    engine="hand", bottom_outlines=outl if base == 0 else []), fp
+
+
+class Slope:
+    """A 2 % slope falling to the east with a 3 m ridge along y = 20 (analytic, bilinear-free)."""
+
+    report = {"resolution_m": 5.0}
+
+    def sample(self, xy):
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        return 50.0 - 0.02 * xy[:, 0] + 3.0 * np.exp(-((xy[:, 1] - 20.0) / 15.0) ** 2)
+
+
+def hand_buildings():
+    a, fa = building("a", [[0, 0], [20, 0], [20, 10], [0, 10]], 30.0)
+    b, fb = building("b/2", [[40, 0], [80, 0], [80, 40], [40, 40]], 12.0,
+                     holes=[[[50, 10], [50, 30], [70, 30], [70, 10]]])  # a courtyard
+    c, fc = building("c", [[0, 30], [10, 30], [10.2, 40], [0, 40]], 5.0)  # a 0.2 m offset edge
+    return [a, b, c], [fa, fb, fc]
+
+
+BOX = np.array([[-100.0, -100.0], [200.0, -100.0], [200.0, 150.0], [-100.0, 150.0]])
+
+
+def check_basic(S, rep):
+    F = S.faces
+    edges, counts = edge_use(F)
+    assert rep["boundary_loops"] == 1
+    assert rep["non_manifold_edges"] == 0 and np.all(counts <= 2)
+    assert rep["inconsistent_edges"] == 0 and is_consistently_oriented(F)
+    assert rep["self_intersections"] == 0
+    assert rep["degenerate"] == 0
+    assert triangle_quality(S.vertices, F).min() > 0.1
+    # terrain normals point up
+    t = F[S.patch == 0]
+    n = np.cross(S.vertices[t[:, 1]] - S.vertices[t[:, 0]], S.vertices[t[:, 2]] - S.vertices[t[:, 0]])
+    assert np.all(n[:, 2] > 0)
+    return edges, counts
+
+
+@pytest.fixture(scope="module")
+def flat():
+    bs, fps = hand_buildings()
+    S, rep = build_surface(bs, FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    return bs, fps, S, rep
+
+
+def test_flat_watertight_one_boundary_loop_along_the_boundary(flat):
+    bs, fps, S, rep = flat
+    edges, counts = check_basic(S, rep)
+    # the open edges are exactly the terrain's outer edge, and its corners are kept
+    be = edges[counts == 1]
+    p = S.vertices[np.unique(be)][:, :2]
+    on_edge = (np.isclose(p[:, 0], -100) | np.isclose(p[:, 0], 200) | np.isclose(p[:, 1], -100) | np.isclose(p[:, 1], 150))
+    assert on_edge.all()
+    for corner in BOX:
+        assert np.min(np.linalg.norm(p - corner, axis=1)) < 1e-9
+    assert S.patch_names == ["terrain", "building_a", "building_b_2", "building_c"]
+    assert rep["triangles"] == len(S.faces)
+
+
+def test_flat_building_volume_equals_the_prisms(flat):
+    bs, fps, S, rep = flat
+    for i, fp in enumerate(fps, start=1):
+        tri = S.faces[S.patch == i]
+        # open at the bottom (the terrain closes it); with the ground at z = 0 the bottom adds no volume
+        assert signed_volume(S.vertices, tri) == pytest.approx(prism_volume(fp), rel=1e-9)
+    assert prism_volume(fps[1]) == pytest.approx((1600 - 400) * 12.0)
+
+
+def test_every_bottom_loop_is_in_the_terrain_as_constraint_edges(flat):
+    bs, fps, S, rep = flat
+    V = S.vertices
+    terrain_edges = {tuple(e) for e in edge_use(S.faces[S.patch == 0])[0].tolist()}
+    for fp in fps:
+        for ring in [fp.shell] + fp.holes:
+            for i in range(len(ring)):
+                a, b = ring[i], ring[(i + 1) % len(ring)]
+                # the terrain vertices on segment a-b, in order, must be joined by terrain edges
+                d = b - a
+                rel = V[:, :2] - a
+                t = rel @ d / (d @ d)
+                off = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0]) / np.linalg.norm(d)
+                on = np.flatnonzero((off < 1e-6) & (t > -1e-9) & (t < 1 + 1e-9) & (np.abs(V[:, 2]) < 1e-9))
+                on = on[np.argsort(t[on])]
+                assert t[on[0]] == pytest.approx(0, abs=1e-9) and t[on[-1]] == pytest.approx(1, abs=1e-9)
+                assert len(on) >= max(2, int(np.ceil(np.linalg.norm(d) / 2.0 * 0.7)))
+                for u, v in zip(on[:-1], on[1:]):
+                    assert (min(u, v), max(u, v)) in terrain_edges
+
+
+@pytest.mark.parametrize("how", ["min", "mean", "max", "centroid"])
+def test_slope_and_ridge_seam_follows_the_ground(how):
+    bs, fps = hand_buildings()
+    g = Slope()
+    S, rep = build_surface(bs, g, BOX, TCFG, {"ground_reference": how}, TOL)
+    check_basic(S, rep)
+    V, F = S.vertices, S.faces
+    tv = np.unique(F[S.patch == 0])
+    bv = np.unique(F[S.patch > 0])
+    seam = np.intersect1d(tv, bv)
+    assert len(seam) > 100
+    # seam vertices (shared by terrain and walls) sit exactly on the ground; so does every terrain vertex
+    assert np.allclose(V[seam, 2], g.sample(V[seam, :2]), atol=1e-9)
+    assert np.allclose(V[tv, 2], g.sample(V[tv, :2]), atol=1e-9)
+    for i, fp in enumerate(fps, start=1):
+        top = V[np.unique(F[S.patch == i]), 2].max()
+        ring = np.asarray(fp.shell)
+        s = np.linspace(0, 1, 201)[:, None]
+        dense = np.concatenate([ring[k] * (1 - s) + ring[(k + 1) % len(ring)] * s for k in range(len(ring))])
+        zs = g.sample(dense)
+        ref = {"min": zs.min(), "max": zs.max(), "mean": None, "centroid": None}[how]
+        if ref is not None and not rep["lifted"]:
+            # the footprint's extreme ground lies on its boundary for this ground (monotone in x, ridge across)
+            assert top == pytest.approx(ref + fp.top, abs=0.02)
+        assert top > zs.max()  # walls never end below the ground
+
+
+def test_floating_part_stays_closed_and_separate():
+    a, fa = building("tower", [[0, 0], [20, 0], [20, 20], [0, 20]], 40.0)
+    canopy_fp = Footprint(fid="canopy", building_id="canopy", shell=np.array([[30.0, 0], [50, 0], [50, 10], [30, 10]]),
+                          holes=[], base=4.0, top=5.0)
+    canopy = Building(bid="canopy", members=["canopy"], polyhedra=[prism(canopy_fp)], volume=200.0, area=0.0,
+                      engine="hand", bottom_outlines=[])
+    S, rep = build_surface([a, canopy], FlatGround(10.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    tri = S.faces[S.patch == 2]
+    _, counts = edge_use(tri)
+    assert np.all(counts == 2)  # closed on its own
+    assert not np.intersect1d(np.unique(tri), np.unique(S.faces[S.patch != 2])).size
+    assert signed_volume(S.vertices, tri) == pytest.approx(200.0, rel=1e-9)
+    assert S.vertices[np.unique(tri), 2].min() == pytest.approx(14.0)
+
+
+def test_low_building_on_a_steep_slope_is_lifted_not_buried():
+    class Steep:
+        report = {"resolution_m": 1.0}
+
+        def sample(self, xy):
+            return 0.2 * np.asarray(xy, float).reshape(-1, 2)[:, 0]
+
+    b, fp = building("shed", [[0, 0], [20, 0], [20, 5], [0, 5]], 2.0)  # 4 m of drop under a 2 m shed
+    S, rep = build_surface([b], Steep(), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    assert rep["lifted"] and rep["lifted"][0]["building"] == "shed"
+    assert rep["lifted"][0]["lift_m"] == pytest.approx(4.0 - 2.0 + 0.2, abs=1e-6)
+
+
+def test_touching_separate_buildings_are_left_out_and_reported():
+    a, _ = building("big", [[0, 0], [20, 0], [20, 20], [0, 20]], 10.0)
+    b, _ = building("small", [[20, 0], [30, 0], [30, 10], [20, 10]], 5.0)
+    S, rep = build_surface([a, b], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    assert [e["building"] for e in rep["excluded"]] == ["small"]
+    assert S.patch_names == ["terrain", "building_big"]
+
+
+def test_round_boundary_keeps_its_vertices():
+    ang = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    ring = np.c_[40 + 150 * np.cos(ang), 20 + 150 * np.sin(ang)]
+    bs, _ = hand_buildings()
+    S, rep = build_surface(bs, Slope(), ring, TCFG, {"ground_reference": "min"}, TOL)
+    edges, counts = check_basic(S, rep)
+    p = S.vertices[np.unique(edges[counts == 1])][:, :2]
+    for q in ring:
+        assert np.min(np.linalg.norm(p - q, axis=1)) < 1e-9
+
+
+def test_patch_word_is_an_openfoam_word():
+    assert patch_word("osm 12/3-a") == "building_osm_12_3_a"
+
+
+def okc_buildings():
+    """All 155 OKC footprints as prisms (none of them touch: 155 clusters of one)."""
+    import shapefile
+
+    r = shapefile.Reader(OKC_SHP)
+    origin = np.array([634173.26, 3925360.47])
+    out = []
+    for k, (shp, rec) in enumerate(zip(r.shapes(), r.records())):
+        pts = np.array(shp.points, float)[:-1] - origin
+        if ring_area(pts) < 0:
+            pts = pts[::-1]
+        out.append(building(f"okc{k}", np.round(pts, 3), float(rec[0]))[0])
+    return out, origin
+
+
+@pytest.mark.slow
+def test_okc_on_the_constructed_terrain_meets_the_quality_targets():
+    from cityseam.model import Frame
+    from cityseam.terrain import load_ground
+    from osgeo import osr
+
+    bs, origin = okc_buildings()
+    assert len(bs) == 155
+    s = osr.SpatialReference()
+    s.ImportFromEPSG(26914)
+    frame = Frame(s.ExportToWkt(), "NAD83 / UTM zone 14N", tuple(origin), 26914)
+    ext = (-150.0, -150.0, 1094.0 + 150.0, 1139.6 + 150.0)
+    g = load_ground({"dem": os.path.join(SAMPLES, "okc", "okc_terrain.asc"), "band": 1, "crs": ""}, frame, ext, TOL)
+    box = np.array([[ext[0], ext[1]], [ext[2], ext[1]], [ext[2], ext[3]], [ext[0], ext[3]]])
+    S, rep = build_surface(bs, g, box, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    qt = rep["qt"]
+    assert qt["mean"] >= 0.85
+    assert qt["buildings"]["mean"] >= 0.80
+    assert qt["min"] >= 0.1
+    assert qt["terrain"]["count"] + qt["walls"]["count"] + qt["roofs"]["count"] == len(S.faces)
+    assert len(S.patch_names) == 156 and not rep["excluded"]
