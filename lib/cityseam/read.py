@@ -535,7 +535,8 @@ def _read_layer(lyr, cfg_fp: dict, osm: bool, geojson: bool, progress, total: in
 def _read_ogr(path: str, cfg_fp: dict, progress):
     from osgeo import gdal
 
-    osm = _is_osm(path)
+    if _is_osm(path) and not os.path.exists(OSMCONF):
+        raise CitySeamError(f"{path}: cannot read OSM data: CitySeam's {OSMCONF} is missing from the installation")
     with _ThreadLocalConfig("OSM_CONFIG_FILE", OSMCONF), _GdalMessages() as msgs:
         try:
             ds = gdal.OpenEx(path, gdal.OF_VECTOR | gdal.OF_READONLY)
