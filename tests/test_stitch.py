@@ -234,3 +234,16 @@ def test_okc_on_the_constructed_terrain_meets_the_quality_targets():
     assert qt["min"] >= 0.1
     assert qt["terrain"]["count"] + qt["walls"]["count"] + qt["roofs"]["count"] == len(S.faces)
     assert len(S.patch_names) == 156 and not rep["excluded"]
+
+
+def test_self_intersection_check_finds_a_crossing_and_ignores_clear_triangles():
+    from cityseam.stitch import self_intersections
+
+    V = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0],      # terrain: two triangles
+                  [3, 6, -1], [4, 6, 3], [3, 7, 3],                     # a building triangle piercing one
+                  [6, 2, 5], [7, 2, 5], [6, 3, 5]], dtype=float)        # one floating well above
+    F = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [7, 8, 9]])
+    assert self_intersections(V, F, np.array([0, 0, 1, 2]), 2.0) == 1
+    V2 = V.copy()
+    V2[4, 2] = 0.5  # lifted clear of the terrain
+    assert self_intersections(V2, F, np.array([0, 0, 1, 2]), 2.0) == 0

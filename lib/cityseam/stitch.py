@@ -381,7 +381,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     t0 = time.perf_counter()
     stats = {"inserted_boundary_points": 0, "remeshed_faces": 0, "split_triangles": 0, "fallback_faces": 0}
     todo = list(range(len(domains)))
-    optsteps = 3
+    optsteps = int(cfg_terrain.get("netgen_optsteps", 1))  # not a schema key: benchmarks only
     for rnd in range(3):
         if not todo:
             break
@@ -1006,12 +1006,49 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
                        eps: float = 1e-9, max_pairs: int = 20_000_000) -> int:
     """Pairs of triangles of different patches that cross each other (sharing no vertex).
 
+    Checked: every building triangle that reaches down to the terrain's height nearby (below the
+    highest terrain point in its neighbourhood) against the terrain and the other buildings.
+    Building triangles entirely above the terrain around them cannot cross it and are skipped.
     Candidate pairs come from a uniform grid (cell, m) over the triangles' boxes; each pair is
     tested exactly with 6 segment-triangle tests. Returns the number of crossing pairs.
     """
+    F = np.asarray(F)
     lo = np.minimum(np.minimum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
     hi = np.maximum(np.maximum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
-    # only triangles near buildings matter: terrain triangles far from any building are skipped
+    terr = patch == 0
+    if terr.any() and (~terr).any():
+        c2 = 4.0 * cell
+        base2 = lo[:, :2].min(axis=0)
+        ij_lo = np.floor((lo[:, :2] - base2) / c2).astype(np.int64)
+        ij_hi = np.floor((hi[:, :2] - base2) / c2).astype(np.int64)
+        shape = tuple(ij_hi.max(axis=0) + 3)
+        zmax = np.full(shape, -np.inf)
+        t = np.flatnonzero(terr)
+        for dx in range(2):
+            for dy in range(2):
+                i = np.minimum(ij_lo[t, 0] + dx * (ij_hi[t, 0] - ij_lo[t, 0]), shape[0] - 1)
+                j = np.minimum(ij_lo[t, 1] + dy * (ij_hi[t, 1] - ij_lo[t, 1]), shape[1] - 1)
+                np.maximum.at(zmax, (i, j), hi[t, 2])
+        # dilate by one cell so a triangle's neighbourhood is covered
+        pad = np.pad(zmax, 1, constant_values=-np.inf)
+        dil = np.max([pad[1 + a:1 + a + shape[0], 1 + b:1 + b + shape[1]] for a in (-1, 0, 1) for b in (-1, 0, 1)], axis=0)
+        b = np.flatnonzero(~terr)
+        near = np.zeros(len(b), dtype=bool)
+        for dx in range(2):
+            for dy in range(2):
+                i = np.minimum(ij_lo[b, 0] + dx * (ij_hi[b, 0] - ij_lo[b, 0]), shape[0] - 1)
+                j = np.minimum(ij_lo[b, 1] + dy * (ij_hi[b, 1] - ij_lo[b, 1]), shape[1] - 1)
+                near |= lo[b, 2] <= dil[i, j] + eps
+        keep = terr.copy()
+        keep[b[near]] = True
+        if not keep.all():
+            return _self_intersections(V, F[keep], patch[keep], cell, eps, max_pairs)
+    return _self_intersections(V, F, patch, cell, eps, max_pairs)
+
+
+def _self_intersections(V, F, patch, cell, eps, max_pairs) -> int:
+    lo = np.minimum(np.minimum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
+    hi = np.maximum(np.maximum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
     bmask = patch != 0
     if not bmask.any():
         return 0
@@ -1023,7 +1060,7 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     # cap cells per triangle (big roof/terrain triangles): coarser grid if needed
     tri_ids = np.repeat(np.arange(len(F)), ncell)
     if len(tri_ids) > 4 * max_pairs // 10:
-        return self_intersections(V, F, patch, cell * 2, eps, max_pairs)
+        return _self_intersections(V, F, patch, cell * 2, eps, max_pairs)
     start = np.repeat(np.cumsum(ncell) - ncell, ncell)
     local = np.arange(len(tri_ids)) - start
     sx, sy = span[tri_ids, 0], span[tri_ids, 1]

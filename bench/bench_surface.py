@@ -1,0 +1,165 @@
+"""Seamless surface benchmark: OKC and Cape Town on their DEMs, Boston on flat ground for scale.
+
+Usage:
+  .venv/bin/python bench/bench_surface.py [--sites okc,capetown,boston] [--engine occ|walk]
+                                          [--boston-clip XMIN,YMIN,XMAX,YMAX] [--optsteps N]
+
+Per stage: wall time (s) and this process's peak resident memory during the stage (MiB; the
+kernel's peak-RSS counter is reset before each stage through /proc/self/clear_refs), plus the
+largest child process (the Netgen jobs run in children) seen so far.
+Stages: footprints (read + validate), buildings (cluster + union), ground (DEM read, fill, clip),
+surface (cityseam.stitch.build_surface: placement, curve discretisation, Netgen 2D meshing of the
+terrain and every building face, assembly, checks), write (STL + OBJ + VTU + report.html).
+Targets (issue 4): surface of OKC < 1 s, Cape Town < 5 s, Boston < 30 s. The peer numbers from the
+issue (City4CFD, same machine class): OKC 0.7 s with a 10 m terrain grid; ~9,900 buildings 41 s.
+
+Triangulator choice (recorded here and in cityseam.stitch): Netgen's 2D mesher. On the OKC surface it
+reaches mean Qt ~0.93 (terrain ~0.94, buildings ~0.93, minimum > 0.25); it is LGPL, so results can be
+shipped commercially. Its cost is ~30k triangles/s per core, which makes the surface stage
+Netgen-bound (see the "mesh" share in the table). Shewchuk's Triangle (`triangle` package) is
+faster but may not be used commercially without its author's permission; it is not a dependency.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(ROOT, "lib"))
+
+BOSTON_CANDIDATES = [os.path.join(ROOT, "tests", "data", "boston", "boston_buildings_utm19n.gpkg"),
+                     "/work/shared/data/boston/boston_buildings_utm19n.gpkg"]
+
+
+def _reset_peak() -> None:
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        pass
+
+
+def _peak_mib() -> float:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _children_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+
+
+def measure(rows, site, stage, func, *args, **kw):
+    _reset_peak()
+    t0 = time.perf_counter()
+    out = func(*args, **kw)
+    rows.append((site, stage, time.perf_counter() - t0, _peak_mib(), _children_mib()))
+    return out
+
+
+def site_configs(boston_clip):
+    okc = os.path.join(ROOT, "samples", "okc")
+    cpt = os.path.join(ROOT, "samples", "capetown")
+    boston = next((p for p in BOSTON_CANDIDATES if os.path.exists(p)), None)
+    out = {
+        "okc": ({"footprints": {"path": "OKCSmallDomainJU2003.shp", "height_field": "AVGHT_M"},
+                 "terrain": {"dem": "okc_terrain.asc"}}, okc),
+        "capetown": ({"footprints": {"path": "saltriver_buildings_utm34s.gpkg", "layer": "buildings",
+                                     "height_field": "building_height", "id_field": "osm_id"},
+                      "terrain": {"dem": "dem_3318CDclip_utm34s_25m.tif"}}, cpt),
+    }
+    if boston:
+        fp = {"path": boston, "layer": "buildings", "floors_field": "stories", "floor_height": 3.5,
+              "default_height": 3.5}
+        if boston_clip:
+            fp["clip"] = boston_clip
+        out["boston"] = ({"footprints": fp, "terrain": {"flat_elevation": 0.0}}, os.path.dirname(boston))
+    return out
+
+
+def run_site(name, raw, base, engine, margin, rows, optsteps):
+    from cityseam import config, pipeline, stitch
+    from cityseam.quality import write_report_html
+    from cityseam.surface_io import write_surface
+    from cityseam.terrain import load_ground
+    from cityseam.union.cluster import cluster_footprints
+    from cityseam.union.runner import unite
+
+    raw = dict(raw)
+    raw["buildings"] = {"engine": engine}
+    cfg = config.from_dict(raw, source=name, base_dir=base)
+    tol = pipeline.tolerances(cfg)
+    fs = measure(rows, name, "footprints", pipeline.stage_footprints, cfg, tol)
+    bs, _ = measure(rows, name, "buildings", lambda: unite(cluster_footprints(fs.footprints, tol), engine, tol,
+                                                          {"non_manifold": "separate"}))
+    ext = pipeline.footprint_extent(fs)
+    ext = (ext[0] - margin, ext[1] - margin, ext[2] + margin, ext[3] + margin)
+    ground = measure(rows, name, "ground", load_ground, cfg["terrain"], fs.frame, ext, tol)
+    box = np.array([[ext[0], ext[1]], [ext[2], ext[1]], [ext[2], ext[3]], [ext[0], ext[3]]])
+    tcfg = dict(cfg["terrain"])
+    if optsteps is not None:
+        tcfg["netgen_optsteps"] = optsteps
+    surface, rep = measure(rows, name, "surface", stitch.build_surface, bs, ground, box, tcfg,
+                           cfg["footprints"], tol)
+    out = tempfile.mkdtemp(prefix=f"bench-surface-{name}-")
+
+    def write():
+        write_surface(surface, out)
+        write_report_html(out, surface, rep, fs.summary(), title=f"{name} surface")
+
+    measure(rows, name, "write", write)
+    return len(fs.footprints), len(bs), rep, out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sites", default="okc,capetown,boston")
+    ap.add_argument("--engine", default="occ")
+    ap.add_argument("--margin", type=float, default=150.0, help="terrain beyond the buildings (m)")
+    ap.add_argument("--boston-clip", default="", help="XMIN,YMIN,XMAX,YMAX in EPSG:32619 (default: all)")
+    ap.add_argument("--optsteps", type=int, default=None, help="Netgen 2D optimisation steps (default 3)")
+    args = ap.parse_args(argv)
+    clip = [float(v) for v in args.boston_clip.split(",")] if args.boston_clip else []
+    configs = site_configs(clip)
+    rows, summary = [], []
+    for name in args.sites.split(","):
+        if name not in configs:
+            print(f"{name}: no data here, skipped")
+            continue
+        raw, base = configs[name]
+        n_fp, n_b, rep, out = run_site(name, raw, base, args.engine, args.margin, rows, args.optsteps)
+        summary.append((name, n_fp, n_b, rep, out))
+    print(f"{'site':10s} {'stage':11s} {'wall s':>8s} {'peak MiB':>9s} {'child MiB':>9s}")
+    for site, stage, t, mem, child in rows:
+        print(f"{site:10s} {stage:11s} {t:8.2f} {mem:9.0f} {child:9.0f}")
+    print()
+    target = {"okc": 1.0, "capetown": 5.0, "boston": 30.0}
+    print(f"{'site':10s} {'fp':>6s} {'bldg':>6s} {'triangles':>10s} {'loops':>5s} {'selfX':>5s} {'degen':>5s} "
+          f"{'Qt mean':>7s} {'bldg Qt':>7s} {'Qt min':>7s} {'<0.1':>5s} {'surface s':>9s} {'target':>6s}  stitch timings")
+    for name, n_fp, n_b, rep, out in summary:
+        qt = rep["qt"]
+        ts = [r for r in rows if r[0] == name and r[1] == "surface"][0][2]
+        print(f"{name:10s} {n_fp:6d} {n_b:6d} {rep['triangles']:10d} {rep['boundary_loops']:5d} "
+              f"{rep['self_intersections']:5d} {rep['degenerate']:5d} {qt['mean']:7.3f} {qt['buildings']['mean']:7.3f} "
+              f"{qt['min']:7.3f} {qt['below_0_1']:5d} {ts:9.2f} {target.get(name, 0):6.1f}  {rep['timings']}")
+        if rep.get("hairline_gaps"):
+            print(f"           {len(rep['hairline_gaps'])} hairline gap(s) between buildings; excluded: "
+                  f"{len(rep.get('excluded', []))}; outputs in {out}")
+    print(f"\nload average: {os.getloadavg()}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
