@@ -7,6 +7,7 @@ them, writes every output atomically and the run report (report.json, rejected.g
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from dataclasses import dataclass, field
 from typing import Any, Optional
@@ -61,7 +62,7 @@ def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
 
 def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, cancel=None):
     """Cluster touching footprints and unite each cluster with the configured engine."""
-    from .union import unite
+    from .union.runner import unite
     from .union.cluster import cluster_footprints
 
     clusters = cluster_footprints(fset.footprints, tol)
@@ -78,11 +79,92 @@ def footprint_extent(fset) -> tuple[float, float, float, float]:
     return (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()), float(pts[:, 1].max()))
 
 
+def stage_domain(cfg: Config, buildings: list):
+    """Size the CFD domain from the buildings and the wind ([domain]); None when disabled."""
+    if not cfg["domain"]["enabled"]:
+        return None
+    from .domain import size_domain
+
+    return size_domain(buildings, cfg["domain"])
+
+
+def terrain_boundary(cfg: Config, fset, spec) -> np.ndarray:
+    """The terrain's outer edge (k,2) CCW: the domain boundary, else the footprints' box plus [terrain] margin."""
+    if spec is not None:
+        return np.asarray(spec.boundary, float)
+    xmin, ymin, xmax, ymax = footprint_extent(fset)
+    m = cfg["terrain"]["margin"]
+    return np.array([[xmin - m, ymin - m], [xmax + m, ymin - m], [xmax + m, ymax + m], [xmin - m, ymax + m]])
+
+
+def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, progress=no_progress, cancel=None):
+    """Load the ground under the terrain boundary and stitch the buildings into one seamless surface.
+
+    Returns (ground, surface, report section "surface" with the ground's report under "ground").
+    """
+    from .stitch import build_surface
+    from .terrain import load_ground
+
+    boundary = terrain_boundary(cfg, fset, spec)
+    lo, hi = boundary.min(axis=0), boundary.max(axis=0)
+    ground = load_ground(cfg["terrain"], fset.frame, (lo[0], lo[1], hi[0], hi[1]), tol)
+    ground_report = dict(getattr(ground, "report", {}) or {})
+    if spec is not None:
+        from .domain import ease_ground
+
+        ground = ease_ground(ground, spec)
+    _check(cancel)
+    surface, rep = build_surface(buildings, ground, boundary, cfg["terrain"], cfg["footprints"], tol,
+                                 progress, cancel)
+    rep["ground"] = ground_report
+    return ground, surface, rep
+
+
+def stage_close(cfg: Config, surface, spec, tol: Optional[Tolerances] = None):
+    """Close the seamless surface with sides and top into the fluid domain's boundary (named patches)."""
+    from .domain import close_domain
+
+    spec.set_z_top(float(np.max(surface.vertices[:, 2])))
+    return close_domain(surface, spec, cfg["domain"], max_size=cfg["mesh"]["max_size"],
+                        grading=cfg["mesh"]["grading"], tol=tol)
+
+
+def stage_volume_mesh(cfg: Config, closed, workdir: Optional[str] = None, progress=no_progress, cancel=None):
+    """Tetrahedralise the closed domain with Netgen (in a child process)."""
+    from .volume_mesh import mesh_volume
+
+    return mesh_volume(closed, cfg["mesh"], workdir, progress, cancel)
+
+
 def stage_export_buildings(cfg: Config, site: Site, outdir: str) -> list[str]:
     """Write the building solids in the [output] formats."""
     from .export import write_buildings
 
     return write_buildings(site.buildings, outdir, cfg["output"]["formats"], site.footprints.frame, cfg.name)
+
+
+def stage_export_surface(cfg: Config, site: Site, outdir: str, surface_report: dict, accounting: dict) -> list[str]:
+    """surface.stl/.obj/.vtu, the Qt histograms, the rendered picture and report.html."""
+    from .quality import write_report_html
+    from .surface_io import write_surface
+
+    paths = write_surface(site.surface, outdir, stem="surface")
+    html = write_report_html(outdir, site.surface, surface_report, accounting, title=f"CitySeam: {cfg.name}")
+    pngs = sorted(os.path.join(outdir, f) for f in os.listdir(outdir) if f.endswith(".png"))
+    return paths + pngs + [html]
+
+
+def stage_export_mesh(cfg: Config, site: Site, outdir: str) -> list[str]:
+    """The volume mesh in the [mesh] formats and, with [case] enabled, the OpenFOAM case in DIR/openfoam."""
+    from .mesh_export import write_mesh
+
+    paths = write_mesh(site.vmesh, outdir, cfg["mesh"]["formats"], site.footprints.frame, cfg.name)
+    if cfg["case"]["enabled"]:
+        from .openfoam_case import write_case
+
+        paths.append(write_case(site.vmesh, site.spec, cfg["case"], os.path.join(outdir, "openfoam"),
+                                site.footprints.frame))
+    return paths
 
 
 class _Stages:
@@ -139,7 +221,23 @@ def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
         report.section("buildings", brep)
         _check(cancel)
 
-        outputs += stage("export", stage_export_buildings, cfg, site, outdir)
+        outputs += stage("export_buildings", stage_export_buildings, cfg, site, outdir)
+        _check(cancel)
+
+        site.spec = stage("domain", stage_domain, cfg, site.buildings)
+        site.ground, site.surface, srep = stage("surface", stage_surface, cfg, site.footprints, site.buildings,
+                                                site.spec, tol, progress, cancel)
+        report.section("surface", srep)
+        outputs += stage("export_surface", stage_export_surface, cfg, site, outdir, srep, report.data["footprints"])
+        _check(cancel)
+
+        if site.spec is not None:
+            site.closed = stage("close", stage_close, cfg, site.surface, site.spec, tol)
+            report.section("domain", site.spec.report())
+            with tempfile.TemporaryDirectory(prefix="cityseam-netgen-") as work:
+                site.vmesh = stage("volume_mesh", stage_volume_mesh, cfg, site.closed, work, progress, cancel)
+            report.section("mesh", site.vmesh.report())
+            outputs += stage("export_mesh", stage_export_mesh, cfg, site, outdir)
         report.add_outputs(outputs)
         report.finish("ok")
     except BaseException as exc:

@@ -1,0 +1,90 @@
+"""End to end: the CLI on the OKC sample, the check command, and bad input with exit code 1."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import OKC_SHP, ROOT, SAMPLES
+
+CLI = [sys.executable, "-m", "cityseam"]
+
+
+def _run(args, **kw):
+    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "lib"))
+    return subprocess.run(CLI + args, capture_output=True, text=True, env=env, **kw)
+
+
+def _okc_config(tmp_path, extra=""):
+    """The OKC sample config, with coarse mesh sizes so the run stays short."""
+    text = open(os.path.join(SAMPLES, "okc", "okc.toml")).read()
+    okc = os.path.join(SAMPLES, "okc")
+    text = text.replace('path = "OKCSmallDomainJU2003.shp"', f'path = "{okc}/OKCSmallDomainJU2003.shp"')
+    text = text.replace('dem = "okc_terrain.asc"', f'dem = "{okc}/okc_terrain.asc"')
+    text = text.replace("building_size = 4.0", "building_size = 12.0").replace(
+        "terrain_size = 8.0", "terrain_size = 24.0").replace("max_size = 80.0", "max_size = 160.0")
+    text = text.replace("[mesh]", "[mesh]\noptimize_steps = 1\nformats = [\"openfoam\", \"gmsh\", \"vtu\", \"stl\"]")
+    text = text.replace("[terrain]", "[terrain]\n" + extra) if extra else text
+    p = tmp_path / "okc.toml"
+    p.write_text(text)
+    return str(p)
+
+
+def test_check_prints_the_accounting():
+    r = _run(["check", os.path.join(SAMPLES, "okc", "okc.toml")])
+    assert r.returncode == 0, r.stderr
+    assert "footprints: 155 in, 155 used, 0 repaired, 0 rejected" in r.stdout
+    assert "config OK" in r.stdout
+
+
+def test_bad_config_exits_1_with_every_problem(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(f'[footprints]\npath = "{OKC_SHP}"\nheight_field = "AVGHT_M"\nheigth_scale = 2\n'
+                 '[buildings]\nengine = "fast"\n')
+    r = _run(["run", str(p), "--out", str(tmp_path / "o")])
+    assert r.returncode == 1
+    assert "heigth_scale: unknown key" in r.stderr
+    assert "engine = 'fast': allowed values are" in r.stderr
+    assert not (tmp_path / "o").exists()  # nothing written for an invalid config
+
+
+def test_missing_height_field_names_file_and_fields(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(f'[footprints]\npath = "{OKC_SHP}"\nheight_field = "HEIGHT"\n')
+    r = _run(["check", str(p)])
+    assert r.returncode == 1
+    assert "OKCSmallDomainJU2003.shp" in r.stderr and "HEIGHT" in r.stderr and "AVGHT_M" in r.stderr
+
+
+@pytest.mark.slow
+def test_okc_end_to_end(tmp_path):
+    cfg = _okc_config(tmp_path)
+    out = tmp_path / "out"
+    r = _run(["run", cfg, "--out", str(out)], timeout=1800)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["status"] == "ok"
+    fp = rep["footprints"]
+    assert (fp["input"], fp["used"], fp["rejected"]) == (155, 155, 0)
+    assert rep["buildings"]["engine"] == "walk"
+    assert rep["buildings"]["count"] == 155
+    assert abs(rep["buildings"]["volume_m3"] - 6275793) / 6275793 < 1e-3
+    s = rep["surface"]
+    assert s["boundary_loops"] == 1 and s["self_intersections"] == 0
+    assert s["qt"]["mean"] >= 0.85 and s["qt"]["min"] >= 0.1
+    m = rep["mesh"]
+    assert m["tetrahedra"] > 1000
+    assert {"terrain", "buildings", "inlet", "outlet", "side_left", "side_right", "top"} <= set(m["patches"])
+    for key in ("footprints", "buildings", "surface", "close", "volume_mesh", "export_mesh"):
+        assert key in rep["timings_s"]
+    for p in rep["outputs"]:
+        assert os.path.exists(p), p
+    names = {os.path.basename(p) for p in rep["outputs"]}
+    assert {"okc_buildings.step", "surface.stl", "report.html", "rejected.geojson"} <= names
+    assert os.path.isdir(out / "openfoam" / "constant" / "polyMesh") or any("openfoam" in p for p in rep["outputs"])
+    # no temporary (half-written) file is left behind
+    leftovers = [f for _, _, files in os.walk(out) for f in files if ".part" in f]
+    assert leftovers == []
+    assert "Outputs in" in r.stdout
