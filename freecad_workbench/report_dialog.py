@@ -19,6 +19,42 @@ def _feature_table(records):
     return table
 
 
+def _fill(item, value, depth=0):
+    """Add a JSON value's children under a QTreeWidgetItem."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            child = QtGui.QTreeWidgetItem(item, [str(k), "" if isinstance(v, (dict, list)) else _fmt(v)])
+            _fill(child, v, depth + 1)
+    elif isinstance(value, list):
+        if len(value) > 200 or all(not isinstance(v, (dict, list)) for v in value):
+            item.setText(1, ", ".join(_fmt(v) for v in value[:50]) + (" ..." if len(value) > 50 else ""))
+            return
+        for i, v in enumerate(value):
+            child = QtGui.QTreeWidgetItem(item, [str(i), "" if isinstance(v, (dict, list)) else _fmt(v)])
+            _fill(child, v, depth + 1)
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:,.6g}" if abs(v) < 1e6 else f"{v:,.1f}"
+    return str(v)
+
+
+def _report_tree(text):
+    tree = QtGui.QTreeWidget()
+    tree.setHeaderLabels(["Item", "Value"])
+    tree.setColumnWidth(0, 260)
+    try:
+        data = json.loads(text) if text else {}
+    except ValueError:
+        data = {"report": text}
+    if not data:
+        data = {"report": "(none: recompute this object)"}
+    _fill(tree.invisibleRootItem(), data)
+    tree.expandToDepth(0)
+    return tree
+
+
 def build(target):
     """A QDialog with one tab per stage upstream of ``target``."""
     dlg = QtGui.QDialog(FreeCADGui.getMainWindow())
@@ -28,21 +64,24 @@ def build(target):
     tabs = QtGui.QTabWidget()
     lay.addWidget(tabs)
     for o in base.chain(target):
+        if not o.Proxy.HAS_STAGE:
+            continue
         page = QtGui.QWidget()
         pl = QtGui.QVBoxLayout(page)
         status = QtGui.QLabel(f"<b>{o.Label}</b>: {o.Status or 'not run yet'}")
         status.setWordWrap(True)
         pl.addWidget(status)
-        text = QtGui.QPlainTextEdit(o.Report or "(no report: recompute this object)")
-        text.setReadOnly(True)
-        pl.addWidget(text, 2)
+        pl.addWidget(_report_tree(o.Report), 2)
         if "FeatureReport" in o.PropertiesList:
             try:
                 records = json.loads(o.FeatureReport or "[]")
             except ValueError:
                 records = []
-            pl.addWidget(QtGui.QLabel(f"{len(records)} repaired or rejected features:"))
-            pl.addWidget(_feature_table(records), 3)
+            if records:
+                pl.addWidget(QtGui.QLabel(f"{len(records)} repaired or rejected features:"))
+                pl.addWidget(_feature_table(records), 3)
+            else:
+                pl.addWidget(QtGui.QLabel("Every feature was used as it is: none repaired, none rejected."))
         tabs.addTab(page, o.Label)
     buttons = QtGui.QDialogButtonBox(QtGui.QDialogButtonBox.Close)
     buttons.rejected.connect(dlg.reject)

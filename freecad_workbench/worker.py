@@ -114,7 +114,7 @@ class JobRunner(QtCore.QObject):
         self.target = target
         self.widget.log.clear()
         try:
-            steps = base.plan(target, force=force)
+            steps = base.plan_all(target, force=force)
         except CitySeamError as exc:
             self._finish(False, str(exc), self._details(target))
             return False
@@ -182,7 +182,9 @@ class JobRunner(QtCore.QObject):
         QtGui.QApplication.processEvents()
         for step in self._steps:
             step.obj.touch()  # the fresh results must reach the objects (applying is cheap)
+        t0 = time.monotonic()
         doc.recompute()
+        self._log(f"Document updated in {time.monotonic() - t0:.1f} s.")
         errors = [o for o in base.chain(self.target) if str(o.Status).startswith("error")]
         if errors:
             o = errors[0]

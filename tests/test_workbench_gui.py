@@ -20,17 +20,27 @@ def _image_is_not_blank(path):
     return hi - lo > 60 and colours > 8
 
 
-@pytest.fixture(scope="module")
-def gui_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("gui")
+def _gui(tmp, stages):
     os.makedirs(SHOTS, exist_ok=True)
-    full = {"stage_domain", "stage_surface", "stage_close", "stage_volume_mesh", "stage_export"} <= library_stages()
     proc, res = run_freecad(tmp, os.path.join(SCRIPTS, "gui_okc.py"), {
-        "CITYSEAM_CONFIG": OKC_TOML, "CITYSEAM_GUI_OUT": SHOTS,
-        "CITYSEAM_GUI_STAGES": "all" if full else "buildings"}, gui=True, timeout=1200)
+        "CITYSEAM_CONFIG": OKC_TOML, "CITYSEAM_GUI_OUT": SHOTS, "CITYSEAM_GUI_STAGES": stages},
+        gui=True, timeout=2400)
     assert res is not None, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert res["ok"], "\n".join(res["errors"])
     return res
+
+
+@pytest.fixture(scope="module")
+def gui_run(tmp_path_factory):
+    return _gui(tmp_path_factory.mktemp("gui"), "buildings")
+
+
+@pytest.fixture(scope="module")
+def gui_full(tmp_path_factory):
+    need = {"stage_domain", "stage_surface", "stage_close", "stage_volume_mesh"}
+    if not need <= library_stages():
+        pytest.skip("the library has no domain / surface / mesh stages yet")
+    return _gui(tmp_path_factory.mktemp("gui_full"), "all")
 
 
 def test_workbench_activates_with_every_command(gui_run):
@@ -63,9 +73,17 @@ def test_screenshots_show_something(gui_run):
         assert _image_is_not_blank(path), path
 
 
-def test_full_chain_in_the_gui(gui_run):
-    if "volume_mesh" not in gui_run:
-        pytest.skip("the library has no surface / domain / mesh stages yet")
-    assert gui_run["closure"]["status"] == "ok" and gui_run["closure"]["watertight"]
-    assert gui_run["volume_mesh"]["status"] == "ok" and gui_run["volume_mesh"]["tets"] > 0
-    assert gui_run["export"]["status"] == "ok" and gui_run["export"]["outputs"]
+@pytest.mark.slow
+def test_run_all_reaches_an_openfoam_case_without_freezing(gui_full):
+    assert gui_full["closure"]["status"] == "ok" and gui_full["closure"]["watertight"]
+    assert gui_full["volume_mesh"]["status"] == "ok" and gui_full["volume_mesh"]["tets"] > 0
+    assert gui_full["export"]["status"] == "ok"
+    outputs = gui_full["export"]["outputs"]
+    assert any(os.path.basename(p) == "report.json" for p in outputs)
+    assert any("openfoam" in p for p in outputs), outputs
+    run = dict(gui_full["steps"])["run all"]
+    # the GUI stayed responsive: the event loop never stalled for long while the worker ran
+    # (Netgen runs in a child process; OCC/Python stages yield the GIL)
+    assert run["max_gap_s"] < 10.0, run
+    for path in gui_full["screenshots"]:
+        assert _image_is_not_blank(path), path

@@ -244,6 +244,18 @@ class StageProxy:
         """Run this object's library stage on plain data; may run in a worker thread."""
         return None
 
+    def prepare(self, result):
+        """Build the display geometry (Part shapes, meshes) of a result; runs in the worker thread
+        right after compute() so the GUI thread only has to assign it."""
+        return None
+
+    def display(self, result):
+        """The prepared geometry of the current result (prepared now if the worker did not)."""
+        d = getattr(self, "_display", None)
+        if d is not None and self._cache is not None and d[0] == self._cache[0]:
+            return d[1]
+        return self.prepare(result)
+
     def apply(self, obj, result) -> None:
         """Turn the stage result into the object's shapes and result properties (GUI thread)."""
 
@@ -252,6 +264,8 @@ class StageProxy:
         try:
             steps = plan(obj)
             own = [s for s in steps if s.obj.Name == obj.Name]
+            if steps:
+                FreeCAD.Console.PrintLog(f"CitySeam {obj.Label}: running {[s.label for s in steps]} in recompute\n")
             run_steps(steps, console_progress(obj.Label), None)
             self.apply(obj, self.result())
             obj.Signature = self._cache[0] if self._cache else ""
@@ -340,6 +354,28 @@ class Step:
     inputs: list  # upstream proxies (None for empty links), in LINKS order
 
 
+def dependents(obj) -> list:
+    """The stage objects downstream of ``obj`` (FreeCAD recomputes them when ``obj`` changes)."""
+    out = []
+    for o in obj.Document.Objects:
+        if o.Name != obj.Name and isinstance(getattr(o, "Proxy", None), StageProxy):
+            if any(c.Name == obj.Name for c in chain(o)):
+                out.append(o)
+    return out
+
+
+def plan_all(obj, force: bool = False) -> list[Step]:
+    """The stages for ``obj`` and for everything downstream of it (a recompute would run those too)."""
+    steps = plan(obj, force)
+    seen = {s.obj.Name for s in steps}
+    for dep in dependents(obj):
+        for s in plan(dep):
+            if s.obj.Name not in seen:
+                seen.add(s.obj.Name)
+                steps.append(s)
+    return steps
+
+
 def plan(obj, force: bool = False) -> list[Step]:
     """The stages (dependencies first) that must run so that ``obj`` has a fresh result.
 
@@ -396,6 +432,8 @@ def run_steps(steps: list[Step], progress, cancel) -> None:
         result = step.proxy.compute(step.cfg, step.tol, inputs, sub, cancel)
         step.proxy._cache = (step.sig, result)
         step.proxy._elapsed = time.perf_counter() - t0
+        sub("preparing the display", 0.98)
+        step.proxy._display = (step.sig, step.proxy.prepare(result))
         sub("done", 1.0)
         if cancel is not None:
             cancel.check()

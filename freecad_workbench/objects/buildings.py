@@ -38,12 +38,15 @@ class BuildingsProxy(base.StageProxy):
         buildings, rep = base.stage_function("stage_buildings")(cfg, fset, tol, progress, cancel)
         return {"fset": fset, "buildings": buildings, "report": rep}
 
-    def apply(self, obj, result):
+    def prepare(self, result):
         import Part
 
-        rep = result["report"] or {}
         solids = building_solids(result["buildings"])
-        obj.Shape = Part.Compound(solids) if solids else Part.Shape()
+        return Part.Compound(solids) if solids else Part.Shape()
+
+    def apply(self, obj, result):
+        rep = result["report"] or {}
+        obj.Shape = self.display(result)
         obj.Count = len(result["buildings"])
         for prop, key in (("Clusters", "clusters"), ("FailedClusters", "failed_clusters")):
             value = rep.get(key)

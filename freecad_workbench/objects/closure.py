@@ -17,8 +17,11 @@ class ClosureProxy(base.StageProxy):
         sres, spec = inputs
         return base.stage_function("stage_close")(cfg, sres["surface"], spec, tol)
 
+    def prepare(self, closed):
+        return meshutil.prepare_surface(closed)
+
     def apply(self, obj, closed):
-        facts = meshutil.apply_surface(obj, closed)
+        facts = meshutil.apply_surface(obj, closed, self.display(closed))
         obj.FluidVolume = float(facts.get("volume_m3", 0.0))
         base.set_report(obj, facts)
 

@@ -33,6 +33,9 @@ class DomainProxy(base.StageProxy):
         (bres,) = inputs
         return base.stage_function("stage_domain")(cfg, bres["buildings"])
 
+    def prepare(self, spec):
+        return domain_shape(spec) if spec is not None else None
+
     def apply(self, obj, spec):
         import Part
 
@@ -40,7 +43,7 @@ class DomainProxy(base.StageProxy):
             obj.Shape = Part.Shape()
             base.set_report(obj, {"enabled": False})
             return
-        obj.Shape = domain_shape(spec)
+        obj.Shape = self.display(spec)
         obj.BuildingHeight = float(spec.H)
         obj.Blockage = float(spec.blockage.get("final", 0.0))
         obj.Area = float(spec.footprint_area)

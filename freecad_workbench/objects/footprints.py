@@ -46,12 +46,15 @@ class FootprintsProxy(base.StageProxy):
     def compute(self, cfg, tol, inputs, progress, cancel):
         return base.stage_function("stage_footprints")(cfg, tol, progress)
 
-    def apply(self, obj, fset):
+    def prepare(self, fset):
         import Part
 
-        summary = fset.summary()
         faces = footprint_faces(fset)
-        obj.Shape = Part.Compound(faces) if faces else Part.Shape()
+        return Part.Compound(faces) if faces else Part.Shape()
+
+    def apply(self, obj, fset):
+        summary = fset.summary()
+        obj.Shape = self.display(fset)
         for name in ("Input", "Used", "Repaired", "Rejected"):
             value = summary.get(name.lower())
             if isinstance(value, int):

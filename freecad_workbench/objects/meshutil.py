@@ -74,14 +74,19 @@ MESH_OUTPUTS = (
 )
 
 
-def apply_surface(obj, surface) -> dict:
+def prepare_surface(surface):
+    """(mesh, colors, counts, facts) of a library Surface (worker thread)."""
+    return surface_to_mesh(surface) + (surface_facts(surface),)
+
+
+def apply_surface(obj, surface, prepared=None) -> dict:
     """Set obj.Mesh, the patch properties and colours from a library Surface; returns the facts."""
-    mesh, colors, counts = surface_to_mesh(surface)
+    mesh, colors, counts, facts = prepared or prepare_surface(surface)
+    facts = dict(facts)
     obj.Mesh = mesh
     obj.PatchNames = list(counts)
     obj.PatchCounts = list(counts.values())
     obj.FaceColors = colors
-    facts = surface_facts(surface)
     obj.Watertight = facts["watertight"]
     obj.Triangles = facts["triangles"]
     facts["patches"] = counts

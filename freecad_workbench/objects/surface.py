@@ -22,8 +22,11 @@ class SurfaceProxy(base.StageProxy):
             cfg, bres["fset"], bres["buildings"], spec, tol, progress, cancel)
         return {"ground": ground, "surface": surface, "report": rep, "spec": spec}
 
+    def prepare(self, result):
+        return meshutil.prepare_surface(result["surface"])
+
     def apply(self, obj, result):
-        facts = meshutil.apply_surface(obj, result["surface"])
+        facts = meshutil.apply_surface(obj, result["surface"], self.display(result))
         rep = dict(result["report"] or {})
         rep.setdefault("mesh", facts)
         base.set_report(obj, rep)

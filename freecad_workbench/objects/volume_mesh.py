@@ -87,8 +87,11 @@ class VolumeMeshProxy(base.StageProxy):
         finally:
             shutil.rmtree(workdir, ignore_errors=True)
 
+    def prepare(self, vmesh):
+        return to_fem_mesh(vmesh)
+
     def apply(self, obj, vmesh):
-        fm, groups = to_fem_mesh(vmesh)
+        fm, groups = self.display(vmesh)
         obj.FemMesh = fm
         obj.Nodes = int(len(vmesh.points))
         obj.Tetrahedra = int(len(vmesh.tets))

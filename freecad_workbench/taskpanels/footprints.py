@@ -7,20 +7,15 @@ FIELD_KEYS = ("height_field", "floors_field", "base_field", "base_floors_field",
 
 
 def attribute_names(path: str, layer: str = "") -> list:
-    """Attribute names of a vector file's (first or named) layer; [] when it cannot be read."""
+    """Attribute names a footprint source offers (OSM: every tag seen); [] when it cannot be read
+    (the stage itself reports the real read error)."""
     if not path or not os.path.exists(path):
         return []
+    from cityseam.model import CitySeamError
+    from cityseam.read import source_fields
     try:
-        from osgeo import ogr
-        ds = ogr.Open(path)
-        if ds is None:
-            return []
-        lyr = ds.GetLayerByName(layer) if layer else ds.GetLayer(0)
-        if lyr is None:
-            return []
-        defn = lyr.GetLayerDefn()
-        return [defn.GetFieldDefn(i).GetName() for i in range(defn.GetFieldCount())]
-    except Exception:  # the hint is a convenience; the stage reports real read errors
+        return list(source_fields(path, layer))
+    except CitySeamError:
         return []
 
 

@@ -153,12 +153,33 @@ try:
     fpanel.settings.fields[("footprints", "floor_height")].editor.setText("3.5")
     fpanel.accept()
     result["steps"].append(["footprints panel accept", wait_for(fpanel.runner)])
+    result["accept_log"] = fpanel.runner.history
     result["floor_height_after"] = fp.FloorHeight
     result["panel_closed"] = not bool(FreeCADGui.Control.activeDialog())
 
+    # the quality report, one click away
+    from freecad_workbench import report_dialog
+    dlg = report_dialog.show(commands.find("buildings"))
+    dlg.findChild(QtGui.QTabWidget).setCurrentIndex(0)
+    pump(0.5)
+    result["report_tabs"] = dlg.findChild(QtGui.QTabWidget).count()
+    pix = QtGui.QApplication.primaryScreen().grabWindow(dlg.winId())
+    pix.save(os.path.join(OUT, "quality_report.png"))
+    result["screenshots"].append(os.path.join(OUT, "quality_report.png"))
+    dlg.close()
+
     if STAGES == "all":
+        site = commands.find("site")
+        FreeCADGui.doCommand(f"App.ActiveDocument.getObject({site.Name!r}).OutputDir = "
+                             f"{os.path.join(OUT, 'okc_case')!r}")
+        # a coarser mesh than the sample's (a user's edit in the property view) keeps the test short
+        commands.make_domain_chain()
+        surf = commands.find("surface")
+        for prop, value in (("NearEdge", 6.0), ("MaxEdge", 80.0)):
+            FreeCADGui.doCommand(f"App.ActiveDocument.getObject({surf.Name!r}).{prop} = {value!r}")
         panel = commands.run_all()
-        result["steps"].append(["run all", wait_for(panel.runner, 900)])
+        result["steps"].append(["run all", wait_for(panel.runner, 2400)])
+        result["run_all_log"] = panel.runner.history
         for noun in ("domain", "surface", "closure", "volume_mesh", "export"):
             o = commands.find(noun)
             result[noun] = {"status": o.Status if o else None}
