@@ -170,7 +170,7 @@ def test_low_building_on_a_steep_slope_is_lifted_not_buried():
     S, rep = build_surface([b], Steep(), BOX, TCFG, {"ground_reference": "min"}, TOL)
     check_basic(S, rep)
     assert rep["lifted"] and rep["lifted"][0]["building"] == "shed"
-    assert rep["lifted"][0]["lift_m"] == pytest.approx(4.0 - 2.0 + 0.2, abs=1e-6)
+    assert rep["lifted"][0]["lift_m"] == pytest.approx(4.0 - 2.0 + 0.5, abs=1e-6)
 
 
 def test_touching_separate_buildings_are_left_out_and_reported():
@@ -247,3 +247,43 @@ def test_self_intersection_check_finds_a_crossing_and_ignores_clear_triangles():
     V2 = V.copy()
     V2[4, 2] = 0.5  # lifted clear of the terrain
     assert self_intersections(V2, F, np.array([0, 0, 1, 2]), 2.0) == 0
+
+
+@pytest.mark.slow
+def test_capetown_window_on_the_real_dem():
+    """Cape Town Salt River (OSM buildings, 25 m DEM), a 600 m x 600 m window, united with OCC."""
+    import shapely
+
+    from cityseam import config, pipeline
+    from cityseam.terrain import load_ground
+    from cityseam.union.cluster import cluster_footprints
+    from cityseam.union.runner import unite
+
+    base = os.path.join(SAMPLES, "capetown")
+    cfg = config.from_dict({"footprints": {"path": "saltriver_buildings_utm34s.gpkg", "layer": "buildings",
+                                           "height_field": "building_height", "id_field": "osm_id",
+                                           "clip": [265427.0, 6242498.0, 266027.0, 6243098.0]},
+                            "terrain": {"dem": "dem_3318CDclip_utm34s_25m.tif"}}, source="capetown", base_dir=base)
+    tol = pipeline.tolerances(cfg)
+    fs = pipeline.stage_footprints(cfg, tol)
+    bs, _ = unite(cluster_footprints(fs.footprints, tol), "occ", tol, {"non_manifold": "separate"})
+    assert len(bs) > 50
+    x0, y0, x1, y1 = pipeline.footprint_extent(fs)
+    ext = (x0 - 60, y0 - 60, x1 + 60, y1 + 60)
+    g = load_ground(cfg["terrain"], fs.frame, ext, tol)
+    assert g.report["max"] - g.report["min"] > 10  # real relief
+    box = np.array([[ext[0], ext[1]], [ext[2], ext[1]], [ext[2], ext[3]], [ext[0], ext[3]]])
+    S, rep = build_surface(bs, g, box, cfg["terrain"], cfg["footprints"], tol)
+    assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["inconsistent_edges"] == 0
+    assert rep["self_intersections"] == 0
+    assert rep["qt"]["mean"] >= 0.85 and rep["qt"]["buildings"]["mean"] >= 0.80
+    # triangles below 0.1 only where two buildings are a hair apart (the terrain strip between them)
+    q = triangle_quality(S.vertices, S.faces)
+    bad = np.flatnonzero(q < 0.1)
+    if len(bad):
+        assert rep["hairline_gaps"]
+        polys = [shapely.Polygon(o[:, :2]) for b in bs for o in b.bottom_outlines if ring_area(o[:, :2]) > 0]
+        tree = shapely.STRtree(polys)
+        for t in bad:
+            c = shapely.Point(S.vertices[S.faces[t]].mean(axis=0)[:2])
+            assert len(tree.query(c, predicate="dwithin", distance=0.1)) >= 2

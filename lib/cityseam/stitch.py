@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .geometry import _plane_basis, edge_use, face_normal, triangle_areas, triangle_quality
-from .model import Building, Cancelled, CitySeamError, Surface, no_progress
+from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
 TRIANGULATOR = "netgen.geom2d"
@@ -271,10 +271,12 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             curves[ci].on_ground = True
         return ci, a == key[0]
 
-    prepared = [_prepare(b, tol) for b in buildings]
+    thr = max(tol.min_edge, 0.01 * near)
+    prepared = [_prepare(b, tol, thr) for b in buildings]
+    collapsed = sum(p[3] for p in prepared)
     excluded = _touching(buildings, prepared, tol)
     gaps = _hairline_gaps(buildings, prepared, excluded, max(tol.min_edge, 0.05 * near))
-    for b, (per_poly, bottoms, fp_geom) in zip(buildings, prepared):
+    for b, (per_poly, bottoms, fp_geom, _) in zip(buildings, prepared):
         check_cancel()
         if b.bid in excluded:
             continue
@@ -290,7 +292,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
                                 f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
         z0 = ground_reference(fp_geom, ground, how, spacing=max(res / 2.0, near))
-        lift = _needed_lift(per_poly, ground, z0, res, max(0.1 * near, 10 * tol.min_edge), tol)
+        lift = _needed_lift(per_poly, ground, z0, res, max(0.25 * near, 10 * tol.min_edge), tol)
         if lift > 0:
             z0 += lift
             lifted.append({"building": b.bid, "lift_m": round(float(lift), 3)})
@@ -379,7 +381,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     # ---------------- 4. meshing rounds -----------------------------------------------------
     t0 = time.perf_counter()
-    stats = {"inserted_boundary_points": 0, "remeshed_faces": 0, "split_triangles": 0, "fallback_faces": 0}
+    stats = {"collapsed_short_edges": collapsed, "inserted_boundary_points": 0, "remeshed_faces": 0, "split_triangles": 0, "fallback_faces": 0}
     todo = list(range(len(domains)))
     optsteps = int(cfg_terrain.get("netgen_optsteps", 1))  # not a schema key: benchmarks only
     for rnd in range(3):
@@ -634,11 +636,77 @@ def _earcut(uv_in, segs, dom):
     return uv_in.copy(), idx[tri]
 
 
-def _prepare(b: Building, tol: Tolerances):
-    """(per polyhedron (poly, vertices, is_bottom per face), bottom faces as 3D loops, footprint)."""
+def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]:
+    """Remove walls narrower and steps lower than ``thr`` (m) from a prism-union polyhedron.
+
+    Vertex columns (same xy) joined by a horizontal edge shorter than thr are merged, and z
+    levels closer than thr are merged (the higher moves down); faces that collapse vanish.
+    Such slivers (a few mm, from input noise or union intersections) otherwise force needle
+    triangles. Returns (polyhedron, number of merged columns + levels).
+    """
+    V = np.asarray(poly.vertices, float).copy()
+    n_merged = 0
+    # z levels
+    zs = np.unique(V[:, 2])
+    if len(zs) > 1:
+        level = zs.copy()
+        for i in range(1, len(zs)):
+            if zs[i] - level[i - 1] < thr:
+                level[i] = level[i - 1]
+                n_merged += 1
+        V[:, 2] = level[np.searchsorted(zs, V[:, 2])]
+    # xy columns joined by short horizontal edges
+    cols = np.unique(V[:, :2], axis=0, return_inverse=True)
+    xy, col = cols[0], cols[1].reshape(-1)
+    parent = np.arange(len(xy))
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for face in poly.faces:
+        for loop in face:
+            loop = np.asarray(loop)
+            for a, b in zip(loop, np.roll(loop, -1)):
+                ca, cb = col[a], col[b]
+                if ca != cb and abs(V[a, 2] - V[b, 2]) < 1e-12 and np.linalg.norm(xy[ca] - xy[cb]) < thr:
+                    ra, rb = find(ca), find(cb)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+                        n_merged += 1
+    if n_merged == 0:
+        return poly, 0
+    rep = np.array([find(c) for c in range(len(xy))])
+    V[:, :2] = xy[rep[col]]
+    uniq, inv = np.unique(V, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    faces = []
+    for face in poly.faces:
+        loops = []
+        for k, loop in enumerate(face):
+            g = inv[np.asarray(loop)]
+            g = g[g != np.roll(g, 1)]
+            if len(g) >= 3:
+                loops.append(g.astype(np.int64))
+            elif k == 0:
+                break  # the outer loop collapsed: the face vanished
+        else:
+            if loops and np.linalg.norm(face_normal(uniq[loops[0]])) > 0.5:
+                faces.append(loops)
+    return Polyhedron(vertices=uniq, faces=faces), n_merged
+
+
+def _prepare(b: Building, tol: Tolerances, thr: float = 0.0):
+    """(per polyhedron (poly, vertices, is_bottom per face), bottom faces as 3D loops, footprint, merged)."""
     per_poly = []
     bottoms = []
+    merged = 0
     for poly in b.polyhedra:
+        if thr > 0:
+            poly, m = collapse_short_edges(poly, thr)
+            merged += m
         V = np.asarray(poly.vertices, float)
         is_bottom = []
         for face in poly.faces:
@@ -648,7 +716,7 @@ def _prepare(b: Building, tol: Tolerances):
             if is_bottom[-1]:
                 bottoms.append([V[np.asarray(l)] for l in face])
         per_poly.append((poly, V, is_bottom))
-    return per_poly, bottoms, _footprint_polygon(b, bottoms)
+    return per_poly, bottoms, _footprint_polygon(b, bottoms), merged
 
 
 def _touching(buildings, prepared, tol: Tolerances) -> dict[str, str]:
