@@ -8,6 +8,29 @@ from workbench_helpers import OKC_TOML, ROOT, SCRIPTS, have, library_stages, run
 pytestmark = pytest.mark.skipif(not have("freecadcmd"), reason="freecadcmd not installed")
 
 
+def test_property_names_are_unique_per_object():
+    """Config-key properties never collide with links, results or FreeCAD's own properties."""
+    import importlib
+    import sys
+
+    from cityseam import config, occ
+
+    occ.app()  # FreeCAD importable in this interpreter
+    if ROOT not in sys.path:
+        sys.path.insert(0, ROOT)
+    base = importlib.import_module("freecad_workbench.objects.base")
+    nouns = ("site", "footprints", "buildings", "domain", "surface", "closure", "volume_mesh", "export")
+    proxies = [c for n in nouns for c in vars(importlib.import_module(f"freecad_workbench.objects.{n}")).values()
+               if isinstance(c, type) and issubclass(c, base.StageProxy) and c is not base.StageProxy]
+    assert len({p.NOUN for p in proxies}) == len(nouns)
+    for p in proxies:
+        keys = [base.prop_name(s, k) for s in p.SECTIONS for k in config.SCHEMA[s]]
+        others = [n for n, _d, _r in p.LINKS] + [n for _t, n, _d in p.OUTPUTS] + \
+            ["Shape", "Mesh", "FemMesh", "Placement", "Label", "Status", "Report", "Signature", "ElapsedSeconds"]
+        assert len(set(keys)) == len(keys), p.NOUN
+        assert not set(keys) & set(others), (p.NOUN, set(keys) & set(others))
+
+
 def _app_run(tmp, stages=()):
     proc, res = run_freecad(tmp, os.path.join(SCRIPTS, "app_okc.py"), {
         "CITYSEAM_CONFIG": OKC_TOML, "CITYSEAM_APP_OUT": str(tmp), "CITYSEAM_APP_STAGES": ",".join(stages)},

@@ -67,6 +67,12 @@ def test_task_panel_validates_in_place_and_accepts(gui_run):
     assert gui_run["panel_closed"]
 
 
+def test_clicks_are_recorded_as_commands_and_preferences_persist(gui_run):
+    assert gui_run["console_has_factory_calls"]
+    assert gui_run["pref_threads"] == 3
+    assert gui_run["report_tabs"] == 2  # footprints and buildings
+
+
 def test_screenshots_show_something(gui_run):
     for path in gui_run["screenshots"]:
         assert os.path.getsize(path) > 2000, path

@@ -45,7 +45,8 @@ _KIND_TYPES = {
 }
 # config keys whose CamelCase name would clash with FreeCAD's own attributes
 _RENAMES = {("project", "name"): "SiteName", ("output", "dir"): "OutputDir",
-            ("output", "formats"): "BuildingFormats", ("mesh", "formats"): "MeshFormats"}
+            ("output", "formats"): "BuildingFormats", ("mesh", "formats"): "MeshFormats",
+            ("case", "source"): "TracerSource"}
 _DIR_KEYS = {("output", "dir")}
 
 STATUS_GROUP = "Result"
@@ -333,9 +334,16 @@ def build_config(obj):
     return cs_config.from_dict(raw_config(obj), source=source, base_dir=base_dir(obj))
 
 
+# keys only the export reads: changing them must not invalidate a mesh that took minutes
+EXPORT_ONLY_KEYS = {("output", "dir"), ("output", "formats"), ("mesh", "formats")}
+
+
 def signature(obj) -> str:
     """A hash of every input of ``obj``'s stage: the assembled config, links and file times."""
     raw = raw_config(obj)
+    if obj.Proxy.NOUN != "export":
+        for section, key in EXPORT_ONLY_KEYS:
+            raw.get(section, {}).pop(key, None)
     parts = [[o.Name, o.Proxy.Type] for o in chain(obj)]
     text = json.dumps([raw, parts, _file_stamp(raw)], sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()

@@ -157,6 +157,25 @@ try:
     result["floor_height_after"] = fp.FloorHeight
     result["panel_closed"] = not bool(FreeCADGui.Control.activeDialog())
 
+    # what the user clicked was echoed to the Python console as replayable commands (doCommand)
+    console = [w for w in mw.findChildren(QtGui.QPlainTextEdit) if w.objectName() == "Python console"]
+    text = console[0].toPlainText() if console else ""
+    result["console_has_factory_calls"] = "cs_site.load_site(" in text and ".FloorHeight = 3.5" in text
+
+    # the preference page: load, change, save, read back
+    from freecad_workbench import preferences
+    page = preferences.PreferencePage()
+    page.loadSettings()
+    page.widgets["NetgenThreads"].setValue(3)
+    page.saveSettings()
+    result["pref_threads"] = preferences.get("NetgenThreads")
+    page.form.resize(460, 330)
+    page.form.show()
+    pump(0.3)
+    page.form.grab().save(os.path.join(OUT, "preferences.png"))
+    result["screenshots"].append(os.path.join(OUT, "preferences.png"))
+    page.form.close()
+
     # the quality report, one click away
     from freecad_workbench import report_dialog
     dlg = report_dialog.show(commands.find("buildings"))
@@ -173,6 +192,9 @@ try:
         FreeCADGui.doCommand(f"App.ActiveDocument.getObject({site.Name!r}).OutputDir = "
                              f"{os.path.join(OUT, 'okc_case')!r}")
         # a coarser mesh than the sample's (a user's edit in the property view) keeps the test short
+        from freecad_workbench import preferences
+        for name, value in (("BuildingSize", 6.0), ("TerrainSize", 15.0), ("MaxSize", 120.0)):
+            preferences.set(name, value)  # as on the preference page (this run's own user folder)
         commands.make_domain_chain()
         surf = commands.find("surface")
         for prop, value in (("NearEdge", 6.0), ("MaxEdge", 80.0)):
