@@ -432,6 +432,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     # ---------------- 6. checks and report -----------------------------------------------------
     t0 = time.perf_counter()
     report = check_surface(surface, tol)
+    report["terrain_fit"] = terrain_fit(surface, ground)
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     report.update({
@@ -1053,6 +1054,22 @@ def _compact(V, F):
 # ----------------------------------------------------------------------------------------------
 # checks
 # ----------------------------------------------------------------------------------------------
+
+def terrain_fit(surface: Surface, ground) -> dict:
+    """How closely the terrain triangles follow the ground between their vertices (m).
+
+    Compares the ground at every terrain triangle's centroid and edge midpoints with the
+    triangle's plane there: {"max_dev_m", "mean_dev_m"}. Vertices sit on the ground exactly.
+    """
+    F = surface.faces[surface.patch == 0]
+    if not len(F):
+        return {"max_dev_m": 0.0, "mean_dev_m": 0.0}
+    V = surface.vertices
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    probes = np.concatenate([(a + b + c) / 3, (a + b) / 2, (b + c) / 2, (c + a) / 2])
+    dev = np.abs(ground.sample(probes[:, :2]) - probes[:, 2])
+    return {"max_dev_m": float(dev.max()), "mean_dev_m": float(dev.mean())}
+
 
 def boundary_loops(faces: np.ndarray) -> int:
     """Number of closed boundary loops (connected components of the edges used once)."""
