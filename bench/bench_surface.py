@@ -14,10 +14,11 @@ Targets (issue 4): surface of OKC < 1 s, Cape Town < 5 s, Boston < 30 s. The pee
 issue (City4CFD, same machine class): OKC 0.7 s with a 10 m terrain grid; ~9,900 buildings 41 s.
 
 Triangulator choice (recorded here and in cityseam.stitch): Netgen's 2D mesher. On the OKC surface it
-reaches mean Qt ~0.93 (terrain ~0.94, buildings ~0.93, minimum > 0.25); it is LGPL, so results can be
-shipped commercially. Its cost is ~30k triangles/s per core, which makes the surface stage
-Netgen-bound (see the "mesh" share in the table). Shewchuk's Triangle (`triangle` package) is
-faster but may not be used commercially without its author's permission; it is not a dependency.
+reaches mean Qt ~0.92-0.93 (terrain ~0.94, buildings ~0.93, minimum > 0.25); it is LGPL, so results can
+be shipped commercially. Its cost (~30k triangles/s per core, ~2 ms per face) makes the surface stage
+Netgen-bound (see the "mesh" share of the stitch timings). Shewchuk's Triangle (`triangle` package)
+was not measured: it may not be used commercially without its author's permission and is not a
+dependency.
 """
 from __future__ import annotations
 

@@ -23,11 +23,14 @@ retriangulation):
 
 Triangulator: Netgen's 2D mesher (netgen.geom2d; LGPL, results freely usable), always in a
 child process (cityseam.child) because the pipeline process may hold FreeCAD's OpenCASCADE.
-Measured (bench/bench_surface.py): mean Qt about 0.93 on graded terrains and walls, where
-Delaunay refinement with a 30 degree minimum angle (Shewchuk's Triangle, non-commercial licence)
-typically reaches about 0.85; Netgen's advancing front + smoothing costs about 30k triangles/s,
-so the surface stage is Netgen-bound. Two child processes mesh the terrain and the building
-faces at the same time.
+Measured here (bench/bench_surface.py, OKC on the constructed terrain): mean Qt 0.93 (terrain
+0.94, buildings 0.93, minimum 0.28) with 3 optimisation steps, 0.92 with 1 step (the default,
+about 30 % faster). Its cost, about 30k triangles/s per core plus ~2 ms per face, makes the
+surface stage Netgen-bound. Shewchuk's Triangle was not measured: its licence forbids
+commercial use without the author's permission, and the package is not installed; the 2D
+domains handed to Netgen (points, segments, sizes) are plain arrays, so another mesher can be
+put behind :func:`mesh_domains_job`. The terrain and the building faces are meshed in two child
+processes at the same time.
 
 Shapes: xy (n,2), points (n,3) float64 in the local frame (m); faces (m,3) int64.
 """
