@@ -457,7 +457,12 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
 
 class _SizeField:
-    """h(p) = min(max_edge, near_edge + grading * d(p)), d = 3D distance to the nearest seam."""
+    """h(p) = min(max_edge, near_edge + grading * d(p), min_i(L_i + grading * |p - m_i|)).
+
+    d = 3D distance to the nearest seam (bottom outline); (m_i, L_i) = midpoint and length of
+    every edge shorter than near_edge: sizes grade down to short edges the way the mesher's own
+    local size does, so the shared curves rarely need points added after meshing.
+    """
 
     def __init__(self, X, curves, seam_curves, near, hmax, grading):
         from scipy.spatial import cKDTree
@@ -471,13 +476,32 @@ class _SizeField:
             s = np.linspace(0, 1, n)[:, None]
             pts.append(A * (1 - s) + B * s)
         self.tree = cKDTree(np.concatenate(pts)) if pts else None
+        if curves:
+            A = X[[c.a for c in curves]]
+            B = X[[c.b for c in curves]]
+            L = np.linalg.norm(B - A, axis=1)
+            short = (L < near) & (L > 0)
+        else:
+            short = np.zeros(0, dtype=bool)
+        if short.any():
+            self.short_len = np.maximum(L[short], 1e-3)
+            self.short_tree = cKDTree(0.5 * (A[short] + B[short]))
+        else:
+            self.short_tree = None
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, float).reshape(-1, 3)
         if self.tree is None:
-            return np.full(len(p), self.hmax)
-        d, _ = self.tree.query(p)
-        return np.minimum(self.hmax, self.near + self.grading * d)
+            h = np.full(len(p), self.hmax)
+        else:
+            d, _ = self.tree.query(p)
+            h = np.minimum(self.hmax, self.near + self.grading * d)
+        if self.short_tree is not None and len(p):
+            k = min(8, len(self.short_len))
+            d, j = self.short_tree.query(p, k=k)
+            d, j = d.reshape(len(p), k), j.reshape(len(p), k)
+            h = np.minimum(h, np.min(self.short_len[j] + self.grading * d, axis=1))
+        return h
 
 
 def _curve_xyz(c: _Curve, X: np.ndarray, t: np.ndarray, ground) -> np.ndarray:
