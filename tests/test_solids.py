@@ -144,3 +144,16 @@ def test_prism_solid_checks(Part):
     # a "hole" outside the shell: the face is not the polygon the footprint claims
     with pytest.raises(CitySeamError):
         prism_solid(fp(square(0, 0, 10), 0.0, 1.0, holes=[square(20, 0, 2)[::-1]]))
+
+
+def test_zero_area_triangles_are_split_away():
+    from cityseam.solids import _flip_degenerate
+    V = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0]], dtype=float)
+    # an ear clipper's answer with the zero-area ear (0, 1, 2) over the collinear vertex 1
+    t = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4]])
+    out = _flip_degenerate(V, t, 1e-9)
+    assert sorted(map(tuple, out.tolist())) == [(0, 1, 3), (0, 3, 4), (1, 2, 3)]
+    assert is_consistently_oriented(out)
+    # the degenerate triangle's own (meaningless) orientation does not matter
+    out2 = _flip_degenerate(V, np.array([[0, 2, 1], [0, 2, 3], [0, 3, 4]]), 1e-9)
+    assert sorted(map(tuple, out2.tolist())) == [(0, 1, 3), (0, 3, 4), (1, 2, 3)]

@@ -256,3 +256,39 @@ def test_unite_reports_notes_and_solids(Part):
     buildings, rep = unite(cluster_footprints(fps, TOL), "occ", TOL, {})
     assert rep["count"] == 2 and rep["solids"] == 3
     assert [n["building"] for n in rep["notes"]] == ["c00000"] and "separate solids" in rep["notes"][0]["note"]
+
+
+# ---- real Boston clusters (tests/data/union_occ/PROVENANCE.md) ----------------------------------
+
+def _boston_cluster(name):
+    import json
+    import os
+    from conftest import DATA
+    with open(os.path.join(DATA, "union_occ", "boston_clusters.json")) as fh:
+        entry = json.load(fh)[name]
+    fps = [Footprint(fid=d["key"], building_id=d["key"], shell=np.array(d["shell"]),
+                     holes=[np.array(h) for h in d["holes"]], base=d["base"], top=d["top"]) for d in entry["footprints"]]
+    return cluster_footprints(fps, TOL)
+
+
+def test_boston_collinear_walls_give_a_watertight_boundary(Part, occ):
+    from cityseam.solids import _degenerate, polyhedron_triangles, prism_volume
+    clusters = _boston_cluster("boston_collinear_walls")
+    assert len(clusters) == 1 and len(clusters[0].footprints) == 2
+    b = occ.unite_cluster(clusters[0], TOL, {})
+    assert b.shape.isValid() and len(b.polyhedra) == 1
+    t = polyhedron_triangles(b.polyhedra[0])
+    assert is_watertight(t) and is_consistently_oriented(t)
+    assert not _degenerate(b.polyhedra[0].vertices, t, 1e-9).any()
+    assert signed_volume(b.polyhedra[0].vertices, t) == pytest.approx(b.volume, rel=1e-6)
+    assert b.volume < sum(prism_volume(f) for f in clusters[0].footprints)  # they overlap
+
+
+def test_boston_nonmanifold_cluster_is_kept_separate(Part, occ):
+    clusters = _boston_cluster("boston_nonmanifold_edge")
+    assert len(clusters) == 1 and len(clusters[0].footprints) == 4
+    with pytest.raises(UnionFailed, match="not closed and manifold"):
+        occ.unite_cluster(clusters[0], TOL, {})
+    buildings, rep = unite(clusters, "occ", TOL, {})
+    assert rep["failed_clusters"] == [clusters[0].cid] and rep["count"] == 4
+    assert all(b.engine == "separate" and len(b.polyhedra) == 1 for b in buildings)

@@ -68,11 +68,14 @@ def _safe_id(bid: str) -> str:
 def building_triangles(b: Building) -> tuple[np.ndarray, np.ndarray]:
     """All shells of a building as one triangle mesh: vertices (n,3) float64, triangles (m,3) int64.
 
-    Shells are concatenated in order (vertex indices offset); triangles are outward oriented.
+    Shells are concatenated in order (vertex indices offset); triangles are outward oriented, with
+    no zero-area triangles (solids.polyhedron_triangles).
     """
+    from .solids import polyhedron_triangles
+
     verts, tris, off = [], [], 0
     for poly in b.polyhedra:
-        t = poly.triangles()
+        t = polyhedron_triangles(poly)
         verts.append(np.asarray(poly.vertices, dtype=np.float64))
         tris.append(t + off)
         off += len(poly.vertices)

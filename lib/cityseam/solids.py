@@ -21,7 +21,8 @@ from .model import CitySeamError, Footprint, Polyhedron
 
 __all__ = ["prism", "prism_solid", "prism_volume", "polyhedron_to_solid", "shape_to_polyhedra",
            "polyhedron_volume", "polyhedron_area", "ground_outlines", "footprint_area",
-           "prism_area", "prism_ground_outlines", "polyhedron_faces"]
+           "prism_area", "prism_ground_outlines", "polyhedron_faces",
+           "polyhedron_triangles"]
 
 
 def _rings(fp: Footprint) -> list[np.ndarray]:
@@ -333,3 +334,81 @@ def ground_outlines(polyhedra: list[Polyhedron], z_ground: float, eps: float) ->
                 p[:, 2] = z_ground
                 out.append(p)
     return out
+
+
+def _degenerate(V: np.ndarray, t: np.ndarray, eps: float) -> np.ndarray:
+    """Mask (m,) of triangles whose height over their longest edge is below ``eps`` (m)."""
+    a, b, c = V[t[:, 0]], V[t[:, 1]], V[t[:, 2]]
+    area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    longest = np.max(np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - b, axis=1),
+                               np.linalg.norm(a - c, axis=1)]), axis=0)
+    return area2 <= eps * np.maximum(longest, 1e-300)
+
+
+def _flip_degenerate(V: np.ndarray, t: np.ndarray, eps: float) -> np.ndarray:
+    """Remove zero-area triangles of ONE planar face's triangulation by splitting their neighbours.
+
+    A degenerate triangle {p, q, m} with m on its longest edge p-q is dropped and the proper
+    triangle (a, b, x) across p-q (a, b = p, q in that triangle's own order) is split at m into
+    (a, m, x) and (m, b, x): the same area, every vertex kept, the proper triangle's orientation
+    kept (a zero-area triangle has none), no T-junction. Degenerate triangles whose neighbour is
+    proper go first; repeated until none is left (step bound).
+    """
+    t = [list(map(int, x)) for x in t]
+    for _ in range(4 * len(t) + 4):
+        arr = np.asarray(t, dtype=np.int64)
+        deg = _degenerate(V, arr, eps)
+        if not deg.any():
+            break
+        edge_tris: dict[tuple[int, int], list[int]] = {}
+        for j, tri in enumerate(t):
+            for r in range(3):
+                u, w = tri[r], tri[(r + 1) % 3]
+                edge_tris.setdefault((min(u, w), max(u, w)), []).append(j)
+        done = False
+        for k in np.nonzero(deg)[0]:
+            tri = t[int(k)]
+            lengths = [np.linalg.norm(V[tri[(i + 1) % 3]] - V[tri[i]]) for i in range(3)]
+            i = int(np.argmax(lengths))
+            p, q, m = tri[i], tri[(i + 1) % 3], tri[(i + 2) % 3]
+            for j in edge_tris.get((min(p, q), max(p, q)), ()):
+                if j == k or deg[j]:
+                    continue
+                other = t[j]
+                r = next(r for r in range(3) if {other[r], other[(r + 1) % 3]} == {p, q})
+                a_, b_, x = other[r], other[(r + 1) % 3], other[(r + 2) % 3]
+                t[j] = [a_, m, x]
+                t.append([m, b_, x])
+                del t[int(k)]
+                done = True
+                break
+            if done:
+                break
+        if not done:
+            raise CitySeamError("triangulation: degenerate triangles without a proper neighbour")
+    else:
+        raise CitySeamError("triangulation: degenerate triangles left after the step bound")
+    return np.asarray(t, dtype=np.int64).reshape(-1, 3)
+
+
+def polyhedron_triangles(poly: Polyhedron, eps: float = 1e-9) -> np.ndarray:
+    """(m,3) int64 outward triangles of a polyhedron, without zero-area triangles.
+
+    geometry.triangulate_faces (ear clipping) may put a zero-area triangle across collinear
+    vertices of a face (where a neighbour's vertex splits a straight edge); then the long chord
+    is used by both neighbouring faces and the mesh is not 2-manifold. Such triangles (height
+    below ``eps`` m) are removed by splitting their neighbour (see :func:`_flip_degenerate`).
+    """
+    from .geometry import triangulate_faces
+
+    V = np.asarray(poly.vertices, dtype=np.float64)
+    t = triangulate_faces(V, poly.faces)
+    if len(t) == 0 or not np.any(_degenerate(V, t, eps)):
+        return t
+    out = []
+    for face in poly.faces:
+        ft = triangulate_faces(V, [face])
+        if len(ft) and np.any(_degenerate(V, ft, eps)):
+            ft = _flip_degenerate(V, ft, eps)
+        out.append(ft)
+    return np.concatenate(out).astype(np.int64)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..geometry import is_watertight
 from ..model import Building, CitySeamError, Cluster
-from ..solids import (ground_outlines, polyhedron_volume, prism, prism_area, prism_ground_outlines, prism_solid,
+from ..solids import (ground_outlines, polyhedron_triangles, polyhedron_volume, prism, prism_area, prism_ground_outlines, prism_solid,
                       prism_volume, shape_to_polyhedra)
 from ..tolerances import Tolerances
 from . import UnionFailed, register_engine
@@ -63,10 +63,12 @@ class OccEngine:
         if volume <= 0:
             raise UnionFailed(f"cluster {cluster.cid}: the fused shape has volume {volume}")
         for k, poly in enumerate(polyhedra):
-            if not is_watertight(poly.triangles()):
+            if not is_watertight(polyhedron_triangles(poly)):
                 raise UnionFailed(f"cluster {cluster.cid}: shell {k} of the fused shape is not closed and manifold")
         poly_volume = sum(polyhedron_volume(p) for p in polyhedra)
-        if abs(poly_volume - volume) > 1e-9 * volume + 1e-9:
+        # fuzzy fusion moves vertices by up to tol.fuzzy while OCC keeps its edge curves, so the
+        # polyhedron through the vertices may differ from the solid by ~1e-7 of its volume
+        if abs(poly_volume - volume) > 1e-6 * volume + 1e-9:
             raise UnionFailed(f"cluster {cluster.cid}: boundary volume {poly_volume} differs from the solid's {volume}")
         nsolids = len(shape.Solids)
         if nsolids > 1:
