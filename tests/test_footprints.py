@@ -7,7 +7,7 @@ import pytest
 import shapefile
 import shapely
 
-from conftest import DATA, OKC_SHP
+from conftest import DATA, OKC_SHP, ROOT
 from cityseam import config
 from cityseam.footprints import (REASONS, FootprintSet, load_footprints, reason_code, validate,
                                  write_rejected_geojson)
@@ -467,3 +467,16 @@ def test_progress_reports_both_stages():
     assert "reading footprints" in stages and "validating footprints" in stages
     assert all(0.0 <= f <= 1.0 for _, f in calls)
     assert calls[-1] == ("validating footprints", 1.0)
+
+
+def test_capetown_canopies_float_from_absolute_heights():
+    """The 4 OSM canopies carry only absolute elevations: top/base = roof/bottom_roof - ground."""
+    from cityseam import pipeline
+
+    cfg = config.load(os.path.join(ROOT, "samples", "capetown", "capetown.toml"))
+    fs = pipeline.stage_footprints(cfg, pipeline.tolerances(cfg))
+    s = fs.summary()
+    assert (s["input"], s["rejected"]) == (1377, 0)
+    floating = sorted((f.fid, round(f.base, 3), round(f.top, 3)) for f in fs.footprints if f.base > 0)
+    assert [f[0] for f in floating] == ["1070083442", "1198261687", "739881958", "911132710"]
+    assert all(b == 2.8 and t == 4.1 for _, b, t in floating)

@@ -263,13 +263,44 @@ def parse_length(value, scale: float) -> Optional[float]:
     return v * scale
 
 
+_TOP_REL, _BASE_REL = "top_absolute_field - ground_field", "base_absolute_field - ground_field"
+
+
+def _with_relative_heights(attrs: dict, cfg: dict, reasons: list) -> dict:
+    """attrs plus the heights above ground derived from absolute elevations (m a.s.l.).
+
+    With ground_field set, top_absolute_field - ground_field becomes a height source after
+    height_field and floors_field, base_absolute_field - ground_field one after base_field and
+    base_floors_field (e.g. OSM-derived canopies that only carry absolute roof heights).
+    """
+    ground_key = cfg.get("ground_field")
+    pairs = ((cfg.get("top_absolute_field"), _TOP_REL), (cfg.get("base_absolute_field"), _BASE_REL))
+    if not ground_key or not any(k for k, _ in pairs):
+        return attrs
+    out = dict(attrs)
+    scale = cfg.get("height_scale", 1.0)
+    for key, rel in pairs:
+        if not key or attrs.get(key) is None:
+            continue
+        try:
+            value, ground = parse_length(attrs.get(key), scale), parse_length(attrs.get(ground_key), scale)
+        except _Bad:
+            reasons.append(f"{X_HEIGHT_NAN}: {key} = {attrs.get(key)!r}, {ground_key} = {attrs.get(ground_key)!r}")
+            continue
+        if value is not None and ground is not None:
+            out[rel] = value - ground
+    return out
+
+
 def _heights(attrs: dict, cfg: dict, tol: Tolerances, rec: FeatureRecord) -> Optional[tuple[float, float]]:
     """(base, top) in metres, or None after recording the rejection reasons on ``rec``."""
     top = None
     reasons = []
     unknown = []
+    attrs = _with_relative_heights(attrs, cfg, reasons)
     for key, scale in ((cfg.get("height_field"), cfg.get("height_scale", 1.0)),
-                       (cfg.get("floors_field"), cfg.get("floor_height", 3.0))):
+                       (cfg.get("floors_field"), cfg.get("floor_height", 3.0)),
+                       (_TOP_REL if cfg.get("top_absolute_field") else "", 1.0)):
         if not key:
             continue
         raw = attrs.get(key)
@@ -301,7 +332,8 @@ def _heights(attrs: dict, cfg: dict, tol: Tolerances, rec: FeatureRecord) -> Opt
             reasons.append(f"{X_NO_HEIGHT}: {what} and default_height = 0")
     base = 0.0
     for key, scale in ((cfg.get("base_field"), cfg.get("height_scale", 1.0)),
-                       (cfg.get("base_floors_field"), cfg.get("floor_height", 3.0))):
+                       (cfg.get("base_floors_field"), cfg.get("floor_height", 3.0)),
+                       (_BASE_REL if cfg.get("base_absolute_field") else "", 1.0)):
         if not key:
             continue
         raw = attrs.get(key)
