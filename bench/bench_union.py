@@ -3,7 +3,7 @@
 Usage:
   .venv/bin/python bench/bench_union.py [--boston PATH] [--tiles N] [--no-boston] [--no-peer]
 
-Per stage: wall time (s) and peak resident memory (MiB, the stage's own high-water mark: the
+Per stage: wall time (s), CPU time of this process (s) and peak resident memory (MiB, the stage's own high-water mark: the
 kernel's peak-RSS counter is reset before each stage through /proc/self/clear_refs).
 Stages:
   ingest   read, reproject, validate, repair (cityseam.footprints.load_footprints; a plain
@@ -12,7 +12,7 @@ Stages:
   cluster  STRtree clustering of touching prisms (union.cluster.cluster_footprints)
   union    cityseam.union.runner.unite(engine="occ") over all clusters (builds its own solids)
   peer     the reference: one plain OCC multiFuse of all prisms (fuzzy = tol.fuzzy), no clustering
-The last column is union / peer. Heavy: the tiled peer multiFuse takes about a minute.
+The last column is union / peer in CPU time. Heavy: the tiled peer multiFuse takes about a minute.
 """
 from __future__ import annotations
 
@@ -57,11 +57,11 @@ def _peak_mib() -> float:
 
 
 def measure(func, *args):
-    """(result, wall seconds, peak RSS MiB during the call)."""
+    """(result, (wall seconds, CPU seconds of this process), peak RSS MiB during the call)."""
     _reset_peak()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = func(*args)
-    return out, time.perf_counter() - t0, _peak_mib()
+    return out, (time.perf_counter() - t0, time.process_time() - c0), _peak_mib()
 
 
 # ---- ingest -------------------------------------------------------------------------------------
@@ -200,7 +200,7 @@ def run_site(label, fps, tol, reader, t_ingest, m_ingest, peer: bool):
     row(label, "ingest" + (f" ({reader})" if reader else ""), t_ingest, m_ingest, None)
     row(label, "extrude", t_ex, m_ex, None)
     row(label, "cluster", t_cl, m_cl, None)
-    row(label, "union (occ engine)", t_un, m_un, (t_un / t_peer) if t_peer else None)
+    row(label, "union (occ engine)", t_un, m_un, (t_un[1] / t_peer[1]) if t_peer else None)
     if peer:
         row(label, "peer: plain multiFuse", t_peer, m_peer, 1.0)
     return info, rep
@@ -208,7 +208,7 @@ def run_site(label, fps, tol, reader, t_ingest, m_ingest, peer: bool):
 
 def row(label, stage, t, m, ratio):
     r = f"{ratio:7.3f}" if ratio is not None else ""
-    print(f"{label:<12} {stage:<28} {t:9.3f} {m:9.0f} {r:>7}", flush=True)
+    print(f"{label:<12} {stage:<28} {t[0]:9.3f} {t[1]:9.3f} {m:9.0f} {r:>7}", flush=True)
 
 
 def main(argv=None):
@@ -224,8 +224,8 @@ def main(argv=None):
     part()
     tol = Tolerances.from_precision(0.001)
     infos = []
-    print(f"{'set':<12} {'stage':<28} {'wall s':>9} {'peak MiB':>9} {'ratio':>7}")
-    print("-" * 69, flush=True)
+    print(f"{'set':<12} {'stage':<28} {'wall s':>9} {'cpu s':>9} {'peak MiB':>9} {'ratio':>7}")
+    print("-" * 79, flush=True)
 
     (okc, reader), t, m = measure(ingest, "okc", OKC_SHP, tol)
     infos.append(("OKC", run_site("OKC", okc, tol, reader, t, m, not args.no_peer)[0]))
@@ -242,7 +242,8 @@ def main(argv=None):
     print()
     for label, info in infos:
         print(f"{label}: {info}")
-    print("ratio = wall time / plain multiFuse of the same prisms, in this run")
+    print("ratio = CPU time / CPU time of the plain multiFuse of the same prisms, in this run "
+          "(CPU time, because the machine may be shared; wall time is the user's wait)")
     return 0
 
 

@@ -183,6 +183,8 @@ def test_failed_export_leaves_nothing(outdir):
     assert os.listdir(outdir) == []
     with pytest.raises(CitySeamError, match="unknown building export format"):
         write_buildings([], outdir, ["stl", "dwg"], FRAME, "demo")
+    with pytest.raises(CitySeamError, match="no buildings"):
+        write_buildings([], outdir, ["step"], FRAME, "demo")
     assert os.listdir(outdir) == []
 
 

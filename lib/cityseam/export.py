@@ -271,11 +271,14 @@ def write_buildings(buildings: list[Building], outdir: str, formats: list[str], 
     """Write ``buildings`` in each of ``formats`` into ``outdir``; return the written paths.
 
     Also writes ``<name>_buildings.frame.json`` (units, CRS, origin, file list) when any format is
-    asked for. Raises CitySeamError for an unknown format (before writing anything).
+    asked for. Raises CitySeamError for an unknown format or an empty building list (before
+    writing anything).
     """
     unknown = [f for f in formats if f not in EXPORTERS]
     if unknown:
         raise CitySeamError(f"unknown building export format(s) {unknown}; available: {sorted(EXPORTERS)}")
+    if formats and not buildings:
+        raise CitySeamError(f"no buildings to export to {outdir} (every footprint was rejected or none was given)")
     name = _safe_id(name or "site")
     os.makedirs(outdir, exist_ok=True)
     paths, files = [], {}
