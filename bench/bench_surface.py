@@ -4,7 +4,8 @@ Usage:
   .venv/bin/python bench/bench_surface.py [--sites okc,capetown,boston] [--engine occ|walk]
                                           [--boston-clip XMIN,YMIN,XMAX,YMAX] [--optsteps N]
 
-Per stage: wall time (s) and this process's peak resident memory during the stage (MiB; the
+Per stage: wall time (s), CPU time of this process and of its children (s; on a shared machine
+the CPU times are the stable numbers), and this process's peak resident memory during the stage (MiB; the
 kernel's peak-RSS counter is reset before each stage through /proc/self/clear_refs), plus the
 largest child process (the Netgen jobs run in children) seen so far.
 Stages: footprints (read + validate), buildings (cluster + union), ground (DEM read, fill, clip),
@@ -62,11 +63,20 @@ def _children_mib() -> float:
     return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
 
 
+def _cpu() -> tuple[float, float]:
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime, ch.ru_utime + ch.ru_stime
+
+
 def measure(rows, site, stage, func, *args, **kw):
+    """Run one stage: wall s, CPU s of this process and of its (Netgen) children, peak memory."""
     _reset_peak()
+    c0 = _cpu()
     t0 = time.perf_counter()
     out = func(*args, **kw)
-    rows.append((site, stage, time.perf_counter() - t0, _peak_mib(), _children_mib()))
+    c1 = _cpu()
+    rows.append((site, stage, time.perf_counter() - t0, c1[0] - c0[0], c1[1] - c0[1], _peak_mib(), _children_mib()))
     return out
 
 
@@ -142,9 +152,9 @@ def main(argv=None):
         raw, base = configs[name]
         n_fp, n_b, rep, out = run_site(name, raw, base, args.engine, args.margin, rows, args.optsteps)
         summary.append((name, n_fp, n_b, rep, out))
-    print(f"{'site':10s} {'stage':11s} {'wall s':>8s} {'peak MiB':>9s} {'child MiB':>9s}")
-    for site, stage, t, mem, child in rows:
-        print(f"{site:10s} {stage:11s} {t:8.2f} {mem:9.0f} {child:9.0f}")
+    print(f"{'site':10s} {'stage':11s} {'wall s':>8s} {'cpu s':>7s} {'child cpu':>9s} {'peak MiB':>9s} {'child MiB':>9s}")
+    for site, stage, t, cpu, ccpu, mem, child in rows:
+        print(f"{site:10s} {stage:11s} {t:8.2f} {cpu:7.2f} {ccpu:9.2f} {mem:9.0f} {child:9.0f}")
     print()
     target = {"okc": 1.0, "capetown": 5.0, "boston": 30.0}
     print(f"{'site':10s} {'fp':>6s} {'bldg':>6s} {'triangles':>10s} {'loops':>5s} {'selfX':>5s} {'degen':>5s} "

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import _plane_basis, edge_use, face_normal, triangle_areas, triangle_quality
+from .geometry import _plane_basis, face_normal, triangle_areas, triangle_quality
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -109,6 +109,19 @@ def mesh_domains_job(arrays: dict, params: dict) -> dict:
         "out_tri_off": np.array(out_tri_off, dtype=np.int64),
         "info": {"failed": failed},
     }
+
+
+def edge_use(faces: np.ndarray):
+    """Undirected edges (k,2) sorted and how many triangles use each (k,); like
+    cityseam.geometry.edge_use, with 1D integer keys (several times faster on big meshes)."""
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(faces):
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e.sort(axis=1)
+    n = int(e.max()) + 1
+    keys, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+    return np.stack([keys // n, keys % n], axis=1), counts
 
 
 # ----------------------------------------------------------------------------------------------
@@ -586,12 +599,13 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
     from .child import run_in_child
 
     inputs = {}
+    h_all = size(X)
     for d in todo:
         dom = domains[d]
         gids, segs, owner = _domain_input(dom, curves, X)
         uv = _project(dom, X[gids])
         # local size: the size field, never below 1.25 x the adjacent boundary pieces
-        h = size(X[gids])
+        h = h_all[gids]
         seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
         adj = np.zeros(len(gids))
         np.maximum.at(adj, segs[:, 0], seglen)
@@ -1249,8 +1263,8 @@ def check_surface(surface: Surface, tol: Tolerances) -> dict:
     """The every-run checks: counts for the report (see module docstring)."""
     V, F = surface.vertices, surface.faces
     e, cnt = edge_use(F)
-    d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    _, dcnt = np.unique(d, axis=0, return_counts=True)
+    d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
+    _, dcnt = np.unique(d[:, 0] * (len(V) + 1) + d[:, 1], return_counts=True)
     q = triangle_quality(V, F)
     area = triangle_areas(V, F)
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
