@@ -33,11 +33,9 @@ def _bbox(b: Building) -> np.ndarray:
 
 
 def _walk_shape(b: Building):
-    from ..occ import part
-    from ..solids import polyhedron_to_solid
+    from .walk import _shape
 
-    solids = [polyhedron_to_solid(p) for p in b.polyhedra]
-    return solids[0] if len(solids) == 1 else part().Compound(solids)
+    return _shape(b.polyhedra)
 
 
 def snap_bounds(cluster: Cluster, rounded: int, tol: Tolerances) -> tuple[float, float]:

@@ -603,6 +603,32 @@ def _contains_doubled(loop: np.ndarray, px2: int, py2: int) -> int:
     return int(up.sum() - down.sum())
 
 
+def split_pinched(loop: np.ndarray) -> list[np.ndarray]:
+    """Split a loop that passes a vertex more than once into simple loops (n,d int, any d).
+
+    The smallest-clockwise-turn walk keeps a region's sectors together, so a hole touching its
+    outer loop at a vertex comes out as one loop through that vertex twice; OpenCASCADE wants
+    the outer loop and the hole as two wires (a self-touching wire makes an invalid face).
+    """
+    keys = [tuple(r) for r in loop.tolist()]
+    if len(set(keys)) == len(keys):
+        return [loop]
+    out, stack, seen = [], [], {}
+    for i, k in enumerate(keys):
+        j = seen.get(k)
+        if j is not None:
+            sub = stack[j:]
+            out.append(loop[np.asarray(sub)])
+            for q in sub[1:]:
+                del seen[keys[q]]
+            stack = stack[:j + 1]
+        else:
+            seen[k] = len(stack)
+            stack.append(i)
+    out.append(loop[np.asarray(stack)])
+    return [lp for lp in out if len(lp) >= 3]
+
+
 def assemble_indices(loops: list[np.ndarray]) -> list[tuple[int, list[int]]]:
     """Group simple integer loops (region on the left) into polygons: [(outer index, [hole indices])].
 
@@ -696,7 +722,7 @@ def union_polygons(polygons, tol: Tolerances, with_holes: bool = True,
     loops = boundary_loops(arr, hs, np.zeros(len(hs), np.int64))
     origin = arr.origin()
     int_loops = [arr.points[origin[hs]] for _, hs in loops]
-    polys = assemble_polygons([simplify_loop(lp) for lp in int_loops])
+    polys = assemble_polygons([simplify_loop(q) for lp in int_loops for q in split_pinched(lp)])
     out = []
     for o, hs in polys:
         if not with_holes:

@@ -42,9 +42,78 @@ from ..geometry import is_consistently_oriented, is_watertight, signed_volume, t
 from ..model import Footprint, Polyhedron
 from ..tolerances import Tolerances
 from .walk2d import (Segments, WalkError, assemble_indices, boundary_loops, build_arrangement, from_grid,
-                     loop_area2, to_grid)
+                     loop_area2, split_pinched, to_grid)
 
-__all__ = ["PrismUnion", "unite_prisms", "GridPrism"]
+__all__ = ["PrismUnion", "unite_prisms", "GridPrism", "WalkPolyhedron", "triangulate_checked"]
+
+
+def _face_ok(tri: np.ndarray, face) -> bool:
+    """True when the triangles of one face have exactly the face's loop edges as their boundary."""
+    if len(tri) == 0:
+        return False
+    d = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    loops = np.concatenate([np.column_stack([lp, np.roll(lp, -1)]) for lp in face])
+    # interior edges come in opposite pairs; what is left must be the loops' directed edges
+    key = d[:, 0] * (1 << 32) + d[:, 1]
+    rkey = d[:, 1] * (1 << 32) + d[:, 0]
+    uk, cnt = np.unique(key, return_counts=True)
+    if np.any(cnt > 1):
+        return False
+    left = np.setdiff1d(uk, rkey, assume_unique=False)
+    lk = np.unique(loops[:, 0] * (1 << 32) + loops[:, 1])
+    return len(lk) == len(loops) and np.array_equal(np.sort(left), lk)
+
+
+def triangulate_checked(vertices: np.ndarray, faces) -> np.ndarray:
+    """(m,3) int64 outward triangles of planar faces with holes, conforming to every face vertex.
+
+    Uses cityseam.geometry.triangulate_faces (earcut) and checks each face: earcut drops a vertex
+    that falls in line with a hole bridge (a hole edge collinear with an outer edge, common on
+    city roofs), leaving a T-junction. Such a face is triangulated again with its vertices moved
+    by a tiny deterministic jitter (1e-7 of its size) so that nothing is exactly collinear; the
+    triangles then use every vertex. Raises WalkError if a face still fails.
+    """
+    import mapbox_earcut as earcut
+
+    from ..geometry import _plane_basis, face_normal
+
+    out = []
+    for face in faces:
+        tri = triangulate_faces(vertices, [face])
+        if not _face_ok(tri, face):
+            loops = [np.asarray(lp, np.int64) for lp in face]
+            idx = np.concatenate(loops)
+            normal = face_normal(vertices[loops[0]])
+            u, v = _plane_basis(normal)
+            pts = vertices[idx]
+            uv = np.stack([pts @ u, pts @ v], axis=1)
+            size = float(np.ptp(uv, axis=0).max()) or 1.0
+            rng = np.random.default_rng(len(idx))
+            ok = False
+            for _ in range(5):
+                jit = uv + rng.uniform(-1e-7, 1e-7, uv.shape) * size
+                ends = np.cumsum([len(lp) for lp in loops]).astype(np.uint32)
+                t = np.asarray(earcut.triangulate_float64(jit, ends), dtype=np.int64).reshape(-1, 3)
+                if len(t) == 0:
+                    continue
+                a, b, c = jit[t[:, 0]], jit[t[:, 1]], jit[t[:, 2]]
+                cr = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+                t = np.where((cr < 0)[:, None], t[:, [0, 2, 1]], t)
+                tri = idx[t]
+                if _face_ok(tri, face):
+                    ok = True
+                    break
+            if not ok:
+                raise WalkError("a face could not be triangulated conformingly")
+        out.append(tri)
+    return np.concatenate(out) if out else np.zeros((0, 3), np.int64)
+
+
+class WalkPolyhedron(Polyhedron):
+    """A Polyhedron whose :meth:`triangles` always use every face vertex (see triangulate_checked)."""
+
+    def triangles(self) -> np.ndarray:
+        return triangulate_checked(self.vertices, self.faces)
 
 
 @dataclass
@@ -229,7 +298,8 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
             for k in arr.cycle_labels[cyc_l[h]]:
                 if (top[k] == z) if kind == 0 else (base[k] == z):
                     labs.add(k)
-        by_group.setdefault(g, []).append((pts[origin[hs]], labs))
+        for q in split_pinched(pts[origin[hs]]):
+            by_group.setdefault(g, []).append((q, labs))
     faces: list[list[np.ndarray]] = []  # each: list of (n,3) int64 loops, outer first, CCW from outside
     normals: list[tuple] = []
     face_labels: list[set] = []
@@ -279,8 +349,8 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
         return m
 
     for verts_g, sfaces, fidx in shells:
-        verts_m = metres(verts_g)
-        tri = triangulate_faces(verts_m, sfaces)
+        verts_m, sfaces = _split_multi_edges(metres(verts_g), sfaces)
+        tri = triangulate_checked(verts_m, sfaces)
         if check and not (is_watertight(tri) and is_consistently_oriented(tri)):
             raise WalkError("a shell is not closed after the walk (internal error)")
         vol = signed_volume(verts_m, tri)
@@ -288,7 +358,7 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
             voids.append((verts_g.min(axis=0), verts_g.max(axis=0), -vol))
             volume_voids += vol
             continue
-        polyhedra.append(Polyhedron(vertices=verts_m, faces=sfaces))
+        polyhedra.append(WalkPolyhedron(vertices=verts_m, faces=sfaces))
         labs = set()
         for f in fidx:
             labs |= face_labels[f]
@@ -331,6 +401,53 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     bottom_outlines = [lp for so in shell_out for lp in so]
     return PrismUnion(polyhedra, shell_labels, float(volume), float(sum(shell_area)), bottom_outlines, notes,
                       places, shell_vol, shell_area, shell_out, shell_notes, arr.rounded)
+
+
+def _split_multi_edges(verts: np.ndarray, sfaces):
+    """Give each face pair of an edge used by more than two faces of one shell its own copy.
+
+    Where a shell touches itself along an edge whose ends are ordinary (manifold) vertices, the
+    two face pairs would share one edge; a midpoint vertex per pair (same position, own index)
+    makes the shell a 2-manifold by index. Pairs are the faces running the edge in opposite
+    directions, matched in face order.
+    """
+    uses: dict = {}
+    for fi, face in enumerate(sfaces):
+        for li, lp in enumerate(face):
+            for k in range(len(lp)):
+                a, b = int(lp[k]), int(lp[(k + 1) % len(lp)])
+                uses.setdefault((min(a, b), max(a, b)), []).append((fi, li, a, b))
+    multi = {e: u for e, u in uses.items() if len(u) > 2}
+    if not multi:
+        return verts, sfaces
+    extra = []
+    inserts: dict = {}  # (fi, li) -> {(a, b): new index}
+    n = len(verts)
+    for (i, j), us in sorted(multi.items()):
+        fwd = [u for u in us if u[2] == i]
+        bwd = [u for u in us if u[2] == j]
+        for uf, ub in zip(fwd, bwd):
+            m = n + len(extra)
+            extra.append((verts[i] + verts[j]) / 2.0)
+            for fi, li, a, b in (uf, ub):
+                inserts.setdefault((fi, li), {})[(a, b)] = m
+    out = []
+    for fi, face in enumerate(sfaces):
+        nf = []
+        for li, lp in enumerate(face):
+            ins = inserts.get((fi, li))
+            if not ins:
+                nf.append(lp)
+                continue
+            seq = []
+            for k in range(len(lp)):
+                a, b = int(lp[k]), int(lp[(k + 1) % len(lp)])
+                seq.append(a)
+                if (a, b) in ins:
+                    seq.append(ins[(a, b)])
+            nf.append(np.asarray(seq, np.int64))
+        out.append(nf)
+    return np.vstack([verts, np.asarray(extra)]), out
 
 
 def _faces_area(vertices: np.ndarray, faces) -> float:
@@ -388,7 +505,7 @@ def _merge_walls(arr, wall_h, z0, z1):
     hs = np.flatnonzero(inside[arr2.cycle] & ~inside[arr2.cycle[h2 ^ 1]])
     loops = boundary_loops(arr2, hs, np.zeros(len(hs), np.int64))
     o2 = arr2.origin()
-    lps = [arr2.points[o2[hh]] for _, hh in loops]
+    lps = [q for _, hh in loops for q in split_pinched(arr2.points[o2[hh]])]
     # (group, p) -> (x, y) from the wall ends
     key_xy = np.concatenate([gi * W + (po - pmin[gi]), gi * W + (pt - pmin[gi])])
     xy = np.concatenate([P[o], P[t]])
