@@ -43,7 +43,7 @@ def test_flat_ground_when_no_dem():
     assert g.report["source"] == "flat" and g.report["nodata_filled"] == 0
 
 
-@pytest.mark.parametrize("name", ["plane.asc", "plane.bil"])
+@pytest.mark.parametrize("name", ["plane.asc", "plane.bil", "plane_aig"])
 def test_plane_sampled_exactly_in_local_frame(name):
     frame = utm_frame(origin=(634010.0, 3925005.0))
     g = load_ground(cfg(name), frame, (0.0, 0.0, 40.0, 30.0), TOL)
@@ -54,9 +54,20 @@ def test_plane_sampled_exactly_in_local_frame(name):
     z = g.sample(xy)
     assert np.allclose(z, plane(xy[:, 0] + 634010.0, xy[:, 1] + 3925005.0), atol=1e-3)
     assert g.report["resolution_m"] == 5.0
-    assert g.report["crs"].startswith("NAD83")
+    assert g.report["crs"].startswith("NAD83") or g.report["crs"] == "EPSG:26914"
     assert g.report["nodata_filled"] == 0
     assert g.report["min"] <= g.report["max"]
+
+
+def test_binary_arc_grid_folder_is_read_through_gdal():
+    """The AIG coverage folder (ESRI binary ARC Grid) opens as a folder, with its prj.adf CRS."""
+    from osgeo import gdal
+
+    ds = gdal.Open(os.path.join(T, "plane_aig"))
+    assert ds.GetDriver().ShortName == "AIG"
+    g = load_ground(cfg("plane_aig"), utm_frame(), (0.0, 0.0, 60.0, 50.0), TOL)
+    assert g.report["warped"] is False and g.report["resolution_m"] == 5.0
+    assert np.isclose(g.sample(np.array([[32.5, 12.5]]))[0], plane(X0 + 32.5, Y0 + 12.5), atol=1e-4)
 
 
 def test_clipped_to_the_extent():

@@ -210,7 +210,11 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
 
     x0 -= ox
     y0 -= oy
-    crs_name = src_srs.GetName() or "unknown"
+    crs_name = src_srs.GetName() or "unnamed"
+    if crs_name == "unnamed":  # e.g. an old-style ESRI prj.adf: name it by its EPSG code when known
+        probe = src_srs.Clone()
+        if probe.AutoIdentifyEPSG() == 0 and probe.GetAuthorityCode(None):
+            crs_name = f"EPSG:{probe.GetAuthorityCode(None)}"
     report = {
         "source": path,
         "crs": crs_name,
