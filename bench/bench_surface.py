@@ -140,7 +140,8 @@ def main(argv=None):
     ap.add_argument("--engine", default="occ")
     ap.add_argument("--margin", type=float, default=150.0, help="terrain beyond the buildings (m)")
     ap.add_argument("--boston-clip", default="", help="XMIN,YMIN,XMAX,YMAX in EPSG:32619 (default: all)")
-    ap.add_argument("--optsteps", type=int, default=None, help="Netgen 2D optimisation steps (default 3)")
+    ap.add_argument("--optsteps", type=int, default=None, help="Netgen 2D optimisation steps (default 3; "
+                    "1 measured on OKC: +17 %% triangles, mean Qt 0.923 instead of 0.932, 8 %% less Netgen CPU)")
     args = ap.parse_args(argv)
     clip = [float(v) for v in args.boston_clip.split(",")] if args.boston_clip else []
     configs = site_configs(clip)

@@ -23,11 +23,13 @@ retriangulation):
 
 Triangulator: Netgen's 2D mesher (netgen.geom2d; LGPL, results freely usable), always in a
 child process (cityseam.child) because the pipeline process may hold FreeCAD's OpenCASCADE.
-Measured here (bench/bench_surface.py, OKC on the constructed terrain): mean Qt 0.93 (terrain
-0.94, buildings 0.93, minimum 0.28) with 3 optimisation steps, 0.92 with 1 step (the default,
-about 30 % faster). Its cost, about 30k triangles/s per core plus ~2 ms per face, makes the
-surface stage Netgen-bound. Shewchuk's Triangle was not measured: its licence forbids
-commercial use without the author's permission, and the package is not installed; the 2D
+Measured here (bench/bench_surface.py, OKC on the constructed terrain, CPU seconds because the
+machine was shared): 3 optimisation steps (the default): 155k triangles, mean Qt 0.932 (buildings
+0.928, minimum 0.28), 19.6 s Netgen CPU; 1 step: 182k triangles, mean Qt 0.923, 18.0 s -- the
+smoothing/combining steps cost little and remove 15 % of the triangles. Netgen's cost, about 8k
+triangles per CPU second including ~2 ms per face, makes the surface stage Netgen-bound.
+Shewchuk's Triangle was not measured: its licence forbids commercial use without the author's
+permission, and the package is not installed; the 2D
 domains handed to Netgen (points, segments, sizes) are plain arrays, so another mesher can be
 put behind :func:`mesh_domains_job`. The terrain and the building faces are meshed in two child
 processes at the same time.
@@ -399,7 +401,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     t0 = time.perf_counter()
     stats = {"collapsed_short_edges": collapsed, "inserted_boundary_points": 0, "remeshed_faces": 0, "split_triangles": 0, "fallback_faces": 0}
     todo = list(range(len(domains)))
-    optsteps = int(cfg_terrain.get("netgen_optsteps", 1))  # not a schema key: benchmarks only
+    optsteps = int(cfg_terrain.get("netgen_optsteps", 3))  # not a schema key: benchmarks only
     for rnd in range(3):
         if not todo:
             break
