@@ -72,8 +72,8 @@ class OccEngine:
             raise UnionFailed(f"cluster {cluster.cid}: boundary volume {poly_volume} differs from the solid's {volume}")
         nsolids = len(shape.Solids)
         if nsolids > 1:
-            notes.append(f"{nsolids} separate solids: parts meet only along edges or at vertices, or are less "
-                         f"than the precision apart")
+            notes.append(f"{nsolids} separate solids: the parts meet only along edges or at vertices, are less "
+                         f"than the precision apart, or are apart but share a building id")
             if options.get("non_manifold") == "bridge":
                 notes.append("non_manifold = 'bridge' is not available with the occ engine: kept as separate solids")
         return Building(bid=cluster.cid, members=members, polyhedra=polyhedra, volume=volume,
