@@ -1,0 +1,94 @@
+"""The crosscheck engine: walk and OCC on the same clusters, compared; the report dict."""
+import numpy as np
+import pytest
+
+from cityseam.model import Building, Cluster, Footprint
+from cityseam.tolerances import Tolerances
+from cityseam.union import get_engine
+from cityseam.union.crosscheck import CrosscheckEngine, compare_buildings, crosscheck_report, snap_bounds
+
+TOL = Tolerances()
+
+
+def box(x0, y0, x1, y1, base=0.0, top=1.0, fid="p", holes=()):
+    shell = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float)
+    return Footprint(fid, "b", shell, [np.asarray(h, float) for h in holes], base, top)
+
+
+CLUSTERS = [
+    Cluster("overlap", [box(0, 0, 2, 2, fid="a"), box(1, 1, 3, 3, 0, 2, fid="b")]),
+    Cluster("shared", [box(0, 0, 1, 1, fid="c"), box(1, 0, 2, 1, 0, 2, fid="d")]),
+    Cluster("court", [box(0, 0, 3, 3, fid="e", holes=[[[1, 1], [1, 2], [2, 2], [2, 1]]])]),
+    Cluster("sky", [box(0, 0, 1, 1, 0, 10, fid="f"), box(3, 0, 4, 1, 0, 10, fid="g"), box(1, 0, 3, 1, 5, 6, fid="h")]),
+    Cluster("edge", [box(0, 0, 1, 1, 0, 1, fid="i"), box(1, 0, 2, 1, 1, 2, fid="j")]),
+    Cluster("rotated", [Footprint("k", "b", np.array([[0, 0], [2, 0.3], [1.7, 2.3], [-0.3, 2]]), [], 0, 3),
+                        box(1, 1, 3, 3, 0, 2, fid="l")]),
+]
+
+
+def test_agrees_on_hand_clusters(Part):
+    eng = get_engine("crosscheck")
+    assert isinstance(eng, CrosscheckEngine)
+    for cl in CLUSTERS:
+        b = eng.unite_cluster(cl, TOL, {})
+        assert b.engine == "walk", (cl.cid, eng.results[-1])
+        assert any("agree" in n for n in b.notes)
+    rep = eng.report()
+    assert rep["checked"] == len(CLUSTERS) and rep["agreed"] == len(CLUSTERS) and rep["disagreed"] == []
+    assert rep["max_volume_rel"] is not None
+    assert rep["max_symdiff_rel"] <= 1e-6
+
+
+def test_disagreement_is_listed(Part, monkeypatch):
+    """A walk that loses a part must be caught by volume, area and the symmetric difference."""
+    from cityseam.union.walk import WalkEngine
+
+    eng = CrosscheckEngine()
+    real = WalkEngine.unite_cluster_detail
+
+    def broken(self, cluster, tol, options):
+        return real(self, Cluster(cluster.cid, cluster.footprints[:1]), tol, options)
+
+    monkeypatch.setattr(WalkEngine, "unite_cluster_detail", broken)
+    b = eng.unite_cluster(CLUSTERS[0], TOL, {})
+    assert b.engine == "occ" and any("disagree" in n for n in b.notes)
+    rep = eng.report()
+    assert rep["disagreed"] == ["overlap"] and rep["agreed"] == 0
+    problems = " ".join(rep["details"][0]["problems"])
+    assert "volume" in problems and "area" in problems and "symmetric difference" in problems
+
+
+def test_walk_failure_falls_back_to_occ(Part, monkeypatch):
+    from cityseam.union import UnionFailed
+    from cityseam.union.walk import WalkEngine
+
+    def fail(self, cluster, tol, options):
+        raise UnionFailed("boom")
+
+    monkeypatch.setattr(WalkEngine, "unite_cluster_detail", fail)
+    eng = CrosscheckEngine()
+    b = eng.unite_cluster(CLUSTERS[1], TOL, {})
+    assert b.engine == "occ"
+    rep = eng.report()
+    assert rep["walk_failed"] == ["shared"] and rep["disagreed"] == ["shared"]
+
+
+def test_compare_without_symdiff_and_bbox():
+    from cityseam.union.walk import WalkEngine
+
+    w = WalkEngine().unite_cluster(CLUSTERS[0], TOL, {})
+    moved = Building(w.bid, w.members, [type(p)(p.vertices + np.array([0.01, 0, 0]), p.faces) for p in w.polyhedra],
+                     w.volume, w.area, "walk")
+    res = compare_buildings(moved, w, TOL, symdiff=False)
+    assert not res["agree"] and any("bounding boxes" in p for p in res["problems"])
+    assert res["symdiff_rel"] is None
+
+
+def test_snap_bounds_zero_without_rounding():
+    assert snap_bounds(CLUSTERS[0], 0, TOL) == (0.0, 0.0)
+    dv, da = snap_bounds(CLUSTERS[5], 2, TOL)
+    assert 0 < dv < 0.05 and 0 < da < 0.1
+
+
+def test_report_of_nothing():
+    assert crosscheck_report([])["checked"] == 0
