@@ -41,6 +41,11 @@ def split_prisms(prisms: np.ndarray) -> np.ndarray:
     return tets.reshape(-1, 4)
 
 
+def _volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    a, b, c, d = (points[tets[:, i]] for i in range(4))
+    return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
+
+
 def orient_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """Tets (k,4) reordered so that det(b-a, c-a, d-a) > 0."""
     t = np.asarray(tets, np.int64).copy()
@@ -65,21 +70,29 @@ def _build(vertices, faces, patch, names):
 
 
 def _extract(mesh, names):
-    pts = np.asarray(mesh.Coordinates(), float)
-    el = mesh.Elements3D().NumPy()
-    nodes = el["nodes"].astype(np.int64) - 1  # (k, 8?) zero padded -> -1
+    # copy everything at once, keeping the element arrays alive while their NumPy views are read
+    # (the views point into Netgen's memory)
+    pts = np.array(mesh.Coordinates(), dtype=float, copy=True)
+    els3 = mesh.Elements3D()
+    el = els3.NumPy()
+    nodes = np.array(el["nodes"], dtype=np.int64, copy=True) - 1  # (k, 4..) zero padded -> -1
+    del el, els3
     npv = (nodes >= 0).sum(axis=1)
     kinds = {int(n): int(c) for n, c in zip(*np.unique(npv, return_counts=True))}
     unknown = set(kinds) - {4, 6}
     if unknown:
         raise RuntimeError(f"Netgen produced elements with {sorted(unknown)} nodes (only tets and prisms are supported)")
     tets = nodes[npv == 4][:, :4]
+    # Netgen's tets are negatively oriented in our convention: swap two nodes of all of them (one
+    # rule for all, so that an inverted element stays visible as a negative volume)
+    tets = tets[:, [0, 2, 1, 3]]
     prisms = nodes[npv == 6][:, :6]
-    tets = np.vstack([tets, split_prisms(prisms)])
-    tets = orient_tets(pts, tets)
-    s = mesh.Elements2D().NumPy()
-    snodes = s["nodes"].astype(np.int64) - 1
-    sidx = s["index"].astype(np.int64)  # face descriptor number (1-based)
+    tets = np.vstack([tets, orient_tets(pts, split_prisms(prisms))])
+    els2 = mesh.Elements2D()
+    s = els2.NumPy()
+    snodes = np.array(s["nodes"], dtype=np.int64, copy=True) - 1
+    sidx = np.array(s["index"], dtype=np.int64, copy=True)  # face descriptor number (1-based)
+    del s, els2
     out_names = list(names)
     fd_patch = {}
     for fdn in np.unique(sidx):
@@ -164,6 +177,14 @@ def mesh_job(arrays: dict, params: dict) -> dict:
     report_progress(0.9, f"Netgen: {mesh.ne} volume elements")
     report_progress(0.95, "Netgen: reading the mesh back")
     pts, tets, bfaces, bpatch, out_names, kinds = _extract(mesh, names)
+    vol = _volumes(pts, tets)
+    if len(vol) and vol.min() <= 1e-9 * np.abs(vol).max():
+        # without optimisation Netgen's Delaunay can leave flat slivers: one optimisation pass removes them
+        flat = int((vol <= 1e-9 * np.abs(vol).max()).sum())
+        with pyngcore.TaskManager():
+            mesh.OptimizeVolumeMesh(nm.MeshingParameters(maxh=maxh, grading=grading, optsteps3d=1))
+        pts, tets, bfaces, bpatch, out_names, kinds = _extract(mesh, names)
+        notes.append(f"{flat} flat tetrahedra removed by one extra optimisation pass")
     if layers > 0:
         a, b, c, d = (pts[tets[:, i]] for i in range(4))
         filled = float(np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a).sum() / 6.0)

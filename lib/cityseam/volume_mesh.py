@@ -158,9 +158,22 @@ def mesh_volume(closed: Surface, cfg_mesh: dict, workdir: Optional[str] = None, 
     own = workdir is None
     wd = workdir or tempfile.mkdtemp(prefix="cityseam-netgen-")
     os.makedirs(wd, exist_ok=True)
+    notes = []
     try:
-        out, info = run_in_child("cityseam.netgen_job:mesh_job", arrays, params, progress=progress,
-                                 cancel=cancel, timeout=timeout, workdir=wd)
+        try:
+            out, info = run_in_child("cityseam.netgen_job:mesh_job", arrays, params, progress=progress,
+                                     cancel=cancel, timeout=timeout, workdir=wd)
+        except CitySeamError as exc:
+            # Netgen 6.2.2608 can crash (SIGSEGV) in its multi-threaded volume meshing on large
+            # domains; the same input meshes single-threaded, so retry once that way
+            if params["threads"] <= 1 or "exit code -" not in str(exc):
+                raise
+            notes.append(f"Netgen crashed with {params['threads']} threads ({str(exc).splitlines()[0]}); "
+                         "meshed again with 1 thread")
+            progress("volume mesh: Netgen crashed, retrying with 1 thread", 0.0)
+            params["threads"] = 1
+            out, info = run_in_child("cityseam.netgen_job:mesh_job", arrays, params, progress=progress,
+                                     cancel=cancel, timeout=timeout, workdir=wd)
     except CitySeamError as exc:
         raise CitySeamError(f"{source}: Netgen volume meshing failed: {exc}") from None
     finally:
@@ -172,11 +185,13 @@ def mesh_volume(closed: Surface, cfg_mesh: dict, workdir: Optional[str] = None, 
                     bpatch=out["bpatch"].astype(np.int64), patch_names=out_names,
                     patch_types={n: patch_type(n) for n in out_names},
                     info={"seconds": info.get("seconds", {}), "wall_seconds": time.perf_counter() - t0,
-                          "element_kinds": info.get("element_kinds", {}), "notes": info.get("notes", []),
+                          "element_kinds": info.get("element_kinds", {}), "notes": notes + info.get("notes", []),
+                          "threads": params["threads"],
                           "domain_volume_m3": domain_volume})
     vol = vm.volumes()
     if len(vol) == 0 or vol.min() <= 0:
-        raise CitySeamError(f"{source}: Netgen returned {int((vol <= 0).sum())} inverted or flat tetrahedra")
+        raise CitySeamError(f"{source}: Netgen returned {int((vol <= 0).sum())} inverted or flat tetrahedra "
+                            f"(smallest volume {vol.min():.3g} m^3)")
     err = abs(vol.sum() - domain_volume) / domain_volume
     if err > 1e-6:
         raise CitySeamError(f"{source}: the volume mesh fills {vol.sum():.1f} m^3 of a {domain_volume:.1f} m^3 "
