@@ -37,4 +37,4 @@ else:
             sys.path.append(_p)
     # Footprint files and CitySeam configs opened from File > Open / Import become a CitySeam site.
     FreeCAD.addImportType("CitySeam site config (*.toml)", "freecad_workbench.importer")
-    FreeCAD.addImportType("CitySeam footprints (*.shp *.gpkg *.geojson *.osm.pbf)", "freecad_workbench.importer")
+    FreeCAD.addImportType("CitySeam footprints (*.shp *.gpkg *.geojson *.pbf)", "freecad_workbench.importer")

@@ -33,6 +33,19 @@ def find(noun, doc=None):
     return candidates[0] if candidates else None
 
 
+def seed_for(*sections):
+    """Defaults for new stage objects: the site's config file when it has one, else the preferences."""
+    seed = preferences.seed_values()
+    site = find("site")
+    if site is not None and site.ConfigFile:
+        from cityseam import config as cs_config
+        try:
+            seed = cs_config.load(site.ConfigFile).to_dict()
+        except cs_config.ConfigError:
+            pass  # the preferences then; the task panel shows the problems
+    return {s: seed.get(s, {}) for s in sections}
+
+
 def _ref(obj):
     return f"App.getDocument({obj.Document.Name!r}).getObject({obj.Name!r})"
 
@@ -177,7 +190,7 @@ class Buildings(_Command):
             fp = find("footprints")
             _run("from freecad_workbench.objects import buildings as cs_buildings")
             _run(f"cs_b = cs_buildings.make_buildings(App.ActiveDocument, {_ref(fp)}, "
-                 f"engine={preferences.get('Engine')!r})")
+                 f"seed={seed_for('buildings')!r})")
             b = find("buildings")
         _open_panel(b)
 
@@ -192,10 +205,9 @@ class Surface(_Command):
         s = find("surface")
         if s is None:
             b, dom = find("buildings"), find("domain")
-            seed = preferences.seed_values()
             _run("from freecad_workbench.objects import surface as cs_surface")
             _run(f"cs_surf = cs_surface.make_surface(App.ActiveDocument, {_ref(b)}, "
-                 f"{_ref(dom) if dom else None}, seed={ {'terrain': seed['terrain']} !r})")
+                 f"{_ref(dom) if dom else None}, seed={seed_for('terrain')!r})")
             s = find("surface")
         _open_panel(s)
 
@@ -220,13 +232,12 @@ def make_domain_chain():
          "closure as cs_closure")
     dom = find("domain")
     if dom is None:
-        _run(f"cs_dom = cs_domain.make_domain(App.ActiveDocument, {_ref(b)})")
+        _run(f"cs_dom = cs_domain.make_domain(App.ActiveDocument, {_ref(b)}, seed={seed_for('domain')!r})")
         dom = find("domain")
     surf = find("surface")
     if surf is None:
-        seed = preferences.seed_values()
         _run(f"cs_surf = cs_surface.make_surface(App.ActiveDocument, {_ref(b)}, {_ref(dom)}, "
-             f"seed={ {'terrain': seed['terrain']} !r})")
+             f"seed={seed_for('terrain')!r})")
         surf = find("surface")
     elif surf.Domain is None:
         _run(f"{_ref(surf)}.Domain = {_ref(dom)}")
@@ -246,10 +257,9 @@ class VolumeMesh(_Command):
         if vm is None:
             if find("closure") is None:
                 make_domain_chain()
-            seed = preferences.seed_values()
             _run("from freecad_workbench.objects import volume_mesh as cs_vm")
             _run(f"cs_vm_obj = cs_vm.make_volume_mesh(App.ActiveDocument, {_ref(find('closure'))}, "
-                 f"seed={ {'mesh': seed['mesh']} !r})")
+                 f"seed={seed_for('mesh')!r})")
             vm = find("volume_mesh")
         _open_panel(vm)
 
@@ -280,7 +290,7 @@ class Export(_Command):
         if ex is None:
             last = find("volume_mesh") or find("closure") or find("surface") or find("buildings") or find("footprints")
             _run("from freecad_workbench.objects import export as cs_export")
-            _run(f"cs_ex = cs_export.make_export(App.ActiveDocument, {_ref(last)})")
+            _run(f"cs_ex = cs_export.make_export(App.ActiveDocument, {_ref(last)}, seed={seed_for('case')!r})")
             ex = find("export")
         _open_panel(ex)
 
@@ -300,21 +310,21 @@ def run_all():
     site = find("site")
     if find("buildings") is None:
         _run("from freecad_workbench.objects import buildings as cs_buildings")
-        _run(f"cs_b = cs_buildings.make_buildings(App.ActiveDocument, {_ref(find('footprints'))})")
+        _run(f"cs_b = cs_buildings.make_buildings(App.ActiveDocument, {_ref(find('footprints'))}, "
+             f"seed={seed_for('buildings')!r})")
     dom = find("domain")
     if dom is None or dom.Enabled:
         if find("closure") is None:
             make_domain_chain()
         if find("volume_mesh") is None:
-            seed = preferences.seed_values()
             _run("from freecad_workbench.objects import volume_mesh as cs_vm")
             _run(f"cs_vm_obj = cs_vm.make_volume_mesh(App.ActiveDocument, {_ref(find('closure'))}, "
-                 f"seed={ {'mesh': seed['mesh']} !r})")
+                 f"seed={seed_for('mesh')!r})")
     ex = find("export")
     last = find("volume_mesh") or find("closure") or find("surface") or find("buildings")
     if ex is None:
         _run("from freecad_workbench.objects import export as cs_export")
-        _run(f"cs_ex = cs_export.make_export(App.ActiveDocument, {_ref(last)})")
+        _run(f"cs_ex = cs_export.make_export(App.ActiveDocument, {_ref(last)}, seed={seed_for('case')!r})")
         ex = find("export")
     elif ex.Source is not last:
         _run(f"{_ref(ex)}.Source = {_ref(last)}")

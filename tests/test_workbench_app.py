@@ -108,16 +108,22 @@ def test_surface_and_closed_domain_save_reopen_and_wind_change(tmp_path):
         or res["chain_wind270"]["closure"]["patches"] != res["chain_first"]["closure"]["patches"]
 
 
+SMALL_TOML = os.path.join(ROOT, "tests", "data", "workbench_okc_small", "okc_small.toml")
+
+
 @pytest.mark.slow
 def test_run_site_macro_matches_cityseam_run(tmp_path):
+    """The whole pipeline headless (a 160 m clip of OKC, coarse sizes), then the OpenFOAM macro."""
     out = tmp_path / "macro_out"
     proc, _ = run_freecad(tmp_path, os.path.join(ROOT, "macros", "CitySeam_RunSite.FCMacro"),
-                          {"CITYSEAM_CONFIG": OKC_TOML, "CITYSEAM_OUT": str(out)}, timeout=900)
+                          {"CITYSEAM_CONFIG": SMALL_TOML, "CITYSEAM_OUT": str(out)}, timeout=1800)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     import json
     report = json.loads((out / "report.json").read_text())
     assert report["status"] == "ok"
-    assert report["footprints"]["input"] == 155
+    fp = report["footprints"]
+    assert fp["input"] == 155 and fp["used"] + fp["repaired"] + fp["rejected"] == 155 and fp["used"] >= 4
+    assert report["mesh"]["tetrahedra"] > 0
     for path in report["outputs"]:
         assert os.path.exists(path), path
     assert (out / "site.FCStd").stat().st_size > 0
@@ -127,6 +133,17 @@ def test_run_site_macro_matches_cityseam_run(tmp_path):
     assert res is not None and res["ok"], proc2.stdout[-2000:] + str(res)
     assert res["objects"]["buildings"]["status"] == "ok"
     assert res["objects"]["buildings"]["volume"] == pytest.approx(report["buildings"]["volume_m3"], rel=1e-9)
+
+    # the OpenFOAM export macro on the saved document: the volume mesh is read back from the
+    # saved FemMesh (not remeshed) and the case is written
+    case_out = tmp_path / "case_out"
+    proc3, _ = run_freecad(tmp_path, os.path.join(ROOT, "macros", "CitySeam_ExportOpenFOAM.FCMacro"),
+                           {"CITYSEAM_DOCUMENT": str(out / "site.FCStd"), "CITYSEAM_OUT": str(case_out)},
+                           timeout=1800)
+    assert proc3.returncode == 0, proc3.stdout[-3000:] + proc3.stderr[-3000:]
+    polymesh = [os.path.join(d, "points") for d, _s, files in os.walk(case_out) if d.endswith("polyMesh")]
+    assert polymesh and all(os.path.getsize(p) > 0 for p in polymesh), list(os.walk(case_out))
+    assert "volume mesh read back from the document" in proc3.stdout + proc3.stderr  # not remeshed
 
 
 def test_import_footprints_macro(tmp_path):

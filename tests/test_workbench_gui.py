@@ -20,10 +20,13 @@ def _image_is_not_blank(path):
     return hi - lo > 60 and colours > 8
 
 
-def _gui(tmp, stages):
-    os.makedirs(SHOTS, exist_ok=True)
+SMALL_TOML = os.path.join(ROOT, "tests", "data", "workbench_okc_small", "okc_small.toml")
+
+
+def _gui(tmp, stages, config=OKC_TOML, shots=SHOTS):
+    os.makedirs(shots, exist_ok=True)
     proc, res = run_freecad(tmp, os.path.join(SCRIPTS, "gui_okc.py"), {
-        "CITYSEAM_CONFIG": OKC_TOML, "CITYSEAM_GUI_OUT": SHOTS, "CITYSEAM_GUI_STAGES": stages},
+        "CITYSEAM_CONFIG": config, "CITYSEAM_GUI_OUT": shots, "CITYSEAM_GUI_STAGES": stages},
         gui=True, timeout=2400)
     assert res is not None, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert res["ok"], "\n".join(res["errors"])
@@ -40,7 +43,8 @@ def gui_full(tmp_path_factory):
     need = {"stage_domain", "stage_surface", "stage_close", "stage_volume_mesh"}
     if not need <= library_stages():
         pytest.skip("the library has no domain / surface / mesh stages yet")
-    return _gui(tmp_path_factory.mktemp("gui_full"), "all")
+    # Run all on a 160 m clip of OKC with coarse sizes (the full sample takes many minutes to mesh)
+    return _gui(tmp_path_factory.mktemp("gui_full"), "all", SMALL_TOML, os.path.join(SHOTS, "small"))
 
 
 def test_workbench_activates_with_every_command(gui_run):
@@ -88,6 +92,7 @@ def test_run_all_reaches_an_openfoam_case_without_freezing(gui_full):
     assert any(os.path.basename(p) == "report.json" for p in outputs)
     assert any("openfoam" in p for p in outputs), outputs
     run = dict(gui_full["steps"])["run all"]
+    assert gui_full["footprints"]["input"] == 155
     # the GUI stayed responsive: the event loop never stalled for long while the worker ran
     # (Netgen runs in a child process; OCC/Python stages yield the GIL)
     assert run["max_gap_s"] < 10.0, run

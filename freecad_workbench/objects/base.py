@@ -160,6 +160,8 @@ class StageProxy:
     NOUN = "stage"
     HAS_STAGE = True  # False for the site: it only holds settings
     RESTORABLE = False  # True: restore() rebuilds the result exactly from the saved geometry
+    READS: Optional[tuple] = ()  # config sections the stage reads (None: all of them)
+    restored = False  # set on the instance when its result was read back from the document
     SECTIONS: tuple = ()  # config sections owned by this object
     LINKS: tuple = ()  # (property, tooltip, required)
     OUTPUTS: tuple = ()  # (type, property, tooltip) read-only results
@@ -307,9 +309,15 @@ def find_site(obj):
 
 
 def raw_config(obj) -> dict:
-    """The nested config dict assembled from ``obj`` and everything upstream of it."""
+    """The nested config dict of ``obj``'s site: the sections of every object of the site, those
+    up ``obj``'s own chain taking precedence (a stage may read a section a later object owns, e.g.
+    closing the domain reads [mesh] max_size from the volume mesh)."""
+    site = find_site(obj)
+    mine = chain(obj)
+    names = {o.Name for o in mine}
+    others = [o for o in site_members(site) if o.Name not in names] if site is not None else []
     raw: dict = {}
-    for o in chain(obj):
+    for o in others + mine:
         for section, values in o.Proxy.own_sections(o).items():
             raw.setdefault(section, {}).update(values)
     return raw
@@ -338,14 +346,21 @@ def build_config(obj):
 EXPORT_ONLY_KEYS = {("output", "dir"), ("output", "formats"), ("mesh", "formats")}
 
 
-def signature(obj) -> str:
-    """A hash of every input of ``obj``'s stage: the assembled config, links and file times."""
-    raw = raw_config(obj)
-    if obj.Proxy.NOUN != "export":
-        for section, key in EXPORT_ONLY_KEYS:
-            raw.get(section, {}).pop(key, None)
-    parts = [[o.Name, o.Proxy.Type] for o in chain(obj)]
-    text = json.dumps([raw, parts, _file_stamp(raw)], sort_keys=True, default=str)
+def signature(obj, _raw=None) -> str:
+    """A hash of every input of ``obj``'s stage: the sections it reads (their input files' times
+    too) and the signatures of the stages feeding it."""
+    raw = raw_config(obj) if _raw is None else _raw
+    p = obj.Proxy
+    reads = {}
+    for section in (p.READS if p.READS is not None else tuple(raw)):
+        values = dict(raw.get(section, {}))
+        if p.NOUN != "export":
+            for sec, key in EXPORT_ONLY_KEYS:
+                if sec == section:
+                    values.pop(key, None)
+        reads[section] = values
+    ups = [signature(up, _raw) if up is not None else None for up in p.upstream(obj)]
+    text = json.dumps([p.Type, obj.Name, reads, ups, _file_stamp(reads)], sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()
 
 
@@ -409,6 +424,7 @@ def plan(obj, force: bool = False) -> list[Step]:
         if not forced and p.RESTORABLE and getattr(o, "Signature", "") == sig:
             try:
                 p._cache = (sig, p.restore(o))
+                p.restored = True
                 return
             except Exception as exc:  # fall back to recomputing it
                 FreeCAD.Console.PrintLog(f"CitySeam {o.Label}: not restored ({exc}); recomputing\n")
@@ -473,6 +489,14 @@ def attach_view_provider(obj, module_name: str) -> None:
         import importlib
         vp = importlib.import_module(f"freecad_workbench.viewproviders.{module_name}")
         vp.ViewProvider(obj.ViewObject)
+
+
+def hide(*objs) -> None:
+    """Hide inputs a new stage object replaces in the view (GUI only)."""
+    if FreeCAD.GuiUp:
+        for o in objs:
+            if o is not None and getattr(o, "ViewObject", None) is not None:
+                o.ViewObject.Visibility = False
 
 
 def add_to_site(obj, site) -> None:

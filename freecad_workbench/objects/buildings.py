@@ -25,6 +25,7 @@ class BuildingsProxy(base.StageProxy):
     Type = "CitySeam::Buildings"
     NOUN = "buildings"
     SECTIONS = ("buildings",)
+    READS = ("project", "buildings")
     LINKS = (("Footprints", "the validated footprints to extrude and unite", True),)
     OUTPUTS = (
         ("App::PropertyInteger", "Count", "number of buildings (united clusters and isolated ones)"),
@@ -67,4 +68,5 @@ def make_buildings(doc, footprints, engine: str = "", seed=None, name: str = "Bu
         obj.Engine = engine
     base.add_to_site(obj, base.find_site(footprints))
     base.attach_view_provider(obj, "buildings")
+    base.hide(footprints)
     return obj

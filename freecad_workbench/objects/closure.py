@@ -8,6 +8,7 @@ from . import base, meshutil
 class ClosureProxy(base.StageProxy):
     Type = "CitySeam::Closure"
     NOUN = "closure"
+    READS = ("project", "domain", "mesh")
     LINKS = (("Surface", "the seamless terrain-and-buildings surface", True),
              ("Domain", "the CFD domain whose sides and top close it", True))
     OUTPUTS = meshutil.MESH_OUTPUTS + (
@@ -35,4 +36,5 @@ def make_closure(doc, surface, domain, name: str = "ClosedDomain"):
     obj.Label = "Closed domain"
     base.add_to_site(obj, base.find_site(surface))
     base.attach_view_provider(obj, "closure")
+    base.hide(surface, domain)
     return obj

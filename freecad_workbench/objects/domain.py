@@ -1,6 +1,7 @@
 """CFD domain: size the computational domain around the buildings (pipeline.stage_domain).
 
-Shape: the domain as a prism from z = 0 to the top (shown as a wireframe box / cylinder).
+Shape: the domain as a prism from z = 0 (the buildings' ground, like the Buildings solids) to
+H + the top clearance, shown as a wireframe; the closed domain has the real, terrain-following one.
 """
 import FreeCAD
 
@@ -21,6 +22,7 @@ class DomainProxy(base.StageProxy):
     Type = "CitySeam::Domain"
     NOUN = "domain"
     SECTIONS = ("domain",)
+    READS = ("domain",)
     NEEDS_RESULT = False  # None is a valid result: the domain is disabled
     LINKS = (("Buildings", "the buildings the domain is sized for", True),)
     OUTPUTS = (

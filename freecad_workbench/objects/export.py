@@ -14,6 +14,7 @@ class ExportProxy(base.StageProxy):
     Type = "CitySeam::Export"
     NOUN = "export"
     SECTIONS = ("case",)
+    READS = None
     LINKS = (("Source", "the last stage to export (volume mesh, surface or buildings); "
               "everything upstream of it is exported too", True),)
     OUTPUTS = (("App::PropertyStringList", "Outputs", "files and folders written by the last export"),

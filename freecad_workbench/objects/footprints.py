@@ -28,6 +28,7 @@ class FootprintsProxy(base.StageProxy):
     Type = "CitySeam::Footprints"
     NOUN = "footprints"
     SECTIONS = ("footprints",)
+    READS = ("project", "footprints")
     LINKS = (("Site", "the site (its [project] precision and CRS apply)", True),)
     OUTPUTS = (
         ("App::PropertyInteger", "Input", "features read from the file"),

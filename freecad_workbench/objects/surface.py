@@ -12,6 +12,7 @@ class SurfaceProxy(base.StageProxy):
     Type = "CitySeam::Surface"
     NOUN = "surface"
     SECTIONS = ("terrain",)
+    READS = ("project", "footprints", "terrain")
     LINKS = (("Buildings", "the buildings to stitch into the terrain", True),
              ("Domain", "the CFD domain that sets the terrain extent (empty: buildings + margin)", False))
     OUTPUTS = meshutil.MESH_OUTPUTS
@@ -43,4 +44,5 @@ def make_surface(doc, buildings, domain=None, dem: str = "", seed=None, name: st
         obj.Dem = dem
     base.add_to_site(obj, base.find_site(buildings))
     base.attach_view_provider(obj, "surface")
+    base.hide(buildings, getattr(buildings, "Footprints", None))  # the surface holds the buildings, on the terrain
     return obj

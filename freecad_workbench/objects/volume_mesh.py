@@ -37,6 +37,30 @@ def to_fem_mesh(vmesh):
     return fm, groups
 
 
+MAX_COLORED_TETS = 600_000
+
+
+def boundary_tet_colors(vmesh) -> dict:
+    """{tet element id: patch colour} for the tets owning a boundary face (what the view shows).
+    Element ids follow :func:`to_fem_mesh` (tets are 1..k). Empty for very large meshes."""
+    tets = np.asarray(vmesh.tets, dtype=np.int64)
+    if len(tets) > MAX_COLORED_TETS or not len(tets):
+        return {}
+    faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]],
+                                    tets[:, [1, 2, 3]]]), axis=1)
+    owner = np.tile(np.arange(len(tets)), 4)
+    key = {tuple(f): t for f, t in zip(faces.tolist(), owner.tolist())}
+    names = list(vmesh.patch_names)
+    table = [meshutil.patch_color(n, i) for i, n in enumerate(names)]
+    out = {}
+    for f, pid in zip(np.sort(np.asarray(vmesh.bfaces, dtype=np.int64), axis=1).tolist(),
+                      np.asarray(vmesh.bpatch).tolist()):
+        t = key.get(tuple(f))
+        if t is not None:
+            out[t + 1] = table[pid]
+    return out
+
+
 def from_fem_mesh(fm):
     """The library VolumeMesh of a FemMesh made by :func:`to_fem_mesh` (after a document reopens)."""
     from cityseam.domain import patch_type
@@ -66,6 +90,7 @@ class VolumeMeshProxy(base.StageProxy):
     Type = "CitySeam::VolumeMesh"
     NOUN = "volume_mesh"
     SECTIONS = ("mesh",)
+    READS = ("project", "mesh")
     LINKS = (("ClosedDomain", "the closed domain boundary to fill with tetrahedra", True),)
     OUTPUTS = (
         ("App::PropertyInteger", "Nodes", "mesh nodes"),
@@ -75,6 +100,13 @@ class VolumeMeshProxy(base.StageProxy):
     )
 
     RESTORABLE = True  # the FemMesh keeps nodes (double precision), tets and patch groups exactly
+
+    def onChanged(self, obj, prop):
+        # closing the domain grades its walls with [mesh] max_size and grading: recompute it too
+        if "Restore" in obj.State:
+            return
+        if prop in ("MaxSize", "Grading") and getattr(obj, "ClosedDomain", None) is not None:
+            obj.ClosedDomain.touch()
 
     def restore(self, obj):
         return from_fem_mesh(obj.FemMesh)
@@ -102,16 +134,13 @@ class VolumeMeshProxy(base.StageProxy):
         rep.update({"nodes": obj.Nodes, "tetrahedra": obj.Tetrahedra,
                     "patches": {k: len(v) for k, v in groups.items()}})
         base.set_report(obj, rep)
-        if obj.ViewObject is not None and hasattr(obj.ViewObject, "Proxy"):
-            colors = {}
-            for i, (name, ids) in enumerate(groups.items()):
-                c = meshutil.patch_color(name, i)
-                for eid in ids:
-                    colors[eid] = c
-            try:
-                obj.ViewObject.ElementColor = colors
-            except Exception:  # colouring is cosmetic
-                pass
+        if getattr(obj, "ViewObject", None) is not None:
+            colors = boundary_tet_colors(vmesh)
+            if colors:
+                try:
+                    obj.ViewObject.ElementColor = colors
+                except Exception:  # colouring is cosmetic
+                    pass
 
 
 def make_volume_mesh(doc, closed, seed=None, name: str = "VolumeMesh"):
@@ -122,4 +151,5 @@ def make_volume_mesh(doc, closed, seed=None, name: str = "VolumeMesh"):
     obj.Label = "Volume mesh"
     base.add_to_site(obj, base.find_site(closed))
     base.attach_view_provider(obj, "volume_mesh")
+    base.hide(closed)
     return obj

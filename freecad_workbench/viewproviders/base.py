@@ -85,7 +85,21 @@ class MeshViewProvider(ViewProvider):
         vobj.Coloring = True
 
     def updateData(self, obj, prop):
-        if prop == "FaceColors" and self.__dict__.get("ViewObject") is not None:
-            # re-read the colour list (Coloring picks up the object's PropertyColorList)
-            self.ViewObject.Coloring = False
-            self.ViewObject.Coloring = bool(obj.FaceColors)
+        if prop in ("FaceColors", "Mesh"):
+            self.recolor()
+
+    def onChanged(self, vobj, prop):
+        if prop == "Visibility" and vobj.Visibility:
+            self.recolor()
+
+    def recolor(self):
+        """Re-read the object's FaceColors (Coloring picks up its PropertyColorList); the view
+        does not keep them while hidden or after the mesh changed."""
+        vobj = self.__dict__.get("ViewObject")
+        obj = self.__dict__.get("Object")
+        if vobj is None or obj is None or "FaceColors" not in obj.PropertiesList:
+            return
+        if len(obj.FaceColors) != obj.Mesh.CountFacets:
+            return
+        vobj.Coloring = False
+        vobj.Coloring = bool(obj.FaceColors)

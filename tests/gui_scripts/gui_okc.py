@@ -3,7 +3,7 @@
 Activates the workbench, runs its commands on the OKC sample through the worker, opens and
 accepts a task panel, saves screenshots, and writes what it found to $CITYSEAM_GUI_RESULT (JSON).
 Environment: CITYSEAM_GUI_OUT (screenshot folder), CITYSEAM_CONFIG (the OKC config),
-CITYSEAM_GUI_STAGES ("buildings" or "all": how far to go).
+CITYSEAM_GUI_STAGES ("buildings", "surface": up to the closed domain, or "all": Run all).
 """
 import json
 import os
@@ -187,36 +187,41 @@ try:
     result["screenshots"].append(os.path.join(OUT, "quality_report.png"))
     dlg.close()
 
-    if STAGES == "all":
+    if STAGES in ("surface", "all"):
         site = commands.find("site")
         FreeCADGui.doCommand(f"App.ActiveDocument.getObject({site.Name!r}).OutputDir = "
-                             f"{os.path.join(OUT, 'okc_case')!r}")
-        # a coarser mesh than the sample's (a user's edit in the property view) keeps the test short
-        from freecad_workbench import preferences
-        for name, value in (("BuildingSize", 6.0), ("TerrainSize", 15.0), ("MaxSize", 120.0)):
-            preferences.set(name, value)  # as on the preference page (this run's own user folder)
-        commands.make_domain_chain()
-        surf = commands.find("surface")
-        for prop, value in (("NearEdge", 6.0), ("MaxEdge", 80.0)):
-            FreeCADGui.doCommand(f"App.ActiveDocument.getObject({surf.Name!r}).{prop} = {value!r}")
-        panel = commands.run_all()
-        result["steps"].append(["run all", wait_for(panel.runner, 2400)])
-        result["run_all_log"] = panel.runner.history
+                             f"{os.path.join(OUT, 'case')!r}")
+        if STAGES == "surface":
+            # CFD domain (domain + surface + closed domain), run in the worker; no volume mesh
+            FreeCADGui.runCommand("CitySeam_Domain")
+            pump(0.3)
+            FreeCADGui.Control.closeDialog()
+            panel = commands.run_in_worker(commands.find("closure"), "CitySeam: closed domain")
+        else:
+            panel = commands.run_all()
+        result["steps"].append(["run " + STAGES, wait_for(panel.runner, 2400)])
+        result["run_log"] = panel.runner.history
         for noun in ("domain", "surface", "closure", "volume_mesh", "export"):
             o = commands.find(noun)
             result[noun] = {"status": o.Status if o else None}
         closure = commands.find("closure")
         if closure is not None and closure.Status == "ok":
             result["closure"]["watertight"] = closure.Watertight
-            closure.ViewObject.Visibility = False
-            commands.find("domain").ViewObject.Visibility = True
+            for o in doc.Objects:
+                o.ViewObject.Visibility = o.Name == commands.find("surface").Name
             shot_view("surface.png")
+            shot_window("surface_window.png")
+            for o in doc.Objects:
+                o.ViewObject.Visibility = o.Name == closure.Name
+            closure.ViewObject.Transparency = 0
+            shot_view("closed_domain.png")
             vm = commands.find("volume_mesh")
             if vm is not None and vm.Status == "ok":
                 result["volume_mesh"]["tets"] = vm.Tetrahedra
                 for o in doc.Objects:
-                    o.ViewObject.Visibility = o is vm
+                    o.ViewObject.Visibility = o.Name == vm.Name
                 shot_view("volume_mesh.png")
+                shot_window("volume_mesh_window.png")
         ex = commands.find("export")
         if ex is not None:
             result["export"]["outputs"] = list(ex.Outputs)
