@@ -587,9 +587,14 @@ def boundary_loops(arr: Arrangement, hs: np.ndarray, g: np.ndarray) -> list[tupl
 
 
 def loop_area2(points: np.ndarray) -> int:
-    """Twice the signed area of an integer loop (n,2), exact (Python int)."""
-    x = points[:, 0].astype(object)
-    y = points[:, 1].astype(object)
+    """Twice the signed area of an integer loop (n,2), exact (int64 when it cannot overflow)."""
+    p = points[:, :2] - points[:, :2].min(axis=0)
+    ext = int(p.max()) if len(p) else 0
+    if ext < (1 << 26) and len(p) < (1 << 10):
+        x, y = p[:, 0], p[:, 1]
+        return int(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    x = p[:, 0].astype(object)
+    y = p[:, 1].astype(object)
     return int(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 

@@ -79,6 +79,16 @@ def triangulate_checked(vertices: np.ndarray, faces) -> np.ndarray:
 
     out = []
     for face in faces:
+        if len(face) == 1 and len(face[0]) == 4:
+            q = np.asarray(face[0], np.int64)
+            p = vertices[q]
+            c1 = np.cross(p[1] - p[0], p[2] - p[1])
+            c2 = np.cross(p[2] - p[1], p[3] - p[2])
+            c3 = np.cross(p[3] - p[2], p[0] - p[3])
+            c4 = np.cross(p[0] - p[3], p[1] - p[0])
+            if min(c1 @ c2, c1 @ c3, c1 @ c4) > 0:  # strictly convex: a fan is conforming
+                out.append(np.array([[q[0], q[1], q[2]], [q[0], q[2], q[3]]], np.int64))
+                continue
         tri = triangulate_faces(vertices, [face])
         if not _face_ok(tri, face):
             loops = [np.asarray(lp, np.int64) for lp in face]
@@ -348,12 +358,15 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
         m[..., 2] = zl[vg[..., 2].astype(np.int64)]
         return m
 
+    prepared = []
     for verts_g, sfaces, fidx in shells:
         verts_m, sfaces = _split_multi_edges(metres(verts_g), sfaces)
-        tri = triangulate_checked(verts_m, sfaces)
-        if check and not (is_watertight(tri) and is_consistently_oriented(tri)):
-            raise WalkError("a shell is not closed after the walk (internal error)")
-        vol = signed_volume(verts_m, tri)
+        prepared.append((verts_g, verts_m, sfaces, fidx))
+    closed_all, vols, areas = _shells_measures([(vm, sf) for _, vm, sf, _ in prepared])
+    if check and not closed_all:
+        raise WalkError("a shell is not closed after the walk (internal error)")
+    for (verts_g, verts_m, sfaces, fidx), vol, area in zip(prepared, vols.tolist(), areas.tolist()):
+        bottom_loops = [verts_m[lp[::-1]] for f, floops in zip(fidx, sfaces) if f in bottom0 for lp in floops]
         if vol < 0:
             voids.append((verts_g.min(axis=0), verts_g.max(axis=0), -vol))
             volume_voids += vol
@@ -364,8 +377,8 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
             labs |= face_labels[f]
         shell_labels.append(sorted(labs))
         shell_vol.append(vol)
-        shell_area.append(_faces_area(verts_m, sfaces))
-        shell_out.append([verts_m[lp[::-1]] for f, floops in zip(fidx, sfaces) if f in bottom0 for lp in floops])
+        shell_area.append(area)
+        shell_out.append(bottom_loops)
         shell_notes.append([])
     boxes = [(p.vertices.min(axis=0), p.vertices.max(axis=0)) for p in polyhedra]
 
@@ -403,6 +416,15 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
                       places, shell_vol, shell_area, shell_out, shell_notes, arr.rounded)
 
 
+def _next_index(lens: np.ndarray) -> np.ndarray:
+    """For loops of the given lengths laid end to end: the index of each corner's successor."""
+    total = int(lens.sum())
+    nxt = np.arange(1, total + 1)
+    ends = np.cumsum(lens)
+    nxt[ends - 1] = ends - lens
+    return nxt
+
+
 def _split_multi_edges(verts: np.ndarray, sfaces):
     """Give each face pair of an edge used by more than two faces of one shell its own copy.
 
@@ -411,6 +433,13 @@ def _split_multi_edges(verts: np.ndarray, sfaces):
     makes the shell a 2-manifold by index. Pairs are the faces running the edge in opposite
     directions, matched in face order.
     """
+    flat = np.concatenate([lp for f in sfaces for lp in f])
+    lens = np.array([len(lp) for f in sfaces for lp in f])
+    nb = flat[_next_index(lens)]
+    ek = np.minimum(flat, nb) * len(verts) + np.maximum(flat, nb)
+    ek.sort()
+    if len(ek) < 3 or not np.any(ek[2:] == ek[:-2]):
+        return verts, sfaces
     uses: dict = {}
     for fi, face in enumerate(sfaces):
         for li, lp in enumerate(face):
@@ -450,6 +479,72 @@ def _split_multi_edges(verts: np.ndarray, sfaces):
     return np.vstack([verts, np.asarray(extra)]), out
 
 
+def _shells_measures(shells) -> tuple[bool, np.ndarray, np.ndarray]:
+    """(all closed, signed volumes (k,), areas (k,)) of polygon shells [(vertices, faces)], at once."""
+    if not shells:
+        return True, np.zeros(0), np.zeros(0)
+    loops, face_sh, loop_face = [], [], []
+    off = 0
+    nfaces = 0
+    for sh, (verts, faces) in enumerate(shells):
+        for f in faces:
+            for lp in f:
+                loops.append(np.asarray(lp, np.int64) + off)
+                loop_face.append(nfaces)
+            face_sh.append(sh)
+            nfaces += 1
+        off += len(verts)
+    V = np.concatenate([v for v, _ in shells])
+    lens = np.array([len(lp) for lp in loops])
+    a = np.concatenate(loops)
+    b = a[_next_index(lens)]
+    starts = np.cumsum(lens) - lens
+    lid = np.repeat(np.arange(len(loops)), lens)
+    n = len(V)
+    k = a * n + b
+    uk, cnt = np.unique(k, return_counts=True)
+    closed = bool(np.all(cnt == 1)) and bool(np.all(np.isin(b * n + a, uk)))
+    cr = np.cross(V[a], V[b])
+    p0 = V[a[starts]][lid]
+    loop_face = np.asarray(loop_face, np.int64)
+    face_sh = np.asarray(face_sh, np.int64)
+    vols = np.zeros(len(shells))
+    np.add.at(vols, face_sh[loop_face[lid]], np.einsum("ij,ij->i", p0, cr) / 6.0)
+    nf = np.zeros((nfaces, 3))
+    np.add.at(nf, loop_face[lid], cr)
+    areas = np.zeros(len(shells))
+    np.add.at(areas, face_sh, 0.5 * np.linalg.norm(nf, axis=1))
+    return closed, vols, areas
+
+
+def _shell_measures(vertices: np.ndarray, faces) -> tuple[bool, float, float]:
+    """(closed, signed volume m^3, area m^2) of a polygon shell.
+
+    closed: every directed loop edge occurs once and its reverse once (by vertex index).
+    Volume by the divergence theorem over the loops, area by Newell normals per face.
+    """
+    loops = [np.asarray(lp, np.int64) for f in faces for lp in f]
+    face_of = np.repeat(np.arange(len(faces)), [len(f) for f in faces])
+    lens = np.array([len(lp) for lp in loops])
+    a = np.concatenate(loops)
+    starts = np.cumsum(lens) - lens
+    lid = np.repeat(np.arange(len(loops)), lens)
+    b = a[_next_index(lens)]
+    n = len(vertices)
+    k = a * n + b
+    rk = b * n + a
+    uk, cnt = np.unique(k, return_counts=True)
+    closed = bool(np.all(cnt == 1)) and len(uk) == len(k) and bool(np.all(np.isin(rk, uk)))
+    P, Q = vertices[a], vertices[b]
+    cr = np.cross(P, Q)
+    p0 = vertices[a[starts]][lid]
+    vol = float(np.einsum("ij,ij->", p0, cr)) / 6.0
+    nf = np.zeros((len(faces), 3))
+    np.add.at(nf, face_of[lid], cr)
+    area = 0.5 * float(np.linalg.norm(nf, axis=1).sum())
+    return closed, vol, area
+
+
 def _faces_area(vertices: np.ndarray, faces) -> float:
     total = 0.0
     for face in faces:
@@ -464,6 +559,8 @@ def _faces_area(vertices: np.ndarray, faces) -> float:
 def _merge_walls(arr, wall_h, z0, z1):
     """Merge the wall rectangles of each plane (line and facing) by a 2D walk in (p, z).
 
+    wall_h: (k,) half-edges, z0, z1: (k,) level ranks. A plane with a single rectangle is that
+    rectangle; the others are merged all at once, each plane in its own tile of one (p, z) plane.
     Returns (faces, normals): faces as lists of (n,3) int64 loops CCW seen from outside.
     """
     if len(wall_h) == 0:
@@ -478,22 +575,41 @@ def _merge_walls(arr, wall_h, z0, z1):
     keys, gi = np.unique(np.column_stack([dr, c]), axis=0, return_inverse=True)
     gi = gi.reshape(-1)
     G = len(keys)
-    axis_g = np.where(np.abs(keys[:, 0]) >= np.abs(keys[:, 1]), 0, 1)
-    ax = axis_g[gi]
+    count = np.bincount(gi, minlength=G)
+    faces, normals = [], []
+    # planes with one rectangle: (o, z0), (t, z0), (t, z1), (o, z1) faces right of o -> t: outward
+    single = np.flatnonzero(count[gi] == 1)
+    for k in single.tolist():
+        a, b = P[o[k]], P[t[k]]
+        za, zb = int(z0[k]), int(z1[k])
+        faces.append([np.array([[a[0], a[1], za], [b[0], b[1], za], [b[0], b[1], zb], [a[0], a[1], zb]], np.int64)])
+        normals.append((int(dr[k, 1]), int(-dr[k, 0]), 0))
+    multi = np.flatnonzero(count[gi] > 1)
+    if len(multi) == 0:
+        return faces, normals
+    groups, gl = np.unique(gi[multi], return_inverse=True)
+    gl = gl.reshape(-1)
+    keys_m = keys[groups]
+    o, t, z0, z1 = o[multi], t[multi], z0[multi], z1[multi]
+    Gm = len(groups)
+    axis_g = np.where(np.abs(keys_m[:, 0]) >= np.abs(keys_m[:, 1]), 0, 1)
+    ax = axis_g[gl]
     po, pt = P[o, ax], P[t, ax]
     plo, phi = np.minimum(po, pt), np.maximum(po, pt)
-    pmin = np.full(G, np.iinfo(np.int64).max)
-    np.minimum.at(pmin, gi, plo)
-    pmax = np.full(G, np.iinfo(np.int64).min)
-    np.maximum.at(pmax, gi, phi)
+    pmin = np.full(Gm, np.iinfo(np.int64).max)
+    np.minimum.at(pmin, gl, plo)
+    pmax = np.full(Gm, np.iinfo(np.int64).min)
+    np.maximum.at(pmax, gl, phi)
+    # level ranks are scaled so that rectangles are not needle-thin for the grid index
+    zs = int(max(1, np.median(phi - plo) // max(1, int(np.median(z1 - z0)))))
     W = int((pmax - pmin).max()) + 3
-    H = int(z1.max()) + 3
-    ncols = int(np.ceil(np.sqrt(G)))
-    col, row = np.arange(G) % ncols, np.arange(G) // ncols
-    X0 = col[gi] * W + (plo - pmin[gi]) + 1
-    X1 = col[gi] * W + (phi - pmin[gi]) + 1
-    Z0 = row[gi] * H + z0 + 1
-    Z1 = row[gi] * H + z1 + 1
+    H = (int(z1.max()) + 3) * zs
+    ncols = int(np.ceil(np.sqrt(Gm)))
+    col, row = np.arange(Gm) % ncols, np.arange(Gm) // ncols
+    X0 = col[gl] * W + (plo - pmin[gl]) + 1
+    X1 = col[gl] * W + (phi - pmin[gl]) + 1
+    Z0 = row[gl] * H + z0 * zs + zs
+    Z1 = row[gl] * H + z1 * zs + zs
     a = np.concatenate([np.column_stack([X0, Z0]), np.column_stack([X1, Z0]),
                         np.column_stack([X1, Z1]), np.column_stack([X0, Z1])])
     b = np.concatenate([np.column_stack([X1, Z0]), np.column_stack([X1, Z1]),
@@ -507,72 +623,75 @@ def _merge_walls(arr, wall_h, z0, z1):
     o2 = arr2.origin()
     lps = [q for _, hh in loops for q in split_pinched(arr2.points[o2[hh]])]
     # (group, p) -> (x, y) from the wall ends
-    key_xy = np.concatenate([gi * W + (po - pmin[gi]), gi * W + (pt - pmin[gi])])
+    key_xy = np.concatenate([gl * W + (po - pmin[gl]), gl * W + (pt - pmin[gl])])
     xy = np.concatenate([P[o], P[t]])
     uk, ui = np.unique(key_xy, return_index=True)
     uxy = xy[ui]
-    faces, normals = [], []
     for oi, his in assemble_indices(lps):
         first = lps[oi][0]
         cg = (int(first[0]) - 1) // W
-        rg = (int(first[1]) - 1) // H
+        rg = (int(first[1]) - zs) // H
         grp = rg * ncols + cg
-        keep = (axis_g[grp] == 0 and keys[grp, 0] > 0) or (axis_g[grp] == 1 and keys[grp, 1] > 0)
+        keep = (axis_g[grp] == 0 and keys_m[grp, 0] > 0) or (axis_g[grp] == 1 and keys_m[grp, 1] > 0)
         loops3 = []
         for k in [oi, *his]:
             lp = lps[k]
             p = lp[:, 0] - 1 - cg * W  # p - pmin
-            z = lp[:, 1] - 1 - rg * H
+            zq = lp[:, 1] - zs - rg * H
+            if np.any(zq % zs):
+                raise WalkError("a merged wall corner is off its levels (internal error)")
             q = np.searchsorted(uk, grp * W + p)
             if np.any(q >= len(uk)) or np.any(uk[np.minimum(q, len(uk) - 1)] != grp * W + p):
                 raise WalkError("a merged wall corner has no ground point (internal error)")
-            l3 = np.column_stack([uxy[q], z])
+            l3 = np.column_stack([uxy[q], zq // zs])
             loops3.append(l3 if keep else l3[::-1].copy())
         faces.append(loops3)
-        normals.append((int(keys[grp, 1]), int(-keys[grp, 0]), 0))
+        normals.append((int(keys_m[grp, 1]), int(-keys_m[grp, 0]), 0))
     return faces, normals
 
 
 def _insert_vertical(faces):
     """Insert into every vertical edge the corners of other faces lying on it (closes T-junctions)."""
-    allv = np.concatenate([lp for f in faces for lp in f])
+    loops = [lp for f in faces for lp in f]
+    lens = np.array([len(lp) for lp in loops])
+    allv = np.concatenate(loops)
     xyu, xyi = np.unique(allv[:, :2], axis=0, return_inverse=True)
     xyi = xyi.reshape(-1)
     ZB = int(allv[:, 2].max()) + 2
     keys = np.unique(xyi * ZB + allv[:, 2])
-    out = []
-    pos = 0
+    nxt = _next_index(lens)
+    z, zn = allv[:, 2], allv[nxt, 2]
+    vert = (xyi == xyi[nxt]) & (z != zn)
+    lo, hi = np.minimum(z, zn), np.maximum(z, zn)
+    k0 = np.searchsorted(keys, xyi * ZB + lo, side="right")
+    k1 = np.searchsorted(keys, xyi * ZB + hi, side="left")
+    cnt = np.where(vert, k1 - k0, 0)
+    if not cnt.any():
+        return faces
+    lid = np.repeat(np.arange(len(loops)), lens)
+    need = np.zeros(len(loops), bool)
+    need[lid[cnt > 0]] = True
+    starts = np.cumsum(lens) - lens
+    new_loops = list(loops)
+    for li in np.flatnonzero(need).tolist():
+        s0, n = int(starts[li]), int(lens[li])
+        lp = loops[li]
+        rows = []
+        for i in range(n):
+            g = s0 + i
+            rows.append(lp[i:i + 1])
+            if cnt[g] > 0:
+                zs = keys[k0[g]:k1[g]] - xyi[g] * ZB
+                if z[g] > zn[g]:
+                    zs = zs[::-1]
+                ins = np.empty((len(zs), 3), np.int64)
+                ins[:, 0], ins[:, 1], ins[:, 2] = lp[i, 0], lp[i, 1], zs
+                rows.append(ins)
+        new_loops[li] = np.concatenate(rows)
+    out, k = [], 0
     for f in faces:
-        nf = []
-        for lp in f:
-            n = len(lp)
-            ids = xyi[pos:pos + n]
-            pos += n
-            nid = np.roll(ids, -1)
-            z, zn = lp[:, 2], np.roll(lp[:, 2], -1)
-            vert = (ids == nid) & (z != zn)
-            if not vert.any():
-                nf.append(lp)
-                continue
-            lo, hi = np.minimum(z, zn), np.maximum(z, zn)
-            k0 = np.searchsorted(keys, ids * ZB + lo, side="right")
-            k1 = np.searchsorted(keys, ids * ZB + hi, side="left")
-            cnt = np.where(vert, k1 - k0, 0)
-            if not cnt.any():
-                nf.append(lp)
-                continue
-            rows = []
-            for i in range(n):
-                rows.append(lp[i:i + 1])
-                if cnt[i] > 0:
-                    zs = keys[k0[i]:k1[i]] - ids[i] * ZB
-                    if z[i] > zn[i]:
-                        zs = zs[::-1]
-                    ins = np.empty((len(zs), 3), np.int64)
-                    ins[:, 0], ins[:, 1], ins[:, 2] = lp[i, 0], lp[i, 1], zs
-                    rows.append(ins)
-            nf.append(np.concatenate(rows))
-        out.append(nf)
+        out.append(new_loops[k:k + len(f)])
+        k += len(f)
     return out
 
 
@@ -586,7 +705,7 @@ def _drop_straight(faces):
         for lp in f:
             starts.append((pos, len(lp)))
             pos += len(lp)
-    nxt = np.concatenate([np.roll(vid[s:s + n], -1) for s, n in starts])
+    nxt = vid[_next_index(np.array([n for _, n in starts]))]
     e = np.unique(np.sort(np.column_stack([vid, nxt]), axis=1), axis=0)
     nb = np.concatenate([e, e[:, ::-1]])
     nb = nb[np.lexsort((nb[:, 1], nb[:, 0]))]

@@ -1,0 +1,157 @@
+"""The walk against its peers: OCC multiFuse, manifold3d batch union, shapely unary_union (2D).
+
+Usage:
+  .venv/bin/python bench/bench_walk.py [--tiles 8] [--slabs 50] [--no-boston] [--occ-boston]
+                                       [--skip-occ] [--sets okc,tiled,slabs,boston]
+
+Sets: OKC (155 prisms), OKC repeated on tiles x tiles (about 9,900), slabs x slabs touching slabs
+(row houses sharing every wall, one cluster, heights varying), Boston (22,188 footprints,
+tests/data/boston, height = 3.5 m x max(stories, 1)).
+Per set and engine: wall time (s), peak RSS (MiB, the call's own high-water mark), the union
+volume (m^3), and the ratio engine / walk. The walk row is one joint walk over all prisms
+(cityseam.union.walk3d.unite_prisms: disjoint groups need no clustering); "walk (runner)" is the
+engine run per cluster through cityseam.union.runner.unite, as the pipeline does.
+OCC on Boston takes minutes and many GiB: only with --occ-boston.
+Targets (issue 3): OCC / walk >= 20 and manifold3d / walk >= 1 on every set; Boston < 5 s, < 2 GiB.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(ROOT, "lib"))
+sys.path.insert(0, HERE)
+
+from bench_union import BOSTON, BOSTON_SHARED, OKC_SHP, _peak_mib, _reset_peak, ingest, tile  # noqa: E402
+
+from cityseam.model import Footprint  # noqa: E402
+from cityseam.tolerances import Tolerances  # noqa: E402
+
+
+def measure(func, *args):
+    """(result, (wall s, CPU s of this process), peak RSS MiB during the call)."""
+    import time
+
+    _reset_peak()
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = func(*args)
+    return out, (time.perf_counter() - t0, time.process_time() - c0), _peak_mib()
+
+
+def slabs(n: int) -> list[Footprint]:
+    """n x n slabs 8 m x 6 m sharing every wall, heights 6..15 m in a fixed pattern."""
+    out = []
+    for i in range(n):
+        for j in range(n):
+            x, y = 8.0 * i, 6.0 * j
+            shell = np.array([[x, y], [x + 8, y], [x + 8, y + 6], [x, y + 6]])
+            out.append(Footprint(f"s{i}_{j}", f"s{i}_{j}", shell, [], 0.0, 6.0 + 3.0 * ((i * 7 + j * 3) % 4)))
+    return out
+
+
+def run_walk(fps, tol):
+    from cityseam.union.walk3d import grid_prisms, unite_prisms
+
+    res = unite_prisms(grid_prisms(fps, tol), tol)
+    return res.volume, len(res.polyhedra)
+
+
+def run_walk_runner(fps, tol):
+    from cityseam.union.cluster import cluster_footprints
+    from cityseam.union.runner import unite
+
+    clusters = cluster_footprints(fps, tol)
+    buildings, rep = unite(clusters, "walk", tol, {})
+    return rep["volume_m3"], len(buildings), len(rep["failed_clusters"])
+
+
+def run_occ(fps, tol):
+    from cityseam.solids import prism_solid
+
+    solids = [prism_solid(f) for f in fps]
+    fused = solids[0].multiFuse(solids[1:], tol.fuzzy) if len(solids) > 1 else solids[0]
+    return fused.Volume, len(fused.Solids)
+
+
+def run_manifold(fps, tol):
+    import manifold3d as m3
+
+    ms = []
+    for f in fps:
+        cs = m3.CrossSection([np.asarray(f.shell, float), *[np.asarray(h, float) for h in f.holes]],
+                             m3.FillRule.Positive)
+        ms.append(cs.extrude(f.top - f.base).translate((0.0, 0.0, f.base)))
+    u = m3.Manifold.batch_boolean(ms, m3.OpType.Add)
+    return u.volume(), u.decompose().__len__() if hasattr(u, "decompose") else None
+
+
+def run_walk2d(fps, tol):
+    from cityseam.union.walk2d import union_polygons
+
+    u = union_polygons([(f.shell, f.holes) for f in fps], tol)
+    return u.area, len(u.polygons)
+
+
+def run_shapely(fps, tol):
+    import shapely
+    from shapely.geometry import Polygon
+
+    g = shapely.unary_union([Polygon(f.shell, f.holes) for f in fps])
+    return g.area, len(getattr(g, "geoms", [g]))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tiles", type=int, default=8)
+    ap.add_argument("--slabs", type=int, default=50)
+    ap.add_argument("--sets", default="okc,tiled,slabs,boston")
+    ap.add_argument("--no-boston", action="store_true")
+    ap.add_argument("--occ-boston", action="store_true")
+    ap.add_argument("--skip-occ", action="store_true")
+    ap.add_argument("--runner", action="store_true", help="also time the per-cluster runner")
+    args = ap.parse_args(argv)
+    tol = Tolerances()
+    sets = args.sets.split(",")
+    data = []
+    okc, _ = ingest("okc", OKC_SHP, tol)
+    if "okc" in sets:
+        data.append(("OKC", okc))
+    if "tiled" in sets:
+        data.append((f"OKC {args.tiles}x{args.tiles}", tile(okc, args.tiles)))
+    if "slabs" in sets:
+        data.append((f"{args.slabs * args.slabs} touching slabs", slabs(args.slabs)))
+    if "boston" in sets and not args.no_boston:
+        path = BOSTON if os.path.exists(BOSTON) else BOSTON_SHARED
+        from bench_union import ingest_plain_ogr
+        data.append(("Boston", ingest_plain_ogr(path, tol, "stories", 3.5)))
+    rows = []
+    for label, fps in data:
+        (wv, wn), tw, mw = measure(run_walk, fps, tol)
+        rows.append((label, len(fps), "walk (3D, one joint walk)", tw, mw, wv, 1.0))
+        if args.runner:
+            (rv, rn, rf), tr, mr = measure(run_walk_runner, fps, tol)
+            rows.append((label, len(fps), f"walk (runner per cluster, {rf} failed)", tr, mr, rv, tr[0] / tw[0]))
+        if not args.skip_occ and (label != "Boston" or args.occ_boston):
+            (ov, on), to, mo = measure(run_occ, fps, tol)
+            rows.append((label, len(fps), "OCC multiFuse", to, mo, ov, to[0] / tw[0]))
+        (mv, mn), tm, mm = measure(run_manifold, fps, tol)
+        rows.append((label, len(fps), "manifold3d batch union", tm, mm, mv, tm[0] / tw[0]))
+        (a2, n2), t2, m2 = measure(run_walk2d, fps, tol)
+        rows.append((label, len(fps), "walk 2D (footprint union)", t2, m2, a2, 1.0))
+        (sa, sn), ts, ms = measure(run_shapely, fps, tol)
+        rows.append((label, len(fps), "shapely unary_union (2D)", ts, ms, sa, ts[0] / t2[0]))
+    print(f"{'set':<22} {'parts':>6}  {'engine':<40} {'wall s':>9} {'CPU s':>9} {'peak MiB':>9} "
+          f"{'volume m3 / area m2':>22} {'peer/walk':>9}")
+    for label, n, eng, t, m, v, r in rows:
+        print(f"{label:<22} {n:>6}  {eng:<40} {t[0]:>9.3f} {t[1]:>9.3f} {m:>9.0f} {v:>22.3f} {r:>9.2f}")
+    print("peer/walk: wall time of the peer over the walk's wall time in the same set (3D rows: over the 3D walk,"
+          " shapely: over the 2D walk); > 1 means the walk is faster.")
+
+
+if __name__ == "__main__":
+    main()
