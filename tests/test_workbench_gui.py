@@ -71,6 +71,20 @@ def test_task_panel_validates_in_place_and_accepts(gui_run):
     assert gui_run["panel_closed"]
 
 
+def test_library_errors_reach_the_user_as_one_message_with_the_report(gui_run):
+    text, details = gui_run["error_box"]
+    assert "NO_SUCH_FIELD" in text and "no such field" in text and "AVGHT_M" in text
+    assert "== Footprints" in details  # the stage reports, one click away
+    assert gui_run["error_panel_still_open"]  # the user can fix the value in place
+    assert gui_run["fixed_status"] == ["ok", "ok"]
+
+
+def test_cancel_stops_the_worker_and_keeps_the_document(gui_run):
+    assert gui_run["cancel_outcome"] is False
+    assert any("Cancelled" in line for line in gui_run["cancel_log"])
+    assert gui_run["cancel_volume_kept"]
+
+
 def test_clicks_are_recorded_as_commands_and_preferences_persist(gui_run):
     assert gui_run["console_has_factory_calls"]
     assert gui_run["pref_threads"] == 3

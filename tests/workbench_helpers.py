@@ -31,7 +31,7 @@ def run_freecad(tmp_path, script, env_extra, gui=False, timeout=600):
     env.setdefault("CITYSEAM_APP_RESULT", result_path)
     env.setdefault("CITYSEAM_GUI_RESULT", result_path)
     if gui:
-        cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x900x24", "freecad", script]
+        cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x900x24 -dpi 96", "freecad", script]  # 96 dpi: no Qt scaling
     else:
         cmd = ["freecadcmd", script]
     proc = subprocess.run(cmd, env=env, cwd=str(tmp_path), capture_output=True, text=True, timeout=timeout)

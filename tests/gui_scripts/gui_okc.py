@@ -56,25 +56,40 @@ def shot_view(name):
     result["screenshots"].append(path)
 
 
-def shot_window(name):
+def zoom_to(xmin, ymin, zmin, xmax, ymax, zmax, margin=60):
+    """Zoom the 3D view onto a box (model coordinates), e.g. the buildings on the terrain."""
+    import itertools
+    view = FreeCADGui.ActiveDocument.ActiveView
+    pts = [view.getPointOnScreen(FreeCAD.Vector(x, y, z))
+           for x, y, z in itertools.product((xmin, xmax), (ymin, ymax), (zmin, zmax))]
+    height = view.getSize()[1]
+    xs, ys = [p[0] for p in pts], [height - p[1] for p in pts]  # screen points count y from the bottom
+    view.boxZoom(XMin=int(min(xs)) - margin, YMin=int(min(ys)) - margin,
+                 XMax=int(max(xs)) + margin, YMax=int(max(ys)) + margin)
+    pump(0.3)
+
+
+def shot_window(name, fit=True):
     """The main window as the X server shows it (QWidget.grab misses the OpenGL 3D view)."""
     from PySide import QtGui
     from PySide import QtCore
     FreeCADGui.Selection.clearSelection()
     mw = FreeCADGui.getMainWindow()
+    mw.move(0, 0)
+    result["window_geometry"] = [mw.x(), mw.y(), mw.width(), mw.height()]
     dock = mw.findChild(QtGui.QDockWidget, "Combo View")
     if dock is not None and hasattr(mw, "resizeDocks"):
         mw.resizeDocks([dock], [440], QtCore.Qt.Horizontal)
-    FreeCADGui.SendMsgToActiveView("ViewFit")
+    if fit:
+        FreeCADGui.SendMsgToActiveView("ViewFit")
     pump(0.5)
     path = os.path.join(OUT, name)
     screen = QtGui.QApplication.primaryScreen() if hasattr(QtGui.QApplication, "primaryScreen") else None
     pix = screen.grabWindow(mw.winId()) if screen is not None else mw.grab()
     if pix.isNull():
         pix = mw.grab()
-    if screen is not None:  # the part on the screen (the window may be wider than 1280 px)
-        geo = screen.geometry()
-        pix = pix.copy(0, 0, min(pix.width(), geo.width()), min(pix.height(), geo.height()))
+    if pix.width() != mw.width():  # device pixels (FreeCAD may scale by a few %) -> window pixels
+        pix = pix.scaled(mw.width(), mw.height(), QtCore.Qt.KeepAspectRatio, QtCore.Qt.SmoothTransformation)
     pix.save(path)
     result["screenshots"].append(path)
 
@@ -157,6 +172,36 @@ try:
     result["floor_height_after"] = fp.FloorHeight
     result["panel_closed"] = not bool(FreeCADGui.Control.activeDialog())
 
+    # a library error: one clear message, the reports behind "Show Details..."
+    fpanel = FootprintsPanel(fp)
+    FreeCADGui.Control.showDialog(fpanel)
+    pump(0.3)
+    fpanel.settings.fields[("footprints", "height_field")].editor.setEditText("NO_SUCH_FIELD")
+    fpanel.accept()
+    result["steps"].append(["failing run", wait_for(fpanel.runner)])
+    boxes = [w for w in QtGui.QApplication.topLevelWidgets() if isinstance(w, QtGui.QMessageBox) and w.isVisible()]
+    result["error_box"] = [boxes[0].text(), boxes[0].detailedText()[:2000]] if boxes else None
+    if boxes:
+        shot_window("error_message.png", fit=False)
+        boxes[0].close()
+    result["error_panel_still_open"] = bool(FreeCADGui.Control.activeDialog())
+    fpanel.settings.fields[("footprints", "height_field")].editor.setEditText("AVGHT_M")
+    fpanel.accept()
+    result["steps"].append(["fixed run", wait_for(fpanel.runner)])
+    result["fixed_status"] = [fp.Status, b.Status]
+
+    # Cancel: rerun the buildings in the worker and cancel at once; the document stays as it was
+    volume_before = b.Shape.Volume
+    panel = commands.run_in_worker(b, "CitySeam: cancel test", force=True)
+    pump(0.05)
+    panel.runner.cancel()
+    result["steps"].append(["cancelled run", wait_for(panel.runner)])
+    result["cancel_outcome"] = panel.runner.outcome
+    result["cancel_log"] = panel.runner.history
+    result["cancel_volume_kept"] = abs(b.Shape.Volume - volume_before) < 1e-6 * volume_before
+    FreeCADGui.Control.closeDialog()
+    pump(0.2)
+
     # what the user clicked was echoed to the Python console as replayable commands (doCommand)
     console = [w for w in mw.findChildren(QtGui.QPlainTextEdit) if w.objectName() == "Python console"]
     text = console[0].toPlainText() if console else ""
@@ -210,7 +255,11 @@ try:
             for o in doc.Objects:
                 o.ViewObject.Visibility = o.Name == commands.find("surface").Name
             shot_view("surface.png")
-            shot_window("surface_window.png")
+            bb, sb = commands.find("buildings").Shape.BoundBox, commands.find("surface").Mesh.BoundBox
+            zoom_to(bb.XMin, bb.YMin, sb.ZMin, bb.XMax, bb.YMax, sb.ZMin + bb.ZMax)
+            FreeCADGui.ActiveDocument.ActiveView.saveImage(os.path.join(OUT, "surface_closeup.png"), 1280, 900, "White")
+            result["screenshots"].append(os.path.join(OUT, "surface_closeup.png"))
+            shot_window("surface_window.png", fit=False)
             for o in doc.Objects:
                 o.ViewObject.Visibility = o.Name == closure.Name
             closure.ViewObject.Transparency = 0
