@@ -392,23 +392,58 @@ def _flip_degenerate(V: np.ndarray, t: np.ndarray, eps: float) -> np.ndarray:
 
 
 def polyhedron_triangles(poly: Polyhedron, eps: float = 1e-9) -> np.ndarray:
-    """(m,3) int64 outward triangles of a polyhedron, without zero-area triangles.
+    """(m,3) int64 outward triangles of a polyhedron, in face order, without zero-area triangles.
 
-    geometry.triangulate_faces (ear clipping) may put a zero-area triangle across collinear
-    vertices of a face (where a neighbour's vertex splits a straight edge); then the long chord
-    is used by both neighbouring faces and the mesh is not 2-manifold. Such triangles (height
-    below ``eps`` m) are removed by splitting their neighbour (see :func:`_flip_degenerate`).
+    Convex quads and triangles (most city faces: walls) are split directly (vectorised); every
+    other face goes through geometry.triangulate_faces (ear clipping). Ear clipping may put a
+    zero-area triangle across collinear vertices of a face (where a neighbour's vertex splits a
+    straight edge); then the long chord is used by both neighbouring faces and the mesh is not
+    2-manifold. Such triangles (height below ``eps`` m) are removed by splitting their neighbour
+    (see :func:`_flip_degenerate`).
     """
     from .geometry import triangulate_faces
 
     V = np.asarray(poly.vertices, dtype=np.float64)
-    t = triangulate_faces(V, poly.faces)
-    if len(t) == 0 or not np.any(_degenerate(V, t, eps)):
-        return t
-    out = []
-    for face in poly.faces:
-        ft = triangulate_faces(V, [face])
+    nf = len(poly.faces)
+    quad_ids, quads, tri_ids, tris, other = [], [], [], [], []
+    for fi, face in enumerate(poly.faces):
+        if len(face) == 1 and len(face[0]) == 4:
+            quad_ids.append(fi)
+            quads.append(face[0])
+        elif len(face) == 1 and len(face[0]) == 3:
+            tri_ids.append(fi)
+            tris.append(face[0])
+        else:
+            other.append(fi)
+    pieces: list[tuple[np.ndarray, np.ndarray]] = []  # (face id per triangle, triangles)
+    if quads:
+        q = np.asarray(quads, dtype=np.int64)
+        P = V[q]  # (k,4,3)
+        e = np.roll(P, -1, axis=1) - P
+        c = np.cross(e, np.roll(e, -1, axis=1))  # turn at each corner (k,4,3)
+        n = c.sum(axis=1)
+        turn = np.einsum("kij,kj->ki", c, n)
+        scale = np.einsum("kij,kij->ki", e, e).max(axis=1)
+        convex = np.all(turn > eps * scale[:, None] * np.linalg.norm(n, axis=1)[:, None], axis=1)
+        ids = np.asarray(quad_ids, dtype=np.int64)
+        qc = q[convex]
+        if len(qc):
+            t = np.concatenate([qc[:, [0, 1, 2]], qc[:, [0, 2, 3]]])
+            pieces.append((np.concatenate([ids[convex], ids[convex]]), t))
+        other.extend(ids[~convex].tolist())
+    if tris:
+        t = np.asarray(tris, dtype=np.int64)
+        good = ~_degenerate(V, t, eps)
+        pieces.append((np.asarray(tri_ids, dtype=np.int64)[good], t[good]))
+        # a zero-area triangular face (three collinear vertices) bounds nothing: dropped
+    for fi in sorted(other):
+        ft = triangulate_faces(V, [poly.faces[fi]])
         if len(ft) and np.any(_degenerate(V, ft, eps)):
             ft = _flip_degenerate(V, ft, eps)
-        out.append(ft)
-    return np.concatenate(out).astype(np.int64)
+        pieces.append((np.full(len(ft), fi, dtype=np.int64), ft))
+    if not pieces or nf == 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    fid = np.concatenate([p[0] for p in pieces])
+    t = np.concatenate([p[1] for p in pieces]).astype(np.int64).reshape(-1, 3)
+    order = np.argsort(fid, kind="stable")
+    return t[order]

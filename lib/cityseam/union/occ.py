@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import is_watertight
+from ..geometry import is_watertight, signed_volume
 from ..model import Building, CitySeamError, Cluster
-from ..solids import (ground_outlines, polyhedron_triangles, polyhedron_volume, prism, prism_area, prism_ground_outlines, prism_solid,
+from ..solids import (ground_outlines, polyhedron_triangles, prism, prism_area, prism_ground_outlines, prism_solid,
                       prism_volume, shape_to_polyhedra)
 from ..tolerances import Tolerances
 from . import UnionFailed, register_engine
@@ -62,10 +62,12 @@ class OccEngine:
         volume = float(shape.Volume)
         if volume <= 0:
             raise UnionFailed(f"cluster {cluster.cid}: the fused shape has volume {volume}")
+        poly_volume = 0.0
         for k, poly in enumerate(polyhedra):
-            if not is_watertight(polyhedron_triangles(poly)):
+            t = polyhedron_triangles(poly)
+            if not is_watertight(t):
                 raise UnionFailed(f"cluster {cluster.cid}: shell {k} of the fused shape is not closed and manifold")
-        poly_volume = sum(polyhedron_volume(p) for p in polyhedra)
+            poly_volume += signed_volume(poly.vertices, t)
         # fuzzy fusion moves vertices by up to tol.fuzzy while OCC keeps its edge curves, so the
         # polyhedron through the vertices may differ from the solid by ~1e-7 of its volume
         if abs(poly_volume - volume) > 1e-6 * volume + 1e-9:
