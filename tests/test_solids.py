@@ -157,3 +157,20 @@ def test_zero_area_triangles_are_split_away():
     # the degenerate triangle's own (meaningless) orientation does not matter
     out2 = _flip_degenerate(V, np.array([[0, 2, 1], [0, 2, 3], [0, 3, 4]]), 1e-9)
     assert sorted(map(tuple, out2.tolist())) == [(0, 1, 3), (0, 3, 4), (1, 2, 3)]
+
+
+def test_polyhedron_triangles_quads():
+    from cityseam.solids import polyhedron_triangles
+    V = np.array([[0, 0, 0], [4, 0, 0], [4, 4, 0], [3, 1, 0], [0, 0, 1], [1, 0, 1], [2, 0, 1], [2, 1, 1]], float)
+    dart = np.array([0, 1, 2, 3])        # concave at vertex 3: the (0, 2) split would fold outside
+    collinear = np.array([4, 5, 6, 7])   # vertex 5 on the edge 4-6: a zero-area split must not appear
+    t = polyhedron_triangles(Polyhedron(V, [[dart], [collinear]]))
+    a, b, c = V[t[:, 0]], V[t[:, 1]], V[t[:, 2]]
+    z = np.cross(b - a, c - a)[:, 2] / 2
+    assert np.all(z > 0)
+    assert z.sum() == pytest.approx(4.0 + 1.0)
+    assert set(t[:2].ravel()) <= set(dart) and set(t[2:].ravel()) <= set(collinear)  # face order kept
+    # every prism: walls are convex quads, and the whole prism stays watertight
+    for f in (L_SHAPE, COURTYARD):
+        tt = polyhedron_triangles(prism(f))
+        assert is_watertight(tt) and signed_volume(prism(f).vertices, tt) == pytest.approx(prism_volume(f))
