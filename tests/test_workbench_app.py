@@ -60,6 +60,7 @@ def test_buildings_are_valid_solids_with_the_prism_volume(app_run):
     assert b["volume"] == pytest.approx(app_run["prism_volume"], rel=1e-9)
     assert b["volume_prop"] == pytest.approx(app_run["prism_volume"], rel=1e-9)
     assert app_run["prism_volume"] == pytest.approx(6_275_793, rel=1e-4)
+    assert 100 < b["zmax_m"] < 200  # metres shown as FreeCAD millimetres: the tallest tower ~150 m
 
 
 def test_properties_carry_the_schema_docs_as_tooltips(app_run):

@@ -60,6 +60,9 @@ def test_new_site_runs_in_the_worker_and_builds_okc(gui_run):
     b = gui_run["buildings"]
     assert b["status"] == "ok" and b["valid"] and b["solids"] >= b["count"] > 0
     assert b["volume"] == pytest.approx(6_275_793, rel=1e-4)
+    # shown in FreeCAD's millimetres: the solids measure what the buildings measure
+    assert b["shape_volume_m3"] == pytest.approx(b["volume"], rel=1e-9)
+    assert 100_000 < b["zmax_mm"] < 200_000  # the tallest OKC tower is ~150 m
 
 
 def test_task_panel_validates_in_place_and_accepts(gui_run):

@@ -51,6 +51,18 @@ _DIR_KEYS = {("output", "dir")}
 
 STATUS_GROUP = "Result"
 
+# The library works in metres; FreeCAD's unit of length is the millimetre. Shapes, meshes and the
+# Fem mesh are shown scaled by this factor so that FreeCAD's measurements, Part tools and its own
+# exporters see real sizes (a 100 m tower is 100 m in the property view, not 0.1 m).
+MODEL_SCALE = 1000.0
+
+
+def to_model(shape):
+    """A copy of a Part shape in metres, scaled to FreeCAD's millimetres."""
+    out = shape.copy()
+    out.scale(MODEL_SCALE)
+    return out
+
 
 # names FreeCAD objects already use, or that the stage objects use for results
 _RESERVED = {"Shape", "Mesh", "FemMesh", "Placement", "Label", "Label2", "Visibility", "Proxy", "Name",

@@ -43,7 +43,7 @@ class BuildingsProxy(base.StageProxy):
         import Part
 
         solids = building_solids(result["buildings"])
-        return Part.Compound(solids) if solids else Part.Shape()
+        return base.to_model(Part.Compound(solids)) if solids else Part.Shape()
 
     def apply(self, obj, result):
         rep = result["report"] or {}

@@ -36,7 +36,7 @@ class DomainProxy(base.StageProxy):
         return base.stage_function("stage_domain")(cfg, bres["buildings"])
 
     def prepare(self, spec):
-        return domain_shape(spec) if spec is not None else None
+        return base.to_model(domain_shape(spec)) if spec is not None else None
 
     def apply(self, obj, spec):
         import Part

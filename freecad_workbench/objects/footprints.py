@@ -1,6 +1,7 @@
 """Footprints: read, reproject, validate and repair the footprint file (pipeline.stage_footprints).
 
-Shape: the used footprints as planar faces (with courtyards) at z = 0 in the local frame.
+Shape: the used footprints as planar faces (with courtyards) at z = 0 in the local frame
+(scaled to FreeCAD's millimetres, see base.MODEL_SCALE).
 """
 import FreeCAD
 
@@ -35,7 +36,7 @@ class FootprintsProxy(base.StageProxy):
         ("App::PropertyInteger", "Used", "features used unchanged"),
         ("App::PropertyInteger", "Repaired", "features repaired (see the report for what changed)"),
         ("App::PropertyInteger", "Rejected", "features rejected (see the report for why)"),
-        ("App::PropertyVector", "Origin", "local origin shift (CRS coordinates of the model's 0,0)"),
+        ("App::PropertyVector", "Origin", "local origin shift: CRS coordinates (m) of the model's 0,0"),
         ("App::PropertyString", "TargetCrs", "the projected CRS the model is in"),
     )
 
@@ -51,7 +52,7 @@ class FootprintsProxy(base.StageProxy):
         import Part
 
         faces = footprint_faces(fset)
-        return Part.Compound(faces) if faces else Part.Shape()
+        return base.to_model(Part.Compound(faces)) if faces else Part.Shape()
 
     def apply(self, obj, fset):
         summary = fset.summary()

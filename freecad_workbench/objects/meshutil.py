@@ -22,7 +22,8 @@ def patch_color(name: str, index: int) -> tuple:
 
 
 def surface_to_mesh(surface):
-    """(Mesh.Mesh, face colours list, {patch: face count}) with faces sorted by patch.
+    """(Mesh.Mesh, face colours list, {patch: face count}) with faces sorted by patch; the mesh
+    is in FreeCAD's millimetres (base.MODEL_SCALE).
 
     surface.vertices (n,3) m, faces (m,3) int64 outward, patch (m,) int64 into patch_names.
     """
@@ -32,7 +33,9 @@ def surface_to_mesh(surface):
     order = np.argsort(patch, kind="stable")
     faces = np.asarray(surface.faces, dtype=np.int64)[order]
     patch = patch[order]
-    tris = np.asarray(surface.vertices, dtype=float)[faces].reshape(-1, 3)
+    from .base import MODEL_SCALE
+
+    tris = MODEL_SCALE * np.asarray(surface.vertices, dtype=float)[faces].reshape(-1, 3)
     mesh = Mesh.Mesh(tris.tolist())
     colors, counts = [], {}
     names = list(surface.patch_names)

@@ -12,7 +12,7 @@ from . import base, meshutil
 
 
 def to_fem_mesh(vmesh):
-    """A Fem.FemMesh of a library VolumeMesh.
+    """A Fem.FemMesh of a library VolumeMesh (nodes in FreeCAD's millimetres).
 
     vmesh.points (n,3) m; tets (k,4) int64 0-based; bfaces (b,3) int64; bpatch (b,) into patch_names.
     Returns (FemMesh, {patch: [face element ids]}).
@@ -20,7 +20,7 @@ def to_fem_mesh(vmesh):
     import Fem
 
     fm = Fem.FemMesh()
-    pts = np.asarray(vmesh.points, dtype=float)
+    pts = base.MODEL_SCALE * np.asarray(vmesh.points, dtype=float)  # FreeCAD's millimetres
     for i, (x, y, z) in enumerate(pts.tolist()):
         fm.addNode(x, y, z, i + 1)
     for t in (np.asarray(vmesh.tets, dtype=np.int64) + 1).tolist():
@@ -62,14 +62,15 @@ def boundary_tet_colors(vmesh) -> dict:
 
 
 def from_fem_mesh(fm):
-    """The library VolumeMesh of a FemMesh made by :func:`to_fem_mesh` (after a document reopens)."""
+    """The library VolumeMesh of a FemMesh made by :func:`to_fem_mesh` (after a document reopens);
+    the nodes come back in metres to within a rounding of the x 1000 scale (~1e-13 relative)."""
     from cityseam.domain import patch_type
     from cityseam.volume_mesh import VolumeMesh
 
     node_ids = sorted(fm.Nodes)
     index = {nid: i for i, nid in enumerate(node_ids)}
     nodes = fm.Nodes
-    points = np.array([[nodes[n].x, nodes[n].y, nodes[n].z] for n in node_ids], dtype=float)
+    points = np.array([[nodes[n].x, nodes[n].y, nodes[n].z] for n in node_ids], dtype=float) / base.MODEL_SCALE
     tets = np.array([[index[n] for n in fm.getElementNodes(e)] for e in fm.Volumes], dtype=np.int64).reshape(-1, 4)
     names, bfaces, bpatch = [], [], []
     for gid in fm.Groups:

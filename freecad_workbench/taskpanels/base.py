@@ -21,6 +21,17 @@ _PROBLEM_SECTION = re.compile(r"^\[(\w+)\]")
 ERROR_STYLE = "color: #b00020;"
 
 
+def buttons(*names) -> int:
+    """Standard dialog buttons as the int FreeCAD's task dialogs expect (Qt5 and Qt6 enums)."""
+    flags = getattr(QtGui.QDialogButtonBox, names[0])
+    for n in names[1:]:
+        flags = flags | getattr(QtGui.QDialogButtonBox, n)
+    try:
+        return int(flags)
+    except TypeError:
+        return flags.value
+
+
 def human(key: str) -> str:
     return key.replace("_", " ").capitalize()
 
@@ -252,7 +263,7 @@ class TaskPanel:
         """Add noun-specific widgets to settings.extra."""
 
     def getStandardButtons(self):
-        return int(QtGui.QDialogButtonBox.Ok | QtGui.QDialogButtonBox.Cancel)
+        return buttons("Ok", "Cancel")
 
     def accept(self):
         if self.runner.running:
@@ -275,16 +286,20 @@ class TaskPanel:
         if self.runner.running:
             self.runner.cancel()
             return False
-        self.close()
-        return True
+        self._reset_edit()
+        return True  # FreeCAD closes the dialog
 
-    def close(self):
-        if self._closing:
-            return
-        self._closing = True
+    def _reset_edit(self):
         gdoc = FreeCADGui.getDocument(self.obj.Document.Name)
         if gdoc is not None and gdoc.getInEdit() is not None:
             gdoc.resetEdit()
+
+    def close(self):
+        """Close the panel from code (after a successful run)."""
+        if self._closing:
+            return
+        self._closing = True
+        self._reset_edit()
         if FreeCADGui.Control.activeDialog():
             FreeCADGui.Control.closeDialog()
 
@@ -302,7 +317,7 @@ class RunPanel:
         QtCore.QTimer.singleShot(0, lambda: self.runner.start(self.target, force=self.force))
 
     def getStandardButtons(self):
-        return int(QtGui.QDialogButtonBox.Close)
+        return buttons("Close")
 
     def _done(self, ok):
         if ok:

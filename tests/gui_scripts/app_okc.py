@@ -18,10 +18,14 @@ STAGES = tuple(s for s in os.environ.get("CITYSEAM_APP_STAGES", "").split(",") i
 res = {"ok": False, "errors": []}
 
 
+MM3_PER_M3 = 1e9  # the shapes are in FreeCAD's millimetres
+
+
 def solids_facts(shape):
     solids = shape.Solids
     return {"solids": len(solids), "valid": bool(shape.isValid()) and all(s.isValid() for s in solids),
-            "closed": all(s.isClosed() for s in solids), "volume": float(sum(s.Volume for s in solids))}
+            "closed": all(s.isClosed() for s in solids), "volume": float(sum(s.Volume for s in solids)) / MM3_PER_M3,
+            "zmax_m": shape.BoundBox.ZMax / 1000.0}
 
 
 def mesh_facts(obj):

@@ -18,7 +18,7 @@ try:
             continue
         d = {"status": o.Status}
         if noun == "buildings":
-            d.update(volume=float(sum(s.Volume for s in o.Shape.Solids)), valid=bool(o.Shape.isValid()))
+            d.update(volume=float(sum(s.Volume for s in o.Shape.Solids)) / 1e9, valid=bool(o.Shape.isValid()))
         res["objects"][noun] = d
     res["ok"] = True
 except Exception:

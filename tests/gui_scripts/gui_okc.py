@@ -134,6 +134,7 @@ try:
     fp = commands.find("footprints")
     result["footprints"] = {"input": fp.Input, "used": fp.Used, "rejected": fp.Rejected, "status": fp.Status}
     result["buildings"] = {"count": b.Count, "volume": b.Volume, "solids": len(b.Shape.Solids),
+                           "shape_volume_m3": b.Shape.Volume / 1e9, "zmax_mm": b.Shape.BoundBox.ZMax,
                            "valid": b.Shape.isValid(), "status": b.Status}
     fp.ViewObject.Visibility = False
     shot_view("buildings.png")
@@ -185,6 +186,9 @@ try:
         shot_window("error_message.png", fit=False)
         boxes[0].close()
     result["error_panel_still_open"] = bool(FreeCADGui.Control.activeDialog())
+    report_view = mw.findChild(QtGui.QDockWidget, "Report view")
+    if report_view is not None:
+        report_view.hide()  # it opened with the error; the later pictures need the room
     fpanel.settings.fields[("footprints", "height_field")].editor.setEditText("AVGHT_M")
     fpanel.accept()
     result["steps"].append(["fixed run", wait_for(fpanel.runner)])
@@ -256,7 +260,7 @@ try:
                 o.ViewObject.Visibility = o.Name == commands.find("surface").Name
             shot_view("surface.png")
             bb, sb = commands.find("buildings").Shape.BoundBox, commands.find("surface").Mesh.BoundBox
-            zoom_to(bb.XMin, bb.YMin, sb.ZMin, bb.XMax, bb.YMax, sb.ZMin + bb.ZMax)
+            zoom_to(bb.XMin, bb.YMin, sb.ZMin, bb.XMax, bb.YMax, sb.ZMin + bb.ZMax, margin=0)
             FreeCADGui.ActiveDocument.ActiveView.saveImage(os.path.join(OUT, "surface_closeup.png"), 1280, 900, "White")
             result["screenshots"].append(os.path.join(OUT, "surface_closeup.png"))
             shot_window("surface_window.png", fit=False)
