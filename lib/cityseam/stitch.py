@@ -293,7 +293,16 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     prepared = [_prepare(b, tol, thr) for b in buildings]
     collapsed = sum(p[3] for p in prepared)
     excluded = _touching(buildings, prepared, tol)
+    excluded.update(_slivers(buildings, prepared, excluded, tol.min_edge))
     gaps = _hairline_gaps(buildings, prepared, excluded, max(tol.min_edge, 0.05 * near))
+    for g in gaps:
+        if g["gap_m"] < tol.precision:  # narrower than the snap grid: no terrain can be meshed there
+            small = min(g["buildings"], key=lambda bid: next(p[2].area for b, p in zip(buildings, prepared)
+                                                             if b.bid == bid))
+            excluded.setdefault(small, f"its footprint is {g['gap_m']} m from building "
+                                       f"{[x for x in g['buildings'] if x != small][0]} (narrower than the snap "
+                                       f"grid {tol.precision} m: the terrain between them cannot be meshed); "
+                                       f"left out of the seamless surface")
     for b, (per_poly, bottoms, fp_geom, _) in zip(buildings, prepared):
         check_cancel()
         if b.bid in excluded:
@@ -798,6 +807,46 @@ def _touching(buildings, prepared, tol: Tolerances) -> dict[str, str]:
                                      f"left out of the seamless surface")
         else:
             kept.add(i)
+    return out
+
+
+def _slivers(buildings, prepared, excluded, width: float) -> dict[str, str]:
+    """Buildings whose ground outline has a fin or slot narrower than ``width`` (m).
+
+    Two outline edges that share no vertex but come closer than ``width`` (typically a sliver
+    left by uniting nearly-collinear footprints) leave a terrain strip (or a wall fin) no mesher
+    can fill. Returns {building id: reason naming the place}.
+    """
+    import shapely
+
+    segs, owner = [], []
+    for i, (b, p) in enumerate(zip(buildings, prepared)):
+        if b.bid in excluded:
+            continue
+        for loops in p[1]:
+            for loop in loops:
+                xy = np.asarray(loop)[:, :2]
+                segs.append(np.stack([xy, np.roll(xy, -1, axis=0)], axis=1))
+                owner.append(np.full(len(xy), i))
+    if not segs:
+        return {}
+    S = np.concatenate(segs)
+    own = np.concatenate(owner)
+    lines = shapely.linestrings(S)
+    tree = shapely.STRtree(lines)
+    a, b = tree.query(lines, predicate="dwithin", distance=width)
+    out: dict[str, str] = {}
+    for i, j in zip(a.tolist(), b.tolist()):
+        if i >= j or own[i] != own[j]:
+            continue
+        ends_i, ends_j = S[i], S[j]
+        if any(np.array_equal(p, q) for p in ends_i for q in ends_j):
+            continue  # adjacent edges
+        bid = buildings[own[i]].bid
+        if bid not in out:
+            x, y = (0.25 * (S[i][0] + S[i][1] + S[j][0] + S[j][1])).tolist()
+            out[bid] = (f"its ground outline has a fin or slot narrower than {width} m near "
+                        f"({x:.3f}, {y:.3f}) (local frame); left out of the seamless surface")
     return out
 
 
