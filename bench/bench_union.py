@@ -4,7 +4,8 @@ Usage:
   .venv/bin/python bench/bench_union.py [--boston PATH] [--tiles N] [--no-boston] [--no-peer]
 
 Per stage: wall time (s), CPU time of this process (s) and peak resident memory (MiB, the stage's own high-water mark: the
-kernel's peak-RSS counter is reset before each stage through /proc/self/clear_refs).
+kernel's peak-RSS counter is reset before each stage through /proc/self/clear_refs, so it starts
+from what the earlier stages left resident: Python and OCC keep freed memory).
 Stages:
   ingest   read, reproject, validate, repair (cityseam.footprints.load_footprints; a plain
            pyshp/GDAL reader stands in while that module is missing -- the table says which)

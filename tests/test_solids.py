@@ -142,8 +142,10 @@ def test_prism_solid_checks(Part):
     cw = fp(square(0, 0, 2)[::-1], 0.0, 1.0)
     assert prism_solid(cw, check=True).Volume == pytest.approx(4.0)
     # a "hole" outside the shell: the face is not the polygon the footprint claims
-    with pytest.raises(CitySeamError):
-        prism_solid(fp(square(0, 0, 10), 0.0, 1.0, holes=[square(20, 0, 2)[::-1]]))
+    with pytest.raises(CitySeamError, match="invalid"):
+        prism_solid(fp(square(0, 0, 10), 0.0, 1.0, holes=[square(20, 0, 2)[::-1]]), check=True)
+    # without the full checks the same courtyard prism comes out the same
+    assert prism_solid(COURTYARD).Volume == pytest.approx(420.0)
 
 
 def test_zero_area_triangles_are_split_away():

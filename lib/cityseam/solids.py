@@ -107,10 +107,11 @@ def prism_solid(fp: Footprint, z0: float = 0.0, check: bool = False):
     """The prism of ``fp`` as a ``Part.Solid`` with positive volume (same faces as :func:`prism`).
 
     Built as the planar face (shell with hole wires) at ``z0 + base``, oriented up, extruded by
-    ``top - base``. Such an extrusion is valid whenever its face is, so instead of OCC's check of
-    the whole solid (about 1 ms a prism, most of the cost) the face is checked: it must be valid and
-    its area equal the polygon's (holes subtracted). ``check=True`` adds the solid's ``isValid()``
-    and volume.
+    ``top - base``. Such an extrusion is valid whenever its face is, and the face is valid when the
+    footprint is (a GEOS-valid polygon on the snap grid, as the ingest guarantees), so by default
+    only a cheap check runs: the face area must equal the polygon's (holes subtracted). OCC's full
+    checks cost about 1.3 ms a prism, more than building it; ``check=True`` runs them (the face's
+    and the solid's ``isValid()`` and the solid's volume).
     Raises CitySeamError when OpenCASCADE does not accept the footprint.
     """
     from .occ import part
@@ -122,7 +123,7 @@ def prism_solid(fp: Footprint, z0: float = 0.0, check: bool = False):
         wires = [_polygon_wire(Part, r, zb) for r in rings]
         face = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
         area = polygon_area(rings[0], rings[1:])
-        if not face.isValid():
+        if check and not face.isValid():
             raise CitySeamError(f"footprint {fp.key}: OpenCASCADE finds its polygon invalid "
                                 f"(rings crossing or holes outside the shell)")
         if abs(face.Area - area) > 1e-7 * max(area, 1.0):  # OCC integrates areas to ~1e-8 relative
