@@ -287,3 +287,16 @@ def test_capetown_window_on_the_real_dem():
         for t in bad:
             c = shapely.Point(S.vertices[S.faces[t]].mean(axis=0)[:2])
             assert len(tree.query(c, predicate="dwithin", distance=0.1)) >= 2
+
+
+def test_a_slot_narrower_than_the_threshold_is_collapsed_and_the_surface_stays_closed():
+    # a 20 x 10 block with a 4 mm wide, 5 m deep slot cut in from its north side
+    shell = [[0, 0], [20, 0], [20, 10], [10.004, 10], [10.004, 5], [10, 5], [10, 10], [0, 10]]
+    b, fp = building("slot", shell, 8.0)
+    S, rep = build_surface([b], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    assert rep["seam"]["collapsed_short_edges"] >= 1 and not rep["excluded"]
+    tri = S.faces[S.patch == 1]
+    # the slot is gone: the volume is the full block to within the slot's 4 mm x 5 m x 8 m
+    assert signed_volume(S.vertices, tri) == pytest.approx(20 * 10 * 8.0, abs=0.004 * 5 * 8 + 1e-6)
+    assert triangle_quality(S.vertices, tri).min() > 0.1

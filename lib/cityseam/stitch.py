@@ -692,8 +692,9 @@ def _earcut(uv_in, segs, dom):
 def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]:
     """Remove walls narrower and steps lower than ``thr`` (m) from a prism-union polyhedron.
 
-    Vertex columns (same xy) joined by a horizontal edge shorter than thr are merged, and z
-    levels closer than thr are merged (the higher moves down); faces that collapse vanish.
+    Vertex columns (same xy) closer than thr are merged, and z levels closer than thr are
+    merged (the higher moves down); loops lose repeats and back-and-forth spikes, faces that
+    collapse vanish and faces squeezed onto each other (a closed slot or fin) cancel out.
     Such slivers (a few mm, from input noise or union intersections) otherwise force needle
     triangles. Returns (polyhedron, number of merged columns + levels).
     """
@@ -719,16 +720,13 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
             a = parent[a]
         return a
 
-    for face in poly.faces:
-        for loop in face:
-            loop = np.asarray(loop)
-            for a, b in zip(loop, np.roll(loop, -1)):
-                ca, cb = col[a], col[b]
-                if ca != cb and abs(V[a, 2] - V[b, 2]) < 1e-12 and np.linalg.norm(xy[ca] - xy[cb]) < thr:
-                    ra, rb = find(ca), find(cb)
-                    if ra != rb:
-                        parent[max(ra, rb)] = min(ra, rb)
-                        n_merged += 1
+    from scipy.spatial import cKDTree
+
+    for ca, cb in sorted(cKDTree(xy).query_pairs(thr)):
+        ra, rb = find(ca), find(cb)
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+            n_merged += 1
     if n_merged == 0:
         return poly, 0
     rep = np.array([find(c) for c in range(len(xy))])
@@ -739,8 +737,20 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
     for face in poly.faces:
         loops = []
         for k, loop in enumerate(face):
-            g = inv[np.asarray(loop)]
-            g = g[g != np.roll(g, 1)]
+            g = list(inv[np.asarray(loop)])
+            changed = True
+            while changed and len(g) >= 3:  # drop repeats and back-and-forth spikes (a, b, a)
+                changed = False
+                for i in range(len(g)):
+                    if g[i] == g[i - 1]:
+                        del g[i]
+                        changed = True
+                        break
+                    if len(g) >= 3 and g[i - 2] == g[i]:
+                        del g[i - 1]
+                        changed = True
+                        break
+            g = np.asarray(g, dtype=np.int64)
             if len(g) >= 3:
                 loops.append(g.astype(np.int64))
             elif k == 0:
@@ -748,6 +758,19 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
         else:
             if loops and np.linalg.norm(face_normal(uniq[loops[0]])) > 0.5:
                 faces.append(loops)
+    # faces squeezed onto each other (the two sides of a collapsed slot or fin) cancel out
+    keys = {}
+    for i, f in enumerate(faces):
+        if len(f) == 1:
+            keys.setdefault(tuple(sorted(f[0].tolist())), []).append(i)
+    drop = set()
+    for idx in keys.values():
+        if len(idx) == 2:
+            a, b = faces[idx[0]][0], faces[idx[1]][0]
+            na, nb = face_normal(uniq[a]), face_normal(uniq[b])
+            if float(np.dot(na, nb)) < -0.99:
+                drop.update(idx)
+    faces = [f for i, f in enumerate(faces) if i not in drop]
     return Polyhedron(vertices=uniq, faces=faces), n_merged
 
 
