@@ -23,10 +23,10 @@ from cityseam.volume_mesh import mesh_volume  # noqa: E402
 
 # (label, near_edge, max_edge, building_size, terrain_size, max_size, optimize_steps)
 CASES = [
-    ("~100k", 8.0, 80.0, 8.0, 20.0, 120.0, 1),
-    ("~100k", 8.0, 80.0, 8.0, 20.0, 120.0, 3),
-    ("~1M", 3.0, 50.0, 3.0, 10.0, 60.0, 0),
-    ("~1M", 3.0, 50.0, 3.0, 10.0, 60.0, 1),
+    ("~100k", 8.0, 100.0, 8.0, 20.0, 120.0, 1),
+    ("~100k", 8.0, 100.0, 8.0, 20.0, 120.0, 3),
+    ("~1M", 4.0, 60.0, 4.0, 10.0, 60.0, 0),
+    ("~1M", 4.0, 60.0, 4.0, 10.0, 60.0, 1),
 ]
 
 
@@ -42,7 +42,7 @@ def main(argv):
     for label, near, mx, bs, ts, ms, opt in cases:
         closed, spec, sec = okc_closed(near_edge=near, max_edge=mx, max_size=ms)
         cfg = {"engine": "netgen", "building_size": bs, "terrain_size": ts, "max_size": ms, "grading": 0.3,
-               "boundary_layers": 0, "first_layer": 0.2, "optimize_steps": opt, "threads": 2}
+               "boundary_layers": 0, "first_layer": 0.2, "optimize_steps": opt, "threads": 1}
         cpu0, _ = child_usage()
         t = time.perf_counter()
         vm = mesh_volume(closed, cfg)
