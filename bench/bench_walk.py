@@ -43,6 +43,37 @@ def measure(func, *args):
     return out, (time.perf_counter() - t0, time.process_time() - c0), _peak_mib()
 
 
+MEM_LIMIT_GIB = 8.0
+
+
+def _child(conn, func, args):
+    import resource
+
+    lim = int(MEM_LIMIT_GIB * 2 ** 30)
+    resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
+    try:
+        conn.send(("ok", measure(func, *args)))
+    except MemoryError:
+        conn.send(("failed", f"out of memory (> {MEM_LIMIT_GIB:g} GiB address space)"))
+    except Exception as exc:  # report, do not lose the table
+        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+
+
+def guarded(func, *args):
+    """measure() in a forked child with an address-space limit; (result, times, MiB) or a reason string."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    a, b = ctx.Pipe()
+    p = ctx.Process(target=_child, args=(b, func, args))
+    p.start()
+    p.join()
+    if a.poll():
+        status, val = a.recv()
+        return val if status == "ok" else val
+    return f"child died (exit code {p.exitcode}, likely out of memory)"
+
+
 def slabs(n: int) -> list[Footprint]:
     """n x n slabs 8 m x 6 m sharing every wall, heights 6..15 m in a fixed pattern."""
     out = []
@@ -130,25 +161,46 @@ def main(argv=None):
         from bench_union import ingest_plain_ogr
         data.append(("Boston", ingest_plain_ogr(path, tol, "stories", 3.5)))
     rows = []
+    header = (f"{'set':<22} {'parts':>6}  {'engine':<40} {'wall s':>9} {'CPU s':>9} {'peak MiB':>9} "
+              f"{'volume m3 / area m2':>22} {'peer/walk':>9}")
+    print(header, flush=True)
+
+    def show(row):
+        label, n, eng, t, m, v, r = row
+        print(f"{label:<22} {n:>6}  {eng:<40} {t[0]:>9.3f} {t[1]:>9.3f} {m:>9.0f} {v:>22.3f} {r:>9.2f}", flush=True)
+
     for label, fps in data:
         (wv, wn), tw, mw = measure(run_walk, fps, tol)
         rows.append((label, len(fps), "walk (3D, one joint walk)", tw, mw, wv, 1.0))
+        show(rows[-1])
         if args.runner:
             (rv, rn, rf), tr, mr = measure(run_walk_runner, fps, tol)
             rows.append((label, len(fps), f"walk (runner per cluster, {rf} failed)", tr, mr, rv, tr[0] / tw[0]))
+            show(rows[-1])
         if not args.skip_occ and (label != "Boston" or args.occ_boston):
-            (ov, on), to, mo = measure(run_occ, fps, tol)
+            r = guarded(run_occ, fps, tol)
+            if isinstance(r, str):
+                print(f"{label:<22} {len(fps):>6}  OCC multiFuse: {r}", flush=True)
+                r = ((float("nan"), 0), (float("nan"), float("nan")), float("nan"))
+            (ov, on), to, mo = r
             rows.append((label, len(fps), "OCC multiFuse", to, mo, ov, to[0] / tw[0]))
-        (mv, mn), tm, mm = measure(run_manifold, fps, tol)
+            show(rows[-1])
+        r = guarded(run_manifold, fps, tol)
+        if isinstance(r, str):
+            print(f"{label:<22} {len(fps):>6}  manifold3d: {r}", flush=True)
+            r = ((float("nan"), 0), (float("nan"), float("nan")), float("nan"))
+        (mv, mn), tm, mm = r
         rows.append((label, len(fps), "manifold3d batch union", tm, mm, mv, tm[0] / tw[0]))
+        show(rows[-1])
         (a2, n2), t2, m2 = measure(run_walk2d, fps, tol)
         rows.append((label, len(fps), "walk 2D (footprint union)", t2, m2, a2, 1.0))
+        show(rows[-1])
         (sa, sn), ts, ms = measure(run_shapely, fps, tol)
         rows.append((label, len(fps), "shapely unary_union (2D)", ts, ms, sa, ts[0] / t2[0]))
-    print(f"{'set':<22} {'parts':>6}  {'engine':<40} {'wall s':>9} {'CPU s':>9} {'peak MiB':>9} "
-          f"{'volume m3 / area m2':>22} {'peer/walk':>9}")
-    for label, n, eng, t, m, v, r in rows:
-        print(f"{label:<22} {n:>6}  {eng:<40} {t[0]:>9.3f} {t[1]:>9.3f} {m:>9.0f} {v:>22.3f} {r:>9.2f}")
+        show(rows[-1])
+    print("\n" + header)
+    for row in rows:
+        show(row)
     print("peer/walk: wall time of the peer over the walk's wall time in the same set (3D rows: over the 3D walk,"
           " shapely: over the 2D walk); > 1 means the walk is faster.")
 
