@@ -88,7 +88,9 @@ def site_configs(boston_clip):
         "okc": ({"footprints": {"path": "OKCSmallDomainJU2003.shp", "height_field": "AVGHT_M"},
                  "terrain": {"dem": "okc_terrain.asc"}}, okc),
         "capetown": ({"footprints": {"path": "saltriver_buildings_utm34s.gpkg", "layer": "buildings",
-                                     "height_field": "building_height", "id_field": "osm_id"},
+                                     "height_field": "building_height", "id_field": "osm_id",
+                                     "ground_field": "ground_height", "top_absolute_field": "roof_height",
+                                     "base_absolute_field": "bottom_roof_height"},
                       "terrain": {"dem": "dem_3318CDclip_utm34s_25m.tif"}}, cpt),
     }
     if boston:
