@@ -23,7 +23,9 @@ def to_fem_mesh(vmesh):
     pts = base.MODEL_SCALE * np.asarray(vmesh.points, dtype=float)  # FreeCAD's millimetres
     for i, (x, y, z) in enumerate(pts.tolist()):
         fm.addNode(x, y, z, i + 1)
-    for t in (np.asarray(vmesh.tets, dtype=np.int64) + 1).tolist():
+    # SMESH orders a tet's nodes the other way round from the library (positive det(b-a, c-a, d-a)):
+    # swapping two nodes keeps its faces facing outwards in the view
+    for t in (np.asarray(vmesh.tets, dtype=np.int64)[:, SMESH_ORDER] + 1).tolist():
         fm.addVolume(t)
     groups = {}
     names = list(vmesh.patch_names)
@@ -38,6 +40,7 @@ def to_fem_mesh(vmesh):
 
 
 MAX_COLORED_TETS = 600_000
+SMESH_ORDER = [0, 2, 1, 3]  # its own inverse
 
 
 def boundary_tet_colors(vmesh) -> dict:
@@ -71,7 +74,8 @@ def from_fem_mesh(fm):
     index = {nid: i for i, nid in enumerate(node_ids)}
     nodes = fm.Nodes
     points = np.array([[nodes[n].x, nodes[n].y, nodes[n].z] for n in node_ids], dtype=float) / base.MODEL_SCALE
-    tets = np.array([[index[n] for n in fm.getElementNodes(e)] for e in fm.Volumes], dtype=np.int64).reshape(-1, 4)
+    tets = np.array([[index[n] for n in fm.getElementNodes(e)] for e in fm.Volumes],
+                    dtype=np.int64).reshape(-1, 4)[:, SMESH_ORDER]
     names, bfaces, bpatch = [], [], []
     for gid in fm.Groups:
         if fm.getGroupElementType(gid) != "Face":

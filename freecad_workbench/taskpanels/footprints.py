@@ -3,7 +3,6 @@ import os
 
 from .base import TaskPanel as _Base
 
-FIELD_KEYS = ("height_field", "floors_field", "base_field", "base_floors_field", "id_field", "building_id_field")
 
 
 def attribute_names(path: str, layer: str = "") -> list:
@@ -24,8 +23,10 @@ class TaskPanel(_Base):
     ICON = "CitySeam_ImportFootprints"
 
     def hints(self, obj):
+        from cityseam import config
         names = attribute_names(obj.Path, obj.Layer)
-        return {("footprints", k): names for k in FIELD_KEYS} if names else {}
+        keys = [k for k in config.SCHEMA["footprints"] if k.endswith("_field")]  # every attribute key
+        return {("footprints", k): names for k in keys} if names else {}
 
     def add_extras(self, settings):
         from PySide import QtGui

@@ -89,7 +89,8 @@ class MeshViewProvider(ViewProvider):
             self.recolor()
 
     def onChanged(self, vobj, prop):
-        if prop == "Visibility" and vobj.Visibility:
+        # the per-face colours are lost when the view rebuilds the material (hidden, transparency...)
+        if prop in ("Visibility", "Transparency", "ShapeColor", "DisplayMode") and vobj.Visibility:
             self.recolor()
 
     def recolor(self):

@@ -5,6 +5,3 @@ class ViewProvider(_Base):
     ICON = "CitySeam_Domain"
     TASKPANEL = None
 
-    def setup(self, vobj):
-        super().setup(vobj)
-        vobj.Transparency = 60

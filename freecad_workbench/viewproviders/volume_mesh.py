@@ -7,3 +7,10 @@ class ViewProvider(_Base):
 
     def setup(self, vobj):
         vobj.ShapeColor = (0.78, 0.82, 0.90)  # boundary tets take their patch colour
+
+    def onChanged(self, vobj, prop):
+        # the view drops the per-element colours when it rebuilds its material: set them again
+        if prop in ("Transparency", "ShapeColor") and getattr(vobj, "ElementColor", None):
+            colors = dict(vobj.ElementColor)
+            vobj.ElementColor = {}
+            vobj.ElementColor = colors
