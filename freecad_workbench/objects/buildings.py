@@ -3,7 +3,6 @@
 Shape: a compound of real Part solids, one per building (cluster) piece, usable by Part tools
 (Part > Compound > Explode compound gives the individual solids).
 """
-import FreeCAD
 
 from . import base
 

@@ -3,7 +3,6 @@
 Owns the [terrain] settings (Import terrain sets its DEM). Mesh: one watertight-along-the-
 buildings triangulated surface, faces coloured by patch (ground, buildings).
 """
-import FreeCAD
 
 from . import base, meshutil
 

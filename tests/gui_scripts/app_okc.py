@@ -63,7 +63,7 @@ def snapshot(doc):
 
 
 try:
-    from freecad_workbench.objects import base, site
+    from freecad_workbench.objects import site
 
     # A: footprints and buildings; a property change, save, reopen (an "older file"), recompute
     doc = FreeCAD.newDocument("okc_app")

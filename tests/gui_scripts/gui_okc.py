@@ -146,10 +146,6 @@ try:
     pump(0.5)
     dlg = FreeCADGui.Control.activeDialog()
     result["buildings_panel_open"] = bool(dlg)
-    from freecad_workbench.taskpanels import base as tp_base
-    tp = tp_base_panel = None
-    import freecad_workbench.taskpanels.buildings as tp_b
-    # the active task panel object is reachable through the view provider's last setEdit
     shot_window("buildings_taskpanel.png")
     FreeCADGui.Control.closeDialog()
     pump(0.2)
