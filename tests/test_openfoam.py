@@ -104,3 +104,51 @@ def test_round_domain_case_uses_freestream_sides(tmp_path):
     # the fields parse and two iterations run
     r = foam_run("simpleFoam", case, timeout=300)
     assert r.returncode == 0 and "FOAM FATAL" not in r.stdout, r.stdout[-3000:]
+
+
+@needs_foam
+@pytest.mark.slow
+def test_okc_coarse_case_runs(tmp_path):
+    """The real OKC pipeline on a coarse setting: checkMesh accepts the named patches, simpleFoam converges."""
+    from conftest import SAMPLES
+
+    from cityseam import config as config_mod
+    from cityseam import pipeline
+    from cityseam.mesh_export import write_mesh
+
+    okc = os.path.join(SAMPLES, "okc")
+    raw = {"project": {"name": "okc"},
+           "footprints": {"path": "OKCSmallDomainJU2003.shp", "height_field": "AVGHT_M"},
+           "buildings": {"engine": "occ"},
+           "terrain": {"dem": "okc_terrain.asc", "near_edge": 10.0, "max_edge": 120.0},
+           "domain": {"guideline": "cost732", "wind_from": 180.0},
+           "mesh": {"building_size": 10.0, "terrain_size": 25.0, "max_size": 150.0, "optimize_steps": 1,
+                    "threads": 1},
+           "case": {"iterations": 60}}
+    cfg = config_mod.from_dict(raw, source="okc-test", base_dir=okc)
+    tol = pipeline.tolerances(cfg)
+    fset = pipeline.stage_footprints(cfg, tol)
+    buildings, _ = pipeline.stage_buildings(cfg, fset, tol)
+    spec = pipeline.stage_domain(cfg, buildings)
+    _, surface, _ = pipeline.stage_surface(cfg, fset, buildings, spec, tol)
+    closed = pipeline.stage_close(cfg, surface, spec, tol)
+    vm = pipeline.stage_volume_mesh(cfg, closed)
+    rep = vm.report()
+    q = rep["quality"]
+    assert q["min_dihedral_deg"] > 1.0
+    below10 = q["histogram"]["0-5"] + q["histogram"]["5-10"]
+    assert below10 < 1e-3 * rep["tetrahedra"]
+    assert vm.volumes().sum() == pytest.approx(rep["netgen"]["domain_volume_m3"], rel=1e-9)
+    out = str(tmp_path)
+    write_mesh(vm, out, ["openfoam"], fset.frame, "okc")
+    r = foam_run("checkMesh", os.path.join(out, "okc_openfoam"), timeout=600)
+    assert "Mesh OK." in r.stdout, r.stdout[-3000:]
+    for name in ("terrain", "buildings", "inlet", "outlet", "side_left", "side_right", "top"):
+        assert re.search(rf"^\s+{name}\s+{rep['patches'][name]}\s", r.stdout, re.M), name
+    case = write_case(vm, spec, cfg["case"], os.path.join(out, "openfoam"), fset.frame)
+    r = foam_run("./Allrun", case, timeout=1800)
+    log = open(os.path.join(case, "log.simpleFoam")).read()
+    assert r.returncode == 0 and "FOAM FATAL" not in log, log[-3000:]
+    for field in ("Ux", "p"):
+        res = _residuals(log, field)
+        assert np.mean(res[-10:]) < 0.2 * np.mean(res[:3]), field
