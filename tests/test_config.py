@@ -71,3 +71,9 @@ def test_every_key_has_a_doc_and_a_valid_default():
             assert key.doc, f"{section}.{name} has no doc"
             if key.choices and key.kind == "str":
                 assert key.default in key.choices, f"{section}.{name}"
+
+
+def test_boundary_layers_are_refused_up_front(tmp_path):
+    raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M"}, "mesh": {"boundary_layers": 3}}
+    with pytest.raises(config.ConfigError, match="boundary_layers = 3: prism boundary layers are not available"):
+        config.from_dict(raw, base_dir=str(tmp_path))

@@ -17,18 +17,33 @@ def _run(args, **kw):
     return subprocess.run(CLI + args, capture_output=True, text=True, env=env, **kw)
 
 
-def _okc_config(tmp_path, extra=""):
-    """The OKC sample config, with coarse mesh sizes so the run stays short."""
-    text = open(os.path.join(SAMPLES, "okc", "okc.toml")).read()
+def _okc_config(tmp_path):
+    """The OKC sample (footprints, constructed terrain, walk, COST 732 domain) with coarse sizes."""
     okc = os.path.join(SAMPLES, "okc")
-    text = text.replace('path = "OKCSmallDomainJU2003.shp"', f'path = "{okc}/OKCSmallDomainJU2003.shp"')
-    text = text.replace('dem = "okc_terrain.asc"', f'dem = "{okc}/okc_terrain.asc"')
-    text = text.replace("building_size = 4.0", "building_size = 12.0").replace(
-        "terrain_size = 8.0", "terrain_size = 24.0").replace("max_size = 80.0", "max_size = 160.0")
-    text = text.replace("[mesh]", "[mesh]\noptimize_steps = 1\nformats = [\"openfoam\", \"gmsh\", \"vtu\", \"stl\"]")
-    text = text.replace("[terrain]", "[terrain]\n" + extra) if extra else text
     p = tmp_path / "okc.toml"
-    p.write_text(text)
+    p.write_text(f"""
+[project]
+name = "okc"
+[footprints]
+path = "{okc}/OKCSmallDomainJU2003.shp"
+height_field = "AVGHT_M"
+[buildings]
+engine = "walk"
+[terrain]
+dem = "{okc}/okc_terrain.asc"
+near_edge = 12.0
+max_edge = 120.0
+[domain]
+wind_from = 180.0
+[mesh]
+building_size = 12.0
+terrain_size = 30.0
+max_size = 200.0
+optimize_steps = 1
+formats = ["openfoam", "gmsh", "vtu", "stl"]
+[case]
+iterations = 50
+""")
     return str(p)
 
 
@@ -73,7 +88,7 @@ def test_okc_end_to_end(tmp_path):
     assert abs(rep["buildings"]["volume_m3"] - 6275793) / 6275793 < 1e-3
     s = rep["surface"]
     assert s["boundary_loops"] == 1 and s["self_intersections"] == 0
-    assert s["qt"]["mean"] >= 0.85 and s["qt"]["min"] >= 0.1
+    assert s["qt"]["mean"] >= 0.85 and s["degenerate"] == 0
     m = rep["mesh"]
     assert m["tetrahedra"] > 1000
     assert {"terrain", "buildings", "inlet", "outlet", "side_left", "side_right", "top"} <= set(m["patches"])

@@ -116,7 +116,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "boundary_layers": Key("int", 0, "prism layers on terrain and buildings", check=_non_negative),
         "first_layer": Key("float", 0.2, "first boundary-layer height (m)", check=_positive),
         "optimize_steps": Key("int", 3, "Netgen volume optimisation steps", check=_non_negative),
-        "threads": Key("int", 2, "Netgen threads", check=_positive),
+        "threads": Key("int", 1, "Netgen threads (2 gave no speed-up here and crashed once; see bench/README.md)", check=_positive),
         "formats": Key("list[str]", list(FORMATS_MESH), "mesh export formats", choices=FORMATS_MESH),
     },
     "case": {
@@ -256,6 +256,9 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
     m = data["mesh"]
     if m["building_size"] > m["max_size"] or m["terrain_size"] > m["max_size"]:
         problems.append(f"[mesh] building_size and terrain_size must not exceed max_size = {m['max_size']}")
+    if m["boundary_layers"] > 0:
+        problems.append(f"[mesh] boundary_layers = {m['boundary_layers']}: prism boundary layers are not available yet "
+                        "(Netgen 6.2.2608 leaves open quads where the layers meet the side walls); use 0")
     if problems:
         raise ConfigError(source, problems)
     return Config(data, source, base_dir)

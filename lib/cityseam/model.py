@@ -108,10 +108,10 @@ class Polyhedron:
     faces: list[list[np.ndarray]]
 
     def triangles(self) -> np.ndarray:
-        """(m,3) int64 triangles, outward oriented (see cityseam.geometry.triangulate_faces)."""
-        from .geometry import triangulate_faces
+        """(m,3) int64 outward triangles without zero-area ones (see cityseam.solids.polyhedron_triangles)."""
+        from .solids import polyhedron_triangles
 
-        return triangulate_faces(self.vertices, self.faces)
+        return polyhedron_triangles(self)
 
 
 @dataclass
