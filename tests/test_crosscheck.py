@@ -92,3 +92,40 @@ def test_snap_bounds_zero_without_rounding():
 
 def test_report_of_nothing():
     assert crosscheck_report([])["checked"] == 0
+
+
+# ---- real data: Boston (overlaps, row houses sharing walls) ------------------------------------
+
+@pytest.fixture(scope="module")
+def boston_clusters():
+    import os
+
+    from conftest import DATA
+    from cityseam import config
+    from cityseam.footprints import load_footprints
+    from cityseam.union.cluster import cluster_footprints
+
+    path = os.path.join(DATA, "boston", "boston_buildings_utm19n.gpkg")
+    cfg = config.from_dict({"footprints": {"path": path, "floors_field": "stories", "floor_height": 3.5,
+                                           "default_height": 3.5}}, source="test", base_dir=DATA)
+    fps = load_footprints(cfg["footprints"], cfg["project"], TOL).footprints
+    clusters = cluster_footprints(fps, TOL)
+    return [c for c in clusters if len(c.footprints) > 1]
+
+
+@pytest.mark.slow
+def test_boston_multi_part_clusters_agree(Part, boston_clusters):
+    """Every Boston cluster of touching or overlapping footprints: walk == OCC (volume, area, bbox);
+    the symmetric difference through OCC cut on every 10th cluster (it is the slow part)."""
+    eng = CrosscheckEngine()
+    for k, cl in enumerate(boston_clusters[:400]):
+        eng.unite_cluster(cl, TOL, {"symdiff": k % 10 == 0})
+    rep = eng.report()
+    # OCC fails on some clusters (fuse not closed, cut invalid on coincident faces): those are
+    # reported; every cluster where OCC gives an answer agrees with the walk
+    occ_side = set(rep["occ_failed"])
+    bad = [d for d in rep["details"] if d["cluster"] not in occ_side
+           and not all("OpenCASCADE" in p for p in d["problems"])]
+    assert rep["walk_failed"] == []
+    assert bad == [], bad[:5]
+    assert rep["agreed"] >= 0.9 * rep["checked"]

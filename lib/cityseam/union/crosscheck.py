@@ -5,8 +5,10 @@ Per cluster both engines run; they agree when
     snap-rounded crossings of part outlines to the grid, by no more than that rounding can change
     (:func:`snap_bounds`, a strict upper bound),
   * the bounding boxes differ by at most one grid step (tol.precision) on every side,
-  * the symmetric difference (walk - occ) + (occ - walk), computed with OCC cut, has a volume of
-    at most ``SYMDIFF_TOL`` (1e-6) of the cluster volume.
+  * the symmetric difference (walk - occ) + (occ - walk), computed with OCC cut (and, because
+    OCC's cut sometimes returns a whole operand on coincident faces, also as V_walk + V_occ -
+    2 V_common; the smaller counts), has a volume of at most ``SYMDIFF_TOL`` (1e-6) of the
+    cluster volume.
 The walk's Building is returned when they agree (engine "walk", a note says it was checked); when
 they disagree, OCC's is returned with a note naming the differences; when one engine fails, the
 other one's result is returned (both failing raises UnionFailed). Every cluster's comparison is
@@ -78,7 +80,23 @@ def compare_buildings(walk: Building, occ: Building, tol: Tolerances, symdiff: b
         try:
             ws = _walk_shape(walk)
             os_ = occ.shape if occ.shape is not None else _walk_shape(occ)
-            sd = ws.cut(os_).Volume + os_.cut(ws).Volume
+            # two estimates: (walk - occ) + (occ - walk), and V_walk + V_occ - 2 common. OCC's
+            # booleans on coincident faces sometimes return a whole operand instead of the
+            # difference (seen on Boston row houses); the smaller estimate is the credible one
+            c1, c2 = ws.cut(os_), os_.cut(ws)
+            cm = ws.common(os_)
+            estimates = []
+            if c1.isValid() and c2.isValid():
+                estimates.append(c1.Volume + c2.Volume)
+            if cm.isValid():
+                estimates.append(max(0.0, abs(ws.Volume) + abs(os_.Volume) - 2.0 * cm.Volume))
+            if not estimates:
+                raise RuntimeError("OpenCASCADE cut and common gave invalid shapes")
+            sd = min(estimates)
+            if sd > 0.5 * scale and vol_rel <= 1e-6 and area_rel <= 1e-6:
+                # equal volumes and areas yet "no overlap": the booleans failed, not the walk
+                raise RuntimeError("OpenCASCADE cut/common returned whole operands although volumes "
+                                   "and areas agree")
             sd_rel = sd / scale
             if sd_rel > SYMDIFF_TOL and sd > bounds[0]:
                 problems.append(f"symmetric difference {sd:.6g} m^3 (rel. {sd_rel:.2e})")

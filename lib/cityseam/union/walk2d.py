@@ -63,6 +63,29 @@ def from_grid(points: np.ndarray, tol: Tolerances) -> np.ndarray:
     return np.asarray(points, dtype=np.float64) * tol.precision
 
 
+def unique_rows(a: np.ndarray):
+    """np.unique(a, axis=0, return_inverse=True) for int64 rows, fast: rows packed into one int64
+    key when their ranges fit (lexicographic order kept), else numpy's row unique."""
+    a = np.asarray(a, np.int64)
+    if len(a) == 0:
+        return a.reshape(0, a.shape[1] if a.ndim == 2 else 0), np.zeros(0, np.int64)
+    lo = a.min(axis=0)
+    span = a.max(axis=0) - lo + 1
+    if float(np.prod(span.astype(float))) < 2.0 ** 62:
+        key = np.zeros(len(a), np.int64)
+        for j in range(a.shape[1]):
+            key = key * int(span[j]) + (a[:, j] - lo[j])
+        uk, inv = np.unique(key, return_inverse=True)
+        out = np.empty((len(uk), a.shape[1]), np.int64)
+        rest = uk.copy()
+        for j in range(a.shape[1] - 1, -1, -1):
+            out[:, j] = rest % int(span[j]) + lo[j]
+            rest //= int(span[j])
+        return out, inv.reshape(-1)
+    u, inv = np.unique(a, axis=0, return_inverse=True)
+    return u, inv.reshape(-1)
+
+
 def _cross(ax, ay, bx, by):
     return ax * by - ay * bx
 
@@ -323,8 +346,7 @@ def build_arrangement(seg: Segments, max_rounds: int = MAX_ROUNDS) -> Arrangemen
         arr = Arrangement(np.zeros((0, 2), np.int64), z, z, z, z, z)
         arr.nxt, arr.cycle, arr.rank, arr.component, arr.cycle_labels = z, z, z, z, []
         return arr
-    points, inv = np.unique(pts_all, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
+    points, inv = unique_rows(pts_all)
     m = len(rows.a)
     ia, ib = inv[:m], inv[m:]
     u, v = np.minimum(ia, ib), np.maximum(ia, ib)

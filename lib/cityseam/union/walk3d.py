@@ -42,7 +42,7 @@ from ..geometry import is_consistently_oriented, is_watertight, signed_volume, t
 from ..model import Footprint, Polyhedron
 from ..tolerances import Tolerances
 from .walk2d import (Segments, WalkError, assemble_indices, boundary_loops, build_arrangement, from_grid,
-                     loop_area2, split_pinched, to_grid)
+                     loop_area2, split_pinched, to_grid, unique_rows)
 
 __all__ = ["PrismUnion", "unite_prisms", "GridPrism", "WalkPolyhedron", "triangulate_checked"]
 
@@ -382,11 +382,12 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
         shell_notes.append([])
     boxes = [(p.vertices.min(axis=0), p.vertices.max(axis=0)) for p in polyhedra]
 
+    blo = np.array([b[0] for b in boxes]).reshape(-1, 3)
+    bhi = np.array([b[1] for b in boxes]).reshape(-1, 3)
+
     def owner(pt_m):
-        for k, (lo, hi) in enumerate(boxes):
-            if np.all(pt_m >= lo - 1e-9) and np.all(pt_m <= hi + 1e-9):
-                return k
-        return None
+        k = np.flatnonzero(np.all(pt_m >= blo - 1e-9, axis=1) & np.all(pt_m <= bhi + 1e-9, axis=1))
+        return int(k[0]) if len(k) else None
 
     for lo, hi, v in voids:
         c = (metres(lo) + metres(hi)) / 2.0
@@ -572,8 +573,7 @@ def _merge_walls(arr, wall_h, z0, z1):
     g = np.gcd(np.abs(d[:, 0]), np.abs(d[:, 1]))
     dr = d // g[:, None]
     c = dr[:, 0] * P[o, 1] - dr[:, 1] * P[o, 0]
-    keys, gi = np.unique(np.column_stack([dr, c]), axis=0, return_inverse=True)
-    gi = gi.reshape(-1)
+    keys, gi = unique_rows(np.column_stack([dr, c]))
     G = len(keys)
     count = np.bincount(gi, minlength=G)
     faces, normals = [], []
@@ -655,8 +655,7 @@ def _insert_vertical(faces):
     loops = [lp for f in faces for lp in f]
     lens = np.array([len(lp) for lp in loops])
     allv = np.concatenate(loops)
-    xyu, xyi = np.unique(allv[:, :2], axis=0, return_inverse=True)
-    xyi = xyi.reshape(-1)
+    xyu, xyi = unique_rows(allv[:, :2])
     ZB = int(allv[:, 2].max()) + 2
     keys = np.unique(xyi * ZB + allv[:, 2])
     nxt = _next_index(lens)
@@ -698,15 +697,14 @@ def _insert_vertical(faces):
 def _drop_straight(faces):
     """Remove vertices with exactly two neighbours in line with them (the surface goes straight on)."""
     allv = np.concatenate([lp for f in faces for lp in f])
-    V, vid = np.unique(allv, axis=0, return_inverse=True)
-    vid = vid.reshape(-1)
+    V, vid = unique_rows(allv)
     starts, pos = [], 0
     for f in faces:
         for lp in f:
             starts.append((pos, len(lp)))
             pos += len(lp)
     nxt = vid[_next_index(np.array([n for _, n in starts]))]
-    e = np.unique(np.sort(np.column_stack([vid, nxt]), axis=1), axis=0)
+    e = unique_rows(np.sort(np.column_stack([vid, nxt]), axis=1))[0]
     nb = np.concatenate([e, e[:, ::-1]])
     nb = nb[np.lexsort((nb[:, 1], nb[:, 0]))]
     deg = np.bincount(nb[:, 0], minlength=len(V))
@@ -796,8 +794,7 @@ def _shells(faces, normals):
             loop_len.append(len(lp))
     loop_len = np.asarray(loop_len, np.int64)
     allv = np.concatenate([lp for f in faces for lp in f])
-    V, vid = np.unique(allv, axis=0, return_inverse=True)
-    vid = vid.reshape(-1)
+    V, vid = unique_rows(allv)
     nco = len(vid)
     lstart = np.cumsum(loop_len) - loop_len
     loop_of = np.repeat(np.arange(len(loop_len)), loop_len)
@@ -840,7 +837,7 @@ def _shells(faces, normals):
     _, corner_comp = connected_components(coo_matrix((np.ones(2 * nco), (rows, cols)), shape=(nco, nco)),
                                           directed=False)
     # non-manifold vertices: one point, several corner groups in one shell or across shells
-    pairs = np.unique(np.column_stack([vid, corner_comp]), axis=0)
+    pairs = unique_rows(np.column_stack([vid, corner_comp]))[0]
     multi = np.flatnonzero(np.bincount(pairs[:, 0], minlength=len(V)) > 1)
     on_edge = set()
     for pl in places:
