@@ -144,6 +144,7 @@ def main(argv=None):
     ap.add_argument("--no-boston", action="store_true")
     ap.add_argument("--occ-boston", action="store_true")
     ap.add_argument("--skip-occ", action="store_true")
+    ap.add_argument("--skip-manifold", action="store_true")
     ap.add_argument("--runner", action="store_true", help="also time the per-cluster runner")
     args = ap.parse_args(argv)
     tol = Tolerances()
@@ -185,7 +186,7 @@ def main(argv=None):
             (ov, on), to, mo = r
             rows.append((label, len(fps), "OCC multiFuse", to, mo, ov, to[0] / tw[0]))
             show(rows[-1])
-        r = guarded(run_manifold, fps, tol)
+        r = guarded(run_manifold, fps, tol) if not args.skip_manifold else "skipped (--skip-manifold)"
         if isinstance(r, str):
             print(f"{label:<22} {len(fps):>6}  manifold3d: {r}", flush=True)
             r = ((float("nan"), 0), (float("nan"), float("nan")), float("nan"))
