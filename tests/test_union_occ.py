@@ -64,6 +64,7 @@ from cityseam.geometry import is_consistently_oriented, is_watertight, ring_area
 from cityseam.model import Cluster  # noqa: E402
 from cityseam.union import ENGINES, UnionFailed, get_engine  # noqa: E402
 from cityseam.union.runner import unite  # noqa: E402
+from cityseam.solids import prism_volume  # noqa: E402
 
 
 def tri(*pts):
@@ -289,6 +290,14 @@ def test_boston_nonmanifold_cluster_is_kept_separate(Part, occ):
     assert len(clusters) == 1 and len(clusters[0].footprints) == 4
     with pytest.raises(UnionFailed, match="not closed and manifold"):
         occ.unite_cluster(clusters[0], TOL, {})
+    # the runner gives the cluster to the walk, which unites it (no overlapping separate prisms)
     buildings, rep = unite(clusters, "occ", TOL, {})
-    assert rep["failed_clusters"] == [clusters[0].cid] and rep["count"] == 4
-    assert all(b.engine == "separate" and len(b.polyhedra) == 1 for b in buildings)
+    assert rep["failed_clusters"] == [] and rep["count"] == 1
+    assert rep["fallbacks"][0]["cluster"] == clusters[0].cid and rep["fallbacks"][0]["engine"] == "walk"
+    assert "not closed and manifold" in rep["fallbacks"][0]["reason"]
+    (b,) = buildings
+    assert b.engine == "walk"
+    tri = [p.triangles() for p in b.polyhedra]
+    assert all(is_watertight(t) for t in tri)
+    assert abs(sum(signed_volume(p.vertices, t) for p, t in zip(b.polyhedra, tri)) - b.volume) < 1e-6 * b.volume
+    assert b.volume <= sum(prism_volume(fp) for fp in clusters[0].footprints) + 1e-6

@@ -179,6 +179,14 @@ def _occ_faces(poly: Polyhedron):
             loop = [int(i) for i in loop]
             wires.append(Part.Wire([edge(loop[k], loop[(k + 1) % len(loop)]) for k in range(len(loop))]))
         f = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
+        if len(wires) > 1 and not f.isValid():
+            # Part.Face(wires) may take a hole wire of shared edges the wrong way round (the face
+            # area becomes outer + hole): turn the holes around, else let ShapeFix_Face do it
+            g = Part.Face([wires[0]] + [w.reversed() for w in wires[1:]])
+            if g.isValid():
+                f = g
+            else:
+                f.fix(1e-7, 1e-7, 1e-7)
         n = face_normal(V[np.asarray(face[0], dtype=np.int64)])
         u0, _, v0, _ = f.ParameterRange
         fn = f.normalAt(u0, v0)

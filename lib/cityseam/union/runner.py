@@ -56,6 +56,7 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
     eng = get_engine(engine)
     buildings: list[Building] = []
     failures = []
+    fallbacks = []
     n = len(clusters)
     step = max(1, n // 200)
     progress(f"union ({engine}): {n} clusters", 0.0)
@@ -66,12 +67,13 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
             buildings.append(eng.unite_cluster(cluster, tol, options))
         except Cancelled:
             raise
-        except (UnionFailed, CitySeamError) as exc:
-            why = str(exc)
-            failures.append({"cluster": cluster.cid, "members": [fp.key for fp in cluster.footprints], "reason": why})
-            buildings.extend(separate_buildings(cluster, tol, why))
         except Exception as exc:  # an engine bug must not lose the whole city: report it per cluster
-            why = f"{type(exc).__name__}: {exc}"
+            why = str(exc) if isinstance(exc, (UnionFailed, CitySeamError)) else f"{type(exc).__name__}: {exc}"
+            rescued = _fallback(engine, cluster, tol, options, why)
+            if rescued is not None:
+                fallbacks.append({"cluster": cluster.cid, "engine": rescued.engine, "reason": why})
+                buildings.append(rescued)
+                continue
             failures.append({"cluster": cluster.cid, "members": [fp.key for fp in cluster.footprints], "reason": why})
             buildings.extend(separate_buildings(cluster, tol, why))
         if (i + 1) % step == 0 or i + 1 == n:
@@ -86,5 +88,29 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
         "area_m2": float(sum(b.area for b in buildings)),
         "notes": [{"building": b.bid, "note": n} for b in buildings for n in b.notes],
         "solids": int(sum(len(b.shape.Solids) if b.shape is not None else len(b.polyhedra) for b in buildings)),
+        "fallbacks": fallbacks,
     }
+    if hasattr(eng, "report"):
+        report["crosscheck"] = eng.report()
     return buildings, report
+
+
+FALLBACK_ENGINE = {"walk": "occ", "occ": "walk"}
+"""The engine that gets a second try at a cluster the configured engine could not unite."""
+
+
+def _fallback(engine: str, cluster: Cluster, tol: Tolerances, options: dict, why: str) -> Optional[Building]:
+    """The cluster united by the fallback engine (with a note saying why), or None when that fails too."""
+    from . import get_engine
+
+    other = FALLBACK_ENGINE.get(engine)
+    if other is None or len(cluster.footprints) < 2:
+        return None
+    try:
+        b = get_engine(other).unite_cluster(cluster, tol, options)
+    except Cancelled:
+        raise
+    except Exception:
+        return None
+    b.notes.append(f"united by the {other} engine: the {engine} engine failed ({why})")
+    return b

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import Building, Cluster
+from ..model import Building, CitySeamError, Cluster
 from ..tolerances import Tolerances
 from . import UnionFailed, register_engine
 from .walk2d import WalkError
@@ -36,59 +36,15 @@ def _check_options(options: dict) -> str:
 def walk_solid(poly):
     """A valid Part.Solid from a walk polyhedron (shared vertices and edges, as STEP wants).
 
-    Like cityseam.solids.polyhedron_to_solid, plus a repair of faces with holes: OCC's
-    Part.Face(wires) takes a hole wire made of shared edges with the wrong orientation (the face
-    area becomes outer + hole and the face invalid); ShapeFix_Face (Face.fix) turns it around.
-    Raises UnionFailed when no valid solid results.
+    cityseam.solids.polyhedron_to_solid (which also repairs faces whose hole wires OCC takes the
+    wrong way round); raises UnionFailed when no valid solid results.
     """
-    from ..occ import app, part
+    from ..solids import polyhedron_to_solid
 
-    Part = part()
-    Vec = app().Vector
-    V = np.asarray(poly.vertices, float)
-    verts: dict = {}
-    edges: dict = {}
-
-    def vx(i):
-        v = verts.get(i)
-        if v is None:
-            v = verts[i] = Part.Vertex(Vec(*V[i]))
-        return v
-
-    def ed(a, b):
-        k = (a, b) if a < b else (b, a)
-        e = edges.get(k)
-        if e is None:
-            e = edges[k] = Part.Edge(vx(k[0]), vx(k[1]))
-        return e
-
-    from ..geometry import face_normal
-
-    faces = []
-    for face in poly.faces:
-        wires = [Part.Wire([ed(int(lp[k]), int(lp[(k + 1) % len(lp)])) for k in range(len(lp))]) for lp in face]
-        f = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
-        if len(wires) > 1 and not f.isValid():
-            g = Part.Face([wires[0]] + [w.reversed() for w in wires[1:]])
-            if g.isValid():
-                f = g
-            else:
-                f.fix(1e-7, 1e-7, 1e-7)
-        n = face_normal(V[np.asarray(face[0], np.int64)])
-        u0, _, v0, _ = f.ParameterRange
-        fn = f.normalAt(u0, v0)
-        if fn.x * n[0] + fn.y * n[1] + fn.z * n[2] < 0:
-            f.reverse()
-        faces.append(f)
     try:
-        solid = Part.Solid(Part.Shell(faces))
-    except Exception as exc:
-        raise UnionFailed(f"OpenCASCADE cannot build a solid from the walk's shell: {exc}") from exc
-    if solid.Volume < 0:
-        solid.reverse()
-    if not solid.isValid():
-        raise UnionFailed("the walk's shell does not give a valid OpenCASCADE solid")
-    return solid
+        return polyhedron_to_solid(poly)
+    except CitySeamError as exc:
+        raise UnionFailed(f"the walk's shell does not give a valid OpenCASCADE solid: {exc}") from exc
 
 
 def _shape(polyhedra):
