@@ -39,7 +39,7 @@ def to_fem_mesh(vmesh):
     return fm, groups
 
 
-MAX_COLORED_TETS = 600_000
+MAX_COLORED_TETS = 100_000  # above it, colouring (ElementColor) froze the GUI for ~40 s on 580k tets
 SMESH_ORDER = [0, 2, 1, 3]  # its own inverse
 
 
