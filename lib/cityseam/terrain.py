@@ -270,7 +270,8 @@ def _fill_nodata(path: str, arr: np.ndarray, nodata) -> tuple[np.ndarray, int]:
     b.WriteArray(work)
     mask = drv.Create("", cols, rows, 1, gdal.GDT_Byte)
     mask.GetRasterBand(1).WriteArray((~bad).astype(np.uint8))
-    gdal.FillNodata(b, mask.GetRasterBand(1), float(max(rows, cols) + 1), 0)
+    # work files in memory: GDAL 3.6 otherwise writes temporary GTiffs into the current folder
+    gdal.FillNodata(b, mask.GetRasterBand(1), float(max(rows, cols) + 1), 0, ["TEMP_FILE_DRIVER=MEM"])
     out = b.ReadAsArray().astype(np.float64)
     return out, n_bad
 
