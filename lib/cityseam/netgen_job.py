@@ -56,6 +56,7 @@ def orient_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
 
 
 def _build(vertices, faces, patch, names):
+    """A Netgen surface mesh, one face descriptor (bc name) per patch; returns (mesh, point ids)."""
     from netgen.meshing import Element2D, FaceDescriptor, Mesh, MeshPoint, Pnt
 
     mesh = Mesh(dim=3)
@@ -66,7 +67,7 @@ def _build(vertices, faces, patch, names):
         mesh.SetBCName(k, name)
     for tri, k in zip(faces, patch):
         mesh.Add(Element2D(fds[int(k)], [pids[int(i)] for i in tri]))
-    return mesh
+    return mesh, pids
 
 
 def _extract(mesh, names):
@@ -129,7 +130,7 @@ def mesh_job(arrays: dict, params: dict) -> dict:
     P = np.asarray(arrays["patch"], np.int64)
     names = list(params["patch_names"])
     report_progress(0.02, f"Netgen: building the surface ({len(F)} triangles)")
-    mesh = _build(V, F, P, names)
+    mesh, _ = _build(V, F, P, names)
     mesh.SetMaterial(1, "fluid")
     t_build = time.perf_counter() - t0
 
@@ -205,18 +206,11 @@ def mesh_job(arrays: dict, params: dict) -> dict:
 
 def save_vol_job(arrays: dict, params: dict) -> dict:
     """Write points/tets/bfaces/bpatch as a Netgen .vol file at params["path"] (runs in a child)."""
-    from netgen.meshing import Element2D, Element3D, FaceDescriptor, Mesh, MeshPoint, Pnt
+    from netgen.meshing import Element3D
 
     names = list(params["patch_names"])
     pts = np.asarray(arrays["points"], float)
-    mesh = Mesh(dim=3)
-    pids = [mesh.Add(MeshPoint(Pnt(float(x), float(y), float(z)))) for x, y, z in pts]
-    fds = []
-    for k, name in enumerate(names):
-        fds.append(mesh.Add(FaceDescriptor(surfnr=k + 1, domin=1, domout=0, bc=k + 1)))
-        mesh.SetBCName(k, name)
-    for tri, k in zip(np.asarray(arrays["bfaces"], np.int64), np.asarray(arrays["bpatch"], np.int64)):
-        mesh.Add(Element2D(fds[int(k)], [pids[int(i)] for i in tri]))
+    mesh, pids = _build(pts, np.asarray(arrays["bfaces"], np.int64), np.asarray(arrays["bpatch"], np.int64), names)
     # Netgen's tets are negatively oriented in our convention: swap two nodes
     for t in np.asarray(arrays["tets"], np.int64):
         mesh.Add(Element3D(1, [pids[int(t[0])], pids[int(t[2])], pids[int(t[1])], pids[int(t[3])]]))
