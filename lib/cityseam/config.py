@@ -108,7 +108,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "patch_per_building": Key("bool", False, "one patch per building instead of one 'buildings' patch"),
     },
     "mesh": {
-        "engine": Key("str", "netgen", "volume mesher", choices=("netgen",)),
+        "engine": Key("str", "netgen", "volume mesher: Netgen, or Gmsh's HXT", choices=("netgen", "gmsh")),
         "building_size": Key("float", 2.0, "cell size (m) on buildings", check=_positive),
         "terrain_size": Key("float", 5.0, "cell size (m) on the terrain", check=_positive),
         "max_size": Key("float", 60.0, "largest cell size (m)", check=_positive),
