@@ -34,7 +34,7 @@ from typing import Callable, Optional
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from ..tolerances import Tolerances
 
@@ -192,18 +192,18 @@ class Segments:
     @classmethod
     def from_rings(cls, rings: list[np.ndarray], labels: list[int]) -> "Segments":
         """Rings: open (n,2) int64 loops (last vertex joins the first); one label per ring."""
-        aa, bb, ll = [], [], []
-        for ring, lab in zip(rings, labels):
-            r = np.asarray(ring, dtype=np.int64)
-            if len(r) < 2:
-                continue
-            aa.append(r)
-            bb.append(np.roll(r, -1, axis=0))
-            ll.append(np.full(len(r), lab, dtype=np.int64))
-        if not aa:
+        keep = [k for k, r in enumerate(rings) if len(r) >= 2]
+        if not keep:
             z = np.zeros((0, 2), np.int64)
             return cls(z, z.copy(), np.zeros(0, np.int64), np.zeros(0, np.int64))
-        a, b, lab = np.concatenate(aa), np.concatenate(bb), np.concatenate(ll)
+        rs = [np.asarray(rings[k], dtype=np.int64).reshape(-1, 2) for k in keep]
+        lens = np.array([len(r) for r in rs], np.int64)
+        a = np.concatenate(rs)
+        ends = np.cumsum(lens)
+        nxt = np.arange(1, len(a) + 1)
+        nxt[ends - 1] = ends - lens
+        b = a[nxt]
+        lab = np.repeat(np.asarray([labels[k] for k in keep], np.int64), lens)
         return cls(a, b, lab, np.ones(len(a), np.int64))
 
 
@@ -310,12 +310,23 @@ class Arrangement:
     n_cycles: int = 0
     rank: np.ndarray = field(default=None)  # angular rank of each half-edge around its origin
     component: np.ndarray = field(default=None)  # per vertex
-    cycle_labels: list = field(default=None)  # per cycle: dict label -> winding (non-zero only)
+    cl_start: np.ndarray = field(default=None)  # (n_cycles+1,) per cycle: its windings' range in cl_*
+    cl_label: np.ndarray = field(default=None)  # labels with a non-zero winding, ascending per cycle
+    cl_wind: np.ndarray = field(default=None)  # their winding numbers
     rounded: int = 0  # crossings snap-rounded to the grid (0: the arrangement is exact)
 
     @property
     def n_pieces(self) -> int:
         return len(self.piece_u)
+
+    def covered(self) -> np.ndarray:
+        """(n_cycles,) bool: some label winds around the face (non-zero rule)."""
+        return np.diff(self.cl_start) > 0
+
+    def cycle_label_dict(self, c: int) -> dict:
+        """The non-zero windings of face (cycle) c: {label: winding}."""
+        s0, s1 = int(self.cl_start[c]), int(self.cl_start[c + 1])
+        return dict(zip(self.cl_label[s0:s1].tolist(), self.cl_wind[s0:s1].tolist()))
 
     def origin(self) -> np.ndarray:
         h = np.arange(2 * self.n_pieces)
@@ -344,7 +355,8 @@ def build_arrangement(seg: Segments, max_rounds: int = MAX_ROUNDS) -> Arrangemen
     if len(pts_all) == 0:
         z = np.zeros(0, np.int64)
         arr = Arrangement(np.zeros((0, 2), np.int64), z, z, z, z, z)
-        arr.nxt, arr.cycle, arr.rank, arr.component, arr.cycle_labels = z, z, z, z, []
+        arr.nxt, arr.cycle, arr.rank, arr.component = z, z, z, z
+        arr.cl_start, arr.cl_label, arr.cl_wind = np.zeros(1, np.int64), z, z
         return arr
     points, inv = unique_rows(pts_all)
     m = len(rows.a)
@@ -437,10 +449,15 @@ def _trace(arr: Arrangement) -> None:
     arr.component = comp.astype(np.int64)
 
 
-def _point_winding(arr: Arrangement, pt, pieces: np.ndarray) -> dict:
-    """Winding numbers (label -> w) of the grid point ``pt`` against the given pieces (pt on none)."""
+def _point_winding(arr: Arrangement, pt, pieces: np.ndarray, cstart: np.ndarray):
+    """Winding numbers of the grid point ``pt`` against the given pieces (pt on none).
+
+    cstart: (ne+1,) start of each piece's contributions (contrib_piece is sorted).
+    Returns (labels, windings) int64 arrays, labels ascending, windings non-zero.
+    """
+    z = np.zeros(0, np.int64)
     if len(pieces) == 0:
-        return {}
+        return z, z
     a = arr.points[arr.piece_u[pieces]]
     b = arr.points[arr.piece_v[pieces]]
     px, py = int(pt[0]), int(pt[1])
@@ -448,24 +465,42 @@ def _point_winding(arr: Arrangement, pt, pieces: np.ndarray) -> dict:
     up = (a[:, 1] <= py) & (b[:, 1] > py) & (o > 0)
     down = (b[:, 1] <= py) & (a[:, 1] > py) & (o < 0)
     s = up.astype(np.int64) - down.astype(np.int64)  # winding of the piece as u -> v
-    if not s.any():
-        return {}
     hit = np.flatnonzero(s)
-    pos = np.full(arr.n_pieces, -1, np.int64)
-    pos[pieces[hit]] = hit
-    sel = pos[arr.contrib_piece]
-    m = sel >= 0
-    out: dict = {}
-    for lab, dl, ss in zip(arr.contrib_label[m], arr.contrib_delta[m], s[sel[m]]):
-        out[int(lab)] = out.get(int(lab), 0) + int(dl) * int(ss)
-    return {k: w for k, w in out.items() if w != 0}
+    if len(hit) == 0:
+        return z, z
+    owner, pos = _expand(cstart[pieces[hit]], cstart[pieces[hit] + 1])
+    return _sum_pairs(arr.contrib_label[pos], arr.contrib_delta[pos] * s[hit][owner])
+
+
+def _expand(starts: np.ndarray, ends: np.ndarray):
+    """For ranges starts[i]:ends[i]: (range index, position) of every element, in order."""
+    cnt = ends - starts
+    owner = np.repeat(np.arange(len(starts)), cnt)
+    pos = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt) + starts[owner]
+    return owner, pos
+
+
+def _sum_pairs(key: np.ndarray, val: np.ndarray):
+    """(unique keys ascending, summed values), entries summing to zero dropped."""
+    uk, inv = np.unique(key, return_inverse=True)
+    tot = np.zeros(len(uk), np.int64)
+    np.add.at(tot, inv.reshape(-1), val)
+    nz = tot != 0
+    return uk[nz], tot[nz]
 
 
 def _windings(arr: Arrangement) -> None:
-    """Winding vector of every cycle: from each component's outer cycle across pieces (BFS)."""
+    """Winding vector of every cycle: from each component's outer cycle across pieces (BFS).
+
+    Sets arr.cl_start (nc+1,), arr.cl_label, arr.cl_wind: the non-zero windings of cycle c are
+    cl_label[cl_start[c]:cl_start[c+1]] (ascending) with cl_wind. Breadth-first over the faces of
+    each component, level by level: the winding on the far side of a piece is the near side's plus
+    the piece's contributions (the same whichever piece is crossed: the rings are closed).
+    """
     ne, nc = arr.n_pieces, arr.n_cycles
+    z = np.zeros(0, np.int64)
     if ne == 0:
-        arr.cycle_labels = []
+        arr.cl_start, arr.cl_label, arr.cl_wind = np.zeros(1, np.int64), z, z.copy()
         return
     origin = arr.origin()
     pts = arr.points
@@ -475,7 +510,8 @@ def _windings(arr: Arrangement) -> None:
     order = np.lexsort((pts[:, 1], pts[:, 0], comp_v))
     last = np.searchsorted(comp_v[order], np.arange(n_comp), side="right") - 1
     rv = order[last]
-    # the outer cycle passes r on the outgoing half-edge whose left sector contains +x
+    # the outer cycle passes r on the outgoing half-edge whose left sector contains +x:
+    # the last (by angle) outgoing half-edge with angle in (-pi, 0], else the last one
     target = arr.target()
     d = pts[target] - pts[origin]
     ang_pos = (d[:, 1] > 0) | ((d[:, 1] == 0) & (d[:, 0] < 0))  # angle in (0, pi]
@@ -484,70 +520,91 @@ def _windings(arr: Arrangement) -> None:
     o_sorted = origin[hs_by_rank]
     start = np.searchsorted(o_sorted, rv, side="left")
     end = np.searchsorted(o_sorted, rv, side="right")
-    outer_cycle = np.empty(n_comp, np.int64)
-    for c in range(n_comp):
-        hs = hs_by_rank[start[c]:end[c]]
-        neg = ~ang_pos[hs]
-        h = hs[np.flatnonzero(neg)[-1]] if neg.any() else hs[-1]
-        outer_cycle[c] = arr.cycle[h]
+    neg_sorted = ~ang_pos[hs_by_rank]
+    cneg = np.concatenate([[0], np.cumsum(neg_sorted)])
+    has_neg = cneg[end] > cneg[start]
+    # position of the last negative entry in [start, end): the largest i < end with cneg[i+1] == cneg[end]
+    last_neg = np.searchsorted(cneg, cneg[end], side="left") - 1
+    pick = np.where(has_neg, last_neg, end - 1)
+    outer_cycle = arr.cycle[hs_by_rank[pick]]
+    cstart = np.searchsorted(arr.contrib_piece, np.arange(ne + 1))
     # windings of outer cycles: point-in-polygon of r against the other components that hold it
     comp_piece = comp_v[arr.piece_u]
     lo = np.full((n_comp, 2), np.iinfo(np.int64).max)
     hi = np.full((n_comp, 2), np.iinfo(np.int64).min)
     np.minimum.at(lo, comp_v, pts)
     np.maximum.at(hi, comp_v, pts)
-    outer_w: list[dict] = [dict() for _ in range(n_comp)]
+    ow_c, ow_l, ow_w = [z], [z], [z]
     if n_comp > 1:
         ci, cj = box_pairs(lo, hi)
-        pieces_of = None
+        po = np.argsort(comp_piece, kind="stable")
+        bounds = np.searchsorted(comp_piece[po], np.arange(n_comp + 1))
         for x, y in ((ci, cj), (cj, ci)):
             # x's r strictly inside y's box
             r = pts[rv[x]]
             ins = np.all(r > lo[y], axis=1) & np.all(r < hi[y], axis=1)
-            for cx, cy in zip(x[ins], y[ins]):
-                if pieces_of is None:
-                    po = np.argsort(comp_piece, kind="stable")
-                    bounds = np.searchsorted(comp_piece[po], np.arange(n_comp + 1))
-                    pieces_of = (po, bounds)
-                po, bounds = pieces_of
-                w = _point_winding(arr, pts[rv[cx]], po[bounds[cy]:bounds[cy + 1]])
-                for k, val in w.items():
-                    outer_w[cx][k] = outer_w[cx].get(k, 0) + val
-    # per half-edge contribution dict (label -> delta as the half-edge direction)
-    cdelta: dict = {}
-    for p, lab, dl in zip(arr.contrib_piece.tolist(), arr.contrib_label.tolist(), arr.contrib_delta.tolist()):
-        cdelta.setdefault(p, []).append((lab, dl))
-    # BFS over cycles: w(left of h) = w(left of twin) + delta(h)
+            for cx, cy in zip(x[ins].tolist(), y[ins].tolist()):
+                labs, w = _point_winding(arr, pts[rv[cx]], po[bounds[cy]:bounds[cy + 1]], cstart)
+                ow_c.append(np.full(len(labs), cx, np.int64))
+                ow_l.append(labs)
+                ow_w.append(w)
+    nl = int(max(arr.contrib_label.max(), 0)) + 1
+    # per component outer winding, keyed root cycle * nl + label
+    oc, ol, owv = np.concatenate(ow_c), np.concatenate(ow_l), np.concatenate(ow_w)
+    rk, rw = _sum_pairs(outer_cycle[oc] * nl + ol, owv)
+    # BFS tree over cycles (node nc: a super root joined to every outer cycle)
     cyc = arr.cycle
-    by_cycle = np.argsort(cyc, kind="stable")
-    cb = np.searchsorted(cyc[by_cycle], np.arange(nc + 1))
-    labels: list = [None] * nc
-    for c in range(n_comp):
-        root = int(outer_cycle[c])
-        if labels[root] is not None:
-            continue
-        labels[root] = {k: v for k, v in outer_w[c].items() if v}
-        stack = [root]
-        while stack:
-            cc = stack.pop()
-            wc = labels[cc]
-            for h in by_cycle[cb[cc]:cb[cc + 1]].tolist():
-                t = h ^ 1
-                ct = int(cyc[t])
-                if labels[ct] is not None:
-                    continue
-                # w(ct) = w(cc) + delta(t); delta(t) = -delta(piece) if t odd
-                w = dict(wc)
-                sgn = 1 if t % 2 == 0 else -1
-                for lab, dl in cdelta.get(h >> 1, ()):
-                    nwv = w.get(lab, 0) + sgn * dl
-                    if nwv:
-                        w[lab] = nwv
-                    else:
-                        w.pop(lab, None)
-                labels[ct] = w
-                stack.append(ct)
-    arr.cycle_labels = [lab if lab is not None else {} for lab in labels]
+    h_all = np.arange(2 * ne)
+    rows = np.concatenate([cyc, np.full(n_comp, nc, np.int64)])
+    cols = np.concatenate([cyc[h_all ^ 1], outer_cycle])
+    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(nc + 1, nc + 1)).tocsr()
+    bfs, pred = breadth_first_order(g, nc, directed=True, return_predecessors=True)
+    bfs, pred = bfs.astype(np.int64), pred.astype(np.int64)
+    bfs = bfs[1:]  # without the super root
+    # half-edge from parent to child: any h with cycle[h] = parent, cycle[h ^ 1] = child
+    ekey = cyc * (nc + 1) + cyc[h_all ^ 1]
+    eord = np.argsort(ekey, kind="stable")
+    par = pred[bfs]
+    child = bfs[par != nc]
+    hpos = np.searchsorted(ekey[eord], pred[child] * (nc + 1) + child)
+    h_tree = np.full(nc, -1, np.int64)
+    h_tree[child] = eord[hpos]
+    # levels: contiguous blocks of the BFS order; parents' positions are non-decreasing
+    where = np.empty(nc + 1, np.int64)
+    where[nc] = -1
+    where[bfs] = np.arange(len(bfs))
+    posp = where[par]
+    level_bounds = [0, int(np.searchsorted(posp, 0, side="left"))]
+    while level_bounds[-1] < len(bfs):
+        level_bounds.append(int(np.searchsorted(posp, level_bounds[-1], side="left")))
+    out_c, out_l, out_w = [], [], []
+    cur_c = rk // nl
+    cur_l = rk % nl
+    cur_w = rw
+    out_c.append(cur_c), out_l.append(cur_l), out_w.append(cur_w)
+    for L in range(2, len(level_bounds)):
+        ch = bfs[level_bounds[L - 1]:level_bounds[L]]
+        p = pred[ch]
+        # parents' pairs (cur_* sorted by cycle)
+        s0 = np.searchsorted(cur_c, p, side="left")
+        s1 = np.searchsorted(cur_c, p, side="right")
+        ow, pos = _expand(s0, s1)
+        h = h_tree[ch]
+        t = h ^ 1
+        sgn = np.where(t % 2 == 0, 1, -1)
+        cw, cpos = _expand(cstart[h >> 1], cstart[(h >> 1) + 1])
+        key = np.concatenate([ch[ow] * nl + cur_l[pos], ch[cw] * nl + arr.contrib_label[cpos]])
+        val = np.concatenate([cur_w[pos], sgn[cw] * arr.contrib_delta[cpos]])
+        k2, w2 = _sum_pairs(key, val)
+        cur_c, cur_l, cur_w = k2 // nl, k2 % nl, w2
+        out_c.append(cur_c), out_l.append(cur_l), out_w.append(cur_w)
+    allk = np.concatenate(out_c) * nl + np.concatenate(out_l)
+    allw = np.concatenate(out_w)
+    srt = np.argsort(allk, kind="stable")
+    allk, allw = allk[srt], allw[srt]
+    arr.cl_label = allk % nl
+    arr.cl_wind = allw
+    arr.cl_start = np.searchsorted(allk // nl, np.arange(nc + 1))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -562,10 +619,21 @@ def boundary_loops(arr: Arrangement, hs: np.ndarray, g: np.ndarray) -> list[tupl
     Returns [(selection, half-edge indices in walking order)], each loop simple (loops touching at
     a vertex are split there: the walk takes the smallest clockwise turn), region on the left.
     """
+    sel, start, order = boundary_loops_flat(arr, hs, g)
+    return [(int(sel[k]), order[start[k]:start[k + 1]]) for k in range(len(sel))]
+
+
+def boundary_loops_flat(arr: Arrangement, hs: np.ndarray, g: np.ndarray):
+    """:func:`boundary_loops` as arrays: (selection (L,), start (L+1,), half-edges (k,)).
+
+    Loop i is half-edges[start[i]:start[i+1]] in walking order, from its first entry in
+    (selection, origin, angular rank) order.
+    """
     hs = np.asarray(hs, np.int64)
     g = np.asarray(g, np.int64)
+    z = np.zeros(0, np.int64)
     if len(hs) == 0:
-        return []
+        return z, np.zeros(1, np.int64), z
     origin, target = arr.origin(), arr.target()
     # entries sorted by (selection, origin vertex, angular rank)
     nv = len(arr.points) + 1
@@ -590,22 +658,29 @@ def boundary_loops(arr: Arrangement, hs: np.ndarray, g: np.ndarray) -> list[tupl
         raise WalkError("boundary walk is not a set of loops (a vertex is entered more than left)")
     n_l, lab = connected_components(coo_matrix((np.ones(n), (np.arange(n), nxt)), shape=(n, n)),
                                     directed=True, connection="strong")
-    order = np.argsort(lab, kind="stable")
-    bounds = np.searchsorted(lab[order], np.arange(n_l + 1))
-    loops = []
-    nxt_l = nxt.tolist()
-    for L in range(n_l):
-        members = order[bounds[L]:bounds[L + 1]]
-        k0 = int(members.min())
-        seq = [k0]
-        k = nxt_l[k0]
-        while k != k0:
-            seq.append(k)
-            k = nxt_l[k]
-            if len(seq) > len(members):
-                raise WalkError("boundary walk did not close")
-        loops.append((int(g[k0]), hs[np.asarray(seq)]))
-    return loops
+    lab = lab.astype(np.int64)
+    # nxt is a permutation whose cycles are the loops; each loop starts at its smallest entry.
+    # Position along the loop by pointer jumping backwards to the start (list ranking).
+    k0 = np.full(n_l, n, np.int64)
+    np.minimum.at(k0, lab, np.arange(n))
+    is_start = np.zeros(n, bool)
+    is_start[k0] = True
+    prv = np.empty(n, np.int64)
+    prv[nxt] = np.arange(n)
+    prv[k0] = k0
+    d = np.where(is_start, 0, 1)
+    p = prv
+    while True:
+        pp = p[p]
+        if np.array_equal(pp, p):
+            break
+        d = d + d[p]
+        p = pp
+    size = np.bincount(lab, minlength=n_l)
+    start = np.concatenate([[0], np.cumsum(size)])
+    out = np.empty(n, np.int64)
+    out[start[lab] + d] = hs
+    return g[k0], start, out
 
 
 def loop_area2(points: np.ndarray) -> int:
@@ -742,7 +817,7 @@ def union_polygons(polygons, tol: Tolerances, with_holes: bool = True,
     arr = build_arrangement(Segments.from_rings(rings, labels))
     if arr.n_pieces == 0:
         return Union2D([], open_chains)
-    inside = np.array([bool(w) for w in arr.cycle_labels])
+    inside = arr.covered()
     hin = inside[arr.cycle]
     hout = inside[arr.cycle[np.arange(2 * arr.n_pieces) ^ 1]]
     hs = np.flatnonzero(hin & ~hout)

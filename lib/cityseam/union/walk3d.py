@@ -273,7 +273,8 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     ground = int(np.searchsorted(zl, 0.0)) if np.any(zl == 0.0) else -1
     nc = arr.n_cycles
     # z-interval set of every face (cycle) of the arrangement, from the prisms over it
-    iv = [_merge_intervals([(int(base[k]), int(top[k])) for k in w]) if w else [] for w in arr.cycle_labels]
+    cyc_labels = [arr.cycle_label_dict(c) for c in range(arr.n_cycles)]
+    iv = [_merge_intervals([(int(base[k]), int(top[k])) for k in w]) if w else [] for w in cyc_labels]
     origin, target = arr.origin(), arr.target()
     pts = arr.points
     cyc_l = arr.cycle.tolist()
@@ -305,7 +306,7 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
         z, kind = level_of[g]
         labs = set()
         for h in hs.tolist():
-            for k in arr.cycle_labels[cyc_l[h]]:
+            for k in cyc_labels[cyc_l[h]]:
                 if (top[k] == z) if kind == 0 else (base[k] == z):
                     labs.add(k)
         for q in split_pinched(pts[origin[hs]]):
@@ -616,7 +617,7 @@ def _merge_walls(arr, wall_h, z0, z1):
                         np.column_stack([X0, Z1]), np.column_stack([X0, Z0])])
     m = len(a)
     arr2 = build_arrangement(Segments(a, b, np.zeros(m, np.int64), np.ones(m, np.int64)))
-    inside = np.array([bool(w) for w in arr2.cycle_labels])
+    inside = arr2.covered()
     h2 = np.arange(2 * arr2.n_pieces)
     hs = np.flatnonzero(inside[arr2.cycle] & ~inside[arr2.cycle[h2 ^ 1]])
     loops = boundary_loops(arr2, hs, np.zeros(len(hs), np.int64))
