@@ -1,0 +1,1168 @@
+"""The 3D boundary walk over general closed planar-faced polyhedra (paper section 3.1.2).
+
+Input: closed, outward-oriented polyhedra with planar polygonal faces (holes allowed), in the
+local frame (metres): sloped roofs, terrain-hugging solids, imported closed meshes. Output: the
+closed, outward-oriented, 2-manifold shells of the external boundary of their union, coplanar
+adjacent faces merged into one planar face (with holes where needed), enclosed voids left out.
+Vertical prisms have a faster, exact walk of their own (:mod:`.walk3d`); this one takes any
+planar facets.
+
+How (the wavefront of propagation sites of the paper):
+
+* Every input vertex is snapped to the grid (``tol.precision``). A face that is not planar within
+  ``eps`` = precision / 1000 after snapping is split into triangles (noted).
+* A facet's *arrangement* is built when the walk first needs it: the facet's boundary edges and
+  the segments where it meets the facets of other polyhedra whose bounding boxes overlap it
+  (coplanar facets give their boundary edges), all in the facet's plane. Faces of the
+  arrangement are the cycles of a half-edge structure, with holes for islands.
+* Intersection points are computed in float64 and shared: each segment (an input edge, or the
+  intersection of an unordered pair of facets) is computed once and cut once at the points where
+  third facets cross it; every point goes through one registry that merges points closer than
+  ``eps``. So a segment has the same vertices in every arrangement it appears in, and faces of
+  different facets meet edge to edge, without T-junctions.
+* The walk starts from a face of an extreme facet (largest vertex, normal furthest along +x)
+  that is outside every other polyhedron. A site is (face, directed edge). At a site, all
+  faces (of any facet) that contain the edge are candidates; the walk continues on the one met
+  first when the current face's half-plane is turned about the edge through the empty side (the
+  smallest dihedral angle through the outside), ties broken by the lowest facet (coplanar
+  duplicates). Visited (facet, face) pairs are marked; ``max_steps`` bounds the sites.
+  A polyhedron no walk reached is tested in the same way (an outside face starts a new walk; one
+  inside the others adds nothing); enclosed voids are never reached from outside.
+* Post-processing: the faces around every edge are paired through the solid (smallest dihedral
+  angle through the inside), so parts that meet only along an edge or at a vertex become
+  separate shells (``non_manifold = "separate"``, each place noted); coplanar faces paired
+  across an edge are merged; vertices where the surface goes straight on are removed; each
+  shell gets its own vertices (one per fan of faces around a point).
+
+``non_manifold = "bridge"`` closes each contact with a small box one grid step wide where it is
+axis-aligned (vertex contacts and edges along x, y or z) and walks again; a sloped contact edge
+raises UnionFailed (a bridge across it would not lie on the grid).
+
+Limits: a polyhedron lying in an enclosed void of the others comes out as its own shell (the
+void is not filled around it); an outer boundary that touches itself only at a vertex, with
+interiors joined elsewhere, may lose the part beyond the vertex (never met in city data).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from ..model import Polyhedron
+from ..tolerances import Tolerances
+from . import UnionFailed
+
+__all__ = ["unite_polyhedra", "unite_polyhedra_detail", "GeneralUnion", "as_grid_prism", "NON_MANIFOLD"]
+
+NON_MANIFOLD = ("separate", "bridge")
+_ANG = 1e-9  # angles (rad) closer than this are one direction (coplanar facets)
+_TWO_PI = 2.0 * math.pi
+_RAYS = (np.array([0.5773502691896258, 0.3332443217, 0.7453559924999299]),
+         np.array([-0.2672612419124244, 0.8017837257372732, 0.5345224838248488]),
+         np.array([0.8164965809277261, -0.4082482904638631, 0.4082482904638630]))
+
+
+@dataclass
+class GeneralUnion:
+    """The union's boundary (metres).
+
+    polyhedra: closed outward 2-manifold shells. shell_labels: per shell, the input polyhedra with
+    a face on it. volume (m^3, enclosed voids counted as solid), area (m^2). bottom_outlines:
+    loops (n,3) of downward faces at z = 0, outer counter-clockwise and holes clockwise seen from
+    above. places: non-manifold contacts, ("edge", p, q) or ("vertex", p) in metres.
+    """
+
+    polyhedra: list[Polyhedron]
+    shell_labels: list[list[int]]
+    volume: float
+    area: float
+    bottom_outlines: list[np.ndarray]
+    notes: list[str] = field(default_factory=list)
+    places: list[tuple] = field(default_factory=list)
+    shell_volumes: list[float] = field(default_factory=list)
+    shell_areas: list[float] = field(default_factory=list)
+    steps: int = 0
+
+
+# ---- points ------------------------------------------------------------------------------------
+
+class _Points:
+    """The one registry of points: a point closer than eps to a known one is that one."""
+
+    def __init__(self, eps: float) -> None:
+        self.eps2 = eps * eps
+        self.cell = 4.0 * eps
+        self.xyz: list[tuple] = []
+        self.grid: dict = {}
+
+    def add(self, p) -> int:
+        x, y, z = float(p[0]), float(p[1]), float(p[2])
+        c = self.cell
+        i, j, k = math.floor(x / c), math.floor(y / c), math.floor(z / c)
+        xyz, grid, e2 = self.xyz, self.grid, self.eps2
+        for di in (0, -1, 1):
+            for dj in (0, -1, 1):
+                for dk in (0, -1, 1):
+                    lst = grid.get((i + di, j + dj, k + dk))
+                    if lst:
+                        for q in lst:
+                            a = xyz[q]
+                            if (a[0] - x) ** 2 + (a[1] - y) ** 2 + (a[2] - z) ** 2 <= e2:
+                                return q
+        q = len(xyz)
+        xyz.append((x, y, z))
+        grid.setdefault((i, j, k), []).append(q)
+        return q
+
+    def get(self, i: int) -> np.ndarray:
+        return np.array(self.xyz[i])
+
+    def many(self, ids) -> np.ndarray:
+        return np.array([self.xyz[i] for i in ids], np.float64).reshape(-1, 3)
+
+
+def _basis(n: np.ndarray):
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(a, n)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def _newell(p: np.ndarray) -> np.ndarray:
+    q = np.roll(p, -1, axis=0)
+    return 0.5 * np.cross(p, q).sum(axis=0)
+
+
+def _inside2(q, A: np.ndarray, B: np.ndarray, eps: float) -> int:
+    """1 inside, 0 on the boundary (within eps), -1 outside: point q (2,) and polygon edges A->B (m,2)."""
+    d = B - A
+    L2 = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", q - A, d) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    c = A + t[:, None] * d - q
+    if np.einsum("ij,ij->i", c, c).min() <= eps * eps:
+        return 0
+    ay, by = A[:, 1], B[:, 1]
+    s = (ay > q[1]) != (by > q[1])
+    if not s.any():
+        return -1
+    xs = A[s, 0] + (q[1] - ay[s]) * d[s, 0] / d[s, 1]
+    return 1 if int(np.count_nonzero(q[0] < xs)) % 2 else -1
+
+
+def _area2(p: np.ndarray) -> float:
+    return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(np.roll(p[:, 0], -1), p[:, 1]))
+
+
+# ---- input -------------------------------------------------------------------------------------
+
+@dataclass
+class _Facet:
+    poly: int
+    loops: list  # lists of point ids: outer counter-clockwise seen from outside, holes clockwise
+    n: np.ndarray
+    c: float
+    u: np.ndarray
+    v: np.ndarray
+    A2: np.ndarray  # (m,2) edge starts in (u, v)
+    B2: np.ndarray
+
+
+class _Arrangement:
+    __slots__ = ("faces", "he_face", "spurs")
+
+    def __init__(self):
+        self.faces: list[list[list[int]]] = []  # per face: cycles (outer first), point ids
+        self.he_face: dict = {}  # (a, b) -> face index
+        self.spurs: set = set()
+
+
+class _Walker:
+    def __init__(self, polys: list[Polyhedron], tol: Tolerances) -> None:
+        self.tol = tol
+        self.eps = eps = max(tol.precision * 1e-3, 1e-9)
+        self.pts = _Points(eps)
+        self.notes: list[str] = []
+        self.facets: list[_Facet] = []
+        self.poly_facets: list[list[int]] = []
+        for k, poly in enumerate(polys):
+            self._add_poly(k, poly)
+        F = len(self.facets)
+        self.N = np.array([f.n for f in self.facets]).reshape(F, 3)
+        self.C = np.array([f.c for f in self.facets])
+        self.POLY = np.array([f.poly for f in self.facets], np.int64)
+        lo, hi = [], []
+        for f in self.facets:
+            p = self.pts.many([i for lp in f.loops for i in lp])
+            lo.append(p.min(axis=0) - eps)
+            hi.append(p.max(axis=0) + eps)
+        self.LO = np.array(lo).reshape(F, 3)
+        self.HI = np.array(hi).reshape(F, 3)
+        self.n_polys = len(polys)
+        self.PLO = np.array([self.LO[fs].min(axis=0) if fs else np.full(3, np.inf) for fs in self.poly_facets])
+        self.PHI = np.array([self.HI[fs].max(axis=0) if fs else np.full(3, -np.inf) for fs in self.poly_facets])
+        self._order = np.argsort(self.LO[:, 0], kind="stable")
+        self._lo_sorted = self.LO[self._order, 0]
+        self._cand: dict = {}
+        self._echain: dict = {}
+        self._pair: dict = {}
+        self._arr: dict = {}
+
+    # -- input polyhedra to facets
+    def _add_poly(self, k: int, poly: Polyhedron) -> None:
+        tol, eps = self.tol, self.eps
+        V = np.asarray(poly.vertices, np.float64).reshape(-1, 3)
+        if not np.all(np.isfinite(V)):
+            raise UnionFailed(f"polyhedron {k}: vertex coordinates are not finite")
+        V = np.round(V / tol.precision) * tol.precision
+        ids = [self.pts.add(p) for p in V]
+        faces = []
+        for fi, face in enumerate(poly.faces):
+            loops = []
+            for lp in face:
+                q = [ids[int(i)] for i in np.asarray(lp, np.int64)]
+                q = [a for j, a in enumerate(q) if a != q[j - 1]] if len(q) > 1 else q
+                if len(q) >= 3:
+                    loops.append(q)
+                elif loops == [] and len(q) < 3:
+                    raise UnionFailed(f"polyhedron {k}, face {fi}: its outer loop collapses on the "
+                                      f"{tol.precision} m grid")
+            if loops:
+                faces.append(loops)
+        # closed: every directed edge once, its reverse once
+        use: dict = {}
+        for face in faces:
+            for lp in face:
+                for j in range(len(lp)):
+                    e = (lp[j], lp[(j + 1) % len(lp)])
+                    use[e] = use.get(e, 0) + 1
+        bad = [e for e, c in use.items() if c != 1 or use.get((e[1], e[0]), 0) != 1]
+        if bad:
+            p = self.pts.get(bad[0][0])
+            raise UnionFailed(f"polyhedron {k} is not closed and 2-manifold on the {tol.precision} m grid "
+                              f"({len(bad)} bad edge use(s), e.g. at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m)")
+        vol = 0.0
+        for face in faces:
+            for lp in face:
+                p = self.pts.many(lp)
+                vol += float(np.einsum("j,ij->", p[0], np.cross(p[1:-1], p[2:]))) / 6.0
+        if not vol > 0:
+            if vol < 0:
+                faces = [[lp[::-1] for lp in face] for face in faces]
+                self.notes.append(f"polyhedron {k} was inside out (negative volume): its faces were turned round")
+            else:
+                raise UnionFailed(f"polyhedron {k} has no volume on the {tol.precision} m grid")
+        mine = []
+        for fi, face in enumerate(faces):
+            P = [self.pts.many(lp) for lp in face]
+            nv = _newell(P[0])
+            for h in P[1:]:
+                nv = nv + _newell(h)
+            ln = float(np.linalg.norm(nv))
+            if ln <= eps * eps:
+                raise UnionFailed(f"polyhedron {k}, face {fi} has no area on the {tol.precision} m grid")
+            n = nv / ln
+            allp = np.concatenate(P)
+            c = float(np.mean(allp @ n))
+            if float(np.abs(allp @ n - c).max()) > 0.25 * eps:
+                tris = self._triangulate(face)
+                self.notes.append(f"polyhedron {k}, face {fi} is not planar on the grid: split into "
+                                  f"{len(tris)} triangles")
+                for t in tris:
+                    p = self.pts.many(t)
+                    nv = np.cross(p[1] - p[0], p[2] - p[0])
+                    ln = float(np.linalg.norm(nv))
+                    if ln <= eps * eps:
+                        continue
+                    mine.append(self._facet(k, [list(t)], nv / ln))
+            else:
+                mine.append(self._facet(k, face, n))
+        self.poly_facets.append(list(range(len(self.facets), len(self.facets) + len(mine))))
+        self.facets += mine
+
+    def _triangulate(self, face):
+        import mapbox_earcut as earcut
+
+        P = [self.pts.many(lp) for lp in face]
+        nv = _newell(P[0])
+        n = nv / np.linalg.norm(nv)
+        u, v = _basis(n)
+        allp = np.concatenate(P)
+        idx = [i for lp in face for i in lp]
+        uv = np.stack([allp @ u, allp @ v], axis=1)
+        ends = np.cumsum([len(lp) for lp in face]).astype(np.uint32)
+        tri = np.asarray(earcut.triangulate_float64(uv, ends), np.int64).reshape(-1, 3)
+        out = []
+        for t in tri:
+            a, b, c = uv[t]
+            cr = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+            t = t if cr > 0 else t[[0, 2, 1]]
+            out.append([idx[int(i)] for i in t])
+        return out
+
+    def _facet(self, k, loops, n) -> _Facet:
+        u, v = _basis(n)
+        P = self.pts.many([i for lp in loops for i in lp])
+        c = float(np.mean(P @ n))
+        A, B = [], []
+        for lp in loops:
+            p = self.pts.many(lp)
+            q = np.stack([p @ u, p @ v], axis=1)
+            A.append(q)
+            B.append(np.roll(q, -1, axis=0))
+        return _Facet(k, [list(lp) for lp in loops], n, c, u, v, np.concatenate(A), np.concatenate(B))
+
+    # -- geometric queries
+    def inside(self, k: int, p) -> int:
+        f = self.facets[k]
+        return _inside2(np.array([p @ f.u, p @ f.v]), f.A2, f.B2, self.eps)
+
+    def cand(self, h: int) -> np.ndarray:
+        """Facets (any polyhedron, h excluded) whose bounding boxes overlap h's, ascending."""
+        r = self._cand.get(h)
+        if r is None:
+            lo, hi = self.LO[h], self.HI[h]
+            j = self._order[:int(np.searchsorted(self._lo_sorted, hi[0], side="right"))]
+            m = np.all(self.LO[j] <= hi, axis=1) & np.all(self.HI[j] >= lo, axis=1)
+            r = np.sort(j[m])
+            r = r[r != h]
+            self._cand[h] = r
+        return r
+
+    def coplanar(self, h: int, g: int) -> bool:
+        if float(np.linalg.norm(np.cross(self.N[h], self.N[g]))) > 1e-9:
+            return False
+        f = self.facets[g]
+        p = self.pts.many([i for lp in f.loops for i in lp])
+        return bool(np.abs(p @ self.N[h] - self.C[h]).max() <= self.eps)
+
+    def _split(self, i0: int, i1: int, excl: tuple, near: np.ndarray) -> list[int]:
+        """Point ids from i0 to i1: the segment cut where facets of other polyhedra meet it."""
+        eps = self.eps
+        P0, P1 = self.pts.get(i0), self.pts.get(i1)
+        lo, hi = np.minimum(P0, P1), np.maximum(P0, P1)
+        ks = near[~np.isin(self.POLY[near], excl)]
+        if len(ks):
+            ks = ks[np.all(self.LO[ks] <= hi, axis=1) & np.all(self.HI[ks] >= lo, axis=1)]
+        if not len(ks):
+            return [i0, i1]
+        dA = self.N[ks] @ P0 - self.C[ks]
+        dB = self.N[ks] @ P1 - self.C[ks]
+        D = P1 - P0
+        L = float(np.linalg.norm(D))
+        cuts = []
+        cross = ((dA > eps) & (dB < -eps)) | ((dA < -eps) & (dB > eps))
+        for k, a, b in zip(ks[cross].tolist(), dA[cross].tolist(), dB[cross].tolist()):
+            t = a / (a - b)
+            p = P0 + t * D
+            if self.inside(k, p) >= 0:
+                cuts.append((t, p))
+        inpl = (np.abs(dA) <= eps) & (np.abs(dB) <= eps)
+        for k in ks[inpl].tolist():
+            f = self.facets[k]
+            p0 = np.array([P0 @ f.u, P0 @ f.v])
+            p1 = np.array([P1 @ f.u, P1 @ f.v])
+            r = p1 - p0
+            A, B = f.A2, f.B2
+            s = B - A
+            den = r[0] * s[:, 1] - r[1] * s[:, 0]
+            w0 = A - p0
+            ok = np.abs(den) > 1e-14 * (L * L + 1e-30)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (w0[:, 0] * s[:, 1] - w0[:, 1] * s[:, 0]) / den
+                w = (w0[:, 0] * r[1] - w0[:, 1] * r[0]) / den
+            sl = np.sqrt(np.einsum("ij,ij->i", s, s))
+            tol_w = eps / np.where(sl > 0, sl, 1.0)
+            good = ok & (t > 0) & (t < 1) & (w >= -tol_w) & (w <= 1 + tol_w)
+            for tt in t[good].tolist():
+                cuts.append((tt, P0 + tt * D))
+            # vertices of k on the open segment (collinear overlaps, touches)
+            tv = (w0 @ r) / (L * L)
+            near_ = (tv > 0) & (tv < 1)
+            if near_.any():
+                foot = p0 + tv[:, None] * r
+                dist = np.linalg.norm(A - foot, axis=1)
+                for tt in tv[near_ & (dist <= eps)].tolist():
+                    cuts.append((tt, P0 + tt * D))
+        if not cuts:
+            return [i0, i1]
+        cuts.sort(key=lambda c: c[0])
+        out = [i0]
+        for t, p in cuts:
+            q = self.pts.add(p)
+            if q != out[-1] and q != i1:
+                out.append(q)
+        out.append(i1)
+        return out
+
+    def edge_chain(self, h: int, a: int, b: int) -> list[int]:
+        P = self.facets[h].poly
+        key = (P, min(a, b), max(a, b))
+        ch = self._echain.get(key)
+        if ch is None:
+            ch = self._echain[key] = self._split(key[1], key[2], (P,), self.cand(h))
+        return ch if a == key[1] else ch[::-1]
+
+    def _plane_hits(self, f: int, n: np.ndarray, c: float):
+        """Breakpoints where facet f's boundary meets the plane n.x = c: [(id, point)]."""
+        eps = self.eps
+        out = []
+        for lp in self.facets[f].loops:
+            P = self.pts.many(lp)
+            d = P @ n - c
+            m = len(lp)
+            for j in range(m):
+                da, db = d[j], d[(j + 1) % m]
+                if abs(da) <= eps:
+                    out.append(lp[j])
+                elif (da > eps and db < -eps) or (da < -eps and db > eps):
+                    a, b = lp[j], lp[(j + 1) % m]
+                    if a > b:
+                        a, b, da, db = b, a, db, da
+                    Pa, Pb = self.pts.get(a), self.pts.get(b)
+                    t = da / (da - db)
+                    out.append(self.pts.add(Pa + t * (Pb - Pa)))
+        return out
+
+    def pair_chains(self, h: int, g: int) -> list[list[int]]:
+        """The segments where facets h and g (other polyhedra, not coplanar) meet, cut: id chains."""
+        key = (min(h, g), max(h, g))
+        r = self._pair.get(key)
+        if r is not None:
+            return r
+        h, g = key
+        d = np.cross(self.N[h], self.N[g])
+        if float(np.linalg.norm(d)) <= 1e-12:
+            self._pair[key] = []
+            return []
+        d = d / np.linalg.norm(d)
+        ids = self._plane_hits(g, self.N[h], self.C[h]) + self._plane_hits(h, self.N[g], self.C[g])
+        if len(ids) < 2:
+            self._pair[key] = []
+            return []
+        ids = sorted(set(ids))
+        s = self.pts.many(ids) @ d
+        order = np.argsort(s, kind="stable")
+        ids = [ids[i] for i in order]
+        P = self.pts.many(ids)
+        chains, cur = [], None
+        for j in range(len(ids) - 1):
+            mid = 0.5 * (P[j] + P[j + 1])
+            if self.inside(h, mid) >= 0 and self.inside(g, mid) >= 0:
+                if cur is None:
+                    cur = [ids[j]]
+                cur.append(ids[j + 1])
+            elif cur is not None:
+                chains.append(cur)
+                cur = None
+        if cur is not None:
+            chains.append(cur)
+        excl = (self.facets[h].poly, self.facets[g].poly)
+        near = self.cand(h)
+        out = []
+        for ch in chains:
+            full = [ch[0]]
+            for a, b in zip(ch[:-1], ch[1:]):
+                full += self._split(a, b, excl, near)[1:]
+            out.append(full)
+        self._pair[key] = out
+        return out
+
+    # -- arrangements
+    def arrangement(self, h: int) -> _Arrangement:
+        arr = self._arr.get(h)
+        if arr is not None:
+            return arr
+        f = self.facets[h]
+        segs: dict = {}
+        inside_dir: set = set()
+        for lp in f.loops:
+            m = len(lp)
+            for j in range(m):
+                ch = self.edge_chain(h, lp[j], lp[(j + 1) % m])
+                for x, y in zip(ch[:-1], ch[1:]):
+                    segs[(min(x, y), max(x, y))] = None
+                    inside_dir.add((x, y))
+        for g in self.cand(h).tolist():
+            if self.POLY[g] == f.poly:
+                continue
+            if self.coplanar(h, g):
+                for lp in self.facets[g].loops:
+                    m = len(lp)
+                    for j in range(m):
+                        ch = self.edge_chain(g, lp[j], lp[(j + 1) % m])
+                        P = self.pts.many(ch)
+                        for i, (x, y) in enumerate(zip(ch[:-1], ch[1:])):
+                            if (min(x, y), max(x, y)) not in segs and self.inside(h, 0.5 * (P[i] + P[i + 1])) >= 0:
+                                segs[(min(x, y), max(x, y))] = None
+            else:
+                for ch in self.pair_chains(h, g):
+                    for x, y in zip(ch[:-1], ch[1:]):
+                        if x != y:
+                            segs[(min(x, y), max(x, y))] = None
+        arr = self._arr[h] = self._faces(f, list(segs), inside_dir)
+        return arr
+
+    def _faces(self, f: _Facet, segs, inside_dir) -> _Arrangement:
+        arr = _Arrangement()
+        vid = sorted({i for s in segs for i in s})
+        P = self.pts.many(vid)
+        xy = {i: (float(p @ f.u), float(p @ f.v)) for i, p in zip(vid, P)}
+        out: dict = {}
+        for a, b in segs:
+            out.setdefault(a, []).append(b)
+            out.setdefault(b, []).append(a)
+        pos: dict = {}
+        for a, nb in out.items():
+            ax, ay = xy[a]
+            nb.sort(key=lambda b: math.atan2(xy[b][1] - ay, xy[b][0] - ax))
+            for j, b in enumerate(nb):
+                pos[(a, b)] = j
+        seen: set = set()
+        cycles = []
+        for a, b in sorted(pos):
+            if (a, b) in seen:
+                continue
+            cyc = []
+            x, y = a, b
+            while (x, y) not in seen:
+                seen.add((x, y))
+                cyc.append(x)
+                nb = out[y]
+                z = nb[(pos[(y, x)] - 1) % len(nb)]
+                x, y = y, z
+            cycles.append(cyc)
+        faces, holes = [], []
+        for cyc in cycles:
+            cyc = _drop_spurs(cyc, arr.spurs)
+            if len(cyc) < 3:
+                continue
+            q = np.array([xy[i] for i in cyc])
+            ar = _area2(q)
+            n = len(cyc)
+            outside = any((cyc[(j + 1) % n], cyc[j]) in inside_dir and (cyc[j], cyc[(j + 1) % n]) not in inside_dir
+                          for j in range(n))
+            if outside:
+                continue
+            if ar > 0:
+                faces.append((ar, cyc, q))
+            elif ar < 0:
+                holes.append((cyc, q))
+        faces.sort(key=lambda t: t[1][0])
+        face_loops = [[cyc] for _, cyc, _ in faces]
+        eps = self.eps
+        for cyc, q in holes:
+            best, best_ar = None, None
+            pt = q[0]
+            for k, (ar, _, fq) in enumerate(faces):
+                if best_ar is not None and ar >= best_ar:
+                    continue
+                if pt[0] < fq[:, 0].min() or pt[0] > fq[:, 0].max() or pt[1] < fq[:, 1].min() or pt[1] > fq[:, 1].max():
+                    continue
+                if _inside2(pt, fq, np.roll(fq, -1, axis=0), 0.1 * eps) == 1:
+                    best, best_ar = k, ar
+            if best is not None:
+                face_loops[best].append(cyc)
+        arr.faces = face_loops
+        for k, loops in enumerate(face_loops):
+            for cyc in loops:
+                n = len(cyc)
+                for j in range(n):
+                    arr.he_face[(cyc[j], cyc[(j + 1) % n])] = k
+        return arr
+
+    # -- classification (for the starts)
+    def interior_point(self, h: int, loops) -> Optional[np.ndarray]:
+        import mapbox_earcut as earcut
+
+        f = self.facets[h]
+        P = self.pts.many([i for lp in loops for i in lp])
+        uv = np.stack([P @ f.u, P @ f.v], axis=1)
+        ends = np.cumsum([len(lp) for lp in loops]).astype(np.uint32)
+        tri = np.asarray(earcut.triangulate_float64(uv, ends), np.int64).reshape(-1, 3)
+        if not len(tri):
+            return None
+        a, b, c = uv[tri[:, 0]], uv[tri[:, 1]], uv[tri[:, 2]]
+        ar = np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+        k = int(np.argmax(ar))
+        if ar[k] <= self.eps ** 2:
+            return None
+        q = (a[k] + b[k] + c[k]) / 3.0
+        return f.c * f.n + q[0] * f.u + q[1] * f.v
+
+    def _in_poly(self, Q: int, p: np.ndarray, nh: np.ndarray) -> str:
+        fs = np.asarray(self.poly_facets[Q], np.int64)
+        d = self.N[fs] @ p - self.C[fs]
+        for k in fs[np.abs(d) <= self.eps].tolist():
+            if self.inside(k, p) >= 0:
+                return "same" if float(self.N[k] @ nh) > 0 else "opp"
+        for r in _RAYS:
+            den = self.N[fs] @ r
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = -d / den
+            hit = (np.abs(den) > 1e-12) & (t > 0)
+            count, clean = 0, True
+            for k, tt in zip(fs[hit].tolist(), t[hit].tolist()):
+                s = self.inside(k, p + tt * r)
+                if s == 0:
+                    clean = False
+                    break
+                count += s > 0
+            if clean:
+                return "in" if count % 2 else "out"
+        raise UnionFailed("a point could not be classified against a polyhedron (every ray grazed an edge)")
+
+    def exterior(self, h: int, loops) -> bool:
+        p = self.interior_point(h, loops)
+        if p is None:
+            return False
+        P = self.facets[h].poly
+        near = np.flatnonzero(np.all(self.PLO <= p, axis=1) & np.all(self.PHI >= p, axis=1))
+        for Q in near.tolist():
+            if Q == P:
+                continue
+            s = self._in_poly(Q, p, self.N[h])
+            if s == "in" or s == "opp" or (s == "same" and Q < P):
+                return False
+        return True
+
+    # -- the walk
+    def walk(self, max_steps: int):
+        visited: set = set()
+        emitted: list = []
+        steps = 0
+        polys_reached: set = set()
+        best_v = []
+        for P, fs in enumerate(self.poly_facets):
+            if not fs:
+                continue
+            v = max(self.pts.xyz[i] for h in fs for lp in self.facets[h].loops for i in lp)
+            best_v.append((v, -P))
+        for _, negP in sorted(best_v, reverse=True):
+            P = -negP
+            if P in polys_reached:
+                continue
+            fs = sorted(self.poly_facets[P], key=lambda h: (-self.N[h, 0], -self.N[h, 2], -self.N[h, 1], h))
+            start = None
+            for h in fs:
+                arr = self.arrangement(h)
+                for fi, loops in enumerate(arr.faces):
+                    if (h, fi) not in visited and self.exterior(h, loops):
+                        start = (h, fi)
+                        break
+                if start is not None:
+                    break
+            if start is None:
+                continue
+            steps = self._walk_from(start, visited, emitted, polys_reached, steps, max_steps)
+        return emitted, steps
+
+    def _walk_from(self, start, visited, emitted, reached, steps, max_steps):
+        stack = []
+
+        def emit(h, fi):
+            visited.add((h, fi))
+            emitted.append((h, fi))
+            reached.add(self.facets[h].poly)
+            loops = self._arr[h].faces[fi]
+            for cyc in reversed(loops):
+                n = len(cyc)
+                for j in range(n - 1, -1, -1):
+                    stack.append((h, cyc[j], cyc[(j + 1) % n]))
+
+        emit(*start)
+        eps = self.eps
+        while stack:
+            steps += 1
+            if steps > max_steps:
+                raise UnionFailed(f"the 3D walk took more than {max_steps} steps (endless loop?)")
+            h, a, b = stack.pop()
+            Pa, Pb = self.pts.get(a), self.pts.get(b)
+            dv = Pb - Pa
+            dn = dv / np.linalg.norm(dv)
+            nh = self.N[h]
+            wF = np.cross(nh, dn)
+            ks = np.concatenate([[h], self.cand(h)])
+            on = (np.abs(self.N[ks] @ Pa - self.C[ks]) <= eps) & (np.abs(self.N[ks] @ Pb - self.C[ks]) <= eps)
+            mid = 0.5 * (Pa + Pb)
+            best = None
+            for k in ks[on].tolist():
+                if k != h and self.inside(k, mid) < 0:
+                    continue
+                arr = self.arrangement(k)
+                nk = self.N[k]
+                for x, y, rev in ((b, a, 0), (a, b, 1)):
+                    fi = arr.he_face.get((x, y))
+                    if fi is None or (k == h and rev == 1 and fi == self._face_of(h, a, b)):
+                        continue
+                    w = np.cross(nk, -dn if rev == 0 else dn)
+                    th = math.atan2(float(w @ nh), float(w @ wF))
+                    if th < 0:
+                        th += _TWO_PI
+                    if th < _ANG or th > _TWO_PI - _ANG:
+                        th = _TWO_PI
+                    key = (th, rev, k)
+                    if best is None or key[0] < best[0][0] - _ANG or (
+                            abs(key[0] - best[0][0]) <= _ANG and key[1:] < best[0][1:]):
+                        best = (key, k, fi)
+            if best is None:
+                raise UnionFailed("the 3D walk found no face across an edge (inconsistent arrangement)")
+            (th, rev, k), k, fi = best
+            if rev:
+                raise UnionFailed("the 3D walk met a face the wrong way round across an edge "
+                                  "(inconsistent arrangement)")
+            if (k, fi) not in visited:
+                emit(k, fi)
+        return steps
+
+    def _face_of(self, h, a, b):
+        return self._arr[h].he_face.get((a, b))
+
+
+def _drop_spurs(cyc: list, spurs: set) -> list:
+    """Remove back-and-forth steps (a -> b -> a) from a cycle (dangling segments)."""
+    changed = True
+    while changed and len(cyc) >= 3:
+        changed = False
+        n = len(cyc)
+        for j in range(n):
+            if cyc[(j + 2) % n] == cyc[j]:
+                a, b = cyc[j], cyc[(j + 1) % n]
+                spurs.add((min(a, b), max(a, b)))
+                k = (j + 1) % n
+                keep = [cyc[i] for i in range(n) if i != k and i != (j + 2) % n]
+                cyc = keep
+                changed = True
+                break
+    return cyc
+
+
+# ---- post-processing ---------------------------------------------------------------------------
+
+class _UF:
+    def __init__(self, n):
+        self.p = list(range(n))
+
+    def find(self, x):
+        p = self.p
+        while p[x] != x:
+            p[x] = p[p[x]]
+            x = p[x]
+        return x
+
+    def union(self, a, b):
+        a, b = self.find(a), self.find(b)
+        if a != b:
+            if a < b:
+                self.p[b] = a
+            else:
+                self.p[a] = b
+
+
+def _pair_uses(faces, normals, X):
+    """Pair the directed edge uses of the faces through the solid.
+
+    faces: list of lists of loops (point ids); normals: (nf,3). Returns (uses, partner, places):
+    uses a list of (face, loop, position, a, b), partner[i] the use paired with use i, places the
+    undirected edges used by more than two faces.
+    """
+    uses = []
+    by_edge: dict = {}
+    for fi, face in enumerate(faces):
+        for li, lp in enumerate(face):
+            n = len(lp)
+            for j in range(n):
+                a, b = lp[j], lp[(j + 1) % n]
+                by_edge.setdefault((min(a, b), max(a, b)), []).append(len(uses))
+                uses.append((fi, li, j, a, b))
+    partner = [-1] * len(uses)
+    places = []
+    for (lo, hi), us in by_edge.items():
+        if len(us) == 2:
+            u1, u2 = us
+            if uses[u1][3] == uses[u2][3]:
+                raise UnionFailed("two faces of the walk run along an edge the same way (internal error)")
+            partner[u1], partner[u2] = u2, u1
+            continue
+        if len(us) % 2:
+            p = X[lo]
+            raise UnionFailed(f"an edge of the walk's boundary at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is used "
+                              f"by {len(us)} faces (not closed)")
+        d = X[hi] - X[lo]
+        d = d / np.linalg.norm(d)
+        ws = []
+        for u in us:
+            sgn = 1.0 if uses[u][3] == lo else -1.0
+            ws.append(np.cross(normals[uses[u][0]], sgn * d))
+        for i, u in enumerate(us):
+            e1, e2 = ws[i], -normals[uses[u][0]]
+            best, bj = None, None
+            for j, v in enumerate(us):
+                if j == i or uses[v][3] == uses[u][3]:
+                    continue
+                th = math.atan2(float(ws[j] @ e2), float(ws[j] @ e1))
+                if th < 0:
+                    th += _TWO_PI
+                if th < _ANG:
+                    th = _TWO_PI
+                if best is None or th < best - _ANG:
+                    best, bj = th, v
+            partner[u] = bj
+        for u in us:
+            if partner[u] is None or partner[partner[u]] != u:
+                raise UnionFailed("faces around a non-manifold edge do not pair up (internal error)")
+        places.append((lo, hi))
+    return uses, partner, places
+
+
+def _chain_loops(edges, xy):
+    """Directed edges (a, b) of one planar face group -> loops, split at pinch vertices.
+
+    xy: id -> (2,) in the face plane; interior on the left of every edge.
+    """
+    out: dict = {}
+    for a, b in edges:
+        out.setdefault(a, []).append(b)
+    used: set = set()
+    loops = []
+    for a0, b0 in edges:
+        if (a0, b0) in used:
+            continue
+        lp = [a0]
+        used.add((a0, b0))
+        prev, cur = a0, b0
+        guard = 0
+        while cur != a0 or len(lp) == 0:
+            lp.append(cur)
+            cand = [t for t in out.get(cur, []) if (cur, t) not in used]
+            if not cand:
+                raise UnionFailed("a merged face does not close (internal error)")
+            if len(cand) > 1:
+                r = xy[prev] - xy[cur]
+                ar = math.atan2(r[1], r[0])
+
+                def cw(t):
+                    q = xy[t] - xy[cur]
+                    x = (ar - math.atan2(q[1], q[0])) % _TWO_PI
+                    return x if x > 1e-12 else _TWO_PI
+                cand.sort(key=cw)
+            nxt = cand[0]
+            used.add((cur, nxt))
+            prev, cur = cur, nxt
+            guard += 1
+            if guard > len(edges) + 1:
+                raise UnionFailed("a merged face loop does not close (internal error)")
+        loops.append(lp)
+    return loops
+
+
+def _finish(W: _Walker, emitted, tol: Tolerances):
+    """Shells from the walked faces (see the module docstring). Returns a GeneralUnion."""
+    eps = W.eps
+    X = np.array(W.pts.xyz, np.float64).reshape(-1, 3)
+    faces = [[list(c) for c in W._arr[h].faces[fi]] for h, fi in emitted]
+    fac = [h for h, _ in emitted]
+    normals = W.N[fac] if fac else np.zeros((0, 3))
+    if not faces:
+        return GeneralUnion([], [], 0.0, 0.0, [], list(W.notes))
+    uses, partner, nm_edges = _pair_uses(faces, normals, X)
+    nf = len(faces)
+    groups = _UF(nf)
+    for u, p in enumerate(partner):
+        fa, fb = uses[u][0], uses[p][0]
+        ha, hb = fac[fa], fac[fb]
+        if fa != fb and (ha == hb or (float(W.N[ha] @ W.N[hb]) > 1 - 1e-12 and abs(W.C[ha] - W.C[hb]) <= eps)):
+            groups.union(fa, fb)
+    # merge coplanar groups: keep the edges whose partner lies in another group
+    members: dict = {}
+    for fi in range(nf):
+        members.setdefault(groups.find(fi), []).append(fi)
+    merged, mnorm, mfac = [], [], []
+    face_uses: dict = {}
+    for u, (fi, li, j, a, b) in enumerate(uses):
+        face_uses.setdefault(fi, []).append(u)
+    for g in sorted(members):
+        fis = members[g]
+        h0 = fac[fis[0]]
+        if len(fis) == 1:
+            merged.append(faces[fis[0]])
+        else:
+            gid = groups.find(fis[0])
+            edges = [(uses[u][3], uses[u][4]) for fi in fis for u in face_uses[fi]
+                     if groups.find(uses[partner[u]][0]) != gid]
+            f = W.facets[h0]
+            ids = {i for e in edges for i in e}
+            xy = {i: np.array([X[i] @ f.u, X[i] @ f.v]) for i in ids}
+            loops = _chain_loops(edges, xy)
+            outs, hls = [], []
+            for lp in loops:
+                ar = _area2(np.array([xy[i] for i in lp]))
+                (outs if ar > 0 else hls).append((ar, lp))
+            if not outs:
+                raise UnionFailed("a merged face has no outer loop (internal error)")
+            if len(outs) == 1:
+                merged.append([outs[0][1]] + [lp for _, lp in hls])
+            else:
+                fl = [[lp] for _, lp in outs]
+                for _, hl in hls:
+                    pt = xy[hl[0]]
+                    best = None
+                    for k, (ar, lp) in enumerate(outs):
+                        q = np.array([xy[i] for i in lp])
+                        if _inside2(pt, q, np.roll(q, -1, axis=0), 0.1 * eps) == 1 and (best is None or ar < outs[best][0]):
+                            best = k
+                    fl[best if best is not None else 0].append(hl)
+                for x in fl:
+                    merged.append(x)
+                    mnorm.append(W.N[h0])
+                    mfac.append(fis[0])
+                continue
+        mnorm.append(W.N[h0])
+        mfac.append(fis[0])
+    # vertices where the surface goes straight on
+    merged = _drop_straight(merged, X, eps)
+    mnorm = np.array(mnorm).reshape(-1, 3)
+    uses, partner, _ = _pair_uses(merged, mnorm, X)
+    nm = len(merged)
+    sh = _UF(nm)
+    for u, p in enumerate(partner):
+        sh.union(uses[u][0], uses[p][0])
+    # corners: the corner starting use u shares its point with the corner after u's partner
+    lstart: dict = {}
+    for u, (fi, li, j, a, b) in enumerate(uses):
+        if j == 0:
+            lstart[(fi, li)] = u
+    nxt = [0] * len(uses)
+    for u, (fi, li, j, a, b) in enumerate(uses):
+        s = lstart[(fi, li)]
+        n = len(merged[fi][li])
+        nxt[u] = s + (j + 1) % n
+    corners = _UF(len(uses))
+    for u in range(len(uses)):
+        corners.union(u, nxt[partner[u]])
+    by_shell: dict = {}
+    for fi in range(nm):
+        by_shell.setdefault(sh.find(fi), []).append(fi)
+    # non-manifold places
+    fans: dict = {}
+    for u, (fi, li, j, a, b) in enumerate(uses):
+        fans.setdefault(a, set()).add(corners.find(u))
+    nm_pts = {i for e in nm_edges for i in e}
+    places = [("edge", X[a].tolist(), X[b].tolist()) for a, b in sorted(nm_edges)]
+    places += [("vertex", X[v].tolist()) for v in sorted(fans) if len(fans[v]) > 1 and v not in nm_pts]
+    labels_of_face = [W.facets[fac[mfac[fi]]].poly for fi in range(nm)]
+    polyhedra, labels, vols, areas, outlines, voids = [], [], [], [], [], []
+    use_at: dict = {(fi, li, j): u for u, (fi, li, j, a, b) in enumerate(uses)}
+    for s in sorted(by_shell, key=lambda s: by_shell[s][0]):
+        fis = by_shell[s]
+        newid: dict = {}
+        verts = []
+        sfaces = []
+        for fi in fis:
+            fl = []
+            for li, lp in enumerate(merged[fi]):
+                q = []
+                for j, a in enumerate(lp):
+                    c = corners.find(use_at[(fi, li, j)])
+                    k = newid.get(c)
+                    if k is None:
+                        k = newid[c] = len(verts)
+                        verts.append(X[a])
+                    q.append(k)
+                fl.append(np.asarray(q, np.int64))
+            sfaces.append(fl)
+        V = np.array(verts, np.float64).reshape(-1, 3)
+        vol, area = 0.0, 0.0
+        for fl in sfaces:
+            nv = np.zeros(3)
+            for lp in fl:
+                p = V[lp]
+                cr = np.cross(p, np.roll(p, -1, axis=0))
+                vol += float(np.einsum("j,ij->", p[0], cr)) / 6.0
+                nv += cr.sum(axis=0)
+            area += 0.5 * float(np.linalg.norm(nv))
+        if vol <= 0:
+            voids.append(-vol)
+            continue
+        polyhedra.append(Polyhedron(vertices=V, faces=sfaces))
+        labels.append(sorted({labels_of_face[fi] for fi in fis}))
+        vols.append(vol)
+        areas.append(area)
+        for fi, fl in zip(fis, sfaces):
+            n = mnorm[fi]
+            if n[2] < -1 + 1e-12 and np.all(np.abs(V[np.concatenate(fl), 2]) <= eps):
+                outlines += [V[lp[::-1]] for lp in fl]
+    notes = list(W.notes)
+    for v in voids:
+        notes.append(f"a shell of volume {-v:.6g} m^3 was left out (inside out: internal error or void)")
+    for pl in places:
+        if pl[0] == "edge":
+            notes.append("non-manifold edge (parts touch along an edge) from ({:.3f}, {:.3f}, {:.3f}) to "
+                         "({:.3f}, {:.3f}, {:.3f}) m: kept as separate shells".format(*pl[1], *pl[2]))
+        else:
+            notes.append("non-manifold vertex (parts touch at a point) at ({:.3f}, {:.3f}, {:.3f}) m: "
+                         "kept as separate shells".format(*pl[1]))
+    return GeneralUnion(polyhedra, labels, float(sum(vols)), float(sum(areas)), outlines, notes, places,
+                        vols, areas)
+
+
+def _drop_straight(faces, X, eps):
+    """Remove points with exactly two neighbours in line with them (the surface goes straight on)."""
+    nb: dict = {}
+    for face in faces:
+        for lp in face:
+            n = len(lp)
+            for j in range(n):
+                a, b = lp[j], lp[(j + 1) % n]
+                nb.setdefault(a, set()).add(b)
+                nb.setdefault(b, set()).add(a)
+    drop = set()
+    for v, s in nb.items():
+        if len(s) != 2:
+            continue
+        p, q = sorted(s)
+        u, w = X[v] - X[p], X[q] - X[v]
+        L = float(np.linalg.norm(X[q] - X[p]))
+        if float(u @ w) > 0 and float(np.linalg.norm(np.cross(u, w))) <= eps * L * 1e-3:
+            drop.add(v)
+    if not drop:
+        return faces
+    out = []
+    for face in faces:
+        nf = []
+        for lp in face:
+            q = [i for i in lp if i not in drop]
+            if len(q) < 3:
+                raise UnionFailed("a face collapsed while removing straight vertices (internal error)")
+            nf.append(q)
+        out.append(nf)
+    return out
+
+
+# ---- bridges -----------------------------------------------------------------------------------
+
+def _box(lo, hi) -> Polyhedron:
+    x0, y0, z0 = lo
+    x1, y1, z1 = hi
+    V = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
+                  [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], np.float64)
+    F = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]
+    return Polyhedron(V, [[np.array(f, np.int64)] for f in F])
+
+
+def _bridges(places, step: float) -> list[Polyhedron]:
+    out = []
+    for pl in places:
+        if pl[0] == "vertex":
+            p = np.asarray(pl[1])
+            out.append(_box(p - step, p + step))
+            continue
+        a, b = np.asarray(pl[1]), np.asarray(pl[2])
+        d = np.abs(b - a)
+        if np.count_nonzero(d > 0.5 * step) != 1:
+            raise UnionFailed("non_manifold = 'bridge': the parts touch along a sloped edge from "
+                              "({:.3f}, {:.3f}, {:.3f}) to ({:.3f}, {:.3f}, {:.3f}) m; a bridge across it would not "
+                              "lie on the grid (use 'separate')".format(*a, *b))
+        out.append(_box(np.minimum(a, b) - step, np.maximum(a, b) + step))
+    return out
+
+
+# ---- API ---------------------------------------------------------------------------------------
+
+def unite_polyhedra_detail(polys: list[Polyhedron], tol: Tolerances, non_manifold: str = "separate",
+                           max_steps: Optional[int] = None) -> GeneralUnion:
+    """The boundary of the union of closed planar-faced polyhedra, with volume, area, notes, places.
+
+    polys: closed outward polyhedra (vertices (n,3) metres, faces as loops; see Polyhedron).
+    Raises UnionFailed (bad input named by index, an endless walk, an inconsistency).
+    """
+    if non_manifold not in NON_MANIFOLD:
+        raise UnionFailed(f"non_manifold = {non_manifold!r}: allowed {NON_MANIFOLD}")
+    res = _unite(polys, tol, max_steps)
+    if non_manifold == "bridge" and res.places:
+        extra = _bridges(res.places, tol.precision)
+        res2 = _unite(list(polys) + extra, tol, max_steps)
+        if res2.places:
+            raise UnionFailed(f"non_manifold = 'bridge': {len(res2.places)} contact(s) remain after bridging")
+        n_in = len(polys)
+        res2.shell_labels = [[k for k in lab if k < n_in] for lab in res2.shell_labels]
+        res2.notes = [n.replace("non-manifold", "bridged non-manifold").replace(
+            "kept as separate shells", f"closed by a bridge {tol.precision} m wide") for n in res.notes
+            if "non-manifold" in n] + [n for n in res2.notes if "polyhedron " not in n or int(
+                n.split()[1].rstrip(",")) < n_in]
+        return res2
+    return res
+
+
+def _unite(polys, tol, max_steps) -> GeneralUnion:
+    W = _Walker(list(polys), tol)
+    if max_steps is None:
+        n_edges = sum(len(lp) for f in W.facets for lp in f.loops)
+        max_steps = 200 * n_edges + 10000
+    emitted, steps = W.walk(max_steps)
+    res = _finish(W, emitted, tol)
+    res.steps = steps
+    return res
+
+
+def unite_polyhedra(polys: list[Polyhedron], tol: Tolerances, non_manifold: str = "separate",
+                    max_steps: Optional[int] = None) -> list[Polyhedron]:
+    """Closed, outward, 2-manifold shells of the external boundary of the union of ``polys``.
+
+    Coplanar adjacent faces are merged into one planar face (with holes where needed); enclosed
+    voids are left out. non_manifold: "separate" (parts touching only along an edge or at a
+    vertex stay separate shells) or "bridge" (each axis-aligned contact closed by a box one grid
+    step wide). max_steps bounds the walk (default 200 x the input edges + 10,000). Raises
+    UnionFailed. See :func:`unite_polyhedra_detail` for volume, area and the notes.
+    """
+    return unite_polyhedra_detail(polys, tol, non_manifold, max_steps).polyhedra
+
+
+def as_grid_prism(poly: Polyhedron, tol: Tolerances):
+    """The polyhedron as a walk3d GridPrism when it is a vertical prism (one floor, one roof, walls), else None."""
+    from .walk2d import to_grid
+    from .walk3d import GridPrism
+
+    V = np.asarray(poly.vertices, np.float64).reshape(-1, 3)
+    if not len(V):
+        return None
+    z = np.unique(V[:, 2])
+    if len(z) != 2:
+        return None
+    z0, z1 = float(z[0]), float(z[1])
+    tops, bottoms, walls = [], [], 0
+    for face in poly.faces:
+        idx = np.concatenate([np.asarray(lp, np.int64) for lp in face])
+        zz = V[idx, 2]
+        if np.all(zz == z1):
+            tops.append(face)
+        elif np.all(zz == z0):
+            bottoms.append(face)
+        elif len(face) == 1 and len(face[0]) == 4:
+            q = V[np.asarray(face[0], np.int64)]
+            lo, hi = q[q[:, 2] == z0], q[q[:, 2] == z1]
+            if len(lo) != 2 or len(hi) != 2:
+                return None
+            if {tuple(r) for r in lo[:, :2]} != {tuple(r) for r in hi[:, :2]}:
+                return None
+            walls += 1
+        else:
+            return None
+    if len(tops) != 1 or len(bottoms) != 1:
+        return None
+    top, bot = tops[0], bottoms[0]
+    if walls != sum(len(lp) for lp in top):
+        return None
+    key = lambda face: sorted(tuple(sorted(map(tuple, V[np.asarray(lp, np.int64), :2]))) for lp in face)  # noqa: E731
+    if key(top) != key(bot):
+        return None
+    rings = []
+    for lp in top:
+        g = to_grid(V[np.asarray(lp, np.int64), :2], tol)
+        rings.append(g)
+    from ..geometry import ring_area
+
+    if ring_area(rings[0].astype(float)) <= 0:
+        return None
+    return GridPrism(rings, z0, z1)
