@@ -6,11 +6,25 @@ caller. The parent side is :mod:`cityseam.volume_mesh`.
 :func:`mesh_job`
     in:  vertices (n,3) float64 m, faces (m,3) int64 (outward from the fluid), patch (m,) int64;
          params: patch_names, sizes {patch name: h (m)}, max_size, grading, optimize_steps,
-         threads, boundary_layers, first_layer, layer_growth, layer_patches.
+         threads, boundary_layers, first_layer (m), layer_growth, layer_patches; optional
+         layer_smooth_patches (default ["terrain"]), layer_feature_angle (deg, 30), limit_growth (True).
     out: points (p,3) float64, tets (k,4) int64 positive volume, bfaces (b,3) int64,
-         bpatch (b,) int64 into info["patch_names"]; info: timings, counts, Netgen log notes.
+         bpatch (b,) int64 into info["patch_names"], prisms (q,6) int64 (the layer prisms, bottom
+         0-1-2 counter-clockwise seen from the top 3-4-5; their tets are the last 3q rows of tets);
+         info: timings, counts, notes, "layers" (see :func:`check_layers`).
 :func:`save_vol_job`
     in: points, tets, bfaces, bpatch; params: patch_names, path. Writes a Netgen .vol file.
+
+Boundary layers (``boundary_layers`` = N > 0): N prism layers of heights first_layer * growth**i
+grow from the ``layer_patches`` into the fluid, through Netgen's ``BoundaryLayerParameters``
+before the tets are made. Netgen closes the layers against the neighbouring faces (the side
+walls: their triangles are lifted onto the top layer and each layer gets a quad there) only
+along its *edges*; a bare triangle mesh has none, which is why Netgen left open quads before. So
+:func:`face_groups` cuts the surface into Netgen faces (building walls and roofs apart at sharp
+edges, the terrain one face) and :func:`feature_chains` gives Netgen the edges between them as
+segments (open chains, edge numbers 1..). The prisms are split into 3 tets each
+(:func:`split_prisms`, conforming across shared quads; the side quads are split the same way) since
+the exporters write tetrahedra; ``prisms`` is returned too for a writer that can keep them.
 """
 from __future__ import annotations
 
@@ -41,6 +55,18 @@ def split_prisms(prisms: np.ndarray) -> np.ndarray:
     return tets.reshape(-1, 4)
 
 
+def orient_prisms(points: np.ndarray, prisms: np.ndarray) -> np.ndarray:
+    """Prisms (k,6) reordered so that the bottom triangle 0-1-2 turns counter-clockwise seen from the top 3-4-5."""
+    p = np.asarray(prisms, np.int64).copy()
+    if len(p) == 0:
+        return p.reshape(0, 6)
+    a, b, c = (points[p[:, i]] for i in range(3))
+    up = points[p[:, 3:]].mean(axis=1) - (a + b + c) / 3.0
+    neg = np.einsum("ij,ij->i", np.cross(b - a, c - a), up) < 0
+    p[neg] = p[neg][:, [0, 2, 1, 3, 5, 4]]
+    return p
+
+
 def _volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     a, b, c, d = (points[tets[:, i]] for i in range(4))
     return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
@@ -55,18 +81,112 @@ def orient_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return t
 
 
-def _build(vertices, faces, patch, names):
-    """A Netgen surface mesh, one face descriptor (bc name) per patch; returns (mesh, point ids)."""
-    from netgen.meshing import Element2D, FaceDescriptor, Mesh, MeshPoint, Pnt
+def _edge_pairs(faces: np.ndarray):
+    """The interior edges of a closed triangle surface: (edges (e,2) sorted, tri_a (e,), tri_b (e,))."""
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    t = np.tile(np.arange(len(faces), dtype=np.int64), 3)
+    order = np.lexsort((e[:, 1], e[:, 0]))
+    e, t = e[order], t[order]
+    same = np.all(e[1:] == e[:-1], axis=1)
+    return e[:-1][same], t[:-1][same], t[1:][same]
 
+
+def face_groups(vertices: np.ndarray, faces: np.ndarray, patch: np.ndarray, split: set,
+                feature_angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Netgen face descriptors for a patched surface: (fd (m,) int64 per triangle, fd_patch (f,) int64).
+
+    A patch in ``split`` (indices) is cut along its sharp edges (normals more than ``feature_angle``
+    degrees apart) into one face descriptor per smooth piece, as a CAD model would have one face per
+    building wall and roof: the boundary-layer growth vector at a corner then combines the normals
+    of the faces that meet there (an offset of the full layer height from each face) instead of one
+    averaged normal. Other patches stay one face descriptor each.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = np.asarray(faces, np.int64)
+    patch = np.asarray(patch, np.int64)
+    n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    _, a, b = _edge_pairs(faces)
+    smooth = np.einsum("ij,ij->i", n[a], n[b]) > np.cos(np.radians(feature_angle))
+    keep = (patch[a] == patch[b]) & (smooth | ~np.isin(patch[a], sorted(split)))
+    g = coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(len(faces), len(faces)))
+    _, comp = connected_components(g, directed=False)
+    # one face descriptor per (patch, piece); unsplit patches are one piece whatever their shape
+    piece = np.where(np.isin(patch, sorted(split)), comp, -1)
+    keys, fd = np.unique(np.column_stack([patch, piece]), axis=0, return_inverse=True)
+    return fd.reshape(-1).astype(np.int64), keys[:, 0].astype(np.int64)
+
+
+def feature_chains(faces: np.ndarray, fd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The edges between face descriptors as Netgen edges: (segments (s,2) int64, edge number (s,) 1-based).
+
+    Each edge number is an open chain of segments between two corners (vertices where other than
+    two such edges meet); a closed loop is cut in two, since Netgen's boundary layer walks every
+    edge from an end point.
+    """
+    e, a, b = _edge_pairs(np.asarray(faces, np.int64))
+    seg = e[fd[a] != fd[b]]
+    if len(seg) == 0:
+        return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
+    nv = int(seg.max()) + 1
+    deg = np.bincount(seg.ravel(), minlength=nv)
+    inc = np.argsort(seg.ravel(), kind="stable") // 2  # segments incident to each vertex, grouped
+    start = np.concatenate([[0], np.cumsum(deg)])
+    used = np.zeros(len(seg), bool)
+    chains = []
+
+    def walk(v, s):
+        chain = [s]
+        used[s] = True
+        v = int(seg[s, 0] + seg[s, 1] - v)
+        while deg[v] == 2:
+            nxt = [int(j) for j in inc[start[v]:start[v + 1]] if not used[j]]
+            if not nxt:
+                break
+            used[nxt[0]] = True
+            chain.append(nxt[0])
+            v = int(seg[nxt[0], 0] + seg[nxt[0], 1] - v)
+        return chain, v
+
+    corners = np.where((deg != 2) & (deg > 0))[0]
+    firsts = [(int(v), int(s)) for v in corners for s in inc[start[v]:start[v + 1]]]
+    for v, s in firsts + [(int(seg[s, 0]), s) for s in range(len(seg))]:
+        if used[s]:
+            continue
+        chain, end = walk(v, s)
+        if end == v:  # closed loop: two open chains
+            chains += [chain[:len(chain) // 2], chain[len(chain) // 2:]]
+        else:
+            chains.append(chain)
+    order = np.concatenate([np.asarray(c, np.int64) for c in chains])
+    edgenr = np.repeat(np.arange(1, len(chains) + 1, dtype=np.int64), [len(c) for c in chains])
+    return seg[order], edgenr
+
+
+def _build(vertices, faces, patch, names, fd=None, fd_patch=None, segments=None):
+    """A Netgen surface mesh with bc names; returns (mesh, point ids).
+
+    One face descriptor per patch, or per group when ``fd`` (m,) / ``fd_patch`` (f,) are given (see
+    :func:`face_groups`); ``segments`` = (segments (s,2), edge numbers (s,)) adds Netgen's edges.
+    """
+    from netgen.meshing import Element1D, Element2D, FaceDescriptor, Mesh, MeshPoint, Pnt
+
+    if fd is None:
+        fd, fd_patch = np.asarray(patch, np.int64), np.arange(len(names))
     mesh = Mesh(dim=3)
     pids = [mesh.Add(MeshPoint(Pnt(float(x), float(y), float(z)))) for x, y, z in vertices]
     fds = []
-    for k, name in enumerate(names):
+    for k, pk in enumerate(fd_patch):
         fds.append(mesh.Add(FaceDescriptor(surfnr=k + 1, domin=1, domout=0, bc=k + 1)))
-        mesh.SetBCName(k, name)
-    for tri, k in zip(faces, patch):
+        mesh.SetBCName(k, names[int(pk)])
+    for tri, k in zip(faces, fd):
         mesh.Add(Element2D(fds[int(k)], [pids[int(i)] for i in tri]))
+    if segments is not None:
+        # Element1D's index is what Netgen keeps as the edge number
+        for (i, j), k in zip(*segments):
+            mesh.Add(Element1D([pids[int(i)], pids[int(j)]], index=int(k), edgenr=int(k)))
     return mesh, pids
 
 
@@ -87,13 +207,19 @@ def _extract(mesh, names):
     # Netgen's tets are negatively oriented in our convention: swap two nodes of all of them (one
     # rule for all, so that an inverted element stays visible as a negative volume)
     tets = tets[:, [0, 2, 1, 3]]
-    prisms = nodes[npv == 6][:, :6]
+    prisms = orient_prisms(pts, nodes[npv == 6][:, :6])
     tets = np.vstack([tets, orient_tets(pts, split_prisms(prisms))])
     els2 = mesh.Elements2D()
     s = els2.NumPy()
     snodes = np.array(s["nodes"], dtype=np.int64, copy=True) - 1
     sidx = np.array(s["index"], dtype=np.int64, copy=True)  # face descriptor number (1-based)
     del s, els2
+    # faces between two volume domains (the boundary layers' top faces, "mapped_<patch>") are interior
+    inner = {int(f) for f in np.unique(sidx)
+             if mesh.FaceDescriptor(int(f)).domin > 0 and mesh.FaceDescriptor(int(f)).domout > 0}
+    if inner:
+        outer = ~np.isin(sidx, sorted(inner))
+        snodes, sidx = snodes[outer], sidx[outer]
     out_names = list(names)
     fd_patch = {}
     for fdn in np.unique(sidx):
@@ -114,7 +240,73 @@ def _extract(mesh, names):
         bpatch = np.concatenate([bpatch[sn == 3], qp, qp])
     else:
         snodes = snodes[:, :3]
-    return pts, tets, snodes, bpatch, out_names, kinds
+    return pts, tets, snodes, bpatch, out_names, kinds, prisms
+
+
+def boundary_of(tets: np.ndarray) -> np.ndarray:
+    """The faces (b,3) used by exactly one of the tets (k,4), each sorted ascending (rows sorted)."""
+    f = np.sort(np.asarray(tets, np.int64)[:, [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]]].reshape(-1, 3), axis=1)
+    u, c = np.unique(f, axis=0, return_counts=True)
+    return u[c == 1]
+
+
+def _rows_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a),) bool: whether each row of int array a (n,k) is a row of b (m,k)."""
+    a = np.ascontiguousarray(a, np.int64)
+    b = np.ascontiguousarray(b, np.int64)
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros(len(a), bool)
+    dt = np.dtype((np.void, a.dtype.itemsize * a.shape[1]))
+    return np.isin(a.view(dt).ravel(), b.view(dt).ravel())
+
+
+def check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, want) -> dict:
+    """Check a mesh with boundary layers; returns the first-layer heights, raises RuntimeError on a defect.
+
+    pts (p,3) m, tets (k,4) positive (prisms already split), bfaces (b,3) with bpatch (b,) into
+    out_names, prisms (q,6) as Netgen made them, want = the domain volume (m^3). Checked: the tets
+    fill the domain, the faces used by one tet only are exactly the boundary faces (closed, nothing
+    left open where the layers meet the side walls), every boundary face carries one of ``names``.
+    The first-layer height is the wall-normal distance from each wall vertex to its first layer point.
+    """
+    vol = _volumes(pts, tets)
+    filled = float(vol.sum())
+    if filled < want * (1 - 1e-6) or filled > want * (1 + 1e-6):
+        raise RuntimeError(f"Netgen boundary layers failed: the layers were made ({len(prisms)} prisms) but "
+                           f"the mesh fills {filled:.6g} of {want:.6g} m^3 (Netgen did not close the layers "
+                           "where they meet the side walls). Set [mesh] boundary_layers = 0")
+    extra = [n for n in out_names if n not in names]
+    if extra:
+        raise RuntimeError(f"Netgen boundary layers left boundary faces without a patch of ours: {extra}")
+    outer = boundary_of(tets)
+    bsorted = np.unique(np.sort(bfaces, axis=1), axis=0)
+    if len(outer) != len(bfaces) or len(bsorted) != len(bfaces) or not np.array_equal(outer, bsorted):
+        raise RuntimeError(f"Netgen boundary layers: the mesh's outer faces ({len(outer)}) are not its boundary "
+                           f"faces ({len(bfaces)}): the boundary is open or doubled where the layers end")
+    # first-layer prisms: bottom triangle (0-2) or top (3-5) on a layer wall
+    walls = np.sort(bfaces[np.isin(bpatch, [out_names.index(n) for n in bl_names])], axis=1)
+    heights = []
+    for lo, hi in ((slice(0, 3), slice(3, 6)), (slice(3, 6), slice(0, 3))):
+        on = _rows_in(np.sort(prisms[:, lo], axis=1), walls)
+        if not on.any():
+            continue
+        b, t = pts[prisms[on][:, lo]], pts[prisms[on][:, hi]]
+        n = np.cross(b[:, 1] - b[:, 0], b[:, 2] - b[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        heights.append(np.abs(np.einsum("ijk,ik->ij", t - b, n)).ravel())
+    h = np.concatenate(heights) if heights else np.zeros(0)
+    if len(h) == 0:
+        raise RuntimeError("Netgen boundary layers: no prism stands on a layer wall")
+    from .volume_mesh import tet_dihedrals
+
+    core = tets[:len(tets) - 3 * len(prisms)]
+    b, t = pts[prisms[:, :3]], pts[prisms[:, 3:]]
+    base = np.linalg.norm(b - b[:, [1, 2, 0]], axis=2).max(axis=1)
+    rise = np.linalg.norm(t - b, axis=2).min(axis=1)
+    return {"prisms": int(len(prisms)), "first_layer_prisms": int(len(h) // 3), "core_tets": int(len(core)),
+            "first_height_m": {"min": float(h.min()), "median": float(np.median(h)), "max": float(h.max())},
+            "core_min_dihedral_deg": float(tet_dihedrals(pts, core).min()) if len(core) else None,
+            "prism_max_aspect": float((base / np.maximum(rise, 1e-300)).max())}
 
 
 def mesh_job(arrays: dict, params: dict) -> dict:
@@ -129,8 +321,21 @@ def mesh_job(arrays: dict, params: dict) -> dict:
     F = np.asarray(arrays["faces"], np.int64)
     P = np.asarray(arrays["patch"], np.int64)
     names = list(params["patch_names"])
+    layers = int(params.get("boundary_layers", 0))
+    wall_set = set(params.get("layer_patches", [])) if layers > 0 else set()
+    bl_names = [n for n in names if n in wall_set]
     report_progress(0.02, f"Netgen: building the surface ({len(F)} triangles)")
-    mesh, _ = _build(V, F, P, names)
+    if bl_names:
+        # the layers need Netgen's edges: where a layer patch meets a side wall its growth vector is
+        # projected onto the side and the side gets the layers' quads; building walls and roofs
+        # are separate faces so that corners get the full layer height from each face
+        smooth = set(params.get("layer_smooth_patches", ["terrain"]))
+        split = {k for k, n in enumerate(names) if n in wall_set and n not in smooth}
+        fd, fd_patch = face_groups(V, F, P, split, float(params.get("layer_feature_angle", 30.0)))
+        segments = feature_chains(F, fd)
+        mesh, _ = _build(V, F, P, names, fd, fd_patch, segments)
+    else:
+        mesh, _ = _build(V, F, P, names)
     mesh.SetMaterial(1, "fluid")
     t_build = time.perf_counter() - t0
 
@@ -151,20 +356,22 @@ def mesh_job(arrays: dict, params: dict) -> dict:
         mesh.RestrictLocalH(nm.Pnt(float(x), float(y), float(z)), float(hv[i]))
     report_progress(0.1, f"Netgen: size field set ({len(restricted)} points), meshing the volume")
     t1 = time.perf_counter()
-    layers = int(params.get("boundary_layers", 0))
     notes = []
     kwargs = {}
-    if layers > 0:
+    thick = []
+    if bl_names:
         first = float(params["first_layer"])
         growth = float(params.get("layer_growth", 1.2))
         thick = [first * growth ** i for i in range(layers)]
-        bl_names = [n for n in names if n in set(params.get("layer_patches", []))]
-        side = [n for n in names if n not in bl_names]
-        blp = nm.BoundaryLayerParameters(boundary="|".join(re.escape(n) for n in bl_names), thickness=thick,
-                                         new_material=params.get("layer_material") or None,
-                                         project_boundaries=("|".join(re.escape(n) for n in side) or None) if params.get("layer_project", False) else None)
+        side = [n for n in names if n not in wall_set]
+        blp = nm.BoundaryLayerParameters(
+            boundary="|".join(re.escape(n) for n in bl_names), thickness=thick,
+            new_material=params.get("layer_material", "fluid_layer"), domain="fluid", outside=False,
+            project_boundaries="|".join(re.escape(n) for n in side) or None,
+            grow_edges=True, limit_growth_vectors=bool(params.get("limit_growth", True)))
         kwargs["boundary_layers"] = [blp]
-        notes.append(f"{layers} boundary layers ({sum(thick):.3f} m) on {bl_names}")
+        notes.append(f"{layers} boundary layers ({sum(thick):.3f} m: {', '.join(f'{h:.4g}' for h in thick)}) "
+                     f"on {bl_names}; {len(fd_patch)} Netgen faces, {len(segments[0])} edge segments")
     mp = nm.MeshingParameters(maxh=maxh, grading=grading, optsteps3d=int(params["optimize_steps"]), **kwargs)
     try:
         with pyngcore.TaskManager():
@@ -177,28 +384,27 @@ def mesh_job(arrays: dict, params: dict) -> dict:
         raise RuntimeError("Netgen produced no volume elements (is the surface closed and outward oriented?)")
     report_progress(0.9, f"Netgen: {mesh.ne} volume elements")
     report_progress(0.95, "Netgen: reading the mesh back")
-    pts, tets, bfaces, bpatch, out_names, kinds = _extract(mesh, names)
+    pts, tets, bfaces, bpatch, out_names, kinds, prisms = _extract(mesh, names)
     vol = _volumes(pts, tets)
     if len(vol) and vol.min() <= 1e-9 * np.abs(vol).max():
         # without optimisation Netgen's Delaunay can leave flat slivers: one optimisation pass removes them
         flat = int((vol <= 1e-9 * np.abs(vol).max()).sum())
         with pyngcore.TaskManager():
             mesh.OptimizeVolumeMesh(nm.MeshingParameters(maxh=maxh, grading=grading, optsteps3d=1))
-        pts, tets, bfaces, bpatch, out_names, kinds = _extract(mesh, names)
+        pts, tets, bfaces, bpatch, out_names, kinds, prisms = _extract(mesh, names)
         notes.append(f"{flat} flat tetrahedra removed by one extra optimisation pass")
-    if layers > 0:
-        a, b, c, d = (pts[tets[:, i]] for i in range(4))
-        filled = float(np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a).sum() / 6.0)
-        a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-        want = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
-        if filled < want * (1 - 1e-6):
-            raise RuntimeError(f"Netgen boundary layers failed: the layers were made ({kinds.get(6, 0)} prisms) but "
-                               f"the rest of the domain was not meshed ({filled:.0f} of {want:.0f} m^3); Netgen "
-                               "6.2 cannot close the layers where they meet the side walls. "
-                               "Set [mesh] boundary_layers = 0")
+    layer_info = {}
+    if bl_names:
+        want = float(np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6.0)
+        layer_info = check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, want)
+        layer_info.update(count=layers, heights_m=thick, total_m=float(sum(thick)),
+                          faces=int(len(fd_patch)), edge_segments=int(len(segments[0])))
+        hf = layer_info["first_height_m"]
+        notes.append(f"{kinds.get(6, 0)} prisms in the layers, split into {3 * kinds.get(6, 0)} tetrahedra; first layer "
+                     f"{hf['min']:.4g}..{hf['max']:.4g} m (median {hf['median']:.4g}) from the wall")
     return {
-        "points": pts, "tets": tets, "bfaces": bfaces, "bpatch": bpatch,
-        "info": {"patch_names": out_names, "element_kinds": kinds, "notes": notes,
+        "points": pts, "tets": tets, "bfaces": bfaces, "bpatch": bpatch, "prisms": prisms,
+        "info": {"patch_names": out_names, "element_kinds": kinds, "notes": notes, "layers": layer_info,
                  "seconds": {"build": t_build, "volume": t_volume,
                              "total": time.perf_counter() - t0}},
     }
