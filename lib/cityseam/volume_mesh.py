@@ -1,12 +1,17 @@
-"""The tetrahedral volume mesh of the closed CFD domain (parent side; Netgen runs in a child process).
+"""The tetrahedral volume mesh of the closed CFD domain (parent side; the mesher runs in a child process).
 
 Stage: ... -> domain -> **volume mesh** -> export.
 
-The closed boundary (see :func:`cityseam.domain.close_domain`) is handed to Netgen unchanged:
-its triangles become the mesh's boundary faces, one Netgen face descriptor (with its bc name)
-per patch. The size field is Netgen's local mesh size computed from the surface triangles with
-the bounded growth ``grading``, restricted to ``building_size`` at building vertices and
-``terrain_size`` at terrain vertices, and bounded by ``max_size``.
+Two engines behind one interface, chosen by ``[mesh] engine``: "netgen" (:mod:`cityseam.netgen_job`)
+and "gmsh", Gmsh's HXT (:mod:`cityseam.gmsh_job`). Each runs in its own child process, so that a
+mesher crash (or Netgen's OpenCASCADE, or Gmsh's global state) never reaches FreeCAD or the CLI.
+
+The closed boundary (see :func:`cityseam.domain.close_domain`) is handed to the engine unchanged:
+its triangles become the mesh's boundary faces, one Netgen face descriptor (with its bc name) or
+one Gmsh discrete surface per patch. The size field grows from the surface triangles with the
+bounded growth ``grading``, limited to ``building_size`` near buildings and ``terrain_size`` near
+the terrain, and bounded by ``max_size`` (Netgen: its local mesh size restricted at the building
+and terrain vertices; Gmsh: a background field h + grading * distance to those patches).
 """
 from __future__ import annotations
 
@@ -26,6 +31,10 @@ from .model import CancelToken, CitySeamError, Surface, no_progress
 TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 _EDGE_PAIRS = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
 HIST_BINS = [0, 5, 10, 15, 20, 30, 40, 50, 60, 70.6]
+ENGINES = ("netgen", "gmsh")
+# Gmsh quality settings, as measured on OKC (bench/README.md): HXT's optimisation threshold, Gmsh's
+# Relocate3D pass, and the sliver repair below this dihedral angle (deg)
+GMSH_QUALITY = {"optimize_threshold": 0.3, "relocate": True, "repair_below": 10.0}
 
 
 @dataclass
@@ -59,6 +68,7 @@ class VolumeMesh:
             "patch_types": dict(self.patch_types),
             "volume_m3": float(self.volumes().sum()),
             "quality": q,
+            **({"engine": self.info["engine"]} if "engine" in self.info else {}),
             **({"netgen": self.info} if self.info else {}),
         }
 
@@ -130,13 +140,16 @@ def mesh_volume(closed: Surface, cfg_mesh: dict, workdir: Optional[str] = None, 
                 source: str = "[mesh]") -> VolumeMesh:
     """Tetrahedralise the fluid inside a closed, outward-oriented boundary (cfg_mesh = the [mesh] section).
 
-    Runs Netgen in a child process (``workdir`` holds its exchange files; a temporary folder if
-    None). Raises CitySeamError when the boundary is not closed or Netgen fails, Cancelled on cancel.
+    Runs the ``engine`` ("netgen" or "gmsh") in a child process (``workdir`` holds its exchange
+    files; a temporary folder if None). Raises CitySeamError when the boundary is not closed or the
+    mesher fails, Cancelled on cancel.
     """
     engine = cfg_mesh.get("engine", "netgen")
-    if engine != "netgen":
-        raise CitySeamError(f"{source} engine = {engine!r}: allowed are ['netgen']")
+    if engine not in ENGINES:
+        raise CitySeamError(f"{source} engine = {engine!r}: allowed are {sorted(ENGINES)}")
     domain_volume = verify_closed(closed, source)
+    if engine == "gmsh":
+        return _mesh_gmsh(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source)
     names = list(closed.patch_names)
     walls = [n for n in names if patch_type(n) == "wall"]
     params = {
@@ -180,21 +193,63 @@ def mesh_volume(closed: Surface, cfg_mesh: dict, workdir: Optional[str] = None, 
         if own:
             import shutil
             shutil.rmtree(wd, ignore_errors=True)
+    return _checked(out, info, names, notes, params["threads"], domain_volume, t0, "Netgen", source, progress)
+
+
+def _checked(out: dict, info: dict, names: list[str], notes: list[str], threads: int, domain_volume: float,
+             t0: float, label: str, source: str, progress) -> VolumeMesh:
+    """The VolumeMesh of a child's arrays, after checking positive volumes and volume = domain volume."""
     out_names = info.get("patch_names", names)
     vm = VolumeMesh(points=out["points"], tets=out["tets"].astype(np.int64), bfaces=out["bfaces"].astype(np.int64),
                     bpatch=out["bpatch"].astype(np.int64), patch_names=out_names,
                     patch_types={n: patch_type(n) for n in out_names},
-                    info={"seconds": info.get("seconds", {}), "wall_seconds": time.perf_counter() - t0,
+                    info={"engine": label.lower(), "seconds": info.get("seconds", {}),
+                          "wall_seconds": time.perf_counter() - t0,
                           "element_kinds": info.get("element_kinds", {}), "notes": notes + info.get("notes", []),
-                          "threads": params["threads"],
-                          "domain_volume_m3": domain_volume})
+                          "threads": threads,
+                          "domain_volume_m3": domain_volume,
+                          **({"repaired": info["repaired"]} if "repaired" in info else {})})
     vol = vm.volumes()
     if len(vol) == 0 or vol.min() <= 0:
-        raise CitySeamError(f"{source}: Netgen returned {int((vol <= 0).sum())} inverted or flat tetrahedra "
+        raise CitySeamError(f"{source}: {label} returned {int((vol <= 0).sum())} inverted or flat tetrahedra "
                             f"(smallest volume {vol.min():.3g} m^3)")
     err = abs(vol.sum() - domain_volume) / domain_volume
     if err > 1e-6:
         raise CitySeamError(f"{source}: the volume mesh fills {vol.sum():.1f} m^3 of a {domain_volume:.1f} m^3 "
-                            "domain: Netgen lost part of the domain")
+                            f"domain: {label} lost part of the domain")
     progress("volume mesh: done", 1.0)
     return vm
+
+
+def _mesh_gmsh(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir, progress, cancel, timeout,
+               source: str) -> VolumeMesh:
+    """The "gmsh" engine: Gmsh's HXT in a child process (cityseam.gmsh_job:mesh_job)."""
+    if int(cfg_mesh.get("boundary_layers", 0)) > 0:
+        raise CitySeamError(f"{source} boundary_layers = {cfg_mesh['boundary_layers']}: the gmsh engine makes no "
+                            "boundary layers; set boundary_layers = 0 or engine = \"netgen\"")
+    names = list(closed.patch_names)
+    params = {
+        "patch_names": names,
+        "sizes": _sizes(names, cfg_mesh),
+        "max_size": float(cfg_mesh["max_size"]),
+        "grading": float(cfg_mesh["grading"]),
+        "threads": int(cfg_mesh.get("threads", 1)),
+        **GMSH_QUALITY,
+    }
+    arrays = {"vertices": np.asarray(closed.vertices, float), "faces": np.asarray(closed.faces, np.int64),
+              "patch": np.asarray(closed.patch, np.int64)}
+    progress("volume mesh: starting Gmsh (HXT)", 0.0)
+    t0 = time.perf_counter()
+    own = workdir is None
+    wd = workdir or tempfile.mkdtemp(prefix="cityseam-gmsh-")
+    os.makedirs(wd, exist_ok=True)
+    try:
+        out, info = run_in_child("cityseam.gmsh_job:mesh_job", arrays, params, progress=progress,
+                                 cancel=cancel, timeout=timeout, workdir=wd)
+    except CitySeamError as exc:
+        raise CitySeamError(f"{source}: Gmsh volume meshing failed: {exc}") from None
+    finally:
+        if own:
+            import shutil
+            shutil.rmtree(wd, ignore_errors=True)
+    return _checked(out, info, names, [], params["threads"], domain_volume, t0, "Gmsh", source, progress)
