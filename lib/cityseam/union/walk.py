@@ -10,6 +10,10 @@ Options: ``non_manifold`` = "separate" (default: parts touching only along an ed
 stay separate shells) or "bridge" (each such contact closed by a prism one grid step wide).
 ``shape`` = True also builds an OpenCASCADE Part.Solid / Part.Compound (Building.shape).
 A cluster the walk cannot do raises :class:`~cityseam.union.UnionFailed` (the runner falls back).
+
+General polyhedra (sloped faces, imported closed meshes): :meth:`WalkEngine.unite_polyhedra_cluster`
+sends a cluster whose polyhedra are all vertical prisms to walk3d (the fast path) and any other to
+:func:`cityseam.union.walk3d_general.unite_polyhedra` (no footprint input path makes them yet).
 """
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ from ..tolerances import Tolerances
 from . import UnionFailed, register_engine
 from .walk2d import WalkError
 from .walk3d import GridPrism, PrismUnion, grid_prisms, unite_prisms
+from .walk3d_general import as_grid_prism, unite_polyhedra_detail
 
 __all__ = ["WalkEngine", "walk_solid"]
 
@@ -54,13 +59,15 @@ def _shape(polyhedra):
     return solids[0] if len(solids) == 1 else part().Compound(solids)
 
 
-def _building(cid: str, cluster: Cluster, res: PrismUnion, options: dict, tol: Tolerances) -> Building:
+def _building(cid: str, cluster: Cluster, res: PrismUnion, options: dict, tol: Tolerances,
+              members=None) -> Building:
     if not res.polyhedra:
         raise UnionFailed(f"cluster {cid}: the walk found no solid (every part has zero area or height)")
-    b = Building(bid=cid, members=[fp.key for fp in cluster.footprints], polyhedra=res.polyhedra,
+    members = [fp.key for fp in cluster.footprints] if members is None else members
+    b = Building(bid=cid, members=members, polyhedra=res.polyhedra,
                  volume=res.volume, area=res.area, engine="walk", bottom_outlines=res.bottom_outlines,
                  notes=list(res.notes))
-    if res.rounded:
+    if getattr(res, "rounded", 0):
         b.notes.append(f"{res.rounded} crossing point(s) of part outlines snap-rounded to the {tol.precision} m grid")
     if options.get("shape"):
         try:
@@ -141,6 +148,30 @@ class WalkEngine:
             except UnionFailed as exc:
                 out.append(exc)
         return out
+
+    def unite_polyhedra_cluster(self, cid: str, polys: list, tol: Tolerances, options: dict) -> Building:
+        """The union of closed planar-faced polyhedra (list of Polyhedron, metres) as a Building.
+
+        All vertical prisms: walk3d (exact, fast); otherwise the general walk. options as
+        unite_cluster, plus "members" (names of the polyhedra, default their indices) and
+        "max_steps" (the general walk's step bound). Raises UnionFailed.
+        """
+        options = options or {}
+        nm = _check_options(options)
+        if not polys:
+            raise UnionFailed(f"cluster {cid} is empty")
+        members = list(options.get("members") or [str(k) for k in range(len(polys))])
+        prisms = [as_grid_prism(p, tol) for p in polys]
+        try:
+            if all(pr is not None for pr in prisms):
+                res = unite_prisms(prisms, tol, non_manifold=nm)
+            else:
+                res = unite_polyhedra_detail(polys, tol, nm, options.get("max_steps"))
+        except WalkError as exc:
+            raise UnionFailed(f"cluster {cid}: walk failed: {exc}") from exc
+        except UnionFailed as exc:
+            raise UnionFailed(f"cluster {cid}: walk failed: {exc}") from exc
+        return _building(cid, Cluster(cid, []), res, options, tol, members)
 
     def _alone(self, cl, tol, options):
         try:

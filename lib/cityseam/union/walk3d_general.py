@@ -57,6 +57,7 @@ from . import UnionFailed
 __all__ = ["unite_polyhedra", "unite_polyhedra_detail", "GeneralUnion", "as_grid_prism", "NON_MANIFOLD"]
 
 NON_MANIFOLD = ("separate", "bridge")
+_SMALL = 24  # facets with at most this many edges are tested in plain Python
 _ANG = 1e-9  # angles (rad) closer than this are one direction (coplanar facets)
 _TWO_PI = 2.0 * math.pi
 _RAYS = (np.array([0.5773502691896258, 0.3332443217, 0.7453559924999299]),
@@ -130,6 +131,11 @@ def _basis(n: np.ndarray):
     return u, np.cross(n, u)
 
 
+def _cross(a, b) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross is slow on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _newell(p: np.ndarray) -> np.ndarray:
     q = np.roll(p, -1, axis=0)
     return 0.5 * np.cross(p, q).sum(axis=0)
@@ -151,6 +157,23 @@ def _inside2(q, A: np.ndarray, B: np.ndarray, eps: float) -> int:
     return 1 if int(np.count_nonzero(q[0] < xs)) % 2 else -1
 
 
+def _inside_py(qx: float, qy: float, E: list, eps: float) -> int:
+    """_inside2 in plain Python for small polygons: E = [(ax, ay, bx, by)]."""
+    e2 = eps * eps
+    ins = False
+    for ax, ay, bx, by in E:
+        dx, dy = bx - ax, by - ay
+        L2 = dx * dx + dy * dy
+        t = ((qx - ax) * dx + (qy - ay) * dy) / L2 if L2 > 0 else 0.0
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+        cx, cy = ax + t * dx - qx, ay + t * dy - qy
+        if cx * cx + cy * cy <= e2:
+            return 0
+        if (ay > qy) != (by > qy) and qx < ax + (qy - ay) * dx / dy:
+            ins = not ins
+    return 1 if ins else -1
+
+
 def _area2(p: np.ndarray) -> float:
     return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(np.roll(p[:, 0], -1), p[:, 1]))
 
@@ -167,6 +190,7 @@ class _Facet:
     v: np.ndarray
     A2: np.ndarray  # (m,2) edge starts in (u, v)
     B2: np.ndarray
+    E: Optional[list] = None  # [(ax, ay, bx, by)] for small facets (plain-Python tests)
 
 
 class _Arrangement:
@@ -311,12 +335,19 @@ class _Walker:
             q = np.stack([p @ u, p @ v], axis=1)
             A.append(q)
             B.append(np.roll(q, -1, axis=0))
-        return _Facet(k, [list(lp) for lp in loops], n, c, u, v, np.concatenate(A), np.concatenate(B))
+        A, B = np.concatenate(A), np.concatenate(B)
+        E = [tuple(r) for r in np.column_stack([A, B]).tolist()] if len(A) <= _SMALL else None
+        return _Facet(k, [list(lp) for lp in loops], n, c, u, v, A, B, E)
 
     # -- geometric queries
     def inside(self, k: int, p) -> int:
         f = self.facets[k]
-        return _inside2(np.array([p @ f.u, p @ f.v]), f.A2, f.B2, self.eps)
+        u, v = f.u, f.v
+        qx = p[0] * u[0] + p[1] * u[1] + p[2] * u[2]
+        qy = p[0] * v[0] + p[1] * v[1] + p[2] * v[2]
+        if f.E is not None:
+            return _inside_py(float(qx), float(qy), f.E, self.eps)
+        return _inside2(np.array([qx, qy]), f.A2, f.B2, self.eps)
 
     def cand(self, h: int) -> np.ndarray:
         """Facets (any polyhedron, h excluded) whose bounding boxes overlap h's, ascending."""
@@ -331,7 +362,7 @@ class _Walker:
         return r
 
     def coplanar(self, h: int, g: int) -> bool:
-        if float(np.linalg.norm(np.cross(self.N[h], self.N[g]))) > 1e-9:
+        if float(np.linalg.norm(_cross(self.N[h], self.N[g]))) > 1e-9:
             return False
         f = self.facets[g]
         p = self.pts.many([i for lp in f.loops for i in lp])
@@ -432,7 +463,13 @@ class _Walker:
         if r is not None:
             return r
         h, g = key
-        d = np.cross(self.N[h], self.N[g])
+        eps = self.eps
+        for a, b in ((g, h), (h, g)):
+            dd = self.pts.many([i for lp in self.facets[a].loops for i in lp]) @ self.N[b] - self.C[b]
+            if dd.min() > eps or dd.max() < -eps:
+                self._pair[key] = []
+                return []
+        d = _cross(self.N[h], self.N[g])
         if float(np.linalg.norm(d)) <= 1e-12:
             self._pair[key] = []
             return []
@@ -682,7 +719,7 @@ class _Walker:
             dv = Pb - Pa
             dn = dv / np.linalg.norm(dv)
             nh = self.N[h]
-            wF = np.cross(nh, dn)
+            wF = _cross(nh, dn)
             ks = np.concatenate([[h], self.cand(h)])
             on = (np.abs(self.N[ks] @ Pa - self.C[ks]) <= eps) & (np.abs(self.N[ks] @ Pb - self.C[ks]) <= eps)
             mid = 0.5 * (Pa + Pb)
@@ -696,7 +733,7 @@ class _Walker:
                     fi = arr.he_face.get((x, y))
                     if fi is None or (k == h and rev == 1 and fi == self._face_of(h, a, b)):
                         continue
-                    w = np.cross(nk, -dn if rev == 0 else dn)
+                    w = _cross(nk, -dn if rev == 0 else dn)
                     th = math.atan2(float(w @ nh), float(w @ wF))
                     if th < 0:
                         th += _TWO_PI
@@ -794,7 +831,7 @@ def _pair_uses(faces, normals, X):
         ws = []
         for u in us:
             sgn = 1.0 if uses[u][3] == lo else -1.0
-            ws.append(np.cross(normals[uses[u][0]], sgn * d))
+            ws.append(_cross(normals[uses[u][0]], sgn * d))
         for i, u in enumerate(us):
             e1, e2 = ws[i], -normals[uses[u][0]]
             best, bj = None, None
@@ -1024,7 +1061,7 @@ def _drop_straight(faces, X, eps):
         p, q = sorted(s)
         u, w = X[v] - X[p], X[q] - X[v]
         L = float(np.linalg.norm(X[q] - X[p]))
-        if float(u @ w) > 0 and float(np.linalg.norm(np.cross(u, w))) <= eps * L * 1e-3:
+        if float(u @ w) > 0 and float(np.linalg.norm(_cross(u, w))) <= eps * L * 1e-3:
             drop.add(v)
     if not drop:
         return faces

@@ -1,0 +1,398 @@
+"""The general 3D walk (cityseam.union.walk3d_general) on hand cases and random convex polyhedra.
+
+Hand cases have answers computed on paper (or from shapely areas x heights): volume, area, face
+count with coplanar faces merged, shells. Every result is checked: each polygon edge in exactly two
+faces, triangles watertight and consistently oriented, positive signed volume, a valid Part.Solid,
+and the volume equal to OpenCASCADE's multiFuse and to manifold3d's batch union (oracles) to 1e-9.
+"""
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial import ConvexHull
+from shapely.geometry import Polygon
+
+from cityseam.geometry import is_consistently_oriented, is_watertight, signed_volume
+from cityseam.model import Cluster, Footprint, Polyhedron
+from cityseam.solids import polyhedron_to_solid, polyhedron_volume, prism
+from cityseam.tolerances import Tolerances
+from cityseam.union import UnionFailed
+from cityseam.union.walk import WalkEngine, walk_solid
+from cityseam.union.walk3d import grid_prisms, unite_prisms
+from cityseam.union.walk3d_general import as_grid_prism, unite_polyhedra, unite_polyhedra_detail
+
+TOL = Tolerances()
+FAST = settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+SLOW = settings(max_examples=1500, deadline=None, suppress_health_check=list(HealthCheck))
+
+
+# ---- shapes -------------------------------------------------------------------------------------
+
+def snap(v):
+    return np.round(np.asarray(v, float) / TOL.precision) * TOL.precision
+
+
+def box(lo, hi) -> Polyhedron:
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    V = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
+                  [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], float)
+    F = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]
+    return Polyhedron(V, [[np.array(f, np.int64)] for f in F])
+
+
+def rotz(poly, deg, centre=(0.0, 0.0)):
+    """Rotated about the vertical through centre, snapped (walls stay vertical, hence planar)."""
+    a = np.radians(deg)
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    c = np.array([centre[0], centre[1], 0.0])
+    return Polyhedron(snap((poly.vertices - c) @ R.T + c), poly.faces)
+
+
+def hull(points) -> Polyhedron:
+    """Convex hull of grid-snapped points, triangle faces oriented outward."""
+    P = snap(points)
+    h = ConvexHull(P)
+    faces = []
+    for s, eq in zip(h.simplices, h.equations):
+        a, b, c = P[s]
+        if np.dot(np.cross(b - a, c - a), eq[:3]) < 0:
+            s = s[[0, 2, 1]]
+        faces.append([np.asarray(s, np.int64)])
+    return Polyhedron(P, faces)
+
+
+def gable_house() -> Polyhedron:
+    """6 m long (x), 4 m wide, walls 3 m, ridge 5 m: volume 6 x (4 x 3 + 4 x 2 / 2) = 96 m^3."""
+    end = np.array([[0, 0, 0], [0, 4, 0], [0, 4, 3], [0, 2, 5], [0, 0, 3]], float)
+    V = np.vstack([end, end + [6, 0, 0]])
+    faces = [[np.array([0, 4, 3, 2, 1])], [np.array([5, 6, 7, 8, 9])]]
+    faces += [[np.array([i, (i + 1) % 5, (i + 1) % 5 + 5, i + 5])] for i in range(5)]
+    return Polyhedron(V, faces)
+
+
+# ---- oracles and checks -------------------------------------------------------------------------
+
+def occ_volume(polys):
+    solids = [polyhedron_to_solid(p) for p in polys]
+    if len(solids) == 1:
+        return solids[0].Volume
+    return solids[0].multiFuse(solids[1:]).Volume
+
+
+def manifold_volume(polys):
+    import manifold3d as m3
+
+    ms = [m3.Manifold(m3.Mesh64(vert_properties=np.asarray(p.vertices, np.float64),
+                                tri_verts=p.triangles().astype(np.uint64))) for p in polys]
+    return m3.Manifold.batch_boolean(ms, m3.OpType.Add).volume()
+
+
+def check(res, solid=True):
+    for p in res.polyhedra:
+        # polygon level: every undirected edge in exactly two faces, once each way
+        d = {}
+        for face in p.faces:
+            for lp in face:
+                for a, b in zip(lp, np.roll(lp, -1)):
+                    d[(int(a), int(b))] = d.get((int(a), int(b)), 0) + 1
+        assert all(c == 1 for c in d.values()) and all((b, a) in d for a, b in d)
+        t = p.triangles()
+        assert is_watertight(t) and is_consistently_oriented(t)
+        assert signed_volume(p.vertices, t) > 0
+        if solid:
+            s = walk_solid(p)
+            assert s.isValid() and s.Volume > 0
+    assert res.volume == pytest.approx(sum(signed_volume(p.vertices, p.triangles()) for p in res.polyhedra),
+                                       rel=1e-12)
+
+
+def oracles(res, polys, Part):
+    assert res.volume == pytest.approx(manifold_volume(polys), rel=1e-9)
+    assert res.volume == pytest.approx(occ_volume(polys), rel=1e-9)
+
+
+# ---- hand cases ---------------------------------------------------------------------------------
+
+def test_rotated_cubes(Part):
+    a = box((0, 0, 0), (2, 2, 2))
+    b = rotz(box((0, 0, 0), (2, 2, 2)), 30, (1, 1))
+    res = unite_polyhedra_detail([a, b], TOL)
+    check(res)
+    oracles(res, [a, b], Part)
+    squares = shapely.unary_union([Polygon(a.vertices[:4, :2]), Polygon(b.vertices[:4, :2])])
+    assert res.volume == pytest.approx(squares.area * 2.0, rel=1e-12)
+    # each square edge is cut once by the other square: 16 walls, one roof, one floor
+    assert len(res.polyhedra) == 1 and len(res.polyhedra[0].faces) == 18
+    assert res.area == pytest.approx(2 * squares.area + 2 * squares.length, rel=1e-12)
+
+
+def test_pyramid_through_cube_top(Part):
+    cube = box((0, 0, 0), (2, 2, 2))
+    pyr = hull([[0.5, 0.5, 1], [1.5, 0.5, 1], [1.5, 1.5, 1], [0.5, 1.5, 1], [1, 1, 3]])
+    res = unite_polyhedra_detail([cube, pyr], TOL)
+    check(res)
+    oracles(res, [cube, pyr], Part)
+    # above z = 2 a pyramid of base 0.5 x 0.5 and height 1 sticks out; the cube top gets a hole
+    assert res.volume == pytest.approx(8.0 + 0.25 / 3.0, rel=1e-12)
+    faces = res.polyhedra[0].faces
+    assert len(faces) == 10
+    assert sorted(len(f) for f in faces) == [1] * 9 + [2]
+    assert res.area == pytest.approx(24.0 - 0.25 + 4 * 0.25 * np.hypot(0.25, 1.0), rel=1e-12)
+
+
+def test_tetrahedron_inside_cube_is_the_cube(Part):
+    cube = box((0, 0, 0), (2, 2, 2))
+    tet = hull([[0.5, 0.5, 0.5], [1.5, 0.5, 0.5], [0.5, 1.5, 0.5], [0.5, 0.5, 1.5]])
+    res = unite_polyhedra_detail([cube, tet], TOL)
+    check(res)
+    oracles(res, [cube, tet], Part)
+    (p,) = res.polyhedra
+    assert len(p.faces) == 6 and len(p.vertices) == 8
+    assert res.volume == 8.0 and res.area == 24.0
+    assert res.shell_labels == [[0]]
+
+
+def test_cubes_sharing_a_face_give_one_box(Part):
+    a, b = box((0, 0, 0), (1, 1, 1)), box((1, 0, 0), (2, 1, 1))
+    res = unite_polyhedra_detail([a, b], TOL)
+    check(res)
+    oracles(res, [a, b], Part)
+    (p,) = res.polyhedra
+    assert len(p.faces) == 6 and len(p.vertices) == 8
+    assert res.volume == pytest.approx(2.0) and res.area == pytest.approx(10.0)
+    assert sorted(p.vertices[:, 0].tolist()) == [0.0] * 4 + [2.0] * 4
+
+
+def test_gable_house_and_box(Part):
+    house = gable_house()
+    assert polyhedron_volume(house) == pytest.approx(96.0)
+    b = box((4, 1, 0), (8, 3, 4))
+    res = unite_polyhedra_detail([house, b], TOL)
+    check(res)
+    oracles(res, [house, b], Part)
+    # the box part inside the house (x 4..6: roof at 4..5 m over y 1..3) adds nothing: 96 + 2 x 2 x 4
+    assert res.volume == pytest.approx(112.0, rel=1e-12)
+    house_area = 24 + 2 * 16 + 2 * 18 + 2 * 6 * np.sqrt(8)
+    assert res.area == pytest.approx(house_area + 32 - 8, rel=1e-12)
+    # house 7 + box 5, one merged floor, the end gable cut into 3 by the box: 13
+    assert len(res.polyhedra[0].faces) == 13
+    assert len(res.bottom_outlines) == 1 and len(res.bottom_outlines[0]) == 8
+
+
+def test_octahedron(Part):
+    octa = hull([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    res = unite_polyhedra_detail([octa], TOL)
+    check(res)
+    assert res.volume == pytest.approx(4.0 / 3.0, rel=1e-12)
+    assert res.area == pytest.approx(4 * np.sqrt(3.0), rel=1e-12)
+    assert len(res.polyhedra[0].faces) == 8
+    c = box((0, 0, 0), (2, 2, 2))
+    res = unite_polyhedra_detail([octa, c], TOL)
+    check(res)
+    oracles(res, [octa, c], Part)
+    # one eighth of the octahedron lies inside the cube
+    assert res.volume == pytest.approx(8.0 + 7.0 / 6.0, rel=1e-12)
+
+
+def test_duplicates_and_coplanar_overlap(Part):
+    a = box((0, 0, 0), (2, 2, 1))
+    res = unite_polyhedra_detail([a, box((0, 0, 0), (2, 2, 1))], TOL)
+    check(res)
+    assert len(res.polyhedra) == 1 and len(res.polyhedra[0].faces) == 6 and res.volume == pytest.approx(4.0)
+    # same top, shifted: tops and floors merge into one face each
+    b = box((1, 1, 0), (3, 3, 1))
+    res = unite_polyhedra_detail([a, b], TOL)
+    check(res)
+    assert len(res.polyhedra[0].faces) == 10 and res.volume == pytest.approx(7.0)
+
+
+@pytest.mark.parametrize("second, n_place", [(((1, 0, 1), (2, 1, 2)), "edge"), (((1, 1, 1), (2, 2, 2)), "vertex")])
+def test_touching_cubes_stay_separate_and_bridge(second, n_place, Part):
+    a, b = box((0, 0, 0), (1, 1, 1)), box(*second)
+    res = unite_polyhedra_detail([a, b], TOL)
+    check(res)
+    assert len(res.polyhedra) == 2 and [len(p.faces) for p in res.polyhedra] == [6, 6]
+    assert res.volume == pytest.approx(2.0)
+    assert [p[0] for p in res.places] == [n_place]
+    assert sum("non-manifold" in n for n in res.notes) == 1
+    br = unite_polyhedra_detail([a, b], TOL, non_manifold="bridge")
+    check(br)
+    assert len(br.polyhedra) == 1 and 2.0 < br.volume < 2.0 + 1e-5  # the bridge is one grid step wide
+    assert any("bridged non-manifold" in n for n in br.notes)
+
+
+def test_bridge_refused_on_a_sloped_edge():
+    a = rotz(box((0, 0, 0), (1, 1, 1)), 30)
+    b = rotz(box((1, 0, 1), (2, 1, 2)), 30)
+    res = unite_polyhedra_detail([a, b], TOL)
+    check(res, solid=False)
+    assert len(res.polyhedra) == 2 and [p[0] for p in res.places] == ["edge"]
+    with pytest.raises(UnionFailed, match="sloped edge"):
+        unite_polyhedra_detail([a, b], TOL, non_manifold="bridge")
+
+
+def test_courtyard_and_enclosed_void():
+    ring = [box((0, 0, 0), (3, 1, 2)), box((0, 2, 0), (3, 3, 2)), box((0, 0, 0), (1, 3, 2)),
+            box((2, 0, 0), (3, 3, 2))]
+    res = unite_polyhedra_detail(ring, TOL)
+    check(res)
+    assert res.volume == pytest.approx(16.0) and len(res.polyhedra[0].faces) == 10
+    assert len(res.bottom_outlines) == 2
+    lid = box((0, 0, 2), (3, 3, 3))
+    res = unite_polyhedra_detail(ring + [lid, box((1, 1, -1), (2, 2, 0))], TOL)
+    check(res)
+    # the covered courtyard (1 x 1 x 2) is enclosed: left out, counted as solid
+    assert res.volume == pytest.approx(27.0 + 1.0)
+    assert len(res.polyhedra) == 1
+
+
+def test_open_or_bad_input_fails():
+    a = box((0, 0, 0), (1, 1, 1))
+    open_box = Polyhedron(a.vertices, a.faces[:-1])
+    with pytest.raises(UnionFailed, match="polyhedron 1 is not closed"):
+        unite_polyhedra([a, open_box], TOL)
+    with pytest.raises(UnionFailed, match="non_manifold"):
+        unite_polyhedra([a], TOL, non_manifold="glue")
+    with pytest.raises(UnionFailed, match="steps"):
+        unite_polyhedra([a, box((0.5, 0.5, 0.5), (2, 2, 2))], TOL, max_steps=3)
+
+
+def test_inside_out_input_is_turned_round():
+    a = box((0, 0, 0), (1, 1, 1))
+    inv = Polyhedron(a.vertices, [[lp[::-1].copy() for lp in f] for f in a.faces])
+    res = unite_polyhedra_detail([inv], TOL)
+    check(res, solid=False)
+    assert res.volume == pytest.approx(1.0) and any("inside out" in n for n in res.notes)
+
+
+def test_non_planar_face_is_triangulated():
+    a = box((0, 0, 0), (1, 1, 1))
+    V = a.vertices.copy()
+    V[6, 2] = 1.2  # the top quad is no longer planar
+    res = unite_polyhedra_detail([Polyhedron(V, a.faces)], TOL)
+    check(res, solid=False)
+    assert any("not planar" in n for n in res.notes)
+
+
+def test_deterministic():
+    polys = [rotz(box((0, 0, 0), (2, 1, 1)), 17 * k, (1, 0.5)) for k in range(4)]
+    polys.append(hull([[0, 0, 0.5], [2, 0, 0.5], [1, 1.5, 0.5], [1, 0.5, 2]]))
+    r1 = unite_polyhedra(polys, TOL)
+    r2 = unite_polyhedra(polys, TOL)
+    assert len(r1) == len(r2)
+    for p, q in zip(r1, r2):
+        assert p.vertices.tobytes() == q.vertices.tobytes()
+        assert [[lp.tobytes() for lp in f] for f in p.faces] == [[lp.tobytes() for lp in f] for f in q.faces]
+
+
+# ---- the engine entry point ---------------------------------------------------------------------
+
+def test_engine_prism_fast_path_and_general(Part):
+    fps = [Footprint("a", "b", np.array([[0, 0], [2, 0], [2, 2], [0, 2]], float), [], 0.0, 3.0),
+           Footprint("c", "b", np.array([[1, 1], [3, 1], [3, 3], [1, 3]], float), [], 0.0, 2.0)]
+    polys = [prism(f) for f in fps]
+    assert all(as_grid_prism(p, TOL) is not None for p in polys)
+    assert as_grid_prism(gable_house(), TOL) is None
+    eng = WalkEngine()
+    b = eng.unite_polyhedra_cluster("c1", polys, TOL, {"members": ["a", "c"]})
+    ref = eng.unite_cluster(Cluster("c1", fps), TOL, {})
+    assert b.engine == "walk" and b.members == ["a", "c"]
+    assert b.volume == pytest.approx(ref.volume, rel=1e-12) and b.area == pytest.approx(ref.area, rel=1e-12)
+    # the general walk agrees with the prism walk on prisms
+    g = unite_polyhedra_detail(polys, TOL)
+    check(g)
+    assert g.volume == pytest.approx(ref.volume, rel=1e-12) and g.area == pytest.approx(ref.area, rel=1e-12)
+    assert sorted(len(f) for f in g.polyhedra[0].faces) == sorted(len(f) for f in ref.polyhedra[0].faces)
+    h = eng.unite_polyhedra_cluster("c2", [gable_house(), box((4, 1, 0), (8, 3, 4))], TOL, {"shape": True})
+    assert h.volume == pytest.approx(112.0) and h.shape.isValid() and h.shape.Volume == pytest.approx(112.0)
+    assert len(h.bottom_outlines) == 1 and h.members == ["0", "1"]
+    with pytest.raises(UnionFailed):
+        eng.unite_polyhedra_cluster("c3", [], TOL, {})
+
+
+# ---- property tests -----------------------------------------------------------------------------
+
+def _rotation(draw):
+    q = np.array([draw(st.floats(-1, 1)) for _ in range(4)])
+    if np.linalg.norm(q) < 0.1:
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+@st.composite
+def rotated_box(draw):
+    """A box of random size, rotated at random, corners snapped: its convex hull (triangles)."""
+    size = np.array([draw(st.floats(0.3, 2.0)) for _ in range(3)])
+    c = np.array([draw(st.floats(0.0, 3.0)) for _ in range(3)])
+    corners = np.array([[i, j, k] for i in (-0.5, 0.5) for j in (-0.5, 0.5) for k in (-0.5, 0.5)]) * size
+    return hull(corners @ _rotation(draw).T + c)
+
+
+@st.composite
+def random_hull(draw):
+    n = draw(st.integers(4, 10))
+    c = np.array([draw(st.floats(0.0, 3.0)) for _ in range(3)])
+    P = np.array([[draw(st.floats(-1.0, 1.0)) for _ in range(3)] for _ in range(n)]) + c
+    P = snap(P)
+    try:
+        h = ConvexHull(P)
+    except Exception:
+        return hull(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) + c)
+    if h.volume < 0.01:
+        return hull(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) + c)
+    return hull(P)
+
+
+@st.composite
+def upright_box(draw):
+    """A box rotated about z only (walls vertical), on a 0.5 m lattice sometimes (coincident faces)."""
+    x0, y0 = draw(st.integers(0, 6)) * 0.5, draw(st.integers(0, 6)) * 0.5
+    w, d, hgt = (draw(st.integers(1, 4)) * 0.5 for _ in range(3))
+    ang = draw(st.sampled_from([0.0, 0.0, 30.0, 45.0, 12.5]))
+    return rotz(box((x0, y0, 0.0), (x0 + w, y0 + d, hgt)), ang, (x0, y0))
+
+
+CONVEX = st.lists(st.one_of(rotated_box(), random_hull(), upright_box()), min_size=1, max_size=5)
+
+
+def _property(polys, Part, occ=True):
+    res = unite_polyhedra_detail(polys, TOL)
+    check(res, solid=False)
+    assert res.volume == pytest.approx(manifold_volume(polys), rel=1e-9)
+    if occ:
+        assert res.volume == pytest.approx(occ_volume(polys), rel=1e-9)
+    return res
+
+
+@FAST
+@given(CONVEX)
+def test_random_convex_polyhedra_match_manifold3d_and_occ(Part, polys):
+    res = _property(polys, Part)
+    for p in res.polyhedra:
+        if not res.places:
+            assert walk_solid(p).isValid()
+
+
+@pytest.mark.slow
+@SLOW
+@given(st.lists(st.one_of(rotated_box(), random_hull(), upright_box()), min_size=1, max_size=8))
+def test_random_convex_polyhedra_many(Part, polys):
+    _property(polys, Part, occ=False)
+
+
+@FAST
+@given(st.lists(upright_box(), min_size=1, max_size=5))
+def test_general_walk_equals_prism_walk_on_prisms(polys):
+    res = unite_polyhedra_detail(polys, TOL)
+    check(res, solid=False)
+    ref = unite_prisms([as_grid_prism(p, TOL) for p in polys], TOL)
+    if ref.rounded == 0:  # the prism walk snap-rounds crossings of off-grid outlines
+        assert res.volume == pytest.approx(ref.volume, rel=1e-9)
+        assert res.area == pytest.approx(ref.area, rel=1e-9)
+        assert len(res.polyhedra) == len(ref.polyhedra)
+    else:
+        assert res.volume == pytest.approx(manifold_volume(polys), rel=1e-9)
