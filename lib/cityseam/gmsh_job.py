@@ -343,6 +343,7 @@ def mesh_job(arrays: dict, params: dict) -> dict:
         gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
         gmsh.option.setNumber("Mesh.Renumber", 0)  # keep node tags 1..n = the input vertices
         gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
+        gmsh.option.setNumber("Mesh.MeshSizeFactor", float(params.get("size_factor", 1.0)))
         gmsh.option.setNumber("Mesh.Optimize", 1)
         gmsh.option.setNumber("Mesh.OptimizeThreshold", float(params.get("optimize_threshold", 0.3)))
         gmsh.model.add("cityseam")
