@@ -41,8 +41,8 @@ from scipy.sparse.csgraph import connected_components
 from ..geometry import is_consistently_oriented, is_watertight, signed_volume, triangulate_faces
 from ..model import Footprint, Polyhedron
 from ..tolerances import Tolerances
-from .walk2d import (Segments, WalkError, assemble_indices, boundary_loops, build_arrangement, from_grid,
-                     loop_area2, split_pinched, to_grid, unique_rows)
+from .walk2d import (Segments, WalkError, _contains_doubled, _expand, boundary_loops_flat, build_arrangement,
+                     from_grid, loop_area2, split_pinched, to_grid, unique_rows)
 
 __all__ = ["PrismUnion", "unite_prisms", "GridPrism", "WalkPolyhedron", "triangulate_checked"]
 
@@ -176,36 +176,6 @@ def grid_prisms(footprints: list[Footprint], tol: Tolerances) -> list[GridPrism]
     return out
 
 
-def _merge_intervals(ivs):
-    ivs = sorted(ivs)
-    out = []
-    for a, b in ivs:
-        if out and a <= out[-1][1]:
-            if b > out[-1][1]:
-                out[-1][1] = b
-        else:
-            out.append([a, b])
-    return [(a, b) for a, b in out]
-
-
-def _minus(A, B):
-    """Interval set difference A \\ B (sorted disjoint closed intervals; measure-zero parts dropped)."""
-    out = []
-    for a, b in A:
-        cur = a
-        for c, d in B:
-            if d <= cur or c >= b:
-                continue
-            if c > cur:
-                out.append((cur, c))
-            cur = max(cur, d)
-            if cur >= b:
-                break
-        if cur < b:
-            out.append((cur, b))
-    return out
-
-
 def unite_prisms(prisms: list[GridPrism], tol: Tolerances, non_manifold: str = "separate",
                  check: bool = True) -> PrismUnion:
     """Boundary of the union of grid prisms (see the module docstring). Raises WalkError."""
@@ -271,87 +241,156 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     zr = zr.reshape(-1, 2)
     base, top = zr[:, 0].astype(np.int64), zr[:, 1].astype(np.int64)
     ground = int(np.searchsorted(zl, 0.0)) if np.any(zl == 0.0) else -1
-    nc = arr.n_cycles
-    # z-interval set of every face (cycle) of the arrangement, from the prisms over it
-    cyc_labels = [arr.cycle_label_dict(c) for c in range(arr.n_cycles)]
-    iv = [_merge_intervals([(int(base[k]), int(top[k])) for k in w]) if w else [] for w in cyc_labels]
+    nc, ne = arr.n_cycles, arr.n_pieces
+    nz = len(zl) + 1
+    n_prisms = len(prisms)
+    # z-interval set of every face (cycle) of the arrangement, from the prisms over it:
+    # iv_c, iv_a, iv_b sorted by (cycle, a), disjoint, touching intervals merged
+    iv_c, iv_a, iv_b = _merge_intervals_flat(np.repeat(np.arange(nc), np.diff(arr.cl_start)),
+                                             base[arr.cl_label], top[arr.cl_label], nz)
+    iv_start = np.searchsorted(iv_c, np.arange(nc + 1))
     origin, target = arr.origin(), arr.target()
     pts = arr.points
-    cyc_l = arr.cycle.tolist()
-    # exact volume: sum over cycles of (twice the signed area) x (solid height)
-    cr = (pts[origin, 0].astype(object) * pts[target, 1].astype(object)
-          - pts[target, 0].astype(object) * pts[origin, 1].astype(object))
-    area2 = [0] * nc
-    for c, v in zip(cyc_l, cr.tolist()):
-        area2[c] += v
-    vol2 = sum(area2[c] * sum(float(zl[b] - zl[a]) for a, b in iv[c]) for c in range(nc) if iv[c])
+    cyc = arr.cycle
+    # exact volume: sum over cycles of (twice the signed area) x (solid height), in cycle order
+    area2 = _cycle_area2(pts, origin, target, cyc, nc)
+    hgt = zl[iv_b] - zl[iv_a]
+    hsum = np.zeros(nc)
+    rank_in = np.arange(len(iv_c)) - iv_start[iv_c]
+    for j in range(int(rank_in.max()) + 1 if len(rank_in) else 0):
+        m = rank_in == j
+        hsum[iv_c[m]] += hgt[m]
+    has = np.flatnonzero(np.diff(iv_start) > 0)
+    if len(has) == 0:
+        vol2 = 0
+    elif area2.dtype == object:
+        vol2 = sum(int(a) * float(h) for a, h in zip(area2[has], hsum[has]))
+    else:
+        vol2 = float(np.cumsum(area2[has].astype(np.float64) * hsum[has])[-1])
     # ---- roofs (kind 0) and floors (kind 1): per level, the boundary of the faces ending there
-    levels: dict = {}
-    hsel, gsel = [], []
-    tops = [set(b for _, b in ivc) for ivc in iv]
-    bots = [set(a for a, _ in ivc) for ivc in iv]
-    for h in range(2 * arr.n_pieces):
-        c, ct = cyc_l[h], cyc_l[h ^ 1]
-        for kind, sets in ((0, tops), (1, bots)):
-            for z in sorted(sets[c] - sets[ct]):
-                g = levels.get((z, kind))
-                if g is None:
-                    g = levels[(z, kind)] = len(levels)
-                hsel.append(h)
-                gsel.append(g)
-    loops = boundary_loops(arr, np.asarray(hsel, np.int64), np.asarray(gsel, np.int64))
-    level_of = {g: zk for zk, g in levels.items()}
-    by_group: dict = {}
-    for g, hs in loops:
-        z, kind = level_of[g]
-        labs = set()
-        for h in hs.tolist():
-            for k in cyc_labels[cyc_l[h]]:
-                if (top[k] == z) if kind == 0 else (base[k] == z):
-                    labs.add(k)
-        for q in split_pinched(pts[origin[hs]]):
-            by_group.setdefault(g, []).append((q, labs))
-    faces: list[list[np.ndarray]] = []  # each: list of (n,3) int64 loops, outer first, CCW from outside
-    normals: list[tuple] = []
-    face_labels: list[set] = []
-    bottom0: set = set()
-    for g in sorted(by_group, key=lambda g: level_of[g]):
-        z, kind = level_of[g]
-        lps = [lp for lp, _ in by_group[g]]
-        for o, hs in assemble_indices(lps):
-            loops3 = []
-            for k in [o, *hs]:
-                l3 = np.column_stack([lps[k], np.full(len(lps[k]), z, np.int64)])
-                loops3.append(l3 if kind == 0 else l3[::-1].copy())
-            if kind == 1 and z == ground:
-                bottom0.add(len(faces))
-            faces.append(loops3)
-            normals.append((0, 0, 1) if kind == 0 else (0, 0, -1))
-            face_labels.append(by_group[g][o][1])
+    h_all = np.arange(2 * ne)
+    twin_c = cyc[h_all ^ 1]
+    ow, pos = _expand(iv_start[cyc], iv_start[cyc + 1])
+    zt, zb = iv_b[pos], iv_a[pos]
+    keep_t = ~_member(twin_c[ow] * nz + zt, iv_c * nz + iv_b)
+    keep_b = ~_member(twin_c[ow] * nz + zb, iv_c * nz + iv_a)
+    H = np.concatenate([ow[keep_t], ow[keep_b]])
+    K = np.concatenate([np.zeros(int(keep_t.sum()), np.int64), np.ones(int(keep_b.sum()), np.int64)])
+    Z = np.concatenate([zt[keep_t], zb[keep_b]])
+    o = np.lexsort((Z, K, H))
+    H, K, Z = H[o], K[o], Z[o]
+    zk = Z * 2 + K
+    uzk, first, inv = np.unique(zk, return_index=True, return_inverse=True)
+    by_first = np.argsort(first, kind="stable")
+    g_of = np.empty(len(uzk), np.int64)
+    g_of[by_first] = np.arange(len(uzk))
+    G = g_of[inv.reshape(-1)]
+    level_zk = uzk[by_first]  # per group g: z * 2 + kind
+    lsel, lstart, lhs = boundary_loops_flat(arr, H, G)
+    nL = len(lsel)
+    lzk = level_zk[lsel]
+    lz, lkind = lzk // 2, lzk % 2
+    lown = np.repeat(np.arange(nL), np.diff(lstart))
+    # labels of each loop: the prisms over its faces that end at the level
+    cw, cpos = _expand(arr.cl_start[cyc[lhs]], arr.cl_start[cyc[lhs] + 1])
+    ll, lk = lown[cw], arr.cl_label[cpos]
+    okl = np.where(lkind[ll] == 0, top[lk] == lz[ll], base[lk] == lz[ll])
+    loop_labs = np.unique(ll[okl] * n_prisms + lk[okl])
+    # simple loops (a loop through a vertex twice is split), then polygons per level
+    P, plen, psrc = _split_pinched_flat(pts[origin[lhs]], np.diff(lstart), origin[lhs], len(pts))
+    outer, f_loops, f_n = _assemble_flat(P, plen, lzk[psrc])
+    f_zk = lzk[psrc[outer]]
+    f_kind = f_zk % 2
+    nf_r = len(outer)
+    loop_face_r = np.repeat(np.arange(nf_r), f_n)
+    rev = (lzk[psrc[f_loops]] % 2) == 1
+    gi_, glen = _gather(plen, f_loops, rev)
+    fv_r = np.column_stack([P[gi_], np.repeat(lzk[psrc[f_loops]] // 2, glen)])
+    normals_r = np.zeros((nf_r, 3), np.int64)
+    normals_r[:, 2] = np.where(f_kind == 0, 1, -1)
+    bottom = np.zeros(nf_r, bool)
+    bottom[(f_kind == 1) & (f_zk // 2 == ground)] = True
+    # face labels: (face, prism) pairs from the outer loop's source loop
+    src_o = psrc[outer]
+    s0 = np.searchsorted(loop_labs, src_o * n_prisms)
+    s1 = np.searchsorted(loop_labs, (src_o + 1) * n_prisms)
+    fo, fpos = _expand(s0, s1)
+    face_lab_f, face_lab_k = fo, loop_labs[fpos] % n_prisms
     # ---- walls: per half-edge, the heights where the face on its left is solid and the right one not
-    wall_h, wall_z0, wall_z1 = [], [], []
-    for e in range(arr.n_pieces):
-        L, R = iv[cyc_l[2 * e]], iv[cyc_l[2 * e + 1]]
-        if L == R:
-            continue
-        for h, A, B in ((2 * e, L, R), (2 * e + 1, R, L)):
-            for z0, z1 in _minus(A, B):
-                wall_h.append(h)
-                wall_z0.append(z0)
-                wall_z1.append(z1)
-    wall_faces, wall_normals = _merge_walls(arr, np.asarray(wall_h, np.int64), np.asarray(wall_z0, np.int64),
-                                            np.asarray(wall_z1, np.int64))
-    faces += wall_faces
-    normals += wall_normals
-    face_labels += [set() for _ in wall_faces]
+    wall_h, wall_z0, wall_z1 = _wall_intervals(cyc, iv_start, iv_a, iv_b, ne)
+    fv_w, len_w, lf_w, normals_w = _merge_walls(arr, wall_h, wall_z0, wall_z1)
+    fv = np.concatenate([fv_r, fv_w]) if len(fv_w) else fv_r
+    lens = np.concatenate([glen, len_w])
+    loop_face = np.concatenate([loop_face_r, lf_w + nf_r])
+    normals = np.concatenate([normals_r, normals_w]) if len(normals_w) else normals_r
+    nf = nf_r + len(normals_w)
+    bottom = np.concatenate([bottom, np.zeros(len(normals_w), bool)])
     # ---- conformity: corners lying on vertical edges inserted; straight-on vertices dropped
-    faces = _insert_vertical(faces)
-    faces = _drop_straight(faces)
+    fv, lens = _insert_vertical(fv, lens)
+    fv, lens = _drop_straight(fv, lens)
     # ---- shells: walk facet to facet, smallest dihedral angle through the solid at shared edges
-    shells, places = _shells(faces, normals)
+    sh = _shells(fv, lens, loop_face, nf, normals)
+    places = sh.places
+    n_sh = sh.n_shells
+    Vm = np.empty(sh.V.shape, np.float64)
+    Vm[:, :2] = from_grid(sh.V[:, :2], tol)
+    Vm[:, 2] = zl[sh.V[:, 2]]
+    # shells touching themselves along an edge get a vertex per face pair (rare: done per shell)
+    flagged = _self_touching_shells(sh)
+    override = {}
+    for s in flagged.tolist():
+        vm, sf = _split_multi_edges(Vm[sh.v_start[s]:sh.v_start[s + 1]], sh.shell_faces(s))
+        override[s] = (vm, sf)
+    closed_all, vols, areas = _measures_flat(Vm, sh, flagged)
+    if override:
+        ks = sorted(override)
+        c2, v2, a2 = _shells_measures([override[s] for s in ks])
+        closed_all = closed_all and c2
+        vols[ks], areas[ks] = v2, a2
+    if check and not closed_all:
+        raise WalkError("a shell is not closed after the walk (internal error)")
+    # ground outlines: bottom faces' loops reversed (seen from above), per shell in face order
+    bl = np.flatnonzero(bottom[sh.loop_face])  # loops (shell-major order) of bottom faces
+    bidx, blen = _gather(sh.loop_len, bl, np.ones(len(bl), bool))
+    bottom_by_shell: list[list[np.ndarray]] = [[] for _ in range(n_sh)]
+    if len(bl):
+        gc = sh.loc_global[bidx]
+        bsplit = np.split(Vm[gc], np.cumsum(blen)[:-1])
+        for s, lp in zip(sh.loop_shell[bl].tolist(), bsplit):
+            bottom_by_shell[s].append(lp)
+    for s, (vm, sf) in override.items():  # their loops may have gained vertices
+        fids = sh.face_order[sh.face_start[s]:sh.face_start[s + 1]]
+        bottom_by_shell[s] = [vm[lp[::-1]] for f, floops in zip(fids.tolist(), sf) if bottom[f] for lp in floops]
+    # shell labels: prisms of the roof and floor faces of each shell
+    sl = np.unique(sh.shell_of[face_lab_f] * n_prisms + face_lab_k)
+    sl_start = np.searchsorted(sl // n_prisms, np.arange(n_sh + 1))
+    sl_k = (sl % n_prisms).tolist()
+    loop_arrs = np.split(sh.loc, sh.loop_start[1:-1]) if len(sh.loop_len) else []
+    faces_all = [loop_arrs[a:b] for a, b in zip(sh.face_loop_start[:-1].tolist(), sh.face_loop_start[1:].tolist())]
     polyhedra, shell_labels, shell_vol, shell_area, shell_out, shell_notes = [], [], [], [], [], []
     voids = []
     volume_voids = 0.0
+    keep_sh = []
+    fs = sh.face_start.tolist()
+    vs = sh.v_start.tolist()
+    for s, (vol, area) in enumerate(zip(vols.tolist(), areas.tolist())):
+        if vol < 0:
+            vg = sh.V[vs[s]:vs[s + 1]]
+            voids.append((vg.min(axis=0), vg.max(axis=0), -vol))
+            volume_voids += vol
+            continue
+        if s in override:
+            verts_m, sfaces = override[s]
+        else:
+            verts_m, sfaces = Vm[vs[s]:vs[s + 1]], faces_all[fs[s]:fs[s + 1]]
+        polyhedra.append(WalkPolyhedron(vertices=verts_m, faces=sfaces))
+        shell_labels.append(sl_k[sl_start[s]:sl_start[s + 1]])
+        shell_vol.append(vol)
+        shell_area.append(area)
+        shell_out.append(bottom_by_shell[s])
+        shell_notes.append([])
+        keep_sh.append(s)
+
     def metres(vg):
         vg = np.asarray(vg)
         m = np.empty(vg.shape, np.float64)
@@ -359,32 +398,15 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
         m[..., 2] = zl[vg[..., 2].astype(np.int64)]
         return m
 
-    prepared = []
-    for verts_g, sfaces, fidx in shells:
-        verts_m, sfaces = _split_multi_edges(metres(verts_g), sfaces)
-        prepared.append((verts_g, verts_m, sfaces, fidx))
-    closed_all, vols, areas = _shells_measures([(vm, sf) for _, vm, sf, _ in prepared])
-    if check and not closed_all:
-        raise WalkError("a shell is not closed after the walk (internal error)")
-    for (verts_g, verts_m, sfaces, fidx), vol, area in zip(prepared, vols.tolist(), areas.tolist()):
-        bottom_loops = [verts_m[lp[::-1]] for f, floops in zip(fidx, sfaces) if f in bottom0 for lp in floops]
-        if vol < 0:
-            voids.append((verts_g.min(axis=0), verts_g.max(axis=0), -vol))
-            volume_voids += vol
-            continue
-        polyhedra.append(WalkPolyhedron(vertices=verts_m, faces=sfaces))
-        labs = set()
-        for f in fidx:
-            labs |= face_labels[f]
-        shell_labels.append(sorted(labs))
-        shell_vol.append(vol)
-        shell_area.append(area)
-        shell_out.append(bottom_loops)
-        shell_notes.append([])
-    boxes = [(p.vertices.min(axis=0), p.vertices.max(axis=0)) for p in polyhedra]
-
-    blo = np.array([b[0] for b in boxes]).reshape(-1, 3)
-    bhi = np.array([b[1] for b in boxes]).reshape(-1, 3)
+    if polyhedra:
+        ks = np.asarray(keep_sh, np.int64)
+        blo = np.minimum.reduceat(Vm, sh.v_start[:-1], axis=0)[ks]
+        bhi = np.maximum.reduceat(Vm, sh.v_start[:-1], axis=0)[ks]
+        for i, s in enumerate(keep_sh):
+            if s in override:
+                blo[i], bhi[i] = polyhedra[i].vertices.min(axis=0), polyhedra[i].vertices.max(axis=0)
+    else:
+        blo = bhi = np.zeros((0, 3))
 
     def owner(pt_m):
         k = np.flatnonzero(np.all(pt_m >= blo - 1e-9, axis=1) & np.all(pt_m <= bhi + 1e-9, axis=1))
@@ -558,15 +580,209 @@ def _faces_area(vertices: np.ndarray, faces) -> float:
     return total
 
 
+def _member(q: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """(n,) bool: q[i] occurs in the sorted int64 array keys."""
+    if len(keys) == 0:
+        return np.zeros(len(q), bool)
+    i = np.searchsorted(keys, q)
+    return keys[np.minimum(i, len(keys) - 1)] == q
+
+
+def _merge_intervals_flat(c: np.ndarray, a: np.ndarray, b: np.ndarray, nz: int):
+    """Per group c, the union of closed intervals [a, b] (ranks < nz): touching ones merged.
+
+    Returns (group, a, b) of the merged intervals sorted by (group, a)."""
+    if len(c) == 0:
+        z = np.zeros(0, np.int64)
+        return z, z.copy(), z.copy()
+    A = c * nz + a
+    B = c * nz + b
+    o = np.lexsort((B, A))
+    A, B = A[o], B[o]
+    M = np.maximum.accumulate(B)
+    new = np.ones(len(A), bool)
+    new[1:] = A[1:] > M[:-1]
+    s = np.flatnonzero(new)
+    e = np.concatenate([s[1:] - 1, [len(A) - 1]])
+    ra, rb = A[s], M[e]
+    cc = ra // nz
+    return cc, ra - cc * nz, rb - cc * nz
+
+
+def _cycle_area2(pts, origin, target, cyc, nc):
+    """(nc,) twice the signed area of every cycle, exact (int64, or object for huge extents)."""
+    q = pts - pts.min(axis=0)
+    if len(q) and int(q.max()) < (1 << 31):
+        cr = q[origin, 0] * q[target, 1] - q[target, 0] * q[origin, 1]
+        a2 = np.zeros(nc, np.int64)
+        np.add.at(a2, cyc, cr)  # int64 wraps; the per-cycle sums fit, so they are exact
+        return a2
+    cr = (pts[origin, 0].astype(object) * pts[target, 1].astype(object)
+          - pts[target, 0].astype(object) * pts[origin, 1].astype(object))
+    a2 = np.array([0] * nc, dtype=object)
+    for c, v in zip(cyc.tolist(), cr.tolist()):
+        a2[c] += v
+    return a2
+
+
+def _gather(lens: np.ndarray, sel: np.ndarray, rev: np.ndarray):
+    """Corner indices of loops ``sel`` (loops laid end to end with lengths ``lens``), each loop
+    reversed where ``rev``; returns (indices, lengths of the selected loops)."""
+    starts = np.cumsum(lens) - lens
+    L = lens[sel]
+    own = np.repeat(np.arange(len(sel)), L)
+    j = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
+    j = np.where(rev[own], L[own] - 1 - j, j)
+    return starts[sel][own] + j, L
+
+
+def _split_pinched_flat(P: np.ndarray, lens: np.ndarray, vidx: np.ndarray, nv: int):
+    """split_pinched over loops laid end to end: (corners, lengths, source loop per loop).
+
+    vidx: (n,) vertex index of each corner (equal points, equal index)."""
+    L = len(lens)
+    lid = np.repeat(np.arange(L), lens)
+    key = np.sort(lid * nv + vidx)
+    dup = key[1:][key[1:] == key[:-1]]
+    bad = np.unique(dup // nv)
+    if len(bad) == 0:
+        return P, lens, np.arange(L)
+    starts = np.concatenate([[0], np.cumsum(lens)])
+    cp, cl, cs = [], [], []
+    prev = 0
+    for f in bad.tolist():
+        if f > prev:
+            cp.append(P[starts[prev]:starts[f]])
+            cl.append(lens[prev:f])
+            cs.append(np.arange(prev, f))
+        pieces = split_pinched(P[starts[f]:starts[f + 1]])
+        for q in pieces:
+            cp.append(q)
+        cl.append(np.array([len(q) for q in pieces], np.int64))
+        cs.append(np.full(len(pieces), f, np.int64))
+        prev = f + 1
+    if prev < L:
+        cp.append(P[starts[prev]:])
+        cl.append(lens[prev:])
+        cs.append(np.arange(prev, L))
+    return (np.concatenate(cp).reshape(-1, 2), np.concatenate(cl).astype(np.int64),
+            np.concatenate(cs).astype(np.int64))
+
+
+def _loops_area2(P: np.ndarray, lens: np.ndarray) -> np.ndarray:
+    """Twice the signed area of every loop (loops laid end to end, each of length >= 1), exact."""
+    L = len(lens)
+    if L == 0:
+        return np.zeros(0, np.int64)
+    starts = np.cumsum(lens) - lens
+    lid = np.repeat(np.arange(L), lens)
+    mn = np.minimum.reduceat(P, starts, axis=0)
+    q = P - mn[lid]
+    ext = np.maximum.reduceat(q, starts, axis=0).max(axis=1)
+    nxt = _next_index(lens)
+    cr = q[:, 0] * q[nxt, 1] - q[nxt, 0] * q[:, 1]
+    a2 = np.add.reduceat(cr, starts)
+    big = np.flatnonzero(ext >= (1 << 31))
+    if len(big):
+        a2 = a2.astype(object)
+        for i in big.tolist():
+            a2[i] = loop_area2(P[starts[i]:starts[i] + lens[i]])
+    return a2
+
+
+def _assemble_flat(P: np.ndarray, lens: np.ndarray, gkey: np.ndarray):
+    """assemble_indices for loops laid end to end, per group, all groups at once.
+
+    P (n,2) int64 corners of simple loops (region on the left), lens (L,), gkey (L,): group key;
+    groups are taken in ascending key, loops of a group in their order. Returns (outer (m,) loop
+    index per polygon, loops (k,) of the polygons in order, outer first then holes, count (m,)).
+    """
+    a2 = _loops_area2(P, lens)
+    order = np.argsort(gkey, kind="stable")
+    pos_a = a2[order] > 0
+    neg_a = a2[order] < 0
+    outers = order[pos_a]
+    holes = order[neg_a]
+    if len(holes) == 0:
+        return outers, outers, np.ones(len(outers), np.int64)
+    starts = np.cumsum(lens) - lens
+    olo = np.minimum.reduceat(P, starts, axis=0)[outers] if len(outers) else np.zeros((0, 2), np.int64)
+    ohi = np.maximum.reduceat(P, starts, axis=0)[outers] if len(outers) else np.zeros((0, 2), np.int64)
+    og = gkey[outers]
+    oa = a2[outers]
+    best_of = np.empty(len(holes), np.int64)
+    for i, hk in enumerate(holes.tolist()):
+        s = int(starts[hk])
+        px2, py2 = int(P[s, 0] + P[s + 1, 0]), int(P[s, 1] + P[s + 1, 1])  # an edge midpoint, doubled
+        r0 = int(np.searchsorted(og, gkey[hk], side="left"))
+        r1 = int(np.searchsorted(og, gkey[hk], side="right"))
+        lo_, hi_ = olo[r0:r1], ohi[r0:r1]
+        cand = r0 + np.flatnonzero((2 * lo_[:, 0] <= px2) & (px2 <= 2 * hi_[:, 0])
+                                   & (2 * lo_[:, 1] <= py2) & (py2 <= 2 * hi_[:, 1]))
+        best, best_area = -1, None
+        for j in cand.tolist():
+            k = int(outers[j])
+            if (best_area is None or oa[j] < best_area) and _contains_doubled(
+                    P[starts[k]:starts[k] + lens[k]], px2, py2) != 0:
+                best, best_area = j, oa[j]
+        if best < 0:
+            raise WalkError("a hole loop lies in no outer loop")
+        best_of[i] = best
+    # interleave: each outer, then its holes in their order
+    key_pos = np.concatenate([np.arange(len(outers)), best_of])
+    key_kind = np.concatenate([np.zeros(len(outers), np.int64), np.ones(len(holes), np.int64)])
+    key_seq = np.concatenate([np.zeros(len(outers), np.int64), np.arange(len(holes))])
+    o = np.lexsort((key_seq, key_kind, key_pos))
+    loops = np.concatenate([outers, holes])[o]
+    count = 1 + np.bincount(best_of, minlength=len(outers))
+    return outers, loops, count
+
+
+def _wall_intervals(cyc, iv_start, iv_a, iv_b, ne):
+    """Per half-edge h, the maximal z-intervals where the face on its left is solid and the face
+    on its right is not. Returns (half-edge, z0, z1) sorted by (h, z0)."""
+    z = np.zeros(0, np.int64)
+    h_all = np.arange(2 * ne)
+    ca, cb = cyc, cyc[h_all ^ 1]
+    ha, pa = _expand(iv_start[ca], iv_start[ca + 1])
+    hb, pb = _expand(iv_start[cb], iv_start[cb + 1])
+    if len(ha) == 0:
+        return z, z, z
+    nz = int(max(iv_b.max(), 0)) + 2
+    ev_h = np.concatenate([ha, ha, hb, hb])
+    ev_z = np.concatenate([iv_a[pa], iv_b[pa], iv_a[pb], iv_b[pb]])
+    na, nb = len(ha), len(hb)
+    dA = np.concatenate([np.ones(na, np.int64), -np.ones(na, np.int64), np.zeros(2 * nb, np.int64)])
+    dB = np.concatenate([np.zeros(2 * na, np.int64), np.ones(nb, np.int64), -np.ones(nb, np.int64)])
+    key = ev_h * nz + ev_z
+    o = np.argsort(key, kind="stable")
+    key = key[o]
+    brk = np.flatnonzero(np.diff(key)) + 1
+    st = np.concatenate([[0], brk])
+    uk = key[st]
+    SA = np.cumsum(np.add.reduceat(dA[o], st))
+    SB = np.cumsum(np.add.reduceat(dB[o], st))
+    wall = (SA > 0) & (SB == 0)
+    wall[-1] = False
+    prev = np.concatenate([[False], wall[:-1]])
+    nxt = np.concatenate([wall[1:], [False]])
+    s = np.flatnonzero(wall & ~prev)
+    e = np.flatnonzero(wall & ~nxt) + 1
+    hh = uk[s] // nz
+    return hh, uk[s] - hh * nz, uk[e] - hh * nz
+
+
 def _merge_walls(arr, wall_h, z0, z1):
     """Merge the wall rectangles of each plane (line and facing) by a 2D walk in (p, z).
 
     wall_h: (k,) half-edges, z0, z1: (k,) level ranks. A plane with a single rectangle is that
     rectangle; the others are merged all at once, each plane in its own tile of one (p, z) plane.
-    Returns (faces, normals): faces as lists of (n,3) int64 loops CCW seen from outside.
+    Returns (corners (n,3) int64, loop lengths, loop -> face, normals (f,3) int64): faces' loops
+    CCW seen from outside, outer loop first.
     """
+    z = np.zeros(0, np.int64)
     if len(wall_h) == 0:
-        return [], []
+        return np.zeros((0, 3), np.int64), z, z, np.zeros((0, 3), np.int64)
     origin, target = arr.origin(), arr.target()
     P = arr.points
     o, t = origin[wall_h], target[wall_h]
@@ -577,17 +793,20 @@ def _merge_walls(arr, wall_h, z0, z1):
     keys, gi = unique_rows(np.column_stack([dr, c]))
     G = len(keys)
     count = np.bincount(gi, minlength=G)
-    faces, normals = [], []
     # planes with one rectangle: (o, z0), (t, z0), (t, z1), (o, z1) faces right of o -> t: outward
     single = np.flatnonzero(count[gi] == 1)
-    for k in single.tolist():
-        a, b = P[o[k]], P[t[k]]
-        za, zb = int(z0[k]), int(z1[k])
-        faces.append([np.array([[a[0], a[1], za], [b[0], b[1], za], [b[0], b[1], zb], [a[0], a[1], zb]], np.int64)])
-        normals.append((int(dr[k, 1]), int(-dr[k, 0]), 0))
+    A, B = P[o[single]], P[t[single]]
+    za, zb = z0[single], z1[single]
+    ks = len(single)
+    fv_s = np.empty((ks, 4, 3), np.int64)
+    fv_s[:, 0, :2], fv_s[:, 0, 2] = A, za
+    fv_s[:, 1, :2], fv_s[:, 1, 2] = B, za
+    fv_s[:, 2, :2], fv_s[:, 2, 2] = B, zb
+    fv_s[:, 3, :2], fv_s[:, 3, 2] = A, zb
+    n_s = np.column_stack([dr[single, 1], -dr[single, 0], np.zeros(ks, np.int64)])
     multi = np.flatnonzero(count[gi] > 1)
     if len(multi) == 0:
-        return faces, normals
+        return fv_s.reshape(-1, 3), np.full(ks, 4, np.int64), np.arange(ks), n_s
     groups, gl = np.unique(gi[multi], return_inverse=True)
     gl = gl.reshape(-1)
     keys_m = keys[groups]
@@ -620,91 +839,72 @@ def _merge_walls(arr, wall_h, z0, z1):
     inside = arr2.covered()
     h2 = np.arange(2 * arr2.n_pieces)
     hs = np.flatnonzero(inside[arr2.cycle] & ~inside[arr2.cycle[h2 ^ 1]])
-    loops = boundary_loops(arr2, hs, np.zeros(len(hs), np.int64))
+    _, lst, lhs = boundary_loops_flat(arr2, hs, np.zeros(len(hs), np.int64))
     o2 = arr2.origin()
-    lps = [q for _, hh in loops for q in split_pinched(arr2.points[o2[hh]])]
+    Q, qlen, _ = _split_pinched_flat(arr2.points[o2[lhs]], np.diff(lst), o2[lhs], len(arr2.points))
+    outer, f_loops, f_n = _assemble_flat(Q, qlen, np.zeros(len(qlen), np.int64))
     # (group, p) -> (x, y) from the wall ends
     key_xy = np.concatenate([gl * W + (po - pmin[gl]), gl * W + (pt - pmin[gl])])
     xy = np.concatenate([P[o], P[t]])
     uk, ui = np.unique(key_xy, return_index=True)
     uxy = xy[ui]
-    for oi, his in assemble_indices(lps):
-        first = lps[oi][0]
-        cg = (int(first[0]) - 1) // W
-        rg = (int(first[1]) - zs) // H
-        grp = rg * ncols + cg
-        keep = (axis_g[grp] == 0 and keys_m[grp, 0] > 0) or (axis_g[grp] == 1 and keys_m[grp, 1] > 0)
-        loops3 = []
-        for k in [oi, *his]:
-            lp = lps[k]
-            p = lp[:, 0] - 1 - cg * W  # p - pmin
-            zq = lp[:, 1] - zs - rg * H
-            if np.any(zq % zs):
-                raise WalkError("a merged wall corner is off its levels (internal error)")
-            q = np.searchsorted(uk, grp * W + p)
-            if np.any(q >= len(uk)) or np.any(uk[np.minimum(q, len(uk) - 1)] != grp * W + p):
-                raise WalkError("a merged wall corner has no ground point (internal error)")
-            l3 = np.column_stack([uxy[q], zq // zs])
-            loops3.append(l3 if keep else l3[::-1].copy())
-        faces.append(loops3)
-        normals.append((int(keys_m[grp, 1]), int(-keys_m[grp, 0]), 0))
-    return faces, normals
+    qstart = np.cumsum(qlen) - qlen
+    first = Q[qstart[outer]]
+    cg = (first[:, 0] - 1) // W
+    rg = (first[:, 1] - zs) // H
+    grp = rg * ncols + cg
+    keep = ((axis_g[grp] == 0) & (keys_m[grp, 0] > 0)) | ((axis_g[grp] == 1) & (keys_m[grp, 1] > 0))
+    nfm = len(outer)
+    loop_face_m = np.repeat(np.arange(nfm), f_n)
+    idx, llen = _gather(qlen, f_loops, ~keep[loop_face_m])
+    cf = np.repeat(loop_face_m, llen)
+    lp = Q[idx]
+    p = lp[:, 0] - 1 - cg[cf] * W  # p - pmin
+    zq = lp[:, 1] - zs - rg[cf] * H
+    if np.any(zq % zs):
+        raise WalkError("a merged wall corner is off its levels (internal error)")
+    kq = grp[cf] * W + p
+    q = np.searchsorted(uk, kq)
+    if np.any(q >= len(uk)) or np.any(uk[np.minimum(q, len(uk) - 1)] != kq):
+        raise WalkError("a merged wall corner has no ground point (internal error)")
+    fv_m = np.column_stack([uxy[q], zq // zs])
+    n_m = np.column_stack([keys_m[grp, 1], -keys_m[grp, 0], np.zeros(nfm, np.int64)])
+    return (np.concatenate([fv_s.reshape(-1, 3), fv_m]), np.concatenate([np.full(ks, 4, np.int64), llen]),
+            np.concatenate([np.arange(ks), loop_face_m + ks]), np.concatenate([n_s, n_m]))
 
 
-def _insert_vertical(faces):
-    """Insert into every vertical edge the corners of other faces lying on it (closes T-junctions)."""
-    loops = [lp for f in faces for lp in f]
-    lens = np.array([len(lp) for lp in loops])
-    allv = np.concatenate(loops)
-    xyu, xyi = unique_rows(allv[:, :2])
-    ZB = int(allv[:, 2].max()) + 2
-    keys = np.unique(xyi * ZB + allv[:, 2])
+def _insert_vertical(fv: np.ndarray, lens: np.ndarray):
+    """Insert into every vertical edge the corners of other faces lying on it (closes T-junctions).
+
+    fv: (n,3) int64 corners of loops laid end to end with lengths lens. Returns (fv, lens)."""
+    xyu, xyi = unique_rows(fv[:, :2])
+    ZB = int(fv[:, 2].max()) + 2
+    keys = np.unique(xyi * ZB + fv[:, 2])
     nxt = _next_index(lens)
-    z, zn = allv[:, 2], allv[nxt, 2]
+    z, zn = fv[:, 2], fv[nxt, 2]
     vert = (xyi == xyi[nxt]) & (z != zn)
     lo, hi = np.minimum(z, zn), np.maximum(z, zn)
     k0 = np.searchsorted(keys, xyi * ZB + lo, side="right")
     k1 = np.searchsorted(keys, xyi * ZB + hi, side="left")
     cnt = np.where(vert, k1 - k0, 0)
     if not cnt.any():
-        return faces
-    lid = np.repeat(np.arange(len(loops)), lens)
-    need = np.zeros(len(loops), bool)
-    need[lid[cnt > 0]] = True
-    starts = np.cumsum(lens) - lens
-    new_loops = list(loops)
-    for li in np.flatnonzero(need).tolist():
-        s0, n = int(starts[li]), int(lens[li])
-        lp = loops[li]
-        rows = []
-        for i in range(n):
-            g = s0 + i
-            rows.append(lp[i:i + 1])
-            if cnt[g] > 0:
-                zs = keys[k0[g]:k1[g]] - xyi[g] * ZB
-                if z[g] > zn[g]:
-                    zs = zs[::-1]
-                ins = np.empty((len(zs), 3), np.int64)
-                ins[:, 0], ins[:, 1], ins[:, 2] = lp[i, 0], lp[i, 1], zs
-                rows.append(ins)
-        new_loops[li] = np.concatenate(rows)
-    out, k = [], 0
-    for f in faces:
-        out.append(new_loops[k:k + len(f)])
-        k += len(f)
-    return out
+        return fv, lens
+    tot = 1 + cnt
+    own = np.repeat(np.arange(len(fv)), tot)
+    j = np.arange(int(tot.sum())) - np.repeat(np.cumsum(tot) - tot, tot)
+    out = fv[own]
+    ins = j > 0
+    oi, ji = own[ins], j[ins] - 1
+    kk = np.where(z[oi] > zn[oi], k1[oi] - 1 - ji, k0[oi] + ji)
+    out[ins, 2] = keys[kk] - xyi[oi] * ZB
+    lid = np.repeat(np.arange(len(lens)), lens)
+    return out, lens + np.bincount(lid, cnt, minlength=len(lens)).astype(np.int64)
 
 
-def _drop_straight(faces):
+def _drop_straight(fv: np.ndarray, lens: np.ndarray):
     """Remove vertices with exactly two neighbours in line with them (the surface goes straight on)."""
-    allv = np.concatenate([lp for f in faces for lp in f])
-    V, vid = unique_rows(allv)
-    starts, pos = [], 0
-    for f in faces:
-        for lp in f:
-            starts.append((pos, len(lp)))
-            pos += len(lp)
-    nxt = vid[_next_index(np.array([n for _, n in starts]))]
+    V, vid = unique_rows(fv)
+    nxt = vid[_next_index(lens)]
     e = unique_rows(np.sort(np.column_stack([vid, nxt]), axis=1))[0]
     nb = np.concatenate([e, e[:, ::-1]])
     nb = nb[np.lexsort((nb[:, 1], nb[:, 0]))]
@@ -720,19 +920,13 @@ def _drop_straight(faces):
         straight = ~cr.any(axis=1) & (np.einsum("ij,ij->i", u, w) > 0)
         removable[cand[straight]] = True
     if not removable.any():
-        return faces
-    out, k = [], 0
-    for f in faces:
-        nf = []
-        for lp in f:
-            s, n = starts[k]
-            k += 1
-            keep = ~removable[vid[s:s + n]]
-            if keep.sum() < 3:
-                raise WalkError("a face collapsed while removing straight vertices (internal error)")
-            nf.append(lp[keep])
-        out.append(nf)
-    return out
+        return fv, lens
+    keep = ~removable[vid]
+    lid = np.repeat(np.arange(len(lens)), lens)
+    nl = np.bincount(lid, keep, minlength=len(lens)).astype(np.int64)
+    if np.any(nl < 3):
+        raise WalkError("a face collapsed while removing straight vertices (internal error)")
+    return fv[keep], nl
 
 
 def _icross(a, b):
@@ -783,19 +977,53 @@ def _pair_around_edge(uses, d, normals_of):
     return pairs
 
 
-def _shells(faces, normals):
+@dataclass
+class _Shells:
+    """Faces split into shells, each shell with its own vertices (see :func:`_shells`).
+
+    Faces, loops and corners in shell-major order (within a shell: the input order).
+    V (nv,3) int64: the shells' vertices one after the other, shell s owning V[v_start[s]:v_start[s+1]].
+    face_order (nf,): input face ids; face_start (n_shells+1,) into it; face_loop_start (nf+1,):
+    each face's loops. loop_len, loop_start (into loc), loop_face (input face id), loop_shell.
+    loc (n,): each corner's vertex index within its shell; loc_global = loc + its shell's v_start.
+    shell_of (nf,): per input face. places: non-manifold places (grid).
+    """
+
+    V: np.ndarray
+    v_start: np.ndarray
+    face_order: np.ndarray
+    face_start: np.ndarray
+    face_loop_start: np.ndarray
+    loop_len: np.ndarray
+    loop_start: np.ndarray
+    loop_face: np.ndarray
+    loop_shell: np.ndarray
+    loc: np.ndarray
+    loc_global: np.ndarray
+    shell_of: np.ndarray
+    places: list
+
+    @property
+    def n_shells(self) -> int:
+        return len(self.v_start) - 1
+
+    def shell_faces(self, s: int) -> list:
+        """Faces of shell s as lists of local index loops."""
+        out = []
+        ls, fls = self.loop_start, self.face_loop_start
+        for f in range(int(self.face_start[s]), int(self.face_start[s + 1])):
+            out.append([self.loc[ls[k]:ls[k + 1]] for k in range(int(fls[f]), int(fls[f + 1]))])
+        return out
+
+
+def _shells(fv: np.ndarray, loop_len: np.ndarray, loop_face: np.ndarray, nf: int, normals: np.ndarray) -> _Shells:
     """Split the faces into shells and give every shell its own vertices.
 
-    Returns ([(vertices (n,3) int64, faces as index loops, face ids)], non-manifold places).
+    fv (n,3) int64: corners of the loops laid end to end, loop_len (L,), loop_face (L,)
+    non-decreasing, normals (nf,3) int64.
     """
-    loop_face, loop_len = [], []
-    for fi, f in enumerate(faces):
-        for lp in f:
-            loop_face.append(fi)
-            loop_len.append(len(lp))
     loop_len = np.asarray(loop_len, np.int64)
-    allv = np.concatenate([lp for f in faces for lp in f])
-    V, vid = unique_rows(allv)
+    V, vid = unique_rows(fv)
     nco = len(vid)
     lstart = np.cumsum(loop_len) - loop_len
     loop_of = np.repeat(np.arange(len(loop_len)), loop_len)
@@ -818,59 +1046,119 @@ def _shells(faces, normals):
         raise WalkError("two faces run along an edge the same way (internal error)")
     partner[u1], partner[u2] = u2, u1
     places = []
-    normals_of = [tuple(int(x) for x in n) for n in normals]
-    for s, e_ in zip(starts[~two], ends[~two]):
+    for s, e_ in zip(starts[~two].tolist(), ends[~two].tolist()):
         us = order[s:e_].tolist()
         if len(us) % 2:
             raise WalkError("an edge of the boundary is used by an odd number of faces (internal error)")
         ua, ub = int(lo[us[0]]), int(hi[us[0]])
         d = tuple(int(x) for x in (V[ub] - V[ua]))
         uses = [(u, 1 if a[u] == ua else -1, int(face_of[u])) for u in us]
+        normals_of = {f: tuple(int(x) for x in normals[f]) for _, _, f in uses}
         for p, q in _pair_around_edge(uses, d, normals_of):
             partner[p], partner[q] = q, p
         places.append(("edge", V[ua].tolist(), V[ub].tolist()))
-    nf = len(faces)
     _, shell_of = connected_components(coo_matrix((np.ones(nco), (face_of, face_of[partner])), shape=(nf, nf)),
                                        directed=False)
+    shell_of = shell_of.astype(np.int64)
     # corners: the start of use u is the end of its partner
     rows = np.concatenate([np.arange(nco), nxt_corner])
     cols = np.concatenate([nxt_corner[partner], partner])
-    _, corner_comp = connected_components(coo_matrix((np.ones(2 * nco), (rows, cols)), shape=(nco, nco)),
-                                          directed=False)
+    n_cc, corner_comp = connected_components(coo_matrix((np.ones(2 * nco), (rows, cols)), shape=(nco, nco)),
+                                             directed=False)
+    corner_comp = corner_comp.astype(np.int64)
     # non-manifold vertices: one point, several corner groups in one shell or across shells
     pairs = unique_rows(np.column_stack([vid, corner_comp]))[0]
     multi = np.flatnonzero(np.bincount(pairs[:, 0], minlength=len(V)) > 1)
-    on_edge = set()
-    for pl in places:
-        on_edge.add(tuple(pl[1]))
-        on_edge.add(tuple(pl[2]))
-    for v in multi.tolist():
-        if tuple(V[v].tolist()) not in on_edge:
-            places.append(("vertex", V[v].tolist()))
-    out = []
+    if len(multi):
+        on_edge = set()
+        for pl in places:
+            on_edge.add(tuple(pl[1]))
+            on_edge.add(tuple(pl[2]))
+        for v in multi.tolist():
+            if tuple(V[v].tolist()) not in on_edge:
+                places.append(("vertex", V[v].tolist()))
     n_sh = int(shell_of.max()) + 1
-    loops_by_face: list[list[int]] = [[] for _ in range(nf)]
-    for li, fi in enumerate(loop_face):
-        loops_by_face[fi].append(li)
-    faces_of_shell: list[list[int]] = [[] for _ in range(n_sh)]
-    for fi in range(nf):
-        faces_of_shell[shell_of[fi]].append(fi)
-    for sh in range(n_sh):
-        fids = faces_of_shell[sh]
-        comp_ids = {}
-        sfaces = []
-        for fi in fids:
-            fl = []
-            for li in loops_by_face[fi]:
-                cc = corner_comp[lstart[li]:lstart[li] + loop_len[li]].tolist()
-                fl.append(np.asarray([comp_ids.setdefault(c, len(comp_ids)) for c in cc], np.int64))
-            sfaces.append(fl)
-        inv = np.empty(len(comp_ids), np.int64)
-        first_corner = {}
-        for li_ in (li for fi in fids for li in loops_by_face[fi] for li_ in [li]):
-            for k in range(lstart[li_], lstart[li_] + loop_len[li_]):
-                first_corner.setdefault(int(corner_comp[k]), k)
-        for c, i in comp_ids.items():
-            inv[i] = vid[first_corner[c]]
-        out.append((V[inv], sfaces, fids))
-    return out, places
+    # shell-major order of faces, loops and corners
+    face_order = np.argsort(shell_of, kind="stable")
+    face_start = np.searchsorted(shell_of[face_order], np.arange(n_sh + 1))
+    fl0 = np.searchsorted(loop_face, np.arange(nf), side="left")
+    fl1 = np.searchsorted(loop_face, np.arange(nf), side="right")
+    _, loop_order = _expand(fl0[face_order], fl1[face_order])
+    face_loop_start = np.concatenate([[0], np.cumsum((fl1 - fl0)[face_order])])
+    ll = loop_len[loop_order]
+    _, corder = _expand(lstart[loop_order], lstart[loop_order] + ll)
+    # each shell's vertices: corner groups numbered by first use in the shell's corner order
+    comp_o = corner_comp[corder]
+    firstpos = np.full(n_cc, nco, np.int64)
+    np.minimum.at(firstpos, comp_o, np.arange(nco))
+    by_first = np.argsort(firstpos, kind="stable")
+    newidx = np.empty(n_cc, np.int64)
+    newidx[by_first] = np.arange(n_cc)
+    first_corner = corder[firstpos[by_first]]
+    Vs = V[vid[first_corner]]
+    v_start = np.searchsorted(shell_of[face_of[first_corner]], np.arange(n_sh + 1))
+    loc_global = newidx[comp_o]
+    corner_shell = shell_of[face_of[corder]]
+    loc = loc_global - v_start[corner_shell]
+    loop_start = np.concatenate([[0], np.cumsum(ll)])
+    lf = np.asarray(loop_face, np.int64)[loop_order]
+    return _Shells(Vs, v_start, face_order, face_start, face_loop_start, ll, loop_start, lf, shell_of[lf],
+                   loc, loc_global, shell_of, places)
+
+
+def _self_touching_shells(sh: _Shells) -> np.ndarray:
+    """Shells with an edge used by more than two of their faces (ascending)."""
+    a = sh.loc_global
+    if len(a) == 0:
+        return np.zeros(0, np.int64)
+    b = a[_next_index(sh.loop_len)]
+    n = len(sh.V)
+    ek = np.minimum(a, b) * n + np.maximum(a, b)
+    o = np.argsort(ek, kind="stable")
+    eks = ek[o]
+    if len(eks) < 3:
+        return np.zeros(0, np.int64)
+    hit = np.flatnonzero(eks[2:] == eks[:-2])
+    if len(hit) == 0:
+        return np.zeros(0, np.int64)
+    corner_loop = np.repeat(np.arange(len(sh.loop_len)), sh.loop_len)
+    return np.unique(sh.loop_shell[corner_loop[o[hit]]])
+
+
+def _measures_flat(Vm: np.ndarray, sh: _Shells, skip: np.ndarray):
+    """(closed, signed volumes (n_shells,), areas (n_shells,)) as _shells_measures computes them,
+    for every shell but those in ``skip`` (their entries are left 0)."""
+    n_sh = sh.n_shells
+    vols = np.zeros(n_sh)
+    areas = np.zeros(n_sh)
+    skipm = np.zeros(n_sh, bool)
+    skipm[skip] = True
+    lsel = np.flatnonzero(~skipm[sh.loop_shell])
+    if len(lsel) == 0:
+        return True, vols, areas
+    if len(skip):
+        idx, lens = _gather(sh.loop_len, lsel, np.zeros(len(lsel), bool))
+        a = sh.loc_global[idx]
+        lf = sh.loop_face[lsel]
+    else:
+        a, lens, lf = sh.loc_global, sh.loop_len, sh.loop_face
+    # faces numbered in order of appearance (loops of a face are contiguous)
+    newf = np.concatenate([[True], lf[1:] != lf[:-1]])
+    loop_face = np.cumsum(newf) - 1
+    face_sh = sh.shell_of[lf[newf]]
+    nfaces = int(newf.sum())
+    V = Vm
+    b = a[_next_index(lens)]
+    starts = np.cumsum(lens) - lens
+    lid = np.repeat(np.arange(len(lens)), lens)
+    n = len(V)
+    k = a * n + b
+    uk, cnt = np.unique(k, return_counts=True)
+    closed = bool(np.all(cnt == 1)) and bool(np.all(np.isin(b * n + a, uk)))
+    cr = np.cross(V[a], V[b])
+    p0 = V[a[starts]][lid]
+    np.add.at(vols, face_sh[loop_face[lid]], np.einsum("ij,ij->i", p0, cr) / 6.0)
+    nfv = np.zeros((nfaces, 3))
+    np.add.at(nfv, loop_face[lid], cr)
+    np.add.at(areas, face_sh, 0.5 * np.linalg.norm(nfv, axis=1))
+    return closed, vols, areas
