@@ -168,3 +168,76 @@ def test_prisms_are_returned_oriented_with_their_tets_last(meshed):
     # (0.2 m over ground triangles of up to ~6.4 m)
     assert info["layers"]["core_min_dihedral_deg"] > 5.0
     assert 10 < info["layers"]["prism_max_aspect"] < 100
+
+
+def test_sloped_ground_at_the_side_walls_stays_closed():
+    # ground sloping 5 % in x and 2 % in y up to the domain edge: the layers meet every side wall
+    # at other than a right angle, Netgen's growth there leaves the walls; the points go back
+    ground = lambda xy: 0.05 * xy[:, 0] + 0.02 * xy[:, 1]  # noqa: E731
+    b = [box_building("b0", *CUBE[:4], CUBE[4])]
+    spec = size_domain(b, dict(COST, guideline="manual", inlet=1.0, outlet=2.0, lateral=1.0, top=1.0))
+    surf, _ = city_surface(spec.boundary, [CUBE], h_terrain=4.0, h_building=2.0, ground=ground)
+    closed = close_domain(surf, spec, COST, max_size=10.0)
+    arrays = {"vertices": closed.vertices, "faces": closed.faces, "patch": closed.patch}
+    out, info = run_in_child("cityseam.netgen_job:mesh_job", arrays, job_params(closed), timeout=300)
+    assert any("put back onto their patch" in n for n in info["notes"])
+    assert 1e-3 < info["layers"]["side_snap_m"] < 0.2
+    P, T, B, BP = out["points"], out["tets"], out["bfaces"], out["bpatch"]
+    vol = tet_volumes(P, T)
+    want = float(np.einsum("ij,ij->i", closed.vertices[closed.faces[:, 0]],
+                           np.cross(closed.vertices[closed.faces[:, 1]], closed.vertices[closed.faces[:, 2]])).sum() / 6)
+    assert vol.min() > 0 and vol.sum() == pytest.approx(want, rel=1e-9)
+    assert np.array_equal(boundary_of(T), np.unique(np.sort(B, axis=1), axis=0))
+    for n in SIDES:
+        i = info["patch_names"].index(n)
+        c = closed.vertices[np.unique(closed.faces[closed.patch == i])]
+        normal = np.linalg.svd(c - c.mean(axis=0))[2][-1]
+        assert np.abs((P[np.unique(B[BP == i])] - c.mean(axis=0)) @ normal).max() < 1e-9, n
+    # the first layer still 0.2 m from the sloped ground, to within the slope's cosine
+    h = info["layers"]["first_height_m"]
+    assert h["median"] == pytest.approx(0.2, abs=1e-9) and h["min"] > 0.19
+
+
+@pytest.mark.slow
+def test_okc_coarse_with_three_layers():
+    """The OKC sample on a coarse setting (as tests/test_pipeline.py) with 3 layers: closed, exact, named."""
+    import os
+
+    from cityseam import config
+    from cityseam import pipeline as pl
+    from conftest import SAMPLES
+
+    okc = os.path.join(SAMPLES, "okc")
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "okc.toml")
+        with open(path, "w") as f:
+            f.write(f'[project]\nname = "okc"\n[footprints]\npath = "{okc}/OKCSmallDomainJU2003.shp"\n'
+                    f'height_field = "AVGHT_M"\n[buildings]\nengine = "walk"\n[terrain]\n'
+                    f'dem = "{okc}/okc_terrain.asc"\nnear_edge = 12.0\nmax_edge = 120.0\n[domain]\nwind_from = 180.0\n'
+                    '[mesh]\nbuilding_size = 12.0\nterrain_size = 30.0\nmax_size = 200.0\noptimize_steps = 1\n')
+        cfg = config.load(path)
+    tol = pl.tolerances(cfg)
+    fset = pl.stage_footprints(cfg, tol)
+    buildings = pl.stage_buildings(cfg, fset, tol)[0]
+    spec = pl.stage_domain(cfg, buildings)
+    _, surface, _ = pl.stage_surface(cfg, fset, buildings, spec, tol)
+    closed = pl.stage_close(cfg, surface, spec, tol)
+    cfg_mesh = dict(cfg["mesh"], boundary_layers=3, first_layer=0.2)
+    arrays = {"vertices": closed.vertices, "faces": closed.faces, "patch": closed.patch}
+    out, info = run_in_child("cityseam.netgen_job:mesh_job", arrays, job_params(closed, cfg_mesh), timeout=900)
+    walls = int(np.isin(closed.patch, [closed.patch_names.index(n) for n in ("terrain", "buildings")]).sum())
+    assert info["layers"]["prisms"] == 3 * walls
+    assert info["patch_names"] == list(closed.patch_names)
+    P, T, B, BP = out["points"], out["tets"], out["bfaces"], out["bpatch"]
+    vol = tet_volumes(P, T)
+    want = float(np.einsum("ij,ij->i", closed.vertices[closed.faces[:, 0]],
+                           np.cross(closed.vertices[closed.faces[:, 1]], closed.vertices[closed.faces[:, 2]])).sum() / 6)
+    assert vol.min() > 0 and vol.sum() == pytest.approx(want, rel=1e-9)
+    assert np.array_equal(boundary_of(T), np.unique(np.sort(B, axis=1), axis=0))
+    for i, n in enumerate(closed.patch_names):
+        assert area(P, B[BP == i]) == pytest.approx(area(closed.vertices, closed.faces[closed.patch == i]), rel=1e-9), n
+    h = info["layers"]["first_height_m"]
+    # 0.2 m almost everywhere; thinner only where Netgen limits the growth (narrow gaps, sharp corners)
+    assert h["median"] == pytest.approx(0.2, abs=1e-6) and 0.0 < h["min"] < 0.2 and h["max"] < 0.25
+    assert info["layers"]["side_max_off_m"] < 1e-9

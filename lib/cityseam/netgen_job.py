@@ -260,21 +260,118 @@ def _rows_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.isin(a.view(dt).ravel(), b.view(dt).ravel())
 
 
-def check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, want) -> dict:
-    """Check a mesh with boundary layers; returns the first-layer heights, raises RuntimeError on a defect.
+def closest_on_triangles(points: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each point (n,3): (distance (n,) m, the closest point (n,3)) on the triangles tri (t,3,3)."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, float)
+    dist, best = np.full(len(points), np.inf), points.copy()
+    if len(points) == 0 or len(tri) == 0:
+        return dist, best
+    cen = tri.mean(axis=1)
+    reach = float(np.linalg.norm(tri - cen[:, None, :], axis=2).max())
+    near = cKDTree(cen).query_ball_point(points, reach * (1 + 1e-9) + 1e-12)
+    pi = np.repeat(np.arange(len(points)), [len(c) for c in near])
+    ti = np.concatenate([np.asarray(c, np.int64) for c in near]) if len(pi) else np.zeros(0, np.int64)
+    p, a, b, c = points[pi], tri[ti, 0], tri[ti, 1], tri[ti, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    inside = np.ones(len(p), bool)
+    q = p - np.einsum("ij,ij->i", p - a, n)[:, None] * n  # onto the plane
+    edge_q, edge_d = p.copy(), np.full(len(p), np.inf)
+    for u, v in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("ij,ij->i", np.cross(v - u, p - u), n) >= 0
+        e = v - u
+        t = np.clip(np.einsum("ij,ij->i", p - u, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-300), 0.0, 1.0)
+        on = u + t[:, None] * e
+        d = np.linalg.norm(p - on, axis=1)
+        closer = d < edge_d
+        edge_q[closer], edge_d[closer] = on[closer], d[closer]
+    q = np.where(inside[:, None], q, edge_q)
+    d = np.linalg.norm(p - q, axis=1)
+    order = np.lexsort((d, pi))
+    first = order[np.r_[True, pi[order][1:] != pi[order][:-1]]]
+    dist[pi[first]], best[pi[first]] = d[first], q[first]
+    return dist, best
+
+
+def snap_to_patches(pts, bfaces, bpatch, out_names, V, F, P, names, skip, tol) -> float:
+    """Put boundary points back onto their input patch (in place); returns the largest move (m).
+
+    Netgen's layer growth vector at an edge where the terrain meets a side wall at other than a
+    right angle, and its smoothing of the side wall points above, leave the side wall slightly;
+    each boundary point of a patch not in ``skip`` that is more than ``tol`` off the patch's input
+    triangles moves to the closest point on them. pts (p,3) is changed in place.
+    """
+    moved = 0.0
+    for k, n in enumerate(names):
+        if n in skip or n not in out_names:
+            continue
+        q = np.unique(bfaces[bpatch == out_names.index(n)])
+        d, c = closest_on_triangles(pts[q], V[F[P == k]])
+        off = d > tol
+        pts[q[off]] = c[off]
+        moved = max(moved, float(d.max()) if len(d) else 0.0)
+    return moved
+
+
+def drop_flat_caps(pts, tets, n_core, bfaces, bpatch, tol):
+    """Remove flat tets lying on a patch (left by :func:`snap_to_patches`); returns (tets, bfaces, bpatch, count).
+
+    A core tet (among the first ``n_core``) whose height is under ``tol`` and whose faces on the
+    boundary (two or three) are of one patch is dropped; its other faces, in the same plane, become
+    boundary faces of that patch, turned like the faces they replace. The mesh stays closed.
+    """
+    core = np.asarray(tets[:n_core], np.int64)
+    a, b, c, d = (pts[core[:, i]] for i in range(4))
+    vol6 = np.abs(np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a))
+    faces = core[:, [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]]]  # (k,4,3)
+    fa = np.linalg.norm(np.cross(pts[faces[:, :, 1]] - pts[faces[:, :, 0]], pts[faces[:, :, 2]] - pts[faces[:, :, 0]]),
+                        axis=2).max(axis=1)
+    flat = np.where(vol6 <= tol * np.maximum(fa, 1e-300))[0]  # height (m) = vol6 / fa
+    if len(flat) == 0:
+        return tets, bfaces, bpatch, 0
+    bkey = {tuple(sorted(f)): i for i, f in enumerate(np.asarray(bfaces, np.int64).tolist())}
+    drop, gone, add, add_patch = [], set(), [], []
+    for t in flat:
+        on = [bkey.get(tuple(sorted(f))) for f in faces[t].tolist()]
+        hit = [i for i in on if i is not None]
+        if len(hit) < 2 or len({int(bpatch[i]) for i in hit}) != 1 or gone.intersection(hit):
+            continue
+        ref = bfaces[hit[0]]
+        nref = np.cross(pts[ref[1]] - pts[ref[0]], pts[ref[2]] - pts[ref[0]])
+        for f, i in zip(faces[t], on):
+            if i is not None:
+                continue
+            nf = np.cross(pts[f[1]] - pts[f[0]], pts[f[2]] - pts[f[0]])
+            add.append(f if nf @ nref > 0 else f[[0, 2, 1]])
+            add_patch.append(int(bpatch[hit[0]]))
+        drop.append(t)
+        gone.update(hit)
+    if not drop:
+        return tets, bfaces, bpatch, 0
+    keep_t = np.ones(len(tets), bool)
+    keep_t[drop] = False
+    keep_f = np.ones(len(bfaces), bool)
+    keep_f[sorted(gone)] = False
+    bf = np.vstack([bfaces[keep_f]] + ([np.asarray(add, np.int64)] if add else []))
+    bp = np.concatenate([bpatch[keep_f], np.asarray(add_patch, np.int64)])
+    return tets[keep_t], bf, bp, len(drop)
+
+
+def check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, V, F, P, tol) -> dict:
+    """Check a mesh with boundary layers; returns the layers' figures, raises RuntimeError on a defect.
 
     pts (p,3) m, tets (k,4) positive (prisms already split), bfaces (b,3) with bpatch (b,) into
-    out_names, prisms (q,6) as Netgen made them, want = the domain volume (m^3). Checked: the tets
-    fill the domain, the faces used by one tet only are exactly the boundary faces (closed, nothing
-    left open where the layers meet the side walls), every boundary face carries one of ``names``.
+    out_names, prisms (q,6) oriented; V (n,3), F (m,3), P (m,) the input surface, its patches
+    ``names``, the layer patches ``bl_names``; tol (m) the distance a boundary point may be off its
+    patch. Checked: the tets fill the domain; the faces used by one tet only are exactly the
+    boundary faces (closed, nothing left open where the layers meet the side walls); every boundary
+    face carries one of ``names``; the layer walls are the input's triangles unmoved; every point
+    of another patch (the side walls with the layers' quads, lifted rows) lies on that patch.
     The first-layer height is the wall-normal distance from each wall vertex to its first layer point.
     """
-    vol = _volumes(pts, tets)
-    filled = float(vol.sum())
-    if filled < want * (1 - 1e-6) or filled > want * (1 + 1e-6):
-        raise RuntimeError(f"Netgen boundary layers failed: the layers were made ({len(prisms)} prisms) but "
-                           f"the mesh fills {filled:.6g} of {want:.6g} m^3 (Netgen did not close the layers "
-                           "where they meet the side walls). Set [mesh] boundary_layers = 0")
+    want = float(np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6.0)
     extra = [n for n in out_names if n not in names]
     if extra:
         raise RuntimeError(f"Netgen boundary layers left boundary faces without a patch of ours: {extra}")
@@ -283,6 +380,31 @@ def check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, 
     if len(outer) != len(bfaces) or len(bsorted) != len(bfaces) or not np.array_equal(outer, bsorted):
         raise RuntimeError(f"Netgen boundary layers: the mesh's outer faces ({len(outer)}) are not its boundary "
                            f"faces ({len(bfaces)}): the boundary is open or doubled where the layers end")
+    wall_in = np.isin(P, [names.index(n) for n in bl_names])
+    wall_out = np.isin(bpatch, [out_names.index(n) for n in bl_names])
+    ids = np.unique(F[wall_in])
+    same = (len(pts) >= len(V) and np.abs(pts[ids] - V[ids]).max() <= tol
+            and np.array_equal(np.unique(np.sort(F[wall_in], axis=1), axis=0),
+                               np.unique(np.sort(bfaces[wall_out], axis=1), axis=0)))
+    if not same:
+        raise RuntimeError(f"Netgen boundary layers changed the wall patches {bl_names} themselves")
+    off = 0.0
+    for k, n in enumerate(names):
+        if n in bl_names:
+            continue
+        q = np.unique(bfaces[bpatch == out_names.index(n)])
+        d, _ = closest_on_triangles(pts[q], V[F[P == k]])
+        if len(d) and d.max() > tol:
+            worst = pts[q[int(np.argmax(d))]]
+            raise RuntimeError(f"Netgen boundary layers moved points of the patch {n!r} off it by up to "
+                               f"{d.max():.3g} m (at {worst.round(3).tolist()}): the layers can only end on a side "
+                               "wall the terrain meets at a right angle (the flat margin ring at the domain edge)")
+        off = max(off, float(d.max()) if len(d) else 0.0)
+    vol = _volumes(pts, tets)
+    filled = float(vol.sum())
+    if abs(filled - want) > 1e-6 * want:
+        raise RuntimeError(f"Netgen boundary layers failed: the layers were made ({len(prisms)} prisms) but "
+                           f"the mesh fills {filled:.9g} of {want:.9g} m^3")
     # first-layer prisms: bottom triangle (0-2) or top (3-5) on a layer wall
     walls = np.sort(bfaces[np.isin(bpatch, [out_names.index(n) for n in bl_names])], axis=1)
     heights = []
@@ -304,6 +426,7 @@ def check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, 
     base = np.linalg.norm(b - b[:, [1, 2, 0]], axis=2).max(axis=1)
     rise = np.linalg.norm(t - b, axis=2).min(axis=1)
     return {"prisms": int(len(prisms)), "first_layer_prisms": int(len(h) // 3), "core_tets": int(len(core)),
+            "side_max_off_m": off,
             "first_height_m": {"min": float(h.min()), "median": float(np.median(h)), "max": float(h.max())},
             "core_min_dihedral_deg": float(tet_dihedrals(pts, core).min()) if len(core) else None,
             "prism_max_aspect": float((base / np.maximum(rise, 1e-300)).max())}
@@ -395,9 +518,23 @@ def mesh_job(arrays: dict, params: dict) -> dict:
         notes.append(f"{flat} flat tetrahedra removed by one extra optimisation pass")
     layer_info = {}
     if bl_names:
-        want = float(np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6.0)
-        layer_info = check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, want)
-        layer_info.update(count=layers, heights_m=thick, total_m=float(sum(thick)),
+        diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+        tol = float(params.get("length_tol", 1e-9 * diag))
+        snapped = snap_to_patches(pts, bfaces, bpatch, out_names, V, F, P, names, set(bl_names), tol)
+        if snapped > tol:
+            n_core = len(tets) - 3 * len(prisms)
+            tets, bfaces, bpatch, capped = drop_flat_caps(pts, tets, n_core, bfaces, bpatch, tol)
+            notes.append(f"side wall points put back onto their patch (Netgen's layer growth had moved them "
+                         f"off by up to {snapped:.3g} m: the terrain does not meet the side walls at a right angle)"
+                         + (f"; {capped} tetrahedra left flat on a side wall by that removed" if capped else ""))
+        try:
+            layer_info = check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, V, F, P, tol)
+        except RuntimeError as exc:
+            if snapped > tol:
+                raise RuntimeError(f"{exc} (after putting side wall points back by up to {snapped:.3g} m: where the "
+                                   "terrain meets the side walls it should be flat, see [domain] flat_margin)") from None
+            raise
+        layer_info.update(side_snap_m=snapped, count=layers, heights_m=thick, total_m=float(sum(thick)),
                           faces=int(len(fd_patch)), edge_segments=int(len(segments[0])))
         hf = layer_info["first_height_m"]
         notes.append(f"{kinds.get(6, 0)} prisms in the layers, split into {3 * kinds.get(6, 0)} tetrahedra; first layer "
