@@ -125,14 +125,15 @@ def _cells(lo: np.ndarray, hi: np.ndarray, cell: int):
     return owner, ix * (1 << 31) + iy
 
 
-def _pairs_in_groups(key: np.ndarray, owner: np.ndarray):
-    """All pairs (i, j) of owners sharing a key (i < j, unique)."""
-    order = np.lexsort((owner, key))
+def _group_pairs(key: np.ndarray, owner: np.ndarray):
+    """All pairs (i, j) of owners sharing a key, with that key (a pair sharing several keys repeats)."""
+    order = np.argsort(key, kind="stable")
     k = key[order]
     o = owner[order]
     n = len(k)
+    z = np.zeros(0, np.int64)
     if n < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return z, z, z
     brk = np.flatnonzero(np.diff(k)) + 1
     starts = np.concatenate([[0], brk])
     ends = np.concatenate([brk, [n]])
@@ -142,21 +143,21 @@ def _pairs_in_groups(key: np.ndarray, owner: np.ndarray):
     c = grp_end - pos - 1
     total = int(c.sum())
     if total == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return z, z, z
     first = np.repeat(pos, c)
     second = first + 1 + (np.arange(total) - np.repeat(np.cumsum(c) - c, c))
-    a, b = o[first], o[second]
-    lo_, hi_ = np.minimum(a, b), np.maximum(a, b)
-    keep = lo_ != hi_
-    pk = np.unique(lo_[keep] * (1 << 32) + hi_[keep])
-    return pk >> 32, pk & ((1 << 32) - 1)
+    return o[first], o[second], k[first]
 
 
-def box_pairs(lo: np.ndarray, hi: np.ndarray):
-    """Pairs (i, j), i < j, of closed int64 boxes lo..hi (n,2) that overlap or touch."""
+def box_pairs(lo: np.ndarray, hi: np.ndarray, mark: Optional[np.ndarray] = None):
+    """Pairs (i, j), i < j, of closed int64 boxes lo..hi (n,2) that overlap or touch, sorted.
+
+    mark: (n,) bool; when given, only pairs with at least one marked box.
+    """
     n = len(lo)
-    if n < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    z = np.zeros(0, np.int64)
+    if n < 2 or (mark is not None and not mark.any()):
+        return z, z
     ext = np.maximum(hi - lo, 0).max(axis=1)
     span = (hi.max(axis=0) - lo.min(axis=0)).max()
     cell = int(max(1, np.percentile(ext, 75) * 2, span / max(1.0, np.sqrt(n)) / 4))
@@ -168,9 +169,22 @@ def box_pairs(lo: np.ndarray, hi: np.ndarray):
             break
         cell *= 2
     owner, key = _cells(lo, hi, cell)
-    i, j = _pairs_in_groups(key, owner)
+    if mark is not None:
+        mk = np.unique(key[mark[owner]])
+        i_ = np.searchsorted(mk, key)
+        sel = mk[np.minimum(i_, len(mk) - 1)] == key
+        owner, key = owner[sel], key[sel]
+    i, j, kc = _group_pairs(key, owner)
     ok = np.all(lo[i] <= hi[j], axis=1) & np.all(lo[j] <= hi[i], axis=1)
-    return i[ok], j[ok]
+    # each pair once: in the cell that holds the lower-left corner of the two boxes' intersection
+    cx = np.maximum(lo[i, 0], lo[j, 0]) // cell
+    cy = np.maximum(lo[i, 1], lo[j, 1]) // cell
+    ok &= kc == cx * (1 << 31) + cy
+    if mark is not None:
+        ok &= mark[i] | mark[j]
+    a, b = i[ok], j[ok]
+    pk = np.sort(np.minimum(a, b) * (1 << 32) + np.maximum(a, b))
+    return pk >> 32, pk & ((1 << 32) - 1)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -207,14 +221,18 @@ class Segments:
         return cls(a, b, lab, np.ones(len(a), np.int64))
 
 
-def _split_round(seg: Segments):
+def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
     """One round: cut every segment at every point of contact with another.
 
-    Returns (rows, number of crossings that were snap-rounded)."""
+    dirty: (n,) bool, the segments with an end moved by snap rounding in the round before; only
+    pairs with a dirty segment are tested (two clean ones were cut at every contact already:
+    each is a piece of an earlier segment between its contact points). None: every pair.
+    Returns (rows, number of crossings that were snap-rounded, dirty mask of the rows)."""
     a, b = seg.a, seg.b
     n = len(a)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    i, j = box_pairs(lo, hi)
+    i, j = box_pairs(lo, hi, dirty)
+    rx_all, ry_all = [], []
     ev_seg, ev_x, ev_y = [], [], []
     inexact = 0
     if len(i):
@@ -260,6 +278,8 @@ def _split_round(seg: Segments):
                 rx, ry = _round_div(numx, den), _round_div(numy, den)
                 if rx * den != numx or ry * den != numy:
                     inexact += 1
+                    rx_all.append(rx)
+                    ry_all.append(ry)
                 px_.append(rx)
                 py_.append(ry)
             px_ = np.asarray(px_, np.int64)
@@ -285,7 +305,30 @@ def _split_round(seg: Segments):
     keep = (ax != bx) | (ay != by)
     ax, ay, bx, by, owner = ax[keep], ay[keep], bx[keep], by[keep], owner[keep]
     rows = Segments(np.stack([ax, ay], 1), np.stack([bx, by], 1), seg.label[owner], seg.weight[owner])
-    return rows, inexact
+    # pieces with an end at a snap-rounded point left their segment's line: test them again
+    if rx_all:
+        rx_a, ry_a = np.asarray(rx_all, np.int64), np.asarray(ry_all, np.int64)
+        x0 = min(int(ax.min()), int(bx.min()), int(rx_a.min()))
+        y0 = min(int(ay.min()), int(by.min()), int(ry_a.min()))
+        ky = max(int(ay.max()), int(by.max()), int(ry_a.max())) - y0 + 1
+        kx = max(int(ax.max()), int(bx.max()), int(rx_a.max())) - x0 + 1
+        if float(kx) * float(ky) < 2.0 ** 62:
+            def pack(x, y):
+                return (x - x0) * ky + (y - y0)
+        else:  # coarser key (x only): marks a superset, which only costs tests
+            def pack(x, y):
+                return x
+        rp = np.unique(pack(rx_a, ry_a))
+        new_dirty = _member_sorted(rp, pack(ax, ay)) | _member_sorted(rp, pack(bx, by))
+    else:
+        new_dirty = np.zeros(len(ax), bool)
+    return rows, inexact, new_dirty
+
+
+def _member_sorted(keys: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(n,) bool: q[i] occurs in the sorted array keys (non-empty)."""
+    i = np.searchsorted(keys, q)
+    return keys[np.minimum(i, len(keys) - 1)] == q
 
 
 @dataclass
@@ -341,13 +384,14 @@ def build_arrangement(seg: Segments, max_rounds: int = MAX_ROUNDS) -> Arrangemen
     """Cut the segments into non-crossing pieces, trace the faces and their windings."""
     rows = seg
     rounded = 0
+    dirty = None
     for _ in range(max_rounds):
-        rows, inexact = _split_round(rows)
+        rows, inexact, dirty = _split_round(rows, dirty)
         rounded += inexact
         if not inexact:
             break
     else:
-        rows, inexact = _split_round(rows)
+        rows, inexact, dirty = _split_round(rows, dirty)
         if inexact:
             raise WalkError(f"snap rounding did not settle after {max_rounds + 1} rounds")
     # vertices and canonical pieces
