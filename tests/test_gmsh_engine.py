@@ -126,6 +126,10 @@ def test_sliver_repair_moves_a_bad_interior_node_and_keeps_the_boundary():
     assert min_dihedral(p2, t2).min() > 30.0  # near the centre: the best star has ~35 deg
     assert tet_volumes(p2, t2).min() > 0 and tet_volumes(p2, t2).sum() == pytest.approx(1.0)
     assert np.array_equal(free_faces(t2, len(p2)), np.sort(face_keys(tris, len(p2))))
+    # the record keys used above 2^21 points give the same boundary
+    big = 2 ** 21 + 1
+    assert np.array_equal(free_faces(t2, big), np.sort(face_keys(tris, big)))
+    assert len(free_faces(t2, big)) == 12
 
 
 def test_sliver_repair_leaves_good_meshes_alone():

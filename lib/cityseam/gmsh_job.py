@@ -8,7 +8,8 @@ only this child job imports it. The parent side is :mod:`cityseam.volume_mesh`.
     in:  vertices (n,3) float64 m, faces (m,3) int64 (outward from the fluid), patch (m,) int64;
          params: patch_names, sizes {patch name: h (m)}, max_size, grading, threads,
          optimize_threshold (HXT quality threshold, default 0.3), relocate (bool, Gmsh's
-         Relocate3D pass), repair_below (deg; slivers below it get a Steiner point, 0 = off).
+         Relocate3D pass), repair_below (deg; tets below it are re-tetrahedralised locally by
+         :func:`repair_slivers`, 0 = off), size_factor (Gmsh's Mesh.MeshSizeFactor, default 1).
     out: points (p,3) float64 (the first n are the input vertices, unchanged), tets (k,4) int64
          positive volume, bfaces (m,3) int64 = the input faces, bpatch (m,) int64 = the input patch;
          info: patch_names, element_kinds, notes, seconds, repaired (the sliver repair's report).
@@ -21,7 +22,13 @@ are exactly the input triangles, so the exports' patches are the closed surface'
 The size field: Gmsh's HXT sizes grow from the boundary triangles (MeshSizeExtendFromBoundary),
 bounded by ``max_size``, and a background field limits them near the walls: for each patch with a
 size h (buildings, terrain) a Threshold on the distance d to that patch gives h + grading * d up to
-``max_size`` (the growth rule Netgen's grading follows).
+``max_size`` (the growth rule Netgen's grading follows). HXT's edges come out longer than
+Netgen's for the same sizes (about 1.4x next to the walls on the hand cases, half the tets on OKC).
+
+Quality: HXT optimises the tets below ``optimize_threshold`` (Gmsh's quality measure), Relocate3D
+moves interior nodes, and :func:`repair_slivers` removes what is left below ``repair_below`` where
+it can. A tet whose four vertices are all on the (fixed) boundary and whose cavity has no room for
+a good Steiner point stays: those sit where the surface has a very short edge among long ones.
 """
 from __future__ import annotations
 

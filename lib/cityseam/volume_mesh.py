@@ -234,7 +234,8 @@ def _mesh_gmsh(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir, p
         "max_size": float(cfg_mesh["max_size"]),
         "grading": float(cfg_mesh["grading"]),
         "threads": int(cfg_mesh.get("threads", 1)),
-        **GMSH_QUALITY,
+        # tuning knobs for the benchmark (not [mesh] keys): gmsh_<name> overrides GMSH_QUALITY[name]
+        **{k: cfg_mesh.get(f"gmsh_{k}", v) for k, v in GMSH_QUALITY.items()},
     }
     arrays = {"vertices": np.asarray(closed.vertices, float), "faces": np.asarray(closed.faces, np.int64),
               "patch": np.asarray(closed.patch, np.int64)}
