@@ -246,6 +246,11 @@ def _extract(mesh, names):
 def boundary_of(tets: np.ndarray) -> np.ndarray:
     """The faces (b,3) used by exactly one of the tets (k,4), each sorted ascending (rows sorted)."""
     f = np.sort(np.asarray(tets, np.int64)[:, [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]]].reshape(-1, 3), axis=1)
+    if len(f) and f.max() < 2 ** 21:  # three 21-bit indices in one int64 key: a 1-D unique is much faster
+        key = (f[:, 0] << 42) | (f[:, 1] << 21) | f[:, 2]
+        u, c = np.unique(key, return_counts=True)
+        u = u[c == 1]
+        return np.column_stack([u >> 42, (u >> 21) & (2 ** 21 - 1), u & (2 ** 21 - 1)])
     u, c = np.unique(f, axis=0, return_counts=True)
     return u[c == 1]
 
