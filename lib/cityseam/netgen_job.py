@@ -513,7 +513,7 @@ def mesh_job(arrays: dict, params: dict) -> dict:
     report_progress(0.9, f"Netgen: {mesh.ne} volume elements")
     report_progress(0.95, "Netgen: reading the mesh back")
     pts, tets, bfaces, bpatch, out_names, kinds, prisms = _extract(mesh, names)
-    vol = _volumes(pts, tets)
+    vol = _volumes(pts, tets[:len(tets) - 3 * len(prisms)])  # Netgen's own tets (the layers' are thin by design)
     if len(vol) and vol.min() <= 1e-9 * np.abs(vol).max():
         # without optimisation Netgen's Delaunay can leave flat slivers: one optimisation pass removes them
         flat = int((vol <= 1e-9 * np.abs(vol).max()).sum())
