@@ -113,6 +113,12 @@ def mesh_domains_job(arrays: dict, params: dict) -> dict:
     }
 
 
+def _tri2d_name() -> str:
+    from .tri2d import TRIANGULATOR as name
+
+    return name
+
+
 def edge_use(faces: np.ndarray):
     """Undirected edges (k,2) sorted and how many triangles use each (k,); like
     cityseam.geometry.edge_use, with 1D integer keys (several times faster on big meshes)."""
@@ -411,11 +417,20 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     stats = {"collapsed_short_edges": collapsed, "inserted_boundary_points": 0, "remeshed_faces": 0, "split_triangles": 0, "fallback_faces": 0}
     todo = list(range(len(domains)))
     optsteps = int(cfg_terrain.get("netgen_optsteps", 3))  # not a schema key: benchmarks only
+    triangulator = str(cfg_terrain.get("triangulator", "cdt"))
+    if triangulator == "cdt":
+        from . import tri2d
+        if not tri2d.available():
+            notes.append("the pythoncdt package is missing: Netgen meshes the surface (slower)")
+            triangulator = "netgen"
+    if triangulator not in ("cdt", "netgen"):
+        raise CitySeamError(f"[terrain] triangulator = {triangulator!r}: allowed are 'cdt' and 'netgen'")
     for rnd in range(3):
         if not todo:
             break
         X = P.array()
-        _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes)
+        _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes,
+              triangulator)
         inserted = _harvest(domains, todo, curves, P, ground, tol)
         stats["inserted_boundary_points"] += sum(inserted.values())
         if rnd == 2 or not inserted:
@@ -463,7 +478,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     report.update({
-        "triangulator": TRIANGULATOR,
+        "triangulator": TRIANGULATOR if triangulator == "netgen" else _tri2d_name(),
         "buildings": len(buildings),
         "ground_reference": how,
         "lifted": lifted,
@@ -605,10 +620,10 @@ def _domain_input(dom: _Domain, curves, X):
     return np.array(gids, dtype=np.int64), np.array(segs, dtype=np.int64).reshape(-1, 2), owner
 
 
-def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes):
-    """Mesh the domains ``todo`` with Netgen in two child processes (terrain | faces)."""
-    from .child import run_in_child
-
+def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes,
+          triangulator="cdt"):
+    """Mesh the domains ``todo``: all at once with cityseam.tri2d ("cdt", in this process), or with
+    Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen."""
     inputs = {}
     h_all = size(X)
     for d in todo:
@@ -621,7 +636,7 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
         adj = np.zeros(len(gids))
         np.maximum.at(adj, segs[:, 0], seglen)
         np.maximum.at(adj, segs[:, 1], seglen)
-        h = np.maximum(h, 1.25 * adj)
+        h = np.maximum(h, 1.25 * adj) if triangulator == "netgen" else np.maximum(h, adj)
         if dom.kind == "face":
             span = float(np.max(np.ptp(uv, axis=0)))
             dmax = min(size.hmax, max(float(h.max()), 1e-3), max(span, 1e-3))
@@ -629,29 +644,52 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
             dmax = size.hmax
         inputs[d] = (gids, segs, owner, uv, h, dmax)
 
-    groups = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
+    def arrays_of(group):
+        return {"uv": np.concatenate([inputs[d][3] for d in group]),
+                "maxh": np.concatenate([inputs[d][4] for d in group]),
+                "pt_off": np.cumsum([0] + [len(inputs[d][3]) for d in group]).astype(np.int64),
+                "seg": np.concatenate([inputs[d][1] for d in group]),
+                "seg_off": np.cumsum([0] + [len(inputs[d][1]) for d in group]).astype(np.int64),
+                "dom_maxh": np.array([inputs[d][5] for d in group], dtype=float)}
+
+    results = []  # (group, out arrays, {local index: failure message})
+    netgen_todo = list(todo)
+    if triangulator == "cdt" and todo:
+        from . import tri2d
+
+        progress(f"meshing {len(todo)} domains (CDT)", 0.0)
+        out = tri2d.mesh_domains_job(arrays_of(todo), {"grading": grading})
+        info = out.pop("info")
+        rejected = {int(k): msg for k, msg in info.get("failed", [])}
+        results.append((todo, out, {}))
+        netgen_todo = [todo[k] for k in sorted(rejected)]
+        for k in sorted(rejected):
+            notes.append(f"domain of patch {domains[todo[k]].patch}: the CDT rejected it ({rejected[k]}); "
+                         f"meshed with Netgen instead")
+        if cancel is not None and cancel.cancelled:
+            raise Cancelled("cancelled by the user")
+
+    groups = [[d for d in netgen_todo if domains[d].kind == "terrain"],
+              [d for d in netgen_todo if domains[d].kind == "face"]]
     groups = [g for g in groups if g]
 
     def run(group):
-        uv = np.concatenate([inputs[d][3] for d in group])
-        maxh = np.concatenate([inputs[d][4] for d in group])
-        pt_off = np.cumsum([0] + [len(inputs[d][3]) for d in group]).astype(np.int64)
-        seg = np.concatenate([inputs[d][1] for d in group])
-        seg_off = np.cumsum([0] + [len(inputs[d][1]) for d in group]).astype(np.int64)
-        dom_maxh = np.array([inputs[d][5] for d in group], dtype=float)
+        from .child import run_in_child
+
         frac_name = "terrain" if domains[group[0]].kind == "terrain" else f"{len(group)} building faces"
-        out, info = run_in_child("cityseam.stitch:mesh_domains_job",
-                                 {"uv": uv, "maxh": maxh, "pt_off": pt_off, "seg": seg, "seg_off": seg_off,
-                                  "dom_maxh": dom_maxh},
+        out, info = run_in_child("cityseam.stitch:mesh_domains_job", arrays_of(group),
                                  {"grading": grading, "optsteps": optsteps},
                                  progress=lambda m, f: progress(f"meshing {frac_name}", f), cancel=cancel)
-        return group, out, info
+        return group, out, {int(d): msg for d, msg in info.get("failed", [])}
 
-    with ThreadPoolExecutor(max_workers=len(groups)) as ex:
-        results = list(ex.map(run, groups))
-    for group, out, info in results:
-        failed = {int(d): msg for d, msg in info.get("failed", [])}
+    if groups:
+        with ThreadPoolExecutor(max_workers=len(groups)) as ex:
+            results += list(ex.map(run, groups))
+    redo = set(netgen_todo) if triangulator == "cdt" else set()
+    for group, out, failed in results:
         for k, d in enumerate(group):
+            if d in redo and out is results[0][1]:
+                continue  # the CDT rejected it; Netgen's result follows
             gids, segs, owner, uv_in, _, _ = inputs[d]
             uv = out["out_uv"][out["out_pt_off"][k]:out["out_pt_off"][k + 1]]
             tri = out["out_tri"][out["out_tri_off"][k]:out["out_tri_off"][k + 1]]
