@@ -8,7 +8,7 @@ import pytest
 
 from cityseam.child import run_in_child
 from cityseam.domain import close_domain, size_domain
-from cityseam.geometry import triangle_areas
+from cityseam.geometry import signed_volume, triangle_areas
 from cityseam.netgen_job import boundary_of, face_groups, feature_chains
 from cityseam.volume_mesh import mesh_volume, tet_volumes
 
@@ -184,8 +184,7 @@ def test_sloped_ground_at_the_side_walls_stays_closed():
     assert 1e-3 < info["layers"]["side_snap_m"] < 0.2
     P, T, B, BP = out["points"], out["tets"], out["bfaces"], out["bpatch"]
     vol = tet_volumes(P, T)
-    want = float(np.einsum("ij,ij->i", closed.vertices[closed.faces[:, 0]],
-                           np.cross(closed.vertices[closed.faces[:, 1]], closed.vertices[closed.faces[:, 2]])).sum() / 6)
+    want = signed_volume(closed.vertices, closed.faces)
     assert vol.min() > 0 and vol.sum() == pytest.approx(want, rel=1e-9)
     assert np.array_equal(boundary_of(T), np.unique(np.sort(B, axis=1), axis=0))
     for n in SIDES:
@@ -202,13 +201,13 @@ def test_sloped_ground_at_the_side_walls_stays_closed():
 def test_okc_coarse_with_three_layers():
     """The OKC sample on a coarse setting (as tests/test_pipeline.py) with 3 layers: closed, exact, named."""
     import os
+    import tempfile
 
     from cityseam import config
     from cityseam import pipeline as pl
     from conftest import SAMPLES
 
     okc = os.path.join(SAMPLES, "okc")
-    import tempfile
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "okc.toml")
         with open(path, "w") as f:
@@ -231,8 +230,7 @@ def test_okc_coarse_with_three_layers():
     assert info["patch_names"] == list(closed.patch_names)
     P, T, B, BP = out["points"], out["tets"], out["bfaces"], out["bpatch"]
     vol = tet_volumes(P, T)
-    want = float(np.einsum("ij,ij->i", closed.vertices[closed.faces[:, 0]],
-                           np.cross(closed.vertices[closed.faces[:, 1]], closed.vertices[closed.faces[:, 2]])).sum() / 6)
+    want = signed_volume(closed.vertices, closed.faces)
     assert vol.min() > 0 and vol.sum() == pytest.approx(want, rel=1e-9)
     assert np.array_equal(boundary_of(T), np.unique(np.sort(B, axis=1), axis=0))
     for i, n in enumerate(closed.patch_names):

@@ -536,14 +536,15 @@ def mesh_job(arrays: dict, params: dict) -> dict:
             layer_info = check_layers(pts, tets, bfaces, bpatch, prisms, names, out_names, bl_names, V, F, P, tol)
         except RuntimeError as exc:
             if snapped > tol:
-                raise RuntimeError(f"{exc} (after putting side wall points back by up to {snapped:.3g} m: where the "
-                                   "terrain meets the side walls it should be flat, see [domain] flat_margin)") from None
+                hint = "where the terrain meets the side walls it should be flat, see [domain] flat_margin"
+                raise RuntimeError(f"{exc} (after putting side wall points back by up to {snapped:.3g} m: "
+                                   f"{hint})") from None
             raise
         layer_info.update(side_snap_m=snapped, count=layers, heights_m=thick, total_m=float(sum(thick)),
                           faces=int(len(fd_patch)), edge_segments=int(len(segments[0])))
         hf = layer_info["first_height_m"]
-        notes.append(f"{kinds.get(6, 0)} prisms in the layers, split into {3 * kinds.get(6, 0)} tetrahedra; first layer "
-                     f"{hf['min']:.4g}..{hf['max']:.4g} m (median {hf['median']:.4g}) from the wall")
+        notes.append(f"{kinds.get(6, 0)} prisms in the layers, split into {3 * kinds.get(6, 0)} tetrahedra; "
+                     f"first layer {hf['min']:.4g}..{hf['max']:.4g} m (median {hf['median']:.4g}) from the wall")
     return {
         "points": pts, "tets": tets, "bfaces": bfaces, "bpatch": bpatch, "prisms": prisms,
         "info": {"patch_names": out_names, "element_kinds": kinds, "notes": notes, "layers": layer_info,
