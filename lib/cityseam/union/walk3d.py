@@ -164,15 +164,24 @@ class PrismUnion:
 
 def grid_prisms(footprints: list[Footprint], tol: Tolerances) -> list[GridPrism]:
     """Footprints to grid prisms (rings snapped, repeated closing vertex dropped)."""
+    rings_m = [np.asarray(r, float)[:, :2] for fp in footprints for r in [fp.shell, *fp.holes]]
+    if not rings_m:
+        return []
+    lens = np.array([len(r) for r in rings_m], np.int64)
+    g = to_grid(np.concatenate(rings_m), tol)
+    starts = np.cumsum(lens) - lens
+    ends = starts + lens
+    closed = np.zeros(len(lens), bool)
+    two = np.flatnonzero(lens > 1)
+    closed[two] = np.all(g[starts[two]] == g[ends[two] - 1], axis=1)
+    ends = ends - closed
+    rs = [g[a:b] for a, b in zip(starts.tolist(), ends.tolist())]
     out = []
+    k = 0
     for fp in footprints:
-        rings = []
-        for r in [fp.shell, *fp.holes]:
-            g = to_grid(np.asarray(r, float)[:, :2], tol)
-            if len(g) > 1 and np.array_equal(g[0], g[-1]):
-                g = g[:-1]
-            rings.append(g)
-        out.append(GridPrism(rings, float(fp.base), float(fp.top)))
+        n = 1 + len(fp.holes)
+        out.append(GridPrism(rs[k:k + n], float(fp.base), float(fp.top)))
+        k += n
     return out
 
 
@@ -327,9 +336,9 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     bottom = np.concatenate([bottom, np.zeros(len(normals_w), bool)])
     # ---- conformity: corners lying on vertical edges inserted; straight-on vertices dropped
     fv, lens = _insert_vertical(fv, lens)
-    fv, lens = _drop_straight(fv, lens)
+    fv, lens, vv = _drop_straight(fv, lens)
     # ---- shells: walk facet to facet, smallest dihedral angle through the solid at shared edges
-    sh = _shells(fv, lens, loop_face, nf, normals)
+    sh = _shells(fv, lens, loop_face, nf, normals, vv)
     places = sh.places
     n_sh = sh.n_shells
     Vm = np.empty(sh.V.shape, np.float64)
@@ -355,7 +364,9 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     bottom_by_shell: list[list[np.ndarray]] = [[] for _ in range(n_sh)]
     if len(bl):
         gc = sh.loc_global[bidx]
-        bsplit = np.split(Vm[gc], np.cumsum(blen)[:-1])
+        bv = Vm[gc]
+        be = np.cumsum(blen).tolist()
+        bsplit = [bv[x - n:x] for x, n in zip(be, blen.tolist())]
         for s, lp in zip(sh.loop_shell[bl].tolist(), bsplit):
             bottom_by_shell[s].append(lp)
     for s, (vm, sf) in override.items():  # their loops may have gained vertices
@@ -365,7 +376,9 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     sl = np.unique(sh.shell_of[face_lab_f] * n_prisms + face_lab_k)
     sl_start = np.searchsorted(sl // n_prisms, np.arange(n_sh + 1))
     sl_k = (sl % n_prisms).tolist()
-    loop_arrs = np.split(sh.loc, sh.loop_start[1:-1]) if len(sh.loop_len) else []
+    loc = sh.loc
+    lst = sh.loop_start.tolist()
+    loop_arrs = [loc[x:y] for x, y in zip(lst[:-1], lst[1:])]
     faces_all = [loop_arrs[a:b] for a, b in zip(sh.face_loop_start[:-1].tolist(), sh.face_loop_start[1:].tolist())]
     polyhedra, shell_labels, shell_vol, shell_area, shell_out, shell_notes = [], [], [], [], [], []
     voids = []
@@ -902,31 +915,41 @@ def _insert_vertical(fv: np.ndarray, lens: np.ndarray):
 
 
 def _drop_straight(fv: np.ndarray, lens: np.ndarray):
-    """Remove vertices with exactly two neighbours in line with them (the surface goes straight on)."""
+    """Remove vertices with exactly two neighbours in line with them (the surface goes straight on).
+
+    Returns (fv, lens, (V, vid)): the corners left and unique_rows(fv) of them."""
     V, vid = unique_rows(fv)
     nxt = vid[_next_index(lens)]
-    e = unique_rows(np.sort(np.column_stack([vid, nxt]), axis=1))[0]
-    nb = np.concatenate([e, e[:, ::-1]])
-    nb = nb[np.lexsort((nb[:, 1], nb[:, 0]))]
-    deg = np.bincount(nb[:, 0], minlength=len(V))
+    nV = len(V)
+    ek = np.unique(np.minimum(vid, nxt) * nV + np.maximum(vid, nxt))
+    e0, e1 = ek // nV, ek % nV
+    deg = np.bincount(e0, minlength=nV) + np.bincount(e1, minlength=nV)
     cand = np.flatnonzero(deg == 2)
     removable = np.zeros(len(V), bool)
     if len(cand):
-        first = np.searchsorted(nb[:, 0], cand)
-        n1, n2 = nb[first, 1], nb[first + 1, 1]
+        # the two neighbours of a degree-2 vertex: the smaller and the larger one
+        n1 = np.full(nV, nV, np.int64)
+        np.minimum.at(n1, e0, e1)
+        np.minimum.at(n1, e1, e0)
+        n2 = np.full(nV, -1, np.int64)
+        np.maximum.at(n2, e0, e1)
+        np.maximum.at(n2, e1, e0)
+        n1, n2 = n1[cand], n2[cand]
         u = V[cand] - V[n1]
         w = V[n2] - V[cand]
         cr = np.cross(u, w)
         straight = ~cr.any(axis=1) & (np.einsum("ij,ij->i", u, w) > 0)
         removable[cand[straight]] = True
     if not removable.any():
-        return fv, lens
+        return fv, lens, (V, vid)
     keep = ~removable[vid]
     lid = np.repeat(np.arange(len(lens)), lens)
     nl = np.bincount(lid, keep, minlength=len(lens)).astype(np.int64)
     if np.any(nl < 3):
         raise WalkError("a face collapsed while removing straight vertices (internal error)")
-    return fv[keep], nl
+    # the vertices left keep their (lexicographic) order: unique_rows of the new corners
+    rank = np.cumsum(~removable) - 1
+    return fv[keep], nl, (V[~removable], rank[vid[keep]])
 
 
 def _icross(a, b):
@@ -1016,14 +1039,15 @@ class _Shells:
         return out
 
 
-def _shells(fv: np.ndarray, loop_len: np.ndarray, loop_face: np.ndarray, nf: int, normals: np.ndarray) -> _Shells:
+def _shells(fv: np.ndarray, loop_len: np.ndarray, loop_face: np.ndarray, nf: int, normals: np.ndarray,
+            vv=None) -> _Shells:
     """Split the faces into shells and give every shell its own vertices.
 
     fv (n,3) int64: corners of the loops laid end to end, loop_len (L,), loop_face (L,)
-    non-decreasing, normals (nf,3) int64.
+    non-decreasing, normals (nf,3) int64; vv: unique_rows(fv) when known.
     """
     loop_len = np.asarray(loop_len, np.int64)
-    V, vid = unique_rows(fv)
+    V, vid = vv if vv is not None else unique_rows(fv)
     nco = len(vid)
     lstart = np.cumsum(loop_len) - loop_len
     loop_of = np.repeat(np.arange(len(loop_len)), loop_len)
@@ -1152,9 +1176,8 @@ def _measures_flat(Vm: np.ndarray, sh: _Shells, skip: np.ndarray):
     starts = np.cumsum(lens) - lens
     lid = np.repeat(np.arange(len(lens)), lens)
     n = len(V)
-    k = a * n + b
-    uk, cnt = np.unique(k, return_counts=True)
-    closed = bool(np.all(cnt == 1)) and bool(np.all(np.isin(b * n + a, uk)))
+    ks = np.sort(a * n + b)
+    closed = not bool(np.any(ks[1:] == ks[:-1])) and bool(np.all(_member(b * n + a, ks)))
     cr = np.cross(V[a], V[b])
     p0 = V[a[starts]][lid]
     np.add.at(vols, face_sh[loop_face[lid]], np.einsum("ij,ij->i", p0, cr) / 6.0)
