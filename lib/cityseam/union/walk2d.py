@@ -160,7 +160,7 @@ def box_pairs(lo: np.ndarray, hi: np.ndarray, mark: Optional[np.ndarray] = None)
         return z, z
     ext = np.maximum(hi - lo, 0).max(axis=1)
     span = (hi.max(axis=0) - lo.min(axis=0)).max()
-    cell = int(max(1, np.percentile(ext, 75) * 2, span / max(1.0, np.sqrt(n)) / 4))
+    cell = int(max(1, np.percentile(ext, 75), span / max(1.0, np.sqrt(n)) / 4))
     for _ in range(40):
         i0 = lo // cell
         i1 = hi // cell
@@ -175,11 +175,13 @@ def box_pairs(lo: np.ndarray, hi: np.ndarray, mark: Optional[np.ndarray] = None)
         sel = mk[np.minimum(i_, len(mk) - 1)] == key
         owner, key = owner[sel], key[sel]
     i, j, kc = _group_pairs(key, owner)
-    ok = np.all(lo[i] <= hi[j], axis=1) & np.all(lo[j] <= hi[i], axis=1)
+    lox, loy, hix, hiy = lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]
+    ok = (lox[i] <= hix[j]) & (lox[j] <= hix[i])
+    i, j, kc = i[ok], j[ok], kc[ok]
+    ok = (loy[i] <= hiy[j]) & (loy[j] <= hiy[i])
+    i, j, kc = i[ok], j[ok], kc[ok]
     # each pair once: in the cell that holds the lower-left corner of the two boxes' intersection
-    cx = np.maximum(lo[i, 0], lo[j, 0]) // cell
-    cy = np.maximum(lo[i, 1], lo[j, 1]) // cell
-    ok &= kc == cx * (1 << 31) + cy
+    ok = kc == (np.maximum(lox[i], lox[j]) // cell) * (1 << 31) + np.maximum(loy[i], loy[j]) // cell
     if mark is not None:
         ok &= mark[i] | mark[j]
     a, b = i[ok], j[ok]

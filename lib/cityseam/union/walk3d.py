@@ -335,8 +335,8 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     nf = nf_r + len(normals_w)
     bottom = np.concatenate([bottom, np.zeros(len(normals_w), bool)])
     # ---- conformity: corners lying on vertical edges inserted; straight-on vertices dropped
-    fv, lens = _insert_vertical(fv, lens)
-    fv, lens, vv = _drop_straight(fv, lens)
+    fv, lens, vv = _insert_vertical(fv, lens)
+    fv, lens, vv = _drop_straight(fv, lens, vv)
     # ---- shells: walk facet to facet, smallest dihedral angle through the solid at shared edges
     sh = _shells(fv, lens, loop_face, nf, normals, vv)
     places = sh.places
@@ -889,19 +889,46 @@ def _merge_walls(arr, wall_h, z0, z1):
 def _insert_vertical(fv: np.ndarray, lens: np.ndarray):
     """Insert into every vertical edge the corners of other faces lying on it (closes T-junctions).
 
-    fv: (n,3) int64 corners of loops laid end to end with lengths lens. Returns (fv, lens)."""
-    xyu, xyi = unique_rows(fv[:, :2])
-    ZB = int(fv[:, 2].max()) + 2
-    keys = np.unique(xyi * ZB + fv[:, 2])
+    fv: (n,3) int64 corners of loops laid end to end with lengths lens. Returns (fv, lens, vv) with
+    vv = unique_rows(fv) of the result when it was cheap to keep (points packed into one key), else None.
+    """
     nxt = _next_index(lens)
     z, zn = fv[:, 2], fv[nxt, 2]
-    vert = (xyi == xyi[nxt]) & (z != zn)
     lo, hi = np.minimum(z, zn), np.maximum(z, zn)
-    k0 = np.searchsorted(keys, xyi * ZB + lo, side="right")
-    k1 = np.searchsorted(keys, xyi * ZB + hi, side="left")
+    lo3 = fv.min(axis=0)
+    span = fv.max(axis=0) - lo3 + 1
+    if float(np.prod(span.astype(float))) < 2.0 ** 62:
+        # one key per point, lexicographic (x, y, z): the unique keys are unique_rows(fv)
+        s1, s2 = int(span[1]), int(span[2])
+        q = fv - lo3
+        key = (q[:, 0] * s1 + q[:, 1]) * s2 + q[:, 2]
+        keys, vid = np.unique(key, return_inverse=True)
+        vid = vid.reshape(-1)
+        xyk = key - q[:, 2]
+        zoff = int(lo3[2])
+    else:
+        _, xyi = unique_rows(fv[:, :2])
+        ZB = int(fv[:, 2].max()) + 2
+        keys, vid = np.unique(xyi * ZB + fv[:, 2]), None
+        xyk = xyi * ZB
+        zoff = 0
+    vert = (xyk == xyk[nxt]) & (z != zn)
+    k0 = np.searchsorted(keys, xyk + (lo - zoff), side="right")
+    k1 = np.searchsorted(keys, xyk + (hi - zoff), side="left")
     cnt = np.where(vert, k1 - k0, 0)
+
+    def table(vid_):
+        if vid_ is None:
+            return None
+        V = np.empty((len(keys), 3), np.int64)
+        V[:, 2] = keys % s2
+        rest = keys // s2
+        V[:, 1] = rest % s1
+        V[:, 0] = rest // s1
+        return V + lo3, vid_
+
     if not cnt.any():
-        return fv, lens
+        return fv, lens, table(vid)
     tot = 1 + cnt
     own = np.repeat(np.arange(len(fv)), tot)
     j = np.arange(int(tot.sum())) - np.repeat(np.cumsum(tot) - tot, tot)
@@ -909,16 +936,21 @@ def _insert_vertical(fv: np.ndarray, lens: np.ndarray):
     ins = j > 0
     oi, ji = own[ins], j[ins] - 1
     kk = np.where(z[oi] > zn[oi], k1[oi] - 1 - ji, k0[oi] + ji)
-    out[ins, 2] = keys[kk] - xyi[oi] * ZB
+    out[ins, 2] = keys[kk] - xyk[oi] + zoff
     lid = np.repeat(np.arange(len(lens)), lens)
-    return out, lens + np.bincount(lid, cnt, minlength=len(lens)).astype(np.int64)
+    new_lens = lens + np.bincount(lid, cnt, minlength=len(lens)).astype(np.int64)
+    if vid is None:
+        return out, new_lens, None
+    vid_new = vid[own]
+    vid_new[ins] = kk
+    return out, new_lens, table(vid_new)
 
 
-def _drop_straight(fv: np.ndarray, lens: np.ndarray):
+def _drop_straight(fv: np.ndarray, lens: np.ndarray, vv=None):
     """Remove vertices with exactly two neighbours in line with them (the surface goes straight on).
 
-    Returns (fv, lens, (V, vid)): the corners left and unique_rows(fv) of them."""
-    V, vid = unique_rows(fv)
+    vv: unique_rows(fv) when known. Returns (fv, lens, (V, vid)): the corners left and unique_rows of them."""
+    V, vid = vv if vv is not None else unique_rows(fv)
     nxt = vid[_next_index(lens)]
     nV = len(V)
     ek = np.unique(np.minimum(vid, nxt) * nV + np.maximum(vid, nxt))
