@@ -74,18 +74,21 @@ def gable_house() -> Polyhedron:
 # ---- oracles and checks -------------------------------------------------------------------------
 
 def occ_volume(polys):
+    """OCC multiFuse (no fuzzy), enclosed voids filled (outer shells only), as the walk does."""
+    from cityseam.occ import part
+
     solids = [polyhedron_to_solid(p) for p in polys]
-    if len(solids) == 1:
-        return solids[0].Volume
-    return solids[0].multiFuse(solids[1:]).Volume
+    fused = solids[0].multiFuse(solids[1:]) if len(solids) > 1 else solids[0]
+    return sum(abs(part().Solid(s.OuterShell).Volume) for s in fused.Solids)
 
 
 def manifold_volume(polys):
+    """manifold3d batch union, enclosed voids filled (its void components have negative volume)."""
     import manifold3d as m3
 
     ms = [m3.Manifold(m3.Mesh64(vert_properties=np.asarray(p.vertices, np.float64),
                                 tri_verts=p.triangles().astype(np.uint64))) for p in polys]
-    return m3.Manifold.batch_boolean(ms, m3.OpType.Add).volume()
+    return sum(max(0.0, c.volume()) for c in m3.Manifold.batch_boolean(ms, m3.OpType.Add).decompose())
 
 
 def check(res, solid=True):
@@ -103,8 +106,9 @@ def check(res, solid=True):
         if solid:
             s = walk_solid(p)
             assert s.isValid() and s.Volume > 0
+    # equal up to the faces' planarity (points merged within eps = precision / 1000 may bend a face)
     assert res.volume == pytest.approx(sum(signed_volume(p.vertices, p.triangles()) for p in res.polyhedra),
-                                       rel=1e-12)
+                                       rel=1e-9)
 
 
 def oracles(res, polys, Part):

@@ -53,6 +53,7 @@ import numpy as np
 from ..model import Polyhedron
 from ..tolerances import Tolerances
 from . import UnionFailed
+from .walk3d import WalkPolyhedron
 
 __all__ = ["unite_polyhedra", "unite_polyhedra_detail", "GeneralUnion", "as_grid_prism", "NON_MANIFOLD"]
 
@@ -174,8 +175,17 @@ def _inside_py(qx: float, qy: float, E: list, eps: float) -> int:
     return 1 if ins else -1
 
 
-def _area2(p: np.ndarray) -> float:
-    return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(np.roll(p[:, 0], -1), p[:, 1]))
+def _area2(p) -> float:
+    """Signed area of a 2D loop (n,2) (array or list of pairs)."""
+    if isinstance(p, np.ndarray):
+        x, y = p[:, 0], p[:, 1]
+        return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1]) + x[-1] * y[0] - x[0] * y[-1])
+    s = 0.0
+    x0, y0 = p[-1]
+    for x1, y1 in p:
+        s += x0 * y1 - x1 * y0
+        x0, y0 = x1, y1
+    return 0.5 * s
 
 
 # ---- input -------------------------------------------------------------------------------------
@@ -191,6 +201,9 @@ class _Facet:
     A2: np.ndarray  # (m,2) edge starts in (u, v)
     B2: np.ndarray
     E: Optional[list] = None  # [(ax, ay, bx, by)] for small facets (plain-Python tests)
+    ids: Optional[list] = None  # the loops' point ids laid end to end
+    P: Optional[np.ndarray] = None  # (k,3) their coordinates
+    nxt: Optional[np.ndarray] = None  # (k,) index of each corner's successor in its loop
 
 
 class _Arrangement:
@@ -203,9 +216,9 @@ class _Arrangement:
 
 
 class _Walker:
-    def __init__(self, polys: list[Polyhedron], tol: Tolerances) -> None:
+    def __init__(self, polys: list[Polyhedron], tol: Tolerances, eps_factor: float = 1e-3) -> None:
         self.tol = tol
-        self.eps = eps = max(tol.precision * 1e-3, 1e-9)
+        self.eps = eps = max(tol.precision * eps_factor, 1e-9)
         self.pts = _Points(eps)
         self.notes: list[str] = []
         self.facets: list[_Facet] = []
@@ -226,12 +239,25 @@ class _Walker:
         self.n_polys = len(polys)
         self.PLO = np.array([self.LO[fs].min(axis=0) if fs else np.full(3, np.inf) for fs in self.poly_facets])
         self.PHI = np.array([self.HI[fs].max(axis=0) if fs else np.full(3, -np.inf) for fs in self.poly_facets])
+        # facet vertices padded to K (first vertex repeated), for vectorised plane-side tests
+        K = min(_SMALL, max((sum(len(lp) for lp in f.loops) for f in self.facets), default=3))
+        self.VP = np.empty((F, K, 3))
+        self.BIG = np.zeros(F, bool)
+        for i, f in enumerate(self.facets):
+            ids = [j for lp in f.loops for j in lp]
+            if len(ids) > K:
+                self.BIG[i] = True
+                ids = ids[:K]
+            ids = ids + [ids[0]] * (K - len(ids))
+            self.VP[i] = self.pts.many(ids)
         self._order = np.argsort(self.LO[:, 0], kind="stable")
         self._lo_sorted = self.LO[self._order, 0]
         self._cand: dict = {}
         self._echain: dict = {}
         self._pair: dict = {}
         self._arr: dict = {}
+        self._raw: list = []
+        self._refine: Optional[dict] = None
 
     # -- input polyhedra to facets
     def _add_poly(self, k: int, poly: Polyhedron) -> None:
@@ -337,7 +363,13 @@ class _Walker:
             B.append(np.roll(q, -1, axis=0))
         A, B = np.concatenate(A), np.concatenate(B)
         E = [tuple(r) for r in np.column_stack([A, B]).tolist()] if len(A) <= _SMALL else None
-        return _Facet(k, [list(lp) for lp in loops], n, c, u, v, A, B, E)
+        ids = [i for lp in loops for i in lp]
+        nxt, s0 = [], 0
+        for lp in loops:
+            m = len(lp)
+            nxt += [s0 + (j + 1) % m for j in range(m)]
+            s0 += m
+        return _Facet(k, [list(lp) for lp in loops], n, c, u, v, A, B, E, ids, P, np.asarray(nxt, np.int64))
 
     # -- geometric queries
     def inside(self, k: int, p) -> int:
@@ -373,7 +405,8 @@ class _Walker:
         eps = self.eps
         P0, P1 = self.pts.get(i0), self.pts.get(i1)
         lo, hi = np.minimum(P0, P1), np.maximum(P0, P1)
-        ks = near[~np.isin(self.POLY[near], excl)]
+        pl = self.POLY[near]
+        ks = near[(pl != excl[0]) & (pl != excl[-1])]
         if len(ks):
             ks = ks[np.all(self.LO[ks] <= hi, axis=1) & np.all(self.HI[ks] >= lo, axis=1)]
         if not len(ks):
@@ -436,24 +469,23 @@ class _Walker:
         return ch if a == key[1] else ch[::-1]
 
     def _plane_hits(self, f: int, n: np.ndarray, c: float):
-        """Breakpoints where facet f's boundary meets the plane n.x = c: [(id, point)]."""
+        """Breakpoints where facet f's boundary meets the plane n.x = c: point ids."""
         eps = self.eps
-        out = []
-        for lp in self.facets[f].loops:
-            P = self.pts.many(lp)
-            d = P @ n - c
-            m = len(lp)
-            for j in range(m):
-                da, db = d[j], d[(j + 1) % m]
-                if abs(da) <= eps:
-                    out.append(lp[j])
-                elif (da > eps and db < -eps) or (da < -eps and db > eps):
-                    a, b = lp[j], lp[(j + 1) % m]
-                    if a > b:
-                        a, b, da, db = b, a, db, da
-                    Pa, Pb = self.pts.get(a), self.pts.get(b)
-                    t = da / (da - db)
-                    out.append(self.pts.add(Pa + t * (Pb - Pa)))
+        F = self.facets[f]
+        d = F.P @ n - c
+        dn = d[F.nxt]
+        ids = F.ids
+        out = [ids[j] for j in np.flatnonzero(np.abs(d) <= eps).tolist()]
+        cr = np.flatnonzero(((d > eps) & (dn < -eps)) | ((d < -eps) & (dn > eps)))
+        for j in cr.tolist():
+            jn = int(F.nxt[j])
+            a, b, da, db = ids[j], ids[jn], float(d[j]), float(dn[j])
+            if a > b:
+                a, b, da, db = b, a, db, da
+            Pa, Pb = self.pts.xyz[a], self.pts.xyz[b]
+            t = da / (da - db)
+            out.append(self.pts.add((Pa[0] + t * (Pb[0] - Pa[0]), Pa[1] + t * (Pb[1] - Pa[1]),
+                                     Pa[2] + t * (Pb[2] - Pa[2]))))
         return out
 
     def pair_chains(self, h: int, g: int) -> list[list[int]]:
@@ -465,7 +497,7 @@ class _Walker:
         h, g = key
         eps = self.eps
         for a, b in ((g, h), (h, g)):
-            dd = self.pts.many([i for lp in self.facets[a].loops for i in lp]) @ self.N[b] - self.C[b]
+            dd = self.facets[a].P @ self.N[b] - self.C[b]
             if dd.min() > eps or dd.max() < -eps:
                 self._pair[key] = []
                 return []
@@ -508,9 +540,70 @@ class _Walker:
 
     # -- arrangements
     def arrangement(self, h: int) -> _Arrangement:
+        """The faces of facet h's arrangement (built on first use, from the refined segments)."""
         arr = self._arr.get(h)
         if arr is not None:
             return arr
+        if self._refine is None:
+            self._prepare()
+        segs_raw, inside_raw = self._raw[h]
+        segs: dict = {}
+        for key in segs_raw:
+            ch = self._refine.get(key, key)
+            for x, y in zip(ch[:-1], ch[1:]):
+                segs[(min(x, y), max(x, y))] = None
+        inside_dir: set = set()
+        for x, y in inside_raw:
+            ch = self._refine.get((min(x, y), max(x, y)))
+            if ch is None:
+                inside_dir.add((x, y))
+                continue
+            if ch[0] != x:
+                ch = ch[::-1]
+            inside_dir.update(zip(ch[:-1], ch[1:]))
+        arr = self._arr[h] = self._faces(self.facets[h], list(segs), inside_dir)
+        return arr
+
+    def _prepare(self) -> None:
+        """Segments of every facet, then each segment cut at every point lying on it (within eps).
+
+        Points are made while the segments are; a point one computation puts on a segment that
+        another computation of the same place did not cut (nearly coplanar facets, collinear
+        overlaps) would leave the facets' arrangements different along it. Cutting every unique
+        segment at all points on it, once, gives every facet the same pieces.
+        """
+        from scipy.spatial import cKDTree
+
+        self._raw = [self._segments(h) for h in range(len(self.facets))]
+        keys = list({k: None for segs, _ in self._raw for k in segs})
+        self._refine = {}
+        if not keys:
+            return
+        X = np.array(self.pts.xyz, np.float64).reshape(-1, 3)
+        K = np.array(keys, np.int64)
+        used = np.unique(K)  # points on segments (the registry also holds unused breakpoints)
+        PA, PB = X[K[:, 0]], X[K[:, 1]]
+        D = PB - PA
+        L2 = np.einsum("ij,ij->i", D, D)
+        eps = self.eps
+        near = cKDTree(X[used]).query_ball_point(0.5 * (PA + PB), 0.5 * np.sqrt(L2) + eps)
+        for i, lst in enumerate(near):
+            if len(lst) <= 2:
+                continue
+            c = used[np.asarray(lst, np.int64)]
+            c = c[(c != K[i, 0]) & (c != K[i, 1])]
+            if not len(c):
+                continue
+            t = (X[c] - PA[i]) @ D[i] / L2[i]
+            foot = PA[i] + t[:, None] * D[i]
+            dist2 = np.einsum("ij,ij->i", X[c] - foot, X[c] - foot)
+            m = (t > 0) & (t < 1) & (dist2 <= eps * eps)
+            if m.any():
+                o = np.argsort(t[m], kind="stable")
+                self._refine[keys[i]] = [int(K[i, 0])] + c[m][o].tolist() + [int(K[i, 1])]
+
+    def _segments(self, h: int):
+        """Facet h's segments before refinement: (list of (a, b) with a < b, directed boundary pieces)."""
         f = self.facets[h]
         segs: dict = {}
         inside_dir: set = set()
@@ -521,9 +614,17 @@ class _Walker:
                 for x, y in zip(ch[:-1], ch[1:]):
                     segs[(min(x, y), max(x, y))] = None
                     inside_dir.add((x, y))
-        for g in self.cand(h).tolist():
-            if self.POLY[g] == f.poly:
-                continue
+        cands = self.cand(h)
+        cands = cands[self.POLY[cands] != f.poly]
+        if len(cands):
+            # a loose side test first (2 eps: never rejects what pair_chains would keep)
+            e2 = 2.0 * self.eps
+            dg = self.VP[cands] @ self.N[h] - self.C[h]
+            dh = self.VP[h] @ self.N[cands].T - self.C[cands]
+            keep = ((dg.min(axis=1) <= e2) & (dg.max(axis=1) >= -e2)) | self.BIG[cands]
+            keep &= ((dh.min(axis=0) <= e2) & (dh.max(axis=0) >= -e2)) | self.BIG[h]
+            cands = cands[keep]
+        for g in cands.tolist():
             if self.coplanar(h, g):
                 for lp in self.facets[g].loops:
                     m = len(lp)
@@ -538,8 +639,7 @@ class _Walker:
                     for x, y in zip(ch[:-1], ch[1:]):
                         if x != y:
                             segs[(min(x, y), max(x, y))] = None
-        arr = self._arr[h] = self._faces(f, list(segs), inside_dir)
-        return arr
+        return list(segs), inside_dir
 
     def _faces(self, f: _Facet, segs, inside_dir) -> _Arrangement:
         arr = _Arrangement()
@@ -575,7 +675,7 @@ class _Walker:
             cyc = _drop_spurs(cyc, arr.spurs)
             if len(cyc) < 3:
                 continue
-            q = np.array([xy[i] for i in cyc])
+            q = [xy[i] for i in cyc]
             ar = _area2(q)
             n = len(cyc)
             outside = any((cyc[(j + 1) % n], cyc[j]) in inside_dir and (cyc[j], cyc[(j + 1) % n]) not in inside_dir
@@ -589,9 +689,10 @@ class _Walker:
         faces.sort(key=lambda t: t[1][0])
         face_loops = [[cyc] for _, cyc, _ in faces]
         eps = self.eps
+        faces = [(ar, cyc, np.array(q)) for ar, cyc, q in faces]
         for cyc, q in holes:
             best, best_ar = None, None
-            pt = q[0]
+            pt = np.array(q[0])
             for k, (ar, _, fq) in enumerate(faces):
                 if best_ar is not None and ar >= best_ar:
                     continue
@@ -724,37 +825,35 @@ class _Walker:
             on = (np.abs(self.N[ks] @ Pa - self.C[ks]) <= eps) & (np.abs(self.N[ks] @ Pb - self.C[ks]) <= eps)
             mid = 0.5 * (Pa + Pb)
             best = None
+            seen_c = []
             for k in ks[on].tolist():
                 if k != h and self.inside(k, mid) < 0:
                     continue
                 arr = self.arrangement(k)
                 nk = self.N[k]
-                for x, y, rev in ((b, a, 0), (a, b, 1)):
-                    fi = arr.he_face.get((x, y))
-                    if fi is None or (k == h and rev == 1 and fi == self._face_of(h, a, b)):
-                        continue
-                    w = _cross(nk, -dn if rev == 0 else dn)
-                    th = math.atan2(float(w @ nh), float(w @ wF))
-                    if th < 0:
-                        th += _TWO_PI
-                    if th < _ANG or th > _TWO_PI - _ANG:
-                        th = _TWO_PI
-                    key = (th, rev, k)
-                    if best is None or key[0] < best[0][0] - _ANG or (
-                            abs(key[0] - best[0][0]) <= _ANG and key[1:] < best[0][1:]):
-                        best = (key, k, fi)
+                # only faces running the edge b -> a can continue the surface with its orientation;
+                # in exact arithmetic the first face met is always one of them, and where nearly
+                # coplanar facets cross within eps one running a -> b may come first: passed over
+                fi = arr.he_face.get((b, a))
+                if fi is None:
+                    continue
+                w = _cross(nk, -dn)
+                th = math.atan2(float(w @ nh), float(w @ wF))
+                if th < 0:
+                    th += _TWO_PI
+                if th < _ANG or th > _TWO_PI - _ANG:
+                    th = _TWO_PI
+                seen_c.append((th, k, fi))
+                if best is None or th < best[0] - _ANG or (abs(th - best[0]) <= _ANG and k < best[1]):
+                    best = (th, k, fi)
             if best is None:
-                raise UnionFailed("the 3D walk found no face across an edge (inconsistent arrangement)")
-            (th, rev, k), k, fi = best
-            if rev:
-                raise UnionFailed("the 3D walk met a face the wrong way round across an edge "
-                                  "(inconsistent arrangement)")
+                self.debug = (h, a, b, [])
+                raise UnionFailed("the 3D walk found no face across the edge from ({:.3f}, {:.3f}, {:.3f}) to "
+                                  "({:.3f}, {:.3f}, {:.3f}) m (inconsistent arrangement)".format(*Pa, *Pb))
+            th, k, fi = best
             if (k, fi) not in visited:
                 emit(k, fi)
         return steps
-
-    def _face_of(self, h, a, b):
-        return self._arr[h].he_face.get((a, b))
 
 
 def _drop_spurs(cyc: list, spurs: set) -> list:
@@ -898,6 +997,7 @@ def _finish(W: _Walker, emitted, tol: Tolerances):
     """Shells from the walked faces (see the module docstring). Returns a GeneralUnion."""
     eps = W.eps
     X = np.array(W.pts.xyz, np.float64).reshape(-1, 3)
+    emitted = _dedupe(W, emitted)
     faces = [[list(c) for c in W._arr[h].faces[fi]] for h, fi in emitted]
     fac = [h for h, _ in emitted]
     normals = W.N[fac] if fac else np.zeros((0, 3))
@@ -1022,7 +1122,7 @@ def _finish(W: _Walker, emitted, tol: Tolerances):
         if vol <= 0:
             voids.append(-vol)
             continue
-        polyhedra.append(Polyhedron(vertices=V, faces=sfaces))
+        polyhedra.append(WalkPolyhedron(vertices=V, faces=sfaces))
         labels.append(sorted({labels_of_face[fi] for fi in fis}))
         vols.append(vol)
         areas.append(area)
@@ -1042,6 +1142,34 @@ def _finish(W: _Walker, emitted, tol: Tolerances):
                          "kept as separate shells".format(*pl[1]))
     return GeneralUnion(polyhedra, labels, float(sum(vols)), float(sum(areas)), outlines, notes, places,
                         vols, areas)
+
+
+def _cycle_key(cyc) -> tuple:
+    j = cyc.index(min(cyc))
+    return tuple(cyc[j:] + cyc[:j])
+
+
+def _dedupe(W: _Walker, emitted):
+    """Faces of different facets with the same point cycles (nearly coplanar facets crossing
+    within eps make such slivers): one kept where they run the same way, both dropped where
+    they run opposite ways (back to back, bounding nothing)."""
+    seen: dict = {}
+    drop: set = set()
+    for i, (h, fi) in enumerate(emitted):
+        loops = W._arr[h].faces[fi]
+        key = tuple(sorted(_cycle_key(c) for c in loops))
+        rkey = tuple(sorted(_cycle_key(c[::-1]) for c in loops))
+        if key in seen:
+            drop.add(i)
+        elif rkey in seen:
+            drop.add(i)
+            drop.add(seen.pop(rkey))
+        else:
+            seen[key] = i
+    if drop:
+        W.notes.append(f"{len(drop)} sliver face(s) where nearly coplanar facets cross within "
+                       f"{W.eps:g} m were merged or dropped")
+    return [e for i, e in enumerate(emitted) if i not in drop]
 
 
 def _drop_straight(faces, X, eps):

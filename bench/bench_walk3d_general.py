@@ -1,0 +1,149 @@
+"""The general 3D walk (cityseam.union.walk3d_general) against OCC multiFuse and manifold3d.
+
+Usage:
+  .venv/bin/python bench/bench_walk3d_general.py [--n 100] [--seed 1] [--skip-occ]
+
+Sets (random, seeded; all corners snapped to the 1 mm grid):
+  tilted:  n boxes 1-3 m, rotated at random in 3D (as their convex hulls: 12 triangles each),
+           scattered over a square sized so that each overlaps a few others;
+  upright: n boxes rotated about z only (planar quads, vertical walls), same spread;
+  hulls:   n convex hulls of 8 random points.
+Per set and engine: wall and CPU time (s), the union volume (m^3) and the ratio engine / walk.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(HERE), "lib"))
+
+from cityseam.model import Polyhedron  # noqa: E402
+from cityseam.tolerances import Tolerances  # noqa: E402
+
+TOL = Tolerances()
+
+
+def snap(v):
+    return np.round(np.asarray(v, float) / TOL.precision) * TOL.precision
+
+
+def hull(points) -> Polyhedron:
+    from scipy.spatial import ConvexHull
+
+    P = snap(points)
+    h = ConvexHull(P)
+    faces = []
+    for s, eq in zip(h.simplices, h.equations):
+        a, b, c = P[s]
+        if np.dot(np.cross(b - a, c - a), eq[:3]) < 0:
+            s = s[[0, 2, 1]]
+        faces.append([np.asarray(s, np.int64)])
+    return Polyhedron(P, faces)
+
+
+def rotation(rng):
+    q = rng.normal(size=4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+CORNERS = np.array([[i, j, k] for i in (-0.5, 0.5) for j in (-0.5, 0.5) for k in (-0.5, 0.5)])
+BOX_FACES = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+
+
+def tilted(n, rng, side):
+    out = []
+    for _ in range(n):
+        size = rng.uniform(1, 3, 3)
+        c = np.array([*rng.uniform(0, side, 2), rng.uniform(1.5, 3)])
+        out.append(hull(CORNERS * size @ rotation(rng).T + c))
+    return out
+
+
+def upright(n, rng, side):
+    out = []
+    for _ in range(n):
+        size = rng.uniform(1, 3, 3)
+        a = rng.uniform(0, np.pi)
+        R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+        c = np.array([*rng.uniform(0, side, 2), 0.0])
+        V = snap((CORNERS * size + [0, 0, size[2] / 2]) @ R.T + c)
+        faces = []
+        for f in BOX_FACES:  # outward: the loop's normal points away from the centre
+            q = V[f]
+            if np.dot(np.cross(q[1] - q[0], q[2] - q[1]), q.mean(axis=0) - V.mean(axis=0)) < 0:
+                f = f[::-1]
+            faces.append([np.array(f, np.int64)])
+        out.append(Polyhedron(V, faces))
+    return out
+
+
+def hulls(n, rng, side):
+    return [hull(rng.uniform(-1.2, 1.2, (8, 3)) + [*rng.uniform(0, side, 2), 2.0]) for _ in range(n)]
+
+
+def run_walk(polys):
+    from cityseam.union.walk3d_general import unite_polyhedra_detail
+
+    return unite_polyhedra_detail(polys, TOL).volume
+
+
+def run_occ(polys):
+    from cityseam.solids import polyhedron_to_solid
+
+    solids = [polyhedron_to_solid(p) for p in polys]
+    return solids[0].multiFuse(solids[1:], float(TOL.fuzzy)).removeSplitter().Volume
+
+
+def run_manifold(polys):
+    import manifold3d as m3
+
+    ms = [m3.Manifold(m3.Mesh64(vert_properties=np.asarray(p.vertices, np.float64),
+                                tri_verts=p.triangles().astype(np.uint64))) for p in polys]
+    return m3.Manifold.batch_boolean(ms, m3.OpType.Add).volume()
+
+
+def timed(f, polys):
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        v = f(polys)
+    except Exception as exc:  # keep the table
+        return None, time.perf_counter() - t0, time.process_time() - c0, f"{type(exc).__name__}: {exc}"
+    return v, time.perf_counter() - t0, time.process_time() - c0, ""
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--skip-occ", action="store_true")
+    a = ap.parse_args(argv)
+    side = 2.0 * np.sqrt(a.n)  # about 3-4 neighbours per box
+    engines = [("walk (general)", run_walk), ("manifold3d", run_manifold)]
+    if not a.skip_occ:
+        from cityseam.occ import part
+
+        part()
+        engines.append(("OCC multiFuse", run_occ))
+    print(f"| set ({a.n} solids) | engine | wall s | CPU s | volume m^3 | CPU ratio engine / walk |")
+    print("|---|---|---|---|---|---|")
+    for name, make in (("tilted boxes", tilted), ("upright boxes", upright), ("convex hulls", hulls)):
+        polys = make(a.n, np.random.default_rng(a.seed), side)
+        base = None
+        for ename, f in engines:
+            v, wall, cpu, err = timed(f, polys)
+            if base is None:
+                base = cpu
+            vol = f"{v:.6f}" if v is not None else err[:60]
+            print(f"| {name} | {ename} | {wall:.3f} | {cpu:.3f} | {vol} | {cpu / base:.3g} |")
+
+
+if __name__ == "__main__":
+    main()
