@@ -102,7 +102,7 @@ def site_configs(boston_clip):
     return out
 
 
-def run_site(name, raw, base, engine, margin, rows, optsteps):
+def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None):
     from cityseam import config, pipeline, stitch
     from cityseam.quality import write_report_html
     from cityseam.surface_io import write_surface
@@ -124,6 +124,8 @@ def run_site(name, raw, base, engine, margin, rows, optsteps):
     tcfg = dict(cfg["terrain"])
     if optsteps is not None:
         tcfg["netgen_optsteps"] = optsteps
+    if triangulator:
+        tcfg["triangulator"] = triangulator
     surface, rep = measure(rows, name, "surface", stitch.build_surface, bs, ground, box, tcfg,
                            cfg["footprints"], tol)
     out = tempfile.mkdtemp(prefix=f"bench-surface-{name}-")
@@ -142,6 +144,8 @@ def main(argv=None):
     ap.add_argument("--engine", default="occ")
     ap.add_argument("--margin", type=float, default=150.0, help="terrain beyond the buildings (m)")
     ap.add_argument("--boston-clip", default="", help="XMIN,YMIN,XMAX,YMAX in EPSG:32619 (default: all)")
+    ap.add_argument("--near-edge", type=float, default=None, help="[terrain] near_edge (m; default 2)")
+    ap.add_argument("--triangulator", default=None, help="[terrain] triangulator: cdt (default) | netgen")
     ap.add_argument("--optsteps", type=int, default=None, help="Netgen 2D optimisation steps (default 3; "
                     "1 measured on OKC: +17 %% triangles, mean Qt 0.923 instead of 0.932, 8 %% less Netgen CPU)")
     args = ap.parse_args(argv)
@@ -153,7 +157,11 @@ def main(argv=None):
             print(f"{name}: no data here, skipped")
             continue
         raw, base = configs[name]
-        n_fp, n_b, rep, out = run_site(name, raw, base, args.engine, args.margin, rows, args.optsteps)
+        raw = {k: dict(v) for k, v in raw.items()}
+        if args.near_edge is not None:
+            raw["terrain"]["near_edge"] = args.near_edge
+        n_fp, n_b, rep, out = run_site(name, raw, base, args.engine, args.margin, rows, args.optsteps,
+                                       args.triangulator)
         summary.append((name, n_fp, n_b, rep, out))
     print(f"{'site':10s} {'stage':11s} {'wall s':>8s} {'cpu s':>7s} {'child cpu':>9s} {'peak MiB':>9s} {'child MiB':>9s}")
     for site, stage, t, cpu, ccpu, mem, child in rows:

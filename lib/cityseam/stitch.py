@@ -407,7 +407,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     # ---------------- 3. size field and curve discretisation ----------------------------------
     t0 = time.perf_counter()
     X = P.array()
-    size = _SizeField(X, curves, seam_curves, near, hmax, grading)
+    size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=tol.precision)
     _discretise(curves, X, P, ground, size)
     timings["discretise"] = time.perf_counter() - t0
     check_cancel()
@@ -503,7 +503,7 @@ class _SizeField:
     local size does, so the shared curves rarely need points added after meshing.
     """
 
-    def __init__(self, X, curves, seam_curves, near, hmax, grading):
+    def __init__(self, X, curves, seam_curves, near, hmax, grading, floor=1e-3):
         from scipy.spatial import cKDTree
 
         self.near, self.hmax, self.grading = near, hmax, grading
@@ -522,9 +522,23 @@ class _SizeField:
             short = (L < near) & (L > 0)
         else:
             short = np.zeros(0, dtype=bool)
+        feat_p, feat_h = [0.5 * (A[short] + B[short])] if short.any() else [], \
+            [np.maximum(L[short], floor)] if short.any() else []
+        # narrow gaps: two seams closer than near_edge that share no vertex (neighbouring buildings,
+        # a slot in one outline) -- sizes grade down to the gap width at its narrowest place
+        self.gaps = _seam_gaps(X, curves, sorted(set(seam_curves)), near, floor)
+        self.curve_hmin = {}
+        for ci, cj, gap, pi, pj in self.gaps:
+            feat_p += [pi[None], pj[None]]
+            feat_h += [np.array([gap, gap])]
+            for c in (ci, cj):
+                self.curve_hmin[c] = min(self.curve_hmin.get(c, np.inf), gap)
         if short.any():
-            self.short_len = np.maximum(L[short], 1e-3)
-            self.short_tree = cKDTree(0.5 * (A[short] + B[short]))
+            for ci in np.flatnonzero(short).tolist():
+                self.curve_hmin[ci] = min(self.curve_hmin.get(ci, np.inf), float(L[ci]))
+        if feat_p:
+            self.short_len = np.concatenate(feat_h)
+            self.short_tree = cKDTree(np.concatenate(feat_p))
         else:
             self.short_tree = None
 
@@ -543,6 +557,38 @@ class _SizeField:
         return h
 
 
+def _seam_gaps(X, curves, seam_ids, near, floor):
+    """Narrowest places between seam curves that share no vertex and come closer than ``near`` (m).
+
+    Returns [(curve i, curve j, gap (m), point on i (3,), point on j (3,))]; gaps not wider than
+    ``floor`` are skipped (the placement excludes or reports those).
+    """
+    import shapely
+
+    if len(seam_ids) < 2:
+        return []
+    ea = np.array([curves[c].a for c in seam_ids])
+    eb = np.array([curves[c].b for c in seam_ids])
+    A, B = X[ea], X[eb]
+    lines = shapely.linestrings(np.stack([A[:, :2], B[:, :2]], axis=1))
+    i, j = shapely.STRtree(lines).query(lines, predicate="dwithin", distance=near)
+    m = (i < j) & (ea[i] != ea[j]) & (ea[i] != eb[j]) & (eb[i] != ea[j]) & (eb[i] != eb[j])
+    i, j = i[m], j[m]
+    if not len(i):
+        return []
+    sl = shapely.get_coordinates(shapely.shortest_line(lines[i], lines[j])).reshape(-1, 2, 2)
+    gap = np.linalg.norm(sl[:, 1] - sl[:, 0], axis=1)
+    out = []
+    for k in np.flatnonzero((gap > floor) & (gap < near)).tolist():
+        pts = []
+        for c, q in ((i[k], sl[k, 0]), (j[k], sl[k, 1])):
+            d = B[c, :2] - A[c, :2]
+            t = float(np.clip(np.dot(q - A[c, :2], d) / max(np.dot(d, d), 1e-300), 0.0, 1.0))
+            pts.append(A[c] * (1 - t) + B[c] * t)
+        out.append((int(seam_ids[i[k]]), int(seam_ids[j[k]]), float(gap[k]), pts[0], pts[1]))
+    return out
+
+
 def _curve_xyz(c: _Curve, X: np.ndarray, t: np.ndarray, ground) -> np.ndarray:
     """(k,3) points at parameters t on a curve (on the ground: xy interpolated, z from the ground)."""
     t = np.asarray(t, float)[:, None]
@@ -559,7 +605,10 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     A = X[[c.a for c in curves]]
     B = X[[c.b for c in curves]]
     L = np.linalg.norm(B - A, axis=1)
-    m = np.clip((L / max(size.near / 4, 1e-6)).astype(np.int64) + 1, 3, 400)
+    hmin = np.full(len(curves), size.near)
+    for ci, hc in size.curve_hmin.items():
+        hmin[ci] = min(hmin[ci], hc)
+    m = np.clip((L / np.maximum(hmin / 4, 1e-6)).astype(np.int64) + 1, 3, 20000)
     off = np.concatenate([[0], np.cumsum(m)])
     cid = np.repeat(np.arange(len(curves)), m)
     s = (np.arange(off[-1]) - off[cid]) / (m[cid] - 1)

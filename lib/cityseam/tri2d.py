@@ -277,7 +277,7 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
             raise MeshError(str(exc)) from None
         if t.fixed_edges_count() != len(edges):
             raise MeshError("a seed point fell on a boundary segment")
-    rounds = 0
+    rounds = tail = 0
     for rounds in range(1, max_rounds + 1):
         tri = _inside(t)
         cc, R, area, qt = _geometry(P, tri)
@@ -317,8 +317,10 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
         dom = np.concatenate([dom, ndom])
         hp = np.concatenate([hp, hn])
         info.setdefault("trace", []).append([int(bad.sum()), int(len(new))])
-        if len(new) < 0.002 * len(P):  # a tail of a few points: the smoothing takes over
-            break
+        if len(new) < 0.002 * len(P):  # a tail of a few points: the smoothing takes over ...
+            tail += 1
+            if tail > 2 or not np.any(qt[bad] < 0.3):  # ... unless slivers are left
+                break
     info["rounds"] = int(rounds)
 
     tri = _inside(t)
@@ -432,6 +434,18 @@ def _seed(Pb, pt_off, good, shift, uv, dom_maxh, bnd: _Boundary):
 def _proposals(P, tri, cc, prio, cen, tdom, h, bnd: _Boundary):
     """Points to insert for bad triangles: circumcentres, or frontal points of the segments they
     would encroach. Returns (points (n,2), priority (n,), domain (n,))."""
+    # off-centres (Ungor): beyond the longest edge, no further from its midpoint than the apex of
+    # the equilateral triangle on it -- fewer points and no slivers from far circumcentres
+    a, b, c = P[tri[:, 0]], P[tri[:, 1]], P[tri[:, 2]]
+    E = np.stack([np.linalg.norm(b - c, axis=1), np.linalg.norm(c - a, axis=1), np.linalg.norm(a - b, axis=1)], axis=1)
+    k = np.argmax(E, axis=1)
+    corners = np.stack([a, b, c], axis=1)
+    r = np.arange(len(tri))
+    m = 0.5 * (corners[r, (k + 1) % 3] + corners[r, (k + 2) % 3])
+    d = cc - m
+    dl = np.linalg.norm(d, axis=1)
+    lim = 0.866 * E[r, k]
+    cc = np.where((dl > lim)[:, None], m + d * (lim / np.maximum(dl, 1e-300))[:, None], cc)
     j = bnd.near(cc)
     same = bnd.dom[j] == tdom[:, None]
     hit = (bnd.crosses(cen, cc, j) | bnd.encroaches(cc, j)) & same
