@@ -262,28 +262,51 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
                 ev_y.append(pt[m, 1])
         proper = (d1 * d2 < 0) & (d3 * d4 < 0)
         if proper.any():
-            # exact rational crossing, snap-rounded in Python integers
+            # exact rational crossing, snap-rounded: int64 where every product provably fits,
+            # Python integers for the rest
             pi = np.flatnonzero(proper)
-            px_, py_ = [], []
-            for k in pi:
-                ax_, ay_ = int(p1[k, 0]), int(p1[k, 1])
-                bx_, by_ = int(p2[k, 0]), int(p2[k, 1])
-                cx_, cy_ = int(q1[k, 0]), int(q1[k, 1])
-                ex_, ey_ = int(q2[k, 0]), int(q2[k, 1])
-                o1 = (ex_ - cx_) * (ay_ - cy_) - (ey_ - cy_) * (ax_ - cx_)
-                o2 = (ex_ - cx_) * (by_ - cy_) - (ey_ - cy_) * (bx_ - cx_)
-                den = o1 - o2
-                numx = ax_ * den + (bx_ - ax_) * o1
-                numy = ay_ * den + (by_ - ay_) * o1
-                if den < 0:
-                    den, numx, numy = -den, -numx, -numy
-                rx, ry = _round_div(numx, den), _round_div(numy, den)
-                if rx * den != numx or ry * den != numy:
+            A, B, C, E = p1[pi], p2[pi], q1[pi], q2[pi]
+            dE, dA, dB, dAB = E - C, A - C, B - C, B - A
+            small = np.maximum.reduce([np.abs(dE).max(axis=1), np.abs(dA).max(axis=1), np.abs(dB).max(axis=1),
+                                       np.abs(dAB).max(axis=1)]) < (1 << 29)
+            o1 = dE[:, 0] * dA[:, 1] - dE[:, 1] * dA[:, 0]
+            o2 = dE[:, 0] * dB[:, 1] - dE[:, 1] * dB[:, 0]
+            o1 = np.where(small, o1, 0)
+            o2 = np.where(small, o2, 1)
+            den = o1 - o2
+            fast = small & (np.abs(o1).astype(float) * np.abs(dAB).max(axis=1) < 2.0 ** 59) & (
+                np.abs(den) < (1 << 59))
+            sg = np.where(den < 0, -1, 1)
+            den = np.where(fast, den * sg, 1)
+            Nx = np.where(fast, dAB[:, 0] * o1 * sg, 0)
+            Ny = np.where(fast, dAB[:, 1] * o1 * sg, 0)
+            qx = np.floor_divide(2 * Nx + den, 2 * den)
+            qy = np.floor_divide(2 * Ny + den, 2 * den)
+            px_ = A[:, 0] + qx
+            py_ = A[:, 1] + qy
+            rnd = fast & ((qx * den != Nx) | (qy * den != Ny))
+            inexact += int(rnd.sum())
+            rx_all.extend(px_[rnd].tolist())
+            ry_all.extend(py_[rnd].tolist())
+            for k in np.flatnonzero(~fast).tolist():
+                ax_, ay_ = int(A[k, 0]), int(A[k, 1])
+                bx_, by_ = int(B[k, 0]), int(B[k, 1])
+                cx_, cy_ = int(C[k, 0]), int(C[k, 1])
+                ex_, ey_ = int(E[k, 0]), int(E[k, 1])
+                o1_ = (ex_ - cx_) * (ay_ - cy_) - (ey_ - cy_) * (ax_ - cx_)
+                o2_ = (ex_ - cx_) * (by_ - cy_) - (ey_ - cy_) * (bx_ - cx_)
+                den_ = o1_ - o2_
+                numx = ax_ * den_ + (bx_ - ax_) * o1_
+                numy = ay_ * den_ + (by_ - ay_) * o1_
+                if den_ < 0:
+                    den_, numx, numy = -den_, -numx, -numy
+                rx, ry = _round_div(numx, den_), _round_div(numy, den_)
+                if rx * den_ != numx or ry * den_ != numy:
                     inexact += 1
                     rx_all.append(rx)
                     ry_all.append(ry)
-                px_.append(rx)
-                py_.append(ry)
+                px_[k] = rx
+                py_[k] = ry
             px_ = np.asarray(px_, np.int64)
             py_ = np.asarray(py_, np.int64)
             for target in (i[pi], j[pi]):
