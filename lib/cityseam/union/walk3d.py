@@ -379,7 +379,10 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     loc = sh.loc
     lst = sh.loop_start.tolist()
     loop_arrs = [loc[x:y] for x, y in zip(lst[:-1], lst[1:])]
-    faces_all = [loop_arrs[a:b] for a, b in zip(sh.face_loop_start[:-1].tolist(), sh.face_loop_start[1:].tolist())]
+    fls = sh.face_loop_start
+    faces_all = [[loop_arrs[i]] for i in fls[:-1].tolist()]
+    for f in np.flatnonzero(np.diff(fls) > 1).tolist():  # faces with holes
+        faces_all[f] = loop_arrs[fls[f]:fls[f + 1]]
     polyhedra, shell_labels, shell_vol, shell_area, shell_out, shell_notes = [], [], [], [], [], []
     voids = []
     volume_voids = 0.0
@@ -912,10 +915,12 @@ def _insert_vertical(fv: np.ndarray, lens: np.ndarray):
         keys, vid = np.unique(xyi * ZB + fv[:, 2]), None
         xyk = xyi * ZB
         zoff = 0
-    vert = (xyk == xyk[nxt]) & (z != zn)
-    k0 = np.searchsorted(keys, xyk + (lo - zoff), side="right")
-    k1 = np.searchsorted(keys, xyk + (hi - zoff), side="left")
-    cnt = np.where(vert, k1 - k0, 0)
+    vi = np.flatnonzero((xyk == xyk[nxt]) & (z != zn))  # vertical edges
+    k0 = np.zeros(len(fv), np.int64)
+    k1 = np.zeros(len(fv), np.int64)
+    k0[vi] = np.searchsorted(keys, xyk[vi] + (lo[vi] - zoff), side="right")
+    k1[vi] = np.searchsorted(keys, xyk[vi] + (hi[vi] - zoff), side="left")
+    cnt = k1 - k0
 
     def table(vid_):
         if vid_ is None:
@@ -1123,8 +1128,9 @@ def _shells(fv: np.ndarray, loop_len: np.ndarray, loop_face: np.ndarray, nf: int
                                              directed=False)
     corner_comp = corner_comp.astype(np.int64)
     # non-manifold vertices: one point, several corner groups in one shell or across shells
-    pairs = unique_rows(np.column_stack([vid, corner_comp]))[0]
-    multi = np.flatnonzero(np.bincount(pairs[:, 0], minlength=len(V)) > 1)
+    comp_vertex = np.empty(n_cc, np.int64)
+    comp_vertex[corner_comp] = vid  # the corners of a group are one point
+    multi = np.flatnonzero(np.bincount(comp_vertex, minlength=len(V)) > 1)
     if len(multi):
         on_edge = set()
         for pl in places:
@@ -1147,7 +1153,9 @@ def _shells(fv: np.ndarray, loop_len: np.ndarray, loop_face: np.ndarray, nf: int
     comp_o = corner_comp[corder]
     firstpos = np.full(n_cc, nco, np.int64)
     np.minimum.at(firstpos, comp_o, np.arange(nco))
-    by_first = np.argsort(firstpos, kind="stable")
+    at = np.full(nco, -1, np.int64)
+    at[firstpos] = np.arange(n_cc)
+    by_first = at[at >= 0]  # groups by first use
     newidx = np.empty(n_cc, np.int64)
     newidx[by_first] = np.arange(n_cc)
     first_corner = corder[firstpos[by_first]]
