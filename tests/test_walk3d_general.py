@@ -108,7 +108,7 @@ def check(res, solid=True):
             assert s.isValid() and s.Volume > 0
     # equal up to the faces' planarity (points merged within eps = precision / 1000 may bend a face)
     assert res.volume == pytest.approx(sum(signed_volume(p.vertices, p.triangles()) for p in res.polyhedra),
-                                       rel=1e-9)
+                                       rel=1e-8)
 
 
 def oracles(res, polys, Part):

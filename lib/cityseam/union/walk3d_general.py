@@ -469,23 +469,27 @@ class _Walker:
         return ch if a == key[1] else ch[::-1]
 
     def _plane_hits(self, f: int, n: np.ndarray, c: float):
-        """Breakpoints where facet f's boundary meets the plane n.x = c: point ids."""
+        """Where facet f's boundary meets the plane n.x = c: [(point id or -1, (x, y, z))].
+
+        Vertices on the plane (within eps) by id; crossings of edges, computed from the edge's
+        ends in id order (the same float for every facet sharing the edge), not registered yet.
+        """
         eps = self.eps
         F = self.facets[f]
         d = F.P @ n - c
         dn = d[F.nxt]
         ids = F.ids
-        out = [ids[j] for j in np.flatnonzero(np.abs(d) <= eps).tolist()]
+        xyz = self.pts.xyz
+        out = [(ids[j], xyz[ids[j]]) for j in np.flatnonzero(np.abs(d) <= eps).tolist()]
         cr = np.flatnonzero(((d > eps) & (dn < -eps)) | ((d < -eps) & (dn > eps)))
         for j in cr.tolist():
             jn = int(F.nxt[j])
             a, b, da, db = ids[j], ids[jn], float(d[j]), float(dn[j])
             if a > b:
                 a, b, da, db = b, a, db, da
-            Pa, Pb = self.pts.xyz[a], self.pts.xyz[b]
+            Pa, Pb = xyz[a], xyz[b]
             t = da / (da - db)
-            out.append(self.pts.add((Pa[0] + t * (Pb[0] - Pa[0]), Pa[1] + t * (Pb[1] - Pa[1]),
-                                     Pa[2] + t * (Pb[2] - Pa[2]))))
+            out.append((-1, (Pa[0] + t * (Pb[0] - Pa[0]), Pa[1] + t * (Pb[1] - Pa[1]), Pa[2] + t * (Pb[2] - Pa[2]))))
         return out
 
     def pair_chains(self, h: int, g: int) -> list[list[int]]:
@@ -496,21 +500,27 @@ class _Walker:
             return r
         h, g = key
         eps = self.eps
+        self._pair[key] = []
         for a, b in ((g, h), (h, g)):
             dd = self.facets[a].P @ self.N[b] - self.C[b]
             if dd.min() > eps or dd.max() < -eps:
-                self._pair[key] = []
                 return []
         d = _cross(self.N[h], self.N[g])
-        if float(np.linalg.norm(d)) <= 1e-12:
-            self._pair[key] = []
+        ln = math.sqrt(float(d @ d))
+        if ln <= 1e-12:
             return []
-        d = d / np.linalg.norm(d)
-        ids = self._plane_hits(g, self.N[h], self.C[h]) + self._plane_hits(h, self.N[g], self.C[g])
+        d = d / ln
+        hg = self._plane_hits(g, self.N[h], self.C[h])
+        hh = self._plane_hits(h, self.N[g], self.C[g])
+        if not hg or not hh:
+            return []
+        sg = [p[0] * d[0] + p[1] * d[1] + p[2] * d[2] for _, p in hg]
+        sh = [p[0] * d[0] + p[1] * d[1] + p[2] * d[2] for _, p in hh]
+        if min(sg) > max(sh) - eps or min(sh) > max(sg) - eps:
+            return []  # the two facets' stretches of the line do not overlap
+        ids = sorted({i if i >= 0 else self.pts.add(p) for i, p in hg + hh})
         if len(ids) < 2:
-            self._pair[key] = []
             return []
-        ids = sorted(set(ids))
         s = self.pts.many(ids) @ d
         order = np.argsort(s, kind="stable")
         ids = [ids[i] for i in order]
