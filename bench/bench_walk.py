@@ -7,12 +7,14 @@ Usage:
 Sets: OKC (155 prisms), OKC repeated on tiles x tiles (about 9,900), slabs x slabs touching slabs
 (row houses sharing every wall, one cluster, heights varying), Boston (22,188 footprints,
 tests/data/boston, height = 3.5 m x max(stories, 1)).
-Per set and engine: wall time (s), peak RSS (MiB, the call's own high-water mark), the union
-volume (m^3), and the ratio engine / walk. The walk row is one joint walk over all prisms
+Per set and engine: wall and CPU time (s), peak RSS (MiB, the call's own high-water mark), the
+union volume (m^3), and the ratios peer / walk in wall and in CPU time (the CPU ratio is the fair
+one on a shared machine). Every module is imported before the clocks start (peers included). The walk row is one joint walk over all prisms
 (cityseam.union.walk3d.unite_prisms: disjoint groups need no clustering); "walk (runner)" is the
 engine run per cluster through cityseam.union.runner.unite, as the pipeline does.
 OCC on Boston takes minutes and many GiB: only with --occ-boston.
-Targets (issue 3): OCC / walk >= 20 and manifold3d / walk >= 1 on every set; Boston < 5 s, < 2 GiB.
+Targets (issue 3): OCC / walk >= 20 and manifold3d / walk >= 1 on every set; Boston < 5 s, < 2 GiB;
+the table ends with a line per target (met / not met / peer failed).
 """
 from __future__ import annotations
 
@@ -136,6 +138,18 @@ def run_shapely(fps, tol):
     return g.area, len(getattr(g, "geoms", [g]))
 
 
+def _warm_imports():
+    """Import what the timed calls use, so that no row pays for an import."""
+    import manifold3d  # noqa: F401
+    import shapely  # noqa: F401
+    from shapely.geometry import Polygon  # noqa: F401
+
+    from cityseam.solids import prism_solid  # noqa: F401  (FreeCAD's Part)
+    from cityseam.union import walk2d, walk3d  # noqa: F401
+    from cityseam.union.cluster import cluster_footprints  # noqa: F401
+    from cityseam.union.runner import unite  # noqa: F401
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiles", type=int, default=8)
@@ -148,6 +162,7 @@ def main(argv=None):
     ap.add_argument("--runner", action="store_true", help="also time the per-cluster runner")
     args = ap.parse_args(argv)
     tol = Tolerances()
+    _warm_imports()
     sets = args.sets.split(",")
     data = []
     okc, _ = ingest("okc", OKC_SHP, tol)
@@ -163,15 +178,20 @@ def main(argv=None):
         data.append(("Boston", ingest_plain_ogr(path, tol, "stories", 3.5)))
     rows = []
     header = (f"{'set':<22} {'parts':>6}  {'engine':<40} {'wall s':>9} {'CPU s':>9} {'peak MiB':>9} "
-              f"{'volume m3 / area m2':>22} {'peer/walk':>9}")
+              f"{'volume m3 / area m2':>22} {'peer/walk':>9} {'CPU ratio':>9}")
     print(header, flush=True)
+    ref_t = {}
 
     def show(row):
         label, n, eng, t, m, v, r = row
-        print(f"{label:<22} {n:>6}  {eng:<40} {t[0]:>9.3f} {t[1]:>9.3f} {m:>9.0f} {v:>22.3f} {r:>9.2f}", flush=True)
+        base = ref_t.get((label, "2D" in eng))
+        rc = t[1] / base[1] if base and base[1] > 0 and r != 1.0 else 1.0
+        print(f"{label:<22} {n:>6}  {eng:<40} {t[0]:>9.3f} {t[1]:>9.3f} {m:>9.0f} {v:>22.3f} {r:>9.2f} {rc:>9.2f}",
+              flush=True)
 
     for label, fps in data:
         (wv, wn), tw, mw = measure(run_walk, fps, tol)
+        ref_t[(label, False)] = tw
         rows.append((label, len(fps), "walk (3D, one joint walk)", tw, mw, wv, 1.0))
         show(rows[-1])
         if args.runner:
@@ -194,6 +214,7 @@ def main(argv=None):
         rows.append((label, len(fps), "manifold3d batch union", tm, mm, mv, tm[0] / tw[0]))
         show(rows[-1])
         (a2, n2), t2, m2 = measure(run_walk2d, fps, tol)
+        ref_t[(label, True)] = t2
         rows.append((label, len(fps), "walk 2D (footprint union)", t2, m2, a2, 1.0))
         show(rows[-1])
         (sa, sn), ts, ms = measure(run_shapely, fps, tol)
@@ -203,7 +224,27 @@ def main(argv=None):
     for row in rows:
         show(row)
     print("peer/walk: wall time of the peer over the walk's wall time in the same set (3D rows: over the 3D walk,"
-          " shapely: over the 2D walk); > 1 means the walk is faster.")
+          " shapely: over the 2D walk); CPU ratio: the same in CPU time; > 1 means the walk is faster.")
+    print("\ntargets (issue 3):")
+    for label, _n, eng, t, m, v, r in rows:
+        walk_t = ref_t.get((label, False))
+        if eng == "OCC multiFuse":
+            what, need = "OCC / walk >= 20", 20.0
+        elif eng == "manifold3d batch union":
+            what, need = "manifold3d / walk >= 1", 1.0
+        else:
+            continue
+        if t[0] != t[0]:  # nan: the peer failed
+            print(f"  {label:<22} {what:<24} peer failed (walk {walk_t[0]:.3f} s)")
+            continue
+        rc = t[1] / walk_t[1] if walk_t[1] > 0 else float("inf")
+        state = "met" if r >= need else ("met in CPU time" if rc >= need else "NOT met")
+        print(f"  {label:<22} {what:<24} wall {r:8.2f}  CPU {rc:8.2f}  {state}")
+    for label, _n, eng, t, m, v, r in rows:
+        if label == "Boston" and eng.startswith("walk (3D"):
+            ok = t[0] < 5.0 and m < 2048
+            print(f"  Boston walk < 5 s and < 2 GiB: {t[0]:.2f} s wall ({t[1]:.2f} s CPU), {m:.0f} MiB: "
+                  f"{'met' if ok else ('met in CPU time' if t[1] < 5.0 and m < 2048 else 'NOT met')}")
 
 
 if __name__ == "__main__":
