@@ -301,14 +301,22 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     excluded = _touching(buildings, prepared, tol)
     excluded.update(_slivers(buildings, prepared, excluded, tol.min_edge))
     gaps = _hairline_gaps(buildings, prepared, excluded, max(tol.min_edge, 0.05 * near))
+    # the narrowest gaps are treated as touching: a terrain strip a few mm wide between two
+    # near-parallel walls can only be meshed with slivers (Cape Town: 1.35 mm between two OSM
+    # outlines gave 8 triangles below Qt 0.1 and 4 degenerate ones); wider gaps get sizes graded
+    # down to their width (_SizeField)
+    hair = max(tol.min_edge, 0.02 * near)
+    area_of = {b.bid: p[2].area for b, p in zip(buildings, prepared)}
     for g in gaps:
-        if g["gap_m"] < tol.precision:  # narrower than the snap grid: no terrain can be meshed there
-            small = min(g["buildings"], key=lambda bid: next(p[2].area for b, p in zip(buildings, prepared)
-                                                             if b.bid == bid))
-            excluded.setdefault(small, f"its footprint is {g['gap_m']} m from building "
-                                       f"{[x for x in g['buildings'] if x != small][0]} (narrower than the snap "
-                                       f"grid {tol.precision} m: the terrain between them cannot be meshed); "
-                                       f"left out of the seamless surface")
+        g["treated_as"] = "gap (sizes graded down to its width)"
+        if g["gap_m"] < hair:
+            small = min(g["buildings"], key=lambda bid: area_of[bid])
+            other = [x for x in g["buildings"] if x != small][0]
+            g["treated_as"] = f"touching (narrower than {hair:g} m): building {small} left out"
+            excluded.setdefault(small, f"its footprint is {g['gap_m']} m from building {other}, narrower than "
+                                       f"{hair:g} m (max(min_edge, 0.02 near_edge)): treated as touching, and "
+                                       f"touching separate buildings cannot be stitched (unite them, or snap "
+                                       f"them together in the footprints); left out of the seamless surface")
     for b, (per_poly, bottoms, fp_geom, _) in zip(buildings, prepared):
         check_cancel()
         if b.bid in excluded:
@@ -407,7 +415,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     # ---------------- 3. size field and curve discretisation ----------------------------------
     t0 = time.perf_counter()
     X = P.array()
-    size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=tol.precision)
+    size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair)
     _discretise(curves, X, P, ground, size)
     timings["discretise"] = time.perf_counter() - t0
     check_cancel()
@@ -605,7 +613,8 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     A = X[[c.a for c in curves]]
     B = X[[c.b for c in curves]]
     L = np.linalg.norm(B - A, axis=1)
-    hmin = np.full(len(curves), size.near)
+    # sample finely enough to see the sizes dip at the ends (next to short edges) and at gaps
+    hmin = np.minimum(np.minimum(size(A), size(B)), size.near)
     for ci, hc in size.curve_hmin.items():
         hmin[ci] = min(hmin[ci], hc)
     m = np.clip((L / np.maximum(hmin / 4, 1e-6)).astype(np.int64) + 1, 3, 20000)
@@ -614,13 +623,27 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     s = (np.arange(off[-1]) - off[cid]) / (m[cid] - 1)
     h = size(A[cid] * (1 - s[:, None]) + B[cid] * s[:, None])
     dens = L[cid] / np.maximum(h, 1e-9)
-    for k, c in enumerate(curves):
-        sk, dk = s[off[k]:off[k + 1]], dens[off[k]:off[k + 1]]
-        cum = np.concatenate([[0.0], np.cumsum(0.5 * (dk[1:] + dk[:-1]) * np.diff(sk))])
-        n = int(max(1, round(cum[-1])))
-        if n <= 1:
-            continue
-        c.t = np.interp(np.arange(1, n) * cum[-1] / n, cum, sk)
+    # pieces per curve = the integral of L/h over t (trapezoids), all curves at once: one running
+    # integral over the concatenated samples, restarted at each curve's first sample
+    inc = np.zeros(len(s))
+    inc[1:] = 0.5 * (dens[1:] + dens[:-1]) * np.diff(s)
+    inc[off[:-1]] = 0.0
+    cum = np.cumsum(inc)
+    base = cum[off[:-1]]
+    total = cum[off[1:] - 1] - base
+    n = np.maximum(1, np.round(total)).astype(np.int64)
+    k_of = np.repeat(np.arange(len(curves)), n - 1)
+    j = np.arange(int((n - 1).sum())) - np.repeat(np.cumsum(n - 1) - (n - 1), n - 1) + 1
+    target = base[k_of] + j * total[k_of] / n[k_of]
+    # cum is non-decreasing over the concatenation (each curve starts at its predecessor's end)
+    pos = np.searchsorted(cum, target, side="right") - 1
+    pos = np.clip(pos, off[k_of], off[k_of + 1] - 2)
+    c0, c1 = cum[pos], cum[pos + 1]
+    w = np.where(c1 > c0, (target - c0) / np.where(c1 > c0, c1 - c0, 1.0), 0.0)
+    tt = s[pos] + w * (s[pos + 1] - s[pos])
+    starts = np.cumsum(n - 1) - (n - 1)
+    for k in np.flatnonzero(n > 1).tolist():
+        curves[k].t = tt[starts[k]:starts[k] + n[k] - 1]
     todo = [c for c in curves if len(c.t)]
     if todo:
         pts = np.concatenate([_curve_xyz(c, X, c.t, ground) for c in todo])
@@ -685,7 +708,8 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
         adj = np.zeros(len(gids))
         np.maximum.at(adj, segs[:, 0], seglen)
         np.maximum.at(adj, segs[:, 1], seglen)
-        h = np.maximum(h, 1.25 * adj) if triangulator == "netgen" else np.maximum(h, adj)
+        if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
+            h = np.maximum(h, 1.25 * adj)
         if dom.kind == "face":
             span = float(np.max(np.ptp(uv, axis=0)))
             dmax = min(size.hmax, max(float(h.max()), 1e-3), max(span, 1e-3))
@@ -979,7 +1003,9 @@ def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
         if i < j:
             d = float(geoms[i].distance(geoms[j]))
             if d > 0:
-                out.append({"buildings": [buildings[idx[i]].bid, buildings[idx[j]].bid], "gap_m": round(d, 4)})
+                c = shapely.get_coordinates(shapely.shortest_line(geoms[i], geoms[j])).mean(axis=0)
+                out.append({"buildings": [buildings[idx[i]].bid, buildings[idx[j]].bid], "gap_m": round(d, 4),
+                            "at_local_xy": [round(float(c[0]), 3), round(float(c[1]), 3)]})
     return out
 
 
@@ -1346,7 +1372,7 @@ def _self_intersections(V, F, patch, cell, eps, max_pairs) -> int:
     ncell = np.prod(span, axis=1)
     # cap cells per triangle (big roof/terrain triangles): coarser grid if needed
     tri_ids = np.repeat(np.arange(len(F)), ncell)
-    if len(tri_ids) > 4 * max_pairs // 10:
+    if len(tri_ids) > max(4 * max_pairs // 10, 8 * len(F)):
         return _self_intersections(V, F, patch, cell * 2, eps, max_pairs)
     start = np.repeat(np.cumsum(ncell) - ncell, ncell)
     local = np.arange(len(tri_ids)) - start
@@ -1357,30 +1383,36 @@ def _self_intersections(V, F, patch, cell, eps, max_pairs) -> int:
     key = (cx * 1_000_003 + cy) * 1_000_033 + cz
     order = np.argsort(key, kind="stable")
     key, tri_ids = key[order], tri_ids[order]
-    bounds = np.flatnonzero(np.diff(key)) + 1
-    starts = np.concatenate([[0], bounds])
-    ends = np.concatenate([bounds, [len(key)]])
-    pa, pb = [], []
-    total = 0
-    for s, e in zip(starts, ends):
-        if e - s < 2:
-            continue
-        ids = tri_ids[s:e]
-        if not bmask[ids].any():
-            continue
-        i, j = np.triu_indices(len(ids), 1)
-        a, b = ids[i], ids[j]
-        keep = patch[a] != patch[b]
-        pa.append(a[keep])
-        pb.append(b[keep])
-        total += int(keep.sum())
-        if total > max_pairs:
-            break
-    if not pa:
+    # every building triangle against every other triangle of its cells (all cells at once)
+    pos_b = np.flatnonzero(bmask[tri_ids])
+    if not len(pos_b):
         return 0
-    a = np.concatenate(pa)
-    b = np.concatenate(pb)
-    pairs = np.unique(np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1), axis=0)
+    c_start = np.searchsorted(key, key[pos_b], side="left")
+    c_end = np.searchsorted(key, key[pos_b], side="right")
+    cnt = c_end - c_start
+    n_f = len(F)
+    keys = []
+    # in chunks of at most max_pairs candidate pairs
+    csum = np.cumsum(cnt)
+    bounds = np.searchsorted(csum, np.arange(max_pairs, int(csum[-1]) + max_pairs, max_pairs), side="right")
+    lo_i = 0
+    for hi_i in np.unique(np.concatenate([bounds, [len(cnt)]])).tolist():
+        hi_i = max(hi_i, lo_i + 1)
+        if lo_i >= len(cnt):
+            break
+        pb, cs, cn = pos_b[lo_i:hi_i], c_start[lo_i:hi_i], cnt[lo_i:hi_i]
+        total = int(cn.sum())
+        first = np.repeat(pb, cn)
+        second = np.repeat(cs, cn) + (np.arange(total) - np.repeat(np.cumsum(cn) - cn, cn))
+        a, b = tri_ids[first], tri_ids[second]
+        keep = patch[a] != patch[b]
+        a, b = a[keep], b[keep]
+        keys.append(np.minimum(a, b) * n_f + np.maximum(a, b))
+        lo_i = hi_i
+    pk = np.unique(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
+    if not len(pk):
+        return 0
+    pairs = np.stack([pk // n_f, pk % n_f], axis=1)
     a, b = pairs[:, 0], pairs[:, 1]
     ov = np.all((lo[a] <= hi[b] + eps) & (lo[b] <= hi[a] + eps), axis=1)
     a, b = a[ov], b[ov]
