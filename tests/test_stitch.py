@@ -300,3 +300,46 @@ def test_a_slot_narrower_than_the_threshold_is_collapsed_and_the_surface_stays_c
     # the slot is gone: the volume is the full block to within the slot's 4 mm x 5 m x 8 m
     assert signed_volume(S.vertices, tri) == pytest.approx(20 * 10 * 8.0, abs=0.004 * 5 * 8 + 1e-6)
     assert triangle_quality(S.vertices, tri).min() > 0.1
+
+
+def test_a_narrow_gap_between_two_buildings_gets_sizes_down_to_its_width():
+    # two blocks 0.3 m apart along a 20 m wall, near_edge 8 m: without grading down to the gap the
+    # terrain strip between them is meshed with slivers between the two seams (Qt < 0.05)
+    a, _ = building("west", [[0, 0], [20, 0], [20, 20], [0, 20]], 10.0)
+    b, _ = building("east", [[20.3, 0], [40, 0], [40, 20], [20.3, 20]], 10.0)
+    cfg = {"near_edge": 8.0, "max_edge": 50.0, "grading": 0.3}
+    S, rep = build_surface([a, b], FlatGround(0.0), BOX, cfg, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    assert not rep["excluded"]
+    strip = S.faces[S.patch == 0]
+    c = S.vertices[strip].mean(axis=1)
+    inside = (c[:, 0] > 20) & (c[:, 0] < 20.3) & (c[:, 1] > 0) & (c[:, 1] < 20)
+    assert inside.sum() > 2 * 20 / 0.6  # the strip is meshed at about its width
+    assert triangle_quality(S.vertices, strip[inside]).min() > 0.3
+    assert rep["qt"]["min"] > 0.25
+
+
+def test_a_hairline_gap_is_treated_as_touching_and_reported_with_its_place():
+    a, _ = building("big", [[0, 0], [20, 0], [20, 20], [0, 20]], 10.0)
+    b, _ = building("small", [[20.002, 0], [30, 0], [30, 10], [20.002, 10]], 5.0)  # 2 mm apart
+    S, rep = build_surface([a, b], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    (gap,) = rep["hairline_gaps"]
+    assert gap["buildings"] == ["big", "small"] and gap["gap_m"] == pytest.approx(0.002)
+    assert gap["at_local_xy"] == pytest.approx([20.001, 5.0], abs=5.1)
+    assert gap["at_local_xy"][0] == pytest.approx(20.001, abs=1e-6)
+    assert "touching" in gap["treated_as"]
+    assert [e["building"] for e in rep["excluded"]] == ["small"]
+    assert S.patch_names == ["terrain", "building_big"]
+
+
+def test_netgen_triangulator_still_available(flat):
+    bs, fps, S_cdt, rep_cdt = flat
+    cfg = dict(TCFG, triangulator="netgen")
+    S, rep = build_surface(bs, FlatGround(0.0), BOX, cfg, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    assert rep["triangulator"] == "netgen.geom2d" and rep_cdt["triangulator"].startswith("cityseam.tri2d")
+    for i, fp in enumerate(fps, start=1):
+        assert signed_volume(S.vertices, S.faces[S.patch == i]) == pytest.approx(prism_volume(fp), rel=1e-9)
+    with pytest.raises(Exception, match="triangulator"):
+        build_surface(bs, FlatGround(0.0), BOX, dict(TCFG, triangulator="bogus"), {"ground_reference": "min"}, TOL)

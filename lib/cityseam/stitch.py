@@ -536,9 +536,9 @@ class _SizeField:
         # a slot in one outline) -- sizes grade down to the gap width at its narrowest place
         self.gaps = _seam_gaps(X, curves, sorted(set(seam_curves)), near, floor)
         self.curve_hmin = {}
-        for ci, cj, gap, pi, pj in self.gaps:
-            feat_p += [pi[None], pj[None]]
-            feat_h += [np.array([gap, gap])]
+        for ci, cj, gap, gp, gw in self.gaps:
+            feat_p.append(gp)
+            feat_h.append(gw)
             for c in (ci, cj):
                 self.curve_hmin[c] = min(self.curve_hmin.get(c, np.inf), gap)
         if short.any():
@@ -566,10 +566,13 @@ class _SizeField:
 
 
 def _seam_gaps(X, curves, seam_ids, near, floor):
-    """Narrowest places between seam curves that share no vertex and come closer than ``near`` (m).
+    """Narrow places between seam curves that share no vertex and come closer than ``near`` (m).
 
-    Returns [(curve i, curve j, gap (m), point on i (3,), point on j (3,))]; gaps not wider than
-    ``floor`` are skipped (the placement excludes or reports those).
+    Returns [(curve i, curve j, narrowest gap (m), points (k,3), local gap widths (k,))]: points
+    along both curves (about one per gap width, at most 200 per curve) where the other curve is
+    closer than ``near``, each with its distance to it (a parallel strip is narrow all along, a
+    wedge only at its tip). Gaps not wider than ``floor`` are skipped (placement treats those as
+    touching).
     """
     import shapely
 
@@ -584,16 +587,23 @@ def _seam_gaps(X, curves, seam_ids, near, floor):
     i, j = i[m], j[m]
     if not len(i):
         return []
-    sl = shapely.get_coordinates(shapely.shortest_line(lines[i], lines[j])).reshape(-1, 2, 2)
-    gap = np.linalg.norm(sl[:, 1] - sl[:, 0], axis=1)
+    gap = shapely.distance(lines[i], lines[j])
     out = []
     for k in np.flatnonzero((gap > floor) & (gap < near)).tolist():
-        pts = []
-        for c, q in ((i[k], sl[k, 0]), (j[k], sl[k, 1])):
-            d = B[c, :2] - A[c, :2]
-            t = float(np.clip(np.dot(q - A[c, :2], d) / max(np.dot(d, d), 1e-300), 0.0, 1.0))
-            pts.append(A[c] * (1 - t) + B[c] * t)
-        out.append((int(seam_ids[i[k]]), int(seam_ids[j[k]]), float(gap[k]), pts[0], pts[1]))
+        pts, wid = [], []
+        for c, o in ((i[k], j[k]), (j[k], i[k])):
+            L = float(np.linalg.norm(B[c, :2] - A[c, :2]))
+            n = int(min(200, max(2, math.ceil(L / max(gap[k], 1e-9)) + 1)))
+            t = np.linspace(0.0, 1.0, n)[:, None]
+            p = A[c] * (1 - t) + B[c] * t
+            d = B[o, :2] - A[o, :2]
+            u = np.clip((p[:, :2] - A[o, :2]) @ d / max(float(d @ d), 1e-300), 0.0, 1.0)
+            w = np.linalg.norm(A[o, :2] + u[:, None] * d - p[:, :2], axis=1)
+            near_ = (w < near) & (w > floor)
+            pts.append(p[near_])
+            wid.append(w[near_])
+        out.append((int(seam_ids[i[k]]), int(seam_ids[j[k]]), float(gap[k]), np.concatenate(pts),
+                    np.concatenate(wid)))
     return out
 
 

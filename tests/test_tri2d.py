@@ -1,0 +1,122 @@
+"""cityseam.tri2d: the packed CDT mesher keeps its boundary exactly, fills each domain (areas by hand),
+grades its sizes and reaches the quality the surface needs."""
+import numpy as np
+import pytest
+
+from cityseam import tri2d
+from cityseam.geometry import edge_use, ring_area, triangle_quality
+
+
+def ring(corners, h):
+    """Points every ~h (m) along a closed polygon, corners included."""
+    out = []
+    for i in range(len(corners)):
+        a, b = np.array(corners[i], float), np.array(corners[(i + 1) % len(corners)], float)
+        n = max(1, int(round(np.linalg.norm(b - a) / h)))
+        out += [a + (b - a) * k / n for k in range(n)]
+    return np.array(out)
+
+
+def domain(loops, sizes):
+    """(uv, maxh, seg) of one domain from loops (outer CCW first, holes CW) with a size per loop."""
+    uv, h, seg = [], [], []
+    n = 0
+    for loop, s in zip(loops, sizes):
+        k = len(loop)
+        uv.append(loop)
+        h.append(np.full(k, s))
+        seg.append(n + np.c_[np.arange(k), (np.arange(k) + 1) % k])
+        n += k
+    return np.concatenate(uv), np.concatenate(h), np.concatenate(seg)
+
+
+def run(domains, dom_maxh, grading=0.3):
+    uv = np.concatenate([d[0] for d in domains])
+    maxh = np.concatenate([d[1] for d in domains])
+    seg = np.concatenate([d[2] for d in domains])
+    pt_off = np.cumsum([0] + [len(d[0]) for d in domains])
+    seg_off = np.cumsum([0] + [len(d[2]) for d in domains])
+    out = tri2d.mesh_domains(uv, maxh, pt_off, seg, seg_off, np.asarray(dom_maxh, float), grading)
+    res = []
+    for d in range(len(domains)):
+        q = out["out_uv"][out["out_pt_off"][d]:out["out_pt_off"][d + 1]]
+        t = out["out_tri"][out["out_tri_off"][d]:out["out_tri_off"][d + 1]]
+        res.append((q, t))
+    return res, out["info"]
+
+
+def area(q, t):
+    a, b, c = q[t[:, 0]], q[t[:, 1]], q[t[:, 2]]
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def qt(q, t):
+    return triangle_quality(np.c_[q, np.zeros(len(q))], t)
+
+
+@pytest.fixture(scope="module")
+def square_with_hole():
+    outer = ring([[-100, -100], [100, -100], [100, 100], [-100, 100]], 25.0)
+    hole = ring([[0, 0], [0, 20], [30, 20], [30, 0]], 2.0)  # clockwise: the domain stays on the left
+    assert ring_area(outer) > 0 > ring_area(hole)
+    d = domain([outer, hole], [25.0, 2.0])
+    (res,), info = run([d], [25.0])
+    return d, res, info
+
+
+def test_boundary_points_kept_exactly_and_the_area_is_the_square_minus_the_hole(square_with_hole):
+    (uv, _, seg), (q, t), info = square_with_hole
+    assert not info["failed"]
+    assert np.array_equal(q[:len(uv)], uv)  # the input points come first, bit for bit
+    a = area(q, t)
+    assert np.all(a > 0)  # counter-clockwise, none flat
+    assert a.sum() == pytest.approx(200 * 200 - 30 * 20, rel=1e-12)
+    # every boundary segment is a triangle edge used once; every other edge twice
+    e, cnt = edge_use(t)
+    b = {tuple(sorted(s)) for s in seg.tolist()}
+    once = {tuple(x) for x in e[cnt == 1].tolist()}
+    assert once == b and np.all(cnt <= 2)
+
+
+def test_quality_and_grading(square_with_hole):
+    (uv, _, _), (q, t), _ = square_with_hole
+    Q = qt(q, t)
+    assert Q.mean() >= 0.9 and Q.min() > 0.4
+    # small triangles at the hole (near 2 m), large far from it (towards 25 m)
+    c = q[t].mean(axis=1)
+    d = np.linalg.norm(c - [15, 10], axis=1)
+    a = area(q, t)
+    assert np.median(a[d < 25]) < 5.0 < 100.0 < np.median(a[d > 90])
+
+
+def test_many_domains_in_one_call_are_independent():
+    sq = domain([ring([[0, 0], [10, 0], [10, 10], [0, 10]], 1.0)], [1.0])
+    tri_ = domain([ring([[5, 5], [45, 5], [5, 35]], 3.0)], [3.0])  # a right triangle, overlapping sq's place
+    ring_dom = domain([ring([[0, 0], [8, 0], [8, 8], [0, 8]], 1.0), ring([[2, 2], [2, 6], [6, 6], [6, 2]], 1.0)],
+                      [1.0, 1.0])
+    res, info = run([sq, tri_, ring_dom], [1.0, 3.0, 1.0])
+    assert not info["failed"]
+    for (q, t), want, d in zip(res, [100.0, 600.0, 64.0 - 16.0], [sq, tri_, ring_dom]):
+        assert t.min() >= 0 and t.max() < len(q)
+        assert np.array_equal(q[:len(d[0])], d[0])
+        assert area(q, t).sum() == pytest.approx(want, rel=1e-12)
+        assert qt(q, t).min() > 0.3
+
+
+def test_a_domain_the_cdt_rejects_is_reported_and_the_others_are_meshed():
+    good = domain([ring([[0, 0], [10, 0], [10, 10], [0, 10]], 2.0)], [2.0])
+    bow = np.array([[0, 0], [10, 10], [10, 0], [0, 10]], float)  # a bow tie: its segments cross
+    bad = (bow, np.full(4, 5.0), np.c_[np.arange(4), (np.arange(4) + 1) % 4])
+    res, info = run([good, bad], [2.0, 5.0])
+    assert [d for d, _ in info["failed"]] == [1]
+    assert len(res[1][1]) == 0
+    assert area(*res[0]).sum() == pytest.approx(100.0, rel=1e-12)
+
+
+def test_a_narrow_channel_is_filled_without_slivers_when_its_sides_are_fine_enough():
+    # a 40 m x 0.5 m channel with boundary points every 0.5 m: only boundary points fit across it
+    outer = ring([[0, 0], [40, 0], [40, 0.5], [0, 0.5]], 0.5)
+    (res,), info = run([domain([outer], [0.5])], [0.5])
+    q, t = res
+    assert area(q, t).sum() == pytest.approx(20.0, rel=1e-12)
+    assert qt(q, t).min() > 0.5
