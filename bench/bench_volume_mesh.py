@@ -9,7 +9,7 @@ that case's mesher child alone (RUSAGE_CHILDREN of that process) and the CPU tim
 Usage: .venv/bin/python bench/bench_volume_mesh.py [--quick] [--netgen-all] [--large]
   --quick       the ~100k rows only
   --netgen-all  also the earlier Netgen settings (0 and 3 optimisation steps)
-  --large       also Gmsh on the near_edge 3 and 2 surfaces (2-6M tets)
+  --large       also Gmsh on the near_edge 2 surface (1.7M tets and more)
 Prints a Markdown table and the gmsh/netgen ratios at equal settings (copied into bench/README.md).
 """
 import json
@@ -29,20 +29,20 @@ SURFACES = {"8": (8.0, 100.0, 120.0), "4": (4.0, 60.0, 60.0), "3": (3.0, 60.0, 6
 CASES = [
     ("~100k", "8", "netgen", 8.0, 20.0, 120.0, 1, 1, {}),
     ("~100k", "8", "gmsh", 8.0, 20.0, 120.0, 0, 1, {}),
-    ("~100k", "8", "gmsh", 8.0, 20.0, 120.0, 0, 2, {}),
     ("~1M", "4", "netgen", 4.0, 10.0, 60.0, 1, 1, {}),
     ("~1M", "4", "gmsh", 4.0, 10.0, 60.0, 0, 1, {}),
+    ("~1M", "4", "gmsh", 4.0, 10.0, 60.0, 0, 1, {"gmsh_relocate": False}),
     ("~1M", "4", "gmsh", 4.0, 10.0, 60.0, 0, 2, {}),
-    ("~1M", "4", "gmsh", 4.0, 10.0, 60.0, 0, 2, {"gmsh_relocate": False}),
-    ("~1M", "4", "gmsh", 3.0, 7.0, 45.0, 0, 2, {}),
+    ("~1M", "3", "netgen", 3.0, 10.0, 60.0, 1, 1, {}),
+    ("~1M", "3", "gmsh", 3.0, 10.0, 60.0, 0, 1, {}),
 ]
 NETGEN_ALL = [
     ("~100k", "8", "netgen", 8.0, 20.0, 120.0, 3, 1, {}),
     ("~1M", "4", "netgen", 4.0, 10.0, 60.0, 0, 1, {}),
 ]
 LARGE = [
-    ("large", "3", "gmsh", 3.0, 10.0, 60.0, 0, 2, {}),
-    ("large", "2", "gmsh", 2.0, 6.0, 40.0, 0, 2, {}),
+    ("large", "2", "gmsh", 2.0, 6.0, 40.0, 0, 1, {}),
+    ("large", "2", "gmsh", 1.5, 4.0, 30.0, 0, 1, {}),
 ]
 
 
@@ -102,12 +102,13 @@ def main(argv):
     print()
     print("| target | engine | threads | near_edge / building / terrain / max size (m) | boundary triangles | tetrahedra "
           "| Netgen optimise steps / Gmsh | wall (s) | child CPU (s) | tets per CPU s | peak child RSS (MB) "
-          "| min dihedral (deg) | mean dihedral (deg) | tets < 10 deg |")
-    print("|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| min dihedral (deg) | mean dihedral (deg) | tets < 10 deg | Gmsh: < 10 deg before the repair |")
+    print("|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['label']} | {r['engine']} | {r['threads']} | {r['sizes']} | {r['triangles']} | {r['tets']} "
               f"| {r['opt']} | {r['wall']:.1f} | {r['cpu']:.1f} | {r['tets'] / r['cpu']:.0f} | {r['peak_mb']:.0f} "
-              f"| {r['min_dih']:.1f} | {r['mean_dih']:.1f} | {r['below10']} |")
+              f"| {r['min_dih']:.1f} | {r['mean_dih']:.1f} | {r['below10']} "
+              f"| {r['repaired']['found'] if r['repaired'] else '-'} |")
     print()
     print("Ratios gmsh / netgen at the same surface and sizes (Netgen with 1 optimisation step, 1 thread):")
     print()
