@@ -196,8 +196,8 @@ def write_report_html(outdir: str, surface: Surface, surface_report: dict, accou
                     flat.append([f"{prefix}{k}", v if not isinstance(v, list) else json.dumps(v)[:200]])
         walk("", accounting)
         parts += ["<h2>Footprint accounting</h2>", _table(flat, ["item", "value"])]
-    extra = {k: surface_report.get(k) for k in ("excluded", "hairline_gaps", "lifted", "terrain_fit", "seam",
-                                                "timings", "triangulator", "notes")
+    extra = {k: surface_report.get(k) for k in ("excluded", "hairline_gaps", "poor_triangles", "lifted",
+                                                "terrain_fit", "seam", "timings", "triangulator", "notes")
              if k in surface_report}
     parts += ["<h2>Details</h2>", f"<pre>{html.escape(json.dumps(extra, indent=1, default=str))}</pre>"]
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto}table{border-collapse:collapse}"

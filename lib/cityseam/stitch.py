@@ -499,6 +499,15 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     from .quality import qt_statistics
 
     report["qt"] = qt_statistics(surface)
+    # where the worst triangles are (users fix those places in their data): typically a terrain
+    # triangle between boundary points at a corner sharper than ~6 degrees in an outline
+    q = triangle_quality(surface.vertices, surface.faces)
+    bad = np.flatnonzero(q < 0.1)
+    bad = bad[np.argsort(q[bad])][:20]
+    c = surface.vertices[surface.faces[bad]].mean(axis=1)
+    report["poor_triangles"] = [{"patch": patch_names[int(surface.patch[i])], "qt": round(float(q[i]), 4),
+                                 "at_local_xy": [round(float(x), 3), round(float(y), 3)]}
+                                for i, (x, y) in zip(bad.tolist(), c[:, :2].tolist())]
     progress("surface done", 1.0)
     return surface, report
 
