@@ -1220,8 +1220,11 @@ def _measures_flat(Vm: np.ndarray, sh: _Shells, skip: np.ndarray):
     closed = not bool(np.any(ks[1:] == ks[:-1])) and bool(np.all(_member(b * n + a, ks)))
     cr = np.cross(V[a], V[b])
     p0 = V[a[starts]][lid]
-    np.add.at(vols, face_sh[loop_face[lid]], np.einsum("ij,ij->i", p0, cr) / 6.0)
-    nfv = np.zeros((nfaces, 3))
-    np.add.at(nfv, loop_face[lid], cr)
-    np.add.at(areas, face_sh, 0.5 * np.linalg.norm(nfv, axis=1))
+    # bincount adds in index order, as np.add.at does: the same floating-point sums, faster
+    vols += np.bincount(face_sh[loop_face[lid]], np.einsum("ij,ij->i", p0, cr) / 6.0, minlength=n_sh)
+    nfv = np.empty((nfaces, 3))
+    fl = loop_face[lid]
+    for c in range(3):
+        nfv[:, c] = np.bincount(fl, cr[:, c], minlength=nfaces)
+    areas += np.bincount(face_sh, 0.5 * np.linalg.norm(nfv, axis=1), minlength=n_sh)
     return closed, vols, areas
