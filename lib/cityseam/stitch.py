@@ -21,18 +21,21 @@ retriangulation):
    triangles, consistent orientation, no degenerate triangles, no self-intersection between
    triangles of different patches (terrain/buildings, floating parts) found through a spatial grid.
 
-Triangulator: Netgen's 2D mesher (netgen.geom2d; LGPL, results freely usable), always in a
-child process (cityseam.child) because the pipeline process may hold FreeCAD's OpenCASCADE.
-Measured here (bench/bench_surface.py, OKC on the constructed terrain, CPU seconds because the
-machine was shared): 3 optimisation steps (the default): 155k triangles, mean Qt 0.932 (buildings
-0.928, minimum 0.28), 19.6 s Netgen CPU; 1 step: 182k triangles, mean Qt 0.923, 18.0 s -- the
-smoothing/combining steps cost little and remove 15 % of the triangles. Netgen's cost, about 8k
-triangles per CPU second including ~2 ms per face, makes the surface stage Netgen-bound.
-Shewchuk's Triangle was not measured: its licence forbids commercial use without the author's
-permission, and the package is not installed; the 2D
-domains handed to Netgen (points, segments, sizes) are plain arrays, so another mesher can be
-put behind :func:`mesh_domains_job`. The terrain and the building faces are meshed in two child
-processes at the same time.
+Triangulator ([terrain] triangulator, default "cdt"): :mod:`cityseam.tri2d`, in this process: all
+domains (terrain and every building face) packed side by side into one constrained Delaunay
+triangulation (the pythoncdt package, MPL-2.0: results and the library itself may be shipped
+commercially), graded quadtree seeds, batched Delaunay refinement with off-centres and frontal
+points (boundary segments are never split, so no boundary point is ever inserted and the seam
+needs no re-meshing rounds), then density-weighted ODT smoothing. Measured on OKC (near_edge 2,
+bench/bench_surface.py): 208k triangles, mean Qt 0.92 (buildings 0.91), minimum 0.26, in ~4 CPU s,
+against Netgen's 155k triangles, 0.93, 0.28 in ~16 CPU s. "netgen" keeps Netgen's 2D mesher
+(netgen.geom2d, LGPL) in two child processes (cityseam.child; the pipeline process may hold
+FreeCAD's OpenCASCADE); the CDT's rejects (touching or crossing boundary segments) also go there.
+Shewchuk's Triangle is not used: its licence forbids commercial use without the author's permission.
+Sizes: the size field grades from near_edge at the seams, down to short edges and down to the width
+of narrow gaps between seams that share no vertex (so a 0.5 m strip between two buildings is meshed
+at ~0.5 m instead of with slivers); gaps narrower than max(min_edge, 0.02 near_edge) are treated
+as touching (the smaller building is left out and the place is reported).
 
 Shapes: xy (n,2), points (n,3) float64 in the local frame (m); faces (m,3) int64.
 """
@@ -746,18 +749,26 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
 
     results = []  # (group, out arrays, {local index: failure message})
     netgen_todo = list(todo)
+    n_cdt = 0
     if triangulator == "cdt" and todo:
         from . import tri2d
 
         progress(f"meshing {len(todo)} domains (CDT)", 0.0)
-        out = tri2d.mesh_domains_job(arrays_of(todo), {"grading": grading})
-        info = out.pop("info")
-        rejected = {int(k): msg for k, msg in info.get("failed", [])}
-        results.append((todo, out, {}))
-        netgen_todo = [todo[k] for k in sorted(rejected)]
-        for k in sorted(rejected):
-            notes.append(f"domain of patch {domains[todo[k]].patch}: the CDT rejected it ({rejected[k]}); "
-                         f"meshed with Netgen instead")
+        # the terrain and the faces in two threads (the CDT and numpy release the GIL)
+        parts = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
+        parts = [g for g in parts if g]
+        with ThreadPoolExecutor(max_workers=len(parts)) as ex:
+            outs = list(ex.map(lambda g: tri2d.mesh_domains_job(arrays_of(g), {"grading": grading}), parts))
+        netgen_todo = []
+        for group, out in zip(parts, outs):
+            info = out.pop("info")
+            rejected = {int(k): msg for k, msg in info.get("failed", [])}
+            results.append((group, out, {}))
+            netgen_todo += [group[k] for k in sorted(rejected)]
+            for k in sorted(rejected):
+                notes.append(f"domain of patch {domains[group[k]].patch}: the CDT rejected it ({rejected[k]}); "
+                             f"meshed with Netgen instead")
+        n_cdt = len(results)
         if cancel is not None and cancel.cancelled:
             raise Cancelled("cancelled by the user")
 
@@ -778,9 +789,9 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
         with ThreadPoolExecutor(max_workers=len(groups)) as ex:
             results += list(ex.map(run, groups))
     redo = set(netgen_todo) if triangulator == "cdt" else set()
-    for group, out, failed in results:
+    for r, (group, out, failed) in enumerate(results):
         for k, d in enumerate(group):
-            if d in redo and out is results[0][1]:
+            if d in redo and r < n_cdt:
                 continue  # the CDT rejected it; Netgen's result follows
             gids, segs, owner, uv_in, _, _ = inputs[d]
             uv = out["out_uv"][out["out_pt_off"][k]:out["out_pt_off"][k + 1]]

@@ -87,7 +87,12 @@ def mesh_domains(uv: np.ndarray, maxh: np.ndarray, pt_off: np.ndarray, seg: np.n
             except MeshError as exc:
                 failed.append([d, str(exc)[:200]])
                 good[d] = False
-        res = _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth, max_rounds, info)
+        try:
+            res = _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth, max_rounds, info)
+        except MeshError as exc:  # not one domain's fault: give them all up (the caller falls back)
+            failed = [[d, str(exc)[:200]] for d in range(n_dom)]
+            z = np.zeros(n_dom + 1, dtype=np.int64)
+            res = (np.zeros((0, 2)), np.zeros((0, 3), dtype=np.int64), z, z.copy())
     out_uv, out_tri, out_pt_off, out_tri_off = res
     info["failed"] = failed
     return {"out_uv": out_uv, "out_pt_off": out_pt_off, "out_tri": out_tri, "out_tri_off": out_tri_off,
