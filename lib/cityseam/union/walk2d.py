@@ -82,8 +82,14 @@ def unique_rows(a: np.ndarray):
             out[:, j] = rest % int(span[j]) + lo[j]
             rest //= int(span[j])
         return out, inv.reshape(-1)
-    u, inv = np.unique(a, axis=0, return_inverse=True)
-    return u, inv.reshape(-1)
+    # lexicographic sort of the rows (what np.unique(axis=0) gives, without its structured-dtype sort)
+    order = np.lexsort(a.T[::-1])
+    srt = a[order]
+    new = np.ones(len(a), bool)
+    new[1:] = np.any(srt[1:] != srt[:-1], axis=1)
+    inv = np.empty(len(a), np.int64)
+    inv[order] = np.cumsum(new) - 1
+    return srt[new], inv
 
 
 def _cross(ax, ay, bx, by):
