@@ -343,3 +343,16 @@ def test_netgen_triangulator_still_available(flat):
         assert signed_volume(S.vertices, S.faces[S.patch == i]) == pytest.approx(prism_volume(fp), rel=1e-9)
     with pytest.raises(Exception, match="triangulator"):
         build_surface(bs, FlatGround(0.0), BOX, dict(TCFG, triangulator="bogus"), {"ground_reference": "min"}, TOL)
+
+
+def test_narrow_wall_panels_of_a_round_building_are_meshed_without_needles():
+    # a round tower drawn with 0.15 m edges: 200 wall panels 0.15 m wide and 12 m tall; the
+    # vertical edges must be divided at about the panel width (they share no vertex across a panel)
+    ang = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    r = 0.15 / (2 * np.sin(np.pi / 200))
+    b, fp = building("round", np.round(np.c_[r * np.cos(ang), r * np.sin(ang)], 3), 12.0)
+    S, rep = build_surface([b], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    tri = S.faces[S.patch == 1]
+    assert signed_volume(S.vertices, tri) == pytest.approx(prism_volume(fp), rel=1e-9)
+    assert rep["qt"]["walls"]["min"] > 0.3 and rep["qt"]["walls"]["mean"] > 0.8

@@ -418,7 +418,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     # ---------------- 3. size field and curve discretisation ----------------------------------
     t0 = time.perf_counter()
     X = P.array()
-    size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair)
+    face_loops = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains if dom.kind == "face"]
+    size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair, face_curves=face_loops)
     _discretise(curves, X, P, ground, size)
     timings["discretise"] = time.perf_counter() - t0
     check_cancel()
@@ -523,7 +524,7 @@ class _SizeField:
     local size does, so the shared curves rarely need points added after meshing.
     """
 
-    def __init__(self, X, curves, seam_curves, near, hmax, grading, floor=1e-3):
+    def __init__(self, X, curves, seam_curves, near, hmax, grading, floor=1e-3, face_curves=()):
         from scipy.spatial import cKDTree
 
         self.near, self.hmax, self.grading = near, hmax, grading
@@ -547,6 +548,8 @@ class _SizeField:
         # narrow gaps: two seams closer than near_edge that share no vertex (neighbouring buildings,
         # a slot in one outline) -- sizes grade down to the gap width at its narrowest place
         self.gaps = _seam_gaps(X, curves, sorted(set(seam_curves)), near, floor)
+        # narrow faces (a 0.1 m wide panel of a round wall, a low step): the same within each face
+        self.gaps += _face_gaps(X, curves, face_curves, near, floor)
         self.curve_hmin = {}
         for ci, cj, gap, gp, gw in self.gaps:
             feat_p.append(gp)
@@ -616,6 +619,73 @@ def _seam_gaps(X, curves, seam_ids, near, floor):
             wid.append(w[near_])
         out.append((int(seam_ids[i[k]]), int(seam_ids[j[k]]), float(gap[k]), np.concatenate(pts),
                     np.concatenate(wid)))
+    return out
+
+
+def _point_segment_distance(p, a, b):
+    """Distances (n,k) from points p (n,k,3) to segments a-b (n,1,3) (3D)."""
+    d = b - a
+    t = np.clip(np.einsum("ijk,ijk->ij", p - a, np.broadcast_to(d, p.shape)) /
+                np.maximum(np.einsum("ijk,ijk->ij", d, d), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * d - p, axis=-1)
+
+
+def _face_gaps(X, curves, face_curves, near, floor, max_curves=64):
+    """Narrow places inside building faces: pairs of a face's curves that share no vertex and come
+    closer than ``near`` (3D). Same output as :func:`_seam_gaps`. Faces with more than
+    ``max_curves`` curves are checked only between curves whose boxes come within ``near``."""
+    pa, pb = [], []
+    for cl in face_curves:
+        cl = sorted(set(cl))
+        k = len(cl)
+        if k < 4:
+            continue
+        cl = np.asarray(cl)
+        if k <= max_curves:
+            i, j = np.triu_indices(k, 1)
+        else:
+            from scipy.spatial import cKDTree
+
+            A = X[[curves[c].a for c in cl]]
+            B = X[[curves[c].b for c in cl]]
+            half = 0.5 * np.linalg.norm(B - A, axis=1)
+            pairs = cKDTree(0.5 * (A + B)).query_pairs(near + 2 * float(half.max()), output_type="ndarray")
+            if not len(pairs):
+                continue
+            i, j = pairs[:, 0], pairs[:, 1]
+        pa.append(cl[i])
+        pb.append(cl[j])
+    if not pa:
+        return []
+    ci, cj = np.concatenate(pa), np.concatenate(pb)
+    ea = np.array([c.a for c in curves])
+    eb = np.array([c.b for c in curves])
+    m = (ea[ci] != ea[cj]) & (ea[ci] != eb[cj]) & (eb[ci] != ea[cj]) & (eb[ci] != eb[cj])
+    ci, cj = ci[m], cj[m]
+    key = np.unique(np.minimum(ci, cj) * len(curves) + np.maximum(ci, cj))
+    ci, cj = key // len(curves), key % len(curves)
+    if not len(ci):
+        return []
+    # coarse: 9 samples on each curve against the other segment, both ways
+    s = np.linspace(0.0, 1.0, 9)[None, :, None]
+    gap = np.full(len(ci), np.inf)
+    for u, w in ((ci, cj), (cj, ci)):
+        p = X[ea[u]][:, None] * (1 - s) + X[eb[u]][:, None] * s
+        gap = np.minimum(gap, _point_segment_distance(p, X[ea[w]][:, None], X[eb[w]][:, None]).min(axis=1))
+    out = []
+    for k in np.flatnonzero((gap > floor) & (gap < near)).tolist():
+        pts, wid = [], []
+        for u, w in ((ci[k], cj[k]), (cj[k], ci[k])):
+            A, B = X[ea[u]], X[eb[u]]
+            L = float(np.linalg.norm(B - A))
+            n = int(min(200, max(2, math.ceil(L / max(gap[k], 1e-9)) + 1)))
+            t = np.linspace(0.0, 1.0, n)[:, None]
+            p = A * (1 - t) + B * t
+            d = _point_segment_distance(p[None], X[ea[w]][None, None], X[eb[w]][None, None])[0]
+            ok = (d < near) & (d > floor)
+            pts.append(p[ok])
+            wid.append(d[ok])
+        out.append((int(ci[k]), int(cj[k]), float(gap[k]), np.concatenate(pts), np.concatenate(wid)))
     return out
 
 
