@@ -9,7 +9,8 @@ Sets: OKC (155 prisms), OKC repeated on tiles x tiles (about 9,900), slabs x sla
 tests/data/boston, height = 3.5 m x max(stories, 1)).
 Per set and engine: wall and CPU time (s), peak RSS (MiB, the call's own high-water mark), the
 union volume (m^3), and the ratios peer / walk in wall and in CPU time (the CPU ratio is the fair
-one on a shared machine). Every module is imported before the clocks start (peers included). The walk row is one joint walk over all prisms
+one on a shared machine). Every module is imported, and every engine called once on two boxes, before the clocks start
+(peers included). The walk row is one joint walk over all prisms
 (cityseam.union.walk3d.unite_prisms: disjoint groups need no clustering); "walk (runner)" is the
 engine run per cluster through cityseam.union.runner.unite, as the pipeline does.
 OCC on Boston takes minutes and many GiB: only with --occ-boston.
@@ -150,6 +151,16 @@ def _warm_imports():
     from cityseam.union.runner import unite  # noqa: F401
 
 
+def _warm_up(tol):
+    """One tiny call of every engine before the clocks start (first-call set-up is not union work).
+
+    Forked peer children inherit the warmed parent."""
+    two = [Footprint("w0", "w0", np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0]]), [], 0.0, 6.0),
+           Footprint("w1", "w1", np.array([[2.0, 1.0], [7.0, 1.0], [7.0, 5.0], [2.0, 5.0]]), [], 0.0, 9.0)]
+    for run in (run_walk, run_occ, run_manifold, run_walk2d, run_shapely):
+        run(two, tol)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiles", type=int, default=8)
@@ -163,6 +174,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     tol = Tolerances()
     _warm_imports()
+    _warm_up(tol)
     sets = args.sets.split(",")
     data = []
     okc, _ = ingest("okc", OKC_SHP, tol)

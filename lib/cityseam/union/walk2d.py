@@ -101,6 +101,28 @@ def _orient(px, py, qx, qy, rx, ry):
     return (qx - px) * (ry - py) - (qy - py) * (rx - px)
 
 
+def perm_cycles(nxt: np.ndarray):
+    """The cycles of a permutation nxt (n,): (number of cycles, (n,) cycle label).
+
+    Labels number the cycles by their smallest element (what scipy's connected_components gives
+    for the graph i -> nxt[i], strong or undirected), found by pointer jumping: after step i every
+    element knows the smallest index among its next 2^i; a step that changes nothing ends it.
+    """
+    n = len(nxt)
+    m = np.arange(n)
+    p = np.asarray(nxt, np.int64)
+    while True:
+        m2 = np.minimum(m, m[p])
+        if np.array_equal(m2, m):
+            break
+        m = m2
+        p = p[p]
+    is_min = np.zeros(n, bool)
+    is_min[m] = True
+    rank = np.cumsum(is_min) - 1
+    return int(is_min.sum()), rank[m]
+
+
 def _round_div(num: int, den: int) -> int:
     """floor(num / den + 1/2) for Python ints, den > 0."""
     return (2 * num + den) // (2 * den)
@@ -515,9 +537,7 @@ def _trace(arr: Arrangement) -> None:
     vt = target
     prev = np.where(r == start[vt], end[vt] - 1, r - 1)  # predecessor = next clockwise
     nxt = order[prev]
-    n_c, cyc = connected_components(
-        coo_matrix((np.ones(2 * ne), (np.arange(2 * ne), nxt)), shape=(2 * ne, 2 * ne)), directed=True,
-        connection="strong")
+    n_c, cyc = perm_cycles(nxt)
     arr.nxt, arr.cycle, arr.n_cycles, arr.rank = nxt, cyc.astype(np.int64), int(n_c), rank
     n_comp, comp = connected_components(
         coo_matrix((np.ones(ne), (arr.piece_u, arr.piece_v)), shape=(nv, nv)), directed=False)
@@ -731,9 +751,7 @@ def boundary_loops_flat(arr: Arrangement, hs: np.ndarray, g: np.ndarray):
     n = len(hs)
     if np.unique(nxt).size != n:
         raise WalkError("boundary walk is not a set of loops (a vertex is entered more than left)")
-    n_l, lab = connected_components(coo_matrix((np.ones(n), (np.arange(n), nxt)), shape=(n, n)),
-                                    directed=True, connection="strong")
-    lab = lab.astype(np.int64)
+    n_l, lab = perm_cycles(nxt)
     # nxt is a permutation whose cycles are the loops; each loop starts at its smallest entry.
     # Position along the loop by pointer jumping backwards to the start (list ranking).
     k0 = np.full(n_l, n, np.int64)

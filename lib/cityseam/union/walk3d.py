@@ -42,7 +42,7 @@ from ..geometry import is_consistently_oriented, is_watertight, signed_volume, t
 from ..model import Footprint, Polyhedron
 from ..tolerances import Tolerances
 from .walk2d import (Segments, WalkError, _contains_doubled, _expand, boundary_loops_flat, build_arrangement,
-                     from_grid, loop_area2, split_pinched, to_grid, unique_rows)
+                     from_grid, loop_area2, perm_cycles, split_pinched, to_grid, unique_rows)
 
 __all__ = ["PrismUnion", "unite_prisms", "GridPrism", "WalkPolyhedron", "triangulate_checked"]
 
@@ -424,18 +424,24 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     else:
         blo = bhi = np.zeros((0, 3))
 
-    def owner(pt_m):
-        k = np.flatnonzero(np.all(pt_m >= blo - 1e-9, axis=1) & np.all(pt_m <= bhi + 1e-9, axis=1))
-        return int(k[0]) if len(k) else None
+    def owners(pts_m):
+        """Per point (q,3) m: the first kept shell whose box holds it (or None)."""
+        out = []
+        for c0 in range(0, len(pts_m), 256):
+            q = pts_m[c0:c0 + 256]
+            inb = (np.all(q[:, None, :] >= blo[None] - 1e-9, axis=2)
+                   & np.all(q[:, None, :] <= bhi[None] + 1e-9, axis=2))
+            first = np.argmax(inb, axis=1) if inb.shape[1] else np.zeros(len(q), np.int64)
+            has = inb.any(axis=1) if inb.shape[1] else np.zeros(len(q), bool)
+            out += [int(f) if h else None for f, h in zip(first.tolist(), has.tolist())]
+        return out
 
+    msgs, where = [], []
     for lo, hi, v in voids:
         c = (metres(lo) + metres(hi)) / 2.0
-        k = owner(c)
-        msg = (f"enclosed void of {v:.3f} m^3 near ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m left out "
-               "(counted as solid)")
-        notes.append(msg)
-        if k is not None:
-            shell_notes[k].append(msg)
+        msgs.append(f"enclosed void of {v:.3f} m^3 near ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m left out "
+                    "(counted as solid)")
+        where.append(c)
     for place in places:
         xyz = metres(place[1])
         if place[0] == "edge":
@@ -445,10 +451,13 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
         else:
             msg = ("non-manifold vertex (parts touch at a point) at ({:.3f}, {:.3f}, {:.3f}) m: "
                    "kept as separate shells".format(*xyz))
-        notes.append(msg)
-        k = owner(xyz)
-        if k is not None:
-            shell_notes[k].append(msg)
+        msgs.append(msg)
+        where.append(xyz)
+    if msgs:
+        for msg, k in zip(msgs, owners(np.array(where, np.float64).reshape(-1, 3))):
+            notes.append(msg)
+            if k is not None:
+                shell_notes[k].append(msg)
     volume = vol2 / 2.0 * tol.precision ** 2 - volume_voids
     places = [(p[0], *[[int(q[0]), int(q[1]), float(zl[q[2]])] for q in p[1:]]) for p in places]
     bottom_outlines = [lp for so in shell_out for lp in so]
@@ -1122,11 +1131,17 @@ def _shells(fv: np.ndarray, loop_len: np.ndarray, loop_face: np.ndarray, nf: int
                                        directed=False)
     shell_of = shell_of.astype(np.int64)
     # corners: the start of use u is the end of its partner
-    rows = np.concatenate([np.arange(nco), nxt_corner])
-    cols = np.concatenate([nxt_corner[partner], partner])
-    n_cc, corner_comp = connected_components(coo_matrix((np.ones(2 * nco), (rows, cols)), shape=(nco, nco)),
-                                             directed=False)
-    corner_comp = corner_comp.astype(np.int64)
+    # (corner k and the corner after its partner's are one point: the corners around a vertex are
+    # the cycles of that permutation)
+    sigma = nxt_corner[partner]
+    if np.all(partner >= 0) and np.all(np.bincount(sigma, minlength=nco) == 1):
+        n_cc, corner_comp = perm_cycles(sigma)
+    else:
+        rows = np.concatenate([np.arange(nco), nxt_corner])
+        cols = np.concatenate([nxt_corner[partner], partner])
+        n_cc, corner_comp = connected_components(coo_matrix((np.ones(2 * nco), (rows, cols)), shape=(nco, nco)),
+                                                 directed=False)
+        corner_comp = corner_comp.astype(np.int64)
     # non-manifold vertices: one point, several corner groups in one shell or across shells
     comp_vertex = np.empty(n_cc, np.int64)
     comp_vertex[corner_comp] = vid  # the corners of a group are one point
