@@ -73,7 +73,26 @@ def test_every_key_has_a_doc_and_a_valid_default():
                 assert key.default in key.choices, f"{section}.{name}"
 
 
-def test_boundary_layers_are_refused_up_front(tmp_path):
+def test_boundary_layers_load_and_negative_counts_are_refused(tmp_path):
     raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M"}, "mesh": {"boundary_layers": 3}}
-    with pytest.raises(config.ConfigError, match="boundary_layers = 3: prism boundary layers are not available"):
+    assert config.from_dict(raw, base_dir=str(tmp_path))["mesh"]["boundary_layers"] == 3
+    raw["mesh"]["boundary_layers"] = -1
+    with pytest.raises(config.ConfigError, match="boundary_layers"):
+        config.from_dict(raw, base_dir=str(tmp_path))
+
+
+def test_boundary_layers_need_the_netgen_engine(tmp_path):
+    raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M"},
+           "mesh": {"boundary_layers": 2, "engine": "gmsh"}}
+    with pytest.raises(config.ConfigError, match="netgen engine only"):
+        config.from_dict(raw, base_dir=str(tmp_path))
+    raw["mesh"]["engine"] = "netgen"
+    assert config.from_dict(raw, base_dir=str(tmp_path))["mesh"]["engine"] == "netgen"
+
+
+def test_terrain_triangulator_choices(tmp_path):
+    raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M"}}
+    assert config.from_dict(raw, base_dir=str(tmp_path))["terrain"]["triangulator"] == "cdt"
+    raw["terrain"] = {"triangulator": "triangle"}
+    with pytest.raises(config.ConfigError, match="triangulator"):
         config.from_dict(raw, base_dir=str(tmp_path))

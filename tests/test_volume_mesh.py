@@ -109,8 +109,3 @@ def test_open_surface_is_rejected_before_netgen():
     with pytest.raises(CitySeamError, match="not watertight"):
         mesh_volume(holed, MESH)
 
-
-def test_boundary_layer_failure_is_reported():
-    spec, closed = two_box_domain()
-    with pytest.raises(CitySeamError, match="boundary layers"):
-        mesh_volume(closed, dict(MESH, boundary_layers=2, optimize_steps=0))

@@ -92,6 +92,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "near_edge": Key("float", 2.0, "target edge length (m) along building outlines", check=_positive),
         "max_edge": Key("float", 50.0, "largest terrain edge (m), far from buildings", check=_positive),
         "grading": Key("float", 0.3, "how fast sizes grow away from buildings", check=_fraction),
+        "triangulator": Key("str", "cdt", "2D mesher of the terrain and building faces: cdt (constrained Delaunay, "
+                            "refined and smoothed; fast) or netgen (Netgen 2D)", choices=("cdt", "netgen")),
         "margin": Key("float", 50.0, "terrain extent beyond the buildings (m) when no domain is set", check=_non_negative),
     },
     "domain": {
@@ -256,9 +258,9 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
     m = data["mesh"]
     if m["building_size"] > m["max_size"] or m["terrain_size"] > m["max_size"]:
         problems.append(f"[mesh] building_size and terrain_size must not exceed max_size = {m['max_size']}")
-    if m["boundary_layers"] > 0:
-        problems.append(f"[mesh] boundary_layers = {m['boundary_layers']}: prism boundary layers are not available yet "
-                        "(Netgen 6.2.2608 leaves open quads where the layers meet the side walls); use 0")
+    if m["boundary_layers"] > 0 and m["engine"] != "netgen":
+        problems.append(f"[mesh] boundary_layers = {m['boundary_layers']}: prism layers are made by the netgen engine "
+                        f"only, not by engine = {m['engine']!r}")
     if problems:
         raise ConfigError(source, problems)
     return Config(data, source, base_dir)
