@@ -20,7 +20,22 @@ class CitySeamWorkbench(FreeCADGui.Workbench):
         preferences.register()
 
     def Activated(self):
-        pass
+        # after an Addon Manager install the pinned packages are not there until `make setup`
+        import FreeCAD
+        from freecad_workbench import deps
+        gone = deps.missing()
+        if not gone:
+            return
+        FreeCAD.Console.PrintWarning(deps.advice(gone) + "\n")
+        if getattr(self.__class__, "_told", False):
+            return
+        self.__class__._told = True
+        from PySide import QtGui
+        box = QtGui.QMessageBox(QtGui.QMessageBox.Warning, "CitySeam", deps.advice(gone),
+                                QtGui.QMessageBox.Ok, FreeCADGui.getMainWindow())
+        box.setObjectName("CitySeamMissingPackages")
+        box.setModal(False)
+        box.show()  # not exec_(): FreeCAD keeps starting up
 
     def Deactivated(self):
         pass

@@ -4,7 +4,7 @@ Long stages then run in the worker (task panel with progress, log, elapsed time 
 """
 import FreeCAD
 import FreeCADGui
-from PySide import QtGui
+from PySide import QtCore, QtGui
 
 import freecad_workbench
 from freecad_workbench import preferences
@@ -264,6 +264,40 @@ class VolumeMesh(_Command):
         _open_panel(vm)
 
 
+FEM_WARN_TETS = 100_000  # above it, ask first: a FemMesh of 580k tets blocks the GUI for ~14 s
+
+
+class MakeFemMesh(_Command):
+    NAME, ICON = "CitySeam_MakeFemMesh", "CitySeam_VolumeMesh"
+    MENU = "Make FEM mesh"
+    TIP = ("Copy the volume mesh into a FreeCAD Fem mesh (tetrahedra and one face group per patch) "
+           "for the Fem workbench's tools; the exports do not need it")
+    NEEDS = "volume_mesh"
+
+    def IsActive(self):
+        vm = find("volume_mesh") if _doc() is not None else None
+        return vm is not None and getattr(vm, "Tetrahedra", 0) > 0
+
+    def Activated(self):
+        vm = find("volume_mesh")
+        n = int(getattr(vm, "Tetrahedra", 0))
+        if n > FEM_WARN_TETS:
+            answer = QtGui.QMessageBox.question(
+                FreeCADGui.getMainWindow(), "CitySeam",
+                f"The volume mesh has {n:,} tetrahedra. Copying them into a FreeCAD Fem mesh keeps "
+                f"FreeCAD busy for about {max(1, round(n / 40_000))} s.\n\nThe OpenFOAM, Fluent, Gmsh and VTU "
+                "exports do not need it. Make the Fem mesh?",
+                QtGui.QMessageBox.Yes | QtGui.QMessageBox.No, QtGui.QMessageBox.No)
+            if answer != QtGui.QMessageBox.Yes:
+                return
+        _run("from freecad_workbench.objects import volume_mesh as cs_vm")
+        QtGui.QApplication.setOverrideCursor(QtGui.QCursor(QtCore.Qt.WaitCursor))
+        try:
+            _run(f"cs_fem = cs_vm.make_fem_mesh(App.ActiveDocument, {_ref(vm)})")
+        finally:
+            QtGui.QApplication.restoreOverrideCursor()
+
+
 class QualityReport(_Command):
     NAME, ICON = "CitySeam_QualityReport", "CitySeam_QualityReport"
     MENU = "Quality report"
@@ -333,9 +367,9 @@ def run_all():
 
 
 COMMANDS = [NewSite, ImportFootprints, ImportTerrain, Buildings, Surface, Domain, VolumeMesh,
-            QualityReport, Export, RunAll]
-TOOLBAR = [c.NAME for c in COMMANDS]
-MENU = TOOLBAR
+            QualityReport, Export, RunAll, MakeFemMesh]
+TOOLBAR = [c.NAME for c in COMMANDS if c is not MakeFemMesh]
+MENU = [c.NAME for c in COMMANDS]
 CONTEXT = ["CitySeam_QualityReport", "CitySeam_Export", "CitySeam_RunAll"]
 
 

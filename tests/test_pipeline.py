@@ -103,3 +103,27 @@ def test_okc_end_to_end(tmp_path):
     leftovers = [f for _, _, files in os.walk(out) for f in files if ".part" in f]
     assert leftovers == []
     assert "Outputs in" in r.stdout
+
+
+def test_stage_export_writes_only_the_parts_asked_for(tmp_path):
+    """The one export function (used by `cityseam run` and the workbench's Export object)."""
+    from cityseam import config, pipeline
+    from cityseam.report import Report
+
+    cfg = config.load(str(_okc_config(tmp_path)))
+    tol = pipeline.tolerances(cfg)
+    site = pipeline.Site(cfg=cfg, tol=tol)
+    site.footprints = pipeline.stage_footprints(cfg, tol)
+    report = Report(cfg.source, cfg.to_dict())
+    out = tmp_path / "out"
+    out.mkdir()
+    # no buildings, surface or mesh yet: asking for them writes nothing
+    assert pipeline.stage_export(cfg, site, str(out), report, ("buildings", "surface", "mesh")) == []
+    paths = pipeline.stage_export(cfg, site, str(out), report, ("footprints",))
+    assert [os.path.basename(p) for p in paths] == ["rejected.geojson"]
+    assert report.data["footprints"]["used"] == 155 and "frame" in report.data
+    site.buildings, _ = pipeline.stage_buildings(cfg, site.footprints, tol)
+    names = {os.path.basename(p) for p in pipeline.stage_export(cfg, site, str(out), report, ("buildings",))}
+    assert {"okc_buildings.step", "okc_buildings.stl", "okc_buildings.obj"} <= names, names
+    with pytest.raises(ValueError, match="unknown parts"):
+        pipeline.stage_export(cfg, site, str(out), report, ("buildings", "html"))

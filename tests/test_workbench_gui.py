@@ -103,7 +103,13 @@ def test_screenshots_show_something(gui_run):
 @pytest.mark.slow
 def test_run_all_reaches_an_openfoam_case_without_freezing(gui_full):
     assert gui_full["closure"]["status"] == "ok" and gui_full["closure"]["watertight"]
-    assert gui_full["volume_mesh"]["status"] == "ok" and gui_full["volume_mesh"]["tets"] > 0
+    vm = gui_full["volume_mesh"]
+    assert vm["status"] == "ok" and vm["tets"] > 0
+    # shown as a Mesh of its boundary, every face coloured by patch
+    assert vm["type"] == "Mesh::FeaturePython" and vm["colored"]
+    # CitySeam > Make FEM mesh: the same tets, one face group per patch with the same face counts
+    assert vm["fem_tets"] == vm["tets"]
+    assert vm["fem_groups"] == vm["patches"] and len(vm["patches"]) == 7
     assert gui_full["export"]["status"] == "ok"
     outputs = gui_full["export"]["outputs"]
     assert any(os.path.basename(p) == "report.json" for p in outputs)

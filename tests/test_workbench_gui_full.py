@@ -43,8 +43,10 @@ def test_run_all_on_full_okc_reaches_an_openfoam_case(okc_full):
     assert summary["tets"] == res["tets_property"]
     assert PATCHES <= set(summary["patches"]), summary["patches"]
     assert res["boundary_exists"] and os.path.isfile(res["boundary_file"])
-    # the Volume mesh object carries one non-empty face group per patch
+    # the Volume mesh object shows the whole boundary, every face coloured, one non-empty group per patch
+    assert res["mesh_type"] == "Mesh::FeaturePython"
     assert PATCHES <= set(res["face_groups"]) and all(n > 0 for n in res["face_groups"].values())
+    assert res["shown_faces"] == res["face_colors"] == res["boundary_faces"] == sum(res["face_groups"].values())
 
 
 def test_screenshots_show_the_mesh(okc_full):
@@ -58,9 +60,9 @@ def test_screenshots_show_the_mesh(okc_full):
 
 
 def test_gui_freeze_stays_bounded(okc_full):
-    """The event loop runs while the worker meshes. Putting the finished 580k-tet FemMesh into the
-    document still blocks the GUI thread once (~14 s here; it was 54 s with per-tet colours); the
-    goal is under 1 s (show the boundary as a Mesh, build the FemMesh lazily)."""
+    """The event loop runs while the worker meshes, and putting the finished 580k-tet result into
+    the document (a coloured boundary Mesh and the tets as an .npz) blocks it only briefly (it was
+    54 s with per-tet colours on a FemMesh, then 14 s with the FemMesh alone)."""
     _, summary, res = okc_full
     assert res["run_all"]["ticks"] > 10
-    assert summary["longest_freeze_s"] < 30.0, summary
+    assert summary["longest_freeze_s"] < 3.0, summary

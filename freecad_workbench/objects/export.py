@@ -69,37 +69,18 @@ def site_from_results(cfg, tol, r: dict):
 
 
 def export_site(cfg, site, outdir: str, r: dict, progress) -> list:
-    """The export stage: what `cityseam run` writes for the stages this site has, and report.json."""
+    """The export stage (pipeline.stage_export, the same writer as `cityseam run`) and report.json."""
     from cityseam import pipeline
     from cityseam.report import Report
 
-    if hasattr(pipeline, "stage_export"):
-        return list(pipeline.stage_export(cfg, site, outdir))
-    from cityseam.footprints import write_rejected_geojson
-
     report = Report(cfg.source, cfg.to_dict())
-    paths = []
-    if site.footprints is not None:
-        report.section("frame", site.footprints.frame.to_dict())
-        report.section("footprints", site.footprints.summary())
-        rejected = os.path.join(outdir, "rejected.geojson")
-        write_rejected_geojson(site.footprints.records, rejected)
-        paths.append(rejected)
-    if site.buildings:
+    paths = pipeline.stage_export(cfg, site, outdir, report, ("footprints",))
+    # the stage reports, in the order `cityseam run` writes them
+    if r.get("buildings") is not None:
         report.section("buildings", r["buildings"]["report"] or {})
-        progress("buildings", 0.2)
-        paths += pipeline.stage_export_buildings(cfg, site, outdir)
-    if site.surface is not None:
-        srep = r["surface"]["report"] or {}
-        report.section("surface", srep)
-        progress("surface", 0.4)
-        paths += pipeline.stage_export_surface(cfg, site, outdir, srep, report.data.get("footprints", {}))
-    if site.spec is not None:
-        report.section("domain", site.spec.report())
-    if site.vmesh is not None:
-        report.section("mesh", site.vmesh.report())
-        progress("volume mesh", 0.6)
-        paths += pipeline.stage_export_mesh(cfg, site, outdir)
+    if r.get("surface") is not None:
+        report.section("surface", r["surface"]["report"] or {})
+    paths += pipeline.stage_export(cfg, site, outdir, report, ("buildings", "surface", "mesh"), progress)
     report.add_outputs(paths)
     report.finish("ok")
     paths.append(report.write(os.path.join(outdir, "report.json")))

@@ -1,10 +1,17 @@
-"""Volume mesh: tetrahedra filling the closed domain (pipeline.stage_volume_mesh, Netgen in a child process).
+"""Volume mesh: tetrahedra filling the closed domain (pipeline.stage_volume_mesh, in a child process).
 
-FemMesh: the tetrahedra plus the boundary triangles, one mesh group per patch (inlet, outlet,
-sides, top, ground, buildings); the view colours the boundary faces by patch.
+The object is a Mesh feature: it shows the mesh's boundary triangles coloured by patch (inlet,
+outlet, sides, top, terrain, buildings), like the surfaces. The tetrahedra are kept exactly in
+VolumeData (an .npz file saved inside the .FCStd), so a reopened document exports again without
+remeshing. A FreeCAD Fem mesh (tetrahedra plus one face group per patch) is made on request
+(CitySeam > Make FEM mesh, :func:`make_fem_mesh`): putting a 580k-tet FemMesh into a document
+blocks the GUI for ~14 s, so it is never done behind the user's back.
 """
+import json
+import os
 import shutil
 import tempfile
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -39,29 +46,7 @@ def to_fem_mesh(vmesh):
     return fm, groups
 
 
-MAX_COLORED_TETS = 100_000  # above it, colouring (ElementColor) froze the GUI for ~40 s on 580k tets
 SMESH_ORDER = [0, 2, 1, 3]  # its own inverse
-
-
-def boundary_tet_colors(vmesh) -> dict:
-    """{tet element id: patch colour} for the tets owning a boundary face (what the view shows).
-    Element ids follow :func:`to_fem_mesh` (tets are 1..k). Empty for very large meshes."""
-    tets = np.asarray(vmesh.tets, dtype=np.int64)
-    if len(tets) > MAX_COLORED_TETS or not len(tets):
-        return {}
-    faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]],
-                                    tets[:, [1, 2, 3]]]), axis=1)
-    owner = np.tile(np.arange(len(tets)), 4)
-    key = {tuple(f): t for f, t in zip(faces.tolist(), owner.tolist())}
-    names = list(vmesh.patch_names)
-    table = [meshutil.patch_color(n, i) for i, n in enumerate(names)]
-    out = {}
-    for f, pid in zip(np.sort(np.asarray(vmesh.bfaces, dtype=np.int64), axis=1).tolist(),
-                      np.asarray(vmesh.bpatch).tolist()):
-        t = key.get(tuple(f))
-        if t is not None:
-            out[t + 1] = table[pid]
-    return out
 
 
 def from_fem_mesh(fm):
@@ -91,20 +76,63 @@ def from_fem_mesh(fm):
                       patch_types={n: patch_type(n) for n in names})
 
 
+NPZ_VERSION = 1
+
+
+def save_npz(vmesh, path: str) -> str:
+    """Write a library VolumeMesh to ``path`` (.npz, uncompressed: the .FCStd zip compresses it).
+
+    points (n,3) float64 m; tets (k,4) int32; bfaces (m,3) int32; bpatch (m,) int32; the patch
+    names and types and the run info as JSON.
+    """
+    meta = {"version": NPZ_VERSION, "patch_names": list(vmesh.patch_names),
+            "patch_types": dict(vmesh.patch_types), "info": _jsonable(getattr(vmesh, "info", {}) or {})}
+    with open(path, "wb") as fh:
+        np.savez(fh, points=np.asarray(vmesh.points, dtype=np.float64),
+                 tets=np.asarray(vmesh.tets, dtype=np.int32), bfaces=np.asarray(vmesh.bfaces, dtype=np.int32),
+                 bpatch=np.asarray(vmesh.bpatch, dtype=np.int32), meta=np.array(json.dumps(meta)))
+    return path
+
+
+def load_npz(path: str):
+    """The library VolumeMesh saved by :func:`save_npz` (exactly: same points and cells)."""
+    from cityseam.volume_mesh import VolumeMesh
+
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        if meta.get("version") != NPZ_VERSION:
+            raise ValueError(f"{path}: volume-mesh data version {meta.get('version')}, expected {NPZ_VERSION}")
+        return VolumeMesh(points=z["points"].copy(), tets=z["tets"].astype(np.int64),
+                          bfaces=z["bfaces"].astype(np.int64), bpatch=z["bpatch"].astype(np.int64),
+                          patch_names=list(meta["patch_names"]), patch_types=dict(meta["patch_types"]),
+                          info=dict(meta.get("info", {})))
+
+
+def _jsonable(d):
+    return json.loads(json.dumps(d, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+def boundary_surface(vmesh):
+    """The volume mesh's boundary as a surface-like record (what the object shows)."""
+    return SimpleNamespace(vertices=vmesh.points, faces=vmesh.bfaces, patch=vmesh.bpatch,
+                           patch_names=list(vmesh.patch_names))
+
+
 class VolumeMeshProxy(base.StageProxy):
     Type = "CitySeam::VolumeMesh"
     NOUN = "volume_mesh"
     SECTIONS = ("mesh",)
     READS = ("project", "mesh")
     LINKS = (("ClosedDomain", "the closed domain boundary to fill with tetrahedra", True),)
-    OUTPUTS = (
+    OUTPUTS = meshutil.MESH_OUTPUTS + (
         ("App::PropertyInteger", "Nodes", "mesh nodes"),
         ("App::PropertyInteger", "Tetrahedra", "tetrahedral cells"),
-        ("App::PropertyStringList", "PatchNames", "boundary patches"),
-        ("App::PropertyIntegerList", "PatchCounts", "boundary faces per patch, in PatchNames order"),
+        ("App::PropertyFileIncluded", "VolumeData",
+         "the tetrahedra and boundary patches (.npz, saved in the document; CitySeam > Make FEM mesh "
+         "turns them into a Fem mesh)"),
     )
 
-    RESTORABLE = True  # the FemMesh keeps nodes (double precision), tets and patch groups exactly
+    RESTORABLE = True  # VolumeData keeps nodes (double precision), tets and patches exactly
 
     def onChanged(self, obj, prop):
         # closing the domain grades its walls with [mesh] max_size and grading: recompute it too
@@ -114,7 +142,12 @@ class VolumeMeshProxy(base.StageProxy):
             obj.ClosedDomain.touch()
 
     def restore(self, obj):
-        return from_fem_mesh(obj.FemMesh)
+        path = getattr(obj, "VolumeData", "")
+        if path and os.path.isfile(path):
+            return load_npz(path)
+        if hasattr(obj, "FemMesh"):  # documents of CitySeam 0.1 kept the mesh as a FemMesh
+            return from_fem_mesh(obj.FemMesh)
+        raise ValueError("the document holds no volume-mesh data (VolumeData is empty): recompute")
 
     def compute(self, cfg, tol, inputs, progress, cancel):
         (closed,) = inputs
@@ -125,36 +158,52 @@ class VolumeMeshProxy(base.StageProxy):
             shutil.rmtree(workdir, ignore_errors=True)
 
     def prepare(self, vmesh):
-        return to_fem_mesh(vmesh)
+        """The boundary mesh, its colours and facts, and the .npz of the tets (worker thread)."""
+        fd, path = tempfile.mkstemp(prefix="cityseam-volume-", suffix=".npz")
+        os.close(fd)
+        save_npz(vmesh, path)
+        return meshutil.prepare_surface(boundary_surface(vmesh)) + (path,)
 
     def apply(self, obj, vmesh):
-        fm, groups = self.display(vmesh)
-        obj.FemMesh = fm
+        prepared = self.display(vmesh)
+        facts = meshutil.apply_surface(obj, boundary_surface(vmesh), prepared[:4])
+        npz = prepared[4]
+        if hasattr(obj, "VolumeData"):
+            if os.path.abspath(getattr(obj, "VolumeData", "") or "") != os.path.abspath(npz):
+                obj.VolumeData = npz  # FreeCAD copies the file into the document
         obj.Nodes = int(len(vmesh.points))
         obj.Tetrahedra = int(len(vmesh.tets))
-        obj.PatchNames = list(groups)
-        obj.PatchCounts = [len(v) for v in groups.values()]
         rep = getattr(vmesh, "report", None)
         rep = dict((rep() if callable(rep) else rep) or {})
-        rep.update({"nodes": obj.Nodes, "tetrahedra": obj.Tetrahedra,
-                    "patches": {k: len(v) for k, v in groups.items()}})
+        rep.update({"nodes": obj.Nodes, "tetrahedra": obj.Tetrahedra, "patches": facts["patches"],
+                    "boundary": {k: v for k, v in facts.items() if k != "patches"}})
         base.set_report(obj, rep)
-        if getattr(obj, "ViewObject", None) is not None:
-            colors = boundary_tet_colors(vmesh)
-            if colors:
-                try:
-                    obj.ViewObject.ElementColor = colors
-                except Exception:  # colouring is cosmetic
-                    pass
 
 
 def make_volume_mesh(doc, closed, seed=None, name: str = "VolumeMesh"):
     """A tetrahedral VolumeMesh of the closed domain ``closed``."""
-    obj = doc.addObject("Fem::FemMeshObjectPython", name)
+    obj = doc.addObject("Mesh::FeaturePython", name)
     VolumeMeshProxy(obj, seed)
     obj.ClosedDomain = closed
     obj.Label = "Volume mesh"
     base.add_to_site(obj, base.find_site(closed))
     base.attach_view_provider(obj, "volume_mesh")
     base.hide(closed)
+    return obj
+
+
+def make_fem_mesh(doc, vm_obj, name: str = "FemMesh"):
+    """A Fem::FemMeshObject of ``vm_obj``'s tetrahedra with one face group per patch.
+
+    For the Fem workbench's tools; blocks for a while on large meshes (~14 s for 580k tets)."""
+    proxy = vm_obj.Proxy
+    vmesh = proxy.result() or proxy.restore(vm_obj)
+    fm, groups = to_fem_mesh(vmesh)
+    obj = doc.addObject("Fem::FemMeshObject", name)
+    obj.addProperty("App::PropertyLink", "CitySeamSource", "CitySeam",
+                    "the CitySeam volume mesh this Fem mesh was copied from (it shows under it)")
+    obj.CitySeamSource = vm_obj
+    obj.FemMesh = fm
+    obj.Label = f"{vm_obj.Label} (FEM)"
+    base.hide(vm_obj)
     return obj

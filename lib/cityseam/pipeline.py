@@ -167,6 +167,48 @@ def stage_export_mesh(cfg: Config, site: Site, outdir: str) -> list[str]:
     return paths
 
 
+EXPORT_PARTS = ("footprints", "buildings", "surface", "mesh")
+
+
+def stage_export(cfg: Config, site: Site, outdir: str, report: Report, parts=EXPORT_PARTS,
+                 progress=no_progress) -> list[str]:
+    """Write the outputs of ``parts`` that ``site`` has, and fill the matching ``report`` sections.
+
+    parts: any of EXPORT_PARTS: "footprints" (frame, accounting, rejected.geojson), "buildings"
+    ([output] formats), "surface" (surface files, histograms, report.html), "mesh" ([mesh]
+    formats and the OpenFOAM case). The report sections "buildings" and "surface" must already
+    hold the stage reports (the surface export shows them). :func:`run` calls this after each
+    stage, the workbench's Export object once; report.json itself is written by the caller.
+    Returns the paths written.
+    """
+    paths: list[str] = []
+    unknown = set(parts) - set(EXPORT_PARTS)
+    if unknown:
+        raise ValueError(f"stage_export: unknown parts {sorted(unknown)}; allowed are {list(EXPORT_PARTS)}")
+    if "footprints" in parts and site.footprints is not None:
+        from .footprints import write_rejected_geojson
+
+        report.section("frame", site.footprints.frame.to_dict())
+        report.section("footprints", site.footprints.summary())
+        rejected = os.path.join(outdir, "rejected.geojson")
+        write_rejected_geojson(site.footprints.records, rejected)
+        paths.append(rejected)
+    if "buildings" in parts and site.buildings:
+        progress("export: buildings", 0.2)
+        paths += stage_export_buildings(cfg, site, outdir)
+    if "surface" in parts and site.surface is not None:
+        progress("export: surface", 0.4)
+        paths += stage_export_surface(cfg, site, outdir, report.data.get("surface", {}),
+                                      report.data.get("footprints", {}))
+    if "mesh" in parts and site.vmesh is not None:
+        if site.spec is not None:
+            report.section("domain", site.spec.report())
+        report.section("mesh", site.vmesh.report())
+        progress("export: volume mesh", 0.6)
+        paths += stage_export_mesh(cfg, site, outdir)
+    return paths
+
+
 class _Stages:
     """Runs and times the stages into a Report."""
 
@@ -208,27 +250,21 @@ def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
     t_start = time.perf_counter()
     try:
         site.footprints = stage("footprints", stage_footprints, cfg, tol, progress)
-        report.section("frame", site.footprints.frame.to_dict())
-        report.section("footprints", site.footprints.summary())
-        from .footprints import write_rejected_geojson
-
-        rejected_path = os.path.join(outdir, "rejected.geojson")
-        write_rejected_geojson(site.footprints.records, rejected_path)
-        outputs.append(rejected_path)
+        outputs += stage_export(cfg, site, outdir, report, ("footprints",))
         _check(cancel)
 
         site.buildings, brep = stage("buildings", stage_buildings, cfg, site.footprints, tol, progress, cancel)
         report.section("buildings", brep)
         _check(cancel)
 
-        outputs += stage("export_buildings", stage_export_buildings, cfg, site, outdir)
+        outputs += stage("export_buildings", stage_export, cfg, site, outdir, report, ("buildings",))
         _check(cancel)
 
         site.spec = stage("domain", stage_domain, cfg, site.buildings)
         site.ground, site.surface, srep = stage("surface", stage_surface, cfg, site.footprints, site.buildings,
                                                 site.spec, tol, progress, cancel)
         report.section("surface", srep)
-        outputs += stage("export_surface", stage_export_surface, cfg, site, outdir, srep, report.data["footprints"])
+        outputs += stage("export_surface", stage_export, cfg, site, outdir, report, ("surface",))
         _check(cancel)
 
         if site.spec is not None:
@@ -236,8 +272,7 @@ def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
             report.section("domain", site.spec.report())
             with tempfile.TemporaryDirectory(prefix="cityseam-netgen-") as work:
                 site.vmesh = stage("volume_mesh", stage_volume_mesh, cfg, site.closed, work, progress, cancel)
-            report.section("mesh", site.vmesh.report())
-            outputs += stage("export_mesh", stage_export_mesh, cfg, site, outdir)
+            outputs += stage("export_mesh", stage_export, cfg, site, outdir, report, ("mesh",))
         report.add_outputs(outputs)
         report.finish("ok")
     except BaseException as exc:

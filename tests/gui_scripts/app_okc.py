@@ -54,8 +54,8 @@ def snapshot(doc):
         elif noun in ("surface", "closure"):
             d.update(mesh_facts(o))
         elif noun == "volume_mesh":
-            d.update(nodes=o.Nodes, tets=o.Tetrahedra, fem_tets=o.FemMesh.TetraCount,
-                     patches=dict(zip(o.PatchNames, o.PatchCounts)))
+            d.update(nodes=o.Nodes, tets=o.Tetrahedra, data_tets=len(o.Proxy.restore(o).tets),
+                     shown_faces=o.Mesh.CountFacets, patches=dict(zip(o.PatchNames, o.PatchCounts)))
         elif noun == "export":
             d.update(outputs=list(o.Outputs))
         out[noun] = d

@@ -267,6 +267,19 @@ try:
             vm = commands.find("volume_mesh")
             if vm is not None and vm.Status == "ok":
                 result["volume_mesh"]["tets"] = vm.Tetrahedra
+                result["volume_mesh"]["type"] = vm.TypeId
+                result["volume_mesh"]["colored"] = len(vm.FaceColors) == vm.Mesh.CountFacets > 0
+                # CitySeam > Make FEM mesh (small mesh: no question asked)
+                FreeCADGui.runCommand("CitySeam_MakeFemMesh")
+                fems = [o for o in doc.Objects if o.TypeId == "Fem::FemMeshObject"]
+                if fems:
+                    fm = fems[0].FemMesh
+                    result["volume_mesh"]["fem_tets"] = int(fm.VolumeCount)
+                    result["volume_mesh"]["fem_groups"] = {
+                        fm.getGroupName(g): len(fm.getGroupElements(g))
+                        for g in fm.Groups if fm.getGroupElementType(g) == "Face"}
+                    fems[0].ViewObject.Visibility = False
+                result["volume_mesh"]["patches"] = dict(zip(vm.PatchNames, vm.PatchCounts))
                 for o in doc.Objects:
                     o.ViewObject.Visibility = o.Name == vm.Name
                 shot_view("volume_mesh.png")

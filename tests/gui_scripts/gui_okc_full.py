@@ -142,11 +142,14 @@ try:
         result.setdefault("status", {})[noun] = o.Status if o is not None else None
 
     vm = commands.find("volume_mesh")
-    fm = vm.FemMesh
-    result["tets"] = int(fm.VolumeCount)
+    vmesh = vm.Proxy.restore(vm)  # what a reopened document reads: the VolumeData .npz
+    result["tets"] = int(len(vmesh.tets))
     result["tets_property"] = int(vm.Tetrahedra)
-    result["face_groups"] = {fm.getGroupName(g): len(fm.getGroupElements(g))
-                             for g in fm.Groups if fm.getGroupElementType(g) == "Face"}
+    result["mesh_type"] = vm.TypeId
+    result["shown_faces"] = int(vm.Mesh.CountFacets)
+    result["face_colors"] = len(vm.FaceColors)
+    result["face_groups"] = dict(zip(vm.PatchNames, vm.PatchCounts))
+    result["boundary_faces"] = int(len(vmesh.bfaces))
     boundary = os.path.join(OUT, "openfoam", "constant", "polyMesh", "boundary")
     result["boundary_file"] = boundary
     result["boundary_exists"] = os.path.isfile(boundary)
