@@ -14,12 +14,14 @@ terrain and every building face, assembly, checks), write (STL + OBJ + VTU + rep
 Targets (issue 4): surface of OKC < 1 s, Cape Town < 5 s, Boston < 30 s. The peer numbers from the
 issue (City4CFD, same machine class): OKC 0.7 s with a 10 m terrain grid; ~9,900 buildings 41 s.
 
-Triangulator choice (recorded here and in cityseam.stitch): Netgen's 2D mesher. On the OKC surface it
-reaches mean Qt ~0.92-0.93 (terrain ~0.94, buildings ~0.93, minimum > 0.25); it is LGPL, so results can
-be shipped commercially. Its cost (~30k triangles/s per core, ~2 ms per face) makes the surface stage
-Netgen-bound (see the "mesh" share of the stitch timings). Shewchuk's Triangle (`triangle` package)
-was not measured: it may not be used commercially without its author's permission and is not a
-dependency.
+Triangulator choice (recorded here and in cityseam.stitch), measured with --triangulator: the default
+"cdt" (cityseam.tri2d: all faces packed into one constrained Delaunay triangulation from the pythoncdt
+package, MPL-2.0, then batched Delaunay refinement and ODT smoothing, in this process) against
+"netgen" (Netgen's 2D mesher, LGPL, ~8k triangles per CPU second plus ~2 ms per face, in child
+processes). On OKC at near_edge 2 the CDT gives mean Qt 0.92 (Netgen 0.93) in about a quarter of the
+CPU time. Gmsh's geo API costs ~16 us per boundary point and its synchronise step was ~2.6 s for 20k
+curves, more than the whole CDT mesh. Shewchuk's Triangle (`triangle` package) was not used: it may
+not be used commercially without its author's permission.
 """
 from __future__ import annotations
 
@@ -115,8 +117,8 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None)
     cfg = config.from_dict(raw, source=name, base_dir=base)
     tol = pipeline.tolerances(cfg)
     fs = measure(rows, name, "footprints", pipeline.stage_footprints, cfg, tol)
-    bs, _ = measure(rows, name, "buildings", lambda: unite(cluster_footprints(fs.footprints, tol), engine, tol,
-                                                          {"non_manifold": "separate"}))
+    bs, urep = measure(rows, name, "buildings", lambda: unite(cluster_footprints(fs.footprints, tol), engine, tol,
+                                                             {"non_manifold": "separate"}))
     ext = pipeline.footprint_extent(fs)
     ext = (ext[0] - margin, ext[1] - margin, ext[2] + margin, ext[3] + margin)
     ground = measure(rows, name, "ground", load_ground, cfg["terrain"], fs.frame, ext, tol)
@@ -135,6 +137,8 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None)
         write_report_html(out, surface, rep, fs.summary(), title=f"{name} surface")
 
     measure(rows, name, "write", write)
+    rep = dict(rep, union={"clusters": urep["clusters"], "failed_clusters": len(urep["failed_clusters"]),
+                           "fallbacks": len(urep.get("fallbacks") or [])})
     return len(fs.footprints), len(bs), rep, out
 
 
@@ -168,14 +172,22 @@ def main(argv=None):
         print(f"{site:10s} {stage:11s} {t:8.2f} {cpu:7.2f} {ccpu:9.2f} {mem:9.0f} {child:9.0f}")
     print()
     target = {"okc": 1.0, "capetown": 5.0, "boston": 30.0}
-    print(f"{'site':10s} {'fp':>6s} {'bldg':>6s} {'triangles':>10s} {'loops':>5s} {'selfX':>5s} {'degen':>5s} "
+    print(f"{'site':10s} {'fp':>6s} {'bldg':>6s} {'triangles':>10s} {'loops':>5s} {'nonm':>4s} {'inc':>4s} "
+          f"{'selfX':>5s} {'degen':>5s} "
           f"{'Qt mean':>7s} {'bldg Qt':>7s} {'Qt min':>7s} {'<0.1':>5s} {'surface s':>9s} {'target':>6s}  stitch timings")
     for name, n_fp, n_b, rep, out in summary:
         qt = rep["qt"]
         ts = [r for r in rows if r[0] == name and r[1] == "surface"][0][2]
         print(f"{name:10s} {n_fp:6d} {n_b:6d} {rep['triangles']:10d} {rep['boundary_loops']:5d} "
+              f"{rep['non_manifold_edges']:4d} {rep['inconsistent_edges']:4d} "
               f"{rep['self_intersections']:5d} {rep['degenerate']:5d} {qt['mean']:7.3f} {qt['buildings']['mean']:7.3f} "
               f"{qt['min']:7.3f} {qt['below_0_1']:5d} {ts:9.2f} {target.get(name, 0):6.1f}  {rep['timings']}")
+        print(f"           terrain Qt {qt['terrain']['mean']:.3f} / min {qt['terrain']['min']:.3f}; walls "
+              f"{qt['walls']['mean']:.3f} / {qt['walls']['min']:.3f}; roofs {qt['roofs']['mean']:.3f} / "
+              f"{qt['roofs']['min']:.3f}; triangulator {rep['triangulator']}")
+        print(f"           union: {rep['union']}; left out of the surface: {len(rep['excluded'])}")
+        if rep.get("poor_triangles"):
+            print(f"           Qt < 0.1 at: {rep['poor_triangles'][:5]}")
         if rep.get("hairline_gaps"):
             print(f"           {len(rep['hairline_gaps'])} hairline gap(s) between buildings; excluded: "
                   f"{len(rep.get('excluded', []))}; outputs in {out}")

@@ -314,7 +314,7 @@ def test_a_narrow_gap_between_two_buildings_gets_sizes_down_to_its_width():
     strip = S.faces[S.patch == 0]
     c = S.vertices[strip].mean(axis=1)
     inside = (c[:, 0] > 20) & (c[:, 0] < 20.3) & (c[:, 1] > 0) & (c[:, 1] < 20)
-    assert inside.sum() > 2 * 20 / 0.6  # the strip is meshed at about its width
+    assert inside.sum() > 0.9 * 2 * 20 / 0.3  # boundary points about one gap width apart
     assert triangle_quality(S.vertices, strip[inside]).min() > 0.3
     assert rep["qt"]["min"] > 0.25
 

@@ -54,6 +54,7 @@ from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_p
 from .tolerances import Tolerances
 
 TRIANGULATOR = "netgen.geom2d"
+GAP_SPACING = 1.0  # boundary spacing along a narrow gap or face, in gap widths
 
 
 # ----------------------------------------------------------------------------------------------
@@ -551,11 +552,13 @@ class _SizeField:
         # narrow faces (a 0.1 m wide panel of a round wall, a low step): the same within each face
         self.gaps += _face_gaps(X, curves, face_curves, near, floor)
         self.curve_hmin = {}
+        # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
+        # across it (aligned or staggered points); 2 widths: 0.68-0.83, 5 widths: ~0.27
         for ci, cj, gap, gp, gw in self.gaps:
             feat_p.append(gp)
-            feat_h.append(gw)
+            feat_h.append(GAP_SPACING * gw)
             for c in (ci, cj):
-                self.curve_hmin[c] = min(self.curve_hmin.get(c, np.inf), gap)
+                self.curve_hmin[c] = min(self.curve_hmin.get(c, np.inf), GAP_SPACING * gap)
         if short.any():
             for ci in np.flatnonzero(short).tolist():
                 self.curve_hmin[ci] = min(self.curve_hmin.get(ci, np.inf), float(L[ci]))
