@@ -19,7 +19,7 @@ from cityseam.solids import polyhedron_to_solid, polyhedron_volume, prism
 from cityseam.tolerances import Tolerances
 from cityseam.union import UnionFailed
 from cityseam.union.walk import WalkEngine, walk_solid
-from cityseam.union.walk3d import grid_prisms, unite_prisms
+from cityseam.union.walk3d import triangulate_checked, unite_prisms
 from cityseam.union.walk3d_general import as_grid_prism, unite_polyhedra, unite_polyhedra_detail
 
 TOL = Tolerances()
@@ -86,8 +86,10 @@ def manifold_volume(polys):
     """manifold3d batch union, enclosed voids filled (its void components have negative volume)."""
     import manifold3d as m3
 
+    # triangulate_checked: plain earcut may skip a vertex in line with a hole bridge
     ms = [m3.Manifold(m3.Mesh64(vert_properties=np.asarray(p.vertices, np.float64),
-                                tri_verts=p.triangles().astype(np.uint64))) for p in polys]
+                                tri_verts=triangulate_checked(p.vertices, p.faces).astype(np.uint64))) for p in polys]
+    assert all(m.status() == m3.Error.NoError for m in ms)
     return sum(max(0.0, c.volume()) for c in m3.Manifold.batch_boolean(ms, m3.OpType.Add).decompose())
 
 
@@ -226,6 +228,22 @@ def test_touching_cubes_stay_separate_and_bridge(second, n_place, Part):
     assert any("bridged non-manifold" in n for n in br.notes)
 
 
+def test_tetrahedron_lying_on_a_box_face_along_part_of_an_edge(Part):
+    """Found by hypothesis: the tetrahedron's edge (0,2,-0.5)-(1,2,0.5) lies in the box's face y = 2
+    and leaves it at (0.5, 2, 0). That point stays in the tetrahedron's shell, in line with its
+    neighbours (and 1e-16 off the line after the arithmetic), so its two faces must be triangulated
+    without a zero-area triangle (earcut and a plain fan made one: the edge was in four triangles).
+    Volumes by hand: box 1 x 2 x 1 = 2, tetrahedron |det| / 6 = 1.25 / 6 = 5/24 (they share no volume)."""
+    b = box((-0.5, 2.0, -0.5), (0.5, 4.0, 0.5))
+    V = np.array([[0.0, 2.0, -0.5], [1.0, 2.0, 0.5], [-0.5, 1.0, 0.5], [0.0, 0.5, 0.5]])
+    t = Polyhedron(V, [[np.array(f, np.int64)] for f in ([2, 3, 1], [0, 3, 2], [0, 1, 3], [0, 2, 1])])
+    assert polyhedron_volume(t) == pytest.approx(5 / 24)
+    res = unite_polyhedra_detail([b, t], TOL)
+    check(res)
+    assert len(res.polyhedra) == 2 and sorted(res.shell_volumes) == pytest.approx([5 / 24, 2.0])
+    assert res.volume == pytest.approx(occ_volume([b, t]), rel=1e-9)
+
+
 def test_bridge_refused_on_a_sloped_edge():
     a = rotz(box((0, 0, 0), (1, 1, 1)), 30)
     b = rotz(box((1, 0, 1), (2, 1, 2)), 30)
@@ -360,6 +378,36 @@ def upright_box(draw):
     return rotz(box((x0, y0, 0.0), (x0 + w, y0 + d, hgt)), ang, (x0, y0))
 
 
+# rotations whose cosines and sines are multiples of 1/5: a point on a 25 mm lattice stays on the
+# 1 mm grid after two of them, so tilted non-convex faces stay exactly planar after snapping
+_ROT5 = [np.array([[1, 0, 0], [0, 0.6, -0.8], [0, 0.8, 0.6]]), np.array([[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1]]),
+         np.array([[0.6, 0, 0.8], [0, 1, 0], [-0.8, 0, 0.6]]), np.eye(3)]
+
+
+@st.composite
+def tilted_star_prism(draw):
+    """A prism over a star-shaped (non-convex) polygon, sometimes with a square courtyard, tilted.
+
+    Vertices on a 25 mm lattice, then two rotations of _ROT5: faces planar and on the grid.
+    """
+    n = draw(st.integers(5, 9))
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False) + draw(st.floats(0, 1))
+    r = np.array([draw(st.sampled_from([1.0, 1.5, 2.0])) if k % 2 else 0.75 for k in range(n)])
+    ring = np.round(np.column_stack([r * np.cos(ang), r * np.sin(ang)]) / 0.025) * 0.025
+    if not Polygon(ring).is_valid or Polygon(ring).area < 0.1:
+        ring = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    if not Polygon(ring).exterior.is_ccw:
+        ring = ring[::-1].copy()
+    holes = []
+    if draw(st.booleans()) and Polygon(ring).contains(Polygon([[-0.25, -0.25], [0.25, -0.25], [0.25, 0.25], [-0.25, 0.25]])):
+        holes = [np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, 0.25], [0.25, -0.25]])]
+    height = draw(st.sampled_from([0.5, 1.0, 1.5]))
+    poly = prism(Footprint("s", "b", ring, holes, 0.0, height), z0=-height / 2)
+    R = _ROT5[draw(st.integers(0, 3))] @ _ROT5[draw(st.integers(0, 3))]
+    c = np.array([draw(st.integers(0, 60)) * 0.025 for _ in range(3)])
+    return Polyhedron(snap(poly.vertices @ R.T + c), poly.faces)
+
+
 CONVEX = st.lists(st.one_of(rotated_box(), random_hull(), upright_box()), min_size=1, max_size=5)
 
 
@@ -381,9 +429,21 @@ def test_random_convex_polyhedra_match_manifold3d_and_occ(Part, polys):
             assert walk_solid(p).isValid()
 
 
+@FAST
+@given(st.lists(st.one_of(tilted_star_prism(), rotated_box(), random_hull()), min_size=1, max_size=4))
+def test_random_tilted_non_convex_prisms_with_courtyards(Part, polys):
+    from cityseam.geometry import face_normal
+
+    for p in polys:  # the inputs themselves: planar on the grid
+        for face in p.faces:
+            q = p.vertices[np.concatenate(face)]
+            assert np.abs((q - q[0]) @ face_normal(p.vertices[face[0]])).max() <= 1e-12
+    _property(polys, Part)
+
+
 @pytest.mark.slow
 @SLOW
-@given(st.lists(st.one_of(rotated_box(), random_hull(), upright_box()), min_size=1, max_size=8))
+@given(st.lists(st.one_of(rotated_box(), random_hull(), upright_box(), tilted_star_prism()), min_size=1, max_size=8))
 def test_random_convex_polyhedra_many(Part, polys):
     _property(polys, Part, occ=False)
 

@@ -28,6 +28,12 @@ solid at (a union of z-intervals). Then:
 
 non_manifold = "bridge" closes each edge or vertex contact with a bridge prism one grid step wide
 and runs the walk again. Every such place is reported in the notes.
+
+Cost. Every step works on flat arrays for all parts at once (the loops of all faces laid end to
+end, with lengths and owners; sorts and packed keys instead of per-face dicts), so a city costs a
+few dozen array passes over its corners; Python loops run only over the rare cases (pinched loops,
+holes, non-manifold edges, self-touching shells). The output is the same, byte for byte, as the
+per-face formulation it replaced (bench/README.md has the timings).
 """
 from __future__ import annotations
 
@@ -64,6 +70,50 @@ def _face_ok(tri: np.ndarray, face) -> bool:
     return len(lk) == len(loops) and np.array_equal(np.sort(left), lk)
 
 
+def _flat(vertices: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(m,) True for triangles whose height is below 1e-10 of their longest edge (collinear corners)."""
+    a, b, c = vertices[tri[:, 0]], vertices[tri[:, 1]], vertices[tri[:, 2]]
+    area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    longest = np.max([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - b, axis=1),
+                      np.linalg.norm(a - c, axis=1)], axis=0)
+    return area2 <= 1e-10 * longest ** 2
+
+
+def _cdt_face(vertices: np.ndarray, face) -> np.ndarray:
+    """Outward triangles of one planar face by a constrained Delaunay triangulation of its loops
+    (pythoncdt) in the face's plane; an empty array when the CDT refuses the loops."""
+    import pythoncdt as cdt
+
+    from ..geometry import _plane_basis, face_normal
+
+    loops = [np.asarray(lp, np.int64) for lp in face]
+    idx = np.concatenate(loops)
+    u, v = _plane_basis(face_normal(vertices[loops[0]]))
+    pts = vertices[idx]
+    uv = np.stack([pts @ u, pts @ v], axis=1)
+    uv -= uv.mean(axis=0)
+    starts = np.cumsum([0] + [len(lp) for lp in loops])
+    local = np.arange(len(idx))
+    edges = np.concatenate([np.column_stack([local[s0:s1], np.roll(local[s0:s1], -1)])
+                            for s0, s1 in zip(starts[:-1], starts[1:])])
+    t = cdt.Triangulation(cdt.VertexInsertionOrder.AUTO, cdt.IntersectingConstraintEdges.NOT_ALLOWED, 0.0)
+    try:
+        t.insert_vertices(np.ascontiguousarray(uv, dtype=float))
+        t.insert_edges(np.ascontiguousarray(edges, dtype=np.uintc))
+    except Exception:  # the CDT raises plain RuntimeErrors on crossing or duplicate input
+        return np.zeros((0, 3), np.int64)
+    if t.fixed_edges_count() != len(edges) or t.vertices_count() != len(idx) + 3:
+        return np.zeros((0, 3), np.int64)
+    tri = t.triangles_array()["vertices"].astype(np.int64)
+    depth = np.asarray(t.calculate_triangle_depths(), dtype=np.int64)
+    tri = tri[(depth % 2) == 1] - 3  # the super triangle's 3 vertices come first
+    tri = tri[np.all(tri >= 0, axis=1)]
+    a, b, c = uv[tri[:, 0]], uv[tri[:, 1]], uv[tri[:, 2]]
+    cr = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    tri = np.where((cr < 0)[:, None], tri[:, [0, 2, 1]], tri)  # counter-clockwise about the normal
+    return idx[tri]
+
+
 def triangulate_checked(vertices: np.ndarray, faces) -> np.ndarray:
     """(m,3) int64 outward triangles of planar faces with holes, conforming to every face vertex.
 
@@ -87,9 +137,19 @@ def triangulate_checked(vertices: np.ndarray, faces) -> np.ndarray:
             c3 = np.cross(p[3] - p[2], p[0] - p[3])
             c4 = np.cross(p[0] - p[3], p[1] - p[0])
             if min(c1 @ c2, c1 @ c3, c1 @ c4) > 0:  # strictly convex: a fan is conforming
-                out.append(np.array([[q[0], q[1], q[2]], [q[0], q[2], q[3]]], np.int64))
-                continue
+                # |c1|, |c3|: twice the areas of the fan's triangles (0,1,2), (2,3,0); not flat
+                # (as _flat: height above 1e-10 of the longest edge; a corner merely rounded off
+                # its neighbours' line is convex but flat)
+                d = p[[1, 2, 3, 0, 2]] - p[[0, 1, 2, 3, 0]]
+                l2 = float(np.einsum("ij,ij->i", d, d).max())
+                if min(c1 @ c1, c3 @ c3) > 1e-20 * l2 * l2:
+                    out.append(np.array([[q[0], q[1], q[2]], [q[0], q[2], q[3]]], np.int64))
+                    continue
         tri = triangulate_faces(vertices, [face])
+        if _face_ok(tri, face) and _flat(vertices, tri).any():
+            # earcut cut an ear through a vertex lying on the line of its neighbours (a kept
+            # straight vertex): a zero-area triangle; a CDT never makes one
+            tri = _cdt_face(vertices, face)
         if not _face_ok(tri, face):
             loops = [np.asarray(lp, np.int64) for lp in face]
             idx = np.concatenate(loops)
@@ -160,6 +220,7 @@ class PrismUnion:
     shell_outlines: list[list[np.ndarray]] = field(default_factory=list)
     shell_notes: list[list[str]] = field(default_factory=list)
     rounded: int = 0  # crossings of part outlines snap-rounded to the grid
+    rounded_labels: np.ndarray = field(default=None)  # per such crossing: the index of one of its prisms
 
 
 def grid_prisms(footprints: list[Footprint], tol: Tolerances) -> list[GridPrism]:
@@ -462,7 +523,7 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     places = [(p[0], *[[int(q[0]), int(q[1]), float(zl[q[2]])] for q in p[1:]]) for p in places]
     bottom_outlines = [lp for so in shell_out for lp in so]
     return PrismUnion(polyhedra, shell_labels, float(volume), float(sum(shell_area)), bottom_outlines, notes,
-                      places, shell_vol, shell_area, shell_out, shell_notes, arr.rounded)
+                      places, shell_vol, shell_area, shell_out, shell_notes, arr.rounded, arr.rounded_labels)
 
 
 def _next_index(lens: np.ndarray) -> np.ndarray:

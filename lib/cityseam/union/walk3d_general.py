@@ -18,21 +18,30 @@ How (the wavefront of propagation sites of the paper):
 * Intersection points are computed in float64 and shared: each segment (an input edge, or the
   intersection of an unordered pair of facets) is computed once and cut once at the points where
   third facets cross it; every point goes through one registry that merges points closer than
-  ``eps``. So a segment has the same vertices in every arrangement it appears in, and faces of
-  different facets meet edge to edge, without T-junctions.
+  ``eps``. Then every segment is cut at every point lying on it within eps (one pass over all
+  segments: nearly coplanar facets and collinear overlaps can put a point on a segment that no
+  computation cut). So a segment has the same vertices in every arrangement it appears in, and
+  faces of different facets meet edge to edge, without T-junctions. Only the input vertices are
+  on the grid; intersection points are not rounded to it (faces stay planar, volumes exact to
+  ~1e-12), which is the rule that keeps them consistent here.
 * The walk starts from a face of an extreme facet (largest vertex, normal furthest along +x)
   that is outside every other polyhedron. A site is (face, directed edge). At a site, all
   faces (of any facet) that contain the edge are candidates; the walk continues on the one met
   first when the current face's half-plane is turned about the edge through the empty side (the
   smallest dihedral angle through the outside), ties broken by the lowest facet (coplanar
-  duplicates). Visited (facet, face) pairs are marked; ``max_steps`` bounds the sites.
+  duplicates). Only faces running the edge the other way round can continue the surface (in
+  exact arithmetic the first face met always does). Visited (facet, face) pairs are marked;
+  ``max_steps`` bounds the sites.
   A polyhedron no walk reached is tested in the same way (an outside face starts a new walk; one
   inside the others adds nothing); enclosed voids are never reached from outside.
 * Post-processing: the faces around every edge are paired through the solid (smallest dihedral
   angle through the inside), so parts that meet only along an edge or at a vertex become
   separate shells (``non_manifold = "separate"``, each place noted); coplanar faces paired
   across an edge are merged; vertices where the surface goes straight on are removed; each
-  shell gets its own vertices (one per fan of faces around a point).
+  shell gets its own vertices (one per fan of faces around a point). Faces of two facets with
+  the same point cycles (slivers where nearly coplanar facets cross within eps) count once, or
+  not at all where they lie back to back (noted). The shells are
+  :class:`~cityseam.union.walk3d.WalkPolyhedron` (triangles that always use every face vertex).
 
 ``non_manifold = "bridge"`` closes each contact with a small box one grid step wide where it is
 axis-aligned (vertex contacts and edges along x, y or z) and walks again; a sloped contact edge
