@@ -181,6 +181,37 @@ def test_unite_clusters_matches_per_cluster():
         assert len(b.bottom_outlines) == len(single.bottom_outlines)
 
 
+def test_runner_joint_batches_equal_one_cluster_at_a_time(monkeypatch):
+    """The runner walks batches of clusters jointly; every Building and note is what one call per
+    cluster gives, including the count of snap-rounded crossings (a triangle whose sloped edge
+    crosses a square's walls at x = 1/3 m, off the 1 mm grid) and a part with no height (left out
+    with a note that no shell owns, so that batch goes one cluster at a time)."""
+    from cityseam.union import runner
+
+    tri = Footprint("t", "b", np.array([[0.0, 0.0], [3.0, 1.0], [0.0, 1.0]]), [], 0.0, 2.0)
+    clusters = []
+    for i in range(6):
+        dx = 20.0 * i
+        parts = [box(dx, 0, dx + 2, 2, fid=f"a{i}"), box(dx + 1, 1, dx + 3, 3, 0, 2, fid=f"b{i}")]
+        if i % 2:
+            parts.append(Footprint(f"t{i}", "b", tri.shell + [dx + 0.5, 0.4], [], 0.0, 2.0))
+        clusters.append(Cluster(f"c{i}", parts))
+    flat = Cluster("flat", [box(200, 0, 202, 2, fid="f0"), box(201, 1, 203, 3, 1.0, 1.0, fid="f1")])
+    eng = WalkEngine()
+    single = [eng.unite_cluster(cl, TOL, {}) for cl in clusters + [flat]]
+    assert any("snap-rounded" in n for b in single for n in b.notes)
+    assert any("no height" in n for n in single[-1].notes)
+    for parts in (7, 1000):  # three clusters per batch, "flat" alone; one batch with "flat" (one at a time)
+        monkeypatch.setattr(runner, "BATCH_PARTS", parts)
+        got, rep = runner.unite(clusters + [flat], "walk", TOL, {})
+        assert rep["failed_clusters"] == [] and rep["fallbacks"] == []
+        for b, s in zip(got, single):
+            assert (b.bid, b.members, b.notes) == (s.bid, s.members, s.notes)
+            assert b.volume == pytest.approx(s.volume, rel=1e-12) and b.area == pytest.approx(s.area, rel=1e-12)
+            assert [lp.tolist() for lp in b.bottom_outlines] == [lp.tolist() for lp in s.bottom_outlines]
+            assert [p.vertices.tolist() for p in b.polyhedra] == [p.vertices.tolist() for p in s.polyhedra]
+
+
 # ---- Oklahoma City --------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")

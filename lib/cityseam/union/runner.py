@@ -58,17 +58,17 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
     failures = []
     fallbacks = []
     n = len(clusters)
-    step = max(1, n // 200)
     progress(f"union ({engine}): {n} clusters", 0.0)
-    for i, cluster in enumerate(clusters):
+    done = 0
+    for batch in _batches(clusters, eng):
         if cancel is not None:
             cancel.check()
-        try:
-            buildings.append(eng.unite_cluster(cluster, tol, options))
-        except Cancelled:
-            raise
-        except Exception as exc:  # an engine bug must not lose the whole city: report it per cluster
-            why = str(exc) if isinstance(exc, (UnionFailed, CitySeamError)) else f"{type(exc).__name__}: {exc}"
+        for cluster, got in zip(batch, _unite_batch(eng, batch, tol, options)):
+            if not isinstance(got, Exception):
+                buildings.append(got)
+                continue
+            # an engine bug must not lose the whole city: report it per cluster
+            why = str(got) if isinstance(got, (UnionFailed, CitySeamError)) else f"{type(got).__name__}: {got}"
             rescued = _fallback(engine, cluster, tol, options, why)
             if rescued is not None:
                 fallbacks.append({"cluster": cluster.cid, "engine": rescued.engine, "reason": why})
@@ -76,8 +76,8 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
                 continue
             failures.append({"cluster": cluster.cid, "members": [fp.key for fp in cluster.footprints], "reason": why})
             buildings.extend(separate_buildings(cluster, tol, why))
-        if (i + 1) % step == 0 or i + 1 == n:
-            progress(f"union ({engine}): {i + 1}/{n} clusters", (i + 1) / n)
+        done += len(batch)
+        progress(f"union ({engine}): {done}/{n} clusters", done / max(n, 1))
     report = {
         "engine": engine,
         "count": len(buildings),
@@ -93,6 +93,51 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
     if hasattr(eng, "report"):
         report["crosscheck"] = eng.report()
     return buildings, report
+
+
+BATCH_PARTS = 2000
+"""Footprints per joint call of an engine that unites many clusters at once (unite_clusters: the
+walk does a whole batch in one arrangement, about 35x faster on cities than one call per cluster);
+batches keep progress and Cancel responsive. Engines without unite_clusters go one cluster at a time."""
+
+
+def _batches(clusters: list[Cluster], eng):
+    """Consecutive runs of clusters: up to BATCH_PARTS footprints each (one cluster per run when the
+    engine has no unite_clusters, or about 200 runs in all for progress, whichever is smaller)."""
+    if not hasattr(eng, "unite_clusters"):
+        per = max(1, len(clusters) // 200)
+        for i in range(0, len(clusters), per):
+            yield clusters[i:i + per]
+        return
+    run, parts = [], 0
+    for cl in clusters:
+        if run and parts + len(cl.footprints) > BATCH_PARTS:
+            yield run
+            run, parts = [], 0
+        run.append(cl)
+        parts += len(cl.footprints)
+    if run:
+        yield run
+
+
+def _unite_batch(eng, batch: list[Cluster], tol: Tolerances, options: dict) -> list:
+    """Per cluster of ``batch``: its Building or the exception the engine raised for it."""
+    if hasattr(eng, "unite_clusters") and len(batch) > 1:
+        try:
+            return eng.unite_clusters(batch, tol, options)
+        except Cancelled:
+            raise
+        except Exception:  # the joint call itself broke: one at a time, so only the bad cluster fails
+            pass
+    out = []
+    for cluster in batch:
+        try:
+            out.append(eng.unite_cluster(cluster, tol, options))
+        except Cancelled:
+            raise
+        except Exception as exc:
+            out.append(exc)
+    return out
 
 
 FALLBACK_ENGINE = {"walk": "occ", "occ": "walk"}

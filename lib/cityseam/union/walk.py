@@ -132,6 +132,13 @@ class WalkEngine:
             if len(cs) != 1:
                 return [self._alone(cl, tol, options) for cl in clusters]
             per[cs.pop()].append(s)
+        attributed = {n for sn in res.shell_notes for n in sn}
+        if any(n not in attributed for n in res.notes):
+            # a note no shell owns (a part without height, a void or bridge not placed on a shell):
+            # walk each cluster alone so that every note lands on its building
+            return [self._alone(cl, tol, options) for cl in clusters]
+        rl = res.rounded_labels if res.rounded_labels is not None else np.zeros(0, np.int64)
+        rounded = np.bincount(owner_a[rl[rl < len(owner_a)]], minlength=len(clusters))
         out = []
         for ci, cl in enumerate(clusters):
             shells = per[ci]
@@ -142,7 +149,7 @@ class WalkEngine:
             sub = PrismUnion(polys, [res.shell_labels[s] for s in shells],
                              sum(res.shell_volumes[s] for s in shells), sum(res.shell_areas[s] for s in shells),
                              [lp for s in shells for lp in res.shell_outlines[s]],
-                             [n for s in shells for n in res.shell_notes[s]])
+                             [n for s in shells for n in res.shell_notes[s]], rounded=int(rounded[ci]))
             try:
                 out.append(_building(cl.cid, cl, sub, options, tol))
             except UnionFailed as exc:

@@ -188,7 +188,8 @@ def box_pairs(lo: np.ndarray, hi: np.ndarray, mark: Optional[np.ndarray] = None)
         return z, z
     ext = np.maximum(hi - lo, 0).max(axis=1)
     span = (hi.max(axis=0) - lo.min(axis=0)).max()
-    cell = int(max(1, np.percentile(ext, 75), span / max(1.0, np.sqrt(n)) / 4))
+    q75 = int(np.partition(ext, (3 * (n - 1)) // 4)[(3 * (n - 1)) // 4])  # about the 75th percentile
+    cell = int(max(1, q75, span / max(1.0, np.sqrt(n)) / 4))
     for _ in range(40):
         i0 = lo // cell
         i1 = hi // cell
@@ -257,14 +258,15 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
     dirty: (n,) bool, the segments with an end moved by snap rounding in the round before; only
     pairs with a dirty segment are tested (two clean ones were cut at every contact already:
     each is a piece of an earlier segment between its contact points). None: every pair.
-    Returns (rows, number of crossings that were snap-rounded, dirty mask of the rows)."""
+    Returns (rows, the label of one segment of each crossing that was snap-rounded (k,) int64,
+    dirty mask of the rows)."""
     a, b = seg.a, seg.b
     n = len(a)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     i, j = box_pairs(lo, hi, dirty)
     rx_all, ry_all = [], []
     ev_seg, ev_x, ev_y = [], [], []
-    inexact = 0
+    inexact = []  # per snap-rounded crossing: the index of its first segment
     if len(i):
         p1, p2, q1, q2 = a[i], b[i], a[j], b[j]
         d1 = np.sign(_orient(q1[:, 0], q1[:, 1], q2[:, 0], q2[:, 1], p1[:, 0], p1[:, 1]))
@@ -313,7 +315,7 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
             px_ = A[:, 0] + qx
             py_ = A[:, 1] + qy
             rnd = fast & ((qx * den != Nx) | (qy * den != Ny))
-            inexact += int(rnd.sum())
+            inexact.extend(i[pi][rnd].tolist())
             rx_all.extend(px_[rnd].tolist())
             ry_all.extend(py_[rnd].tolist())
             for k in np.flatnonzero(~fast).tolist():
@@ -330,7 +332,7 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
                     den_, numx, numy = -den_, -numx, -numy
                 rx, ry = _round_div(numx, den_), _round_div(numy, den_)
                 if rx * den_ != numx or ry * den_ != numy:
-                    inexact += 1
+                    inexact.append(int(i[pi][k]))
                     rx_all.append(rx)
                     ry_all.append(ry)
                 px_[k] = rx
@@ -375,7 +377,7 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
         new_dirty = _member_sorted(rp, pack(ax, ay)) | _member_sorted(rp, pack(bx, by))
     else:
         new_dirty = np.zeros(len(ax), bool)
-    return rows, inexact, new_dirty
+    return rows, seg.label[np.asarray(inexact, np.int64)], new_dirty
 
 
 def _member_sorted(keys: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -410,6 +412,7 @@ class Arrangement:
     cl_label: np.ndarray = field(default=None)  # labels with a non-zero winding, ascending per cycle
     cl_wind: np.ndarray = field(default=None)  # their winding numbers
     rounded: int = 0  # crossings snap-rounded to the grid (0: the arrangement is exact)
+    rounded_labels: np.ndarray = field(default=None)  # per such crossing: the label of one of its segments
 
     @property
     def n_pieces(self) -> int:
@@ -436,16 +439,16 @@ class Arrangement:
 def build_arrangement(seg: Segments, max_rounds: int = MAX_ROUNDS) -> Arrangement:
     """Cut the segments into non-crossing pieces, trace the faces and their windings."""
     rows = seg
-    rounded = 0
+    rounded = []
     dirty = None
     for _ in range(max_rounds):
         rows, inexact, dirty = _split_round(rows, dirty)
-        rounded += inexact
-        if not inexact:
+        rounded.append(inexact)
+        if not len(inexact):
             break
     else:
         rows, inexact, dirty = _split_round(rows, dirty)
-        if inexact:
+        if len(inexact):
             raise WalkError(f"snap rounding did not settle after {max_rounds + 1} rounds")
     # vertices and canonical pieces
     pts_all = np.concatenate([rows.a, rows.b])
@@ -482,7 +485,9 @@ def build_arrangement(seg: Segments, max_rounds: int = MAX_ROUNDS) -> Arrangemen
     vused = np.unique(np.concatenate([pu, pv]))
     vmap = np.full(nv, -1, np.int64)
     vmap[vused] = np.arange(len(vused))
-    arr = Arrangement(points[vused], vmap[pu], vmap[pv], remap[cpiece], clabel, delta, rounded=rounded)
+    rl = np.concatenate(rounded)
+    arr = Arrangement(points[vused], vmap[pu], vmap[pv], remap[cpiece], clabel, delta, rounded=len(rl),
+                      rounded_labels=rl)
     _trace(arr)
     _windings(arr)
     return arr
@@ -542,29 +547,6 @@ def _trace(arr: Arrangement) -> None:
     n_comp, comp = connected_components(
         coo_matrix((np.ones(ne), (arr.piece_u, arr.piece_v)), shape=(nv, nv)), directed=False)
     arr.component = comp.astype(np.int64)
-
-
-def _point_winding(arr: Arrangement, pt, pieces: np.ndarray, cstart: np.ndarray):
-    """Winding numbers of the grid point ``pt`` against the given pieces (pt on none).
-
-    cstart: (ne+1,) start of each piece's contributions (contrib_piece is sorted).
-    Returns (labels, windings) int64 arrays, labels ascending, windings non-zero.
-    """
-    z = np.zeros(0, np.int64)
-    if len(pieces) == 0:
-        return z, z
-    a = arr.points[arr.piece_u[pieces]]
-    b = arr.points[arr.piece_v[pieces]]
-    px, py = int(pt[0]), int(pt[1])
-    o = (b[:, 0] - a[:, 0]) * (py - a[:, 1]) - (b[:, 1] - a[:, 1]) * (px - a[:, 0])
-    up = (a[:, 1] <= py) & (b[:, 1] > py) & (o > 0)
-    down = (b[:, 1] <= py) & (a[:, 1] > py) & (o < 0)
-    s = up.astype(np.int64) - down.astype(np.int64)  # winding of the piece as u -> v
-    hit = np.flatnonzero(s)
-    if len(hit) == 0:
-        return z, z
-    owner, pos = _expand(cstart[pieces[hit]], cstart[pieces[hit] + 1])
-    return _sum_pairs(arr.contrib_label[pos], arr.contrib_delta[pos] * s[hit][owner])
 
 
 def _expand(starts: np.ndarray, ends: np.ndarray):
@@ -634,15 +616,38 @@ def _windings(arr: Arrangement) -> None:
         ci, cj = box_pairs(lo, hi)
         po = np.argsort(comp_piece, kind="stable")
         bounds = np.searchsorted(comp_piece[po], np.arange(n_comp + 1))
+        X, Y = [], []
         for x, y in ((ci, cj), (cj, ci)):
             # x's r strictly inside y's box
             r = pts[rv[x]]
             ins = np.all(r > lo[y], axis=1) & np.all(r < hi[y], axis=1)
-            for cx, cy in zip(x[ins].tolist(), y[ins].tolist()):
-                labs, w = _point_winding(arr, pts[rv[cx]], po[bounds[cy]:bounds[cy + 1]], cstart)
-                ow_c.append(np.full(len(labs), cx, np.int64))
-                ow_l.append(labs)
-                ow_w.append(w)
+            X.append(x[ins])
+            Y.append(y[ins])
+        X, Y = np.concatenate(X), np.concatenate(Y)
+        # point-in-polygon of each x's r against the pieces of y, all pairs at once (in chunks)
+        size = bounds[Y + 1] - bounds[Y]
+        ends = np.cumsum(size)
+        c0 = 0
+        while c0 < len(X):
+            c1 = int(np.searchsorted(ends, (ends[c0 - 1] if c0 else 0) + (1 << 21), side="right"))
+            c1 = max(c1, c0 + 1)
+            Xc, Yc = X[c0:c1], Y[c0:c1]
+            own, ppos = _expand(bounds[Yc], bounds[Yc + 1])
+            pieces = po[ppos]
+            pt = pts[rv[Xc[own]]]
+            a = pts[arr.piece_u[pieces]]
+            b = pts[arr.piece_v[pieces]]
+            px, py = pt[:, 0], pt[:, 1]
+            o = (b[:, 0] - a[:, 0]) * (py - a[:, 1]) - (b[:, 1] - a[:, 1]) * (px - a[:, 0])
+            up = (a[:, 1] <= py) & (b[:, 1] > py) & (o > 0)
+            down = (b[:, 1] <= py) & (a[:, 1] > py) & (o < 0)
+            sgn = up.astype(np.int64) - down.astype(np.int64)  # winding of the piece as u -> v
+            hit = np.flatnonzero(sgn)
+            cw, cpos = _expand(cstart[pieces[hit]], cstart[pieces[hit] + 1])
+            ow_c.append(Xc[own[hit]][cw])
+            ow_l.append(arr.contrib_label[cpos])
+            ow_w.append(arr.contrib_delta[cpos] * sgn[hit][cw])
+            c0 = c1
     nl = int(max(arr.contrib_label.max(), 0)) + 1
     # per component outer winding, keyed root cycle * nl + label
     oc, ol, owv = np.concatenate(ow_c), np.concatenate(ow_l), np.concatenate(ow_w)
