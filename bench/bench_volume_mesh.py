@@ -71,7 +71,7 @@ def run_case(case) -> dict:
             "tets": rep["tetrahedra"], "wall": wall, "cpu": cpu, "peak_mb": r1.ru_maxrss / 1024.0,
             "min_dih": q["min_dihedral_deg"], "mean_dih": q["mean_dihedral_deg"],
             "below10": q["histogram"]["0-5"] + q["histogram"]["5-10"],
-            "repaired": rep["netgen"].get("repaired"), "seconds": rep["netgen"].get("seconds", {}),
+            "repaired": rep["mesher"].get("repaired"), "seconds": rep["mesher"].get("seconds", {}),
             "load": os.getloadavg()[0]}
 
 

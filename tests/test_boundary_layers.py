@@ -133,6 +133,8 @@ def test_mesh_volume_with_layers_is_positive_and_exact():
     assert any("boundary layers (0.728 m" in n for n in vm.info["notes"])
     rep = vm.report()
     assert set(rep["patches"]) == set(closed.patch_names)
+    # the layers' figures reach report.json
+    assert rep["mesher"]["layers"]["count"] == 3 and rep["mesher"]["layers"]["total_m"] == pytest.approx(0.728)
 
 
 def test_face_groups_cut_the_cube_into_its_faces():

@@ -165,7 +165,7 @@ def test_okc_coarse_domain_through_gmsh(tmp_path):
     rep = vm.report()
     assert rep["engine"] == "gmsh"
     assert vm.volumes().min() > 0
-    assert vm.volumes().sum() == pytest.approx(rep["netgen"]["domain_volume_m3"], rel=1e-9)
+    assert vm.volumes().sum() == pytest.approx(rep["mesher"]["domain_volume_m3"], rel=1e-9)
     assert rep["patches"] == {n: int((closed.patch == i).sum()) for i, n in enumerate(closed.patch_names)}
     f = np.sort(vm.tets[:, TET_FACES].reshape(-1, 3), axis=1)
     u, c = np.unique(f, axis=0, return_counts=True)

@@ -138,7 +138,7 @@ def test_okc_coarse_case_runs(tmp_path):
     assert q["min_dihedral_deg"] > 1.0
     below10 = q["histogram"]["0-5"] + q["histogram"]["5-10"]
     assert below10 < 1e-3 * rep["tetrahedra"]
-    assert vm.volumes().sum() == pytest.approx(rep["netgen"]["domain_volume_m3"], rel=1e-9)
+    assert vm.volumes().sum() == pytest.approx(rep["mesher"]["domain_volume_m3"], rel=1e-9)
     out = str(tmp_path)
     write_mesh(vm, out, ["openfoam"], fset.frame, "okc")
     r = foam_run("checkMesh", os.path.join(out, "okc_openfoam"), timeout=600)

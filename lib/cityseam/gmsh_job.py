@@ -287,7 +287,7 @@ def _size_field(gmsh, names, sizes, maxh, grading):
         gmsh.model.mesh.field.setNumber(t, "SizeMin", h)
         gmsh.model.mesh.field.setNumber(t, "SizeMax", maxh)
         gmsh.model.mesh.field.setNumber(t, "DistMin", 0.0)
-        gmsh.model.mesh.field.setNumber(t, "DistMax", (maxh - h) / grading)
+        gmsh.model.mesh.field.setNumber(t, "DistMax", (maxh - h) / max(grading, 1e-3))
         fields.append(t)
     if not fields:
         return 0
@@ -312,14 +312,14 @@ def _extract(gmsh, n_in):
     kinds = {}
     tets = np.zeros((0, 4), np.int64)
     for t, nodes in zip(types, enodes):
-        name, _, _, nn, _, _ = gmsh.model.mesh.getElementProperties(t)
+        _, _, _, nn, _, _ = gmsh.model.mesh.getElementProperties(t)
         kinds[int(nn)] = kinds.get(int(nn), 0) + len(nodes) // nn
         if t == 4:
             tets = index[np.asarray(nodes, np.int64).reshape(-1, 4)]
     if set(kinds) - {4}:
         raise RuntimeError(f"Gmsh produced volume elements other than 4-node tetrahedra: {kinds}")
     tris = {}
-    for dim, tag in gmsh.model.getEntities(2):
+    for _, tag in gmsh.model.getEntities(2):
         _, tn = gmsh.model.mesh.getElementsByType(2, tag)
         tris[tag] = index[np.asarray(tn, np.int64).reshape(-1, 3)]
     return pts, tets, tris, kinds

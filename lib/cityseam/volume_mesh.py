@@ -69,7 +69,7 @@ class VolumeMesh:
             "volume_m3": float(self.volumes().sum()),
             "quality": q,
             **({"engine": self.info["engine"]} if "engine" in self.info else {}),
-            **({"netgen": self.info} if self.info else {}),
+            **({"mesher": self.info} if self.info else {}),
         }
 
 
@@ -208,7 +208,8 @@ def _checked(out: dict, info: dict, names: list[str], notes: list[str], threads:
                           "element_kinds": info.get("element_kinds", {}), "notes": notes + info.get("notes", []),
                           "threads": threads,
                           "domain_volume_m3": domain_volume,
-                          **({"repaired": info["repaired"]} if "repaired" in info else {})})
+                          **({"repaired": info["repaired"]} if "repaired" in info else {}),
+                          **({"layers": info["layers"]} if info.get("layers") else {})})
     vol = vm.volumes()
     if len(vol) == 0 or vol.min() <= 0:
         raise CitySeamError(f"{source}: {label} returned {int((vol <= 0).sum())} inverted or flat tetrahedra "
