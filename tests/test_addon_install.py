@@ -10,8 +10,8 @@ from workbench_helpers import ROOT, SCRIPTS, have, run_freecad
 pytestmark = pytest.mark.skipif(not (have("freecad") and have("git")), reason="needs freecad and git")
 
 
-def test_package_xml_reads_as_an_addon():
-    import FreeCAD
+def test_package_xml_reads_as_an_addon(Part):
+    import FreeCAD  # importable once the Part fixture has put FreeCAD's library folder on sys.path
 
     md = FreeCAD.Metadata(os.path.join(ROOT, "package.xml"))
     assert md.Name == "CitySeam"
