@@ -249,7 +249,7 @@ def make_domain_chain():
 class VolumeMesh(_Command):
     NAME, ICON = "CitySeam_VolumeMesh", "CitySeam_VolumeMesh"
     MENU = "Volume mesh"
-    TIP = "Fill the closed domain with tetrahedra (Netgen, in a separate process)"
+    TIP = "Fill the closed domain with tetrahedra (Gmsh HXT or Netgen, in a separate process)"
     NEEDS = "buildings"
 
     def Activated(self):

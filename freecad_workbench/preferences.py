@@ -14,7 +14,7 @@ PREFERENCES = {
     "BuildingSize": ("float", 2.0, "Cell size on buildings (m)", "[mesh] building_size of new sites", (0.01, 1000.0, 0.5, 3)),
     "TerrainSize": ("float", 5.0, "Cell size on the terrain (m)", "[mesh] terrain_size of new sites", (0.01, 1000.0, 0.5, 3)),
     "MaxSize": ("float", 60.0, "Largest cell size (m)", "[mesh] max_size of new sites", (0.1, 10000.0, 5.0, 3)),
-    "NetgenThreads": ("int", 2, "Netgen threads", "[mesh] threads of new sites", (1, 256, 1, 0)),
+    "NetgenThreads": ("int", 1, "Mesher threads", "[mesh] threads of new sites (Gmsh or Netgen; 1 was fastest on 2 cores)", (1, 256, 1, 0)),
     "OutputDir": ("path", "", "Output folder", "where exports go; empty: an 'out' folder beside the config or the document", None),
     "Engine": ("choice", "walk", "Union engine", "[buildings] engine of new sites", ("walk", "occ", "crosscheck")),
 }

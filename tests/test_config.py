@@ -90,6 +90,18 @@ def test_boundary_layers_need_the_netgen_engine(tmp_path):
     assert config.from_dict(raw, base_dir=str(tmp_path))["mesh"]["engine"] == "netgen"
 
 
+def test_engine_auto_is_gmsh_unless_layers_are_asked_for(tmp_path):
+    from cityseam.volume_mesh import resolve_engine
+
+    raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M"}}
+    m = config.from_dict(raw, base_dir=str(tmp_path))["mesh"]
+    assert m["engine"] == "auto" and resolve_engine(m) == "gmsh"
+    raw["mesh"] = {"boundary_layers": 3}
+    m = config.from_dict(raw, base_dir=str(tmp_path))["mesh"]
+    assert m["engine"] == "auto" and resolve_engine(m) == "netgen"
+    assert resolve_engine(dict(m, engine="netgen", boundary_layers=0)) == "netgen"
+
+
 def test_terrain_triangulator_choices(tmp_path):
     raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M"}}
     assert config.from_dict(raw, base_dir=str(tmp_path))["terrain"]["triangulator"] == "cdt"

@@ -214,3 +214,22 @@ def test_frame_sidecar_names_the_frame_and_patches(written):
     assert d["frame"]["origin"] == [634000.0, 3925000.0] and d["frame"]["epsg"] == 26914
     assert [p["name"] for p in d["patches"]] == PATCHES
     assert {p["name"]: p["type"] for p in d["patches"]} == TYPES
+
+
+@pytest.mark.parametrize("shape, fmt", [((1001, 3), "3(%d %d %d)"), ((700, 3), "(%.10g %.10g %.10g)"), ((300, 5), "%x"),
+                                        ((300, 3), "%.10e"), ((5, 4), ["%d", "%.10g", "%.10g", "%.10g"]), ((9, 1), "%d")])
+def test_rows_text_is_what_savetxt_writes(shape, fmt):
+    """The writers' fast row formatting gives np.savetxt's text exactly (chunk boundaries included)."""
+    import io
+
+    from cityseam.mesh_export import rows_text
+
+    rng = np.random.default_rng(len(str(fmt)))
+    rows = rng.integers(0, 10 ** 6, shape) if "%d" in str(fmt) or "%x" in str(fmt) else rng.normal(size=shape) * 1e3
+    if isinstance(fmt, list):
+        rows = np.column_stack([np.arange(shape[0]), rng.normal(size=(shape[0], 3))])
+    buf = io.StringIO()
+    np.savetxt(buf, rows, fmt=fmt)
+    assert rows_text(rows, fmt) == buf.getvalue()
+    from cityseam.mesh_export import format_rows
+    assert "".join(format_rows(rows, fmt, chunk=7)) == buf.getvalue()

@@ -110,7 +110,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "patch_per_building": Key("bool", False, "one patch per building instead of one 'buildings' patch"),
     },
     "mesh": {
-        "engine": Key("str", "netgen", "volume mesher: Netgen, or Gmsh's HXT", choices=("netgen", "gmsh")),
+        "engine": Key("str", "auto", "volume mesher: auto (Gmsh's HXT, or Netgen when boundary_layers > 0), "
+                      "gmsh, or netgen", choices=("auto", "gmsh", "netgen")),
         "building_size": Key("float", 2.0, "cell size (m) on buildings", check=_positive),
         "terrain_size": Key("float", 5.0, "cell size (m) on the terrain", check=_positive),
         "max_size": Key("float", 60.0, "largest cell size (m)", check=_positive),
@@ -118,7 +119,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "boundary_layers": Key("int", 0, "prism layers on terrain and buildings", check=_non_negative),
         "first_layer": Key("float", 0.2, "first boundary-layer height (m)", check=_positive),
         "optimize_steps": Key("int", 3, "Netgen volume optimisation steps", check=_non_negative),
-        "threads": Key("int", 1, "Netgen threads (2 gave no speed-up here and crashed once; see bench/README.md)", check=_positive),
+        "threads": Key("int", 1, "mesher threads (Netgen: 2 gave no speed-up here and crashed once; Gmsh: 2 were "
+                           "slower on 2 cores; see bench/README.md)", check=_positive),
         "formats": Key("list[str]", list(FORMATS_MESH), "mesh export formats", choices=FORMATS_MESH),
     },
     "case": {
@@ -258,9 +260,9 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
     m = data["mesh"]
     if m["building_size"] > m["max_size"] or m["terrain_size"] > m["max_size"]:
         problems.append(f"[mesh] building_size and terrain_size must not exceed max_size = {m['max_size']}")
-    if m["boundary_layers"] > 0 and m["engine"] != "netgen":
+    if m["boundary_layers"] > 0 and m["engine"] == "gmsh":
         problems.append(f"[mesh] boundary_layers = {m['boundary_layers']}: prism layers are made by the netgen engine "
-                        f"only, not by engine = {m['engine']!r}")
+                        f"only, not by engine = {m['engine']!r} (use \"netgen\" or \"auto\")")
     if problems:
         raise ConfigError(source, problems)
     return Config(data, source, base_dir)

@@ -31,7 +31,18 @@ from .model import CancelToken, CitySeamError, Surface, no_progress
 TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 _EDGE_PAIRS = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
 HIST_BINS = [0, 5, 10, 15, 20, 30, 40, 50, 60, 70.6]
-ENGINES = ("netgen", "gmsh")
+ENGINES = ("auto", "gmsh", "netgen")
+AUTO_WHY = {"gmsh": "engine auto: Gmsh HXT (on the OKC benchmark 4-6x faster than Netgen and min dihedral >= 10 deg; "
+                    "bench/README.md)",
+            "netgen": "engine auto: Netgen (boundary_layers > 0: only Netgen makes prism layers)"}
+
+
+def resolve_engine(cfg_mesh: dict) -> str:
+    """The mesher that runs for a [mesh] section: "auto" is Gmsh, or Netgen when boundary layers are asked for."""
+    engine = cfg_mesh.get("engine", "auto")
+    if engine == "auto":
+        return "netgen" if int(cfg_mesh.get("boundary_layers", 0)) > 0 else "gmsh"
+    return engine
 # Gmsh quality settings, as measured on OKC (bench/README.md): HXT's optimisation threshold, Gmsh's
 # Relocate3D pass, and the sliver repair below this dihedral angle (deg)
 GMSH_QUALITY = {"optimize_threshold": 0.3, "relocate": True, "repair_below": 10.0}
@@ -140,16 +151,27 @@ def mesh_volume(closed: Surface, cfg_mesh: dict, workdir: Optional[str] = None, 
                 source: str = "[mesh]") -> VolumeMesh:
     """Tetrahedralise the fluid inside a closed, outward-oriented boundary (cfg_mesh = the [mesh] section).
 
-    Runs the ``engine`` ("netgen" or "gmsh") in a child process (``workdir`` holds its exchange
+    Runs the ``engine`` ("auto": see :func:`resolve_engine`; "gmsh"; "netgen") in a child process (``workdir`` holds its exchange
     files; a temporary folder if None). Raises CitySeamError when the boundary is not closed or the
     mesher fails, Cancelled on cancel.
     """
-    engine = cfg_mesh.get("engine", "netgen")
-    if engine not in ENGINES:
-        raise CitySeamError(f"{source} engine = {engine!r}: allowed are {sorted(ENGINES)}")
+    asked = cfg_mesh.get("engine", "auto")
+    if asked not in ENGINES:
+        raise CitySeamError(f"{source} engine = {asked!r}: allowed are {sorted(ENGINES)}")
+    engine = resolve_engine(cfg_mesh)
     domain_volume = verify_closed(closed, source)
     if engine == "gmsh":
-        return _mesh_gmsh(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source)
+        vm = _mesh_gmsh(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source)
+    else:
+        vm = _mesh_netgen(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source)
+    if asked == "auto":
+        vm.info["notes"].insert(0, AUTO_WHY[engine])
+    return vm
+
+
+def _mesh_netgen(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir, progress, cancel, timeout,
+                 source: str) -> VolumeMesh:
+    """The "netgen" engine: Netgen in a child process (cityseam.netgen_job:mesh_job)."""
     names = list(closed.patch_names)
     walls = [n for n in names if patch_type(n) == "wall"]
     params = {

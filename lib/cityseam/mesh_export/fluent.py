@@ -7,13 +7,12 @@ symmetry (round domain: pressure-far-field).
 """
 from __future__ import annotations
 
-import io
 import os
 
 import numpy as np
 
 from ..io_util import atomic_open
-from . import patch_words, register
+from . import patch_words, register, rows_text
 from .openfoam import face_topology
 
 # zone name -> (bc type code in the face header, zone type in section 45)
@@ -37,9 +36,7 @@ def zone_type(name: str, ptype: str) -> str:
 
 
 def _faces_block(nodes: np.ndarray, c0: np.ndarray, c1: np.ndarray) -> str:
-    buf = io.StringIO()
-    np.savetxt(buf, np.column_stack([nodes + 1, c0, c1]), fmt="%x")
-    return buf.getvalue()
+    return rows_text(np.column_stack([nodes + 1, c0, c1]), "%x")
 
 
 @register("fluent")
@@ -53,9 +50,7 @@ def write_fluent(vm, outdir: str, frame, name: str) -> list[str]:
         fh.write(f'(0 "CitySeam volume mesh {name}: local frame, metres")\n(1 "CitySeam")\n(2 3)\n')
         fh.write(f"(10 (0 1 {nn:x} 0 3))\n")
         fh.write(f"(10 (1 1 {nn:x} 1 3)(\n")
-        buf = io.StringIO()
-        np.savetxt(buf, np.asarray(vm.points, float), fmt="%.10e")
-        fh.write(buf.getvalue() + "))\n")
+        fh.write(rows_text(np.asarray(vm.points, float), "%.10e") + "))\n")
         fh.write(f"(12 (0 1 {nc:x} 0))\n(12 (2 1 {nc:x} 1 2))\n")
         fh.write(f"(13 (0 1 {nf:x} 0))\n")
         f = topo["faces"]

@@ -1,13 +1,12 @@
 """Gmsh 2.2 ASCII mesh with $PhysicalNames: one 2D physical group per patch, one 3D group "fluid"."""
 from __future__ import annotations
 
-import io
 import os
 
 import numpy as np
 
 from ..io_util import atomic_open
-from . import patch_words, register
+from . import patch_words, register, rows_text
 
 
 @register("gmsh")
@@ -22,17 +21,12 @@ def write_gmsh(vm, outdir: str, frame, name: str) -> list[str]:
         for i, w in enumerate(words):
             fh.write(f'2 {i + 1} "{w}"\n')
         fh.write(f'3 {npatch + 1} "fluid"\n$EndPhysicalNames\n$Nodes\n{n}\n')
-        buf = io.StringIO()
-        np.savetxt(buf, np.column_stack([np.arange(1, n + 1), vm.points]), fmt=["%d", "%.10g", "%.10g", "%.10g"])
-        fh.write(buf.getvalue() + "$EndNodes\n$Elements\n" + f"{nb + nt}\n")
+        fh.write(rows_text(np.column_stack([np.arange(1, n + 1), vm.points]), ["%d", "%.10g", "%.10g", "%.10g"])
+                 + "$EndNodes\n$Elements\n" + f"{nb + nt}\n")
         tag = np.asarray(vm.bpatch, np.int64) + 1
         tri = np.column_stack([np.arange(1, nb + 1), np.full(nb, 2), np.full(nb, 2), tag, tag, vm.bfaces + 1])
-        buf = io.StringIO()
-        np.savetxt(buf, tri, fmt="%d")
-        fh.write(buf.getvalue())
+        fh.write(rows_text(tri, "%d"))
         tet = np.column_stack([np.arange(nb + 1, nb + nt + 1), np.full(nt, 4), np.full(nt, 2),
                                np.full(nt, npatch + 1), np.full(nt, npatch + 1), vm.tets + 1])
-        buf = io.StringIO()
-        np.savetxt(buf, tet, fmt="%d")
-        fh.write(buf.getvalue() + "$EndElements\n")
+        fh.write(rows_text(tet, "%d") + "$EndElements\n")
     return [path]

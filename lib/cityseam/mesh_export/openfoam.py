@@ -6,14 +6,13 @@ domain. Coordinates are the local frame (m); the frame is written beside the mes
 """
 from __future__ import annotations
 
-import io
 import os
 
 import numpy as np
 
 from ..io_util import atomic_dir, atomic_open
 from ..model import CitySeamError
-from . import patch_words, register
+from . import format_rows, patch_words, register
 
 TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])  # outward faces of a positive tet
 
@@ -32,6 +31,18 @@ def face_topology(vm) -> dict:
     order) its start face and count; faces [0, ni) are internal, oriented owner -> neighbour,
     the rest boundary faces oriented out of the domain.
     """
+    cached = getattr(vm, "_face_topology", None)  # the polyMesh and the OpenFOAM case both need it
+    if cached is not None and cached[0] is vm.tets and cached[1] is vm.bfaces and cached[2] is vm.bpatch:
+        return cached[3]
+    topo = _face_topology(vm)
+    try:
+        vm._face_topology = (vm.tets, vm.bfaces, vm.bpatch, topo)
+    except AttributeError:  # a slotted or frozen mesh object: no cache
+        pass
+    return topo
+
+
+def _face_topology(vm) -> dict:
     tets = np.asarray(vm.tets, np.int64)
     n = len(vm.points)
     F = tets[:, TET_FACES].reshape(-1, 3)
@@ -79,12 +90,11 @@ def _header(cls: str, obj: str, note: str = "") -> str:
 
 
 def _write_list(path: str, cls: str, obj: str, rows: np.ndarray, fmt: str, note: str = "") -> None:
-    buf = io.StringIO()
-    np.savetxt(buf, rows, fmt=fmt)
     with atomic_open(path, "w") as fh:
         fh.write(_header(cls, obj, note))
         fh.write(f"{len(rows)}\n(\n")
-        fh.write(buf.getvalue())
+        for text in format_rows(rows, fmt):
+            fh.write(text)
         fh.write(")\n")
 
 

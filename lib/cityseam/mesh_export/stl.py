@@ -2,13 +2,12 @@
 OpenFOAM words, for snappyHexMesh / surfaceFeatureExtract) and binary (attribute = patch id)."""
 from __future__ import annotations
 
-import io
 import os
 
 import numpy as np
 
 from ..io_util import atomic_open
-from . import patch_words, register
+from . import patch_words, register, rows_text
 
 
 def _normals(p, f):
@@ -29,11 +28,10 @@ def write_stl(vm, outdir: str, frame, name: str) -> list[str]:
                 continue
             n = _normals(p, sel)
             rows = np.column_stack([n, p[sel[:, 0]], p[sel[:, 1]], p[sel[:, 2]]])
-            buf = io.StringIO()
-            np.savetxt(buf, rows, fmt=("facet normal %.7e %.7e %.7e\n  outer loop\n    vertex %.10e %.10e %.10e\n"
-                                       "    vertex %.10e %.10e %.10e\n    vertex %.10e %.10e %.10e\n"
-                                       "  endloop\nendfacet"))
-            fh.write(f"solid {w}\n{buf.getvalue()}endsolid {w}\n")
+            text = rows_text(rows, ("facet normal %.7e %.7e %.7e\n  outer loop\n    vertex %.10e %.10e %.10e\n"
+                                    "    vertex %.10e %.10e %.10e\n    vertex %.10e %.10e %.10e\n"
+                                    "  endloop\nendfacet"))
+            fh.write(f"solid {w}\n{text}endsolid {w}\n")
     bin_path = os.path.join(outdir, f"{name}_boundary_binary.stl")
     rec = np.zeros(len(f), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
     rec["n"] = _normals(p, f)
