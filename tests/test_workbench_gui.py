@@ -110,6 +110,9 @@ def test_run_all_reaches_an_openfoam_case_without_freezing(gui_full):
     # CitySeam > Make FEM mesh: the same tets, one face group per patch with the same face counts
     assert vm["fem_tets"] == vm["tets"]
     assert vm["fem_groups"] == vm["patches"] and len(vm["patches"]) == 7
+    # the Fem mesh shows under the volume mesh in the tree, and making it did not touch the volume mesh
+    assert vm["fem_tree_parents"] and set(vm["fem_tree_parents"]) == {"Volume mesh"}
+    assert "Touched" not in vm["fem_state_of_source"]
     assert gui_full["export"]["status"] == "ok"
     outputs = gui_full["export"]["outputs"]
     assert any(os.path.basename(p) == "report.json" for p in outputs)

@@ -205,5 +205,12 @@ def make_fem_mesh(doc, vm_obj, name: str = "FemMesh"):
     obj.CitySeamSource = vm_obj
     obj.FemMesh = fm
     obj.Label = f"{vm_obj.Label} (FEM)"
+    # the tree asks the volume mesh's view provider for its children (claimChildren) only when one of
+    # its properties changes: bump a hidden output property (8 = Output: the object stays up to date,
+    # nothing recomputes) so that the new Fem mesh shows under it
+    if "FemMeshes" not in vm_obj.PropertiesList:
+        vm_obj.addProperty("App::PropertyInteger", "FemMeshes", "CitySeam", "Fem meshes made from this volume mesh",
+                           8 | 4)
+    vm_obj.FemMeshes = vm_obj.FemMeshes + 1
     base.hide(vm_obj)
     return obj

@@ -279,6 +279,24 @@ try:
                         fm.getGroupName(g): len(fm.getGroupElements(g))
                         for g in fm.Groups if fm.getGroupElementType(g) == "Face"}
                     fems[0].ViewObject.Visibility = False
+                    from PySide import QtCore, QtGui
+                    result["volume_mesh"]["fem_state_of_source"] = list(vm.State)
+                    for _ in range(10):
+                        QtGui.QApplication.processEvents()
+                    # where the model tree shows the Fem mesh: the label of its parent item
+                    parents = []
+
+                    def walk(item, parent_text):
+                        if item.text(0) == fems[0].Label:
+                            parents.append(parent_text)
+                        for k in range(item.childCount()):
+                            walk(item.child(k), item.text(0))
+
+                    for tree in FreeCADGui.getMainWindow().findChildren(QtGui.QTreeWidget):
+                        for k in range(tree.topLevelItemCount()):
+                            walk(tree.topLevelItem(k), None)
+                    result["volume_mesh"]["vp_children"] = [o.Name for o in vm.ViewObject.claimChildren()]
+                    result["volume_mesh"]["fem_tree_parents"] = parents
                 result["volume_mesh"]["patches"] = dict(zip(vm.PatchNames, vm.PatchCounts))
                 for o in doc.Objects:
                     o.ViewObject.Visibility = o.Name == vm.Name
