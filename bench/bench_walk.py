@@ -12,7 +12,8 @@ union volume (m^3), and the ratios peer / walk in wall and in CPU time (the CPU 
 one on a shared machine). Every module is imported, and every engine called once on two boxes, before the clocks start
 (peers included). The walk row is one joint walk over all prisms
 (cityseam.union.walk3d.unite_prisms: disjoint groups need no clustering); "walk (runner)" is the
-engine run per cluster through cityseam.union.runner.unite, as the pipeline does.
+engine run through cityseam.union.runner.unite as the pipeline does (clustering, then batches of clusters
+in joint walks, with per-cluster results, notes and fallbacks).
 OCC on Boston takes minutes and many GiB: only with --occ-boston.
 Targets (issue 3): OCC / walk >= 20 and manifold3d / walk >= 1 on every set; Boston < 5 s, < 2 GiB;
 the table ends with a line per target (met / not met / peer failed).
@@ -208,7 +209,7 @@ def main(argv=None):
         show(rows[-1])
         if args.runner:
             (rv, rn, rf), tr, mr = measure(run_walk_runner, fps, tol)
-            rows.append((label, len(fps), f"walk (runner per cluster, {rf} failed)", tr, mr, rv, tr[0] / tw[0]))
+            rows.append((label, len(fps), f"walk (pipeline runner, {rf} failed)", tr, mr, rv, tr[0] / tw[0]))
             show(rows[-1])
         if not args.skip_occ and (label != "Boston" or args.occ_boston):
             r = guarded(run_occ, fps, tol)
