@@ -46,12 +46,18 @@ def test_run_all_on_full_okc_reaches_an_openfoam_case(okc_full):
     # the Volume mesh object shows the whole boundary, every face coloured, one non-empty group per patch
     assert res["mesh_type"] == "Mesh::FeaturePython"
     assert PATCHES <= set(res["face_groups"]) and all(n > 0 for n in res["face_groups"].values())
-    assert res["shown_faces"] == res["face_colors"] == res["boundary_faces"] == sum(res["face_groups"].values())
+    assert res["boundary_faces"] == sum(res["face_groups"].values())
+    # a new volume mesh hides the domain's top, so the city shows; the patch counts keep it
+    assert res["hidden_patches"] == ["top"]
+    assert res["shown_faces"] == res["face_colors"] == res["boundary_faces"] - res["face_groups"]["top"]
+    # HiddenPatches = [] shows the whole boundary again without touching the object (no remeshing)
+    assert res["shown_faces_all"] == res["face_colors_all"] == res["boundary_faces"]
+    assert "Touched" not in res["state_after_show_all"] and res["show_all_s"] < 5.0
 
 
 def test_screenshots_show_the_mesh(okc_full):
     _, summary, res = okc_full
-    assert len(res["screenshots"]) == 2
+    assert len(res["screenshots"]) == 3
     for path in res["screenshots"]:
         from PIL import Image
         img = Image.open(path).convert("L")

@@ -112,10 +112,20 @@ def _jsonable(d):
     return json.loads(json.dumps(d, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
-def boundary_surface(vmesh):
-    """The volume mesh's boundary as a surface-like record (what the object shows)."""
-    return SimpleNamespace(vertices=vmesh.points, faces=vmesh.bfaces, patch=vmesh.bpatch,
-                           patch_names=list(vmesh.patch_names))
+def boundary_surface(vmesh, hidden=()):
+    """The volume mesh's boundary as a surface-like record, without the faces of the patches named
+    in ``hidden`` (what the object shows: the view's HiddenPatches, e.g. the top to see the city)."""
+    faces, patch = np.asarray(vmesh.bfaces), np.asarray(vmesh.bpatch)
+    gone = [i for i, n in enumerate(vmesh.patch_names) if n in set(hidden or ())]
+    if gone:
+        keep = ~np.isin(patch, gone)
+        faces, patch = faces[keep], patch[keep]
+    return SimpleNamespace(vertices=vmesh.points, faces=faces, patch=patch, patch_names=list(vmesh.patch_names))
+
+
+def _patch_counts(vmesh) -> dict:
+    counts = np.bincount(np.asarray(vmesh.bpatch, np.int64), minlength=len(vmesh.patch_names))
+    return {n: int(c) for n, c in zip(vmesh.patch_names, counts) if c > 0}
 
 
 class VolumeMeshProxy(base.StageProxy):
@@ -133,6 +143,7 @@ class VolumeMeshProxy(base.StageProxy):
     )
 
     RESTORABLE = True  # VolumeData keeps nodes (double precision), tets and patches exactly
+    hidden = ()  # patches not shown (set by the view provider from its HiddenPatches)
 
     def onChanged(self, obj, prop):
         # closing the domain grades its walls with [mesh] max_size and grading: recompute it too
@@ -158,14 +169,36 @@ class VolumeMeshProxy(base.StageProxy):
             shutil.rmtree(workdir, ignore_errors=True)
 
     def prepare(self, vmesh):
-        """The boundary mesh, its colours and facts, and the .npz of the tets (worker thread)."""
+        """The shown boundary mesh and its colours, the whole boundary's patch counts and facts, and
+        the .npz of the tets (worker thread)."""
         fd, path = tempfile.mkstemp(prefix="cityseam-volume-", suffix=".npz")
         os.close(fd)
         save_npz(vmesh, path)
-        return meshutil.prepare_surface(boundary_surface(vmesh)) + (path,)
+        mesh, colors, _ = meshutil.surface_to_mesh(boundary_surface(vmesh, self.hidden))
+        return (mesh, colors, _patch_counts(vmesh), meshutil.surface_facts(boundary_surface(vmesh)), path,
+                tuple(self.hidden))
+
+    def show(self, obj, hidden) -> int:
+        """Show the boundary without the ``hidden`` patches; returns the faces shown. Only the display
+        changes (Mesh and FaceColors are outputs: the object stays up to date, nothing recomputes)."""
+        self.hidden = tuple(hidden or ())
+        vmesh = self.result()
+        if vmesh is None:
+            if not getattr(obj, "VolumeData", ""):
+                return 0
+            vmesh = self.restore(obj)
+        mesh, colors, _ = meshutil.surface_to_mesh(boundary_surface(vmesh, self.hidden))
+        for name in ("Mesh", "FaceColors"):
+            if "Output" not in obj.getPropertyStatus(name):
+                obj.setPropertyStatus(name, "Output")
+        obj.Mesh = mesh
+        obj.FaceColors = colors
+        return mesh.CountFacets
 
     def apply(self, obj, vmesh):
         prepared = self.display(vmesh)
+        if prepared[5] != tuple(self.hidden):  # prepared before the view's HiddenPatches changed
+            prepared = self.prepare(vmesh)
         facts = meshutil.apply_surface(obj, boundary_surface(vmesh), prepared[:4])
         npz = prepared[4]
         if hasattr(obj, "VolumeData"):

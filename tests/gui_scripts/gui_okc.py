@@ -13,6 +13,10 @@ import traceback
 import FreeCAD
 import FreeCADGui
 
+import sys
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from guikit import zoom_to  # noqa: E402
+
 OUT = os.environ["CITYSEAM_GUI_OUT"]
 RESULT = os.environ["CITYSEAM_GUI_RESULT"]
 CONFIG = os.environ["CITYSEAM_CONFIG"]
@@ -54,19 +58,6 @@ def shot_view(name):
     path = os.path.join(OUT, name)
     FreeCADGui.ActiveDocument.ActiveView.saveImage(path, 1280, 900, "White")
     result["screenshots"].append(path)
-
-
-def zoom_to(xmin, ymin, zmin, xmax, ymax, zmax, margin=60):
-    """Zoom the 3D view onto a box (model coordinates), e.g. the buildings on the terrain."""
-    import itertools
-    view = FreeCADGui.ActiveDocument.ActiveView
-    pts = [view.getPointOnScreen(FreeCAD.Vector(x, y, z))
-           for x, y, z in itertools.product((xmin, xmax), (ymin, ymax), (zmin, zmax))]
-    height = view.getSize()[1]
-    xs, ys = [p[0] for p in pts], [height - p[1] for p in pts]  # screen points count y from the bottom
-    view.boxZoom(XMin=int(min(xs)) - margin, YMin=int(min(ys)) - margin,
-                 XMax=int(max(xs)) + margin, YMax=int(max(ys)) + margin)
-    pump(0.3)
 
 
 def shot_window(name, fit=True):

@@ -16,6 +16,10 @@ import traceback
 import FreeCAD
 import FreeCADGui
 
+import sys
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from guikit import zoom_to  # noqa: E402
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CONFIG = os.environ.get("CITYSEAM_CONFIG", os.path.join(ROOT, "samples", "okc", "okc.toml"))
 OUT = os.environ.get("CITYSEAM_GUI_OUT", os.path.join(ROOT, "tests", "output", "gui_okc_full"))
@@ -159,8 +163,22 @@ try:
     for o in doc.Objects:
         if hasattr(o, "ViewObject") and o.ViewObject is not None:
             o.ViewObject.Visibility = o.Name == vm.Name
+    # new volume meshes hide the domain's top (the view's HiddenPatches): the city shows inside
+    result["hidden_patches"] = list(vm.ViewObject.HiddenPatches)
     shot_view(os.path.join(SHOTS, "okc_full_volume_mesh.png"))
+    bb = commands.find("buildings").Shape.BoundBox
+    zoom_to(bb.XMin, bb.YMin, bb.ZMin, bb.XMax, bb.YMax, bb.ZMax, margin=20)
+    view = FreeCADGui.ActiveDocument.ActiveView
+    view.saveImage(os.path.join(SHOTS, "okc_full_volume_mesh_city.png"), 1280, 900, "White")
+    result["screenshots"].append(os.path.join(SHOTS, "okc_full_volume_mesh_city.png"))
     shot_window(os.path.join(SHOTS, "okc_full_window.png"))
+    # every patch shown again: only the display changes, the object stays up to date
+    t_show = time.monotonic()
+    vm.ViewObject.HiddenPatches = []
+    result["show_all_s"] = round(time.monotonic() - t_show, 2)
+    result["shown_faces_all"] = int(vm.Mesh.CountFacets)
+    result["face_colors_all"] = len(vm.FaceColors)
+    result["state_after_show_all"] = list(vm.State)
     missing = [p for p in PATCHES if p not in result["patches"] or p not in result["face_groups"]]
     result["ok"] = (result["run_all"]["outcome"] is True and result["tets"] > 0
                     and result["boundary_exists"] and not missing)
