@@ -6,10 +6,11 @@ few surface resolutions, each meshed through ``volume_mesh.mesh_volume`` (the en
 process). Every case runs in a fresh Python process of this script, so that the peak memory is
 that case's mesher child alone (RUSAGE_CHILDREN of that process) and the CPU time is its own.
 
-Usage: .venv/bin/python bench/bench_volume_mesh.py [--quick] [--netgen-all] [--large]
+Usage: .venv/bin/python bench/bench_volume_mesh.py [--quick] [--netgen-all] [--large | --large-only]
   --quick       the ~100k rows only
   --netgen-all  also the earlier Netgen settings (0 and 3 optimisation steps)
   --large       also Gmsh on the near_edge 2 surface (1.7M tets and more)
+  --large-only  only those (no ratios: they have no Netgen row)
 Prints a Markdown table and the gmsh/netgen ratios at equal settings (copied into bench/README.md).
 """
 import json
@@ -86,6 +87,8 @@ def main(argv):
         cases += LARGE
     if "--quick" in argv:
         cases = [c for c in cases if c[0] == "~100k"]
+    if "--large-only" in argv:
+        cases = list(LARGE)
     rows = []
     for case in cases:
         proc = subprocess.run([sys.executable, os.path.abspath(__file__), "--case", json.dumps(case)],
