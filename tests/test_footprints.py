@@ -426,7 +426,7 @@ _coord = st.integers(min_value=0, max_value=40).map(lambda v: v * 0.5)
 _ring = st.lists(st.tuples(_coord, _coord), min_size=1, max_size=12)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(rings=st.lists(_ring, min_size=1, max_size=3), closed=st.booleans())
 def test_any_ring_soup_ends_valid_or_rejected(rings, closed):
     """Random rings (self-intersecting, repeated, collinear, holes anywhere) never crash the

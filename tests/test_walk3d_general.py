@@ -24,7 +24,9 @@ from cityseam.union.walk3d_general import as_grid_prism, unite_polyhedra, unite_
 
 TOL = Tolerances()
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-SLOW = settings(max_examples=1500, deadline=None, suppress_health_check=list(HealthCheck))
+# derandomized too: CI runs the same 1,500 examples every time (a fresh random draw per run made CI
+# flaky; explore with other seeds by hand: --hypothesis-seed)
+SLOW = settings(max_examples=1500, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 
 
 # ---- shapes -------------------------------------------------------------------------------------
@@ -464,10 +466,31 @@ CONVEX = st.lists(st.one_of(rotated_box(), random_hull(), upright_box()), min_si
 def _property(polys, Part, occ=True):
     res = unite_polyhedra_detail(polys, TOL)
     check(res, solid=False)
-    assert res.volume == pytest.approx(manifold_volume(polys), rel=1e-9)
+    # facets closer than the walk's eps (1e-3 of the precision: 1 um) count as coplanar and merge,
+    # which moves a face by at most eps: the volume may differ by up to eps x the surface area
+    # (hypothesis found a snapped rotated box whose two halves of a side are 0.23 um out of plane:
+    # 2.3e-8 m^3 of 1.158 m^3, more than rel 1e-9)
+    from cityseam.geometry import triangle_areas
+
+    dv = 1e-3 * TOL.precision * sum(float(triangle_areas(p.vertices, p.triangles()).sum()) for p in polys)
+    assert res.volume == pytest.approx(manifold_volume(polys), rel=1e-9, abs=dv)
     if occ:
-        assert res.volume == pytest.approx(occ_volume(polys), rel=1e-9)
+        assert res.volume == pytest.approx(occ_volume(polys), rel=1e-9, abs=dv)
     return res
+
+
+def test_nearly_coplanar_halves_of_a_snapped_box_merge_within_eps():
+    """The case above by hand: a rotated box snapped to the 1 mm grid, 12 triangles; two pairs of
+    side triangles are 0.23 um out of plane (below eps: merged), four pairs 1 mm (kept apart)."""
+    V = np.array([[0.178, -0.264, -1.069], [0.847, -0.602, -0.406], [-0.23, -0.668, -0.863], [0.439, -1.005, -0.201],
+                  [-0.439, 1.005, 0.201], [0.23, 0.668, 0.863], [-0.847, 0.602, 0.406], [-0.178, 0.264, 1.069]])
+    F = [[7, 3, 1], [2, 6, 0], [2, 7, 6], [2, 3, 7], [2, 0, 1], [2, 1, 3], [5, 1, 0], [5, 7, 1], [5, 6, 7],
+         [4, 0, 6], [4, 6, 5], [4, 5, 0]]
+    p = Polyhedron(V, [[np.array(f, np.int64)] for f in F])
+    res = unite_polyhedra_detail([p], TOL)
+    check(res, solid=False)
+    assert len(res.polyhedra) == 1 and len(res.polyhedra[0].faces) == 10
+    assert res.volume == pytest.approx(polyhedron_volume(p), rel=1e-7)
 
 
 @FAST

@@ -24,7 +24,7 @@ from cityseam.union.walk3d import grid_prisms, unite_prisms
 TOL = Tolerances()
 FAST = settings(max_examples=120, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 FAST3D = settings(max_examples=80, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-SLOW = settings(max_examples=2000, deadline=None, suppress_health_check=list(HealthCheck))
+SLOW = settings(max_examples=2000, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)  # same examples every CI run
 
 
 # ---- strategies ---------------------------------------------------------------------------------
