@@ -198,7 +198,8 @@ class VolumeMeshProxy(base.StageProxy):
     def apply(self, obj, vmesh):
         prepared = self.display(vmesh)
         if prepared[5] != tuple(self.hidden):  # prepared before the view's HiddenPatches changed
-            prepared = self.prepare(vmesh)
+            mesh, colors, _ = meshutil.surface_to_mesh(boundary_surface(vmesh, self.hidden))
+            prepared = (mesh, colors) + tuple(prepared[2:5]) + (tuple(self.hidden),)
         facts = meshutil.apply_surface(obj, boundary_surface(vmesh), prepared[:4])
         npz = prepared[4]
         if hasattr(obj, "VolumeData"):

@@ -18,18 +18,11 @@ class ViewProvider(_Base):
                 vobj.DisplayMode = mode
                 break
         vobj.LineColor = (0.25, 0.25, 0.3)
-        self._declare(vobj, DEFAULT_HIDDEN)
-        proxy = getattr(vobj.Object, "Proxy", None)
-        if proxy is not None:
-            proxy.hidden = tuple(vobj.HiddenPatches)
-
-    @staticmethod
-    def _declare(vobj, default):
         if "HiddenPatches" not in vobj.PropertiesList:
             vobj.addProperty("App::PropertyStringList", "HiddenPatches", "Display",
                              "patches not drawn, e.g. top to look into the domain (the tetrahedra, the "
                              "exports and the patch counts keep every patch)")
-            vobj.HiddenPatches = list(default)
+            vobj.HiddenPatches = list(DEFAULT_HIDDEN)  # onChanged hands it to the object's proxy
 
     def attach(self, vobj):
         # (FreeCAD calls attach as soon as vobj.Proxy is set, before setup adds HiddenPatches; a

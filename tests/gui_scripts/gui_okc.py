@@ -7,29 +7,21 @@ CITYSEAM_GUI_STAGES ("buildings", "surface": up to the closed domain, or "all": 
 """
 import json
 import os
+import sys
 import time
 import traceback
 
 import FreeCAD
 import FreeCADGui
 
-import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from guikit import zoom_to  # noqa: E402
+from guikit import pump, zoom_to  # noqa: E402
 
 OUT = os.environ["CITYSEAM_GUI_OUT"]
 RESULT = os.environ["CITYSEAM_GUI_RESULT"]
 CONFIG = os.environ["CITYSEAM_CONFIG"]
 STAGES = os.environ.get("CITYSEAM_GUI_STAGES", "buildings")
 result = {"ok": False, "steps": [], "screenshots": [], "errors": []}
-
-
-def pump(seconds=0.2):
-    from PySide import QtGui
-    t_end = time.monotonic() + seconds
-    while time.monotonic() < t_end:
-        QtGui.QApplication.processEvents()
-        time.sleep(0.02)
 
 
 def wait_for(runner, timeout=600.0):

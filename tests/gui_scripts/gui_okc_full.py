@@ -8,17 +8,21 @@ Writes the result to $CITYSEAM_GUI_RESULT (JSON) and prints it as one line start
 Environment: CITYSEAM_CONFIG (default samples/okc/okc.toml), CITYSEAM_GUI_OUT (output folder of the
 case), CITYSEAM_GUI_SHOTS (screenshot folder, default docs/screenshots).
 """
+import functools
 import json
 import os
+import sys
 import time
 import traceback
 
 import FreeCAD
 import FreeCADGui
 
-import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import guikit  # noqa: E402
 from guikit import zoom_to  # noqa: E402
+
+pump = functools.partial(guikit.pump, tick=0.01)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CONFIG = os.environ.get("CITYSEAM_CONFIG", os.path.join(ROOT, "samples", "okc", "okc.toml"))
@@ -55,14 +59,6 @@ class Ticker:
 
     def stop(self):
         self.timer.stop()
-
-
-def pump(seconds=0.2):
-    from PySide import QtGui
-    t_end = time.monotonic() + seconds
-    while time.monotonic() < t_end:
-        QtGui.QApplication.processEvents()
-        time.sleep(0.01)
 
 
 def wait_for(runner, timeout):

@@ -6,13 +6,13 @@ import FreeCAD
 import FreeCADGui
 
 
-def pump(seconds=0.2):
-    """Let the event loop run for ``seconds``."""
+def pump(seconds=0.2, tick=0.02):
+    """Let the event loop run for ``seconds`` (sleeping ``tick`` s between rounds)."""
     from PySide import QtGui
     t_end = time.monotonic() + seconds
     while time.monotonic() < t_end:
         QtGui.QApplication.processEvents()
-        time.sleep(0.02)
+        time.sleep(tick)
 
 
 def zoom_to(xmin, ymin, zmin, xmax, ymax, zmax, margin=60):

@@ -81,10 +81,9 @@ def _flat(vertices: np.ndarray, tri: np.ndarray) -> np.ndarray:
 
 def _cdt_face(vertices: np.ndarray, face) -> np.ndarray:
     """Outward triangles of one planar face by a constrained Delaunay triangulation of its loops
-    (pythoncdt) in the face's plane; an empty array when the CDT refuses the loops."""
-    import pythoncdt as cdt
-
+    (cityseam.tri2d's CDT) in the face's plane; an empty array when the CDT refuses the loops."""
     from ..geometry import _plane_basis, face_normal
+    from ..tri2d import MeshError, _cdt, _inside
 
     loops = [np.asarray(lp, np.int64) for lp in face]
     idx = np.concatenate(loops)
@@ -96,18 +95,13 @@ def _cdt_face(vertices: np.ndarray, face) -> np.ndarray:
     local = np.arange(len(idx))
     edges = np.concatenate([np.column_stack([local[s0:s1], np.roll(local[s0:s1], -1)])
                             for s0, s1 in zip(starts[:-1], starts[1:])])
-    t = cdt.Triangulation(cdt.VertexInsertionOrder.AUTO, cdt.IntersectingConstraintEdges.NOT_ALLOWED, 0.0)
     try:
-        t.insert_vertices(np.ascontiguousarray(uv, dtype=float))
-        t.insert_edges(np.ascontiguousarray(edges, dtype=np.uintc))
-    except Exception:  # the CDT raises plain RuntimeErrors on crossing or duplicate input
+        t = _cdt(uv, edges)
+    except MeshError:
         return np.zeros((0, 3), np.int64)
-    if t.fixed_edges_count() != len(edges) or t.vertices_count() != len(idx) + 3:
+    if t.vertices_count() != len(idx) + 3:  # duplicate points were merged
         return np.zeros((0, 3), np.int64)
-    tri = t.triangles_array()["vertices"].astype(np.int64)
-    depth = np.asarray(t.calculate_triangle_depths(), dtype=np.int64)
-    tri = tri[(depth % 2) == 1] - 3  # the super triangle's 3 vertices come first
-    tri = tri[np.all(tri >= 0, axis=1)]
+    tri = _inside(t)
     a, b, c = uv[tri[:, 0]], uv[tri[:, 1]], uv[tri[:, 2]]
     cr = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
     tri = np.where((cr < 0)[:, None], tri[:, [0, 2, 1]], tri)  # counter-clockwise about the normal
