@@ -51,6 +51,11 @@ Rules, in the order they are applied:
    rejected``.)
 10. Exact duplicates (same snapped geometry, same base and top): the later one is rejected
     (``duplicate of <id>``).
+11. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
+    parts touch at a point, or a slot cuts into one, and leave a wedge of terrain sharper than that
+    angle, its tip is filled up to where it is ``fill_wedge_width`` wide with a new triangular part
+    of the lower neighbour's feature (repaired: ``terrain wedge filled``, with the place); see
+    :mod:`cityseam.wedges`.
 """
 from __future__ import annotations
 
@@ -66,6 +71,7 @@ import numpy as np
 from .model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
 from .read import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
 from .tolerances import Tolerances
+from .wedges import R_WEDGE, fill_terrain_wedges
 
 # ---------------------------------------------------------------------------------------------
 # the reason vocabulary (code -> what it means); reasons are "<code>" or "<code>: <detail>"
@@ -129,6 +135,8 @@ REASONS: dict[str, str] = {
     R_DEFAULT_HEIGHT: "no height attribute: default_height was used",
     R_PARTS: "an OSM building outline whose building:part features are extruded instead",
     R_PARTS_REJECTED: "an OSM building outline extruded itself because all of its parts were rejected",
+    R_WEDGE: "a terrain wedge sharper than fill_wedge_angle at a contact with another part (or in a slot) "
+             "was filled at its tip with a new triangular part of this feature",
     X_NULL: "the feature has no geometry",
     X_EMPTY: "the geometry is empty",
     X_NOT_POLYGON: "points or other non-areal geometry",
@@ -870,6 +878,10 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
     for (w, k, _), (shell, holes) in zip(taken, rings):
         footprints.append(Footprint(fid=w.rec.fid, building_id=w.building_id, shell=shell, holes=holes,
                                     base=float(w.base), top=float(w.top), part=k))
+    angle = float(cfg_fp.get("fill_wedge_angle", 10.0) or 0.0)
+    if angle > 0:
+        footprints = fill_terrain_wedges(footprints, {w.rec.fid: w.rec for w in works}, angle,
+                                         float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
     progress("validating footprints", 1.0)
     return FootprintSet(frame=rr.frame, footprints=footprints, records=[w.rec for w in works], source=rr.source,
                         source_crs=rr.source_crs, source_crs_wkt=rr.source_crs_wkt, driver=rr.driver,

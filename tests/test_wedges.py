@@ -1,0 +1,169 @@
+"""Terrain wedges: the tip of a sharp wedge of terrain between ground-standing parts is filled.
+
+Hand cases whose fill can be computed: two parts touching at a point with a 4 deg wedge between
+them, a 3.7 deg slot in one part, a 15 deg wedge (left alone), a floating part (ignored); then the
+whole pipeline on two touching parts (surface Qt) and the real case, Cape Town's 2.0 deg wedge.
+"""
+import math
+import os
+
+import numpy as np
+import pytest
+import shapely
+
+from conftest import ROOT
+from cityseam import config
+from cityseam.footprints import REASONS, reason_code, validate
+from cityseam.model import REPAIRED, USED, Frame, RawFeature
+from cityseam.read import ReadResult
+from cityseam.tolerances import Tolerances
+from cityseam.wedges import R_WEDGE
+
+TOL = Tolerances()
+FRAME = Frame("", "EPSG:32633", (0.0, 0.0), 32633)
+
+
+def run(polys, **kw):
+    """validate() on features {fid: (ring, top, base)} with the config defaults (+ kw)."""
+    cfg = config.defaults()["footprints"]
+    cfg.update(path="mem", height_field="h", base_field="b", **kw)
+    raw = [RawFeature(fid, [[np.asarray(r + r[:1], float)]], {"h": top, "b": base}, "Polygon")
+           for fid, (r, top, base) in polys.items()]
+    return validate(ReadResult(frame=FRAME, raw=raw, source_crs="EPSG:32633", source="mem"), cfg, TOL)
+
+
+def wedge_pair(deg):
+    """A below the x axis, B above the ray at ``deg`` from the origin: a wedge of deg between them."""
+    t = math.tan(math.radians(deg))
+    a = [[0, 0], [10, -5], [10, 0]]
+    b = [[0, 0], [10, round(10 * t, 3)], [0, 10]]
+    return {"A": (a, 10.0, 0.0), "B": (b, 20.0, 0.0)}
+
+
+def union(fs):
+    return shapely.union_all([shapely.Polygon(f.shell, f.holes) for f in fs.footprints], grid_size=TOL.precision)
+
+
+def test_a_4_degree_wedge_between_touching_parts_is_filled_at_its_tip():
+    fs = run(wedge_pair(4.0))
+    by = {r.fid: r for r in fs.records}
+    # the fill belongs to the lower part (A, top 10), stands on the ground, ends 0.5 m wide
+    assert by["A"].status == REPAIRED and by["B"].status == USED
+    (reason,) = by["A"].reasons
+    assert reason_code(reason) == R_WEDGE and R_WEDGE in REASONS
+    assert "between it and feature B at (0.000, 0.000)" in reason and "4.0 deg" in reason
+    fills = [f for f in fs.footprints if f.part == 1]
+    assert len(fills) == 1 and fills[0].fid == "A" and fills[0].base == 0.0 and fills[0].top == 10.0
+    # depth L = w / (2 sin(a/2)) = 0.5 / (2 sin 2 deg) = 7.17 m; the terrain it takes is the
+    # wedge triangle up to L: L^2 sin(4 deg) / 2 = 1.79 m2 (the fill's own corners lie 5 mm inside A and B)
+    alpha = math.atan2(0.699, 10)  # B's corner is on the grid: 3.998 deg
+    L = 0.5 / (2 * math.sin(alpha / 2))
+    added = union(fs).area - 25.0 - 50.0  # A and B are triangles of 25 and 50 m2
+    assert added == pytest.approx(0.5 * L * L * math.sin(alpha), abs=0.01)
+    assert f"{L:.2f} m deep" in reason
+    # no terrain corner sharper than 10 deg is left anywhere
+    assert min_terrain_angle(union(fs)) > 10.0
+
+
+def min_terrain_angle(geom):
+    """The smallest terrain angle (deg) at any vertex of a union (rays sorted around each vertex)."""
+    from collections import defaultdict
+
+    rays = defaultdict(list)
+    for g in getattr(geom, "geoms", [geom]):
+        g = shapely.geometry.polygon.orient(g, 1.0)
+        for ring in [g.exterior, *g.interiors]:
+            c = np.asarray(ring.coords)[:-1]
+            for i in range(len(c)):
+                p, n = c[i - 1] - c[i], c[(i + 1) % len(c)] - c[i]
+                rays[tuple(c[i])] += [(math.atan2(p[1], p[0]), 0), (math.atan2(n[1], n[0]), 1)]
+    best = 360.0
+    for r in rays.values():
+        r.sort()
+        for k, (a, kind) in enumerate(r):
+            a2, kind2 = r[(k + 1) % len(r)]
+            if kind == 0 and kind2 == 1:
+                best = min(best, math.degrees((a2 - a) % (2 * math.pi)))
+    return best
+
+
+def test_a_wedge_wider_than_the_angle_is_left_alone():
+    fs = run(wedge_pair(15.0))
+    assert [r.status for r in fs.records] == [USED, USED]
+    assert len(fs.footprints) == 2
+    assert 14.9 < min_terrain_angle(union(fs)) < 15.1
+
+
+def test_fill_wedge_angle_0_turns_it_off():
+    fs = run(wedge_pair(4.0), fill_wedge_angle=0.0)
+    assert [r.status for r in fs.records] == [USED, USED] and len(fs.footprints) == 2
+
+
+def test_a_narrow_slot_in_one_part_is_filled_at_its_tip():
+    # a 10 x 10 block with a slot from its north side down to a tip at (5, 2): 3.7 deg at the tip
+    ring = [[0, 0], [10, 0], [10, 10], [5.26, 10], [5, 2], [4.74, 10], [0, 10]]
+    fs = run({"S": (ring, 6.0, 0.0)})
+    (r,) = fs.records
+    assert r.status == REPAIRED and "a slot of its own outline" in r.reasons[0] and "at (5.000, 2.000)" in r.reasons[0]
+    alpha = 2 * math.atan(0.26 / 8)
+    L = min(0.5 / (2 * math.sin(alpha / 2)), 0.9 * math.hypot(0.26, 8))  # 7.7 m, capped at 0.9 x the side: 7.2 m
+    added = union(fs).area - shapely.Polygon(ring).area
+    assert added == pytest.approx(0.5 * L * L * math.sin(alpha), abs=0.01)
+    assert min_terrain_angle(union(fs)) > 10.0
+
+
+def test_a_floating_part_makes_no_wedge():
+    p = wedge_pair(4.0)
+    p["B"] = (p["B"][0], 20.0, 3.0)  # B starts 3 m above the ground: no terrain wedge at the ground
+    fs = run(p)
+    assert [r.status for r in fs.records] == [USED, USED]
+
+
+def test_the_filled_pair_gives_a_surface_without_poor_triangles():
+    """Whole chain on a 2 deg pair: walk union, stitched surface; without the fill the wedge's
+    triangles have Qt < 0.1 (checked), with it none does."""
+    from cityseam.stitch import build_surface
+    from cityseam.terrain import FlatGround
+    from cityseam.union.cluster import cluster_footprints
+    from cityseam.union.runner import unite
+
+    box = np.array([[-30.0, -30.0], [40.0, -30.0], [40.0, 40.0], [-30.0, 40.0]])
+    tcfg = {"near_edge": 1.0, "max_edge": 10.0, "grading": 0.3}
+    qmin = {}
+    for angle in (0.0, 10.0):
+        fs = run(wedge_pair(2.0), fill_wedge_angle=angle)
+        bs, urep = unite(cluster_footprints(fs.footprints, TOL), "walk", TOL, {"non_manifold": "separate"})
+        assert not urep["failed_clusters"]
+        S, rep = build_surface(bs, FlatGround(0.0), box, tcfg, {"ground_reference": "min"}, TOL)
+        assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["self_intersections"] == 0
+        qmin[angle] = rep["qt"]["min"]
+    assert qmin[0.0] < 0.1 < 0.2 < qmin[10.0]
+
+
+@pytest.mark.slow
+def test_capetown_whole_site_meets_the_quality_targets():
+    """Cape Town Salt River (1,377 OSM buildings, real 25 m DEM): the 2.0 deg wedge between two row
+    houses at (519.461, 1081.043) is filled, and the surface meets issue 4's Qt targets."""
+    from cityseam import pipeline
+    from cityseam.stitch import build_surface
+    from cityseam.terrain import load_ground
+    from cityseam.union.cluster import cluster_footprints
+    from cityseam.union.runner import unite
+
+    base = os.path.join(ROOT, "samples", "capetown")
+    cfg = config.load(os.path.join(base, "capetown.toml"))
+    tol = pipeline.tolerances(cfg)
+    fs = pipeline.stage_footprints(cfg, tol)
+    wedges = [x for r in fs.records for x in r.reasons if reason_code(x) == R_WEDGE]
+    assert len(wedges) == 1 and "(519.461, 1081.043)" in wedges[0] and "2.0 deg" in wedges[0]
+    bs, urep = unite(cluster_footprints(fs.footprints, tol), "walk", tol, {"non_manifold": "separate"})
+    ext = pipeline.footprint_extent(fs)
+    ext = (ext[0] - 100, ext[1] - 100, ext[2] + 100, ext[3] + 100)
+    g = load_ground(cfg["terrain"], fs.frame, ext, tol)
+    box = np.array([[ext[0], ext[1]], [ext[2], ext[1]], [ext[2], ext[3]], [ext[0], ext[3]]])
+    S, rep = build_surface(bs, g, box, cfg["terrain"], cfg["footprints"], tol)
+    assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["inconsistent_edges"] == 0
+    assert rep["self_intersections"] == 0 and rep["degenerate"] == 0
+    qt = rep["qt"]
+    assert qt["mean"] >= 0.85 and qt["buildings"]["mean"] >= 0.80
+    assert qt["min"] >= 0.1 and qt["below_0_1"] == 0, rep.get("poor_triangles")
