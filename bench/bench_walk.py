@@ -15,6 +15,8 @@ one on a shared machine). Every module is imported, and every engine called once
 engine run through cityseam.union.runner.unite as the pipeline does (clustering, then batches of clusters
 in joint walks, with per-cluster results, notes and fallbacks).
 OCC on Boston takes minutes and many GiB: only with --occ-boston.
+Timing: every engine of a set gets the same number of runs (--repeat; default 7 on sets under
+1,000 parts, 1 on the large ones) and its best wall and CPU time count.
 Targets (issue 3): OCC / walk >= 20 and manifold3d / walk >= 1 on every set; Boston < 5 s, < 2 GiB;
 the table ends with a line per target (met / not met / peer failed).
 """
@@ -37,14 +39,20 @@ from cityseam.model import Footprint  # noqa: E402
 from cityseam.tolerances import Tolerances  # noqa: E402
 
 
+REPEAT = 1  # runs per engine and set; the best wall and CPU time count (set per data set in main)
+
+
 def measure(func, *args):
-    """(result, (wall s, CPU s of this process), peak RSS MiB during the call)."""
+    """(result, (wall s, CPU s of this process), peak RSS MiB during the calls): the best of REPEAT runs."""
     import time
 
     _reset_peak()
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = func(*args)
-    return out, (time.perf_counter() - t0, time.process_time() - c0), _peak_mib()
+    best = (float("inf"), float("inf"))
+    for _ in range(REPEAT):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = func(*args)
+        best = (min(best[0], time.perf_counter() - t0), min(best[1], time.process_time() - c0))
+    return out, best, _peak_mib()
 
 
 MEM_LIMIT_GIB = 8.0
@@ -172,6 +180,8 @@ def main(argv=None):
     ap.add_argument("--skip-occ", action="store_true")
     ap.add_argument("--skip-manifold", action="store_true")
     ap.add_argument("--runner", action="store_true", help="also time the per-cluster runner")
+    ap.add_argument("--repeat", type=int, default=0, help="runs per engine, best counts (default: 7 on sets "
+                    "under 1,000 parts, where one run of the walk is ~15 ms and noise-bound; else 1)")
     args = ap.parse_args(argv)
     tol = Tolerances()
     _warm_imports()
@@ -202,7 +212,9 @@ def main(argv=None):
         print(f"{label:<22} {n:>6}  {eng:<40} {t[0]:>9.3f} {t[1]:>9.3f} {m:>9.0f} {v:>22.3f} {r:>9.2f} {rc:>9.2f}",
               flush=True)
 
+    global REPEAT
     for label, fps in data:
+        REPEAT = args.repeat or (7 if len(fps) < 1000 else 1)  # the same for every engine of the set
         (wv, wn), tw, mw = measure(run_walk, fps, tol)
         ref_t[(label, False)] = tw
         rows.append((label, len(fps), "walk (3D, one joint walk)", tw, mw, wv, 1.0))
