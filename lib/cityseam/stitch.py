@@ -573,11 +573,11 @@ class _SizeField:
         if self.tree is None:
             h = np.full(len(p), self.hmax)
         else:
-            d, _ = self.tree.query(p)
+            d, _ = self.tree.query(p, workers=-1)
             h = np.minimum(self.hmax, self.near + self.grading * d)
         if self.short_tree is not None and len(p):
             k = min(8, len(self.short_len))
-            d, j = self.short_tree.query(p, k=k)
+            d, j = self.short_tree.query(p, k=k, workers=-1)
             d, j = d.reshape(len(p), k), j.reshape(len(p), k)
             h = np.minimum(h, np.min(self.short_len[j] + self.grading * d, axis=1))
         return h
@@ -877,7 +877,10 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
                 uv, tri = _earcut(uv_in, segs, dom)
                 stats["fallback_faces"] += 1
                 notes.append(f"face of patch {dom.patch}: Netgen failed ({failed[k]}); ear clipping used")
-            dom.result = (uv, tri, None, gids, segs, owner, uv_in)
+            # the CDT (and ear clipping) return the input points first, unchanged, and never split a
+            # boundary segment (tri2d raises if a point falls on one): no point to look up
+            exact = (r < n_cdt or k in failed) and len(uv) >= len(uv_in) and np.array_equal(uv[:len(uv_in)], uv_in)
+            dom.result = (uv, tri, exact, gids, segs, owner, uv_in)
 
 
 def _earcut(uv_in, segs, dom):
@@ -1157,7 +1160,10 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
     pending: dict[int, list[tuple[float, int, int]]] = {}  # curve -> [(t, domain, local point)]
     for d in todo:
         dom = domains[d]
-        uv, tri, _, gids, segs, owner, uv_in = dom.result
+        uv, tri, exact, gids, segs, owner, uv_in = dom.result
+        if exact:
+            dom.result = (uv, tri, np.concatenate([gids, np.full(len(uv) - len(gids), -1, dtype=np.int64)]))
+            continue
         gid = np.full(len(uv), -1, dtype=np.int64)
         if len(uv):
             scale = max(1.0, float(np.abs(uv_in).max()))
