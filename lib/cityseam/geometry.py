@@ -4,6 +4,8 @@ Shapes: points (n,2) or (n,3) float64; triangles (m,3) int64. Units: metres.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -22,21 +24,28 @@ def face_normal(points: np.ndarray) -> np.ndarray:
     """Newell normal (unit) of a planar 3D loop (n,3); its direction follows the loop's orientation."""
     p = np.asarray(points, float)
     q = np.roll(p, -1, axis=0)
-    n = np.array([
-        np.sum((p[:, 1] - q[:, 1]) * (p[:, 2] + q[:, 2])),
-        np.sum((p[:, 2] - q[:, 2]) * (p[:, 0] + q[:, 0])),
-        np.sum((p[:, 0] - q[:, 0]) * (p[:, 1] + q[:, 1])),
-    ])
-    length = np.linalg.norm(n)
+    # Newell's sums, sum_i (y_i - y_i+1)(z_i + z_i+1) ..., are the sums of the cross products p_i x p_i+1
+    # taken about the centroid (the same normal, better conditioned far from the origin)
+    c = p.mean(axis=0)
+    p, q = p - c, q - c
+    n = np.array([np.dot(p[:, 1], q[:, 2]) - np.dot(p[:, 2], q[:, 1]),
+                  np.dot(p[:, 2], q[:, 0]) - np.dot(p[:, 0], q[:, 2]),
+                  np.dot(p[:, 0], q[:, 1]) - np.dot(p[:, 1], q[:, 0])])
+    length = math.sqrt(float(n @ n))
     return n / length if length > 0 else n
 
 
 def _plane_basis(normal: np.ndarray):
-    """Two unit vectors (u, v) with u x v = normal."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(a, normal)
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
+    """Two unit vectors (u, v) with u x v = normal (unit)."""
+    nx, ny, nz = (float(x) for x in normal)
+    if abs(nx) < 0.9:  # u = (1, 0, 0) x n
+        ux, uy, uz = 0.0, -nz, ny
+    else:  # u = (0, 1, 0) x n
+        ux, uy, uz = nz, 0.0, -nx
+    L = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / L, uy / L, uz / L
+    u = np.array([ux, uy, uz])
+    v = np.array([ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux])
     return u, v
 
 

@@ -741,7 +741,15 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
         curves[k].t = tt[starts[k]:starts[k] + n[k] - 1]
     todo = [c for c in curves if len(c.t)]
     if todo:
-        pts = np.concatenate([_curve_xyz(c, X, c.t, ground) for c in todo])
+        # _curve_xyz of every curve at once: xy interpolated, z from the ground on ground curves
+        t = np.concatenate([c.t for c in todo])[:, None]
+        cnt = [len(c.t) for c in todo]
+        a = np.repeat([c.a for c in todo], cnt)
+        b = np.repeat([c.b for c in todo], cnt)
+        pts = X[a] * (1 - t) + X[b] * t
+        on = np.repeat([c.on_ground for c in todo], cnt)
+        if on.any():
+            pts[on, 2] = ground.sample(pts[on, :2])
         ids = P.add(pts)
         k = 0
         for c in todo:
@@ -1118,33 +1126,43 @@ def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
 def _needed_lift(per_poly, ground, z0, res, clear, tol: Tolerances) -> float:
     """Metres to raise a building so no wall's bottom (on the ground) reaches the wall's top and
     no floating downward face is closer than ``clear`` to the ground below it."""
-    lift = 0.0
+    samples, limit = [], []  # per face: ground points to sample, and the height they must stay below
+    step = max(res / 2, 0.5)
     for poly, V, is_bottom in per_poly:
         bottom_v = np.abs(V[:, 2]) <= tol.precision
         for face, bot in zip(poly.faces, is_bottom):
             if bot:
                 continue
-            idx = np.concatenate([np.asarray(l) for l in face])
+            idx = np.concatenate([np.asarray(l) for l in face]) if len(face) > 1 else np.asarray(face[0])
             on_g = bottom_v[idx]
             loop = np.asarray(face[0])
-            if on_g.any() and not on_g.all():
+            n_on = int(on_g.sum())
+            if 0 < n_on < len(idx):
                 top = V[idx[~on_g], 2].min()
-                samples = [V[idx[on_g], :2]]
-                for i in range(len(loop)):
-                    a_, b_ = loop[i], loop[(i + 1) % len(loop)]
-                    if bottom_v[a_] and bottom_v[b_]:
-                        L = float(np.linalg.norm(V[b_, :2] - V[a_, :2]))
-                        n = max(2, int(math.ceil(L / max(res / 2, 0.5))) + 1)
-                        s = np.linspace(0, 1, n)[:, None]
-                        samples.append(V[a_, :2] * (1 - s) + V[b_, :2] * s)
-                gmax = float(ground.sample(np.concatenate(samples)).max())
-                lift = max(lift, gmax - (z0 + top - clear))
-            elif not on_g.any():
+                pts = [V[idx[on_g], :2]]
+                a_, b_ = loop, np.roll(loop, -1)
+                ground_edge = bottom_v[a_] & bottom_v[b_]
+                for i in np.flatnonzero(ground_edge).tolist():
+                    pa, pb = V[a_[i], :2], V[b_[i], :2]
+                    L = math.hypot(*(pb - pa))
+                    n = max(2, int(math.ceil(L / step)) + 1)
+                    s = np.linspace(0, 1, n)[:, None]
+                    pts.append(pa * (1 - s) + pb * s)
+                pts = np.concatenate(pts)
+                samples.append(pts)
+                limit.append((len(pts), z0 + top - clear))
+            elif n_on == 0:
                 P3 = V[loop]
                 if face_normal(P3)[2] < -0.5:  # a floating face looking down
-                    g = float(ground.sample(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)])).max())
-                    lift = max(lift, g - (z0 + P3[:, 2].min() - clear))
-    return lift
+                    pts = np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)])
+                    samples.append(pts)
+                    limit.append((len(pts), z0 + P3[:, 2].min() - clear))
+    if not samples:
+        return 0.0
+    g = ground.sample(np.concatenate(samples))  # one call for the whole building
+    n = np.array([k for k, _ in limit])
+    gmax = np.maximum.reduceat(g, np.concatenate([[0], np.cumsum(n)[:-1]]))
+    return max(0.0, float(np.max(gmax - np.array([z for _, z in limit]))))
 
 
 def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict:
