@@ -33,7 +33,12 @@ How (the wavefront of propagation sites of the paper):
   exact arithmetic the first face met always does). Visited (facet, face) pairs are marked;
   ``max_steps`` bounds the sites.
   A polyhedron no walk reached is tested in the same way (an outside face starts a new walk; one
-  inside the others adds nothing); enclosed voids are never reached from outside.
+  inside the others adds nothing); enclosed voids are never reached from outside. Outside every
+  other polyhedron is not outside the union, though: a start face may bound an enclosed void (a
+  courtyard closed by other parts), and the walk from it goes round the void alone, a closed
+  surface of negative volume. Such a walk is taken back (its faces stay visited, its polyhedra
+  are not counted as reached) and the search for a start goes on; only walks enclosing a positive
+  volume are kept.
 * Post-processing: the faces around every edge are paired through the solid (smallest dihedral
   angle through the inside), so parts that meet only along an edge or at a vertex become
   separate shells (``non_manifold = "separate"``, each place noted); coplanar faces paired
@@ -801,19 +806,36 @@ class _Walker:
             if P in polys_reached:
                 continue
             fs = sorted(self.poly_facets[P], key=lambda h: (-self.N[h, 0], -self.N[h, 2], -self.N[h, 1], h))
-            start = None
+            done = False
             for h in fs:
                 arr = self.arrangement(h)
                 for fi, loops in enumerate(arr.faces):
-                    if (h, fi) not in visited and self.exterior(h, loops):
-                        start = (h, fi)
+                    if (h, fi) in visited or not self.exterior(h, loops):
+                        continue
+                    # outside every other polyhedron is not enough: the face may bound an enclosed
+                    # void (a courtyard closed by another part). The walk from it goes round the
+                    # void only (it never crosses the solid), a closed surface of negative volume:
+                    # taken back (its faces stay visited) and the polyhedron not counted as reached
+                    n0, reached = len(emitted), set()
+                    steps = self._walk_from((h, fi), visited, emitted, reached, steps, max_steps)
+                    if self._signed_volume(emitted[n0:]) > 0:
+                        polys_reached |= reached
+                        done = True
                         break
-                if start is not None:
+                    del emitted[n0:]
+                if done:
                     break
-            if start is None:
-                continue
-            steps = self._walk_from(start, visited, emitted, polys_reached, steps, max_steps)
         return emitted, steps
+
+    def _signed_volume(self, faces) -> float:
+        """Signed volume (m^3) enclosed by the walked faces [(facet, face)] (a closed surface)."""
+        X = self.pts.xyz
+        vol = 0.0
+        for h, fi in faces:
+            for cyc in self._arr[h].faces[fi]:
+                p = np.array([X[i] for i in cyc], np.float64)
+                vol += float(np.einsum("j,ij->", p[0], np.cross(p[1:-1], p[2:]))) / 6.0
+        return vol
 
     def _walk_from(self, start, visited, emitted, reached, steps, max_steps):
         stack = []
