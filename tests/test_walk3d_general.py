@@ -271,6 +271,50 @@ def test_courtyard_and_enclosed_void():
     assert len(res.polyhedra) == 1
 
 
+def test_capped_courtyard_start_on_the_void(Part):
+    """A diamond prism (|x| + |y| <= 2, 2 m high) with a 1 x 1 courtyard, capped by a lid and a
+    floor slab (1.5 x 1.5 x 1 each): the courtyard is an enclosed void. The diamond has the largest
+    vertex, and its only facet with normal +x is a courtyard wall, outside the other parts: the walk
+    used to start there, went round the void alone and counted every part as reached (volume 0).
+    By hand: diamond 8 m^2 - 1 = 7 m^2 x 2 = 14, lid and slab 2.25 each, the void filled 1 x 2:
+    20.5 m^3; area 4 walls 2 sqrt(2) x 2, diamond top and bottom 8 - 2.25 each, lid and slab
+    2.25 + 4 x 1.5 each: 16 sqrt(2) + 28 m^2; 16 faces (4 + 2 + 5 + 5)."""
+    ring = prism(Footprint("r", "b", np.array([[2, 0], [0, 2], [-2, 0], [0, -2]], float),
+                           [np.array([[-0.5, -0.5], [-0.5, 0.5], [0.5, 0.5], [0.5, -0.5]], float)], 0.0, 2.0))
+    polys = [ring, box((-0.75, -0.75, 2), (0.75, 0.75, 3)), box((-0.75, -0.75, -1), (0.75, 0.75, 0))]
+    res = unite_polyhedra_detail(polys, TOL)
+    check(res)
+    oracles(res, polys, Part)
+    assert res.volume == pytest.approx(20.5, rel=1e-12)
+    assert res.area == pytest.approx(16 * np.sqrt(2) + 28, rel=1e-12)
+    assert len(res.polyhedra) == 1 and len(res.polyhedra[0].faces) == 16 and not res.places
+
+
+def test_void_touching_the_outside_along_a_line(Part):
+    """A 3 x 3 x 2 ring around a 1 x 1 courtyard on a 3 x 3 x 1 base; a wedge along x (section
+    (y, z) = (1, 1), (2.5, 1), (2.5, 3), x 0.5 to 2.5) covers the courtyard at z = 1, its edge
+    y = z = 1 lying on the courtyard wall y = 1: below it an enclosed void, which touches the
+    outside along that line. A box hangs from the wedge into the void, outside the others only
+    there: the walk from the outside never meets it, and a second walk from it used to go round
+    the void, joined to the outer shell at the line (one non-manifold edge, the void's volume
+    0.875 m^3 subtracted).
+    By hand: base 9 + ring 16 + wedge 1.5 x 2 - wedge in the ring (1.125 x 2 - 0.625) + void 1 =
+    27.375 m^3 (the box adds nothing). Area: base 9 + 12, ring sides 24, ring top 8 - 1.25,
+    courtyard walls 1 + 2 x 0.375, wedge slope 3.75, its side y = 2.5 above the ring 2, its ends
+    above the ring 2 x 0.375: 60 m^2; 13 faces (base sides merged with the ring's)."""
+    ring = prism(Footprint("r", "b", np.array([[0, 0], [3, 0], [3, 3], [0, 3]], float),
+                           [np.array([[1, 1], [1, 2], [2, 2], [2, 1]], float)], 0.0, 2.0))
+    wedge = hull([[x, y, z] for x in (0.5, 2.5) for y, z in ((1, 1), (2.5, 1), (2.5, 3))])
+    polys = [box((0, 0, -1), (3, 3, 0)), ring, wedge, box((1.25, 1.25, 0.5), (1.75, 1.75, 1.25))]
+    res = unite_polyhedra_detail(polys, TOL)
+    check(res)
+    oracles(res, polys, Part)
+    assert res.volume == pytest.approx(27.375, rel=1e-12)
+    assert res.area == pytest.approx(60.0, rel=1e-12)
+    assert len(res.polyhedra) == 1 and len(res.polyhedra[0].faces) == 13 and not res.places
+    assert res.shell_labels == [[0, 1, 2]]
+
+
 def test_open_or_bad_input_fails():
     a = box((0, 0, 0), (1, 1, 1))
     open_box = Polyhedron(a.vertices, a.faces[:-1])
@@ -421,10 +465,10 @@ def _star(vertices) -> Polyhedron:
     return Polyhedron(np.asarray(vertices, float), [[np.asarray(lp, np.int64) for lp in f] for f in _STAR_FACES])
 
 
-# Two unions of crossing tilted prisms with courtyards that the general walk gets wrong (found by
-# hypothesis in the CI run of 2026-12-17; kept here until fixed). The prism walk (walk3d), which every
-# footprint input uses, is not affected: these are sloped, non-convex faces with holes.
-KNOWN_BAD = {
+# Two unions of crossing tilted prisms with courtyards that the general walk got wrong (found by
+# hypothesis in the CI run of 2026-12-17). In both, the other parts close (part of) a courtyard into
+# an enclosed void; see test_crossing_courtyard_prisms.
+CROSSING_COURTYARDS = {
     "inside-out shell": [
         _star([[0.75, 0.48, 0.14], [0.3, 0.214, 1.052], [-0.6, 0.354, 0.572], [-0.8, 0.648, -0.436],
                [0.225, 0.683, -0.556], [-0.25, 0.55, -0.1], [-0.25, 0.41, 0.38], [0.25, 0.41, 0.38],
@@ -451,10 +495,23 @@ KNOWN_BAD = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="known general-walk bug on crossing tilted courtyard prisms (issue 3)")
-@pytest.mark.parametrize("case", sorted(KNOWN_BAD))
-def test_known_bad_crossing_courtyard_prisms(case, Part):
-    polys = KNOWN_BAD[case]
+@pytest.mark.parametrize("case", sorted(CROSSING_COURTYARDS))
+def test_crossing_courtyard_prisms(case, Part):
+    """Both cases have an enclosed void (manifold3d: 0.123 and 0.139 m^3) and caught one bug: the walk
+    started from any face outside every other polyhedron, and such a face may bound the void.
+
+    "inside-out shell": the first start (a courtyard wall of the prism with the largest vertex,
+    normal +x) lay on the void; that walk went round the void alone (volume -0.123, dropped) and
+    counted both prisms as reached, so the outer boundary was never walked: volume 0.
+    "open triangulation": the outer walk missed the box (outside the stars only where it bounds
+    the void), so a second walk from the box went round the void; the void touches the outer
+    boundary along two lines (a star's courtyard edge on the other star's courtyard wall), where
+    the pairing through the solid joined both into one shell, merged the wall's pieces across the
+    line and left the edge to the other star's faces too (4 triangles on it; volume short by the void).
+    Fixed in _Walker.walk: a walk enclosing no positive volume is taken back (see the hand cases
+    test_capped_courtyard_start_on_the_void and test_void_touching_the_outside_along_a_line).
+    """
+    polys = CROSSING_COURTYARDS[case]
     for p in polys:  # valid inputs: closed, outward
         assert polyhedron_volume(p) > 0
     _property(polys, Part, occ=False)
@@ -516,10 +573,8 @@ def test_random_tilted_non_convex_prisms_with_courtyards(Part, polys):
 
 @pytest.mark.slow
 @SLOW
-@given(st.lists(st.one_of(rotated_box(), random_hull(), upright_box()), min_size=1, max_size=8))
+@given(st.lists(st.one_of(rotated_box(), random_hull(), upright_box(), tilted_star_prism()), min_size=1, max_size=8))
 def test_random_convex_polyhedra_many(Part, polys):
-    # (tilted_star_prism is left out here until the KNOWN_BAD cases pass: random courtyard crossings
-    # find them; the derandomized FAST test above keeps its 150 examples)
     _property(polys, Part, occ=False)
 
 
