@@ -42,7 +42,7 @@ How (the wavefront of propagation sites of the paper):
 * Post-processing: the faces around every edge are paired through the solid (smallest dihedral
   angle through the inside), so parts that meet only along an edge or at a vertex become
   separate shells (``non_manifold = "separate"``, each place noted); coplanar faces paired
-  across an edge are merged; vertices where the surface goes straight on are removed; each
+  across an edge are merged; vertices where the surface goes straight on (within eps) are removed; each
   shell gets its own vertices (one per fan of faces around a point). Faces of two facets with
   the same point cycles (slivers where nearly coplanar facets cross within eps) count once, or
   not at all where they lie back to back (noted). The shells are
@@ -1214,7 +1214,15 @@ def _dedupe(W: _Walker, emitted):
 
 
 def _drop_straight(faces, X, eps):
-    """Remove points with exactly two neighbours in line with them (the surface goes straight on)."""
+    """Remove points with exactly two neighbours in line with them (the surface goes straight on).
+
+    In line within eps (the distance from the line through the neighbours), as points on a segment
+    are cut into it within eps: where nearly coplanar facets (merged as coplanar) meet a third, the
+    edge between them bends by less than eps at the point where their common edge crosses it, and
+    the two faces on either side would each get a sliver triangle on the same three points (the
+    chord of the bend in four triangles). A point is kept where it would leave a loop with fewer
+    than three points.
+    """
     nb: dict = {}
     for face in faces:
         for lp in face:
@@ -1230,20 +1238,22 @@ def _drop_straight(faces, X, eps):
         p, q = sorted(s)
         u, w = X[v] - X[p], X[q] - X[v]
         L = float(np.linalg.norm(X[q] - X[p]))
-        if float(u @ w) > 0 and float(np.linalg.norm(_cross(u, w))) <= eps * L * 1e-3:
+        # |u x w| = distance of v from the line pq x L
+        if float(u @ w) > 0 and float(np.linalg.norm(_cross(u, w))) <= eps * L:
             drop.add(v)
+    changed = bool(drop)
+    while changed:
+        changed = False
+        for face in faces:
+            for lp in face:
+                if sum(1 for i in lp if i not in drop) < 3:
+                    keep = drop.intersection(lp)
+                    if keep:
+                        drop -= keep
+                        changed = True
     if not drop:
         return faces
-    out = []
-    for face in faces:
-        nf = []
-        for lp in face:
-            q = [i for i in lp if i not in drop]
-            if len(q) < 3:
-                raise UnionFailed("a face collapsed while removing straight vertices (internal error)")
-            nf.append(q)
-        out.append(nf)
-    return out
+    return [[[i for i in lp if i not in drop] for lp in face] for face in faces]
 
 
 # ---- bridges -----------------------------------------------------------------------------------
