@@ -33,11 +33,16 @@ How (the wavefront of propagation sites of the paper):
   exact arithmetic the first face met always does). Visited (facet, face) pairs are marked;
   ``max_steps`` bounds the sites.
   A polyhedron no walk reached is tested in the same way (an outside face starts a new walk; one
-  inside the others adds nothing); enclosed voids are never reached from outside.
+  inside the others adds nothing); enclosed voids are never reached from outside. Outside every
+  other polyhedron is not outside the union, though: a start face may bound an enclosed void (a
+  courtyard closed by other parts), and the walk from it goes round the void alone, a closed
+  surface of negative volume. Such a walk is taken back (its faces stay visited, its polyhedra
+  are not counted as reached) and the search for a start goes on; only walks enclosing a positive
+  volume are kept.
 * Post-processing: the faces around every edge are paired through the solid (smallest dihedral
   angle through the inside), so parts that meet only along an edge or at a vertex become
   separate shells (``non_manifold = "separate"``, each place noted); coplanar faces paired
-  across an edge are merged; vertices where the surface goes straight on are removed; each
+  across an edge are merged; vertices where the surface goes straight on (within eps) are removed; each
   shell gets its own vertices (one per fan of faces around a point). Faces of two facets with
   the same point cycles (slivers where nearly coplanar facets cross within eps) count once, or
   not at all where they lie back to back (noted). The shells are
@@ -801,19 +806,36 @@ class _Walker:
             if P in polys_reached:
                 continue
             fs = sorted(self.poly_facets[P], key=lambda h: (-self.N[h, 0], -self.N[h, 2], -self.N[h, 1], h))
-            start = None
+            done = False
             for h in fs:
                 arr = self.arrangement(h)
                 for fi, loops in enumerate(arr.faces):
-                    if (h, fi) not in visited and self.exterior(h, loops):
-                        start = (h, fi)
+                    if (h, fi) in visited or not self.exterior(h, loops):
+                        continue
+                    # outside every other polyhedron is not enough: the face may bound an enclosed
+                    # void (a courtyard closed by another part). The walk from it goes round the
+                    # void only (it never crosses the solid), a closed surface of negative volume:
+                    # taken back (its faces stay visited) and the polyhedron not counted as reached
+                    n0, reached = len(emitted), set()
+                    steps = self._walk_from((h, fi), visited, emitted, reached, steps, max_steps)
+                    if self._signed_volume(emitted[n0:]) > 0:
+                        polys_reached |= reached
+                        done = True
                         break
-                if start is not None:
+                    del emitted[n0:]
+                if done:
                     break
-            if start is None:
-                continue
-            steps = self._walk_from(start, visited, emitted, polys_reached, steps, max_steps)
         return emitted, steps
+
+    def _signed_volume(self, faces) -> float:
+        """Signed volume (m^3) enclosed by the walked faces [(facet, face)] (a closed surface)."""
+        X = self.pts.xyz
+        vol = 0.0
+        for h, fi in faces:
+            for cyc in self._arr[h].faces[fi]:
+                p = np.array([X[i] for i in cyc], np.float64)
+                vol += float(np.einsum("j,ij->", p[0], np.cross(p[1:-1], p[2:]))) / 6.0
+        return vol
 
     def _walk_from(self, start, visited, emitted, reached, steps, max_steps):
         stack = []
@@ -1192,7 +1214,15 @@ def _dedupe(W: _Walker, emitted):
 
 
 def _drop_straight(faces, X, eps):
-    """Remove points with exactly two neighbours in line with them (the surface goes straight on)."""
+    """Remove points with exactly two neighbours in line with them (the surface goes straight on).
+
+    In line within eps (the distance from the line through the neighbours), as points on a segment
+    are cut into it within eps: where nearly coplanar facets (merged as coplanar) meet a third, the
+    edge between them bends by less than eps at the point where their common edge crosses it, and
+    the two faces on either side would each get a sliver triangle on the same three points (the
+    chord of the bend in four triangles). A point is kept where it would leave a loop with fewer
+    than three points.
+    """
     nb: dict = {}
     for face in faces:
         for lp in face:
@@ -1208,20 +1238,22 @@ def _drop_straight(faces, X, eps):
         p, q = sorted(s)
         u, w = X[v] - X[p], X[q] - X[v]
         L = float(np.linalg.norm(X[q] - X[p]))
-        if float(u @ w) > 0 and float(np.linalg.norm(_cross(u, w))) <= eps * L * 1e-3:
+        # |u x w| = distance of v from the line pq x L
+        if float(u @ w) > 0 and float(np.linalg.norm(_cross(u, w))) <= eps * L:
             drop.add(v)
+    changed = bool(drop)
+    while changed:
+        changed = False
+        for face in faces:
+            for lp in face:
+                if sum(1 for i in lp if i not in drop) < 3:
+                    keep = drop.intersection(lp)
+                    if keep:
+                        drop -= keep
+                        changed = True
     if not drop:
         return faces
-    out = []
-    for face in faces:
-        nf = []
-        for lp in face:
-            q = [i for i in lp if i not in drop]
-            if len(q) < 3:
-                raise UnionFailed("a face collapsed while removing straight vertices (internal error)")
-            nf.append(q)
-        out.append(nf)
-    return out
+    return [[[i for i in lp if i not in drop] for lp in face] for face in faces]
 
 
 # ---- bridges -----------------------------------------------------------------------------------
