@@ -110,9 +110,12 @@ def check(res, solid=True):
         if solid:
             s = walk_solid(p)
             assert s.isValid() and s.Volume > 0
-    # equal up to the faces' planarity (points merged within eps = precision / 1000 may bend a face)
+    # equal up to the faces' planarity: facets within eps (precision / 1000) merge as coplanar, so a
+    # merged face is bent by up to eps and its polygon (fan) volume and its triangles' volume may
+    # differ by up to eps x its area (hypothesis: two cubes and a rotated box whose merged sides are
+    # 65 nm out of plane gave 1.66502881 against 1.66502885 m^3, more than rel 1e-8)
     assert res.volume == pytest.approx(sum(signed_volume(p.vertices, p.triangles()) for p in res.polyhedra),
-                                       rel=1e-8)
+                                       rel=1e-8, abs=1e-3 * TOL.precision * res.area)
 
 
 def oracles(res, polys, Part):
