@@ -35,7 +35,10 @@ Shewchuk's Triangle is not used: its licence forbids commercial use without the 
 Sizes: the size field grades from near_edge at the seams, down to short edges and down to the width
 of narrow gaps between seams that share no vertex (so a 0.5 m strip between two buildings is meshed
 at ~0.5 m instead of with slivers); gaps narrower than max(min_edge, 0.02 near_edge) are treated
-as touching (the smaller building is left out and the place is reported).
+as touching (the smaller building is left out and the place is reported). A wedge of terrain with a
+sharp angle where two buildings touch at a point has no good triangulation at its tip (an angle of
+2 deg caps Qt at 0.07): the footprint stage fills such tips ([footprints] fill_wedge_angle,
+:mod:`cityseam.wedges`), so they do not reach this stage.
 
 Shapes: xy (n,2), points (n,3) float64 in the local frame (m); faces (m,3) int64.
 """
