@@ -16,7 +16,7 @@ engine run through cityseam.union.runner.unite as the pipeline does (clustering,
 in joint walks, with per-cluster results, notes and fallbacks).
 OCC on Boston takes minutes and many GiB: only with --occ-boston.
 Timing: every engine of a set gets the same number of runs (--repeat; default 7 on sets under
-1,000 parts, 1 on the large ones) and its best wall and CPU time count.
+1,000 parts, 3 under 15,000, 1 on Boston) and its best wall and CPU time count.
 Targets (issue 3): OCC / walk >= 20 and manifold3d / walk >= 1 on every set; Boston < 5 s, < 2 GiB;
 the table ends with a line per target (met / not met / peer failed).
 """
@@ -181,7 +181,8 @@ def main(argv=None):
     ap.add_argument("--skip-manifold", action="store_true")
     ap.add_argument("--runner", action="store_true", help="also time the per-cluster runner")
     ap.add_argument("--repeat", type=int, default=0, help="runs per engine, best counts (default: 7 on sets "
-                    "under 1,000 parts, where one run of the walk is ~15 ms and noise-bound; else 1)")
+                    "under 1,000 parts, where one run of the walk is ~15 ms and noise-bound; 3 under 15,000, "
+                    "where the first run pays for fresh memory (OKC 8x8: 1.0 s, then 0.69 s); else 1)")
     args = ap.parse_args(argv)
     tol = Tolerances()
     _warm_imports()
@@ -214,7 +215,7 @@ def main(argv=None):
 
     global REPEAT
     for label, fps in data:
-        REPEAT = args.repeat or (7 if len(fps) < 1000 else 1)  # the same for every engine of the set
+        REPEAT = args.repeat or (7 if len(fps) < 1000 else 3 if len(fps) < 15000 else 1)  # same for every engine
         (wv, wn), tw, mw = measure(run_walk, fps, tol)
         ref_t[(label, False)] = tw
         rows.append((label, len(fps), "walk (3D, one joint walk)", tw, mw, wv, 1.0))

@@ -243,6 +243,30 @@ def grid_prisms(footprints: list[Footprint], tol: Tolerances) -> list[GridPrism]
 def unite_prisms(prisms: list[GridPrism], tol: Tolerances, non_manifold: str = "separate",
                  check: bool = True) -> PrismUnion:
     """Boundary of the union of grid prisms (see the module docstring). Raises WalkError."""
+    with _no_gc():
+        return _unite_prisms(prisms, tol, non_manifold, check)
+
+
+class _no_gc:
+    """Python's cyclic garbage collector paused: the walk makes thousands of lists and arrays and no
+    reference cycles, and each collection it triggers scans every live object of the caller too
+    (a pipeline holds all footprints: measured 6 % of the OKC 8x8 walk, more in a full process)."""
+
+    def __enter__(self):
+        import gc
+
+        self.was = gc.isenabled()
+        gc.disable()
+
+    def __exit__(self, *exc):
+        import gc
+
+        if self.was:
+            gc.enable()
+        return False
+
+
+def _unite_prisms(prisms, tol, non_manifold, check):
     res = _unite(prisms, tol, check)
     if non_manifold == "bridge" and res.nonmanifold:
         bridges = _bridges(res.nonmanifold, tol.precision)
