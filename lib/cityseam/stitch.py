@@ -532,14 +532,16 @@ class _SizeField:
         from scipy.spatial import cKDTree
 
         self.near, self.hmax, self.grading = near, hmax, grading
-        pts = []
-        for ci in set(seam_curves):
-            c = curves[ci]
-            A, B = X[c.a], X[c.b]
-            n = max(2, int(math.ceil(np.linalg.norm(B - A) / (near / 2))) + 1)
-            s = np.linspace(0, 1, n)[:, None]
-            pts.append(A * (1 - s) + B * s)
-        self.tree = cKDTree(np.concatenate(pts)) if pts else None
+        seam = sorted(set(seam_curves))
+        if seam:  # points every near/2 along every seam curve, ends included
+            A = X[[curves[c].a for c in seam]]
+            B = X[[curves[c].b for c in seam]]
+            n = np.maximum(2, np.ceil(np.linalg.norm(B - A, axis=1) / (near / 2)).astype(np.int64) + 1)
+            k = np.repeat(np.arange(len(seam)), n)
+            s = ((np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n - 1, n))[:, None]
+            self.tree = cKDTree(A[k] * (1 - s) + B[k] * s)
+        else:
+            self.tree = None
         if curves:
             A = X[[c.a for c in curves]]
             B = X[[c.b for c in curves]]
