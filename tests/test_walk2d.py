@@ -126,3 +126,29 @@ def test_split_pinched():
 def test_grid_overflow_is_an_error():
     with pytest.raises(WalkError):
         to_grid(np.array([[1e13, 0.0]]), TOL)
+
+
+def test_components_label_like_scipy():
+    """walk2d.components gives scipy's labels (components numbered by their smallest node) on random
+    graphs, chains (the most rounds), self-loops, isolated nodes and no edges."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from cityseam.union.walk2d import components
+
+    rng = np.random.default_rng(3)
+    cases = [(1, [], []), (4, [], []), (3, [1], [1]), (5, [4, 3], [0, 4])]
+    for trial in range(200):
+        n = int(rng.integers(1, 300))
+        if trial % 3 == 0:
+            perm = rng.permutation(n)
+            cases.append((n, perm[:-1], perm[1:]))
+        else:
+            m = int(rng.integers(0, 2 * n))
+            cases.append((n, rng.integers(0, n, m), rng.integers(0, n, m)))
+    for n, u, v in cases:
+        u, v = np.asarray(u, np.int64), np.asarray(v, np.int64)
+        k1, l1 = connected_components(coo_matrix((np.ones(len(u)), (u, v)), shape=(n, n)), directed=False)
+        k2, l2 = components(n, u, v)
+        assert k1 == k2 and np.array_equal(l1, l2)
+    assert components(5, [4, 3], [0, 4])[1].tolist() == [0, 1, 2, 0, 0]

@@ -41,14 +41,12 @@ from dataclasses import dataclass, field
 from math import gcd
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ..geometry import is_consistently_oriented, is_watertight, signed_volume, triangulate_faces
 from ..model import Footprint, Polyhedron
 from ..tolerances import Tolerances
 from .walk2d import (Segments, WalkError, _contains_doubled, _expand, boundary_loops_flat, build_arrangement,
-                     from_grid, loop_area2, perm_cycles, split_pinched, to_grid, unique_rows)
+                     components, from_grid, loop_area2, perm_cycles, split_pinched, to_grid, unique_rows)
 
 __all__ = ["PrismUnion", "unite_prisms", "GridPrism", "WalkPolyhedron", "triangulate_checked"]
 
@@ -632,7 +630,11 @@ def _shells_measures(shells) -> tuple[bool, np.ndarray, np.ndarray]:
     k = a * n + b
     uk, cnt = np.unique(k, return_counts=True)
     closed = bool(np.all(cnt == 1)) and bool(np.all(np.isin(b * n + a, uk)))
-    cr = np.cross(V[a], V[b])
+    Va, Vb = V[a], V[b]  # the cross products Va x Vb by columns (np.cross costs more in checks than in maths)
+    cr = np.empty_like(Va)
+    cr[:, 0] = Va[:, 1] * Vb[:, 2] - Va[:, 2] * Vb[:, 1]
+    cr[:, 1] = Va[:, 2] * Vb[:, 0] - Va[:, 0] * Vb[:, 2]
+    cr[:, 2] = Va[:, 0] * Vb[:, 1] - Va[:, 1] * Vb[:, 0]
     p0 = V[a[starts]][lid]
     loop_face = np.asarray(loop_face, np.int64)
     face_sh = np.asarray(face_sh, np.int64)
@@ -1206,9 +1208,7 @@ def _shells(fv: np.ndarray, loop_len: np.ndarray, loop_face: np.ndarray, nf: int
         for p, q in _pair_around_edge(uses, d, normals_of):
             partner[p], partner[q] = q, p
         places.append(("edge", V[ua].tolist(), V[ub].tolist()))
-    _, shell_of = connected_components(coo_matrix((np.ones(nco), (face_of, face_of[partner])), shape=(nf, nf)),
-                                       directed=False)
-    shell_of = shell_of.astype(np.int64)
+    _, shell_of = components(nf, face_of, face_of[partner])
     # corners: the start of use u is the end of its partner
     # (corner k and the corner after its partner's are one point: the corners around a vertex are
     # the cycles of that permutation)
@@ -1218,9 +1218,7 @@ def _shells(fv: np.ndarray, loop_len: np.ndarray, loop_face: np.ndarray, nf: int
     else:
         rows = np.concatenate([np.arange(nco), nxt_corner])
         cols = np.concatenate([nxt_corner[partner], partner])
-        n_cc, corner_comp = connected_components(coo_matrix((np.ones(2 * nco), (rows, cols)), shape=(nco, nco)),
-                                                 directed=False)
-        corner_comp = corner_comp.astype(np.int64)
+        n_cc, corner_comp = components(nco, rows, cols)
     # non-manifold vertices: one point, several corner groups in one shell or across shells
     comp_vertex = np.empty(n_cc, np.int64)
     comp_vertex[corner_comp] = vid  # the corners of a group are one point
@@ -1312,7 +1310,11 @@ def _measures_flat(Vm: np.ndarray, sh: _Shells, skip: np.ndarray):
     n = len(V)
     ks = np.sort(a * n + b)
     closed = not bool(np.any(ks[1:] == ks[:-1])) and bool(np.all(_member(b * n + a, ks)))
-    cr = np.cross(V[a], V[b])
+    Va, Vb = V[a], V[b]  # the cross products Va x Vb by columns (np.cross costs more in checks than in maths)
+    cr = np.empty_like(Va)
+    cr[:, 0] = Va[:, 1] * Vb[:, 2] - Va[:, 2] * Vb[:, 1]
+    cr[:, 1] = Va[:, 2] * Vb[:, 0] - Va[:, 0] * Vb[:, 2]
+    cr[:, 2] = Va[:, 0] * Vb[:, 1] - Va[:, 1] * Vb[:, 0]
     p0 = V[a[starts]][lid]
     # bincount adds in index order, as np.add.at does: the same floating-point sums, faster
     vols += np.bincount(face_sh[loop_face[lid]], np.einsum("ij,ij->i", p0, cr) / 6.0, minlength=n_sh)
