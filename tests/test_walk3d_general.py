@@ -560,9 +560,8 @@ def test_edge_bent_within_eps_where_nearly_coplanar_facets_meet_a_third():
     the point where the side's diagonal crosses z = 0. The point had two neighbours but was kept
     (straight only within 1e-9 m), and both faces got a sliver triangle on the same three points:
     the chord of the bend in four triangles. Points in line within eps are dropped now.
-    (check() is not used: it compares the polygon volume, a fan from each loop's first point,
-    with the triangles' at rel 1e-8, and the merged side, 5e-7 m out of plane, triangulates
-    1.5e-7 m^3 away from its fan; the volume agrees with manifold3d within eps x area.)"""
+    (The merged side, 5e-7 m out of plane, triangulates 1.5e-7 m^3 away from its polygon fan, within
+    check()'s eps x area; the volume agrees with manifold3d within eps x area.)"""
     R = np.array([[1.923, 1.108, 0.782], [1.934, 1.482, 0.772], [0.024, 1.161, 0.727], [0.035, 1.536, 0.717],
                   [1.965, 1.064, -0.717], [1.976, 1.439, -0.727], [0.066, 1.118, -0.772], [0.077, 1.492, -0.782]])
     F = [[7, 5, 4], [0, 2, 4], [6, 4, 2], [6, 7, 4], [1, 4, 5], [1, 0, 4], [3, 2, 0], [3, 0, 1], [3, 6, 2],
@@ -572,14 +571,8 @@ def test_edge_bent_within_eps_where_nearly_coplanar_facets_meet_a_third():
     polys = [Polyhedron(R, [[np.array(f, np.int64)] for f in F]), tet, box((0, 1, 0), (1, 1.5, 0.5))]
     res = unite_polyhedra_detail(polys, TOL)
     (p,) = res.polyhedra
-    d = {}
-    for face in p.faces:
-        for lp in face:
-            for a, b in zip(lp, np.roll(lp, -1)):
-                d[(int(a), int(b))] = d.get((int(a), int(b)), 0) + 1
-    assert all(c == 1 for c in d.values()) and all((b, a) in d for a, b in d)
+    check(res, solid=False)
     t = p.triangles()
-    assert is_watertight(t) and is_consistently_oriented(t)
     # the bent point is gone
     assert np.linalg.norm(p.vertices - [0.8844202588949953, 1.1155797411050046, 0.0], axis=1).min() > 1e-3
     from cityseam.geometry import triangle_areas
