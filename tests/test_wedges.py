@@ -143,7 +143,8 @@ def test_the_filled_pair_gives_a_surface_without_poor_triangles():
 @pytest.mark.slow
 def test_capetown_whole_site_meets_the_quality_targets():
     """Cape Town Salt River (1,377 OSM buildings, real 25 m DEM): the 2.0 deg wedge between two row
-    houses at (519.461, 1081.043) is filled, and the surface meets issue 4's Qt targets."""
+    houses at (519.461, 1081.043) is filled, the two buildings 1.4 mm apart are snapped together, and
+    the surface holds every building and meets issue 4's Qt targets."""
     from cityseam import pipeline
     from cityseam.stitch import build_surface
     from cityseam.terrain import load_ground
@@ -167,3 +168,7 @@ def test_capetown_whole_site_meets_the_quality_targets():
     qt = rep["qt"]
     assert qt["mean"] >= 0.85 and qt["buildings"]["mean"] >= 0.80
     assert qt["min"] >= 0.1 and qt["below_0_1"] == 0, rep.get("poor_triangles")
+    # and every building is in it: the pair 1.4 mm apart (c00040 was left out before) is snapped
+    assert rep["excluded"] == [] and len(bs) == 723 - 1
+    snapped = [r.fid for r in fs.records if any(reason_code(x) == "snapped to a neighbour" for x in r.reasons)]
+    assert sorted(snapped) == ["1027296481", "739905537"]

@@ -51,7 +51,10 @@ Rules, in the order they are applied:
    rejected``.)
 10. Exact duplicates (same snapped geometry, same base and top): the later one is rejected
     (``duplicate of <id>``).
-11. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
+11. Hairline gaps (``snap_gap``, default 0.05 m; 0 turns it off): a vertex of a ground-standing
+    part closer than that to another one it does not touch is moved onto it, a few grid steps in
+    (repaired: ``snapped to a neighbour``, with the gap and the place); see :mod:`cityseam.gaps`.
+12. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
     parts touch at a point, or a slot cuts into one, and leave a wedge of terrain sharper than that
     angle, its tip is filled up to where it is ``fill_wedge_width`` wide with a new triangular part
     of the lower neighbour's feature (repaired: ``terrain wedge filled``, with the place); see
@@ -71,6 +74,7 @@ import numpy as np
 from .model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
 from .read import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
 from .tolerances import Tolerances
+from .gaps import R_SNAP, close_hairline_gaps
 from .wedges import R_WEDGE, fill_terrain_wedges
 
 # ---------------------------------------------------------------------------------------------
@@ -135,6 +139,8 @@ REASONS: dict[str, str] = {
     R_DEFAULT_HEIGHT: "no height attribute: default_height was used",
     R_PARTS: "an OSM building outline whose building:part features are extruded instead",
     R_PARTS_REJECTED: "an OSM building outline extruded itself because all of its parts were rejected",
+    R_SNAP: "vertices within snap_gap of another ground-standing part it did not touch were moved onto it "
+            "(a hairline gap closed)",
     R_WEDGE: "a terrain wedge sharper than fill_wedge_angle at a contact with another part (or in a slot) "
              "was filled at its tip with a new triangular part of this feature",
     X_NULL: "the feature has no geometry",
@@ -878,9 +884,13 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
     for (w, k, _), (shell, holes) in zip(taken, rings):
         footprints.append(Footprint(fid=w.rec.fid, building_id=w.building_id, shell=shell, holes=holes,
                                     base=float(w.base), top=float(w.top), part=k))
+    records = {w.rec.fid: w.rec for w in works}
+    snap = float(cfg_fp.get("snap_gap", 0.05) or 0.0)
+    if snap > 0:
+        footprints = close_hairline_gaps(footprints, records, snap, tol)
     angle = float(cfg_fp.get("fill_wedge_angle", 10.0) or 0.0)
     if angle > 0:
-        footprints = fill_terrain_wedges(footprints, {w.rec.fid: w.rec for w in works}, angle,
+        footprints = fill_terrain_wedges(footprints, records, angle,
                                          float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
     progress("validating footprints", 1.0)
     return FootprintSet(frame=rr.frame, footprints=footprints, records=[w.rec for w in works], source=rr.source,

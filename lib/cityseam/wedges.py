@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from .geometry import ring_area
 from .model import Footprint
 from .tolerances import Tolerances
 
@@ -163,7 +164,7 @@ def fill_terrain_wedges(footprints: list[Footprint], records: dict, angle_deg: f
             p1 = tol.snap(vert + L * d1 + delta * n1)
             p2 = tol.snap(vert + L * d2 + delta * n2)
             tri = shapely.Polygon([vert, p1, p2])
-            if not tri.is_valid or tri.area <= tol.min_area:
+            if not tri.is_valid or tri.area <= tol.min_area or ring_area(np.array([vert, p1, p2])) <= 0:
                 continue
             near_polys = area_tree.query(tri)
             cover = shapely.unary_union([polys[k] for k in near_polys.tolist()])

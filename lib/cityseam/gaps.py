@@ -1,0 +1,141 @@
+"""Hairline gaps: ground-standing footprints closer than a snap distance are snapped together.
+
+Two buildings a millimetre apart (two OSM outlines drawn side by side, Cape Town: 1.4 mm) leave a
+strip of terrain no mesher can fill with good triangles and no CFD mesh can resolve; the stitch
+would have to leave them out. So every vertex of a ground-standing footprint that lies within
+``snap`` (m) of another ground-standing footprint, outside it, is moved onto that
+footprint's boundary and a few grid steps beyond (into it), so the two overlap and the union walk
+joins them. The closest approach of two disjoint polygons is always at a vertex of one of them, so
+moving such vertices closes every gap narrower than ``snap``. Of a pair, the lower footprint's
+vertices move (its corners then end under the taller one's roof, adding no roof step), or the
+other's where only those are close; a second round moves the other's where a gap is still left. A move that would make
+the polygon invalid, or change its area by more than the gap's sliver, is not made. Each moved
+footprint's record says ``snapped to a neighbour`` with the feature, the gap and the place.
+
+Units: metres, local frame.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import ring_area
+from .model import Footprint
+from .tolerances import Tolerances
+
+R_SNAP = "snapped to a neighbour"
+
+
+def close_hairline_gaps(footprints: list[Footprint], records: dict, snap: float,
+                        tol: Tolerances) -> list[Footprint]:
+    """Footprints with gaps narrower than ``snap`` closed (see the module doc).
+
+    records: {fid: FeatureRecord}; each moved footprint's feature gets a repair reason.
+    Returns a new list (the footprints that moved are new objects; the others are the same).
+    """
+    import shapely
+
+    out = list(footprints)
+    if snap <= 0 or len(out) < 2:
+        return out
+    ground = [i for i, f in enumerate(out) if f.base <= tol.precision]
+    if len(ground) < 2:
+        return out
+    polys = np.array([shapely.Polygon(out[i].shell, out[i].holes) for i in ground])
+    active = None  # round 1: every footprint; then those next to what moved
+    for _ in range(3):  # a second round closes what the first left (the other side's corners)
+        moved = _snap_round(out, ground, polys, active, records, snap, tol)
+        if not moved:
+            break
+        active = moved
+    return out
+
+
+def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, active, records: dict,
+                snap: float, tol: Tolerances) -> set:
+    """One round, changing ``out`` and ``polys`` in place. active: ground indices whose vertices
+    (and whose neighbours' vertices) are looked at, None for all. Returns the footprints that
+    moved with their partners (ground indices)."""
+    import shapely
+
+    footprints = out
+    if active is not None:  # the movers and the footprints within snap of them
+        near_k, near_o = shapely.STRtree(polys).query(polys[sorted(active)], predicate="dwithin", distance=snap)
+        look = sorted(set(np.asarray(sorted(active))[near_k].tolist()) | set(near_o.tolist()))
+    else:
+        look = range(len(ground))
+    # every ring vertex of the ground footprints: (footprint, ring, index) and its point
+    vk, vr, vi, pts = [], [], [], []
+    for k in look:
+        f = footprints[ground[k]]
+        for r, ring in enumerate([f.shell, *f.holes]):
+            vk.append(np.full(len(ring), k))
+            vr.append(np.full(len(ring), r))
+            vi.append(np.arange(len(ring)))
+            pts.append(ring)
+    vk, vr, vi = np.concatenate(vk), np.concatenate(vr), np.concatenate(vi)
+    points = shapely.points(np.concatenate(pts))
+    # vertices within snap of another footprint, outside it: one query for all of them (pairs that
+    # touch or overlap elsewhere count too: a corner a few mm off the other's outline still leaves a
+    # slot of terrain next to the contact)
+    p_idx, o_idx = shapely.STRtree(polys).query(points, predicate="dwithin", distance=snap)
+    other = o_idx != vk[p_idx]
+    p_idx, o_idx = p_idx[other], o_idx[other]
+    if not len(p_idx):
+        return set()
+    dist = shapely.distance(points[p_idx], polys[o_idx])
+    close = (dist > 0) & (dist < snap)
+    p_idx, o_idx, dist = p_idx[close], o_idx[close], dist[close]
+    push = 3.0 * tol.precision
+    changed: set = set()
+    tops = np.array([footprints[i].top for i in ground])
+    # per ordered pair (k, o): k's vertices within snap of o (not touching it)
+    near: dict = {}
+    for p, o, g in zip(p_idx.tolist(), o_idx.tolist(), dist.tolist()):
+        near.setdefault((int(vk[p]), o), []).append((int(vr[p]), int(vi[p]), g))
+    # one side moves per pair: the lower one (its moved corners end under the taller one's roof),
+    # unless only the other has corners that close; ties go to the first
+    movers: dict = {}
+    for (k, o) in near:
+        if (o, k) in near and (tops[o], o) < (tops[k], k):
+            continue
+        movers.setdefault(k, []).append(o)
+    for k, others in sorted(movers.items()):
+        f = footprints[ground[k]]
+        rings = [f.shell.copy(), *[h.copy() for h in f.holes]]
+        moved = []  # (other fid, gap, x, y)
+        for o in others:
+            for r, v, dist in near[(k, o)]:
+                p = rings[r][v].copy()
+                line = shapely.shortest_line(shapely.Point(p), polys[o].boundary)
+                q = np.asarray(shapely.get_coordinates(line)[1])
+                step = q - p
+                L = float(np.hypot(*step))
+                if L <= 0:
+                    continue
+                rings[r][v] = tol.snap(q + step / L * push)
+                moved.append((footprints[ground[o]].fid, dist, float(p[0]), float(p[1])))
+        if not moved:
+            continue
+        new = shapely.Polygon(rings[0], rings[1:])
+        old = polys[k]
+        # the move may only add the sliver between the two (at most snap + push wide along the moved
+        # edges) and must keep the polygon valid
+        # (and keep its rings' orientation: CCW shell, CW holes)
+        limit = (snap + 2 * push) * float(old.length)
+        if not new.is_valid or abs(new.area - old.area) > limit or new.area <= tol.min_area:
+            continue
+        if ring_area(rings[0]) <= 0 or any(ring_area(h) >= 0 for h in rings[1:]):
+            continue
+        changed |= {k, *others}
+        polys[k] = new
+        out[ground[k]] = Footprint(fid=f.fid, building_id=f.building_id, shell=rings[0], holes=rings[1:],
+                                   base=f.base, top=f.top, part=f.part)
+        if f.fid in records:
+            byo: dict = {}
+            for ofid, g, x, y in moved:
+                byo.setdefault(ofid, []).append((g, x, y))
+            for ofid, items in byo.items():
+                g, x, y = min(items)
+                records[f.fid].repair(f"{R_SNAP}: {len(items)} vertex(es) moved onto feature {ofid}, which was "
+                                      f"{g * 1000:.1f} mm away at ({x:.3f}, {y:.3f}) (local frame)")
+    return changed

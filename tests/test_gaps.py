@@ -1,0 +1,97 @@
+"""Hairline gaps: ground-standing parts closer than snap_gap are snapped together.
+
+Hand cases: two blocks 2 mm apart (snapped: one polygon, area grows by the sliver only), the same
+10 cm apart (left alone), a floating part (ignored), the key off; then the stitched surface of the
+2 mm pair, which without the snap is left out of the surface.
+"""
+import numpy as np
+import pytest
+import shapely
+
+from cityseam.footprints import REASONS, reason_code
+from cityseam.gaps import R_SNAP
+from cityseam.model import REPAIRED, USED
+from cityseam.tolerances import Tolerances
+from test_wedges import run, union
+
+TOL = Tolerances()
+
+
+def pair(gap, base_b=0.0):
+    """A 10 x 6 block and an 8 x 6 block to its east, ``gap`` m apart (walls parallel)."""
+    a = [[0, 0], [10, 0], [10, 6], [0, 6]]
+    x = 10 + gap
+    b = [[x, 0], [x + 8, 0], [x + 8, 6], [x, 6]]
+    return {"A": (a, 9.0, 0.0), "B": (b, 12.0, base_b)}
+
+
+def test_blocks_2_mm_apart_are_snapped_into_one():
+    fs = run(pair(0.002))
+    u = union(fs)
+    assert u.geom_type == "Polygon"  # joined: no gap left
+    # the moved corners reach 3 grid steps into the neighbour: the area is the two blocks plus the
+    # 2 mm strip at most
+    assert 108.0 <= u.area <= 108.0 + 6 * 0.002 + 1e-6
+    by = {r.fid: r for r in fs.records}
+    assert by["A"].status == REPAIRED and by["B"].status == USED  # the lower one moves
+    (reason,) = by["A"].reasons
+    assert reason_code(reason) == R_SNAP and R_SNAP in REASONS
+    assert "2 vertex(es) moved onto feature B, which was 2.0 mm away at (10.000, 0.000)" in reason
+    # the blocks keep their heights; A's moved corners lie 3 grid steps inside B's outline
+    fa = [f for f in fs.footprints if f.fid == "A"][0]
+    assert fa.top == 9.0 and fa.shell[:, 0].max() == pytest.approx(10.002 + 0.003)
+
+
+def test_a_gap_wider_than_snap_gap_is_left_alone():
+    fs = run(pair(0.10))
+    assert [r.status for r in fs.records] == [USED, USED]
+    assert union(fs).geom_type == "MultiPolygon"
+
+
+def test_snap_gap_0_turns_it_off_and_floating_parts_are_ignored():
+    assert [r.status for r in run(pair(0.002), snap_gap=0.0).records] == [USED, USED]
+    assert [r.status for r in run(pair(0.002, base_b=3.0)).records] == [USED, USED]
+
+
+def test_the_snapped_pair_is_stitched_whole():
+    """Without the snap the two blocks are one cluster of two shells with a 2 mm slot between them,
+    which the stitch must leave out (no mesher fills the slot); with it they are one shell in one
+    watertight surface."""
+    from cityseam.stitch import build_surface
+    from cityseam.terrain import FlatGround
+    from cityseam.union.cluster import cluster_footprints
+    from cityseam.union.runner import unite
+
+    box = np.array([[-30.0, -30.0], [50.0, -30.0], [50.0, 40.0], [-30.0, 40.0]])
+    tcfg = {"near_edge": 1.0, "max_edge": 10.0, "grading": 0.3}
+    got = {}
+    for snap in (0.0, 0.05):
+        fs = run(pair(0.002), snap_gap=snap)
+        bs, urep = unite(cluster_footprints(fs.footprints, TOL), "walk", TOL, {"non_manifold": "separate"})
+        S, rep = build_surface(bs, FlatGround(0.0), box, tcfg, {"ground_reference": "min"}, TOL)
+        assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["self_intersections"] == 0
+        got[snap] = (sum(len(b.polyhedra) for b in bs), rep["excluded"], rep["qt"]["min"])
+    assert got[0.0][0] == 2 and len(got[0.0][1]) == 1 and "narrower than" in got[0.0][1][0]["reason"]
+    assert got[0.05][0] == 1 and got[0.05][1] == [] and got[0.05][2] > 0.2
+    # the union's volume: 60 m2 x 9 m + 48 m2 x 12 m, plus the 2 mm strip under A's roof (A, the
+    # lower, moved: its east corners now lie 3 mm inside B, under B's roof)
+    assert bs[0].volume == pytest.approx(60 * 9 + 48 * 12 + 0.002 * 6 * 9, abs=1e-6)
+
+
+def test_a_corner_off_by_4_mm_next_to_an_overlap_is_snapped():
+    """The Cape Town case by hand: B overlaps A's north-east corner, and B's corner (6, 5.004) lies
+    4 mm north of A's north edge, leaving a slot of terrain 4 mm wide tapering to the crossing at
+    x = 7.92 (a 3 deg sliver). The pair overlaps, yet that corner is snapped into A: the union's
+    corner there becomes the crossing of B's west wall with A's north edge, 90 deg."""
+    from test_wedges import min_terrain_angle
+
+    a = [[0, 0], [10, 0], [10, 5], [0, 5]]
+    b = [[8, 4.9], [14, 4.9], [14, 9], [6, 9], [6, 5.004]]
+    polys = {"A": (a, 9.0, 0.0), "B": (b, 12.0, 0.0)}
+    off = run(polys, snap_gap=0.0, fill_wedge_angle=0.0)
+    assert min_terrain_angle(union(off)) < 5.0
+    on = run(polys, fill_wedge_angle=0.0)
+    by = {r.fid: r for r in on.records}
+    assert by["A"].status == USED and by["B"].status == REPAIRED
+    assert "1 vertex(es) moved onto feature A, which was 4.0 mm away at (6.000, 5.004)" in by["B"].reasons[0]
+    assert min_terrain_angle(union(on)) == pytest.approx(90.0, abs=0.1)
