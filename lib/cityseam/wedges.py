@@ -118,11 +118,15 @@ def fill_terrain_wedges(footprints: list[Footprint], records: dict, angle_deg: f
         by_point.setdefault(p, set()).add(g)
     d = P[nxt[si]] - P[si]
     u = np.arctan2(d[:, 1], d[:, 0])
-    seg_len = np.linalg.norm(d, axis=1)
+    # the segment runs on from the vertex forwards unless it ends there, backwards unless it starts
+    # there (a vertex on a segment's end sees it one way only); lengths from the vertex
+    fwd = np.linalg.norm(P[nxt[si]] - P[pi], axis=1)
+    bwd = np.linalg.norm(P[si] - P[pi], axis=1)
     cands = [(slot, (ray_out[slot] - ray_in[slot]) % two_pi, ray_in[slot], np.minimum(len_in[slot], len_out[slot]))]
-    for w, r0, length in (((u - ray_in[pi]) % two_pi, ray_in[pi], np.minimum(len_in[pi], seg_len)),
-                          ((ray_out[pi] - u - math.pi) % two_pi, u + math.pi, np.minimum(len_out[pi], seg_len))):
-        cands.append((pi, w, r0, length))
+    for w, r0, length, runs in (((u - ray_in[pi]) % two_pi, ray_in[pi], np.minimum(len_in[pi], fwd), fwd > near),
+                                ((ray_out[pi] - u - math.pi) % two_pi, u + math.pi, np.minimum(len_out[pi], bwd),
+                                 bwd > near)):
+        cands.append((pi[runs], w[runs], r0[runs], length[runs]))
     cp = np.concatenate([c[0] for c in cands])
     cw = np.concatenate([c[1] for c in cands])
     c0 = np.concatenate([c[2] for c in cands])
