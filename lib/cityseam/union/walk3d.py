@@ -37,6 +37,8 @@ per-face formulation it replaced (bench/README.md has the timings).
 """
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from math import gcd
 
@@ -245,23 +247,28 @@ def unite_prisms(prisms: list[GridPrism], tol: Tolerances, non_manifold: str = "
         return _unite_prisms(prisms, tol, non_manifold, check)
 
 
-class _no_gc:
+@contextmanager
+def _no_gc():
     """Python's cyclic garbage collector paused: the walk makes thousands of lists and arrays and no
     reference cycles, and each collection it triggers scans every live object of the caller too
     (a pipeline holds all footprints: measured 6 % of the OKC 8x8 walk, more in a full process)."""
-
-    def __enter__(self):
-        import gc
-
-        self.was = gc.isenabled()
-        gc.disable()
-
-    def __exit__(self, *exc):
-        import gc
-
-        if self.was:
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
             gc.enable()
-        return False
+
+
+def _cross_rows(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Row-wise cross products A x B of (n,3) arrays: np.cross's arithmetic, without its
+    per-call checks (which cost more than the maths on the walk's arrays)."""
+    cr = np.empty_like(A)
+    cr[:, 0] = A[:, 1] * B[:, 2] - A[:, 2] * B[:, 1]
+    cr[:, 1] = A[:, 2] * B[:, 0] - A[:, 0] * B[:, 2]
+    cr[:, 2] = A[:, 0] * B[:, 1] - A[:, 1] * B[:, 0]
+    return cr
 
 
 def _unite_prisms(prisms, tol, non_manifold, check):
@@ -630,11 +637,7 @@ def _shells_measures(shells) -> tuple[bool, np.ndarray, np.ndarray]:
     k = a * n + b
     uk, cnt = np.unique(k, return_counts=True)
     closed = bool(np.all(cnt == 1)) and bool(np.all(np.isin(b * n + a, uk)))
-    Va, Vb = V[a], V[b]  # the cross products Va x Vb by columns (np.cross costs more in checks than in maths)
-    cr = np.empty_like(Va)
-    cr[:, 0] = Va[:, 1] * Vb[:, 2] - Va[:, 2] * Vb[:, 1]
-    cr[:, 1] = Va[:, 2] * Vb[:, 0] - Va[:, 0] * Vb[:, 2]
-    cr[:, 2] = Va[:, 0] * Vb[:, 1] - Va[:, 1] * Vb[:, 0]
+    cr = _cross_rows(V[a], V[b])
     p0 = V[a[starts]][lid]
     loop_face = np.asarray(loop_face, np.int64)
     face_sh = np.asarray(face_sh, np.int64)
@@ -1310,11 +1313,7 @@ def _measures_flat(Vm: np.ndarray, sh: _Shells, skip: np.ndarray):
     n = len(V)
     ks = np.sort(a * n + b)
     closed = not bool(np.any(ks[1:] == ks[:-1])) and bool(np.all(_member(b * n + a, ks)))
-    Va, Vb = V[a], V[b]  # the cross products Va x Vb by columns (np.cross costs more in checks than in maths)
-    cr = np.empty_like(Va)
-    cr[:, 0] = Va[:, 1] * Vb[:, 2] - Va[:, 2] * Vb[:, 1]
-    cr[:, 1] = Va[:, 2] * Vb[:, 0] - Va[:, 0] * Vb[:, 2]
-    cr[:, 2] = Va[:, 0] * Vb[:, 1] - Va[:, 1] * Vb[:, 0]
+    cr = _cross_rows(V[a], V[b])
     p0 = V[a[starts]][lid]
     # bincount adds in index order, as np.add.at does: the same floating-point sums, faster
     vols += np.bincount(face_sh[loop_face[lid]], np.einsum("ij,ij->i", p0, cr) / 6.0, minlength=n_sh)
