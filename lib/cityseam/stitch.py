@@ -699,12 +699,17 @@ def _face_gaps(X, curves, face_curves, near, floor, max_curves=64):
     return out
 
 
-def _curve_xyz(c: _Curve, X: np.ndarray, t: np.ndarray, ground) -> np.ndarray:
-    """(k,3) points at parameters t on a curve (on the ground: xy interpolated, z from the ground)."""
-    t = np.asarray(t, float)[:, None]
-    p = X[c.a] * (1 - t) + X[c.b] * t
-    if c.on_ground and len(p):
-        p[:, 2] = ground.sample(p[:, :2])
+def _curves_xyz(cs: list[_Curve], X: np.ndarray, ts: list[np.ndarray], ground) -> np.ndarray:
+    """(k,3) points at parameters ts[i] on curves cs[i], concatenated (on ground curves: xy
+    interpolated, z from the ground, sampled once for all of them)."""
+    cnt = [len(t) for t in ts]
+    t = np.concatenate([np.asarray(t, float) for t in ts])[:, None] if ts else np.zeros((0, 1))
+    a = np.repeat([c.a for c in cs], cnt).astype(np.int64)
+    b = np.repeat([c.b for c in cs], cnt).astype(np.int64)
+    p = X[a] * (1 - t) + X[b] * t
+    on = np.repeat([c.on_ground for c in cs], cnt).astype(bool)
+    if on.any():
+        p[on, 2] = ground.sample(p[on, :2])
     return p
 
 
@@ -748,16 +753,7 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
         curves[k].t = tt[starts[k]:starts[k] + n[k] - 1]
     todo = [c for c in curves if len(c.t)]
     if todo:
-        # _curve_xyz of every curve at once: xy interpolated, z from the ground on ground curves
-        t = np.concatenate([c.t for c in todo])[:, None]
-        cnt = [len(c.t) for c in todo]
-        a = np.repeat([c.a for c in todo], cnt)
-        b = np.repeat([c.b for c in todo], cnt)
-        pts = X[a] * (1 - t) + X[b] * t
-        on = np.repeat([c.on_ground for c in todo], cnt)
-        if on.any():
-            pts[on, 2] = ground.sample(pts[on, :2])
-        ids = P.add(pts)
+        ids = P.add(_curves_xyz(todo, X, [c.t for c in todo], ground))
         k = 0
         for c in todo:
             c.ids = ids[k:k + len(c.t)]
@@ -1239,7 +1235,7 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
             else:
                 groups.append([(t, d, pidx)])
         new_t = np.array([np.mean([g[0] for g in grp]) for grp in groups])
-        ids = P.add(_curve_xyz(c, X, new_t, ground))
+        ids = P.add(_curves_xyz([c], X, [new_t], ground))
         for grp, g in zip(groups, ids.tolist()):
             for _, d, pidx in grp:
                 domains[d].result[2][pidx] = g
