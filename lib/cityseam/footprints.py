@@ -71,10 +71,10 @@ from typing import Optional
 
 import numpy as np
 
+from .gaps import R_SNAP, close_hairline_gaps
 from .model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
 from .read import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
 from .tolerances import Tolerances
-from .gaps import R_SNAP, close_hairline_gaps
 from .wedges import R_WEDGE, fill_terrain_wedges
 
 # ---------------------------------------------------------------------------------------------

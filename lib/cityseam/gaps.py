@@ -8,9 +8,10 @@ footprint's boundary and a few grid steps beyond (into it), so the two overlap a
 joins them. The closest approach of two disjoint polygons is always at a vertex of one of them, so
 moving such vertices closes every gap narrower than ``snap``. Of a pair, the lower footprint's
 vertices move (its corners then end under the taller one's roof, adding no roof step), or the
-other's where only those are close; a second round moves the other's where a gap is still left. A move that would make
-the polygon invalid, or change its area by more than the gap's sliver, is not made. Each moved
-footprint's record says ``snapped to a neighbour`` with the feature, the gap and the place.
+other's where only those are close; a second round moves the other's where a gap is still left.
+A move that would make the polygon invalid, flip a ring's orientation, or change its area by more
+than the gap's sliver, is not made. Each moved footprint's record says ``snapped to a neighbour``
+with the feature, the gap and the place.
 
 Units: metres, local frame.
 """
@@ -57,7 +58,6 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     moved with their partners (ground indices)."""
     import shapely
 
-    footprints = out
     if active is not None:  # the movers and the footprints within snap of them
         near_k, near_o = shapely.STRtree(polys).query(polys[sorted(active)], predicate="dwithin", distance=snap)
         look = sorted(set(np.asarray(sorted(active))[near_k].tolist()) | set(near_o.tolist()))
@@ -66,7 +66,7 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     # every ring vertex of the ground footprints: (footprint, ring, index) and its point
     vk, vr, vi, pts = [], [], [], []
     for k in look:
-        f = footprints[ground[k]]
+        f = out[ground[k]]
         for r, ring in enumerate([f.shell, *f.holes]):
             vk.append(np.full(len(ring), k))
             vr.append(np.full(len(ring), r))
@@ -87,7 +87,7 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     p_idx, o_idx, dist = p_idx[close], o_idx[close], dist[close]
     push = 3.0 * tol.precision
     changed: set = set()
-    tops = np.array([footprints[i].top for i in ground])
+    tops = np.array([out[i].top for i in ground])
     # per ordered pair (k, o): k's vertices within snap of o (not touching it)
     near: dict = {}
     for p, o, g in zip(p_idx.tolist(), o_idx.tolist(), dist.tolist()):
@@ -100,11 +100,11 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
             continue
         movers.setdefault(k, []).append(o)
     for k, others in sorted(movers.items()):
-        f = footprints[ground[k]]
+        f = out[ground[k]]
         rings = [f.shell.copy(), *[h.copy() for h in f.holes]]
         moved = []  # (other fid, gap, x, y)
         for o in others:
-            for r, v, dist in near[(k, o)]:
+            for r, v, g in near[(k, o)]:
                 p = rings[r][v].copy()
                 line = shapely.shortest_line(shapely.Point(p), polys[o].boundary)
                 q = np.asarray(shapely.get_coordinates(line)[1])
@@ -113,14 +113,13 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                 if L <= 0:
                     continue
                 rings[r][v] = tol.snap(q + step / L * push)
-                moved.append((footprints[ground[o]].fid, dist, float(p[0]), float(p[1])))
+                moved.append((out[ground[o]].fid, g, float(p[0]), float(p[1])))
         if not moved:
             continue
         new = shapely.Polygon(rings[0], rings[1:])
         old = polys[k]
         # the move may only add the sliver between the two (at most snap + push wide along the moved
-        # edges) and must keep the polygon valid
-        # (and keep its rings' orientation: CCW shell, CW holes)
+        # edges) and must keep the polygon valid and its rings' orientation (CCW shell, CW holes)
         limit = (snap + 2 * push) * float(old.length)
         if not new.is_valid or abs(new.area - old.area) > limit or new.area <= tol.min_area:
             continue
