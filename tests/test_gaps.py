@@ -4,7 +4,6 @@ Hand cases: two blocks 2 mm apart (snapped: one polygon, area grows by the slive
 10 cm apart (left alone), a floating part (ignored), the key off; then the stitched surface of the
 2 mm pair, which without the snap is left out of the surface.
 """
-import numpy as np
 import pytest
 import shapely
 
@@ -12,7 +11,7 @@ from cityseam.footprints import REASONS, reason_code
 from cityseam.gaps import R_SNAP
 from cityseam.model import REPAIRED, USED
 from cityseam.tolerances import Tolerances
-from test_wedges import run, union
+from test_wedges import run, stitched_on_flat, union
 
 TOL = Tolerances()
 
@@ -57,19 +56,9 @@ def test_the_snapped_pair_is_stitched_whole():
     """Without the snap the two blocks are one cluster of two shells with a 2 mm slot between them,
     which the stitch must leave out (no mesher fills the slot); with it they are one shell in one
     watertight surface."""
-    from cityseam.stitch import build_surface
-    from cityseam.terrain import FlatGround
-    from cityseam.union.cluster import cluster_footprints
-    from cityseam.union.runner import unite
-
-    box = np.array([[-30.0, -30.0], [50.0, -30.0], [50.0, 40.0], [-30.0, 40.0]])
-    tcfg = {"near_edge": 1.0, "max_edge": 10.0, "grading": 0.3}
     got = {}
     for snap in (0.0, 0.05):
-        fs = run(pair(0.002), snap_gap=snap)
-        bs, urep = unite(cluster_footprints(fs.footprints, TOL), "walk", TOL, {"non_manifold": "separate"})
-        S, rep = build_surface(bs, FlatGround(0.0), box, tcfg, {"ground_reference": "min"}, TOL)
-        assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["self_intersections"] == 0
+        bs, rep = stitched_on_flat(run(pair(0.002), snap_gap=snap), 50.0)
         got[snap] = (sum(len(b.polyhedra) for b in bs), rep["excluded"], rep["qt"]["min"])
     assert got[0.0][0] == 2 and len(got[0.0][1]) == 1 and "narrower than" in got[0.0][1][0]["reason"]
     assert got[0.05][0] == 1 and got[0.05][1] == [] and got[0.05][2] > 0.2

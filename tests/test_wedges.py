@@ -119,24 +119,28 @@ def test_a_floating_part_makes_no_wedge():
     assert [r.status for r in fs.records] == [USED, USED]
 
 
-def test_the_filled_pair_gives_a_surface_without_poor_triangles():
-    """Whole chain on a 2 deg pair: walk union, stitched surface; without the fill the wedge's
-    triangles have Qt < 0.1 (checked), with it none does."""
+def stitched_on_flat(fs, xmax):
+    """The walk union of fs's footprints stitched into flat ground over [-30, xmax] x [-30, 40]
+    (near_edge 1 m): (buildings, surface report), checked closed, manifold, free of crossings."""
     from cityseam.stitch import build_surface
     from cityseam.terrain import FlatGround
     from cityseam.union.cluster import cluster_footprints
     from cityseam.union.runner import unite
 
-    box = np.array([[-30.0, -30.0], [40.0, -30.0], [40.0, 40.0], [-30.0, 40.0]])
-    tcfg = {"near_edge": 1.0, "max_edge": 10.0, "grading": 0.3}
-    qmin = {}
-    for angle in (0.0, 10.0):
-        fs = run(wedge_pair(2.0), fill_wedge_angle=angle)
-        bs, urep = unite(cluster_footprints(fs.footprints, TOL), "walk", TOL, {"non_manifold": "separate"})
-        assert not urep["failed_clusters"]
-        S, rep = build_surface(bs, FlatGround(0.0), box, tcfg, {"ground_reference": "min"}, TOL)
-        assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["self_intersections"] == 0
-        qmin[angle] = rep["qt"]["min"]
+    box = np.array([[-30.0, -30.0], [xmax, -30.0], [xmax, 40.0], [-30.0, 40.0]])
+    bs, urep = unite(cluster_footprints(fs.footprints, TOL), "walk", TOL, {"non_manifold": "separate"})
+    assert not urep["failed_clusters"]
+    _, rep = build_surface(bs, FlatGround(0.0), box, {"near_edge": 1.0, "max_edge": 10.0, "grading": 0.3},
+                           {"ground_reference": "min"}, TOL)
+    assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["self_intersections"] == 0
+    return bs, rep
+
+
+def test_the_filled_pair_gives_a_surface_without_poor_triangles():
+    """Whole chain on a 2 deg pair: walk union, stitched surface; without the fill the wedge's
+    triangles have Qt < 0.1 (checked), with it none does."""
+    qmin = {angle: stitched_on_flat(run(wedge_pair(2.0), fill_wedge_angle=angle), 40.0)[1]["qt"]["min"]
+            for angle in (0.0, 10.0)}
     assert qmin[0.0] < 0.1 < 0.2 < qmin[10.0]
 
 
