@@ -3,13 +3,21 @@ SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
 APT_PACKAGES := freecad-python3 freecad python3-gdal gdal-bin python3-pyshp python3-venv python3-pip \
-	xvfb xauth openfoam gmsh
+	xvfb xauth openfoam gmsh g++
 STAMP := $(VENV)/.cityseam-setup
 FREECAD_MOD := $(HOME)/.local/share/FreeCAD/Mod
+# the compiled 2D mesher (cityseam.native); without it cityseam.tri2d meshes in numpy, slower
+NATIVE := lib/cityseam/native/libcsmesh.so
+NATIVE_SRC := lib/cityseam/native/csmesh.cpp $(wildcard lib/cityseam/native/cdt/*.h lib/cityseam/native/cdt/*.hpp)
 
-.PHONY: setup apt link demo test test-fast bench clean
+.PHONY: setup apt native link demo test test-fast bench clean
 
-setup: apt $(STAMP) link
+setup: apt $(STAMP) native link
+
+native: $(NATIVE)
+
+$(NATIVE): $(NATIVE_SRC)
+	g++ -O2 -std=c++17 -fPIC -shared -pthread -o $@.tmp $< && mv $@.tmp $@
 
 apt:
 	@missing=""; for p in $(APT_PACKAGES); do \

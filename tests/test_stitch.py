@@ -338,7 +338,7 @@ def test_netgen_triangulator_still_available(flat):
     cfg = dict(TCFG, triangulator="netgen")
     S, rep = build_surface(bs, FlatGround(0.0), BOX, cfg, {"ground_reference": "min"}, TOL)
     check_basic(S, rep)
-    assert rep["triangulator"] == "netgen.geom2d" and rep_cdt["triangulator"].startswith("cityseam.tri2d")
+    assert rep["triangulator"] == "netgen.geom2d" and rep_cdt["triangulator"].startswith("cityseam.native")
     for i, fp in enumerate(fps, start=1):
         assert signed_volume(S.vertices, S.faces[S.patch == i]) == pytest.approx(prism_volume(fp), rel=1e-9)
     with pytest.raises(Exception, match="triangulator"):

@@ -1,10 +1,14 @@
-"""cityseam.tri2d: the packed CDT mesher keeps its boundary exactly, fills each domain (areas by hand),
-grades its sizes and reaches the quality the surface needs."""
+"""cityseam.tri2d: both engines (the compiled mesher, cityseam.native, and the numpy rounds) keep
+their boundary exactly, fill each domain (areas by hand), grade their sizes and reach the quality the
+surface needs."""
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
-from cityseam import tri2d
+from cityseam import native, tri2d
 from cityseam.geometry import edge_use, ring_area, triangle_quality
+
+ENGINES = ["native", "python"]
 
 
 def ring(corners, h):
@@ -30,13 +34,14 @@ def domain(loops, sizes):
     return np.concatenate(uv), np.concatenate(h), np.concatenate(seg)
 
 
-def run(domains, dom_maxh, grading=0.3):
+def run(domains, dom_maxh, grading=0.3, engine="auto", **kw):
     uv = np.concatenate([d[0] for d in domains])
     maxh = np.concatenate([d[1] for d in domains])
     seg = np.concatenate([d[2] for d in domains])
     pt_off = np.cumsum([0] + [len(d[0]) for d in domains])
     seg_off = np.cumsum([0] + [len(d[2]) for d in domains])
-    out = tri2d.mesh_domains(uv, maxh, pt_off, seg, seg_off, np.asarray(dom_maxh, float), grading)
+    out = tri2d.mesh_domains(uv, maxh, pt_off, seg, seg_off, np.asarray(dom_maxh, float), grading, engine=engine,
+                             **kw)
     res = []
     for d in range(len(domains)):
         q = out["out_uv"][out["out_pt_off"][d]:out["out_pt_off"][d + 1]]
@@ -54,14 +59,24 @@ def qt(q, t):
     return triangle_quality(np.c_[q, np.zeros(len(q))], t)
 
 
+@pytest.fixture(scope="module", params=ENGINES)
+def engine(request):
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def square_with_hole():
+def square_with_hole(engine):
     outer = ring([[-100, -100], [100, -100], [100, 100], [-100, 100]], 25.0)
     hole = ring([[0, 0], [0, 20], [30, 20], [30, 0]], 2.0)  # clockwise: the domain stays on the left
     assert ring_area(outer) > 0 > ring_area(hole)
     d = domain([outer, hole], [25.0, 2.0])
-    (res,), info = run([d], [25.0])
+    (res,), info = run([d], [25.0], engine=engine)
     return d, res, info
+
+
+def test_the_compiled_mesher_is_built():
+    # make setup builds it (make native); without it the pipeline falls back to the numpy rounds
+    assert native.available(), f"{native.LIBRARY} is missing or older than its source: run make native"
 
 
 def test_boundary_points_kept_exactly_and_the_area_is_the_square_minus_the_hole(square_with_hole):
@@ -89,12 +104,12 @@ def test_quality_and_grading(square_with_hole):
     assert np.median(a[d < 25]) < 5.0 < 100.0 < np.median(a[d > 90])
 
 
-def test_many_domains_in_one_call_are_independent():
+def test_many_domains_in_one_call_are_independent(engine):
     sq = domain([ring([[0, 0], [10, 0], [10, 10], [0, 10]], 1.0)], [1.0])
     tri_ = domain([ring([[5, 5], [45, 5], [5, 35]], 3.0)], [3.0])  # a right triangle, overlapping sq's place
     ring_dom = domain([ring([[0, 0], [8, 0], [8, 8], [0, 8]], 1.0), ring([[2, 2], [2, 6], [6, 6], [6, 2]], 1.0)],
                       [1.0, 1.0])
-    res, info = run([sq, tri_, ring_dom], [1.0, 3.0, 1.0])
+    res, info = run([sq, tri_, ring_dom], [1.0, 3.0, 1.0], engine=engine)
     assert not info["failed"]
     for (q, t), want, d in zip(res, [100.0, 600.0, 64.0 - 16.0], [sq, tri_, ring_dom]):
         assert t.min() >= 0 and t.max() < len(q)
@@ -103,20 +118,80 @@ def test_many_domains_in_one_call_are_independent():
         assert qt(q, t).min() > 0.3
 
 
-def test_a_domain_the_cdt_rejects_is_reported_and_the_others_are_meshed():
+def test_a_domain_the_cdt_rejects_is_reported_and_the_others_are_meshed(engine):
     good = domain([ring([[0, 0], [10, 0], [10, 10], [0, 10]], 2.0)], [2.0])
     bow = np.array([[0, 0], [10, 10], [10, 0], [0, 10]], float)  # a bow tie: its segments cross
     bad = (bow, np.full(4, 5.0), np.c_[np.arange(4), (np.arange(4) + 1) % 4])
-    res, info = run([good, bad], [2.0, 5.0])
+    res, info = run([good, bad], [2.0, 5.0], engine=engine)
     assert [d for d, _ in info["failed"]] == [1]
     assert len(res[1][1]) == 0
     assert area(*res[0]).sum() == pytest.approx(100.0, rel=1e-12)
 
 
-def test_a_narrow_channel_is_filled_without_slivers_when_its_sides_are_fine_enough():
+def test_a_narrow_channel_is_filled_without_slivers_when_its_sides_are_fine_enough(engine):
     # a 40 m x 0.5 m channel with boundary points every 0.5 m: only boundary points fit across it
     outer = ring([[0, 0], [40, 0], [40, 0.5], [0, 0.5]], 0.5)
-    (res,), info = run([domain([outer], [0.5])], [0.5])
+    (res,), info = run([domain([outer], [0.5])], [0.5], engine=engine)
     q, t = res
     assert area(q, t).sum() == pytest.approx(20.0, rel=1e-12)
     assert qt(q, t).min() > 0.5
+
+
+def test_a_point_on_another_domain_segment_is_rejected_alone(engine):
+    # a loop whose point (5, 0) lies on its own segment (0,0)-(10,0): the CDT would split the segment
+    pts = np.array([[0, 0], [10, 0], [10, 10], [5, 0.0], [0, 10]], float)
+    bad = (pts, np.full(5, 2.0), np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 0]]))
+    good = domain([ring([[0, 0], [4, 0], [4, 4], [0, 4]], 1.0)], [1.0])
+    res, info = run([bad, good], [2.0, 1.0], engine=engine)
+    assert [d for d, _ in info["failed"]] == [0]
+    assert area(*res[1]).sum() == pytest.approx(16.0, rel=1e-12)
+
+
+def test_native_output_does_not_depend_on_the_thread_count():
+    doms = [domain([ring([[0, 0], [30 + k, 0], [30 + k, 20], [0, 20]], 1.0 + 0.1 * k)], [1.0 + 0.1 * k])
+            for k in range(12)]
+    uv = np.concatenate([d[0] for d in doms])
+    maxh = np.concatenate([d[1] for d in doms])
+    seg = np.concatenate([d[2] for d in doms])
+    pt_off = np.cumsum([0] + [len(d[0]) for d in doms])
+    seg_off = np.cumsum([0] + [len(d[2]) for d in doms])
+    outs = [native.mesh_domains(uv, maxh, pt_off, seg, seg_off, np.full(12, 5.0), 0.3, threads=k) for k in (1, 2, 5)]
+    for o in outs[1:]:
+        for key in ("out_uv", "out_pt_off", "out_tri", "out_tri_off"):
+            assert np.array_equal(o[key], outs[0][key])
+
+
+def _star(vals, r0, r1, clockwise=False):
+    """A polygon with one vertex in each of len(vals)//2 equal sectors around the origin (so every
+    angular gap is below pi and the origin is inside), radius between r0 and r1."""
+    n = len(vals) // 2
+    ang = (np.arange(n) + 0.8 * np.asarray(vals[:n])) * 2 * np.pi / n
+    rad = r0 + (r1 - r0) * np.asarray(vals[n:2 * n])
+    p = np.c_[rad * np.cos(ang), rad * np.sin(ang)]
+    return p[::-1] if clockwise else p
+
+
+@settings(max_examples=60, deadline=None)
+@given(vals=st.lists(st.floats(0.0, 1.0), min_size=48, max_size=48),
+       outer_h=st.floats(0.3, 6.0), hole_h=st.floats(0.2, 3.0), grading=st.sampled_from([0.1, 0.3, 1.0]),
+       with_hole=st.booleans())
+def test_random_star_domains_are_filled_exactly_with_valid_triangles(vals, outer_h, hole_h, grading, with_hole):
+    # star-shaped outer loops (radius 20-40 m) with an optional star-shaped hole (radius 3-8 m)
+    outer = _star(vals[:24], 20.0, 40.0)
+    loops, sizes = [ring(outer, outer_h)], [outer_h]
+    if with_hole:
+        loops.append(ring(_star(vals[24:], 3.0, 8.0, clockwise=True), hole_h))
+        sizes.append(hole_h)
+    want = sum(ring_area(lp) for lp in loops)
+    d = domain(loops, sizes)
+    for engine in ENGINES:
+        (res,), info = run([d], [12.0], grading=grading, engine=engine)
+        q, t = res
+        assert not info["failed"], (engine, info["failed"])
+        assert np.array_equal(q[:len(d[0])], d[0])
+        a = area(q, t)
+        assert np.all(a > 0), engine
+        assert a.sum() == pytest.approx(want, rel=1e-9), engine
+        e, cnt = edge_use(t)
+        b = {tuple(sorted(s)) for s in d[2].tolist()}
+        assert {tuple(x) for x in e[cnt == 1].tolist()} == b and np.all(cnt <= 2), engine

@@ -123,9 +123,9 @@ def mesh_domains_job(arrays: dict, params: dict) -> dict:
 
 
 def _tri2d_name() -> str:
-    from .tri2d import TRIANGULATOR as name
+    from . import tri2d
 
-    return name
+    return tri2d.name()
 
 
 def edge_use(faces: np.ndarray):
@@ -441,6 +441,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         if not tri2d.available():
             notes.append("the pythoncdt package is missing: Netgen meshes the surface (slower)")
             triangulator = "netgen"
+        elif not tri2d.native.available():
+            notes.append("the compiled mesher is not built (make native): the numpy mesher ran (slower)")
     if triangulator not in ("cdt", "netgen"):
         raise CitySeamError(f"[terrain] triangulator = {triangulator!r}: allowed are 'cdt' and 'netgen'")
     for rnd in range(3):
@@ -838,9 +840,11 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
         from . import tri2d
 
         progress(f"meshing {len(todo)} domains (CDT)", 0.0)
-        # the terrain and the faces in two threads (the CDT and numpy release the GIL)
-        parts = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
-        parts = [g for g in parts if g]
+        if tri2d.native.available():  # one call: the compiled mesher spreads the domains over the cores
+            parts = [list(todo)]
+        else:  # the terrain and the faces in two threads (the CDT and numpy release the GIL)
+            parts = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
+            parts = [g for g in parts if g]
         with ThreadPoolExecutor(max_workers=len(parts)) as ex:
             outs = list(ex.map(lambda g: tri2d.mesh_domains_job(arrays_of(g), {"grading": grading}), parts))
         netgen_todo = []

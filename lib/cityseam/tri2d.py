@@ -33,7 +33,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import native
+
 TRIANGULATOR = "cityseam.tri2d (CDT + Delaunay refinement + ODT smoothing)"
+NATIVE_TRIANGULATOR = "cityseam.native (compiled: CDT + incremental Delaunay refinement + ODT smoothing)"
+
+
+def name() -> str:
+    """The engine mesh_domains(engine="auto") uses, for reports."""
+    return NATIVE_TRIANGULATOR if native.available() else TRIANGULATOR
 
 _R_SIZE = 0.85  # refine when R > _R_SIZE * h  (an equilateral triangle of edge h has R = 0.577 h)
 _R_QUAL = 0.35  # quality refinement only while R > _R_QUAL * h
@@ -55,7 +63,7 @@ def available() -> bool:
 
 def mesh_domains(uv: np.ndarray, maxh: np.ndarray, pt_off: np.ndarray, seg: np.ndarray,
                  seg_off: np.ndarray, dom_maxh: np.ndarray, grading: float, smooth: int = 4,
-                 max_rounds: int = 40) -> dict:
+                 max_rounds: int = 40, engine: str = "auto") -> dict:
     """Mesh D 2D domains whose boundary points are kept exactly.
 
     uv (P,2) boundary points of all domains; maxh (P,) size at each; pt_off (D+1,) offsets of each
@@ -64,7 +72,13 @@ def mesh_domains(uv: np.ndarray, maxh: np.ndarray, pt_off: np.ndarray, seg: np.n
     Returns out_uv (Q,2) (each domain's input points first, unchanged, then its inner points),
     out_pt_off (D+1,), out_tri (T,3) domain-local, out_tri_off (D+1,), info {"failed": [[d, msg]],
     "rounds": n, "points": n}. Domains the CDT rejects are reported in "failed" (empty output).
+    engine: "native" (the compiled mesher, :mod:`cityseam.native`), "python" (this module's numpy
+    rounds) or "auto" (native when it is built).
     """
+    if engine not in ("auto", "native", "python"):
+        raise ValueError(f"engine must be 'auto', 'native' or 'python', not {engine!r}")
+    if engine == "native" or (engine == "auto" and native.available()):
+        return native.mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading, smooth)
     uv = np.asarray(uv, float).reshape(-1, 2)
     maxh = np.asarray(maxh, float).reshape(-1)
     pt_off = np.asarray(pt_off, np.int64)

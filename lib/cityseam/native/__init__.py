@@ -1,0 +1,91 @@
+"""The compiled 2D mesher (csmesh.cpp) behind :func:`cityseam.tri2d.mesh_domains`, through ctypes.
+
+``make setup`` builds ``libcsmesh.so`` next to this file (``make native``: g++ and the vendored CDT
+headers in ``cdt/``, MPL-2.0). Without it (a FreeCAD install with no compiler) ``available()`` is
+False and cityseam.tri2d meshes with its numpy rounds instead, with the same rules and slower.
+
+The algorithm is described at the top of csmesh.cpp. Each domain is meshed on its own (the
+domains share nothing), on up to ``threads`` threads; ctypes releases the GIL during the call.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+
+import numpy as np
+
+LIBRARY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "libcsmesh.so")
+SOURCES = [os.path.join(os.path.dirname(LIBRARY), "csmesh.cpp")]
+_MSG_LEN = 256
+_lib = None
+
+
+def _load():
+    global _lib
+    if _lib is None:
+        lib = ctypes.CDLL(LIBRARY)
+        d, i64, ptr = ctypes.c_double, ctypes.c_int64, ctypes.c_void_p
+        lib.csm_mesh.restype = ptr
+        lib.csm_mesh.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr, d, ctypes.c_int, ctypes.c_int]
+        lib.csm_count.restype = i64
+        lib.csm_count.argtypes = [ptr, ctypes.c_int]
+        lib.csm_fetch.restype = None
+        lib.csm_fetch.argtypes = [ptr, ptr, ptr, ptr, ptr, ptr, ptr, i64]
+        lib.csm_free.restype = None
+        lib.csm_free.argtypes = [ptr]
+        _lib = lib
+    return _lib
+
+
+def available() -> bool:
+    """The library is built and not older than its source."""
+    if not os.path.exists(LIBRARY):
+        return False
+    if any(os.path.getmtime(s) > os.path.getmtime(LIBRARY) for s in SOURCES if os.path.exists(s)):
+        return False
+    try:
+        _load()
+    except OSError:
+        return False
+    return True
+
+
+def _ptr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+def mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading: float, smooth: int = 3,
+                 threads: int | None = None) -> dict:
+    """Arrays and result as :func:`cityseam.tri2d.mesh_domains`; raises OSError when not built."""
+    lib = _load()
+    uv = np.ascontiguousarray(uv, dtype=np.float64).reshape(-1, 2)
+    maxh = np.ascontiguousarray(maxh, dtype=np.float64).reshape(-1)
+    pt_off = np.ascontiguousarray(pt_off, dtype=np.int64)
+    seg = np.ascontiguousarray(seg, dtype=np.int64).reshape(-1, 2)
+    seg_off = np.ascontiguousarray(seg_off, dtype=np.int64)
+    dom_maxh = np.ascontiguousarray(dom_maxh, dtype=np.float64)
+    n_dom = len(pt_off) - 1
+    if len(uv) != len(maxh) or pt_off[-1] != len(uv) or seg_off[-1] != len(seg) or len(dom_maxh) != n_dom:
+        raise ValueError("inconsistent domain arrays")
+    if threads is None:
+        threads = max(1, min(os.cpu_count() or 1, 8))
+    handle = lib.csm_mesh(n_dom, _ptr(uv), _ptr(maxh), _ptr(pt_off), _ptr(seg), _ptr(seg_off), _ptr(dom_maxh),
+                          float(grading), int(smooth), int(threads))
+    try:
+        n_pts, n_tri, n_fail, n_ins = (lib.csm_count(handle, k) for k in range(4))
+        out_uv = np.empty((n_pts, 2))
+        out_pt_off = np.empty(n_dom + 1, dtype=np.int64)
+        out_tri = np.empty((n_tri, 3), dtype=np.int64)
+        out_tri_off = np.empty(n_dom + 1, dtype=np.int64)
+        failed = np.empty(max(n_fail, 1), dtype=np.int64)
+        msgs = ctypes.create_string_buffer(_MSG_LEN * max(n_fail, 1))
+        lib.csm_fetch(handle, _ptr(out_uv), _ptr(out_pt_off), _ptr(out_tri), _ptr(out_tri_off), _ptr(failed),
+                      ctypes.addressof(msgs), _MSG_LEN)
+    finally:
+        lib.csm_free(handle)
+    raw = msgs.raw
+    fails = [[int(failed[k]), raw[k * _MSG_LEN:(k + 1) * _MSG_LEN].split(b"\0", 1)[0].decode("utf-8", "replace")]
+             for k in range(n_fail)]
+    return {"out_uv": out_uv, "out_pt_off": out_pt_off, "out_tri": out_tri, "out_tri_off": out_tri_off,
+            "info": {"failed": fails, "rounds": 0, "points": int(n_pts), "inserted": int(n_ins),
+                     "engine": "native"}}

@@ -1,0 +1,1003 @@
+// csmesh: the compiled core of cityseam.tri2d -- graded quality meshing of many 2D domains whose
+// boundary points and segments are kept exactly.
+//
+// Per domain (domains run on a few threads, each on its own):
+//  1. a constrained Delaunay triangulation (the CDT library, MPL-2.0, vendored in cdt/) of the
+//     boundary points and segments plus graded quadtree seed points; the triangles of odd depth
+//     (even-odd rule over the loops) are the domain;
+//  2. incremental Delaunay refinement (Bowyer-Watson, the cavity never crosses a boundary segment):
+//     the worst-sized triangle first; a triangle is bad when its circumradius R > 0.85 h, or its
+//     quality Qt < 0.6 while R > 0.35 h (h: the mean size at its corners). It proposes its
+//     off-centre; a proposal across a boundary segment, or seeing one under more than ~80 degrees,
+//     is replaced by that segment's frontal point (the apex of the equilateral triangle on it).
+//     Boundary segments are never split. A point closer than 0.45 h to an existing one is not
+//     inserted;
+//  3. density-weighted ODT smoothing of the inner points (each moves to the weighted mean of its
+//     triangles' circumcentres, weights area / h^2, at most a third of its shortest edge, never
+//     folding a triangle or encroaching a segment), Lawson flips restoring the constrained
+//     Delaunay property after each pass.
+// The size field is h(p) = min(domain max, min_i(h_i + grading |p - p_i|)) over the domain's
+// boundary points p_i with sizes h_i, evaluated exactly with a branch-and-bound k-d tree.
+//
+// C interface (ctypes, see cityseam/tri2d.py): csm_mesh -> handle, csm_count, csm_fetch, csm_free.
+#include "cdt/CDT.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <array>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <exception>
+#include <limits>
+#include <memory>
+#include <queue>
+#include <string>
+#include <thread>
+#include <unordered_map>
+#include <vector>
+
+namespace {
+
+constexpr double kRSize = 0.85;        // refine when R > kRSize * h
+constexpr double kRQual = 0.35;        // quality refinement only while R > kRQual * h
+constexpr double kQRefine = 0.6;       // quality below which a triangle is refined
+constexpr double kEncroachCos = 0.17;  // a point sees a segment under more than ~80 degrees
+constexpr double kThin = 0.45;         // no point closer than kThin * h to an existing one
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+struct Pt {
+    double x, y;
+};
+
+inline double orient(const Pt& a, const Pt& b, const Pt& c) {  // > 0: c left of a->b
+    return predicates::orient2d(a.x, a.y, b.x, b.y, c.x, c.y);
+}
+inline double incircle(const Pt& a, const Pt& b, const Pt& c, const Pt& d) {  // > 0: d inside
+    return predicates::incircle(a.x, a.y, b.x, b.y, c.x, c.y, d.x, d.y);
+}
+inline double norm(double x, double y) { return std::sqrt(x * x + y * y); }
+inline double dist(const Pt& a, const Pt& b) { return norm(a.x - b.x, a.y - b.y); }
+
+// ----------------------------------------------------------------------------------------------
+// k-d tree over the boundary points: min_i(h_i + g |p - p_i|) by branch and bound
+
+class SizeTree {
+public:
+    SizeTree(const std::vector<Pt>& p, const std::vector<double>& h) : p_(p), h_(h) {
+        idx_.resize(p.size());
+        for (size_t i = 0; i < idx_.size(); ++i) idx_[i] = int(i);
+        if (!idx_.empty()) build(0, int(idx_.size()), 0);
+    }
+
+    // min(best, min_i(h_i + g |q - p_i|)); with_h false: the plain nearest distance (h_i = 0, g = 1)
+    double query(const Pt& q, double g, double best, bool with_h) const {
+        if (nodes_.empty()) return best;
+        int stack[128];
+        int top = 0;
+        stack[top++] = 0;
+        while (top) {
+            const Node& n = nodes_[size_t(stack[--top])];
+            if (bound(n, q, g, with_h) >= best) continue;
+            if (n.left < 0) {
+                for (int k = n.begin; k < n.end; ++k) {
+                    const int i = idx_[k];
+                    const double v = (with_h ? h_[i] : 0.0) + g * dist(q, p_[i]);
+                    if (v < best) best = v;
+                }
+                continue;
+            }
+            // the child with the smaller bound last (popped first); children past the bound skipped
+            const double la = bound(nodes_[size_t(n.left)], q, g, with_h);
+            const double lr = bound(nodes_[size_t(n.right)], q, g, with_h);
+            if (top + 2 > 128) continue;  // cannot happen for balanced trees of < 2^60 points
+            if (la < lr) {
+                if (lr < best) stack[top++] = n.right;
+                if (la < best) stack[top++] = n.left;
+            } else {
+                if (la < best) stack[top++] = n.left;
+                if (lr < best) stack[top++] = n.right;
+            }
+        }
+        return best;
+    }
+
+private:
+    struct Node {
+        Pt lo, hi;
+        double hmin;
+        int begin, end, left, right;
+    };
+
+    static double bound(const Node& n, const Pt& q, double g, bool with_h) {
+        const double dx = std::max({n.lo.x - q.x, 0.0, q.x - n.hi.x});
+        const double dy = std::max({n.lo.y - q.y, 0.0, q.y - n.hi.y});
+        return (with_h ? n.hmin : 0.0) + g * norm(dx, dy);
+    }
+
+    int build(int begin, int end, int depth) {
+        const int id = int(nodes_.size());
+        nodes_.push_back(Node{});
+        Node n{{kInf, kInf}, {-kInf, -kInf}, kInf, begin, end, -1, -1};
+        for (int k = begin; k < end; ++k) {
+            const Pt& q = p_[idx_[k]];
+            n.lo.x = std::min(n.lo.x, q.x);
+            n.lo.y = std::min(n.lo.y, q.y);
+            n.hi.x = std::max(n.hi.x, q.x);
+            n.hi.y = std::max(n.hi.y, q.y);
+            n.hmin = std::min(n.hmin, h_[idx_[k]]);
+        }
+        if (end - begin > 8) {
+            const bool by_x = (n.hi.x - n.lo.x) >= (n.hi.y - n.lo.y);
+            const int mid = (begin + end) / 2;
+            std::nth_element(idx_.begin() + begin, idx_.begin() + mid, idx_.begin() + end, [&](int a, int b) {
+                return by_x ? p_[a].x < p_[b].x : p_[a].y < p_[b].y;
+            });
+            n.left = build(begin, mid, depth + 1);
+            n.right = build(mid, end, depth + 1);
+        }
+        nodes_[id] = n;
+        return id;
+    }
+
+    const std::vector<Pt>& p_;
+    const std::vector<double>& h_;
+    std::vector<int> idx_;
+    std::vector<Node> nodes_;
+};
+
+// ----------------------------------------------------------------------------------------------
+// uniform grid of the boundary segments' encroachment lenses (each within 0.6 L of its midpoint)
+
+class LensGrid {
+public:
+    LensGrid(const std::vector<Pt>& a, const std::vector<Pt>& b) : a_(a), b_(b) {
+        const size_t n = a.size();
+        lo_ = {kInf, kInf};
+        Pt hi{-kInf, -kInf};
+        double total = 0.0;
+        for (size_t s = 0; s < n; ++s) {
+            const Pt m{0.5 * (a[s].x + b[s].x), 0.5 * (a[s].y + b[s].y)};
+            const double r = 0.6 * dist(a[s], b[s]);
+            lo_.x = std::min(lo_.x, m.x - r);
+            lo_.y = std::min(lo_.y, m.y - r);
+            hi.x = std::max(hi.x, m.x + r);
+            hi.y = std::max(hi.y, m.y + r);
+            total += dist(a[s], b[s]);
+        }
+        if (!n) return;
+        const double w = std::max(hi.x - lo_.x, 1e-9), hgt = std::max(hi.y - lo_.y, 1e-9);
+        cs_ = std::max({std::sqrt(w * hgt / double(n)), total / double(n), 1e-9});
+        nx_ = std::max(1, std::min(4096, int(std::ceil(w / cs_))));
+        ny_ = std::max(1, std::min(4096, int(std::ceil(hgt / cs_))));
+        cs_ = std::max(w / nx_, hgt / ny_);
+        std::vector<int> count(size_t(nx_) * ny_ + 1, 0);
+        auto range = [&](size_t s, int& i0, int& i1, int& j0, int& j1) {
+            const Pt m{0.5 * (a[s].x + b[s].x), 0.5 * (a[s].y + b[s].y)};
+            const double r = 0.6 * dist(a[s], b[s]);
+            i0 = cell(m.x - r, lo_.x, nx_);
+            i1 = cell(m.x + r, lo_.x, nx_);
+            j0 = cell(m.y - r, lo_.y, ny_);
+            j1 = cell(m.y + r, lo_.y, ny_);
+        };
+        for (size_t s = 0; s < n; ++s) {
+            int i0, i1, j0, j1;
+            range(s, i0, i1, j0, j1);
+            for (int j = j0; j <= j1; ++j)
+                for (int i = i0; i <= i1; ++i) ++count[size_t(j) * nx_ + i + 1];
+        }
+        for (size_t c = 1; c < count.size(); ++c) count[c] += count[c - 1];
+        start_ = count;
+        items_.resize(size_t(count.back()));
+        for (size_t s = 0; s < n; ++s) {
+            int i0, i1, j0, j1;
+            range(s, i0, i1, j0, j1);
+            for (int j = j0; j <= j1; ++j)
+                for (int i = i0; i <= i1; ++i) items_[size_t(count[size_t(j) * nx_ + i]++)] = int(s);
+        }
+    }
+
+    // the segment (other than skip) that p encroaches, the one with the nearest midpoint; -1: none
+    int encroached(const Pt& p, int skip = -1) const {
+        if (!nx_) return -1;
+        const double fx = (p.x - lo_.x) / cs_, fy = (p.y - lo_.y) / cs_;
+        if (fx < 0 || fy < 0 || fx >= nx_ || fy >= ny_) return -1;
+        const size_t c = size_t(int(fy)) * nx_ + size_t(int(fx));
+        int found = -1;
+        double best = kInf;
+        for (int k = start_[c]; k < start_[c + 1]; ++k) {
+            const int s = items_[size_t(k)];
+            if (s == skip || !encroaches(p, s)) continue;
+            const double d = norm(0.5 * (a_[s].x + b_[s].x) - p.x, 0.5 * (a_[s].y + b_[s].y) - p.y);
+            if (d < best) {
+                best = d;
+                found = s;
+            }
+        }
+        return found;
+    }
+
+    bool encroaches(const Pt& p, int s) const {
+        const double ax = a_[s].x - p.x, ay = a_[s].y - p.y, bx = b_[s].x - p.x, by = b_[s].y - p.y;
+        return ax * bx + ay * by < kEncroachCos * norm(ax, ay) * norm(bx, by);
+    }
+
+private:
+    int cell(double v, double lo, int n) const {
+        return std::max(0, std::min(n - 1, int(std::floor((v - lo) / cs_))));
+    }
+
+    const std::vector<Pt>& a_;
+    const std::vector<Pt>& b_;
+    Pt lo_{0, 0};
+    double cs_ = 1.0;
+    int nx_ = 0, ny_ = 0;
+    std::vector<int> start_, items_;
+};
+
+// ----------------------------------------------------------------------------------------------
+// one domain
+
+struct DomainIn {
+    const double* uv;  // (n,2)
+    const double* h;   // (n,)
+    int n;
+    const int64_t* seg;  // (s,2) local indices, the domain on the left
+    int ns;
+    double hmax, grading;
+    int smooth;
+};
+
+struct DomainOut {
+    std::vector<Pt> pts;  // the input points first, unchanged, then the inner points
+    std::vector<std::array<int, 3>> tri;
+    std::string error;  // non-empty: the domain failed (no output)
+    int64_t inserted = 0;
+};
+
+class Mesher {
+public:
+    Mesher(const DomainIn& in, DomainOut& out)
+        : in_(in), out_(out) {}
+
+    void run() {
+        load_boundary();
+        if (in_.n < 3 || in_.ns < 3) {
+            out_.pts.assign(bpts_.begin(), bpts_.end());
+            return;
+        }
+        auto t0 = std::chrono::steady_clock::now();
+        auto lap = [&](const char* what) {
+            if (!std::getenv("CSMESH_TIMES")) return;
+            auto t1 = std::chrono::steady_clock::now();
+            std::fprintf(stderr, "%s %.4f\n", what, std::chrono::duration<double>(t1 - t0).count());
+            t0 = t1;
+        };
+        tree_.reset(new SizeTree(bpts_, bh_));
+        lens_.reset(new LensGrid(sa_, sb_));
+        lap("trees");
+        initial();
+        lap("initial");
+        refine();
+        lap("refine");
+        for (int k = 0; k < in_.smooth; ++k)
+            if (!smooth_once()) break;
+        lap("smooth");
+        if (!std::getenv("CSMESH_NOPOLISH")) polish(3);
+        lap("polish");
+        emit();
+    }
+
+private:
+    struct Item {
+        double key;
+        int t;
+        uint32_t stamp;
+        bool operator<(const Item& o) const { return key < o.key; }
+    };
+
+    // ---- input --------------------------------------------------------------------------------
+    void load_boundary() {
+        bpts_.resize(size_t(in_.n));
+        bh_.resize(size_t(in_.n));
+        for (int i = 0; i < in_.n; ++i) {
+            bpts_[i] = {in_.uv[2 * i], in_.uv[2 * i + 1]};
+            bh_[i] = in_.h[i];
+        }
+        sa_.resize(size_t(in_.ns));
+        sb_.resize(size_t(in_.ns));
+        for (int s = 0; s < in_.ns; ++s) {
+            const int64_t u = in_.seg[2 * s], v = in_.seg[2 * s + 1];
+            if (u < 0 || v < 0 || u >= in_.n || v >= in_.n || u == v)
+                throw std::runtime_error("a boundary segment has a bad point index");
+            sa_[s] = bpts_[size_t(u)];
+            sb_[s] = bpts_[size_t(v)];
+            seg_of_[key(int(u), int(v))] = s;
+        }
+        hmin_ = kInf;
+        for (double v : bh_) hmin_ = std::min(hmin_, v);
+    }
+
+    static uint64_t key(int a, int b) {
+        if (a > b) std::swap(a, b);
+        return (uint64_t(uint32_t(a)) << 32) | uint32_t(b);
+    }
+
+    // h(p), given an upper bound of it (h is grading-Lipschitz: h(p) <= h(q) + grading |p - q|)
+    double size(const Pt& p, double bound = kInf) const {
+        return tree_->query(p, in_.grading, std::min(in_.hmax, bound), true);
+    }
+
+    // h(p) for a point in or near triangle t: its corners' sizes bound it
+    double size_near(const Pt& p, int t) const {
+        double b = kInf;
+        for (int v : tv_[size_t(t)]) b = std::min(b, hp_[size_t(v)] + in_.grading * dist(p, pts_[size_t(v)]));
+        return size(p, b * (1.0 + 1e-12));
+    }
+
+    // ---- 1. CDT of the boundary and the quadtree seeds ------------------------------------------
+    std::vector<Pt> seeds(std::vector<double>& seed_h) const {
+        Pt lo{kInf, kInf}, hi{-kInf, -kInf};
+        for (const Pt& p : bpts_) {
+            lo.x = std::min(lo.x, p.x);
+            lo.y = std::min(lo.y, p.y);
+            hi.x = std::max(hi.x, p.x);
+            hi.y = std::max(hi.y, p.y);
+        }
+        const double s0 = in_.hmax;
+        const int nx = std::max(1, int(std::ceil((hi.x - lo.x) / s0)));
+        const int ny = std::max(1, int(std::ceil((hi.y - lo.y) / s0)));
+        struct Cell {
+            double x, y, s, bound;  // bound: an upper bound of h at the centre (from the parent)
+        };
+        std::vector<Cell> cells, next;
+        if (double(nx) * ny > 4e7) throw std::runtime_error("domain too large for its maximum size");
+        for (int j = 0; j < ny; ++j)
+            for (int i = 0; i < nx; ++i) cells.push_back({lo.x + (i + 0.5) * s0, lo.y + (j + 0.5) * s0, s0, kInf});
+        std::vector<Pt> out;
+        for (int level = 0; level < 40 && !cells.empty(); ++level) {
+            next.clear();
+            for (const Cell& c : cells) {
+                const Pt p{c.x, c.y};
+                const double h = size(p, c.bound);
+                if (h < 0.85 * c.s && c.s > 0.6 * hmin_) {
+                    const double q = c.s / 4.0;
+                    const double b = (h + in_.grading * q * 1.4143) * (1.0 + 1e-12);
+                    next.push_back({c.x - q, c.y - q, c.s / 2, b});
+                    next.push_back({c.x + q, c.y - q, c.s / 2, b});
+                    next.push_back({c.x - q, c.y + q, c.s / 2, b});
+                    next.push_back({c.x + q, c.y + q, c.s / 2, b});
+                    continue;
+                }
+                if (!(p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y)) continue;
+                if (tree_->query(p, 1.0, 0.7 * h, false) < 0.7 * h) continue;  // within 0.7 h of the boundary
+                if (lens_->encroached(p) >= 0) continue;
+                out.push_back(p);
+                seed_h.push_back(h);
+            }
+            cells.swap(next);
+        }
+        return out;
+    }
+
+    void initial() {
+        std::vector<double> seed_h;
+        auto c0 = std::chrono::steady_clock::now();
+        std::vector<Pt> sp = std::getenv("CSMESH_NOSEEDS") ? std::vector<Pt>() : seeds(seed_h);
+        auto c1 = std::chrono::steady_clock::now();
+        if (std::getenv("CSMESH_TIMES")) std::fprintf(stderr, "  seedgen %.4f\n", std::chrono::duration<double>(c1 - c0).count());
+        CDT::Triangulation<double> cdt(CDT::VertexInsertionOrder::Auto, CDT::IntersectingConstraintEdges::NotAllowed,
+                                       0.0);
+        // all points first, then the segments: flips before the constraints exist are cheaper
+        std::vector<CDT::V2d<double>> v;
+        v.reserve(bpts_.size() + sp.size());
+        for (const Pt& p : bpts_) v.push_back(CDT::V2d<double>(p.x, p.y));
+        for (const Pt& p : sp) v.push_back(CDT::V2d<double>(p.x, p.y));
+        cdt.insertVertices(v);
+        std::vector<CDT::Edge> e;
+        e.reserve(size_t(in_.ns));
+        for (int s = 0; s < in_.ns; ++s) e.emplace_back(CDT::VertInd(in_.seg[2 * s]), CDT::VertInd(in_.seg[2 * s + 1]));
+        cdt.insertEdges(e);
+        if (cdt.fixedEdges.size() != size_t(in_.ns) || cdt.vertices.size() != v.size() + 3) {
+            if (sp.empty()) throw std::runtime_error("a point lies on a boundary segment");
+            throw std::runtime_error("a seed point fell on a boundary segment");
+        }
+        if (std::getenv("CSMESH_TIMES")) std::fprintf(stderr, "seeds %zu\n", sp.size());
+        if (std::getenv("CSMESH_TIMES")) std::fprintf(stderr, "  cdt %.4f\n", std::chrono::duration<double>(std::chrono::steady_clock::now() - c1).count());
+        const std::vector<CDT::LayerDepth> depth = cdt.calculateTriangleDepths();
+        if (std::getenv("CSMESH_TIMES")) std::fprintf(stderr, "  depth %.4f\n", std::chrono::duration<double>(std::chrono::steady_clock::now() - c1).count());
+        // points: the boundary, then the seeds some inside triangle uses
+        const int nb = in_.n;
+        std::vector<int> remap(bpts_.size() + sp.size(), -1);
+        for (int i = 0; i < nb; ++i) remap[size_t(i)] = i;
+        pts_ = bpts_;
+        hp_ = bh_;
+        std::vector<std::array<int, 3>> tris;
+        for (size_t t = 0; t < cdt.triangles.size(); ++t) {
+            if (depth[t] % 2 != 1) continue;
+            const auto& tv = cdt.triangles[t].vertices;
+            std::array<int, 3> a;
+            bool ok = true;
+            for (int k = 0; k < 3; ++k) {
+                const int i = int(tv[k]) - 3;  // the super triangle's three vertices come first
+                if (i < 0) {
+                    ok = false;
+                    break;
+                }
+                if (remap[size_t(i)] < 0) {
+                    remap[size_t(i)] = int(pts_.size());
+                    pts_.push_back(sp[size_t(i - nb)]);
+                    hp_.push_back(seed_h[size_t(i - nb)]);
+                }
+                a[k] = remap[size_t(i)];
+            }
+            if (ok) tris.push_back(a);
+        }
+        tv_ = tris;
+        link_all();
+    }
+
+    // neighbours from scratch (edges matched by sorting); a boundary edge has none (-1)
+    void link_all() {
+        const size_t nt = tv_.size();
+        tn_.assign(nt, {-1, -1, -1});
+        stamp_.assign(nt, 0);
+        struct HalfEdge {
+            uint64_t k;
+            int t, e;
+        };
+        std::vector<HalfEdge> he;
+        he.reserve(3 * nt);
+        for (size_t t = 0; t < nt; ++t)
+            for (int e = 0; e < 3; ++e) he.push_back({key(tv_[t][(e + 1) % 3], tv_[t][(e + 2) % 3]), int(t), e});
+        std::sort(he.begin(), he.end(), [](const HalfEdge& a, const HalfEdge& b) { return a.k < b.k; });
+        for (size_t i = 0; i + 1 < he.size(); ++i) {
+            if (he[i].k != he[i + 1].k) continue;
+            const bool constrained = seg_of_.count(he[i].k) > 0;
+            if (!constrained) {
+                tn_[size_t(he[i].t)][he[i].e] = he[i + 1].t;
+                tn_[size_t(he[i + 1].t)][he[i + 1].e] = he[i].t;
+            }
+            ++i;
+        }
+        seg_tri_.assign(size_t(in_.ns), -1);
+        for (size_t t = 0; t < nt; ++t)
+            for (int e = 0; e < 3; ++e)
+                if (tn_[t][e] < 0) note_boundary(int(t), e);
+    }
+
+    void note_boundary(int t, int e) {
+        auto it = seg_of_.find(key(tv_[size_t(t)][(e + 1) % 3], tv_[size_t(t)][(e + 2) % 3]));
+        if (it != seg_of_.end()) seg_tri_[size_t(it->second)] = t;
+    }
+
+    // ---- triangle measures ----------------------------------------------------------------------
+    struct Geo {
+        Pt cc, cen;
+        double R, area, qt, h;
+    };
+
+    Geo geo(int t) const {
+        const auto& v = tv_[size_t(t)];
+        const Pt &a = pts_[size_t(v[0])], &b = pts_[size_t(v[1])], &c = pts_[size_t(v[2])];
+        const double abx = b.x - a.x, aby = b.y - a.y, acx = c.x - a.x, acy = c.y - a.y;
+        const double cross = abx * acy - aby * acx;
+        const double d = std::abs(cross) > 1e-300 ? 2.0 * cross : 1e-300;
+        const double b2 = abx * abx + aby * aby, c2 = acx * acx + acy * acy;
+        const double ux = (acy * b2 - aby * c2) / d, uy = (abx * c2 - acx * b2) / d;
+        Geo g;
+        g.cc = {a.x + ux, a.y + uy};
+        g.cen = {(a.x + b.x + c.x) / 3.0, (a.y + b.y + c.y) / 3.0};
+        g.R = norm(ux, uy);
+        g.area = 0.5 * std::abs(cross);
+        const double s = 0.5 * (std::sqrt(b2) + std::sqrt(c2) + dist(b, c));
+        const double r_in = g.area / std::max(s, 1e-300);
+        g.qt = g.R > 0 ? 2.0 * r_in / std::max(g.R, 1e-300) : 0.0;
+        g.h = (hp_[size_t(v[0])] + hp_[size_t(v[1])] + hp_[size_t(v[2])]) / 3.0;
+        return g;
+    }
+
+    void consider(int t) {
+        const Geo g = geo(t);
+        if (g.R > kRSize * g.h || (g.qt < kQRefine && g.R > kRQual * g.h))
+            queue_.push(Item{g.R / g.h, t, stamp_[size_t(t)]});
+    }
+
+    // ---- point location: the straight walk from `from` (inside t0) to p --------------------------
+    // returns the triangle holding p, or -1 with (hit_t, hit_e) the boundary edge the walk crosses
+    int walk(int t0, const Pt& from, const Pt& p, int& hit_t, int& hit_e) const {
+        int t = t0;
+        hit_t = hit_e = -1;
+        for (size_t iter = 0; iter < tv_.size() + 8; ++iter) {
+            const auto& v = tv_[size_t(t)];
+            double o[3];
+            for (int e = 0; e < 3; ++e) o[e] = orient(pts_[size_t(v[(e + 1) % 3])], pts_[size_t(v[(e + 2) % 3])], p);
+            if (o[0] >= 0 && o[1] >= 0 && o[2] >= 0) return t;
+            int exit = -1;
+            for (int e = 0; e < 3 && exit < 0; ++e) {
+                if (o[e] >= 0) continue;
+                const Pt& a = pts_[size_t(v[(e + 1) % 3])];
+                const Pt& b = pts_[size_t(v[(e + 2) % 3])];
+                if (orient(from, p, a) <= 0 && orient(from, p, b) >= 0) exit = e;
+            }
+            if (exit < 0)  // rounding near a vertex: any edge p lies beyond
+                for (int e = 0; e < 3 && exit < 0; ++e)
+                    if (o[e] < 0) exit = e;
+            const int n = tn_[size_t(t)][exit];
+            if (n < 0) {
+                hit_t = t;
+                hit_e = exit;
+                return -1;
+            }
+            t = n;
+        }
+        return -1;
+    }
+
+    // ---- Bowyer-Watson insertion ------------------------------------------------------------------
+    bool insert(const Pt& p, int t0, double h) {
+        cav_.clear();
+        cav_.push_back(t0);
+        mark_[size_t(t0)] = 1;
+        bool ok = true;
+        for (size_t i = 0; i < cav_.size() && ok; ++i) {
+            const int t = cav_[i];
+            for (int e = 0; e < 3; ++e) {
+                const int n = tn_[size_t(t)][e];
+                if (n < 0 || mark_[size_t(n)]) continue;
+                const auto& w = tv_[size_t(n)];
+                if (incircle(pts_[size_t(w[0])], pts_[size_t(w[1])], pts_[size_t(w[2])], p) > 0) {
+                    mark_[size_t(n)] = 1;
+                    cav_.push_back(n);
+                    if (cav_.size() > 4096) ok = false;
+                }
+            }
+        }
+        // boundary of the cavity: (a, b, outside neighbour), ccw seen from inside
+        rim_.clear();
+        double dmin = kInf;
+        for (int t : cav_) {
+            const auto& v = tv_[size_t(t)];
+            for (int e = 0; e < 3; ++e) {
+                dmin = std::min(dmin, dist(pts_[size_t(v[e])], p));
+                const int n = tn_[size_t(t)][e];
+                if (n >= 0 && mark_[size_t(n)]) continue;
+                rim_.push_back({v[(e + 1) % 3], v[(e + 2) % 3], n});
+            }
+        }
+        for (int t : cav_) mark_[size_t(t)] = 0;
+        if (!ok || dmin < kThin * h || rim_.size() != cav_.size() + 2) return false;
+        for (const Rim& r : rim_)
+            if (orient(pts_[size_t(r.a)], pts_[size_t(r.b)], p) <= 0) return false;  // not star-shaped
+        // each rim vertex starts exactly one rim edge (a simple loop)
+        std::sort(rim_.begin(), rim_.end(), [](const Rim& x, const Rim& y) { return x.a < y.a; });
+        for (size_t i = 1; i < rim_.size(); ++i)
+            if (rim_[i].a == rim_[i - 1].a) return false;
+        // commit
+        const int ip = int(pts_.size());
+        pts_.push_back(p);
+        hp_.push_back(h);
+        ++out_.inserted;
+        std::vector<int>& slot = slot_;
+        slot.assign(rim_.size(), -1);
+        for (size_t i = 0; i < rim_.size(); ++i) {
+            if (i < cav_.size()) {
+                slot[i] = cav_[i];
+            } else {
+                slot[i] = int(tv_.size());
+                tv_.push_back({0, 0, 0});
+                tn_.push_back({-1, -1, -1});
+                stamp_.push_back(0);
+                mark_.push_back(0);
+            }
+        }
+        for (size_t i = 0; i < rim_.size(); ++i) {
+            const int t = slot[i];
+            tv_[size_t(t)] = {rim_[i].a, rim_[i].b, ip};
+            ++stamp_[size_t(t)];
+            tn_[size_t(t)][2] = rim_[i].n;
+            if (rim_[i].n >= 0)
+                set_neighbour_by_edge(rim_[i].n, rim_[i].b, rim_[i].a, t);
+            else
+                note_boundary(t, 2);
+        }
+        // around p: triangle (a, b, p) meets (b, c, p) across (b, p)
+        for (size_t i = 0; i < rim_.size(); ++i) {
+            const int b = rim_[i].b;
+            const auto it = std::lower_bound(rim_.begin(), rim_.end(), b, [](const Rim& x, int v) { return x.a < v; });
+            if (it == rim_.end() || it->a != b) throw std::runtime_error("cavity is not a loop");
+            const int j = slot[size_t(it - rim_.begin())];
+            tn_[size_t(slot[i])][0] = j;
+            tn_[size_t(j)][1] = slot[i];
+        }
+        for (size_t i = 0; i < rim_.size(); ++i) consider(slot[i]);
+        return true;
+    }
+
+    void set_neighbour_by_edge(int n, int a, int b, int t) {  // n's edge a->b now faces t
+        auto& v = tv_[size_t(n)];
+        for (int e = 0; e < 3; ++e)
+            if (v[(e + 1) % 3] == a && v[(e + 2) % 3] == b) {
+                tn_[size_t(n)][e] = t;
+                return;
+            }
+        throw std::runtime_error("broken adjacency");
+    }
+
+    // ---- 2. refinement ------------------------------------------------------------------------
+    void refine() {
+        mark_.assign(tv_.size(), 0);
+        for (size_t t = 0; t < tv_.size(); ++t) consider(int(t));
+        const double budget = 2e7;
+        while (!queue_.empty()) {
+            const Item it = queue_.top();
+            queue_.pop();
+            if (stamp_[size_t(it.t)] != it.stamp) continue;
+            if (double(out_.inserted) > budget) break;
+            const Geo g = geo(it.t);
+            const Pt c = off_centre(it.t, g);
+            int ht, he;
+            const int at = walk(it.t, g.cen, c, ht, he);
+            int offend = -1;
+            if (at < 0) {
+                if (ht < 0) continue;  // the walk failed (cannot happen on a valid mesh)
+                const auto& v = tv_[size_t(ht)];
+                const auto f = seg_of_.find(key(v[(he + 1) % 3], v[(he + 2) % 3]));
+                if (f == seg_of_.end()) continue;
+                offend = f->second;
+            } else {
+                offend = lens_->encroached(c);
+            }
+            if (offend < 0) {
+                insert(c, at, size_near(c, at));
+                continue;
+            }
+            // the offending segment's frontal point, if it stays inside and encroaches no other one
+            const Pt &a = sa_[size_t(offend)], &b = sb_[size_t(offend)];
+            const Pt m{0.5 * (a.x + b.x), 0.5 * (a.y + b.y)};
+            const Pt apex{m.x - (b.y - a.y) * 0.866, m.y + (b.x - a.x) * 0.866};
+            const int st = seg_tri_[size_t(offend)];
+            if (st < 0) continue;
+            const Geo gs = geo(st);
+            int ht2, he2;
+            const int at2 = walk(st, gs.cen, apex, ht2, he2);
+            if (at2 < 0 || lens_->encroached(apex, offend) >= 0) continue;
+            if (insert(apex, at2, size_near(apex, at2)) && stamp_[size_t(it.t)] == it.stamp)
+                queue_.push(Item{it.key, it.t, it.stamp});  // look at it again with the new point
+        }
+    }
+
+    // off-centre (Ungor): the circumcentre, but beyond the longest edge no further from its midpoint
+    // than the apex of the equilateral triangle on it
+    Pt off_centre(int t, const Geo& g) const {
+        const auto& v = tv_[size_t(t)];
+        double best = -1;
+        int k = 0;
+        for (int e = 0; e < 3; ++e) {
+            const double L = dist(pts_[size_t(v[(e + 1) % 3])], pts_[size_t(v[(e + 2) % 3])]);
+            if (L > best) {
+                best = L;
+                k = e;
+            }
+        }
+        const Pt& p = pts_[size_t(v[(k + 1) % 3])];
+        const Pt& q = pts_[size_t(v[(k + 2) % 3])];
+        const Pt m{0.5 * (p.x + q.x), 0.5 * (p.y + q.y)};
+        const double dx = g.cc.x - m.x, dy = g.cc.y - m.y, dl = norm(dx, dy);
+        const double lim = 0.866 * best;
+        if (dl <= lim) return g.cc;
+        return {m.x + dx * lim / dl, m.y + dy * lim / dl};
+    }
+
+    // ---- 3. smoothing ---------------------------------------------------------------------------
+    bool smooth_once() {
+        const size_t np = pts_.size(), nt = tv_.size();
+        const size_t nb = size_t(in_.n);
+        if (np <= nb) return false;
+        // vertex -> triangles (CSR)
+        std::vector<int> start(np + 1, 0), items(3 * nt);
+        for (const auto& v : tv_)
+            for (int k = 0; k < 3; ++k) ++start[size_t(v[k]) + 1];
+        for (size_t i = 1; i <= np; ++i) start[i] += start[i - 1];
+        std::vector<int> fill(start.begin(), start.end() - 1);
+        for (size_t t = 0; t < nt; ++t)
+            for (int k = 0; k < 3; ++k) items[size_t(fill[size_t(tv_[t][k])]++)] = int(t);
+        bool moved = false;
+        for (size_t v = nb; v < np; ++v) {
+            if (start[v] == start[v + 1]) continue;
+            double ax = 0, ay = 0, ws = 0, emin = kInf;
+            for (int k = start[v]; k < start[v + 1]; ++k) {
+                const int t = items[size_t(k)];
+                const Geo g = geo(t);  // from the current positions (Gauss-Seidel: better than Jacobi here)
+                const Pt tg = g.qt > 0.3 ? g.cc : g.cen;
+                const double w = g.area / std::max(g.h * g.h, 1e-24);
+                ax += w * tg.x;
+                ay += w * tg.y;
+                ws += w;
+                for (int e = 0; e < 3; ++e)
+                    if (tv_[size_t(t)][e] != int(v)) emin = std::min(emin, dist(pts_[v], pts_[size_t(tv_[size_t(t)][e])]));
+            }
+            if (!(ws > 0)) continue;
+            const Pt old = pts_[v];
+            double mx = ax / ws - old.x, my = ay / ws - old.y;
+            const double ml = norm(mx, my), lim = emin / 3.0;
+            if (ml > lim) {
+                mx *= lim / ml;
+                my *= lim / ml;
+            }
+            if (ml < 1e-12 * emin) continue;
+            const Pt x{old.x + mx, old.y + my};
+            if (lens_->encroached(x) >= 0) continue;
+            // no incident triangle folds or flattens
+            bool ok = true;
+            for (int k = start[v]; k < start[v + 1] && ok; ++k) {
+                const auto& w = tv_[size_t(items[size_t(k)])];
+                Pt q[3];
+                for (int e = 0; e < 3; ++e) q[e] = w[e] == int(v) ? x : pts_[size_t(w[e])];
+                Pt r[3];
+                for (int e = 0; e < 3; ++e) r[e] = pts_[size_t(w[e])];
+                const double a0 = orient(r[0], r[1], r[2]), a1 = orient(q[0], q[1], q[2]);
+                ok = a1 > 1e-3 * a0;
+            }
+            if (!ok) continue;
+            pts_[v] = x;
+            moved = true;
+        }
+        if (moved) delaunay_flips();
+        return moved;
+    }
+
+    // quality of triangle (a, b, c) given as points: Qt = 2 r_in / R = 16 A^2 / (abc * perimeter) ... in
+    // the form 4 sqrt(3)-free: Qt = (8 A^2) / (l0 l1 l2 s) with s the half perimeter
+    static double quality(const Pt& a, const Pt& b, const Pt& c) {
+        const double A = 0.5 * orient(a, b, c);
+        if (A <= 0) return -1.0;
+        const double l0 = dist(b, c), l1 = dist(c, a), l2 = dist(a, b), s = 0.5 * (l0 + l1 + l2);
+        return 8.0 * A * A / (l0 * l1 * l2 * s);
+    }
+
+    // the worst quality of v's triangles with v at x (-1: one folds), given its triangles items[k0, k1)
+    double star_quality(int v, const Pt& x, const std::vector<int>& items, int k0, int k1) const {
+        double q = kInf;
+        for (int k = k0; k < k1; ++k) {
+            const auto& w = tv_[size_t(items[size_t(k)])];
+            Pt p[3];
+            for (int e = 0; e < 3; ++e) p[e] = w[e] == v ? x : pts_[size_t(w[e])];
+            q = std::min(q, quality(p[0], p[1], p[2]));
+            if (q < 0) return q;
+        }
+        return q;
+    }
+
+    // 4. polish: each inner corner of a poor triangle (Qt < 0.5) moves to whichever of a few candidate
+    // places (towards the centre of its neighbours, towards the ODT target) raises the worst quality
+    // of its triangles the most; the Delaunay property is restored after each pass
+    void polish(int passes) {
+        const size_t nb = size_t(in_.n);
+        for (int pass = 0; pass < passes; ++pass) {
+            const size_t np = pts_.size(), nt = tv_.size();
+            std::vector<int> start(np + 1, 0), items(3 * nt);
+            for (const auto& v : tv_)
+                for (int k = 0; k < 3; ++k) ++start[size_t(v[k]) + 1];
+            for (size_t i = 1; i <= np; ++i) start[i] += start[i - 1];
+            std::vector<int> fill(start.begin(), start.end() - 1);
+            for (size_t t = 0; t < nt; ++t)
+                for (int k = 0; k < 3; ++k) items[size_t(fill[size_t(tv_[t][k])]++)] = int(t);
+            std::vector<char> todo(np, 0);
+            for (size_t t = 0; t < nt; ++t) {
+                const auto& v = tv_[t];
+                if (quality(pts_[size_t(v[0])], pts_[size_t(v[1])], pts_[size_t(v[2])]) < 0.5)
+                    for (int k = 0; k < 3; ++k)
+                        if (size_t(v[k]) >= nb) todo[size_t(v[k])] = 1;
+            }
+            bool moved = false;
+            for (size_t v = nb; v < np; ++v) {
+                if (!todo[v]) continue;
+                const int k0 = start[v], k1 = start[v + 1];
+                const Pt old = pts_[v];
+                double cx = 0, cy = 0, n = 0;
+                for (int k = k0; k < k1; ++k)
+                    for (int e : tv_[size_t(items[size_t(k)])])
+                        if (e != int(v)) {
+                            cx += pts_[size_t(e)].x;
+                            cy += pts_[size_t(e)].y;
+                            n += 1;
+                        }
+                if (n == 0) continue;
+                const Pt lap{cx / n, cy / n};  // each neighbour counted twice: the mean is the same
+                double best = star_quality(int(v), old, items, k0, k1);
+                Pt to = old;
+                for (double f : {1.0, 0.5, 0.25}) {
+                    const Pt x{old.x + f * (lap.x - old.x), old.y + f * (lap.y - old.y)};
+                    const double q = star_quality(int(v), x, items, k0, k1);
+                    if (q > best + 1e-3 && lens_->encroached(x) < 0) {
+                        best = q;
+                        to = x;
+                    }
+                }
+                if (to.x != old.x || to.y != old.y) {
+                    pts_[v] = to;
+                    moved = true;
+                }
+            }
+            if (!moved) break;
+            delaunay_flips();
+        }
+    }
+
+    void delaunay_flips() {
+        std::vector<std::pair<int, int>> stack;
+        for (size_t t = 0; t < tv_.size(); ++t)
+            for (int e = 0; e < 3; ++e)
+                if (tn_[t][e] > int(t)) stack.push_back({int(t), e});
+        size_t guard = 0;
+        const size_t limit = 50 * tv_.size() + 1000;
+        while (!stack.empty() && guard++ < limit) {
+            const auto [t, e] = stack.back();
+            stack.pop_back();
+            const int u = tn_[size_t(t)][e];
+            if (u < 0) continue;
+            const auto& v = tv_[size_t(t)];
+            int j = -1;
+            for (int k = 0; k < 3; ++k)
+                if (tn_[size_t(u)][k] == t) j = k;
+            if (j < 0) continue;
+            const int d = tv_[size_t(u)][j];
+            if (incircle(pts_[size_t(v[0])], pts_[size_t(v[1])], pts_[size_t(v[2])], pts_[size_t(d)]) <= 0) continue;
+            flip(t, e, u, j);
+            for (int k = 0; k < 3; ++k) {
+                if (tn_[size_t(t)][k] >= 0) stack.push_back({t, k});
+                if (tn_[size_t(u)][k] >= 0) stack.push_back({u, k});
+            }
+        }
+    }
+
+    // flip the edge opposite vertex k of t (t = a,b,c; u = d,c,b) into t = a,b,d and u = a,d,c
+    void flip(int t, int k, int u, int j) {
+        const int a = tv_[size_t(t)][k], b = tv_[size_t(t)][(k + 1) % 3], c = tv_[size_t(t)][(k + 2) % 3];
+        const int d = tv_[size_t(u)][j];
+        const int n_ab = tn_[size_t(t)][(k + 2) % 3], n_ca = tn_[size_t(t)][(k + 1) % 3];
+        const int n_bd = tn_[size_t(u)][(j + 1) % 3], n_dc = tn_[size_t(u)][(j + 2) % 3];
+        tv_[size_t(t)] = {a, b, d};
+        tn_[size_t(t)] = {n_bd, u, n_ab};
+        tv_[size_t(u)] = {a, d, c};
+        tn_[size_t(u)] = {n_dc, n_ca, t};
+        ++stamp_[size_t(t)];
+        ++stamp_[size_t(u)];
+        if (n_bd >= 0)
+            set_neighbour_by_edge(n_bd, d, b, t);
+        else
+            note_boundary(t, 0);
+        if (n_ca >= 0)
+            set_neighbour_by_edge(n_ca, a, c, u);
+        else
+            note_boundary(u, 1);
+    }
+
+    // ---- output -----------------------------------------------------------------------------------
+    void emit() {
+        for (const auto& v : tv_)
+            if (orient(pts_[size_t(v[0])], pts_[size_t(v[1])], pts_[size_t(v[2])]) <= 0)
+                throw std::runtime_error("a triangle folded during meshing");
+        out_.pts = pts_;
+        out_.tri = tv_;
+    }
+
+    struct Rim {
+        int a, b, n;
+    };
+
+    const DomainIn& in_;
+    DomainOut& out_;
+    std::vector<Pt> bpts_, sa_, sb_, pts_;
+    std::vector<double> bh_, hp_;
+    double hmin_ = 0;
+    std::unordered_map<uint64_t, int> seg_of_;
+    std::vector<int> seg_tri_;
+    std::unique_ptr<SizeTree> tree_;
+    std::unique_ptr<LensGrid> lens_;
+    std::vector<std::array<int, 3>> tv_, tn_;
+    std::vector<uint32_t> stamp_;
+    std::vector<char> mark_;
+    std::priority_queue<Item> queue_;
+    std::vector<int> cav_, slot_;
+    std::vector<Rim> rim_;
+};
+
+struct Result {
+    std::vector<DomainOut> dom;
+};
+
+}  // namespace
+
+extern "C" {
+
+// Mesh n_dom domains (arrays as in cityseam.tri2d.mesh_domains); returns a handle for csm_count,
+// csm_fetch and csm_free. Never throws: a failing domain carries its message.
+void* csm_mesh(int64_t n_dom, const double* uv, const double* maxh, const int64_t* pt_off, const int64_t* seg,
+               const int64_t* seg_off, const double* dom_maxh, double grading, int smooth, int threads) {
+    Result* r = new Result;
+    r->dom.resize(size_t(n_dom));
+    std::vector<int64_t> order(static_cast<size_t>(n_dom));
+    for (int64_t d = 0; d < n_dom; ++d) order[size_t(d)] = d;
+    std::stable_sort(order.begin(), order.end(), [&](int64_t a, int64_t b) {
+        return pt_off[a + 1] - pt_off[a] > pt_off[b + 1] - pt_off[b];
+    });
+    std::atomic<int64_t> next(0);
+    auto work = [&]() {
+        for (;;) {
+            const int64_t k = next.fetch_add(1);
+            if (k >= n_dom) return;
+            const int64_t d = order[size_t(k)];
+            DomainIn in{uv + 2 * pt_off[d], maxh + pt_off[d], int(pt_off[d + 1] - pt_off[d]), seg + 2 * seg_off[d],
+                        int(seg_off[d + 1] - seg_off[d]), dom_maxh[d], grading, smooth};
+            DomainOut& out = r->dom[size_t(d)];
+            try {
+                Mesher m(in, out);
+                m.run();
+            } catch (const std::exception& e) {
+                out = DomainOut();
+                out.error = e.what();
+                if (out.error.empty()) out.error = "meshing failed";
+            } catch (...) {
+                out = DomainOut();
+                out.error = "meshing failed";
+            }
+        }
+    };
+    const int nth = std::max(1, std::min<int>(threads, int(n_dom)));
+    std::vector<std::thread> pool;
+    for (int i = 1; i < nth; ++i) pool.emplace_back(work);
+    work();
+    for (auto& th : pool) th.join();
+    return r;
+}
+
+// 0: output points, 1: output triangles, 2: failed domains, 3: inserted points
+int64_t csm_count(void* handle, int what) {
+    const Result* r = static_cast<Result*>(handle);
+    int64_t n = 0;
+    for (const DomainOut& d : r->dom) {
+        if (what == 0) n += int64_t(d.pts.size());
+        if (what == 1) n += int64_t(d.tri.size());
+        if (what == 2) n += d.error.empty() ? 0 : 1;
+        if (what == 3) n += d.inserted;
+    }
+    return n;
+}
+
+// out_uv (P,2), out_pt_off (D+1,), out_tri (T,3) domain-local, out_tri_off (D+1,),
+// failed (F,) domain indices, messages (F, msg_len) NUL-terminated
+void csm_fetch(void* handle, double* out_uv, int64_t* out_pt_off, int64_t* out_tri, int64_t* out_tri_off,
+               int64_t* failed, char* messages, int64_t msg_len) {
+    const Result* r = static_cast<Result*>(handle);
+    int64_t p = 0, t = 0, f = 0;
+    out_pt_off[0] = out_tri_off[0] = 0;
+    for (size_t d = 0; d < r->dom.size(); ++d) {
+        const DomainOut& o = r->dom[d];
+        for (const Pt& q : o.pts) {
+            out_uv[2 * p] = q.x;
+            out_uv[2 * p + 1] = q.y;
+            ++p;
+        }
+        for (const auto& v : o.tri) {
+            for (int k = 0; k < 3; ++k) out_tri[3 * t + k] = v[k];
+            ++t;
+        }
+        out_pt_off[d + 1] = p;
+        out_tri_off[d + 1] = t;
+        if (!o.error.empty()) {
+            failed[f] = int64_t(d);
+            std::strncpy(messages + f * msg_len, o.error.c_str(), size_t(msg_len - 1));
+            messages[f * msg_len + msg_len - 1] = 0;
+            ++f;
+        }
+    }
+}
+
+void csm_free(void* handle) { delete static_cast<Result*>(handle); }
+
+}  // extern "C"
