@@ -21,14 +21,16 @@ retriangulation):
    triangles, consistent orientation, no degenerate triangles, no self-intersection between
    triangles of different patches (terrain/buildings, floating parts) found through a spatial grid.
 
-Triangulator ([terrain] triangulator, default "cdt"): :mod:`cityseam.tri2d`, in this process: all
-domains (terrain and every building face) packed side by side into one constrained Delaunay
-triangulation (the pythoncdt package, MPL-2.0: results and the library itself may be shipped
-commercially), graded quadtree seeds, batched Delaunay refinement with off-centres and frontal
-points (boundary segments are never split, so no boundary point is ever inserted and the seam
-needs no re-meshing rounds), then density-weighted ODT smoothing. Measured on OKC (near_edge 2,
-bench/bench_surface.py): 208k triangles, mean Qt 0.92 (buildings 0.91), minimum 0.26, in ~4 CPU s,
-against Netgen's 155k triangles, 0.93, 0.28 in ~16 CPU s. "netgen" keeps Netgen's 2D mesher
+Triangulator ([terrain] triangulator, default "cdt"): :mod:`cityseam.tri2d`, in this process: every
+domain (the terrain and each building face) gets a constrained Delaunay triangulation (the CDT
+library, MPL-2.0: results and the library itself may be shipped commercially), graded quadtree
+seeds, Delaunay refinement with off-centres and frontal points (boundary segments are never split,
+so no boundary point is ever inserted and the seam needs no re-meshing rounds), then
+density-weighted ODT smoothing. The compiled engine (:mod:`cityseam.native`, built by make setup)
+meshes the domains one by one on all cores; without it tri2d's numpy rounds pack them into one
+plane. Measured on OKC (near_edge 2, bench/bench_surface.py): 217k triangles, mean Qt 0.93
+(buildings 0.92), minimum 0.26; the compiled mesher takes ~0.3 s of it, the numpy one ~2.5 s, and
+Netgen (155k triangles, 0.93, 0.28) ~16 CPU s. "netgen" keeps Netgen's 2D mesher
 (netgen.geom2d, LGPL) in two child processes (cityseam.child; the pipeline process may hold
 FreeCAD's OpenCASCADE); the CDT's rejects (touching or crossing boundary segments) also go there.
 Shewchuk's Triangle is not used: its licence forbids commercial use without the author's permission.

@@ -1,6 +1,12 @@
 """A fast graded 2D quality mesher with fixed boundary points: constrained Delaunay (CDT) +
 batched Delaunay refinement + density-weighted ODT smoothing.
 
+Two engines share the rules below: the compiled one (:mod:`cityseam.native`, csmesh.cpp: each domain
+on its own, incremental refinement worst triangle first, Gauss-Seidel smoothing with edge flips and
+a final polish of poor triangles; ~10x faster and used whenever ``make native`` has built it) and
+this module's numpy rounds (the fallback where no compiler is at hand, e.g. a FreeCAD Addon
+Manager install). The numpy engine is described here.
+
 Why this exists: Netgen's 2D mesher makes ~8k triangles per CPU second plus ~2 ms per face;
 the seamless surface of a city has 10^5-10^6 triangles on 10^3-10^4 faces. Here every domain
 of a call (the terrain, or all building faces) is packed side by side into one plane and meshed
