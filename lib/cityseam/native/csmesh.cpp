@@ -362,8 +362,10 @@ private:
             next.clear();
             for (const Cell& c : cells) {
                 const Pt p{c.x, c.y};
-                const double h = size(p, c.bound);
-                if (h < 0.85 * c.s && c.s > 0.6 * hmin_) {
+                const bool splits = c.s > 0.6 * hmin_;
+                // h <= bound < 0.85 s: the cell splits whatever h is exactly
+                const double h = splits && c.bound < 0.85 * c.s ? c.bound : size(p, c.bound);
+                if (h < 0.85 * c.s && splits) {
                     const double q = c.s / 4.0;
                     const double b = (h + in_.grading * q * 1.4143) * (1.0 + 1e-12);
                     next.push_back({c.x - q, c.y - q, c.s / 2, b});
