@@ -145,7 +145,7 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None)
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sites", default="okc,capetown,boston")
-    ap.add_argument("--engine", default="occ")
+    ap.add_argument("--engine", default="walk")
     ap.add_argument("--margin", type=float, default=150.0, help="terrain beyond the buildings (m)")
     ap.add_argument("--boston-clip", default="", help="XMIN,YMIN,XMAX,YMAX in EPSG:32619 (default: all)")
     ap.add_argument("--near-edge", type=float, default=None, help="[terrain] near_edge (m; default 2)")

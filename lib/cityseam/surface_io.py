@@ -42,6 +42,14 @@ def _groups(surface: Surface, groups: str) -> list[tuple[str, np.ndarray]]:
     return [(n, idx) for n, idx in out if len(idx)]
 
 
+def _write_rows(fh, fmt: str, rows: np.ndarray, chunk: int = 20000) -> None:
+    """fh.write(fmt % row) for every row, formatted a chunk at a time (one % per chunk: the same
+    text as row by row, several times faster)."""
+    for i in range(0, len(rows), chunk):
+        block = rows[i:i + chunk]
+        fh.write((fmt * len(block)) % tuple(block.ravel().tolist()))
+
+
 def write_stl(surface: Surface, path: str, groups: str = "kind", offset=None) -> str:
     """ASCII STL with one named solid per group ("kind": terrain, buildings | "patch")."""
     V = _points(surface, offset)
@@ -54,10 +62,8 @@ def write_stl(surface: Surface, path: str, groups: str = "kind", offset=None) ->
             n = n / np.where(ln > 0, ln, 1.0)[:, None]
             fh.write(f"solid {name}\n")
             block = np.concatenate([n, a, b, c], axis=1)
-            fh.writelines(
-                "facet normal %.6e %.6e %.6e\n outer loop\n  vertex %.9g %.9g %.9g\n"
-                "  vertex %.9g %.9g %.9g\n  vertex %.9g %.9g %.9g\n endloop\nendfacet\n" % tuple(row)
-                for row in block)
+            _write_rows(fh, "facet normal %.6e %.6e %.6e\n outer loop\n  vertex %.9g %.9g %.9g\n"
+                            "  vertex %.9g %.9g %.9g\n  vertex %.9g %.9g %.9g\n endloop\nendfacet\n", block)
             fh.write(f"endsolid {name}\n")
     return path
 
@@ -69,13 +75,13 @@ def write_obj(surface: Surface, path: str, offset=None) -> str:
     patch = np.asarray(surface.patch)
     with atomic_open(path, "w") as fh:
         fh.write(f"# CitySeam surface: {len(V)} vertices, {len(F)} triangles\n")
-        fh.writelines("v %.9g %.9g %.9g\n" % tuple(p) for p in V)
+        _write_rows(fh, "v %.9g %.9g %.9g\n", V)
         for i, name in enumerate(surface.patch_names):
             idx = np.flatnonzero(patch == i)
             if not len(idx):
                 continue
             fh.write(f"g {name}\n")
-            fh.writelines("f %d %d %d\n" % tuple(t) for t in F[idx])
+            _write_rows(fh, "f %d %d %d\n", F[idx])
     return path
 
 
