@@ -356,3 +356,19 @@ def test_narrow_wall_panels_of_a_round_building_are_meshed_without_needles():
     tri = S.faces[S.patch == 1]
     assert signed_volume(S.vertices, tri) == pytest.approx(prism_volume(fp), rel=1e-9)
     assert rep["qt"]["walls"]["min"] > 0.3 and rep["qt"]["walls"]["mean"] > 0.8
+
+
+def test_a_corner_poking_a_few_mm_into_a_wall_does_not_pinch_the_outline():
+    """Boston: a part's corner 3 mm inside its neighbour's wall. The union's outline crosses that
+    wall at two points 6 mm apart with building between them; the short-wall collapse used to
+    merge them (they are closer than its 1 cm threshold) and pinched the outline into a vertical
+    edge of four walls. Only columns joined by a wall or with terrain between them are merged."""
+    from test_wedges import run, stitched_on_flat
+
+    a = [[0, 0], [20, 0], [20, 10], [0, 10]]
+    b = [[10, 9.997], [15, 14.997], [10, 19.997], [5, 14.997]]  # 45 deg edges: crossings at x = 10 -+ 0.003
+    fs = run({"A": (a, 10.0, 0.0), "B": (b, 14.0, 0.0)})
+    bs, rep = stitched_on_flat(fs, 40.0)  # asserts one boundary loop, no non-manifold edge
+    assert len(bs) == 1 and len(bs[0].polyhedra) == 1
+    assert rep["inconsistent_edges"] == 0
+    assert bs[0].volume == pytest.approx(200 * 10 + 50 * 14 - 0.003 ** 2 * 10, rel=1e-9)

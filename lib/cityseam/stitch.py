@@ -930,7 +930,8 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
     merged (the higher moves down); loops lose repeats and back-and-forth spikes, faces that
     collapse vanish and faces squeezed onto each other (a closed slot or fin) cancel out.
     Such slivers (a few mm, from input noise or union intersections) otherwise force needle
-    triangles. Returns (polyhedron, number of merged columns + levels).
+    triangles. Columns whose merge would make a loop visit a vertex twice (a pinch: an edge of
+    four faces) are kept apart. Returns (polyhedron, number of merged columns + levels).
     """
     V = np.asarray(poly.vertices, float).copy()
     n_merged = 0
@@ -943,10 +944,40 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
                 level[i] = level[i - 1]
                 n_merged += 1
         V[:, 2] = level[np.searchsorted(zs, V[:, 2])]
-    # xy columns joined by short horizontal edges
+    # xy columns closer than thr, merged unless that pinches a loop
     cols = np.unique(V[:, :2], axis=0, return_inverse=True)
     xy, col = cols[0], cols[1].reshape(-1)
-    parent = np.arange(len(xy))
+    from scipy.spatial import cKDTree
+
+    pairs = sorted(cKDTree(xy).query_pairs(thr))
+    blocked = np.zeros(len(xy), dtype=bool)
+    for _ in range(8):
+        rep, n_cols = _merge_columns(len(xy), pairs, blocked)
+        if n_merged + n_cols == 0:
+            return poly, 0
+        W = V.copy()
+        W[:, :2] = xy[rep[col]]
+        uniq, inv = np.unique(W, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        faces, pinched = _collapsed_faces(poly, uniq, inv)
+        if not pinched:
+            break
+        # a merge made an edge of four faces (two crossings a few mm apart with building between
+        # them become one column: a vertical edge of four walls): keep those columns apart
+        vert_rep = np.zeros(len(uniq), dtype=np.int64)
+        vert_rep[inv] = rep[col]
+        block = np.isin(rep, vert_rep[sorted(pinched)]) & (np.bincount(rep, minlength=len(xy))[rep] > 1)
+        if not np.any(block & ~blocked):
+            break  # the pinch was in the input, not made by a merge
+        blocked |= block
+    n_merged += n_cols
+    return Polyhedron(vertices=uniq, faces=faces), n_merged
+
+
+def _merge_columns(n: int, pairs: list, blocked: np.ndarray) -> tuple[np.ndarray, int]:
+    """Union-find over n columns joined by pairs (blocked columns stay alone): (representative
+    per column (n,), number of merges)."""
+    parent = np.arange(n)
 
     def find(a):
         while parent[a] != a:
@@ -954,20 +985,22 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
             a = parent[a]
         return a
 
-    from scipy.spatial import cKDTree
-
-    for ca, cb in sorted(cKDTree(xy).query_pairs(thr)):
+    merges = 0
+    for ca, cb in pairs:
+        if blocked[ca] or blocked[cb]:
+            continue
         ra, rb = find(ca), find(cb)
         if ra != rb:
             parent[max(ra, rb)] = min(ra, rb)
-            n_merged += 1
-    if n_merged == 0:
-        return poly, 0
-    rep = np.array([find(c) for c in range(len(xy))])
-    V[:, :2] = xy[rep[col]]
-    uniq, inv = np.unique(V, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    faces = []
+            merges += 1
+    return np.array([find(c) for c in range(n)], dtype=np.int64), merges
+
+
+def _collapsed_faces(poly: Polyhedron, uniq: np.ndarray, inv: np.ndarray) -> tuple[list, set]:
+    """poly's faces renumbered by inv (vertex -> merged vertex): loops lose repeats and
+    back-and-forth spikes (a, b, a), faces whose outer loop collapses vanish, faces squeezed onto
+    each other cancel out. Returns (faces, ends of edges that more than two faces share: pinches)."""
+    faces, pinched = [], set()
     for face in poly.faces:
         loops = []
         for k, loop in enumerate(face):
@@ -1005,7 +1038,14 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
             if float(np.dot(na, nb)) < -0.99:
                 drop.update(idx)
     faces = [f for i, f in enumerate(faces) if i not in drop]
-    return Polyhedron(vertices=uniq, faces=faces), n_merged
+    # an edge of more than two faces: its ends are pinches
+    if faces:
+        e = np.concatenate([np.c_[lp, np.roll(lp, -1)] for f in faces for lp in f])
+        e.sort(axis=1)
+        key, cnt = np.unique(e[:, 0] * len(uniq) + e[:, 1], return_counts=True)
+        over = key[cnt > 2]
+        pinched = set((over // len(uniq)).tolist()) | set((over % len(uniq)).tolist())
+    return faces, pinched
 
 
 def _prepare(b: Building, tol: Tolerances, thr: float = 0.0):
