@@ -120,10 +120,34 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
+def triangle_corners(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The triangles' corners per axis: [(x0, x1, x2), (y0, y1, y2), (z0, z1, z2)], each (m,).
+
+    numpy gathers and computes on one array per axis several times faster than on (m,3) rows."""
+    out = []
+    for k in range(3):
+        c = vertices[:, k][faces]
+        out.append((c[:, 0], c[:, 1], c[:, 2]))
+    return out
+
+
+def norm3(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Lengths of the vectors (x, y, z), summed in the order of np.linalg.norm(axis=1) (same bits)."""
+    return np.sqrt(x * x + y * y + z * z)
+
+
+def triangle_cross(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(p1 - p0) x (p2 - p0) per triangle as its x, y, z components (m,) each: the normal
+    scaled by twice the area (the same bits as np.cross of the (m,3) rows)."""
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = triangle_corners(vertices, faces)
+    ux, uy, uz = x1 - x0, y1 - y0, z1 - z0
+    vx, vy, vz = x2 - x0, y2 - y0, z2 - z0
+    return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+
+
 def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Areas (m,) of the triangles (m^2)."""
-    a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    return 0.5 * norm3(*triangle_cross(vertices, faces))
 
 
 def triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -132,10 +156,10 @@ def triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     With side lengths a, b, c: r = A / s and R = abc / (4A), so Qt = 8 A^2 / (s abc)
     = (b+c-a)(c+a-b)(a+b-c) / (abc).
     """
-    p0, p1, p2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    a = np.linalg.norm(p1 - p2, axis=1)
-    b = np.linalg.norm(p2 - p0, axis=1)
-    c = np.linalg.norm(p0 - p1, axis=1)
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = triangle_corners(vertices, faces)
+    a = norm3(x1 - x2, y1 - y2, z1 - z2)
+    b = norm3(x2 - x0, y2 - y0, z2 - z0)
+    c = norm3(x0 - x1, y0 - y1, z0 - z1)
     abc = a * b * c
     with np.errstate(divide="ignore", invalid="ignore"):
         q = (b + c - a) * (c + a - b) * (a + b - c) / abc

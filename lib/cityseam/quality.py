@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 
-from .geometry import quality_summary, triangle_quality
+from .geometry import norm3, quality_summary, triangle_cross, triangle_quality
 from .io_util import atomic_open, atomic_path
 from .model import Surface
 
@@ -24,17 +24,18 @@ COLORS = {"terrain": "#8c9f5b", "walls": "#9a9a9a", "roofs": "#c46a4a"}
 
 def triangle_kinds(surface: Surface) -> np.ndarray:
     """(m,) int: 0 terrain, 1 wall (|n_z| < 0.1), 2 roof / other building triangle."""
-    V, F = surface.vertices, surface.faces
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    nz = np.abs(n[:, 2]) / np.maximum(np.linalg.norm(n, axis=1), 1e-300)
+    nx, ny, nz = triangle_cross(surface.vertices, surface.faces)
+    nz = np.abs(nz) / np.maximum(norm3(nx, ny, nz), 1e-300)
     kind = np.where(nz < 0.1, 1, 2)
     kind[np.asarray(surface.patch) == 0] = 0
     return kind
 
 
-def qt_statistics(surface: Surface) -> dict:
-    """{mean, min, p5, below_0_3, below_0_1, count} overall and under terrain/walls/roofs/buildings."""
-    q = triangle_quality(surface.vertices, surface.faces)
+def qt_statistics(surface: Surface, q: np.ndarray = None) -> dict:
+    """{mean, min, p5, below_0_3, below_0_1, count} overall and under terrain/walls/roofs/buildings.
+
+    q: the triangles' Qt (triangle_quality) when the caller has it already."""
+    q = triangle_quality(surface.vertices, surface.faces) if q is None else q
     kind = triangle_kinds(surface)
     out = quality_summary(q)
     for i, g in enumerate(GROUPS):

@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import _plane_basis, face_normal, triangle_areas, triangle_quality
+from .geometry import _plane_basis, face_normal, triangle_areas, triangle_corners, triangle_quality
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -130,15 +130,24 @@ def _tri2d_name() -> str:
 
 def edge_use(faces: np.ndarray):
     """Undirected edges (k,2) sorted and how many triangles use each (k,); like
-    cityseam.geometry.edge_use, with 1D integer keys (several times faster on big meshes)."""
+    cityseam.geometry.edge_use, counted in a sparse matrix (several times faster on big meshes)."""
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if not len(faces):
         return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e.sort(axis=1)
-    n = int(e.max()) + 1
-    keys, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
-    return np.stack([keys // n, keys % n], axis=1), counts
+    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    m = _edge_counts(np.minimum(a, b), np.maximum(a, b), int(faces.max()) + 1)
+    rows = np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
+    return np.stack([rows, m.indices.astype(np.int64)], axis=1), m.data
+
+
+def _edge_counts(a: np.ndarray, b: np.ndarray, n: int):
+    """How often each edge a[i] -> b[i] occurs, as an (n,n) CSR matrix in canonical form (rows and
+    the columns within each row sorted, duplicates summed): sorting by counting, in scipy's C++."""
+    from scipy.sparse import csr_matrix
+
+    m = csr_matrix((np.ones(len(a), dtype=np.int64), (a, b)), shape=(n, n))
+    m.sum_duplicates()
+    return m
 
 
 # ----------------------------------------------------------------------------------------------
@@ -491,7 +500,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     # ---------------- 6. checks and report -----------------------------------------------------
     t0 = time.perf_counter()
-    report = check_surface(surface, tol)
+    q = triangle_quality(surface.vertices, surface.faces)
+    report = check_surface(surface, tol, q)
     report["terrain_fit"] = terrain_fit(surface, ground)
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
@@ -508,10 +518,9 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     })
     from .quality import qt_statistics
 
-    report["qt"] = qt_statistics(surface)
+    report["qt"] = qt_statistics(surface, q)
     # where the worst triangles are (users fix those places in their data): typically a terrain
     # triangle between boundary points at a corner sharper than ~6 degrees in an outline
-    q = triangle_quality(surface.vertices, surface.faces)
     bad = np.flatnonzero(q < 0.1)
     bad = bad[np.argsort(q[bad])][:20]
     c = surface.vertices[surface.faces[bad]].mean(axis=1)
@@ -1422,23 +1431,26 @@ def terrain_fit(surface: Surface, ground) -> dict:
     F = surface.faces[surface.patch == 0]
     if not len(F):
         return {"max_dev_m": 0.0, "mean_dev_m": 0.0}
-    V = surface.vertices
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    probes = np.concatenate([(a + b + c) / 3, (a + b) / 2, (b + c) / 2, (c + a) / 2])
-    dev = np.abs(ground.sample(probes[:, :2]) - probes[:, 2])
+    px, py, pz = (np.concatenate([(a + b + c) / 3, (a + b) / 2, (b + c) / 2, (c + a) / 2])
+                  for a, b, c in triangle_corners(surface.vertices, F))
+    dev = np.abs(ground.sample(np.stack([px, py], axis=1)) - pz)
     return {"max_dev_m": float(dev.max()), "mean_dev_m": float(dev.mean())}
 
 
 def boundary_loops(faces: np.ndarray) -> int:
     """Number of closed boundary loops (connected components of the edges used once)."""
+    e, cnt = edge_use(faces)
+    return _components(e[cnt == 1])
+
+
+def _components(edges: np.ndarray) -> int:
+    """Number of connected components of the graph of the edges (k,2)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    e, cnt = edge_use(faces)
-    be = e[cnt == 1]
-    if len(be) == 0:
+    if len(edges) == 0:
         return 0
-    nodes, inv = np.unique(be, return_inverse=True)
+    nodes, inv = np.unique(edges, return_inverse=True)
     inv = inv.reshape(-1, 2)
     g = coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])), shape=(len(nodes), len(nodes)))
     n, _ = connected_components(g, directed=False)
@@ -1452,104 +1464,136 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     Checked: every building triangle that reaches down to the terrain's height nearby (below the
     highest terrain point in its neighbourhood) against the terrain and the other buildings.
     Building triangles entirely above the terrain around them cannot cross it and are skipped.
-    Candidate pairs come from a uniform grid (cell, m) over the triangles' boxes; each pair is
-    tested exactly with 6 segment-triangle tests. Returns the number of crossing pairs.
+    Candidate pairs are the pairs sharing a cell of a uniform grid (cell, m) over the triangles'
+    boxes, each taken once; each pair whose boxes overlap is tested exactly with 6 segment-triangle
+    tests. Returns the number of crossing pairs.
     """
     F = np.asarray(F)
-    lo = np.minimum(np.minimum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
-    hi = np.maximum(np.maximum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
+    lo, hi = _boxes(V, F)
     terr = patch == 0
     if terr.any() and (~terr).any():
-        c2 = 4.0 * cell
-        base2 = lo[:, :2].min(axis=0)
-        ij_lo = np.floor((lo[:, :2] - base2) / c2).astype(np.int64)
-        ij_hi = np.floor((hi[:, :2] - base2) / c2).astype(np.int64)
-        shape = tuple(ij_hi.max(axis=0) + 3)
-        zmax = np.full(shape, -np.inf)
-        t = np.flatnonzero(terr)
-        for dx in range(2):
-            for dy in range(2):
-                i = np.minimum(ij_lo[t, 0] + dx * (ij_hi[t, 0] - ij_lo[t, 0]), shape[0] - 1)
-                j = np.minimum(ij_lo[t, 1] + dy * (ij_hi[t, 1] - ij_lo[t, 1]), shape[1] - 1)
-                np.maximum.at(zmax, (i, j), hi[t, 2])
-        # dilate by one cell so a triangle's neighbourhood is covered
-        pad = np.pad(zmax, 1, constant_values=-np.inf)
-        dil = np.max([pad[1 + a:1 + a + shape[0], 1 + b:1 + b + shape[1]] for a in (-1, 0, 1) for b in (-1, 0, 1)], axis=0)
-        b = np.flatnonzero(~terr)
-        near = np.zeros(len(b), dtype=bool)
-        for dx in range(2):
-            for dy in range(2):
-                i = np.minimum(ij_lo[b, 0] + dx * (ij_hi[b, 0] - ij_lo[b, 0]), shape[0] - 1)
-                j = np.minimum(ij_lo[b, 1] + dy * (ij_hi[b, 1] - ij_lo[b, 1]), shape[1] - 1)
-                near |= lo[b, 2] <= dil[i, j] + eps
-        keep = terr.copy()
-        keep[b[near]] = True
+        keep = _near_terrain(lo, hi, terr, 4.0 * cell, eps)
         if not keep.all():
-            return _self_intersections(V, F[keep], patch[keep], cell, eps, max_pairs)
-    return _self_intersections(V, F, patch, cell, eps, max_pairs)
+            return _self_intersections(V, F[keep], patch[keep], [x[keep] for x in lo], [x[keep] for x in hi],
+                                       cell, eps, max_pairs)
+    return _self_intersections(V, F, patch, lo, hi, cell, eps, max_pairs)
 
 
-def _self_intersections(V, F, patch, cell, eps, max_pairs) -> int:
-    lo = np.minimum(np.minimum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
-    hi = np.maximum(np.maximum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
-    bmask = patch != 0
-    if not bmask.any():
+def _boxes(V, F):
+    """The triangles' bounding boxes as per-axis lists [x, y, z] of (m,) arrays: (lo, hi).
+
+    One contiguous array per axis: numpy gathers and compares them several times faster than the
+    columns of (m,3) arrays."""
+    lo, hi = [], []
+    for k in range(3):
+        x = V[:, k][F]
+        lo.append(np.minimum(np.minimum(x[:, 0], x[:, 1]), x[:, 2]))
+        hi.append(np.maximum(np.maximum(x[:, 0], x[:, 1]), x[:, 2]))
+    return lo, hi
+
+
+def _near_terrain(lo, hi, terr, c2, eps):
+    """Triangles to check: the terrain's and the building triangles (~terr) reaching below the
+    highest terrain point around them, on a 2D grid of cells c2 (m) dilated by one cell."""
+    base = [lo[0].min(), lo[1].min()]
+    ij_lo = [np.floor((lo[k] - base[k]) / c2).astype(np.int64) for k in range(2)]
+    ij_hi = [np.floor((hi[k] - base[k]) / c2).astype(np.int64) for k in range(2)]
+    shape = (int(ij_hi[0].max()) + 3, int(ij_hi[1].max()) + 3)
+
+    def corners(sel):  # flat indices of the 4 grid cells at the corners of the boxes sel
+        i = [np.minimum(ij_lo[0][sel], shape[0] - 1), np.minimum(ij_hi[0][sel], shape[0] - 1)]
+        j = [np.minimum(ij_lo[1][sel], shape[1] - 1), np.minimum(ij_hi[1][sel], shape[1] - 1)]
+        return [ii * shape[1] + jj for ii in i for jj in j]
+
+    t = np.flatnonzero(terr)
+    zmax = np.full(shape[0] * shape[1], -np.inf)
+    np.maximum.at(zmax, np.concatenate(corners(t)), np.tile(hi[2][t], 4))
+    pad = np.pad(zmax.reshape(shape), 1, constant_values=-np.inf)
+    dil = np.max([pad[1 + a:1 + a + shape[0], 1 + b:1 + b + shape[1]] for a in (-1, 0, 1) for b in (-1, 0, 1)],
+                 axis=0).ravel()
+    b = np.flatnonzero(~terr)
+    near = np.zeros(len(b), dtype=bool)
+    for c in corners(b):
+        near |= lo[2][b] <= dil[c] + eps
+    keep = terr.copy()
+    keep[b[near]] = True
+    return keep
+
+
+def _self_intersections(V, F, patch, lo, hi, cell, eps, max_pairs) -> int:
+    if not (patch != 0).any():
         return 0
-    base = lo.min(axis=0)
-    ilo = np.floor((lo - base) / cell).astype(np.int64)
-    ihi = np.floor((hi - base) / cell).astype(np.int64)
-    span = ihi - ilo + 1
-    ncell = np.prod(span, axis=1)
-    # cap cells per triangle (big roof/terrain triangles): coarser grid if needed
-    tri_ids = np.repeat(np.arange(len(F)), ncell)
-    if len(tri_ids) > max(4 * max_pairs // 10, 8 * len(F)):
-        return _self_intersections(V, F, patch, cell * 2, eps, max_pairs)
-    start = np.repeat(np.cumsum(ncell) - ncell, ncell)
-    local = np.arange(len(tri_ids)) - start
-    sx, sy = span[tri_ids, 0], span[tri_ids, 1]
-    cx = ilo[tri_ids, 0] + local % sx
-    cy = ilo[tri_ids, 1] + (local // sx) % sy
-    cz = ilo[tri_ids, 2] + local // (sx * sy)
-    key = (cx * 1_000_003 + cy) * 1_000_033 + cz
-    order = np.argsort(key, kind="stable")
-    key, tri_ids = key[order], tri_ids[order]
-    # every building triangle against every other triangle of its cells (all cells at once)
-    pos_b = np.flatnonzero(bmask[tri_ids])
-    if not len(pos_b):
-        return 0
-    c_start = np.searchsorted(key, key[pos_b], side="left")
-    c_end = np.searchsorted(key, key[pos_b], side="right")
-    cnt = c_end - c_start
-    n_f = len(F)
-    keys = []
+    base = [x.min() for x in lo]
+    il = [np.floor((lo[k] - base[k]) / cell).astype(np.int64) for k in range(3)]
+    ih = [np.floor((hi[k] - base[k]) / cell).astype(np.int64) for k in range(3)]
+    dims = [int(x.max()) + 1 for x in ih]
+    npatch = int(patch.max()) + 1
+    n_entries = int(np.sum((ih[0] - il[0] + 1) * (ih[1] - il[1] + 1) * (ih[2] - il[2] + 1)))
+    # cap cells per triangle (big roof/terrain triangles) and keep the cell keys in int64: coarser grid if needed
+    if n_entries > max(4 * max_pairs // 10, 8 * len(F)) or float(np.prod(dims, dtype=float)) * npatch > 2.0 ** 62:
+        return _self_intersections(V, F, patch, lo, hi, cell * 2, eps, max_pairs)
+    tri, flat, first = _grid_entries(il, ih, dims, patch != 0)
+    # entries sorted by cell, then patch: each building entry against the entries of lower patches
+    # in its cell (each pair of different patches once per shared cell)
+    pe = patch[tri]
+    key = flat * npatch + pe
+    order = np.argsort(key)
+    key, tri, first, pe = key[order], tri[order], first[order], pe[order]
+    pos_b = np.flatnonzero(pe > 0)
+    c_start = np.searchsorted(key, key[pos_b] - pe[pos_b])
+    cnt = np.searchsorted(key, key[pos_b]) - c_start
+    hits = 0
     # in chunks of at most max_pairs candidate pairs
     csum = np.cumsum(cnt)
-    bounds = np.searchsorted(csum, np.arange(max_pairs, int(csum[-1]) + max_pairs, max_pairs), side="right")
-    lo_i = 0
-    for hi_i in np.unique(np.concatenate([bounds, [len(cnt)]])).tolist():
-        hi_i = max(hi_i, lo_i + 1)
-        if lo_i >= len(cnt):
-            break
+    bounds = np.searchsorted(csum, np.arange(0, int(csum[-1]) if len(csum) else 0, max_pairs), side="right")
+    for lo_i, hi_i in zip(bounds.tolist(), bounds[1:].tolist() + [len(cnt)]):
         pb, cs, cn = pos_b[lo_i:hi_i], c_start[lo_i:hi_i], cnt[lo_i:hi_i]
         total = int(cn.sum())
-        first = np.repeat(pb, cn)
-        second = np.repeat(cs, cn) + (np.arange(total) - np.repeat(np.cumsum(cn) - cn, cn))
-        a, b = tri_ids[first], tri_ids[second]
-        keep = patch[a] != patch[b]
-        a, b = a[keep], b[keep]
-        keys.append(np.minimum(a, b) * n_f + np.maximum(a, b))
-        lo_i = hi_i
-    pk = np.unique(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
-    if not len(pk):
-        return 0
-    pairs = np.stack([pk // n_f, pk % n_f], axis=1)
-    a, b = pairs[:, 0], pairs[:, 1]
-    ov = np.all((lo[a] <= hi[b] + eps) & (lo[b] <= hi[a] + eps), axis=1)
-    a, b = a[ov], b[ov]
+        ra = np.repeat(pb, cn)
+        rc = np.repeat(cs - (np.cumsum(cn) - cn), cn) + np.arange(total)
+        # a pair sharing several cells is taken in the first cell of their boxes' overlap: the cell
+        # where, along each axis, one of the two boxes starts
+        once = (first[ra] | first[rc]) == 7
+        a, c = tri[ra[once]], tri[rc[once]]
+        for k in range(3):
+            ov = (lo[k][a] <= hi[k][c] + eps) & (lo[k][c] <= hi[k][a] + eps)
+            a, c = a[ov], c[ov]
+        hits += _crossing_pairs(V, F, a, c, eps)
+    return hits
+
+
+def _grid_entries(il, ih, dims, wanted):
+    """Every (triangle, grid cell) of the boxes spanning cells il..ih (per-axis lists), in cells that
+    hold a ``wanted`` triangle: (triangle (e,), flat cell index (e,), first (e,) uint8 bits 1/2/4
+    set where the cell is the box's first along x/y/z)."""
+    tri = np.arange(len(il[0]))
+    cells = []
+    for k in range(3):  # expand the boxes' cell ranges one axis at a time
+        span = ih[k][tri] - il[k][tri] + 1
+        start = np.cumsum(span) - span
+        step = np.arange(int(span.sum())) - np.repeat(start, span)
+        tri = np.repeat(tri, span)
+        cells = [np.repeat(c, span) for c in cells] + [il[k][tri] + step]
+    flat = (cells[0] * dims[1] + cells[1]) * dims[2] + cells[2]
+    if dims[0] * dims[1] * dims[2] <= 8 * len(flat) + (1 << 20):  # skip cells without a wanted triangle
+        mark = np.zeros(dims[0] * dims[1] * dims[2], dtype=bool)
+        mark[flat[wanted[tri]]] = True
+        k = mark[flat]
+        tri, flat, cells = tri[k], flat[k], [c[k] for c in cells]
+    first = np.zeros(len(tri), dtype=np.uint8)
+    for k in range(3):
+        first |= (cells[k] == il[k][tri]).astype(np.uint8) << k
+    return tri, flat, first
+
+
+def _crossing_pairs(V, F, a, b, eps) -> int:
+    """How many of the triangle pairs (a, b) sharing no vertex cross (6 segment-triangle tests)."""
+    fa = [F[a, i] for i in range(3)]
+    fb = [F[b, j] for j in range(3)]
     share = np.zeros(len(a), dtype=bool)
     for i in range(3):
         for j in range(3):
-            share |= F[a, i] == F[b, j]
+            share |= fa[i] == fb[j]
     a, b = a[~share], b[~share]
     if len(a) == 0:
         return 0
@@ -1582,23 +1626,23 @@ def _segment_hits_triangle(P0, P1, A, B, C, eps):
     return ok & (u > tol) & (v > tol) & (u + v < 1 - tol) & (t > tol) & (t < 1 - tol)
 
 
-def check_surface(surface: Surface, tol: Tolerances) -> dict:
-    """The every-run checks: counts for the report (see module docstring)."""
+def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None) -> dict:
+    """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
+    (geometry.triangle_quality) when the caller has it already."""
     V, F = surface.vertices, surface.faces
     e, cnt = edge_use(F)
-    d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
-    _, dcnt = np.unique(d[:, 0] * (len(V) + 1) + d[:, 1], return_counts=True)
-    q = triangle_quality(V, F)
+    directed = _edge_counts(F.ravel(), F[:, [1, 2, 0]].ravel(), len(V))
+    q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F)
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
     cell = max(4.0 * float(np.median(np.sqrt(area))) if len(area) else 1.0, 1.0)
     return {
         "triangles": int(len(F)),
         "vertices": int(len(V)),
-        "boundary_loops": boundary_loops(F),
+        "boundary_loops": _components(e[cnt == 1]),
         "boundary_edges": int(np.sum(cnt == 1)),
         "non_manifold_edges": int(np.sum(cnt > 2)),
-        "inconsistent_edges": int(np.sum(dcnt > 1)),
+        "inconsistent_edges": int(np.sum(directed.data > 1)),
         "self_intersections": self_intersections(V, F, surface.patch, cell),
         "degenerate": degenerate,
     }
