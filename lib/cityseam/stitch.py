@@ -51,6 +51,7 @@ import re
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -560,27 +561,20 @@ class _SizeField:
             short = (L < near) & (L > 0)
         else:
             short = np.zeros(0, dtype=bool)
-        feat_p, feat_h = [0.5 * (A[short] + B[short])] if short.any() else [], \
-            [np.maximum(L[short], floor)] if short.any() else []
         # narrow gaps: two seams closer than near_edge that share no vertex (neighbouring buildings,
-        # a slot in one outline) -- sizes grade down to the gap width at its narrowest place
-        self.gaps = _seam_gaps(X, curves, sorted(set(seam_curves)), near, floor)
+        # a slot in one outline) -- sizes grade down to the gap width at its narrowest place;
         # narrow faces (a 0.1 m wide panel of a round wall, a low step): the same within each face
-        self.gaps += _face_gaps(X, curves, face_curves, near, floor)
-        self.curve_hmin = {}
+        gaps = [_seam_gaps(X, curves, seam, near, floor), _face_gaps(X, curves, face_curves, near, floor)]
+        self.gaps = _Gaps(*(np.concatenate(v) for v in zip(*gaps)))
         # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
         # across it (aligned or staggered points); 2 widths: 0.68-0.83, 5 widths: ~0.27
-        for ci, cj, gap, gp, gw in self.gaps:
-            feat_p.append(gp)
-            feat_h.append(GAP_SPACING * gw)
-            for c in (ci, cj):
-                self.curve_hmin[c] = min(self.curve_hmin.get(c, np.inf), GAP_SPACING * gap)
-        if short.any():
-            for ci in np.flatnonzero(short).tolist():
-                self.curve_hmin[ci] = min(self.curve_hmin.get(ci, np.inf), float(L[ci]))
-        if feat_p:
-            self.short_len = np.concatenate(feat_h)
-            self.short_tree = cKDTree(np.concatenate(feat_p))
+        self.curve_hmin = np.full(len(curves), np.inf)  # per curve: the narrowest gap or its own length
+        for c in (self.gaps.ci, self.gaps.cj):
+            np.minimum.at(self.curve_hmin, c, GAP_SPACING * self.gaps.gap)
+        self.curve_hmin[short] = np.minimum(self.curve_hmin[short], L[short])
+        if short.any() or len(self.gaps.gap):
+            self.short_len = np.concatenate([np.maximum(L[short], floor), GAP_SPACING * self.gaps.wid])
+            self.short_tree = cKDTree(np.concatenate([0.5 * (A[short] + B[short]), self.gaps.pts]))
         else:
             self.short_tree = None
 
@@ -599,19 +593,35 @@ class _SizeField:
         return h
 
 
-def _seam_gaps(X, curves, seam_ids, near, floor):
+class _Gaps(NamedTuple):
+    """Narrow places between pairs of curves: curves ci, cj (g,), narrowest gap (g,) (m), and
+    points along both curves where the other one is near, (k,3), with their local gap widths (k,)
+    (gap after gap, the points along ci first)."""
+
+    ci: np.ndarray
+    cj: np.ndarray
+    gap: np.ndarray
+    pts: np.ndarray
+    wid: np.ndarray
+
+
+def _no_gaps() -> _Gaps:
+    return _Gaps(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros(0))
+
+
+def _seam_gaps(X, curves, seam_ids, near, floor) -> _Gaps:
     """Narrow places between seam curves that share no vertex and come closer than ``near`` (m).
 
-    Returns [(curve i, curve j, narrowest gap (m), points (k,3), local gap widths (k,))]: points
-    along both curves (about one per gap width, at most 200 per curve) where the other curve is
-    closer than ``near``, each with its distance to it (a parallel strip is narrow all along, a
-    wedge only at its tip). Gaps not wider than ``floor`` are skipped (placement treats those as
-    touching).
+    Points along both curves (about one per gap width, at most 200 per curve) where the other
+    curve is closer than ``near`` (2D), each with its distance to it (a parallel strip is narrow
+    all along, a wedge only at its tip). Gaps not wider than ``floor`` are skipped (placement
+    treats those as touching).
     """
     import shapely
 
     if len(seam_ids) < 2:
-        return []
+        return _no_gaps()
+    seam_ids = np.asarray(seam_ids)
     ea = np.array([curves[c].a for c in seam_ids])
     eb = np.array([curves[c].b for c in seam_ids])
     A, B = X[ea], X[eb]
@@ -620,25 +630,49 @@ def _seam_gaps(X, curves, seam_ids, near, floor):
     m = (i < j) & (ea[i] != ea[j]) & (ea[i] != eb[j]) & (eb[i] != ea[j]) & (eb[i] != eb[j])
     i, j = i[m], j[m]
     if not len(i):
-        return []
+        return _no_gaps()
     gap = shapely.distance(lines[i], lines[j])
-    out = []
-    for k in np.flatnonzero((gap > floor) & (gap < near)).tolist():
-        pts, wid = [], []
-        for c, o in ((i[k], j[k]), (j[k], i[k])):
-            L = float(np.linalg.norm(B[c, :2] - A[c, :2]))
-            n = int(min(200, max(2, math.ceil(L / max(gap[k], 1e-9)) + 1)))
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            p = A[c] * (1 - t) + B[c] * t
-            d = B[o, :2] - A[o, :2]
-            u = np.clip((p[:, :2] - A[o, :2]) @ d / max(float(d @ d), 1e-300), 0.0, 1.0)
-            w = np.linalg.norm(A[o, :2] + u[:, None] * d - p[:, :2], axis=1)
-            near_ = (w < near) & (w > floor)
-            pts.append(p[near_])
-            wid.append(w[near_])
-        out.append((int(seam_ids[i[k]]), int(seam_ids[j[k]]), float(gap[k]), np.concatenate(pts),
-                    np.concatenate(wid)))
-    return out
+    k = (gap > floor) & (gap < near)
+    i, j, gap = i[k], j[k], gap[k]
+    c, o = np.stack([i, j], axis=1).ravel(), np.stack([j, i], axis=1).ravel()  # both sides of each gap
+
+    def dist(s, p):  # 2D distances (g,n) from the points p (g,n,3) to the other curves of sides s
+        a, d = A[o[s], :2], B[o[s], :2] - A[o[s], :2]
+        u = np.clip(_matvec(p[..., :2] - a[:, None], d) / np.maximum(_matvec(d[:, None], d)[:, 0], 1e-300)[:, None],
+                    0.0, 1.0)
+        return np.linalg.norm(a[:, None] + u[..., None] * d[:, None] - p[..., :2], axis=-1)
+
+    L = np.sqrt(_matvec((B[c, :2] - A[c, :2])[:, None], B[c, :2] - A[c, :2])[:, 0])
+    pts, wid = _gap_points(A[c], B[c], L, np.repeat(gap, 2), dist, near, floor)
+    return _Gaps(seam_ids[i], seam_ids[j], gap, pts, wid)
+
+
+def _matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """M[i] @ v[i] for a stack of matrices (g,n,m) and vectors (g,m) -> (g,n): np.matmul calls the
+    same BLAS routine per item as ``M[i] @ v[i]`` would, so the results have the same bits (a row
+    by row dot product in numpy rounds differently from BLAS' fused multiply-adds)."""
+    return (M @ v[:, :, None])[..., 0]
+
+
+def _gap_points(A, B, L, gap, dist, near, floor):
+    """Sample points along the sides of narrow gaps where the other side is near.
+
+    Side s samples its curve A[s]-B[s] (length L[s], gap width gap[s]) at about one point per gap
+    width (2..200 points, ends included); dist(sides, p (g,n,3)) -> (g,n) distances of the
+    points to the other side. Returns the points (k,3) whose distance lies in (floor, near) and
+    those distances (k,), side after side. Sides with the same number of points are done at once.
+    """
+    n = np.minimum(200, np.maximum(2, np.ceil(L / np.maximum(gap, 1e-9)) + 1)).astype(np.int64)
+    off = np.cumsum(n) - n
+    pts, wid = np.zeros((int(n.sum()), 3)), np.zeros(int(n.sum()))
+    for m in np.unique(n).tolist():
+        s = np.flatnonzero(n == m)
+        t = np.linspace(0.0, 1.0, m)[:, None]
+        p = A[s][:, None] * (1 - t) + B[s][:, None] * t
+        at = off[s][:, None] + np.arange(m)
+        pts[at], wid[at] = p, dist(s, p)
+    ok = (wid < near) & (wid > floor)
+    return pts[ok], wid[ok]
 
 
 def _point_segment_distance(p, a, b):
@@ -649,63 +683,73 @@ def _point_segment_distance(p, a, b):
     return np.linalg.norm(a + t[..., None] * d - p, axis=-1)
 
 
-def _face_gaps(X, curves, face_curves, near, floor, max_curves=64):
+def _face_gaps(X, curves, face_curves, near, floor, max_curves=64) -> _Gaps:
     """Narrow places inside building faces: pairs of a face's curves that share no vertex and come
     closer than ``near`` (3D). Same output as :func:`_seam_gaps`. Faces with more than
     ``max_curves`` curves are checked only between curves whose boxes come within ``near``."""
-    pa, pb = [], []
-    for cl in face_curves:
-        cl = sorted(set(cl))
-        k = len(cl)
-        if k < 4:
-            continue
-        cl = np.asarray(cl)
-        if k <= max_curves:
-            i, j = np.triu_indices(k, 1)
-        else:
-            from scipy.spatial import cKDTree
-
-            A = X[[curves[c].a for c in cl]]
-            B = X[[curves[c].b for c in cl]]
-            half = 0.5 * np.linalg.norm(B - A, axis=1)
-            pairs = cKDTree(0.5 * (A + B)).query_pairs(near + 2 * float(half.max()), output_type="ndarray")
-            if not len(pairs):
-                continue
-            i, j = pairs[:, 0], pairs[:, 1]
-        pa.append(cl[i])
-        pb.append(cl[j])
-    if not pa:
-        return []
-    ci, cj = np.concatenate(pa), np.concatenate(pb)
+    ci, cj = _face_curve_pairs(X, curves, face_curves, near, max_curves)
+    if not len(ci):
+        return _no_gaps()
     ea = np.array([c.a for c in curves])
     eb = np.array([c.b for c in curves])
     m = (ea[ci] != ea[cj]) & (ea[ci] != eb[cj]) & (eb[ci] != ea[cj]) & (eb[ci] != eb[cj])
     ci, cj = ci[m], cj[m]
     key = np.unique(np.minimum(ci, cj) * len(curves) + np.maximum(ci, cj))
     ci, cj = key // len(curves), key % len(curves)
+    # curves whose boxes lie farther apart than near (by more than any rounding) are no gap
+    lo, hi = np.minimum(X[ea], X[eb]), np.maximum(X[ea], X[eb])
+    k = np.max(np.maximum(lo[ci] - hi[cj], lo[cj] - hi[ci]), axis=1) <= near + 1e-6
+    ci, cj = ci[k], cj[k]
     if not len(ci):
-        return []
+        return _no_gaps()
     # coarse: 9 samples on each curve against the other segment, both ways
     s = np.linspace(0.0, 1.0, 9)[None, :, None]
     gap = np.full(len(ci), np.inf)
     for u, w in ((ci, cj), (cj, ci)):
         p = X[ea[u]][:, None] * (1 - s) + X[eb[u]][:, None] * s
         gap = np.minimum(gap, _point_segment_distance(p, X[ea[w]][:, None], X[eb[w]][:, None]).min(axis=1))
-    out = []
-    for k in np.flatnonzero((gap > floor) & (gap < near)).tolist():
-        pts, wid = [], []
-        for u, w in ((ci[k], cj[k]), (cj[k], ci[k])):
-            A, B = X[ea[u]], X[eb[u]]
-            L = float(np.linalg.norm(B - A))
-            n = int(min(200, max(2, math.ceil(L / max(gap[k], 1e-9)) + 1)))
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            p = A * (1 - t) + B * t
-            d = _point_segment_distance(p[None], X[ea[w]][None, None], X[eb[w]][None, None])[0]
-            ok = (d < near) & (d > floor)
-            pts.append(p[ok])
-            wid.append(d[ok])
-        out.append((int(ci[k]), int(cj[k]), float(gap[k]), np.concatenate(pts), np.concatenate(wid)))
-    return out
+    k = (gap > floor) & (gap < near)
+    ci, cj, gap = ci[k], cj[k], gap[k]
+    c, o = np.stack([ci, cj], axis=1).ravel(), np.stack([cj, ci], axis=1).ravel()  # both sides of each gap
+    A, B = X[ea[c]], X[eb[c]]
+    L = np.sqrt(_matvec((B - A)[:, None], B - A)[:, 0])
+    pts, wid = _gap_points(A, B, L, np.repeat(gap, 2),
+                           lambda s, p: _point_segment_distance(p, X[ea[o[s]]][:, None], X[eb[o[s]]][:, None]),
+                           near, floor)
+    return _Gaps(ci, cj, gap, pts, wid)
+
+
+def _face_curve_pairs(X, curves, face_curves, near, max_curves):
+    """All pairs (ci, cj) of distinct curves of the same face, for faces of 4 or more curves (faces
+    with more than ``max_curves``: only pairs whose boxes come within ``near``); unordered, repeats
+    possible."""
+    sizes = np.array([len(cl) for cl in face_curves], dtype=np.int64)
+    if not sizes.sum():
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    face = np.repeat(np.arange(len(face_curves)), sizes)
+    key = np.unique(face * len(curves) + np.concatenate([np.asarray(cl, dtype=np.int64) for cl in face_curves]))
+    face, cid = key // len(curves), key % len(curves)  # each face's distinct curves, sorted
+    start = np.searchsorted(face, np.arange(len(face_curves) + 1))
+    k = np.diff(start)
+    pa, pb = [], []
+    for kk in np.unique(k[(k >= 4) & (k <= max_curves)]).tolist():
+        cl = cid[start[:-1][k == kk][:, None] + np.arange(kk)]  # (faces, kk)
+        i, j = np.triu_indices(kk, 1)
+        pa.append(cl[:, i].ravel())
+        pb.append(cl[:, j].ravel())
+    from scipy.spatial import cKDTree
+
+    for f in np.flatnonzero(k > max_curves).tolist():
+        cl = cid[start[f]:start[f + 1]]
+        A = X[[curves[c].a for c in cl]]
+        B = X[[curves[c].b for c in cl]]
+        half = 0.5 * np.linalg.norm(B - A, axis=1)
+        pairs = cKDTree(0.5 * (A + B)).query_pairs(near + 2 * float(half.max()), output_type="ndarray")
+        pa.append(cl[pairs[:, 0]])
+        pb.append(cl[pairs[:, 1]])
+    if not pa:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(pa), np.concatenate(pb)
 
 
 def _curves_xyz(cs: list[_Curve], X: np.ndarray, ts: list[np.ndarray], ground) -> np.ndarray:
@@ -726,18 +770,24 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed."""
     if not curves:
         return
-    A = X[[c.a for c in curves]]
-    B = X[[c.b for c in curves]]
+    a = np.array([c.a for c in curves])
+    b = np.array([c.b for c in curves])
+    A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
+    h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
     # sample finely enough to see the sizes dip at the ends (next to short edges) and at gaps
-    hmin = np.minimum(np.minimum(size(A), size(B)), size.near)
-    for ci, hc in size.curve_hmin.items():
-        hmin[ci] = min(hmin[ci], hc)
+    hmin = np.minimum(np.minimum(np.minimum(h_end[a], h_end[b]), size.near), size.curve_hmin)
     m = np.clip((L / np.maximum(hmin / 4, 1e-6)).astype(np.int64) + 1, 3, 20000)
     off = np.concatenate([[0], np.cumsum(m)])
     cid = np.repeat(np.arange(len(curves)), m)
     s = (np.arange(off[-1]) - off[cid]) / (m[cid] - 1)
-    h = size(A[cid] * (1 - s[:, None]) + B[cid] * s[:, None])
+    # the first and last samples are the curve's ends (s = 0, 1: the same points, bit for bit)
+    h = np.zeros(len(s))
+    h[off[:-1]], h[off[1:] - 1] = h_end[a], h_end[b]
+    inner = np.ones(len(s), dtype=bool)
+    inner[off[:-1]] = inner[off[1:] - 1] = False
+    ci, si = cid[inner], s[inner, None]
+    h[inner] = size(A[ci] * (1 - si) + B[ci] * si)
     dens = L[cid] / np.maximum(h, 1e-9)
     # pieces per curve = the integral of L/h over t (trapezoids), all curves at once: one running
     # integral over the concatenated samples, restarted at each curve's first sample
