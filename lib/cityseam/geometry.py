@@ -35,6 +35,30 @@ def face_normal(points: np.ndarray) -> np.ndarray:
     return n / length if length > 0 else n
 
 
+def face_normals(vertices: np.ndarray, loops: list) -> np.ndarray:
+    """:func:`face_normal` of many loops (index arrays into vertices (n,3)) at once: (f,3), the
+    same bits. Loops of equal length are done together; the dot products go through np.matmul,
+    which calls the same BLAS dot per loop as np.dot does in face_normal."""
+    out = np.zeros((len(loops), 3))
+    size = np.array([len(loop) for loop in loops], dtype=np.int64)
+    for k in np.unique(size).tolist():
+        sel = np.flatnonzero(size == k)
+        p = np.asarray(vertices, float)[np.array([loops[i] for i in sel], dtype=np.int64).reshape(len(sel), k)]
+        q = p[:, np.roll(np.arange(k), -1)]
+        c = p.mean(axis=1)[:, None]
+        p, q = p - c, q - c
+
+        def dot(a, b):  # row by row dot products of (g,k) stacks
+            return (a[:, None, :] @ b[:, :, None])[:, 0, 0]
+
+        n = np.stack([dot(p[..., 1], q[..., 2]) - dot(p[..., 2], q[..., 1]),
+                      dot(p[..., 2], q[..., 0]) - dot(p[..., 0], q[..., 2]),
+                      dot(p[..., 0], q[..., 1]) - dot(p[..., 1], q[..., 0])], axis=1)
+        length = np.sqrt(dot(n, n))[:, None]
+        out[sel] = n / np.where(length > 0, length, 1.0)
+    return out
+
+
 def _plane_basis(normal: np.ndarray):
     """Two unit vectors (u, v) with u x v = normal (unit)."""
     nx, ny, nz = (float(x) for x in normal)

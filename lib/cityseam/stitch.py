@@ -55,7 +55,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import _plane_basis, face_normal, triangle_areas, triangle_corners, triangle_quality
+from .geometry import _plane_basis, face_normal, face_normals, triangle_areas, triangle_corners, triangle_quality
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -315,7 +315,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         return ci, a == key[0]
 
     thr = max(tol.min_edge, 0.01 * near)
-    prepared = [_prepare(b, tol, thr) for b in buildings]
+    prepared = _prepare(buildings, tol, thr)
     collapsed = sum(p[3] for p in prepared)
     excluded = _touching(buildings, prepared, tol)
     excluded.update(_slivers(buildings, prepared, excluded, tol.min_edge))
@@ -359,7 +359,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         building_info.append({"building": b.bid, "patch": name, "z0": float(z0)})
 
         # ---------------- 2. vertices, curves and face domains --------------------------------
-        for poly, V, is_bottom in per_poly:
+        for poly, V, is_bottom, normals in per_poly:
             bottom_v = np.abs(V[:, 2]) <= tol.precision
             gid = np.full(len(V), -1, dtype=np.int64)
             # bottom vertices: merged by snapped xy (shared with the terrain), height from the ground
@@ -397,11 +397,10 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             for a_, b_ in directed:
                 # the bottom face is seen from below: the terrain lies to the left seen from above
                 seam_dir.append(curve_of(a_, b_, True))
-            for face, bot in zip(poly.faces, is_bottom):
+            for face, bot, n in zip(poly.faces, is_bottom, normals):
                 if bot:
                     continue
                 outer = np.asarray(face[0])
-                n = face_normal(V[outer])
                 if np.linalg.norm(n) < 0.5:
                     notes.append(f"building {b.bid}: a face without area was skipped")
                     continue
@@ -409,7 +408,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                 loops = []
                 for loop in face:
                     g = gid[np.asarray(loop)]
-                    g = g[g != np.roll(g, 1)]
+                    g = g[g != np.concatenate([g[-1:], g[:-1]])]
                     if len(g) < 3:
                         continue
                     loops.append([curve_of(int(g[i]), int(g[(i + 1) % len(g)]), False) for i in range(len(g))])
@@ -1061,25 +1060,37 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
     return Polyhedron(vertices=uniq, faces=faces), n_merged
 
 
-def _prepare(b: Building, tol: Tolerances, thr: float = 0.0):
-    """(per polyhedron (poly, vertices, is_bottom per face), bottom faces as 3D loops, footprint, merged)."""
-    per_poly = []
-    bottoms = []
-    merged = 0
-    for poly in b.polyhedra:
-        if thr > 0:
-            poly, m = collapse_short_edges(poly, thr)
-            merged += m
-        V = np.asarray(poly.vertices, float)
-        is_bottom = []
-        for face in poly.faces:
-            idx = np.concatenate([np.asarray(l) for l in face])
-            flat0 = bool(np.all(np.abs(V[idx, 2]) <= tol.precision))
-            is_bottom.append(flat0 and face_normal(V[np.asarray(face[0])])[2] < -0.5)
-            if is_bottom[-1]:
-                bottoms.append([V[np.asarray(l)] for l in face])
-        per_poly.append((poly, V, is_bottom))
-    return per_poly, bottoms, _footprint_polygon(b, bottoms), merged
+def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> list:
+    """Per building: (per polyhedron (poly, vertices, is_bottom per face, normals of the outer
+    loops (f,3)), bottom faces as 3D loops, footprint, merged). Short edges are collapsed first
+    (thr > 0); the normals of all faces are computed together."""
+    polys, merged = [], []
+    for b in buildings:
+        merged.append(0)
+        for poly in b.polyhedra:
+            if thr > 0:
+                poly, m = collapse_short_edges(poly, thr)
+                merged[-1] += m
+            polys.append((poly, np.asarray(poly.vertices, float)))
+    offset = np.cumsum([0] + [len(V) for _, V in polys])
+    normals = face_normals(np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3)),
+                           [np.asarray(face[0]) + o for (poly, _), o in zip(polys, offset.tolist()) for face in poly.faces])
+    out, k, f = [], 0, 0
+    for b, m in zip(buildings, merged):
+        per_poly, bottoms = [], []
+        for poly, V in polys[k:k + len(b.polyhedra)]:
+            at0 = np.abs(V[:, 2]) <= tol.precision
+            nf = normals[f:f + len(poly.faces)]
+            f += len(poly.faces)
+            is_bottom = []
+            for face, n in zip(poly.faces, nf):
+                is_bottom.append(bool(np.all(at0[np.concatenate([np.asarray(l) for l in face])])) and n[2] < -0.5)
+                if is_bottom[-1]:
+                    bottoms.append([V[np.asarray(l)] for l in face])
+            per_poly.append((poly, V, is_bottom, nf))
+        k += len(b.polyhedra)
+        out.append((per_poly, bottoms, _footprint_polygon(b, bottoms), m))
+    return out
 
 
 def _touching(buildings, prepared, tol: Tolerances) -> dict[str, str]:
@@ -1136,7 +1147,7 @@ def _slivers(buildings, prepared, excluded, width: float) -> dict[str, str]:
         for loops in p[1]:
             for loop in loops:
                 xy = np.asarray(loop)[:, :2]
-                segs.append(np.stack([xy, np.roll(xy, -1, axis=0)], axis=1))
+                segs.append(np.stack([xy, np.concatenate([xy[1:], xy[:1]])], axis=1))
                 owner.append(np.full(len(xy), i))
     if not segs:
         return {}
@@ -1144,19 +1155,17 @@ def _slivers(buildings, prepared, excluded, width: float) -> dict[str, str]:
     own = np.concatenate(owner)
     lines = shapely.linestrings(S)
     tree = shapely.STRtree(lines)
-    a, b = tree.query(lines, predicate="dwithin", distance=width)
+    i, j = tree.query(lines, predicate="dwithin", distance=width)
+    k = (i < j) & (own[i] == own[j])
+    i, j = i[k], j[k]
+    adjacent = np.all(S[i][:, :, None, :] == S[j][:, None, :, :], axis=-1).any(axis=(1, 2))  # a shared end
+    i, j = i[~adjacent], j[~adjacent]
+    _, first = np.unique(own[i], return_index=True)  # the first such pair of each building
     out: dict[str, str] = {}
-    for i, j in zip(a.tolist(), b.tolist()):
-        if i >= j or own[i] != own[j]:
-            continue
-        ends_i, ends_j = S[i], S[j]
-        if any(np.array_equal(p, q) for p in ends_i for q in ends_j):
-            continue  # adjacent edges
-        bid = buildings[own[i]].bid
-        if bid not in out:
-            x, y = (0.25 * (S[i][0] + S[i][1] + S[j][0] + S[j][1])).tolist()
-            out[bid] = (f"its ground outline has a fin or slot narrower than {width} m near "
-                        f"({x:.3f}, {y:.3f}) (local frame); left out of the seamless surface")
+    for k in np.sort(first).tolist():
+        x, y = (0.25 * (S[i[k]][0] + S[i[k]][1] + S[j[k]][0] + S[j[k]][1])).tolist()
+        out[buildings[own[i[k]]].bid] = (f"its ground outline has a fin or slot narrower than {width} m near "
+                                         f"({x:.3f}, {y:.3f}) (local frame); left out of the seamless surface")
     return out
 
 
@@ -1188,43 +1197,60 @@ def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
 def _needed_lift(per_poly, ground, z0, res, clear, tol: Tolerances) -> float:
     """Metres to raise a building so no wall's bottom (on the ground) reaches the wall's top and
     no floating downward face is closer than ``clear`` to the ground below it."""
-    samples, limit = [], []  # per face: ground points to sample, and the height they must stay below
-    step = max(res / 2, 0.5)
-    for poly, V, is_bottom in per_poly:
-        bottom_v = np.abs(V[:, 2]) <= tol.precision
-        for face, bot in zip(poly.faces, is_bottom):
-            if bot:
-                continue
-            idx = np.concatenate([np.asarray(l) for l in face]) if len(face) > 1 else np.asarray(face[0])
-            on_g = bottom_v[idx]
-            loop = np.asarray(face[0])
-            n_on = int(on_g.sum())
-            if 0 < n_on < len(idx):
-                top = V[idx[~on_g], 2].min()
-                pts = [V[idx[on_g], :2]]
-                a_, b_ = loop, np.roll(loop, -1)
-                ground_edge = bottom_v[a_] & bottom_v[b_]
-                for i in np.flatnonzero(ground_edge).tolist():
-                    pa, pb = V[a_[i], :2], V[b_[i], :2]
-                    L = math.hypot(*(pb - pa))
-                    n = max(2, int(math.ceil(L / step)) + 1)
-                    s = np.linspace(0, 1, n)[:, None]
-                    pts.append(pa * (1 - s) + pb * s)
-                pts = np.concatenate(pts)
-                samples.append(pts)
-                limit.append((len(pts), z0 + top - clear))
-            elif n_on == 0:
-                P3 = V[loop]
-                if face_normal(P3)[2] < -0.5:  # a floating face looking down
-                    pts = np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)])
-                    samples.append(pts)
-                    limit.append((len(pts), z0 + P3[:, 2].min() - clear))
-    if not samples:
+    pts, limit = [], []  # ground points to sample, and the height each must stay below
+    ga, gb, glimit = [], [], []  # the walls' ground edges, sampled every res/2, and their limits
+    for poly, V, is_bottom, normals in per_poly:
+        faces = [k for k, bot in enumerate(is_bottom) if not bot]
+        if not faces:
+            continue
+        on = np.abs(V[:, 2]) <= tol.precision
+        v = np.concatenate([np.asarray(loop) for k in faces for loop in poly.faces[k]])
+        face = np.repeat(np.arange(len(faces)), [sum(len(loop) for loop in poly.faces[k]) for k in faces])
+        n_on = np.bincount(face, on[v], minlength=len(faces))
+        wall = (n_on > 0) & (n_on < np.bincount(face, minlength=len(faces)))  # partly on the ground
+        top = np.full(len(faces), np.inf)
+        np.minimum.at(top, face[~on[v]], V[v[~on[v]], 2])
+        top = z0 + top - clear
+        k = on[v] & wall[face]
+        pts.append(V[v[k], :2])
+        limit.append(top[face[k]])
+        # the outer loops' ground edges (both ends on the ground)
+        o, o_next, o_face = _loop_edges([poly.faces[k][0] for k in faces])
+        k = on[o] & on[o_next] & wall[o_face]
+        ga.append(V[o[k], :2])
+        gb.append(V[o_next[k], :2])
+        glimit.append(top[o_face[k]])
+        for f in np.flatnonzero((n_on == 0) & (normals[faces, 2] < -0.5)).tolist():  # floating, looking down
+            P3 = V[np.asarray(poly.faces[faces[f]][0])]
+            pts.append(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)]))
+            limit.append(np.full(len(P3) + 1, z0 + P3[:, 2].min() - clear))
+    if not sum(len(p) for p in pts):
         return 0.0
-    g = ground.sample(np.concatenate(samples))  # one call for the whole building
-    n = np.array([k for k, _ in limit])
-    gmax = np.maximum.reduceat(g, np.concatenate([[0], np.cumsum(n)[:-1]]))
-    return max(0.0, float(np.max(gmax - np.array([z for _, z in limit]))))
+    pa, pb = np.concatenate(ga), np.concatenate(gb)
+    L = np.array([math.hypot(x, y) for x, y in (pb - pa).tolist()])
+    n = np.maximum(2, np.ceil(L / max(res / 2, 0.5)).astype(np.int64) + 1)
+    s = _linspaces(n)[:, None]
+    pts.append(np.repeat(pa, n, axis=0) * (1 - s) + np.repeat(pb, n, axis=0) * s)
+    limit.append(np.repeat(np.concatenate(glimit), n))
+    g = ground.sample(np.concatenate(pts))  # one call for the whole building
+    return max(0.0, float(np.max(g - np.concatenate(limit))))
+
+
+def _loop_edges(loops):
+    """The edges of closed loops (index arrays): (start (e,), end (e,), loop of each edge (e,))."""
+    a = np.concatenate([np.asarray(loop) for loop in loops])
+    size = np.array([len(loop) for loop in loops])
+    nxt = np.arange(1, len(a) + 1)
+    nxt[np.cumsum(size) - 1] = np.cumsum(size) - size
+    return a, a[nxt], np.repeat(np.arange(len(loops)), size)
+
+
+def _linspaces(n: np.ndarray) -> np.ndarray:
+    """np.linspace(0, 1, k) for every k >= 2 of n, concatenated (the same values, bit for bit)."""
+    start = np.cumsum(n) - n
+    t = (np.arange(int(n.sum())) - np.repeat(start, n)) * np.repeat(1.0 / (n - 1), n)
+    t[start + n - 1] = 1.0
+    return t
 
 
 def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict:
