@@ -73,6 +73,19 @@ def _plane_basis(normal: np.ndarray):
     return u, v
 
 
+def plane_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_plane_basis` of every row of normals (f,3): (u (f,3), v (f,3)), the same bits
+    (rows of zero normals get NaN)."""
+    nx, ny, nz = (np.asarray(normals, float)[:, k] for k in range(3))
+    a = np.abs(nx) < 0.9
+    ux, uy, uz = np.where(a, 0.0, nz), np.where(a, -nz, 0.0), np.where(a, ny, -nx)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        L = np.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux / L, uy / L, uz / L
+    return (np.stack([ux, uy, uz], axis=1),
+            np.stack([ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux], axis=1))
+
+
 def triangulate_faces(vertices: np.ndarray, faces) -> np.ndarray:
     """Triangulate planar polygonal faces with holes (ear clipping, mapbox_earcut).
 

@@ -55,7 +55,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import _plane_basis, face_normal, face_normals, triangle_areas, triangle_corners, triangle_quality
+from .geometry import face_normal, face_normals, plane_bases, triangle_areas, triangle_corners, triangle_quality
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -229,28 +229,60 @@ def ground_reference(geom, ground, how: str, spacing: float) -> float:
 
     Samples the footprint's boundary every spacing/4 and a grid of interior points ``spacing`` (m) apart.
     """
+    return float(ground_references([geom], ground, how, spacing)[0])
+
+
+def ground_references(geoms: list, ground, how: str, spacing: float) -> np.ndarray:
+    """:func:`ground_reference` of many footprints (n,): the same values, with one ground sample
+    and one point-in-polygon call for all of them."""
     import shapely
 
     if how == "centroid":
-        c = geom.centroid
-        if not geom.covers(c):
-            c = geom.representative_point()
-        return float(ground.sample(np.array([[c.x, c.y]]))[0])
-    xmin, ymin, xmax, ymax = geom.bounds
-    spacing = max(spacing, max(xmax - xmin, ymax - ymin) / 200.0, 1e-3)
-    gx = np.arange(xmin + spacing / 2, xmax, spacing)
-    gy = np.arange(ymin + spacing / 2, ymax, spacing)
-    pts = [shapely.get_coordinates(shapely.segmentize(geom.boundary, spacing / 4))
-           if geom.geom_type != "Point" else np.zeros((0, 2))]
-    if len(gx) and len(gy):
-        X, Y = np.meshgrid(gx, gy)
-        X, Y = X.ravel(), Y.ravel()
-        inside = shapely.contains_xy(geom, X, Y)
-        pts.append(np.stack([X[inside], Y[inside]], axis=1))
-    pts = np.concatenate([p for p in pts if len(p)]) if any(len(p) for p in pts) else np.array(
-        [[geom.centroid.x, geom.centroid.y]])
-    z = ground.sample(pts)
-    return float({"min": np.min, "max": np.max, "mean": np.mean}[how](z))
+        xy = []
+        for geom in geoms:
+            c = geom.centroid
+            if not geom.covers(c):
+                c = geom.representative_point()
+            xy.append([c.x, c.y])
+        return ground.sample(np.array(xy).reshape(-1, 2))
+    geoms = np.array(geoms, dtype=object)
+    bounds = shapely.bounds(geoms)
+    spacing = np.maximum(np.maximum(spacing, np.max(bounds[:, 2:] - bounds[:, :2], axis=1) / 200.0), 1e-3)
+    # the boundaries, every spacing/4
+    line = np.flatnonzero(shapely.get_type_id(geoms) != shapely.GeometryType.POINT)
+    b_xy, b_of = shapely.get_coordinates(shapely.segmentize(shapely.boundary(geoms[line]), spacing[line] / 4),
+                                         return_index=True)
+    b_of = line[b_of]
+    # a grid of interior points, spacing apart
+    grid, g_of = [], []
+    for k, ((xmin, ymin, xmax, ymax), h) in enumerate(zip(bounds.tolist(), spacing.tolist())):
+        gx = np.arange(xmin + h / 2, xmax, h)
+        gy = np.arange(ymin + h / 2, ymax, h)
+        if len(gx) and len(gy):
+            X, Y = np.meshgrid(gx, gy)
+            grid.append(np.stack([X.ravel(), Y.ravel()], axis=1))
+            g_of.append(np.full(grid[-1].shape[0], k))
+    if grid:
+        grid, g_of = np.concatenate(grid), np.concatenate(g_of)
+        shapely.prepare(geoms)
+        inside = shapely.contains_xy(geoms[g_of], grid[:, 0], grid[:, 1])
+        grid, g_of = grid[inside], g_of[inside]
+    else:
+        grid, g_of = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+    # each footprint's heights: its boundary's, then its grid's (both grouped by footprint), or
+    # its centroid's when it has no point
+    zb, zg = ground.sample(b_xy), ground.sample(grid)
+    b_at = np.searchsorted(b_of, np.arange(len(geoms) + 1)).tolist()
+    g_at = np.searchsorted(g_of, np.arange(len(geoms) + 1)).tolist()
+    reduce = {"min": np.min, "max": np.max, "mean": np.mean}[how]
+    out = np.zeros(len(geoms))
+    for k in range(len(geoms)):
+        z = np.concatenate([zb[b_at[k]:b_at[k + 1]], zg[g_at[k]:g_at[k + 1]]])
+        if not len(z):
+            c = geoms[k].centroid
+            z = ground.sample(np.array([[c.x, c.y]]))
+        out[k] = reduce(z)
+    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -336,7 +368,10 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                                        f"{hair:g} m (max(min_edge, 0.02 near_edge)): treated as touching, and "
                                        f"touching separate buildings cannot be stitched (unite them, or snap "
                                        f"them together in the footprints); left out of the seamless surface")
-    for b, (per_poly, bottoms, fp_geom, _) in zip(buildings, prepared):
+    placed = [k for k, b in enumerate(buildings) if b.bid not in excluded]
+    z0s = dict(zip(placed, ground_references([prepared[k][2] for k in placed], ground, how,
+                                             max(res / 2.0, near)).tolist() if placed else []))
+    for kb, (b, (per_poly, bottoms, fp_geom, _)) in enumerate(zip(buildings, prepared)):
         check_cancel()
         if b.bid in excluded:
             continue
@@ -351,7 +386,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         if not bpoly.contains(fp_geom):
             raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
                                 f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
-        z0 = ground_reference(fp_geom, ground, how, spacing=max(res / 2.0, near))
+        z0 = z0s[kb]
         lift = _needed_lift(per_poly, ground, z0, res, max(0.25 * near, 10 * tol.min_edge), tol)
         if lift > 0:
             z0 += lift
@@ -385,9 +420,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                 if not bot:
                     continue
                 for loop in face:
-                    loop = gid[np.asarray(loop)]
-                    for i in range(len(loop)):
-                        a_, b_ = int(loop[i]), int(loop[(i + 1) % len(loop)])
+                    loop = gid[np.asarray(loop)].tolist()
+                    for a_, b_ in zip(loop, loop[1:] + loop[:1]):
                         if a_ == b_:
                             continue
                         if (b_, a_) in directed:
@@ -397,26 +431,26 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             for a_, b_ in directed:
                 # the bottom face is seen from below: the terrain lies to the left seen from above
                 seam_dir.append(curve_of(a_, b_, True))
-            for face, bot, n in zip(poly.faces, is_bottom, normals):
+            us, vs = plane_bases(normals)
+            flat = np.linalg.norm(normals, axis=1) < 0.5  # unit or zero normals
+            for face, bot, n, u, v, no_area in zip(poly.faces, is_bottom, normals, us, vs, flat.tolist()):
                 if bot:
                     continue
-                outer = np.asarray(face[0])
-                if np.linalg.norm(n) < 0.5:
+                if no_area:
                     notes.append(f"building {b.bid}: a face without area was skipped")
                     continue
-                u, v = _plane_basis(n)
                 loops = []
                 for loop in face:
                     g = gid[np.asarray(loop)]
-                    g = g[g != np.concatenate([g[-1:], g[:-1]])]
+                    g = g[g != np.concatenate([g[-1:], g[:-1]])].tolist()
                     if len(g) < 3:
                         continue
-                    loops.append([curve_of(int(g[i]), int(g[(i + 1) % len(g)]), False) for i in range(len(g))])
+                    loops.append([curve_of(a_, b_, False) for a_, b_ in zip(g, g[1:] + g[:1])])
                 if not loops:
                     continue
-                origin = V[outer[0]] + np.array([0, 0, z0])
-                domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
-                                       normal=n, maxh=hmax))
+                origin = V[face[0][0]] + np.array([0, 0, z0])
+                domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u.copy(),
+                                       v=v.copy(), normal=n.copy(), maxh=hmax))
         n_given = len(b.bottom_outlines)
         n_found = sum(len(l) for l in bottoms)
         if n_given and n_given != n_found:
@@ -984,10 +1018,15 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
     Such slivers (a few mm, from input noise or union intersections) otherwise force needle
     triangles. Returns (polyhedron, number of merged columns + levels).
     """
+    from scipy.spatial import cKDTree
+
     V = np.asarray(poly.vertices, float).copy()
+    zs = np.unique(V[:, 2])
+    close = cKDTree(V[:, :2]).query_pairs(thr, output_type="ndarray")
+    if not np.any(np.diff(zs) < thr) and not np.any(V[close[:, 0], :2] != V[close[:, 1], :2]):
+        return poly, 0  # no z levels and no distinct columns closer than thr: nothing to merge
     n_merged = 0
     # z levels
-    zs = np.unique(V[:, 2])
     if len(zs) > 1:
         level = zs.copy()
         for i in range(1, len(zs)):
@@ -1005,8 +1044,6 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
             parent[a] = parent[parent[a]]
             a = parent[a]
         return a
-
-    from scipy.spatial import cKDTree
 
     for ca, cb in sorted(cKDTree(xy).query_pairs(thr)):
         ra, rb = find(ca), find(cb)
