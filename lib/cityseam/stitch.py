@@ -55,7 +55,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import face_normal, face_normals, plane_bases, triangle_areas, triangle_corners, triangle_quality
+from .geometry import (face_normal, face_normals, plane_bases, triangle_areas, triangle_corners, triangle_cross,
+                       triangle_quality)
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -504,28 +505,9 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     # ---------------- 5. assembly ------------------------------------------------------------
     t0 = time.perf_counter()
-    X = P.array()
-    verts = [X]
-    faces, patch = [], []
-    nv = len(X)
-    for dom in domains:
-        uv, tri, gid = dom.result
-        tri = _split_t_junctions(tri, gid, curves, dom, stats)
-        new = gid < 0
-        if new.any():
-            gid = gid.copy()
-            gid[new] = np.arange(nv, nv + int(new.sum()))
-            verts.append(_lift(dom, uv[new], ground))
-            nv += int(new.sum())
-        # gid may have grown with split vertices (already global)
-        t = np.where(tri >= 0, gid[np.clip(tri, 0, None)], -tri - 1) if tri.size else tri
-        faces.append(t)
-        patch.append(np.full(len(t), dom.patch, dtype=np.int64))
-    V = np.concatenate(verts)
-    F = np.concatenate(faces).astype(np.int64)
-    Pt = np.concatenate(patch)
+    V, F, Pt, counts = _assemble(domains, curves, P.array(), ground, stats)
     # orient: terrain up, faces along their outward normal
-    F = _orient(V, F, Pt, domains, [len(f) for f in faces])
+    F = _orient(V, F, domains, counts)
     V, F = _compact(V, F)
     F, Pt, repaired = _repair_t_junctions(V, F, Pt, tol)
     stats["t_junctions_repaired"] = repaired
@@ -864,13 +846,6 @@ def _project(dom: _Domain, p: np.ndarray) -> np.ndarray:
         return p[:, :2].copy()
     d = p - dom.origin
     return np.stack([d @ dom.u, d @ dom.v], axis=1)
-
-
-def _lift(dom: _Domain, uv: np.ndarray, ground) -> np.ndarray:
-    """The domain's 2D coordinates (k,2) -> 3D points (terrain: heights from the ground)."""
-    if dom.kind == "terrain":
-        return np.c_[uv, ground.sample(uv)]
-    return dom.origin + uv[:, :1] * dom.u + uv[:, 1:2] * dom.v
 
 
 def _domain_input(dom: _Domain, curves, X):
@@ -1509,25 +1484,72 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
     return F, Pt, total
 
 
-def _orient(V, F, Pt, domains, counts):
+def _assemble(domains, curves, X, ground, stats):
+    """Every domain's mesh in one surface: (vertices (n,3), faces (m,3), patch (m,), triangles per
+    domain). Interior mesh points are appended to X, domain after domain, lifted to 3D; triangles
+    along a curve with points the domain's mesh lacks are split first (_split_t_junctions)."""
+    tris = [_split_t_junctions(dom.result[1], dom.result[2], curves, dom, stats) if lacks else dom.result[1]
+            for dom, lacks in zip(domains, _lacking_curve_points(domains, curves, len(X)))]
+    n_pts = np.array([len(dom.result[2]) for dom in domains])
+    gid = np.concatenate([dom.result[2] for dom in domains]).astype(np.int64)
+    new = gid < 0
+    gid[new] = np.arange(len(X), len(X) + int(new.sum()))
+    dom_of = np.repeat(np.arange(len(domains)), n_pts)[new]
+    V = np.concatenate([X, _lift(domains, dom_of, np.concatenate([dom.result[0] for dom in domains])[new], ground)])
+    counts = [len(t) for t in tris]
+    tri = np.concatenate(tris).reshape(-1, 3)
+    first = np.repeat(np.cumsum(n_pts) - n_pts, counts)[:, None]  # each triangle's domain's first point
+    # local indices (>= 0) and the global ids of inserted curve points (-g-1)
+    F = np.where(tri >= 0, gid[np.clip(tri, 0, None) + first], -tri - 1).astype(np.int64)
+    return V, F, np.repeat([dom.patch for dom in domains], counts).astype(np.int64), counts
+
+
+def _lacking_curve_points(domains, curves, n_points: int) -> np.ndarray:
+    """Per domain (bool): its mesh lacks a point of one of its curves (a point the mesher inserted
+    on the other side), all domains at once."""
+    n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
+    ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)]).astype(np.int64)
+    cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains]
+    ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
+    k = n_ids[ci]
+    need_dom = np.repeat(np.repeat(np.arange(len(domains)), [len(cl) for cl in cs]), k)
+    need = ids[np.repeat(np.cumsum(n_ids)[ci] - k, k) + np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)]
+    have_dom = np.repeat(np.arange(len(domains)), [len(dom.result[2]) for dom in domains])
+    have = np.concatenate([dom.result[2] for dom in domains]).astype(np.int64)
+    have_dom, have = have_dom[have >= 0], have[have >= 0]  # interior points (-1) are no curve point
+    missing = ~np.isin(need_dom * n_points + need, have_dom * n_points + have)
+    out = np.zeros(len(domains), dtype=bool)
+    out[need_dom[missing]] = True
+    return out
+
+
+def _lift(domains, d, uv, ground) -> np.ndarray:
+    """2D coordinates uv (k,2) of the domains d (k,) -> 3D points (terrain: heights from the ground)."""
+    out = np.zeros((len(uv), 3))
+    terrain = np.array([dom.kind == "terrain" for dom in domains])[d]
+    out[terrain] = np.c_[uv[terrain], ground.sample(uv[terrain])]
+    face = ~terrain
+    basis = [np.array([dom.origin, dom.u, dom.v]) if dom.kind == "face" else np.zeros((3, 3)) for dom in domains]
+    o, u, v = np.transpose(np.array(basis)[d[face]], (1, 0, 2))
+    out[face] = o + uv[face, :1] * u + uv[face, 1:2] * v
+    return out
+
+
+def _orient(V, F, domains, counts):
     """Flip triangles so terrain normals point up and face triangles along the face normal."""
     F = F.copy()
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    want = np.zeros((len(F), 3))
-    off = 0
-    for dom, k in zip(domains, counts):
-        want[off:off + k] = [0, 0, 1] if dom.kind == "terrain" else dom.normal
-        off += k
-    flip = np.einsum("ij,ij->i", n, want) < 0
+    n = np.stack(triangle_cross(V, F), axis=1)
+    want = np.repeat([[0.0, 0.0, 1.0] if dom.kind == "terrain" else dom.normal for dom in domains], counts, axis=0)
+    flip = np.einsum("ij,ij->i", n, want.reshape(-1, 3)) < 0
     F[flip] = F[flip][:, [0, 2, 1]]
     return F
 
 
 def _compact(V, F):
     """Drop unused vertices; returns (V', F')."""
-    used = np.unique(F)
-    remap = np.full(len(V), -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
+    used = np.zeros(len(V), dtype=bool)
+    used[F] = True
+    remap = np.cumsum(used) - 1
     return V[used], remap[F]
 
 
