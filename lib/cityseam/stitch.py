@@ -834,58 +834,86 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
             k += len(c.t)
 
 
-def _curve_chain(c: _Curve, forward: bool) -> np.ndarray:
-    """Global ids along a curve in the loop's direction, both ends included."""
-    ids = np.concatenate([[c.a], c.ids, [c.b]]).astype(np.int64)
-    return ids if forward else ids[::-1]
+def _project(doms: list, gids: list, X: np.ndarray) -> list:
+    """The points X[gids[i]] (k,3) in the 2D coordinates of the domains doms[i] -> [(k,2)]. Faces
+    with the same number of points are projected together (np.matmul: the same BLAS calls, and
+    bits, as one face at a time)."""
+    out = [X[g][:, :2].copy() if dom.kind == "terrain" else None for dom, g in zip(doms, gids)]
+    faces = np.array([i for i, dom in enumerate(doms) if dom.kind == "face"], dtype=np.int64)
+    k = np.array([len(gids[i]) for i in faces], dtype=np.int64)
+    for kk in np.unique(k).tolist():
+        sel = faces[k == kk].tolist()
+        o, u, v = (np.array([getattr(doms[i], a) for i in sel]) for a in ("origin", "u", "v"))
+        d = X[np.array([gids[i] for i in sel])] - o[:, None]
+        for i, uv in zip(sel, np.stack([_matvec(d, u), _matvec(d, v)], axis=-1)):
+            out[i] = uv
+    return out
 
 
-def _project(dom: _Domain, p: np.ndarray) -> np.ndarray:
-    """3D points (k,3) -> the domain's 2D coordinates (k,2)."""
-    if dom.kind == "terrain":
-        return p[:, :2].copy()
-    d = p - dom.origin
-    return np.stack([d @ dom.u, d @ dom.v], axis=1)
-
-
-def _domain_input(dom: _Domain, curves, X):
-    """The domain's boundary: global ids (k,), local segments (s,2), segment owners [(curve, fwd, j)]."""
-    gids, segs, owner = [], [], []
-    local: dict[int, int] = {}
-    for loop in dom.loops:
-        for ci, fwd in loop:
-            ids = _curve_chain(curves[ci], fwd).tolist()
-            for g in ids:
-                if g not in local:
-                    local[g] = len(gids)
-                    gids.append(g)
-            for j in range(len(ids) - 1):
-                segs.append((local[ids[j]], local[ids[j + 1]]))
-                owner.append((ci, fwd, j))
-    return np.array(gids, dtype=np.int64), np.array(segs, dtype=np.int64).reshape(-1, 2), owner
+def _domain_inputs(domains, todo, curves):
+    """The boundaries of the domains todo, all at once: per domain (global ids (k,) in the order
+    the loops first reach them, segments (s,2) in those local indices, segment owners (s,3):
+    curve, forward (0/1), piece j along the loop's direction)."""
+    n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
+    size = n_ids + 2  # every curve's chain: a, its points, b
+    start = np.cumsum(size) - size
+    chain = np.zeros(int(size.sum()), dtype=np.int64)
+    inner = np.ones(len(chain), dtype=bool)
+    inner[start] = inner[start + size - 1] = False
+    chain[start] = [c.a for c in curves]
+    chain[start + size - 1] = [c.b for c in curves]
+    chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)])
+    # every (domain, curve, direction) of the loops, and the chain positions along it
+    refs = [(k, ci, fwd) for k, d in enumerate(todo) for loop in domains[d].loops for ci, fwd in loop]
+    dom, ci, fwd = (np.array(v, dtype=np.int64).reshape(-1) for v in zip(*refs)) if refs else (np.zeros(0, dtype=np.int64),) * 3
+    L = size[ci]
+    step = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
+    pos = np.repeat(start[ci], L) + np.where(np.repeat(fwd, L) == 1, step, np.repeat(L - 1, L) - step)
+    g, g_dom = chain[pos], np.repeat(dom, L)
+    # local ids: first appearance within the domain
+    n = int(chain.max()) + 1 if len(chain) else 1
+    key, first, inv = np.unique(g_dom * n + g, return_index=True, return_inverse=True)
+    rank = np.zeros(len(key), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(key))
+    key_dom = key // n
+    dom_start = np.searchsorted(key_dom, np.arange(len(todo) + 1))
+    local = rank[inv.reshape(-1)] - dom_start[g_dom]
+    gids = (key % n)[np.argsort(first)]
+    # the pieces between consecutive chain points
+    seg = np.flatnonzero(step < np.repeat(L - 1, L))
+    segs = np.stack([local[seg], local[seg + 1]], axis=1)
+    owner = np.stack([np.repeat(ci, L)[seg], np.repeat(fwd, L)[seg], step[seg]], axis=1)
+    seg_start = np.searchsorted(g_dom[seg], np.arange(len(todo) + 1))
+    return [(gids[dom_start[k]:dom_start[k + 1]], segs[seg_start[k]:seg_start[k + 1]],
+             owner[seg_start[k]:seg_start[k + 1]]) for k in range(len(todo))]
 
 
 def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes,
           triangulator="cdt"):
     """Mesh the domains ``todo``: all at once with cityseam.tri2d ("cdt", in this process), or with
     Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen."""
-    inputs = {}
     h_all = size(X)
-    for d in todo:
-        dom = domains[d]
-        gids, segs, owner = _domain_input(dom, curves, X)
-        uv = _project(dom, X[gids])
-        # local size: the size field, never below 1.25 x the adjacent boundary pieces
-        h = h_all[gids]
-        seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
-        adj = np.zeros(len(gids))
-        np.maximum.at(adj, segs[:, 0], seglen)
-        np.maximum.at(adj, segs[:, 1], seglen)
+    bounds = _domain_inputs(domains, todo, curves)
+    uvs = _project([domains[d] for d in todo], [b[0] for b in bounds], X)
+    # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)
+    n_pts = np.array([len(b[0]) for b in bounds], dtype=np.int64)
+    at = np.cumsum(n_pts) - n_pts
+    h_cat = h_all[np.concatenate([b[0] for b in bounds])] if todo else np.zeros(0)
+    uv_cat = np.concatenate(uvs) if todo else np.zeros((0, 2))
+    h_max = np.maximum.reduceat(h_cat, at) if todo else np.zeros(0)
+    span = np.max(np.maximum.reduceat(uv_cat, at) - np.minimum.reduceat(uv_cat, at), axis=1) if todo else h_max
+    inputs = {}
+    for k, (d, (gids, segs, owner), uv) in enumerate(zip(todo, bounds, uvs)):
+        h = h_cat[at[k]:at[k] + n_pts[k]]
         if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
+            seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
+            adj = np.zeros(len(gids))
+            np.maximum.at(adj, segs[:, 0], seglen)
+            np.maximum.at(adj, segs[:, 1], seglen)
             h = np.maximum(h, 1.25 * adj)
-        if dom.kind == "face":
-            span = float(np.max(np.ptp(uv, axis=0)))
-            dmax = min(size.hmax, max(float(h.max()), 1e-3), max(span, 1e-3))
+            h_max[k] = h.max()
+        if domains[d].kind == "face":
+            dmax = min(size.hmax, max(float(h_max[k]), 1e-3), max(float(span[k]), 1e-3))
         else:
             dmax = size.hmax
         inputs[d] = (gids, segs, owner, uv, h, dmax)
@@ -941,6 +969,7 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
             results += list(ex.map(run, groups))
     redo = set(netgen_todo) if triangulator == "cdt" else set()
     for r, (group, out, failed) in enumerate(results):
+        same = _same_first_points(out, [inputs[d][3] for d in group]) if r < n_cdt else None
         for k, d in enumerate(group):
             if d in redo and r < n_cdt:
                 continue  # the CDT rejected it; Netgen's result follows
@@ -957,8 +986,23 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
                 notes.append(f"face of patch {dom.patch}: Netgen failed ({failed[k]}); ear clipping used")
             # the CDT (and ear clipping) return the input points first, unchanged, and never split a
             # boundary segment (tri2d raises if a point falls on one): no point to look up
-            exact = (r < n_cdt or k in failed) and len(uv) >= len(uv_in) and np.array_equal(uv[:len(uv_in)], uv_in)
+            if k in failed:
+                exact = len(uv) >= len(uv_in) and np.array_equal(uv[:len(uv_in)], uv_in)
+            else:
+                exact = r < n_cdt and bool(same[k])
             dom.result = (uv, tri, exact, gids, segs, owner, uv_in)
+
+
+def _same_first_points(out: dict, uv_in: list) -> np.ndarray:
+    """Per domain of a mesher's output (bool): its points start with the domain's input points uv_in[k]."""
+    n_in = np.array([len(uv) for uv in uv_in], dtype=np.int64)
+    off = out["out_pt_off"]
+    ok = np.diff(off) >= n_in
+    pos = np.repeat(off[:-1], n_in) + np.arange(int(n_in.sum())) - np.repeat(np.cumsum(n_in) - n_in, n_in)
+    if not len(pos) or not len(out["out_uv"]):
+        return ok
+    differ = np.any(out["out_uv"][np.minimum(pos, len(out["out_uv"]) - 1)] != np.concatenate(uv_in), axis=1)
+    return ok & (np.bincount(np.repeat(np.arange(len(uv_in)), n_in), differ, minlength=len(uv_in)) == 0)
 
 
 def _earcut(uv_in, segs, dom):
@@ -1306,7 +1350,7 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
                 sp = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-30), 0, 1)
                 dd = np.linalg.norm(a + sp[:, None] * ab - p, axis=1)
                 k = int(np.argmin(dd))
-                ci, fwd, j = owner[int(cand[r][k])]
+                ci, fwd, j = owner[int(cand[r][k])].tolist()
                 c = curves[ci]
                 ts = np.concatenate([[0.0], c.t, [1.0]])
                 if fwd:
