@@ -1746,6 +1746,31 @@ def _grid_entries(il, ih, dims, wanted):
     hold a ``wanted`` triangle: (triangle (e,), flat cell index (e,), first (e,) uint8 bits 1/2/4
     set where the cell is the box's first along x/y/z)."""
     tri = np.arange(len(il[0]))
+    if dims[0] * dims[1] * dims[2] <= 8 * len(tri) + (1 << 20):  # skip cells without a wanted triangle
+        w_tri, w_cells = _grid_cells(np.flatnonzero(wanted), il, ih)
+        mark = np.zeros(dims, dtype=bool)
+        mark[tuple(w_cells)] = True
+        # the other triangles only where their box reaches a wanted triangle's column (summed-area table)
+        col = np.zeros((dims[0] + 1, dims[1] + 1), dtype=np.int64)
+        col[1:, 1:] = mark.any(axis=2).cumsum(axis=0).cumsum(axis=1)
+        x0, x1, y0, y1 = il[0], ih[0] + 1, il[1], ih[1] + 1
+        reach = col[x1, y1] - col[x0, y1] - col[x1, y0] + col[x0, y0] > 0
+        tri, cells = _grid_cells(np.flatnonzero(reach & ~wanted), il, ih)
+        k = mark[tuple(cells)]
+        tri = np.concatenate([w_tri, tri[k]])
+        cells = [np.concatenate([w, c[k]]) for w, c in zip(w_cells, cells)]
+    else:
+        tri, cells = _grid_cells(tri, il, ih)
+    flat = (cells[0] * dims[1] + cells[1]) * dims[2] + cells[2]
+    first = np.zeros(len(tri), dtype=np.uint8)
+    for k in range(3):
+        first |= (cells[k] == il[k][tri]).astype(np.uint8) << k
+    return tri, flat, first
+
+
+def _grid_cells(tri, il, ih):
+    """The cells of the boxes of triangles tri spanning il..ih (per-axis lists): (triangle (e,),
+    [x, y, z] cell indices (e,) each), one entry per triangle and cell."""
     cells = []
     for k in range(3):  # expand the boxes' cell ranges one axis at a time
         span = ih[k][tri] - il[k][tri] + 1
@@ -1753,16 +1778,7 @@ def _grid_entries(il, ih, dims, wanted):
         step = np.arange(int(span.sum())) - np.repeat(start, span)
         tri = np.repeat(tri, span)
         cells = [np.repeat(c, span) for c in cells] + [il[k][tri] + step]
-    flat = (cells[0] * dims[1] + cells[1]) * dims[2] + cells[2]
-    if dims[0] * dims[1] * dims[2] <= 8 * len(flat) + (1 << 20):  # skip cells without a wanted triangle
-        mark = np.zeros(dims[0] * dims[1] * dims[2], dtype=bool)
-        mark[flat[wanted[tri]]] = True
-        k = mark[flat]
-        tri, flat, cells = tri[k], flat[k], [c[k] for c in cells]
-    first = np.zeros(len(tri), dtype=np.uint8)
-    for k in range(3):
-        first |= (cells[k] == il[k][tri]).astype(np.uint8) << k
-    return tri, flat, first
+    return tri, cells
 
 
 def _crossing_pairs(V, F, a, b, eps) -> int:

@@ -57,13 +57,15 @@ class Ground:
         fy = np.clip((xy[:, 1] - self.y0) / self.dy, 0.0, ny - 1.0)
         i0 = np.minimum(np.floor(fx).astype(np.int64), max(nx - 2, 0))
         j0 = np.minimum(np.floor(fy).astype(np.int64), max(ny - 2, 0))
-        i1 = np.minimum(i0 + 1, nx - 1)
-        j1 = np.minimum(j0 + 1, ny - 1)
         tx = fx - i0
         ty = fy - j0
-        z = self.z
-        return ((1 - tx) * (1 - ty) * z[j0, i0] + tx * (1 - ty) * z[j0, i1]
-                + (1 - tx) * ty * z[j1, i0] + tx * ty * z[j1, i1])
+        sx, sy = 1 - tx, 1 - ty
+        # the four cells around each point, as flat indices into z (take is faster than z[j, i])
+        z = np.ascontiguousarray(self.z).ravel()
+        k = j0 * nx + i0
+        di, dj = (1 if nx > 1 else 0), (nx if ny > 1 else 0)
+        return (sx * sy * z.take(k) + tx * sy * z.take(k + di)
+                + sx * ty * z.take(k + dj) + tx * ty * z.take(k + dj + di))
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
