@@ -509,7 +509,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     # orient: terrain up, faces along their outward normal
     F = _orient(V, F, domains, counts)
     V, F = _compact(V, F)
-    F, Pt, repaired = _repair_t_junctions(V, F, Pt, tol)
+    F, Pt, repaired, edges = _repair_t_junctions(V, F, Pt, tol)
     stats["t_junctions_repaired"] = repaired
     surface = Surface(vertices=V, faces=F, patch=Pt, patch_names=patch_names)
     timings["assemble"] = time.perf_counter() - t0
@@ -517,7 +517,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     # ---------------- 6. checks and report -----------------------------------------------------
     t0 = time.perf_counter()
     q = triangle_quality(surface.vertices, surface.faces)
-    report = check_surface(surface, tol, q)
+    report = check_surface(surface, tol, q, edges)
     report["terrain_fit"] = terrain_fit(surface, ground)
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
@@ -1473,14 +1473,14 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
 
     A safety net after assembly: open edges other than the terrain's outer edge come in collinear
     chains (a T-junction); the triangle on the long side is split at the chain's vertices.
-    Returns (faces, patch, number of splits).
+    Returns (faces, patch, number of splits, edge_use(faces) or None).
     """
     total = 0
     for _ in range(rounds):
         e, cnt = edge_use(F)
         be = e[cnt == 1]
         if not len(be):
-            break
+            return F, Pt, total, (e, cnt)
         bv = np.unique(be)
         from scipy.spatial import cKDTree
 
@@ -1504,10 +1504,14 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
             if inner:
                 splits[(u, w)] = [v for _, v in sorted(inner)]
         if not splits:
-            break
+            return F, Pt, total, (e, cnt)
         keep = np.ones(len(F), dtype=bool)
         newF, newP = [], []
-        for i, t3 in enumerate(F.tolist()):
+        n = len(V)
+        split_keys = np.array([u * n + w for u, w in splits], dtype=np.int64)
+        edge_keys = np.minimum(F, F[:, [1, 2, 0]]) * n + np.maximum(F, F[:, [1, 2, 0]])
+        for i in np.flatnonzero(np.isin(edge_keys, split_keys).any(axis=1)).tolist():  # triangles on a split edge
+            t3 = F[i].tolist()
             for k in range(3):
                 u, w, c = t3[k], t3[(k + 1) % 3], t3[(k + 2) % 3]
                 key = (min(u, w), max(u, w))
@@ -1522,10 +1526,10 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
                     total += len(chain)
                     break
         if not newF:
-            break
+            return F, Pt, total, (e, cnt)
         F = np.concatenate([F[keep], np.array(newF, dtype=np.int64)])
         Pt = np.concatenate([Pt[keep], np.array(newP, dtype=np.int64)])
-    return F, Pt, total
+    return F, Pt, total, None
 
 
 def _assemble(domains, curves, X, ground, stats):
@@ -1573,8 +1577,9 @@ def _lift(domains, d, uv, ground) -> np.ndarray:
     terrain = np.array([dom.kind == "terrain" for dom in domains])[d]
     out[terrain] = np.c_[uv[terrain], ground.sample(uv[terrain])]
     face = ~terrain
-    basis = [np.array([dom.origin, dom.u, dom.v]) if dom.kind == "face" else np.zeros((3, 3)) for dom in domains]
-    o, u, v = np.transpose(np.array(basis)[d[face]], (1, 0, 2))
+    df = d[face]
+    o, u, v = (np.array([getattr(dom, a) if dom.kind == "face" else np.zeros(3) for dom in domains])[df]
+               for a in ("origin", "u", "v"))
     out[face] = o + uv[face, :1] * u + uv[face, 1:2] * v
     return out
 
@@ -1582,9 +1587,12 @@ def _lift(domains, d, uv, ground) -> np.ndarray:
 def _orient(V, F, domains, counts):
     """Flip triangles so terrain normals point up and face triangles along the face normal."""
     F = F.copy()
-    n = np.stack(triangle_cross(V, F), axis=1)
-    want = np.repeat([[0.0, 0.0, 1.0] if dom.kind == "terrain" else dom.normal for dom in domains], counts, axis=0)
-    flip = np.einsum("ij,ij->i", n, want.reshape(-1, 3)) < 0
+    n = triangle_cross(V, F)
+    face = np.repeat([dom.kind == "face" for dom in domains], counts).astype(bool)
+    flip = n[2] < 0  # terrain: n . (0, 0, 1), exactly n_z
+    want = np.repeat([dom.normal for dom in domains if dom.kind == "face"],
+                     [k for dom, k in zip(domains, counts) if dom.kind == "face"], axis=0).reshape(-1, 3)
+    flip[face] = np.einsum("ij,ij->i", np.stack([c[face] for c in n], axis=1), want) < 0
     F[flip] = F[flip][:, [0, 2, 1]]
     return F
 
@@ -1821,11 +1829,11 @@ def _segment_hits_triangle(P0, P1, A, B, C, eps):
     return ok & (u > tol) & (v > tol) & (u + v < 1 - tol) & (t > tol) & (t < 1 - tol)
 
 
-def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None) -> dict:
+def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges=None) -> dict:
     """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
-    (geometry.triangle_quality) when the caller has it already."""
+    (geometry.triangle_quality), edges: edge_use(surface.faces), when the caller has them already."""
     V, F = surface.vertices, surface.faces
-    e, cnt = edge_use(F)
+    e, cnt = edge_use(F) if edges is None else edges
     directed = _edge_counts(F.ravel(), F[:, [1, 2, 0]].ravel(), len(V))
     q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F)
