@@ -35,6 +35,30 @@ def face_normal(points: np.ndarray) -> np.ndarray:
     return n / length if length > 0 else n
 
 
+def face_normals(vertices: np.ndarray, loops: list) -> np.ndarray:
+    """:func:`face_normal` of many loops (index arrays into vertices (n,3)) at once: (f,3), the
+    same bits. Loops of equal length are done together; the dot products go through np.matmul,
+    which calls the same BLAS dot per loop as np.dot does in face_normal."""
+    out = np.zeros((len(loops), 3))
+    size = np.array([len(loop) for loop in loops], dtype=np.int64)
+    for k in np.unique(size).tolist():
+        sel = np.flatnonzero(size == k)
+        p = np.asarray(vertices, float)[np.array([loops[i] for i in sel], dtype=np.int64).reshape(len(sel), k)]
+        q = p[:, np.roll(np.arange(k), -1)]
+        c = p.mean(axis=1)[:, None]
+        p, q = p - c, q - c
+
+        def dot(a, b):  # row by row dot products of (g,k) stacks
+            return (a[:, None, :] @ b[:, :, None])[:, 0, 0]
+
+        n = np.stack([dot(p[..., 1], q[..., 2]) - dot(p[..., 2], q[..., 1]),
+                      dot(p[..., 2], q[..., 0]) - dot(p[..., 0], q[..., 2]),
+                      dot(p[..., 0], q[..., 1]) - dot(p[..., 1], q[..., 0])], axis=1)
+        length = np.sqrt(dot(n, n))[:, None]
+        out[sel] = n / np.where(length > 0, length, 1.0)
+    return out
+
+
 def _plane_basis(normal: np.ndarray):
     """Two unit vectors (u, v) with u x v = normal (unit)."""
     nx, ny, nz = (float(x) for x in normal)
@@ -47,6 +71,19 @@ def _plane_basis(normal: np.ndarray):
     u = np.array([ux, uy, uz])
     v = np.array([ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux])
     return u, v
+
+
+def plane_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_plane_basis` of every row of normals (f,3): (u (f,3), v (f,3)), the same bits
+    (rows of zero normals get NaN)."""
+    nx, ny, nz = (np.asarray(normals, float)[:, k] for k in range(3))
+    a = np.abs(nx) < 0.9
+    ux, uy, uz = np.where(a, 0.0, nz), np.where(a, -nz, 0.0), np.where(a, ny, -nx)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        L = np.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux / L, uy / L, uz / L
+    return (np.stack([ux, uy, uz], axis=1),
+            np.stack([ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux], axis=1))
 
 
 def triangulate_faces(vertices: np.ndarray, faces) -> np.ndarray:
@@ -120,10 +157,34 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
+def triangle_corners(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The triangles' corners per axis: [(x0, x1, x2), (y0, y1, y2), (z0, z1, z2)], each (m,).
+
+    numpy gathers and computes on one array per axis several times faster than on (m,3) rows."""
+    out = []
+    for k in range(3):
+        c = vertices[:, k][faces]
+        out.append((c[:, 0], c[:, 1], c[:, 2]))
+    return out
+
+
+def norm3(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Lengths of the vectors (x, y, z), summed in the order of np.linalg.norm(axis=1) (same bits)."""
+    return np.sqrt(x * x + y * y + z * z)
+
+
+def triangle_cross(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(p1 - p0) x (p2 - p0) per triangle as its x, y, z components (m,) each: the normal
+    scaled by twice the area (the same bits as np.cross of the (m,3) rows)."""
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = triangle_corners(vertices, faces)
+    ux, uy, uz = x1 - x0, y1 - y0, z1 - z0
+    vx, vy, vz = x2 - x0, y2 - y0, z2 - z0
+    return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+
+
 def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Areas (m,) of the triangles (m^2)."""
-    a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    return 0.5 * norm3(*triangle_cross(vertices, faces))
 
 
 def triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -132,10 +193,10 @@ def triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     With side lengths a, b, c: r = A / s and R = abc / (4A), so Qt = 8 A^2 / (s abc)
     = (b+c-a)(c+a-b)(a+b-c) / (abc).
     """
-    p0, p1, p2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    a = np.linalg.norm(p1 - p2, axis=1)
-    b = np.linalg.norm(p2 - p0, axis=1)
-    c = np.linalg.norm(p0 - p1, axis=1)
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = triangle_corners(vertices, faces)
+    a = norm3(x1 - x2, y1 - y2, z1 - z2)
+    b = norm3(x2 - x0, y2 - y0, z2 - z0)
+    c = norm3(x0 - x1, y0 - y1, z0 - z1)
     abc = a * b * c
     with np.errstate(divide="ignore", invalid="ignore"):
         q = (b + c - a) * (c + a - b) * (a + b - c) / abc

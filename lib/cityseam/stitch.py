@@ -53,10 +53,12 @@ import re
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import _plane_basis, face_normal, triangle_areas, triangle_quality
+from .geometry import (face_normal, face_normals, plane_bases, triangle_areas, triangle_corners, triangle_cross,
+                       triangle_quality)
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -132,15 +134,24 @@ def _tri2d_name() -> str:
 
 def edge_use(faces: np.ndarray):
     """Undirected edges (k,2) sorted and how many triangles use each (k,); like
-    cityseam.geometry.edge_use, with 1D integer keys (several times faster on big meshes)."""
+    cityseam.geometry.edge_use, counted in a sparse matrix (several times faster on big meshes)."""
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if not len(faces):
         return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e.sort(axis=1)
-    n = int(e.max()) + 1
-    keys, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
-    return np.stack([keys // n, keys % n], axis=1), counts
+    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    m = _edge_counts(np.minimum(a, b), np.maximum(a, b), int(faces.max()) + 1)
+    rows = np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
+    return np.stack([rows, m.indices.astype(np.int64)], axis=1), m.data
+
+
+def _edge_counts(a: np.ndarray, b: np.ndarray, n: int):
+    """How often each edge a[i] -> b[i] occurs, as an (n,n) CSR matrix in canonical form (rows and
+    the columns within each row sorted, duplicates summed): sorting by counting, in scipy's C++."""
+    from scipy.sparse import csr_matrix
+
+    m = csr_matrix((np.ones(len(a), dtype=np.int64), (a, b)), shape=(n, n))
+    m.sum_duplicates()
+    return m
 
 
 # ----------------------------------------------------------------------------------------------
@@ -221,28 +232,60 @@ def ground_reference(geom, ground, how: str, spacing: float) -> float:
 
     Samples the footprint's boundary every spacing/4 and a grid of interior points ``spacing`` (m) apart.
     """
+    return float(ground_references([geom], ground, how, spacing)[0])
+
+
+def ground_references(geoms: list, ground, how: str, spacing: float) -> np.ndarray:
+    """:func:`ground_reference` of many footprints (n,): the same values, with one ground sample
+    and one point-in-polygon call for all of them."""
     import shapely
 
     if how == "centroid":
-        c = geom.centroid
-        if not geom.covers(c):
-            c = geom.representative_point()
-        return float(ground.sample(np.array([[c.x, c.y]]))[0])
-    xmin, ymin, xmax, ymax = geom.bounds
-    spacing = max(spacing, max(xmax - xmin, ymax - ymin) / 200.0, 1e-3)
-    gx = np.arange(xmin + spacing / 2, xmax, spacing)
-    gy = np.arange(ymin + spacing / 2, ymax, spacing)
-    pts = [shapely.get_coordinates(shapely.segmentize(geom.boundary, spacing / 4))
-           if geom.geom_type != "Point" else np.zeros((0, 2))]
-    if len(gx) and len(gy):
-        X, Y = np.meshgrid(gx, gy)
-        X, Y = X.ravel(), Y.ravel()
-        inside = shapely.contains_xy(geom, X, Y)
-        pts.append(np.stack([X[inside], Y[inside]], axis=1))
-    pts = np.concatenate([p for p in pts if len(p)]) if any(len(p) for p in pts) else np.array(
-        [[geom.centroid.x, geom.centroid.y]])
-    z = ground.sample(pts)
-    return float({"min": np.min, "max": np.max, "mean": np.mean}[how](z))
+        xy = []
+        for geom in geoms:
+            c = geom.centroid
+            if not geom.covers(c):
+                c = geom.representative_point()
+            xy.append([c.x, c.y])
+        return ground.sample(np.array(xy).reshape(-1, 2))
+    geoms = np.array(geoms, dtype=object)
+    bounds = shapely.bounds(geoms)
+    spacing = np.maximum(np.maximum(spacing, np.max(bounds[:, 2:] - bounds[:, :2], axis=1) / 200.0), 1e-3)
+    # the boundaries, every spacing/4
+    line = np.flatnonzero(shapely.get_type_id(geoms) != shapely.GeometryType.POINT)
+    b_xy, b_of = shapely.get_coordinates(shapely.segmentize(shapely.boundary(geoms[line]), spacing[line] / 4),
+                                         return_index=True)
+    b_of = line[b_of]
+    # a grid of interior points, spacing apart
+    grid, g_of = [], []
+    for k, ((xmin, ymin, xmax, ymax), h) in enumerate(zip(bounds.tolist(), spacing.tolist())):
+        gx = np.arange(xmin + h / 2, xmax, h)
+        gy = np.arange(ymin + h / 2, ymax, h)
+        if len(gx) and len(gy):
+            X, Y = np.meshgrid(gx, gy)
+            grid.append(np.stack([X.ravel(), Y.ravel()], axis=1))
+            g_of.append(np.full(grid[-1].shape[0], k))
+    if grid:
+        grid, g_of = np.concatenate(grid), np.concatenate(g_of)
+        shapely.prepare(geoms)
+        inside = shapely.contains_xy(geoms[g_of], grid[:, 0], grid[:, 1])
+        grid, g_of = grid[inside], g_of[inside]
+    else:
+        grid, g_of = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+    # each footprint's heights: its boundary's, then its grid's (both grouped by footprint), or
+    # its centroid's when it has no point
+    zb, zg = ground.sample(b_xy), ground.sample(grid)
+    b_at = np.searchsorted(b_of, np.arange(len(geoms) + 1)).tolist()
+    g_at = np.searchsorted(g_of, np.arange(len(geoms) + 1)).tolist()
+    reduce = {"min": np.min, "max": np.max, "mean": np.mean}[how]
+    out = np.zeros(len(geoms))
+    for k in range(len(geoms)):
+        z = np.concatenate([zb[b_at[k]:b_at[k + 1]], zg[g_at[k]:g_at[k + 1]]])
+        if not len(z):
+            c = geoms[k].centroid
+            z = ground.sample(np.array([[c.x, c.y]]))
+        out[k] = reduce(z)
+    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -307,7 +350,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         return ci, a == key[0]
 
     thr = max(tol.min_edge, 0.01 * near)
-    prepared = [_prepare(b, tol, thr) for b in buildings]
+    prepared = _prepare(buildings, tol, thr)
     collapsed = sum(p[3] for p in prepared)
     excluded = _touching(buildings, prepared, tol)
     excluded.update(_slivers(buildings, prepared, excluded, tol.min_edge))
@@ -328,7 +371,10 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                                        f"{hair:g} m (max(min_edge, 0.02 near_edge)): treated as touching, and "
                                        f"touching separate buildings cannot be stitched (unite them, or snap "
                                        f"them together in the footprints); left out of the seamless surface")
-    for b, (per_poly, bottoms, fp_geom, _) in zip(buildings, prepared):
+    placed = [k for k, b in enumerate(buildings) if b.bid not in excluded]
+    z0s = dict(zip(placed, ground_references([prepared[k][2] for k in placed], ground, how,
+                                             max(res / 2.0, near)).tolist() if placed else []))
+    for kb, (b, (per_poly, bottoms, fp_geom, _)) in enumerate(zip(buildings, prepared)):
         check_cancel()
         if b.bid in excluded:
             continue
@@ -343,7 +389,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         if not bpoly.contains(fp_geom):
             raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
                                 f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
-        z0 = ground_reference(fp_geom, ground, how, spacing=max(res / 2.0, near))
+        z0 = z0s[kb]
         lift = _needed_lift(per_poly, ground, z0, res, max(0.25 * near, 10 * tol.min_edge), tol)
         if lift > 0:
             z0 += lift
@@ -351,7 +397,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         building_info.append({"building": b.bid, "patch": name, "z0": float(z0)})
 
         # ---------------- 2. vertices, curves and face domains --------------------------------
-        for poly, V, is_bottom in per_poly:
+        for poly, V, is_bottom, normals in per_poly:
             bottom_v = np.abs(V[:, 2]) <= tol.precision
             gid = np.full(len(V), -1, dtype=np.int64)
             # bottom vertices: merged by snapped xy (shared with the terrain), height from the ground
@@ -377,9 +423,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                 if not bot:
                     continue
                 for loop in face:
-                    loop = gid[np.asarray(loop)]
-                    for i in range(len(loop)):
-                        a_, b_ = int(loop[i]), int(loop[(i + 1) % len(loop)])
+                    loop = gid[np.asarray(loop)].tolist()
+                    for a_, b_ in zip(loop, loop[1:] + loop[:1]):
                         if a_ == b_:
                             continue
                         if (b_, a_) in directed:
@@ -389,27 +434,26 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             for a_, b_ in directed:
                 # the bottom face is seen from below: the terrain lies to the left seen from above
                 seam_dir.append(curve_of(a_, b_, True))
-            for face, bot in zip(poly.faces, is_bottom):
+            us, vs = plane_bases(normals)
+            flat = np.linalg.norm(normals, axis=1) < 0.5  # unit or zero normals
+            for face, bot, n, u, v, no_area in zip(poly.faces, is_bottom, normals, us, vs, flat.tolist()):
                 if bot:
                     continue
-                outer = np.asarray(face[0])
-                n = face_normal(V[outer])
-                if np.linalg.norm(n) < 0.5:
+                if no_area:
                     notes.append(f"building {b.bid}: a face without area was skipped")
                     continue
-                u, v = _plane_basis(n)
                 loops = []
                 for loop in face:
                     g = gid[np.asarray(loop)]
-                    g = g[g != np.roll(g, 1)]
+                    g = g[g != np.concatenate([g[-1:], g[:-1]])].tolist()
                     if len(g) < 3:
                         continue
-                    loops.append([curve_of(int(g[i]), int(g[(i + 1) % len(g)]), False) for i in range(len(g))])
+                    loops.append([curve_of(a_, b_, False) for a_, b_ in zip(g, g[1:] + g[:1])])
                 if not loops:
                     continue
-                origin = V[outer[0]] + np.array([0, 0, z0])
-                domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
-                                       normal=n, maxh=hmax))
+                origin = V[face[0][0]] + np.array([0, 0, z0])
+                domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u.copy(),
+                                       v=v.copy(), normal=n.copy(), maxh=hmax))
         n_given = len(b.bottom_outlines)
         n_found = sum(len(l) for l in bottoms)
         if n_given and n_given != n_found:
@@ -465,37 +509,19 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     # ---------------- 5. assembly ------------------------------------------------------------
     t0 = time.perf_counter()
-    X = P.array()
-    verts = [X]
-    faces, patch = [], []
-    nv = len(X)
-    for dom in domains:
-        uv, tri, gid = dom.result
-        tri = _split_t_junctions(tri, gid, curves, dom, stats)
-        new = gid < 0
-        if new.any():
-            gid = gid.copy()
-            gid[new] = np.arange(nv, nv + int(new.sum()))
-            verts.append(_lift(dom, uv[new], ground))
-            nv += int(new.sum())
-        # gid may have grown with split vertices (already global)
-        t = np.where(tri >= 0, gid[np.clip(tri, 0, None)], -tri - 1) if tri.size else tri
-        faces.append(t)
-        patch.append(np.full(len(t), dom.patch, dtype=np.int64))
-    V = np.concatenate(verts)
-    F = np.concatenate(faces).astype(np.int64)
-    Pt = np.concatenate(patch)
+    V, F, Pt, counts = _assemble(domains, curves, P.array(), ground, stats)
     # orient: terrain up, faces along their outward normal
-    F = _orient(V, F, Pt, domains, [len(f) for f in faces])
+    F = _orient(V, F, domains, counts)
     V, F = _compact(V, F)
-    F, Pt, repaired = _repair_t_junctions(V, F, Pt, tol)
+    F, Pt, repaired, edges = _repair_t_junctions(V, F, Pt, tol)
     stats["t_junctions_repaired"] = repaired
     surface = Surface(vertices=V, faces=F, patch=Pt, patch_names=patch_names)
     timings["assemble"] = time.perf_counter() - t0
 
     # ---------------- 6. checks and report -----------------------------------------------------
     t0 = time.perf_counter()
-    report = check_surface(surface, tol)
+    q = triangle_quality(surface.vertices, surface.faces)
+    report = check_surface(surface, tol, q, edges)
     report["terrain_fit"] = terrain_fit(surface, ground)
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
@@ -512,10 +538,9 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     })
     from .quality import qt_statistics
 
-    report["qt"] = qt_statistics(surface)
+    report["qt"] = qt_statistics(surface, q)
     # where the worst triangles are (users fix those places in their data): typically a terrain
     # triangle between boundary points at a corner sharper than ~6 degrees in an outline
-    q = triangle_quality(surface.vertices, surface.faces)
     bad = np.flatnonzero(q < 0.1)
     bad = bad[np.argsort(q[bad])][:20]
     c = surface.vertices[surface.faces[bad]].mean(axis=1)
@@ -555,27 +580,20 @@ class _SizeField:
             short = (L < near) & (L > 0)
         else:
             short = np.zeros(0, dtype=bool)
-        feat_p, feat_h = [0.5 * (A[short] + B[short])] if short.any() else [], \
-            [np.maximum(L[short], floor)] if short.any() else []
         # narrow gaps: two seams closer than near_edge that share no vertex (neighbouring buildings,
-        # a slot in one outline) -- sizes grade down to the gap width at its narrowest place
-        self.gaps = _seam_gaps(X, curves, sorted(set(seam_curves)), near, floor)
+        # a slot in one outline) -- sizes grade down to the gap width at its narrowest place;
         # narrow faces (a 0.1 m wide panel of a round wall, a low step): the same within each face
-        self.gaps += _face_gaps(X, curves, face_curves, near, floor)
-        self.curve_hmin = {}
+        gaps = [_seam_gaps(X, curves, seam, near, floor), _face_gaps(X, curves, face_curves, near, floor)]
+        self.gaps = _Gaps(*(np.concatenate(v) for v in zip(*gaps)))
         # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
         # across it (aligned or staggered points); 2 widths: 0.68-0.83, 5 widths: ~0.27
-        for ci, cj, gap, gp, gw in self.gaps:
-            feat_p.append(gp)
-            feat_h.append(GAP_SPACING * gw)
-            for c in (ci, cj):
-                self.curve_hmin[c] = min(self.curve_hmin.get(c, np.inf), GAP_SPACING * gap)
-        if short.any():
-            for ci in np.flatnonzero(short).tolist():
-                self.curve_hmin[ci] = min(self.curve_hmin.get(ci, np.inf), float(L[ci]))
-        if feat_p:
-            self.short_len = np.concatenate(feat_h)
-            self.short_tree = cKDTree(np.concatenate(feat_p))
+        self.curve_hmin = np.full(len(curves), np.inf)  # per curve: the narrowest gap or its own length
+        for c in (self.gaps.ci, self.gaps.cj):
+            np.minimum.at(self.curve_hmin, c, GAP_SPACING * self.gaps.gap)
+        self.curve_hmin[short] = np.minimum(self.curve_hmin[short], L[short])
+        if short.any() or len(self.gaps.gap):
+            self.short_len = np.concatenate([np.maximum(L[short], floor), GAP_SPACING * self.gaps.wid])
+            self.short_tree = cKDTree(np.concatenate([0.5 * (A[short] + B[short]), self.gaps.pts]))
         else:
             self.short_tree = None
 
@@ -594,19 +612,35 @@ class _SizeField:
         return h
 
 
-def _seam_gaps(X, curves, seam_ids, near, floor):
+class _Gaps(NamedTuple):
+    """Narrow places between pairs of curves: curves ci, cj (g,), narrowest gap (g,) (m), and
+    points along both curves where the other one is near, (k,3), with their local gap widths (k,)
+    (gap after gap, the points along ci first)."""
+
+    ci: np.ndarray
+    cj: np.ndarray
+    gap: np.ndarray
+    pts: np.ndarray
+    wid: np.ndarray
+
+
+def _no_gaps() -> _Gaps:
+    return _Gaps(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros(0))
+
+
+def _seam_gaps(X, curves, seam_ids, near, floor) -> _Gaps:
     """Narrow places between seam curves that share no vertex and come closer than ``near`` (m).
 
-    Returns [(curve i, curve j, narrowest gap (m), points (k,3), local gap widths (k,))]: points
-    along both curves (about one per gap width, at most 200 per curve) where the other curve is
-    closer than ``near``, each with its distance to it (a parallel strip is narrow all along, a
-    wedge only at its tip). Gaps not wider than ``floor`` are skipped (placement treats those as
-    touching).
+    Points along both curves (about one per gap width, at most 200 per curve) where the other
+    curve is closer than ``near`` (2D), each with its distance to it (a parallel strip is narrow
+    all along, a wedge only at its tip). Gaps not wider than ``floor`` are skipped (placement
+    treats those as touching).
     """
     import shapely
 
     if len(seam_ids) < 2:
-        return []
+        return _no_gaps()
+    seam_ids = np.asarray(seam_ids)
     ea = np.array([curves[c].a for c in seam_ids])
     eb = np.array([curves[c].b for c in seam_ids])
     A, B = X[ea], X[eb]
@@ -615,25 +649,49 @@ def _seam_gaps(X, curves, seam_ids, near, floor):
     m = (i < j) & (ea[i] != ea[j]) & (ea[i] != eb[j]) & (eb[i] != ea[j]) & (eb[i] != eb[j])
     i, j = i[m], j[m]
     if not len(i):
-        return []
+        return _no_gaps()
     gap = shapely.distance(lines[i], lines[j])
-    out = []
-    for k in np.flatnonzero((gap > floor) & (gap < near)).tolist():
-        pts, wid = [], []
-        for c, o in ((i[k], j[k]), (j[k], i[k])):
-            L = float(np.linalg.norm(B[c, :2] - A[c, :2]))
-            n = int(min(200, max(2, math.ceil(L / max(gap[k], 1e-9)) + 1)))
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            p = A[c] * (1 - t) + B[c] * t
-            d = B[o, :2] - A[o, :2]
-            u = np.clip((p[:, :2] - A[o, :2]) @ d / max(float(d @ d), 1e-300), 0.0, 1.0)
-            w = np.linalg.norm(A[o, :2] + u[:, None] * d - p[:, :2], axis=1)
-            near_ = (w < near) & (w > floor)
-            pts.append(p[near_])
-            wid.append(w[near_])
-        out.append((int(seam_ids[i[k]]), int(seam_ids[j[k]]), float(gap[k]), np.concatenate(pts),
-                    np.concatenate(wid)))
-    return out
+    k = (gap > floor) & (gap < near)
+    i, j, gap = i[k], j[k], gap[k]
+    c, o = np.stack([i, j], axis=1).ravel(), np.stack([j, i], axis=1).ravel()  # both sides of each gap
+
+    def dist(s, p):  # 2D distances (g,n) from the points p (g,n,3) to the other curves of sides s
+        a, d = A[o[s], :2], B[o[s], :2] - A[o[s], :2]
+        u = np.clip(_matvec(p[..., :2] - a[:, None], d) / np.maximum(_matvec(d[:, None], d)[:, 0], 1e-300)[:, None],
+                    0.0, 1.0)
+        return np.linalg.norm(a[:, None] + u[..., None] * d[:, None] - p[..., :2], axis=-1)
+
+    L = np.sqrt(_matvec((B[c, :2] - A[c, :2])[:, None], B[c, :2] - A[c, :2])[:, 0])
+    pts, wid = _gap_points(A[c], B[c], L, np.repeat(gap, 2), dist, near, floor)
+    return _Gaps(seam_ids[i], seam_ids[j], gap, pts, wid)
+
+
+def _matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """M[i] @ v[i] for a stack of matrices (g,n,m) and vectors (g,m) -> (g,n): np.matmul calls the
+    same BLAS routine per item as ``M[i] @ v[i]`` would, so the results have the same bits (a row
+    by row dot product in numpy rounds differently from BLAS' fused multiply-adds)."""
+    return (M @ v[:, :, None])[..., 0]
+
+
+def _gap_points(A, B, L, gap, dist, near, floor):
+    """Sample points along the sides of narrow gaps where the other side is near.
+
+    Side s samples its curve A[s]-B[s] (length L[s], gap width gap[s]) at about one point per gap
+    width (2..200 points, ends included); dist(sides, p (g,n,3)) -> (g,n) distances of the
+    points to the other side. Returns the points (k,3) whose distance lies in (floor, near) and
+    those distances (k,), side after side. Sides with the same number of points are done at once.
+    """
+    n = np.minimum(200, np.maximum(2, np.ceil(L / np.maximum(gap, 1e-9)) + 1)).astype(np.int64)
+    off = np.cumsum(n) - n
+    pts, wid = np.zeros((int(n.sum()), 3)), np.zeros(int(n.sum()))
+    for m in np.unique(n).tolist():
+        s = np.flatnonzero(n == m)
+        t = np.linspace(0.0, 1.0, m)[:, None]
+        p = A[s][:, None] * (1 - t) + B[s][:, None] * t
+        at = off[s][:, None] + np.arange(m)
+        pts[at], wid[at] = p, dist(s, p)
+    ok = (wid < near) & (wid > floor)
+    return pts[ok], wid[ok]
 
 
 def _point_segment_distance(p, a, b):
@@ -644,63 +702,73 @@ def _point_segment_distance(p, a, b):
     return np.linalg.norm(a + t[..., None] * d - p, axis=-1)
 
 
-def _face_gaps(X, curves, face_curves, near, floor, max_curves=64):
+def _face_gaps(X, curves, face_curves, near, floor, max_curves=64) -> _Gaps:
     """Narrow places inside building faces: pairs of a face's curves that share no vertex and come
     closer than ``near`` (3D). Same output as :func:`_seam_gaps`. Faces with more than
     ``max_curves`` curves are checked only between curves whose boxes come within ``near``."""
-    pa, pb = [], []
-    for cl in face_curves:
-        cl = sorted(set(cl))
-        k = len(cl)
-        if k < 4:
-            continue
-        cl = np.asarray(cl)
-        if k <= max_curves:
-            i, j = np.triu_indices(k, 1)
-        else:
-            from scipy.spatial import cKDTree
-
-            A = X[[curves[c].a for c in cl]]
-            B = X[[curves[c].b for c in cl]]
-            half = 0.5 * np.linalg.norm(B - A, axis=1)
-            pairs = cKDTree(0.5 * (A + B)).query_pairs(near + 2 * float(half.max()), output_type="ndarray")
-            if not len(pairs):
-                continue
-            i, j = pairs[:, 0], pairs[:, 1]
-        pa.append(cl[i])
-        pb.append(cl[j])
-    if not pa:
-        return []
-    ci, cj = np.concatenate(pa), np.concatenate(pb)
+    ci, cj = _face_curve_pairs(X, curves, face_curves, near, max_curves)
+    if not len(ci):
+        return _no_gaps()
     ea = np.array([c.a for c in curves])
     eb = np.array([c.b for c in curves])
     m = (ea[ci] != ea[cj]) & (ea[ci] != eb[cj]) & (eb[ci] != ea[cj]) & (eb[ci] != eb[cj])
     ci, cj = ci[m], cj[m]
     key = np.unique(np.minimum(ci, cj) * len(curves) + np.maximum(ci, cj))
     ci, cj = key // len(curves), key % len(curves)
+    # curves whose boxes lie farther apart than near (by more than any rounding) are no gap
+    lo, hi = np.minimum(X[ea], X[eb]), np.maximum(X[ea], X[eb])
+    k = np.max(np.maximum(lo[ci] - hi[cj], lo[cj] - hi[ci]), axis=1) <= near + 1e-6
+    ci, cj = ci[k], cj[k]
     if not len(ci):
-        return []
+        return _no_gaps()
     # coarse: 9 samples on each curve against the other segment, both ways
     s = np.linspace(0.0, 1.0, 9)[None, :, None]
     gap = np.full(len(ci), np.inf)
     for u, w in ((ci, cj), (cj, ci)):
         p = X[ea[u]][:, None] * (1 - s) + X[eb[u]][:, None] * s
         gap = np.minimum(gap, _point_segment_distance(p, X[ea[w]][:, None], X[eb[w]][:, None]).min(axis=1))
-    out = []
-    for k in np.flatnonzero((gap > floor) & (gap < near)).tolist():
-        pts, wid = [], []
-        for u, w in ((ci[k], cj[k]), (cj[k], ci[k])):
-            A, B = X[ea[u]], X[eb[u]]
-            L = float(np.linalg.norm(B - A))
-            n = int(min(200, max(2, math.ceil(L / max(gap[k], 1e-9)) + 1)))
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            p = A * (1 - t) + B * t
-            d = _point_segment_distance(p[None], X[ea[w]][None, None], X[eb[w]][None, None])[0]
-            ok = (d < near) & (d > floor)
-            pts.append(p[ok])
-            wid.append(d[ok])
-        out.append((int(ci[k]), int(cj[k]), float(gap[k]), np.concatenate(pts), np.concatenate(wid)))
-    return out
+    k = (gap > floor) & (gap < near)
+    ci, cj, gap = ci[k], cj[k], gap[k]
+    c, o = np.stack([ci, cj], axis=1).ravel(), np.stack([cj, ci], axis=1).ravel()  # both sides of each gap
+    A, B = X[ea[c]], X[eb[c]]
+    L = np.sqrt(_matvec((B - A)[:, None], B - A)[:, 0])
+    pts, wid = _gap_points(A, B, L, np.repeat(gap, 2),
+                           lambda s, p: _point_segment_distance(p, X[ea[o[s]]][:, None], X[eb[o[s]]][:, None]),
+                           near, floor)
+    return _Gaps(ci, cj, gap, pts, wid)
+
+
+def _face_curve_pairs(X, curves, face_curves, near, max_curves):
+    """All pairs (ci, cj) of distinct curves of the same face, for faces of 4 or more curves (faces
+    with more than ``max_curves``: only pairs whose boxes come within ``near``); unordered, repeats
+    possible."""
+    sizes = np.array([len(cl) for cl in face_curves], dtype=np.int64)
+    if not sizes.sum():
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    face = np.repeat(np.arange(len(face_curves)), sizes)
+    key = np.unique(face * len(curves) + np.concatenate([np.asarray(cl, dtype=np.int64) for cl in face_curves]))
+    face, cid = key // len(curves), key % len(curves)  # each face's distinct curves, sorted
+    start = np.searchsorted(face, np.arange(len(face_curves) + 1))
+    k = np.diff(start)
+    pa, pb = [], []
+    for kk in np.unique(k[(k >= 4) & (k <= max_curves)]).tolist():
+        cl = cid[start[:-1][k == kk][:, None] + np.arange(kk)]  # (faces, kk)
+        i, j = np.triu_indices(kk, 1)
+        pa.append(cl[:, i].ravel())
+        pb.append(cl[:, j].ravel())
+    from scipy.spatial import cKDTree
+
+    for f in np.flatnonzero(k > max_curves).tolist():
+        cl = cid[start[f]:start[f + 1]]
+        A = X[[curves[c].a for c in cl]]
+        B = X[[curves[c].b for c in cl]]
+        half = 0.5 * np.linalg.norm(B - A, axis=1)
+        pairs = cKDTree(0.5 * (A + B)).query_pairs(near + 2 * float(half.max()), output_type="ndarray")
+        pa.append(cl[pairs[:, 0]])
+        pb.append(cl[pairs[:, 1]])
+    if not pa:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(pa), np.concatenate(pb)
 
 
 def _curves_xyz(cs: list[_Curve], X: np.ndarray, ts: list[np.ndarray], ground) -> np.ndarray:
@@ -721,18 +789,24 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed."""
     if not curves:
         return
-    A = X[[c.a for c in curves]]
-    B = X[[c.b for c in curves]]
+    a = np.array([c.a for c in curves])
+    b = np.array([c.b for c in curves])
+    A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
+    h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
     # sample finely enough to see the sizes dip at the ends (next to short edges) and at gaps
-    hmin = np.minimum(np.minimum(size(A), size(B)), size.near)
-    for ci, hc in size.curve_hmin.items():
-        hmin[ci] = min(hmin[ci], hc)
+    hmin = np.minimum(np.minimum(np.minimum(h_end[a], h_end[b]), size.near), size.curve_hmin)
     m = np.clip((L / np.maximum(hmin / 4, 1e-6)).astype(np.int64) + 1, 3, 20000)
     off = np.concatenate([[0], np.cumsum(m)])
     cid = np.repeat(np.arange(len(curves)), m)
     s = (np.arange(off[-1]) - off[cid]) / (m[cid] - 1)
-    h = size(A[cid] * (1 - s[:, None]) + B[cid] * s[:, None])
+    # the first and last samples are the curve's ends (s = 0, 1: the same points, bit for bit)
+    h = np.zeros(len(s))
+    h[off[:-1]], h[off[1:] - 1] = h_end[a], h_end[b]
+    inner = np.ones(len(s), dtype=bool)
+    inner[off[:-1]] = inner[off[1:] - 1] = False
+    ci, si = cid[inner], s[inner, None]
+    h[inner] = size(A[ci] * (1 - si) + B[ci] * si)
     dens = L[cid] / np.maximum(h, 1e-9)
     # pieces per curve = the integral of L/h over t (trapezoids), all curves at once: one running
     # integral over the concatenated samples, restarted at each curve's first sample
@@ -764,65 +838,86 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
             k += len(c.t)
 
 
-def _curve_chain(c: _Curve, forward: bool) -> np.ndarray:
-    """Global ids along a curve in the loop's direction, both ends included."""
-    ids = np.concatenate([[c.a], c.ids, [c.b]]).astype(np.int64)
-    return ids if forward else ids[::-1]
+def _project(doms: list, gids: list, X: np.ndarray) -> list:
+    """The points X[gids[i]] (k,3) in the 2D coordinates of the domains doms[i] -> [(k,2)]. Faces
+    with the same number of points are projected together (np.matmul: the same BLAS calls, and
+    bits, as one face at a time)."""
+    out = [X[g][:, :2].copy() if dom.kind == "terrain" else None for dom, g in zip(doms, gids)]
+    faces = np.array([i for i, dom in enumerate(doms) if dom.kind == "face"], dtype=np.int64)
+    k = np.array([len(gids[i]) for i in faces], dtype=np.int64)
+    for kk in np.unique(k).tolist():
+        sel = faces[k == kk].tolist()
+        o, u, v = (np.array([getattr(doms[i], a) for i in sel]) for a in ("origin", "u", "v"))
+        d = X[np.array([gids[i] for i in sel])] - o[:, None]
+        for i, uv in zip(sel, np.stack([_matvec(d, u), _matvec(d, v)], axis=-1)):
+            out[i] = uv
+    return out
 
 
-def _project(dom: _Domain, p: np.ndarray) -> np.ndarray:
-    """3D points (k,3) -> the domain's 2D coordinates (k,2)."""
-    if dom.kind == "terrain":
-        return p[:, :2].copy()
-    d = p - dom.origin
-    return np.stack([d @ dom.u, d @ dom.v], axis=1)
-
-
-def _lift(dom: _Domain, uv: np.ndarray, ground) -> np.ndarray:
-    """The domain's 2D coordinates (k,2) -> 3D points (terrain: heights from the ground)."""
-    if dom.kind == "terrain":
-        return np.c_[uv, ground.sample(uv)]
-    return dom.origin + uv[:, :1] * dom.u + uv[:, 1:2] * dom.v
-
-
-def _domain_input(dom: _Domain, curves, X):
-    """The domain's boundary: global ids (k,), local segments (s,2), segment owners [(curve, fwd, j)]."""
-    gids, segs, owner = [], [], []
-    local: dict[int, int] = {}
-    for loop in dom.loops:
-        for ci, fwd in loop:
-            ids = _curve_chain(curves[ci], fwd).tolist()
-            for g in ids:
-                if g not in local:
-                    local[g] = len(gids)
-                    gids.append(g)
-            for j in range(len(ids) - 1):
-                segs.append((local[ids[j]], local[ids[j + 1]]))
-                owner.append((ci, fwd, j))
-    return np.array(gids, dtype=np.int64), np.array(segs, dtype=np.int64).reshape(-1, 2), owner
+def _domain_inputs(domains, todo, curves):
+    """The boundaries of the domains todo, all at once: per domain (global ids (k,) in the order
+    the loops first reach them, segments (s,2) in those local indices, segment owners (s,3):
+    curve, forward (0/1), piece j along the loop's direction)."""
+    n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
+    size = n_ids + 2  # every curve's chain: a, its points, b
+    start = np.cumsum(size) - size
+    chain = np.zeros(int(size.sum()), dtype=np.int64)
+    inner = np.ones(len(chain), dtype=bool)
+    inner[start] = inner[start + size - 1] = False
+    chain[start] = [c.a for c in curves]
+    chain[start + size - 1] = [c.b for c in curves]
+    chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)])
+    # every (domain, curve, direction) of the loops, and the chain positions along it
+    refs = [(k, ci, fwd) for k, d in enumerate(todo) for loop in domains[d].loops for ci, fwd in loop]
+    dom, ci, fwd = (np.array(v, dtype=np.int64).reshape(-1) for v in zip(*refs)) if refs else (np.zeros(0, dtype=np.int64),) * 3
+    L = size[ci]
+    step = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
+    pos = np.repeat(start[ci], L) + np.where(np.repeat(fwd, L) == 1, step, np.repeat(L - 1, L) - step)
+    g, g_dom = chain[pos], np.repeat(dom, L)
+    # local ids: first appearance within the domain
+    n = int(chain.max()) + 1 if len(chain) else 1
+    key, first, inv = np.unique(g_dom * n + g, return_index=True, return_inverse=True)
+    rank = np.zeros(len(key), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(key))
+    key_dom = key // n
+    dom_start = np.searchsorted(key_dom, np.arange(len(todo) + 1))
+    local = rank[inv.reshape(-1)] - dom_start[g_dom]
+    gids = (key % n)[np.argsort(first)]
+    # the pieces between consecutive chain points
+    seg = np.flatnonzero(step < np.repeat(L - 1, L))
+    segs = np.stack([local[seg], local[seg + 1]], axis=1)
+    owner = np.stack([np.repeat(ci, L)[seg], np.repeat(fwd, L)[seg], step[seg]], axis=1)
+    seg_start = np.searchsorted(g_dom[seg], np.arange(len(todo) + 1))
+    return [(gids[dom_start[k]:dom_start[k + 1]], segs[seg_start[k]:seg_start[k + 1]],
+             owner[seg_start[k]:seg_start[k + 1]]) for k in range(len(todo))]
 
 
 def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes,
           triangulator="cdt"):
     """Mesh the domains ``todo``: all at once with cityseam.tri2d ("cdt", in this process), or with
     Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen."""
-    inputs = {}
     h_all = size(X)
-    for d in todo:
-        dom = domains[d]
-        gids, segs, owner = _domain_input(dom, curves, X)
-        uv = _project(dom, X[gids])
-        # local size: the size field, never below 1.25 x the adjacent boundary pieces
-        h = h_all[gids]
-        seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
-        adj = np.zeros(len(gids))
-        np.maximum.at(adj, segs[:, 0], seglen)
-        np.maximum.at(adj, segs[:, 1], seglen)
+    bounds = _domain_inputs(domains, todo, curves)
+    uvs = _project([domains[d] for d in todo], [b[0] for b in bounds], X)
+    # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)
+    n_pts = np.array([len(b[0]) for b in bounds], dtype=np.int64)
+    at = np.cumsum(n_pts) - n_pts
+    h_cat = h_all[np.concatenate([b[0] for b in bounds])] if todo else np.zeros(0)
+    uv_cat = np.concatenate(uvs) if todo else np.zeros((0, 2))
+    h_max = np.maximum.reduceat(h_cat, at) if todo else np.zeros(0)
+    span = np.max(np.maximum.reduceat(uv_cat, at) - np.minimum.reduceat(uv_cat, at), axis=1) if todo else h_max
+    inputs = {}
+    for k, (d, (gids, segs, owner), uv) in enumerate(zip(todo, bounds, uvs)):
+        h = h_cat[at[k]:at[k] + n_pts[k]]
         if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
+            seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
+            adj = np.zeros(len(gids))
+            np.maximum.at(adj, segs[:, 0], seglen)
+            np.maximum.at(adj, segs[:, 1], seglen)
             h = np.maximum(h, 1.25 * adj)
-        if dom.kind == "face":
-            span = float(np.max(np.ptp(uv, axis=0)))
-            dmax = min(size.hmax, max(float(h.max()), 1e-3), max(span, 1e-3))
+            h_max[k] = h.max()
+        if domains[d].kind == "face":
+            dmax = min(size.hmax, max(float(h_max[k]), 1e-3), max(float(span[k]), 1e-3))
         else:
             dmax = size.hmax
         inputs[d] = (gids, segs, owner, uv, h, dmax)
@@ -880,6 +975,7 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
             results += list(ex.map(run, groups))
     redo = set(netgen_todo) if triangulator == "cdt" else set()
     for r, (group, out, failed) in enumerate(results):
+        same = _same_first_points(out, [inputs[d][3] for d in group]) if r < n_cdt else None
         for k, d in enumerate(group):
             if d in redo and r < n_cdt:
                 continue  # the CDT rejected it; Netgen's result follows
@@ -896,8 +992,23 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
                 notes.append(f"face of patch {dom.patch}: Netgen failed ({failed[k]}); ear clipping used")
             # the CDT (and ear clipping) return the input points first, unchanged, and never split a
             # boundary segment (tri2d raises if a point falls on one): no point to look up
-            exact = (r < n_cdt or k in failed) and len(uv) >= len(uv_in) and np.array_equal(uv[:len(uv_in)], uv_in)
+            if k in failed:
+                exact = len(uv) >= len(uv_in) and np.array_equal(uv[:len(uv_in)], uv_in)
+            else:
+                exact = r < n_cdt and bool(same[k])
             dom.result = (uv, tri, exact, gids, segs, owner, uv_in)
+
+
+def _same_first_points(out: dict, uv_in: list) -> np.ndarray:
+    """Per domain of a mesher's output (bool): its points start with the domain's input points uv_in[k]."""
+    n_in = np.array([len(uv) for uv in uv_in], dtype=np.int64)
+    off = out["out_pt_off"]
+    ok = np.diff(off) >= n_in
+    pos = np.repeat(off[:-1], n_in) + np.arange(int(n_in.sum())) - np.repeat(np.cumsum(n_in) - n_in, n_in)
+    if not len(pos) or not len(out["out_uv"]):
+        return ok
+    differ = np.any(out["out_uv"][np.minimum(pos, len(out["out_uv"]) - 1)] != np.concatenate(uv_in), axis=1)
+    return ok & (np.bincount(np.repeat(np.arange(len(uv_in)), n_in), differ, minlength=len(uv_in)) == 0)
 
 
 def _earcut(uv_in, segs, dom):
@@ -930,13 +1041,18 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
     merged (the higher moves down); loops lose repeats and back-and-forth spikes, faces that
     collapse vanish and faces squeezed onto each other (a closed slot or fin) cancel out.
     Such slivers (a few mm, from input noise or union intersections) otherwise force needle
-    triangles. Columns whose merge would make a loop visit a vertex twice (a pinch: an edge of
-    four faces) are kept apart. Returns (polyhedron, number of merged columns + levels).
+    triangles. Columns whose merge would make an edge of more than two faces (a pinch) are kept
+    apart. Returns (polyhedron, number of merged columns + levels).
     """
+    from scipy.spatial import cKDTree
+
     V = np.asarray(poly.vertices, float).copy()
+    zs = np.unique(V[:, 2])
+    close = cKDTree(V[:, :2]).query_pairs(thr, output_type="ndarray")
+    if not np.any(np.diff(zs) < thr) and not np.any(V[close[:, 0], :2] != V[close[:, 1], :2]):
+        return poly, 0  # no z levels and no distinct columns closer than thr: nothing to merge
     n_merged = 0
     # z levels
-    zs = np.unique(V[:, 2])
     if len(zs) > 1:
         level = zs.copy()
         for i in range(1, len(zs)):
@@ -947,8 +1063,6 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
     # xy columns closer than thr, merged unless that pinches a loop
     cols = np.unique(V[:, :2], axis=0, return_inverse=True)
     xy, col = cols[0], cols[1].reshape(-1)
-    from scipy.spatial import cKDTree
-
     pairs = sorted(cKDTree(xy).query_pairs(thr))
     blocked = np.zeros(len(xy), dtype=bool)
     for _ in range(8):
@@ -1048,25 +1162,37 @@ def _collapsed_faces(poly: Polyhedron, uniq: np.ndarray, inv: np.ndarray) -> tup
     return faces, pinched
 
 
-def _prepare(b: Building, tol: Tolerances, thr: float = 0.0):
-    """(per polyhedron (poly, vertices, is_bottom per face), bottom faces as 3D loops, footprint, merged)."""
-    per_poly = []
-    bottoms = []
-    merged = 0
-    for poly in b.polyhedra:
-        if thr > 0:
-            poly, m = collapse_short_edges(poly, thr)
-            merged += m
-        V = np.asarray(poly.vertices, float)
-        is_bottom = []
-        for face in poly.faces:
-            idx = np.concatenate([np.asarray(l) for l in face])
-            flat0 = bool(np.all(np.abs(V[idx, 2]) <= tol.precision))
-            is_bottom.append(flat0 and face_normal(V[np.asarray(face[0])])[2] < -0.5)
-            if is_bottom[-1]:
-                bottoms.append([V[np.asarray(l)] for l in face])
-        per_poly.append((poly, V, is_bottom))
-    return per_poly, bottoms, _footprint_polygon(b, bottoms), merged
+def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> list:
+    """Per building: (per polyhedron (poly, vertices, is_bottom per face, normals of the outer
+    loops (f,3)), bottom faces as 3D loops, footprint, merged). Short edges are collapsed first
+    (thr > 0); the normals of all faces are computed together."""
+    polys, merged = [], []
+    for b in buildings:
+        merged.append(0)
+        for poly in b.polyhedra:
+            if thr > 0:
+                poly, m = collapse_short_edges(poly, thr)
+                merged[-1] += m
+            polys.append((poly, np.asarray(poly.vertices, float)))
+    offset = np.cumsum([0] + [len(V) for _, V in polys])
+    normals = face_normals(np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3)),
+                           [np.asarray(face[0]) + o for (poly, _), o in zip(polys, offset.tolist()) for face in poly.faces])
+    out, k, f = [], 0, 0
+    for b, m in zip(buildings, merged):
+        per_poly, bottoms = [], []
+        for poly, V in polys[k:k + len(b.polyhedra)]:
+            at0 = np.abs(V[:, 2]) <= tol.precision
+            nf = normals[f:f + len(poly.faces)]
+            f += len(poly.faces)
+            is_bottom = []
+            for face, n in zip(poly.faces, nf):
+                is_bottom.append(bool(np.all(at0[np.concatenate([np.asarray(l) for l in face])])) and n[2] < -0.5)
+                if is_bottom[-1]:
+                    bottoms.append([V[np.asarray(l)] for l in face])
+            per_poly.append((poly, V, is_bottom, nf))
+        k += len(b.polyhedra)
+        out.append((per_poly, bottoms, _footprint_polygon(b, bottoms), m))
+    return out
 
 
 def _touching(buildings, prepared, tol: Tolerances) -> dict[str, str]:
@@ -1123,7 +1249,7 @@ def _slivers(buildings, prepared, excluded, width: float) -> dict[str, str]:
         for loops in p[1]:
             for loop in loops:
                 xy = np.asarray(loop)[:, :2]
-                segs.append(np.stack([xy, np.roll(xy, -1, axis=0)], axis=1))
+                segs.append(np.stack([xy, np.concatenate([xy[1:], xy[:1]])], axis=1))
                 owner.append(np.full(len(xy), i))
     if not segs:
         return {}
@@ -1131,19 +1257,17 @@ def _slivers(buildings, prepared, excluded, width: float) -> dict[str, str]:
     own = np.concatenate(owner)
     lines = shapely.linestrings(S)
     tree = shapely.STRtree(lines)
-    a, b = tree.query(lines, predicate="dwithin", distance=width)
+    i, j = tree.query(lines, predicate="dwithin", distance=width)
+    k = (i < j) & (own[i] == own[j])
+    i, j = i[k], j[k]
+    adjacent = np.all(S[i][:, :, None, :] == S[j][:, None, :, :], axis=-1).any(axis=(1, 2))  # a shared end
+    i, j = i[~adjacent], j[~adjacent]
+    _, first = np.unique(own[i], return_index=True)  # the first such pair of each building
     out: dict[str, str] = {}
-    for i, j in zip(a.tolist(), b.tolist()):
-        if i >= j or own[i] != own[j]:
-            continue
-        ends_i, ends_j = S[i], S[j]
-        if any(np.array_equal(p, q) for p in ends_i for q in ends_j):
-            continue  # adjacent edges
-        bid = buildings[own[i]].bid
-        if bid not in out:
-            x, y = (0.25 * (S[i][0] + S[i][1] + S[j][0] + S[j][1])).tolist()
-            out[bid] = (f"its ground outline has a fin or slot narrower than {width} m near "
-                        f"({x:.3f}, {y:.3f}) (local frame); left out of the seamless surface")
+    for k in np.sort(first).tolist():
+        x, y = (0.25 * (S[i[k]][0] + S[i[k]][1] + S[j[k]][0] + S[j[k]][1])).tolist()
+        out[buildings[own[i[k]]].bid] = (f"its ground outline has a fin or slot narrower than {width} m near "
+                                         f"({x:.3f}, {y:.3f}) (local frame); left out of the seamless surface")
     return out
 
 
@@ -1175,43 +1299,60 @@ def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
 def _needed_lift(per_poly, ground, z0, res, clear, tol: Tolerances) -> float:
     """Metres to raise a building so no wall's bottom (on the ground) reaches the wall's top and
     no floating downward face is closer than ``clear`` to the ground below it."""
-    samples, limit = [], []  # per face: ground points to sample, and the height they must stay below
-    step = max(res / 2, 0.5)
-    for poly, V, is_bottom in per_poly:
-        bottom_v = np.abs(V[:, 2]) <= tol.precision
-        for face, bot in zip(poly.faces, is_bottom):
-            if bot:
-                continue
-            idx = np.concatenate([np.asarray(l) for l in face]) if len(face) > 1 else np.asarray(face[0])
-            on_g = bottom_v[idx]
-            loop = np.asarray(face[0])
-            n_on = int(on_g.sum())
-            if 0 < n_on < len(idx):
-                top = V[idx[~on_g], 2].min()
-                pts = [V[idx[on_g], :2]]
-                a_, b_ = loop, np.roll(loop, -1)
-                ground_edge = bottom_v[a_] & bottom_v[b_]
-                for i in np.flatnonzero(ground_edge).tolist():
-                    pa, pb = V[a_[i], :2], V[b_[i], :2]
-                    L = math.hypot(*(pb - pa))
-                    n = max(2, int(math.ceil(L / step)) + 1)
-                    s = np.linspace(0, 1, n)[:, None]
-                    pts.append(pa * (1 - s) + pb * s)
-                pts = np.concatenate(pts)
-                samples.append(pts)
-                limit.append((len(pts), z0 + top - clear))
-            elif n_on == 0:
-                P3 = V[loop]
-                if face_normal(P3)[2] < -0.5:  # a floating face looking down
-                    pts = np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)])
-                    samples.append(pts)
-                    limit.append((len(pts), z0 + P3[:, 2].min() - clear))
-    if not samples:
+    pts, limit = [], []  # ground points to sample, and the height each must stay below
+    ga, gb, glimit = [], [], []  # the walls' ground edges, sampled every res/2, and their limits
+    for poly, V, is_bottom, normals in per_poly:
+        faces = [k for k, bot in enumerate(is_bottom) if not bot]
+        if not faces:
+            continue
+        on = np.abs(V[:, 2]) <= tol.precision
+        v = np.concatenate([np.asarray(loop) for k in faces for loop in poly.faces[k]])
+        face = np.repeat(np.arange(len(faces)), [sum(len(loop) for loop in poly.faces[k]) for k in faces])
+        n_on = np.bincount(face, on[v], minlength=len(faces))
+        wall = (n_on > 0) & (n_on < np.bincount(face, minlength=len(faces)))  # partly on the ground
+        top = np.full(len(faces), np.inf)
+        np.minimum.at(top, face[~on[v]], V[v[~on[v]], 2])
+        top = z0 + top - clear
+        k = on[v] & wall[face]
+        pts.append(V[v[k], :2])
+        limit.append(top[face[k]])
+        # the outer loops' ground edges (both ends on the ground)
+        o, o_next, o_face = _loop_edges([poly.faces[k][0] for k in faces])
+        k = on[o] & on[o_next] & wall[o_face]
+        ga.append(V[o[k], :2])
+        gb.append(V[o_next[k], :2])
+        glimit.append(top[o_face[k]])
+        for f in np.flatnonzero((n_on == 0) & (normals[faces, 2] < -0.5)).tolist():  # floating, looking down
+            P3 = V[np.asarray(poly.faces[faces[f]][0])]
+            pts.append(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)]))
+            limit.append(np.full(len(P3) + 1, z0 + P3[:, 2].min() - clear))
+    if not sum(len(p) for p in pts):
         return 0.0
-    g = ground.sample(np.concatenate(samples))  # one call for the whole building
-    n = np.array([k for k, _ in limit])
-    gmax = np.maximum.reduceat(g, np.concatenate([[0], np.cumsum(n)[:-1]]))
-    return max(0.0, float(np.max(gmax - np.array([z for _, z in limit]))))
+    pa, pb = np.concatenate(ga), np.concatenate(gb)
+    L = np.array([math.hypot(x, y) for x, y in (pb - pa).tolist()])
+    n = np.maximum(2, np.ceil(L / max(res / 2, 0.5)).astype(np.int64) + 1)
+    s = _linspaces(n)[:, None]
+    pts.append(np.repeat(pa, n, axis=0) * (1 - s) + np.repeat(pb, n, axis=0) * s)
+    limit.append(np.repeat(np.concatenate(glimit), n))
+    g = ground.sample(np.concatenate(pts))  # one call for the whole building
+    return max(0.0, float(np.max(g - np.concatenate(limit))))
+
+
+def _loop_edges(loops):
+    """The edges of closed loops (index arrays): (start (e,), end (e,), loop of each edge (e,))."""
+    a = np.concatenate([np.asarray(loop) for loop in loops])
+    size = np.array([len(loop) for loop in loops])
+    nxt = np.arange(1, len(a) + 1)
+    nxt[np.cumsum(size) - 1] = np.cumsum(size) - size
+    return a, a[nxt], np.repeat(np.arange(len(loops)), size)
+
+
+def _linspaces(n: np.ndarray) -> np.ndarray:
+    """np.linspace(0, 1, k) for every k >= 2 of n, concatenated (the same values, bit for bit)."""
+    start = np.cumsum(n) - n
+    t = (np.arange(int(n.sum())) - np.repeat(start, n)) * np.repeat(1.0 / (n - 1), n)
+    t[start + n - 1] = 1.0
+    return t
 
 
 def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict:
@@ -1255,7 +1396,7 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
                 sp = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-30), 0, 1)
                 dd = np.linalg.norm(a + sp[:, None] * ab - p, axis=1)
                 k = int(np.argmin(dd))
-                ci, fwd, j = owner[int(cand[r][k])]
+                ci, fwd, j = owner[int(cand[r][k])].tolist()
                 c = curves[ci]
                 ts = np.concatenate([[0.0], c.t, [1.0]])
                 if fwd:
@@ -1378,14 +1519,14 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
 
     A safety net after assembly: open edges other than the terrain's outer edge come in collinear
     chains (a T-junction); the triangle on the long side is split at the chain's vertices.
-    Returns (faces, patch, number of splits).
+    Returns (faces, patch, number of splits, edge_use(faces) or None).
     """
     total = 0
     for _ in range(rounds):
         e, cnt = edge_use(F)
         be = e[cnt == 1]
         if not len(be):
-            break
+            return F, Pt, total, (e, cnt)
         bv = np.unique(be)
         from scipy.spatial import cKDTree
 
@@ -1409,10 +1550,14 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
             if inner:
                 splits[(u, w)] = [v for _, v in sorted(inner)]
         if not splits:
-            break
+            return F, Pt, total, (e, cnt)
         keep = np.ones(len(F), dtype=bool)
         newF, newP = [], []
-        for i, t3 in enumerate(F.tolist()):
+        n = len(V)
+        split_keys = np.array([u * n + w for u, w in splits], dtype=np.int64)
+        edge_keys = np.minimum(F, F[:, [1, 2, 0]]) * n + np.maximum(F, F[:, [1, 2, 0]])
+        for i in np.flatnonzero(np.isin(edge_keys, split_keys).any(axis=1)).tolist():  # triangles on a split edge
+            t3 = F[i].tolist()
             for k in range(3):
                 u, w, c = t3[k], t3[(k + 1) % 3], t3[(k + 2) % 3]
                 key = (min(u, w), max(u, w))
@@ -1427,31 +1572,82 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
                     total += len(chain)
                     break
         if not newF:
-            break
+            return F, Pt, total, (e, cnt)
         F = np.concatenate([F[keep], np.array(newF, dtype=np.int64)])
         Pt = np.concatenate([Pt[keep], np.array(newP, dtype=np.int64)])
-    return F, Pt, total
+    return F, Pt, total, None
 
 
-def _orient(V, F, Pt, domains, counts):
+def _assemble(domains, curves, X, ground, stats):
+    """Every domain's mesh in one surface: (vertices (n,3), faces (m,3), patch (m,), triangles per
+    domain). Interior mesh points are appended to X, domain after domain, lifted to 3D; triangles
+    along a curve with points the domain's mesh lacks are split first (_split_t_junctions)."""
+    tris = [_split_t_junctions(dom.result[1], dom.result[2], curves, dom, stats) if lacks else dom.result[1]
+            for dom, lacks in zip(domains, _lacking_curve_points(domains, curves, len(X)))]
+    n_pts = np.array([len(dom.result[2]) for dom in domains])
+    gid = np.concatenate([dom.result[2] for dom in domains]).astype(np.int64)
+    new = gid < 0
+    gid[new] = np.arange(len(X), len(X) + int(new.sum()))
+    dom_of = np.repeat(np.arange(len(domains)), n_pts)[new]
+    V = np.concatenate([X, _lift(domains, dom_of, np.concatenate([dom.result[0] for dom in domains])[new], ground)])
+    counts = [len(t) for t in tris]
+    tri = np.concatenate(tris).reshape(-1, 3)
+    first = np.repeat(np.cumsum(n_pts) - n_pts, counts)[:, None]  # each triangle's domain's first point
+    # local indices (>= 0) and the global ids of inserted curve points (-g-1)
+    F = np.where(tri >= 0, gid[np.clip(tri, 0, None) + first], -tri - 1).astype(np.int64)
+    return V, F, np.repeat([dom.patch for dom in domains], counts).astype(np.int64), counts
+
+
+def _lacking_curve_points(domains, curves, n_points: int) -> np.ndarray:
+    """Per domain (bool): its mesh lacks a point of one of its curves (a point the mesher inserted
+    on the other side), all domains at once."""
+    n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
+    ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)]).astype(np.int64)
+    cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains]
+    ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
+    k = n_ids[ci]
+    need_dom = np.repeat(np.repeat(np.arange(len(domains)), [len(cl) for cl in cs]), k)
+    need = ids[np.repeat(np.cumsum(n_ids)[ci] - k, k) + np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)]
+    have_dom = np.repeat(np.arange(len(domains)), [len(dom.result[2]) for dom in domains])
+    have = np.concatenate([dom.result[2] for dom in domains]).astype(np.int64)
+    have_dom, have = have_dom[have >= 0], have[have >= 0]  # interior points (-1) are no curve point
+    missing = ~np.isin(need_dom * n_points + need, have_dom * n_points + have)
+    out = np.zeros(len(domains), dtype=bool)
+    out[need_dom[missing]] = True
+    return out
+
+
+def _lift(domains, d, uv, ground) -> np.ndarray:
+    """2D coordinates uv (k,2) of the domains d (k,) -> 3D points (terrain: heights from the ground)."""
+    out = np.zeros((len(uv), 3))
+    terrain = np.array([dom.kind == "terrain" for dom in domains])[d]
+    out[terrain] = np.c_[uv[terrain], ground.sample(uv[terrain])]
+    face = ~terrain
+    df = d[face]
+    o, u, v = (np.array([getattr(dom, a) if dom.kind == "face" else np.zeros(3) for dom in domains])[df]
+               for a in ("origin", "u", "v"))
+    out[face] = o + uv[face, :1] * u + uv[face, 1:2] * v
+    return out
+
+
+def _orient(V, F, domains, counts):
     """Flip triangles so terrain normals point up and face triangles along the face normal."""
     F = F.copy()
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    want = np.zeros((len(F), 3))
-    off = 0
-    for dom, k in zip(domains, counts):
-        want[off:off + k] = [0, 0, 1] if dom.kind == "terrain" else dom.normal
-        off += k
-    flip = np.einsum("ij,ij->i", n, want) < 0
+    n = triangle_cross(V, F)
+    face = np.repeat([dom.kind == "face" for dom in domains], counts).astype(bool)
+    flip = n[2] < 0  # terrain: n . (0, 0, 1), exactly n_z
+    want = np.repeat([dom.normal for dom in domains if dom.kind == "face"],
+                     [k for dom, k in zip(domains, counts) if dom.kind == "face"], axis=0).reshape(-1, 3)
+    flip[face] = np.einsum("ij,ij->i", np.stack([c[face] for c in n], axis=1), want) < 0
     F[flip] = F[flip][:, [0, 2, 1]]
     return F
 
 
 def _compact(V, F):
     """Drop unused vertices; returns (V', F')."""
-    used = np.unique(F)
-    remap = np.full(len(V), -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
+    used = np.zeros(len(V), dtype=bool)
+    used[F] = True
+    remap = np.cumsum(used) - 1
     return V[used], remap[F]
 
 
@@ -1468,23 +1664,26 @@ def terrain_fit(surface: Surface, ground) -> dict:
     F = surface.faces[surface.patch == 0]
     if not len(F):
         return {"max_dev_m": 0.0, "mean_dev_m": 0.0}
-    V = surface.vertices
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    probes = np.concatenate([(a + b + c) / 3, (a + b) / 2, (b + c) / 2, (c + a) / 2])
-    dev = np.abs(ground.sample(probes[:, :2]) - probes[:, 2])
+    px, py, pz = (np.concatenate([(a + b + c) / 3, (a + b) / 2, (b + c) / 2, (c + a) / 2])
+                  for a, b, c in triangle_corners(surface.vertices, F))
+    dev = np.abs(ground.sample(np.stack([px, py], axis=1)) - pz)
     return {"max_dev_m": float(dev.max()), "mean_dev_m": float(dev.mean())}
 
 
 def boundary_loops(faces: np.ndarray) -> int:
     """Number of closed boundary loops (connected components of the edges used once)."""
+    e, cnt = edge_use(faces)
+    return _components(e[cnt == 1])
+
+
+def _components(edges: np.ndarray) -> int:
+    """Number of connected components of the graph of the edges (k,2)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    e, cnt = edge_use(faces)
-    be = e[cnt == 1]
-    if len(be) == 0:
+    if len(edges) == 0:
         return 0
-    nodes, inv = np.unique(be, return_inverse=True)
+    nodes, inv = np.unique(edges, return_inverse=True)
     inv = inv.reshape(-1, 2)
     g = coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])), shape=(len(nodes), len(nodes)))
     n, _ = connected_components(g, directed=False)
@@ -1498,104 +1697,152 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     Checked: every building triangle that reaches down to the terrain's height nearby (below the
     highest terrain point in its neighbourhood) against the terrain and the other buildings.
     Building triangles entirely above the terrain around them cannot cross it and are skipped.
-    Candidate pairs come from a uniform grid (cell, m) over the triangles' boxes; each pair is
-    tested exactly with 6 segment-triangle tests. Returns the number of crossing pairs.
+    Candidate pairs are the pairs sharing a cell of a uniform grid (cell, m) over the triangles'
+    boxes, each taken once; each pair whose boxes overlap is tested exactly with 6 segment-triangle
+    tests. Returns the number of crossing pairs.
     """
     F = np.asarray(F)
-    lo = np.minimum(np.minimum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
-    hi = np.maximum(np.maximum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
+    lo, hi = _boxes(V, F)
     terr = patch == 0
     if terr.any() and (~terr).any():
-        c2 = 4.0 * cell
-        base2 = lo[:, :2].min(axis=0)
-        ij_lo = np.floor((lo[:, :2] - base2) / c2).astype(np.int64)
-        ij_hi = np.floor((hi[:, :2] - base2) / c2).astype(np.int64)
-        shape = tuple(ij_hi.max(axis=0) + 3)
-        zmax = np.full(shape, -np.inf)
-        t = np.flatnonzero(terr)
-        for dx in range(2):
-            for dy in range(2):
-                i = np.minimum(ij_lo[t, 0] + dx * (ij_hi[t, 0] - ij_lo[t, 0]), shape[0] - 1)
-                j = np.minimum(ij_lo[t, 1] + dy * (ij_hi[t, 1] - ij_lo[t, 1]), shape[1] - 1)
-                np.maximum.at(zmax, (i, j), hi[t, 2])
-        # dilate by one cell so a triangle's neighbourhood is covered
-        pad = np.pad(zmax, 1, constant_values=-np.inf)
-        dil = np.max([pad[1 + a:1 + a + shape[0], 1 + b:1 + b + shape[1]] for a in (-1, 0, 1) for b in (-1, 0, 1)], axis=0)
-        b = np.flatnonzero(~terr)
-        near = np.zeros(len(b), dtype=bool)
-        for dx in range(2):
-            for dy in range(2):
-                i = np.minimum(ij_lo[b, 0] + dx * (ij_hi[b, 0] - ij_lo[b, 0]), shape[0] - 1)
-                j = np.minimum(ij_lo[b, 1] + dy * (ij_hi[b, 1] - ij_lo[b, 1]), shape[1] - 1)
-                near |= lo[b, 2] <= dil[i, j] + eps
-        keep = terr.copy()
-        keep[b[near]] = True
+        keep = _near_terrain(lo, hi, terr, 4.0 * cell, eps)
         if not keep.all():
-            return _self_intersections(V, F[keep], patch[keep], cell, eps, max_pairs)
-    return _self_intersections(V, F, patch, cell, eps, max_pairs)
+            return _self_intersections(V, F[keep], patch[keep], [x[keep] for x in lo], [x[keep] for x in hi],
+                                       cell, eps, max_pairs)
+    return _self_intersections(V, F, patch, lo, hi, cell, eps, max_pairs)
 
 
-def _self_intersections(V, F, patch, cell, eps, max_pairs) -> int:
-    lo = np.minimum(np.minimum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
-    hi = np.maximum(np.maximum(V[F[:, 0]], V[F[:, 1]]), V[F[:, 2]])
-    bmask = patch != 0
-    if not bmask.any():
+def _boxes(V, F):
+    """The triangles' bounding boxes as per-axis lists [x, y, z] of (m,) arrays: (lo, hi).
+
+    One contiguous array per axis: numpy gathers and compares them several times faster than the
+    columns of (m,3) arrays."""
+    lo, hi = [], []
+    for k in range(3):
+        x = V[:, k][F]
+        lo.append(np.minimum(np.minimum(x[:, 0], x[:, 1]), x[:, 2]))
+        hi.append(np.maximum(np.maximum(x[:, 0], x[:, 1]), x[:, 2]))
+    return lo, hi
+
+
+def _near_terrain(lo, hi, terr, c2, eps):
+    """Triangles to check: the terrain's and the building triangles (~terr) reaching below the
+    highest terrain point around them, on a 2D grid of cells c2 (m) dilated by one cell."""
+    base = [lo[0].min(), lo[1].min()]
+    ij_lo = [np.floor((lo[k] - base[k]) / c2).astype(np.int64) for k in range(2)]
+    ij_hi = [np.floor((hi[k] - base[k]) / c2).astype(np.int64) for k in range(2)]
+    shape = (int(ij_hi[0].max()) + 3, int(ij_hi[1].max()) + 3)
+
+    def corners(sel):  # flat indices of the 4 grid cells at the corners of the boxes sel
+        i = [np.minimum(ij_lo[0][sel], shape[0] - 1), np.minimum(ij_hi[0][sel], shape[0] - 1)]
+        j = [np.minimum(ij_lo[1][sel], shape[1] - 1), np.minimum(ij_hi[1][sel], shape[1] - 1)]
+        return [ii * shape[1] + jj for ii in i for jj in j]
+
+    t = np.flatnonzero(terr)
+    zmax = np.full(shape[0] * shape[1], -np.inf)
+    np.maximum.at(zmax, np.concatenate(corners(t)), np.tile(hi[2][t], 4))
+    pad = np.pad(zmax.reshape(shape), 1, constant_values=-np.inf)
+    dil = np.max([pad[1 + a:1 + a + shape[0], 1 + b:1 + b + shape[1]] for a in (-1, 0, 1) for b in (-1, 0, 1)],
+                 axis=0).ravel()
+    b = np.flatnonzero(~terr)
+    near = np.zeros(len(b), dtype=bool)
+    for c in corners(b):
+        near |= lo[2][b] <= dil[c] + eps
+    keep = terr.copy()
+    keep[b[near]] = True
+    return keep
+
+
+def _self_intersections(V, F, patch, lo, hi, cell, eps, max_pairs) -> int:
+    if not (patch != 0).any():
         return 0
-    base = lo.min(axis=0)
-    ilo = np.floor((lo - base) / cell).astype(np.int64)
-    ihi = np.floor((hi - base) / cell).astype(np.int64)
-    span = ihi - ilo + 1
-    ncell = np.prod(span, axis=1)
-    # cap cells per triangle (big roof/terrain triangles): coarser grid if needed
-    tri_ids = np.repeat(np.arange(len(F)), ncell)
-    if len(tri_ids) > max(4 * max_pairs // 10, 8 * len(F)):
-        return _self_intersections(V, F, patch, cell * 2, eps, max_pairs)
-    start = np.repeat(np.cumsum(ncell) - ncell, ncell)
-    local = np.arange(len(tri_ids)) - start
-    sx, sy = span[tri_ids, 0], span[tri_ids, 1]
-    cx = ilo[tri_ids, 0] + local % sx
-    cy = ilo[tri_ids, 1] + (local // sx) % sy
-    cz = ilo[tri_ids, 2] + local // (sx * sy)
-    key = (cx * 1_000_003 + cy) * 1_000_033 + cz
-    order = np.argsort(key, kind="stable")
-    key, tri_ids = key[order], tri_ids[order]
-    # every building triangle against every other triangle of its cells (all cells at once)
-    pos_b = np.flatnonzero(bmask[tri_ids])
-    if not len(pos_b):
-        return 0
-    c_start = np.searchsorted(key, key[pos_b], side="left")
-    c_end = np.searchsorted(key, key[pos_b], side="right")
-    cnt = c_end - c_start
-    n_f = len(F)
-    keys = []
+    base = [x.min() for x in lo]
+    il = [np.floor((lo[k] - base[k]) / cell).astype(np.int64) for k in range(3)]
+    ih = [np.floor((hi[k] - base[k]) / cell).astype(np.int64) for k in range(3)]
+    dims = [int(x.max()) + 1 for x in ih]
+    npatch = int(patch.max()) + 1
+    n_entries = int(np.sum((ih[0] - il[0] + 1) * (ih[1] - il[1] + 1) * (ih[2] - il[2] + 1)))
+    # cap cells per triangle (big roof/terrain triangles) and keep the cell keys in int64: coarser grid if needed
+    if n_entries > max(4 * max_pairs // 10, 8 * len(F)) or float(np.prod(dims, dtype=float)) * npatch > 2.0 ** 62:
+        return _self_intersections(V, F, patch, lo, hi, cell * 2, eps, max_pairs)
+    tri, flat, first = _grid_entries(il, ih, dims, patch != 0)
+    # entries sorted by cell, then patch: each building entry against the entries of lower patches
+    # in its cell (each pair of different patches once per shared cell)
+    pe = patch[tri]
+    key = flat * npatch + pe
+    order = np.argsort(key)
+    key, tri, first, pe = key[order], tri[order], first[order], pe[order]
+    pos_b = np.flatnonzero(pe > 0)
+    c_start = np.searchsorted(key, key[pos_b] - pe[pos_b])
+    cnt = np.searchsorted(key, key[pos_b]) - c_start
+    hits = 0
     # in chunks of at most max_pairs candidate pairs
     csum = np.cumsum(cnt)
-    bounds = np.searchsorted(csum, np.arange(max_pairs, int(csum[-1]) + max_pairs, max_pairs), side="right")
-    lo_i = 0
-    for hi_i in np.unique(np.concatenate([bounds, [len(cnt)]])).tolist():
-        hi_i = max(hi_i, lo_i + 1)
-        if lo_i >= len(cnt):
-            break
+    bounds = np.searchsorted(csum, np.arange(0, int(csum[-1]) if len(csum) else 0, max_pairs), side="right")
+    for lo_i, hi_i in zip(bounds.tolist(), bounds[1:].tolist() + [len(cnt)]):
         pb, cs, cn = pos_b[lo_i:hi_i], c_start[lo_i:hi_i], cnt[lo_i:hi_i]
         total = int(cn.sum())
-        first = np.repeat(pb, cn)
-        second = np.repeat(cs, cn) + (np.arange(total) - np.repeat(np.cumsum(cn) - cn, cn))
-        a, b = tri_ids[first], tri_ids[second]
-        keep = patch[a] != patch[b]
-        a, b = a[keep], b[keep]
-        keys.append(np.minimum(a, b) * n_f + np.maximum(a, b))
-        lo_i = hi_i
-    pk = np.unique(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
-    if not len(pk):
-        return 0
-    pairs = np.stack([pk // n_f, pk % n_f], axis=1)
-    a, b = pairs[:, 0], pairs[:, 1]
-    ov = np.all((lo[a] <= hi[b] + eps) & (lo[b] <= hi[a] + eps), axis=1)
-    a, b = a[ov], b[ov]
+        ra = np.repeat(pb, cn)
+        rc = np.repeat(cs - (np.cumsum(cn) - cn), cn) + np.arange(total)
+        # a pair sharing several cells is taken in the first cell of their boxes' overlap: the cell
+        # where, along each axis, one of the two boxes starts
+        once = (first[ra] | first[rc]) == 7
+        a, c = tri[ra[once]], tri[rc[once]]
+        for k in range(3):
+            ov = (lo[k][a] <= hi[k][c] + eps) & (lo[k][c] <= hi[k][a] + eps)
+            a, c = a[ov], c[ov]
+        hits += _crossing_pairs(V, F, a, c, eps)
+    return hits
+
+
+def _grid_entries(il, ih, dims, wanted):
+    """Every (triangle, grid cell) of the boxes spanning cells il..ih (per-axis lists), in cells that
+    hold a ``wanted`` triangle: (triangle (e,), flat cell index (e,), first (e,) uint8 bits 1/2/4
+    set where the cell is the box's first along x/y/z)."""
+    tri = np.arange(len(il[0]))
+    if dims[0] * dims[1] * dims[2] <= 8 * len(tri) + (1 << 20):  # skip cells without a wanted triangle
+        w_tri, w_cells = _grid_cells(np.flatnonzero(wanted), il, ih)
+        mark = np.zeros(dims, dtype=bool)
+        mark[tuple(w_cells)] = True
+        # the other triangles only where their box reaches a wanted triangle's column (summed-area table)
+        col = np.zeros((dims[0] + 1, dims[1] + 1), dtype=np.int64)
+        col[1:, 1:] = mark.any(axis=2).cumsum(axis=0).cumsum(axis=1)
+        x0, x1, y0, y1 = il[0], ih[0] + 1, il[1], ih[1] + 1
+        reach = col[x1, y1] - col[x0, y1] - col[x1, y0] + col[x0, y0] > 0
+        tri, cells = _grid_cells(np.flatnonzero(reach & ~wanted), il, ih)
+        k = mark[tuple(cells)]
+        tri = np.concatenate([w_tri, tri[k]])
+        cells = [np.concatenate([w, c[k]]) for w, c in zip(w_cells, cells)]
+    else:
+        tri, cells = _grid_cells(tri, il, ih)
+    flat = (cells[0] * dims[1] + cells[1]) * dims[2] + cells[2]
+    first = np.zeros(len(tri), dtype=np.uint8)
+    for k in range(3):
+        first |= (cells[k] == il[k][tri]).astype(np.uint8) << k
+    return tri, flat, first
+
+
+def _grid_cells(tri, il, ih):
+    """The cells of the boxes of triangles tri spanning il..ih (per-axis lists): (triangle (e,),
+    [x, y, z] cell indices (e,) each), one entry per triangle and cell."""
+    cells = []
+    for k in range(3):  # expand the boxes' cell ranges one axis at a time
+        span = ih[k][tri] - il[k][tri] + 1
+        start = np.cumsum(span) - span
+        step = np.arange(int(span.sum())) - np.repeat(start, span)
+        tri = np.repeat(tri, span)
+        cells = [np.repeat(c, span) for c in cells] + [il[k][tri] + step]
+    return tri, cells
+
+
+def _crossing_pairs(V, F, a, b, eps) -> int:
+    """How many of the triangle pairs (a, b) sharing no vertex cross (6 segment-triangle tests)."""
+    fa = [F[a, i] for i in range(3)]
+    fb = [F[b, j] for j in range(3)]
     share = np.zeros(len(a), dtype=bool)
     for i in range(3):
         for j in range(3):
-            share |= F[a, i] == F[b, j]
+            share |= fa[i] == fb[j]
     a, b = a[~share], b[~share]
     if len(a) == 0:
         return 0
@@ -1628,23 +1875,23 @@ def _segment_hits_triangle(P0, P1, A, B, C, eps):
     return ok & (u > tol) & (v > tol) & (u + v < 1 - tol) & (t > tol) & (t < 1 - tol)
 
 
-def check_surface(surface: Surface, tol: Tolerances) -> dict:
-    """The every-run checks: counts for the report (see module docstring)."""
+def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges=None) -> dict:
+    """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
+    (geometry.triangle_quality), edges: edge_use(surface.faces), when the caller has them already."""
     V, F = surface.vertices, surface.faces
-    e, cnt = edge_use(F)
-    d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
-    _, dcnt = np.unique(d[:, 0] * (len(V) + 1) + d[:, 1], return_counts=True)
-    q = triangle_quality(V, F)
+    e, cnt = edge_use(F) if edges is None else edges
+    directed = _edge_counts(F.ravel(), F[:, [1, 2, 0]].ravel(), len(V))
+    q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F)
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
     cell = max(4.0 * float(np.median(np.sqrt(area))) if len(area) else 1.0, 1.0)
     return {
         "triangles": int(len(F)),
         "vertices": int(len(V)),
-        "boundary_loops": boundary_loops(F),
+        "boundary_loops": _components(e[cnt == 1]),
         "boundary_edges": int(np.sum(cnt == 1)),
         "non_manifold_edges": int(np.sum(cnt > 2)),
-        "inconsistent_edges": int(np.sum(dcnt > 1)),
+        "inconsistent_edges": int(np.sum(directed.data > 1)),
         "self_intersections": self_intersections(V, F, surface.patch, cell),
         "degenerate": degenerate,
     }
