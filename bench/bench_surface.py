@@ -104,7 +104,7 @@ def site_configs(boston_clip):
     return out
 
 
-def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None):
+def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None, write_files=True):
     from cityseam import config, pipeline, stitch
     from cityseam.quality import write_report_html
     from cityseam.surface_io import write_surface
@@ -136,7 +136,8 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None)
         write_surface(surface, out)
         write_report_html(out, surface, rep, fs.summary(), title=f"{name} surface")
 
-    measure(rows, name, "write", write)
+    if write_files:
+        measure(rows, name, "write", write)
     rep = dict(rep, union={"clusters": urep["clusters"], "failed_clusters": len(urep["failed_clusters"]),
                            "fallbacks": len(urep.get("fallbacks") or [])})
     return len(fs.footprints), len(bs), rep, out
@@ -150,6 +151,8 @@ def main(argv=None):
     ap.add_argument("--boston-clip", default="", help="XMIN,YMIN,XMAX,YMAX in EPSG:32619 (default: all)")
     ap.add_argument("--near-edge", type=float, default=None, help="[terrain] near_edge (m; default 2)")
     ap.add_argument("--triangulator", default=None, help="[terrain] triangulator: cdt (default) | netgen")
+    ap.add_argument("--no-write", action="store_true", help="skip the write stage (Boston: 26M triangles, "
+                    "5 GB of ASCII STL)")
     ap.add_argument("--optsteps", type=int, default=None, help="Netgen 2D optimisation steps (default 3; "
                     "1 measured on OKC: +17 %% triangles, mean Qt 0.923 instead of 0.932, 8 %% less Netgen CPU)")
     args = ap.parse_args(argv)
@@ -165,7 +168,7 @@ def main(argv=None):
         if args.near_edge is not None:
             raw["terrain"]["near_edge"] = args.near_edge
         n_fp, n_b, rep, out = run_site(name, raw, base, args.engine, args.margin, rows, args.optsteps,
-                                       args.triangulator)
+                                       args.triangulator, write_files=not args.no_write)
         summary.append((name, n_fp, n_b, rep, out))
     print(f"{'site':10s} {'stage':11s} {'wall s':>8s} {'cpu s':>7s} {'child cpu':>9s} {'peak MiB':>9s} {'child MiB':>9s}")
     for site, stage, t, cpu, ccpu, mem, child in rows:
