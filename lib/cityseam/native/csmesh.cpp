@@ -15,7 +15,9 @@
 //  3. density-weighted ODT smoothing of the inner points (each moves to the weighted mean of its
 //     triangles' circumcentres, weights area / h^2, at most a third of its shortest edge, never
 //     folding a triangle or encroaching a segment), Lawson flips restoring the constrained
-//     Delaunay property after each pass.
+//     Delaunay property after each pass;
+//  4. a polish of what is still poor: an inner corner of a triangle with Qt < 0.5 moves towards the
+//     mean of its neighbours where that raises the worst quality of its triangles.
 // The size field is h(p) = min(domain max, min_i(h_i + grading |p - p_i|)) over the domain's
 // boundary points p_i with sizes h_i, evaluated exactly with a branch-and-bound k-d tree.
 //
@@ -23,9 +25,6 @@
 #include "cdt/CDT.h"
 
 #include <algorithm>
-#include <chrono>
-#include <cstdio>
-#include <cstdlib>
 #include <array>
 #include <atomic>
 #include <cmath>
@@ -269,25 +268,13 @@ public:
             out_.pts.assign(bpts_.begin(), bpts_.end());
             return;
         }
-        auto t0 = std::chrono::steady_clock::now();
-        auto lap = [&](const char* what) {
-            if (!std::getenv("CSMESH_TIMES")) return;
-            auto t1 = std::chrono::steady_clock::now();
-            std::fprintf(stderr, "%s %.4f\n", what, std::chrono::duration<double>(t1 - t0).count());
-            t0 = t1;
-        };
         tree_.reset(new SizeTree(bpts_, bh_));
         lens_.reset(new LensGrid(sa_, sb_));
-        lap("trees");
         initial();
-        lap("initial");
         refine();
-        lap("refine");
         for (int k = 0; k < in_.smooth; ++k)
             if (!smooth_once()) break;
-        lap("smooth");
-        if (!std::getenv("CSMESH_NOPOLISH")) polish(3);
-        lap("polish");
+        polish(3);
         emit();
     }
 
@@ -387,10 +374,7 @@ private:
 
     void initial() {
         std::vector<double> seed_h;
-        auto c0 = std::chrono::steady_clock::now();
-        std::vector<Pt> sp = std::getenv("CSMESH_NOSEEDS") ? std::vector<Pt>() : seeds(seed_h);
-        auto c1 = std::chrono::steady_clock::now();
-        if (std::getenv("CSMESH_TIMES")) std::fprintf(stderr, "  seedgen %.4f\n", std::chrono::duration<double>(c1 - c0).count());
+        const std::vector<Pt> sp = seeds(seed_h);
         CDT::Triangulation<double> cdt(CDT::VertexInsertionOrder::Auto, CDT::IntersectingConstraintEdges::NotAllowed,
                                        0.0);
         // all points first, then the segments: flips before the constraints exist are cheaper
@@ -407,10 +391,8 @@ private:
             if (sp.empty()) throw std::runtime_error("a point lies on a boundary segment");
             throw std::runtime_error("a seed point fell on a boundary segment");
         }
-        if (std::getenv("CSMESH_TIMES")) std::fprintf(stderr, "seeds %zu\n", sp.size());
-        if (std::getenv("CSMESH_TIMES")) std::fprintf(stderr, "  cdt %.4f\n", std::chrono::duration<double>(std::chrono::steady_clock::now() - c1).count());
         const std::vector<CDT::LayerDepth> depth = cdt.calculateTriangleDepths();
-        if (std::getenv("CSMESH_TIMES")) std::fprintf(stderr, "  depth %.4f\n", std::chrono::duration<double>(std::chrono::steady_clock::now() - c1).count());
+
         // points: the boundary, then the seeds some inside triangle uses
         const int nb = in_.n;
         std::vector<int> remap(bpts_.size() + sp.size(), -1);
@@ -752,8 +734,8 @@ private:
         return moved;
     }
 
-    // quality of triangle (a, b, c) given as points: Qt = 2 r_in / R = 16 A^2 / (abc * perimeter) ... in
-    // the form 4 sqrt(3)-free: Qt = (8 A^2) / (l0 l1 l2 s) with s the half perimeter
+    // Qt = 2 r_in / R of triangle (a, b, c), -1 when it is not counter-clockwise: with r_in = A / s
+    // and R = l0 l1 l2 / (4 A), Qt = 8 A^2 / (l0 l1 l2 s) (s: the half perimeter)
     static double quality(const Pt& a, const Pt& b, const Pt& c) {
         const double A = 0.5 * orient(a, b, c);
         if (A <= 0) return -1.0;
@@ -774,9 +756,9 @@ private:
         return q;
     }
 
-    // 4. polish: each inner corner of a poor triangle (Qt < 0.5) moves to whichever of a few candidate
-    // places (towards the centre of its neighbours, towards the ODT target) raises the worst quality
-    // of its triangles the most; the Delaunay property is restored after each pass
+    // 4. polish: each inner corner of a poor triangle (Qt < 0.5) moves to whichever of three places
+    // on the way to the mean of its neighbours raises the worst quality of its triangles the most;
+    // the Delaunay property is restored after each pass
     void polish(int passes) {
         const size_t nb = size_t(in_.n);
         for (int pass = 0; pass < passes; ++pass) {
