@@ -189,6 +189,8 @@ def main(argv=None):
               f"{qt['walls']['mean']:.3f} / {qt['walls']['min']:.3f}; roofs {qt['roofs']['mean']:.3f} / "
               f"{qt['roofs']['min']:.3f}; triangulator {rep['triangulator']}")
         print(f"           union: {rep['union']}; left out of the surface: {len(rep['excluded'])}")
+        for e in rep["excluded"][:10]:
+            print(f"             left out: {e['building']}: {e['reason']}")
         if rep.get("poor_triangles"):
             print(f"           Qt < 0.1 at: {rep['poor_triangles'][:5]}")
         if rep.get("hairline_gaps"):
