@@ -200,6 +200,41 @@ class _Points:
         return np.concatenate(self.chunks) if self.chunks else np.zeros((0, 3))
 
 
+class _Edges:
+    """The edges named by the placement's loops, in order. Each undirected edge becomes one curve,
+    numbered by first appearance; a curve is on the ground when any of its edges is."""
+
+    def __init__(self):
+        self.a: list[int] = []
+        self.b: list[int] = []
+        self.on_ground: list[bool] = []
+
+    def add(self, a: list, b: list, on_ground: bool) -> range:
+        """Edges a[i] -> b[i]; returns their positions (a loop is a list of such ranges)."""
+        start = len(self.a)
+        self.a += a
+        self.b += b
+        self.on_ground += [on_ground] * len(a)
+        return range(start, len(self.a))
+
+    def to_curves(self, n_points: int, domains: list) -> list[_Curve]:
+        """The curves; replaces the domains' loops (lists of edge ranges) by lists of (curve, forward)."""
+        a, b = np.array(self.a, dtype=np.int64), np.array(self.b, dtype=np.int64)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        _, first, inv = np.unique(lo * n_points + hi, return_index=True, return_inverse=True)
+        order = np.argsort(first)
+        rank = np.zeros(len(first), dtype=np.int64)
+        rank[order] = np.arange(len(first))
+        ci = rank[inv.reshape(-1)]
+        ground = np.zeros(len(first), dtype=bool)
+        ground[ci[np.array(self.on_ground, dtype=bool)]] = True
+        refs = list(zip(ci.tolist(), (a == lo).tolist()))
+        for dom in domains:
+            dom.loops = [[ref for r in loop for ref in refs[r.start:r.stop]] for loop in dom.loops]
+        return [_Curve(a=x, b=y, on_ground=g) for x, y, g in
+                zip(lo[first[order]].tolist(), hi[first[order]].tolist(), ground.tolist())]
+
+
 def patch_word(bid: str) -> str:
     """'building_<bid>' as an OpenFOAM word (letters, digits, underscores)."""
     w = re.sub(r"[^A-Za-z0-9_]", "_", str(bid))
@@ -325,27 +360,15 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     bpoly = shapely.Polygon(boundary)
     P = _Points()
-    curves: list[_Curve] = []
-    curve_key: dict[tuple[int, int], int] = {}
+    edges = _Edges()  # every loop's edges; they become the curves when the placement is done
     ground_vid: dict[tuple[int, int], int] = {}  # snapped (x, y) of bottom vertices -> global id
     domains: list[_Domain] = []
-    seam_dir: list[tuple[int, bool]] = []  # terrain loops: (curve, forward) with the terrain on the left
+    seams: list[range] = []  # terrain loops: edges with the terrain on the left
     patch_names = ["terrain"]
     used_names = {"terrain"}
     lifted = []
     building_info = []
     q = tol.precision
-
-    def curve_of(a: int, b: int, on_ground: bool) -> tuple[int, bool]:
-        key = (a, b) if a < b else (b, a)
-        ci = curve_key.get(key)
-        if ci is None:
-            ci = len(curves)
-            curves.append(_Curve(a=key[0], b=key[1], on_ground=on_ground))
-            curve_key[key] = ci
-        elif on_ground:
-            curves[ci].on_ground = True
-        return ci, a == key[0]
 
     thr = max(tol.min_edge, 0.01 * near)
     prepared = _prepare(buildings, tol, thr)
@@ -370,8 +393,9 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                                        f"touching separate buildings cannot be stitched (unite them, or snap "
                                        f"them together in the footprints); left out of the seamless surface")
     placed = [k for k, b in enumerate(buildings) if b.bid not in excluded]
-    z0s = dict(zip(placed, ground_references([prepared[k][2] for k in placed], ground, how,
-                                             max(res / 2.0, near)).tolist() if placed else []))
+    z0 = ground_references([prepared[k][2] for k in placed], ground, how, max(res / 2.0, near)) if placed else []
+    lift = _needed_lifts([prepared[k][0] for k in placed], z0, ground, res, max(0.25 * near, 10 * tol.min_edge), tol)
+    z0s, lifts = dict(zip(placed, np.asarray(z0).tolist())), dict(zip(placed, lift.tolist()))
     for kb, (b, (per_poly, bottoms, fp_geom, _)) in enumerate(zip(buildings, prepared)):
         check_cancel()
         if b.bid in excluded:
@@ -387,8 +411,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         if not bpoly.contains(fp_geom):
             raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
                                 f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
-        z0 = z0s[kb]
-        lift = _needed_lift(per_poly, ground, z0, res, max(0.25 * near, 10 * tol.min_edge), tol)
+        z0, lift = z0s[kb], lifts[kb]
         if lift > 0:
             z0 += lift
             lifted.append({"building": b.bid, "lift_m": round(float(lift), 3)})
@@ -429,29 +452,22 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                             del directed[(b_, a_)]
                         else:
                             directed[(a_, b_)] = True
-            for a_, b_ in directed:
-                # the bottom face is seen from below: the terrain lies to the left seen from above
-                seam_dir.append(curve_of(a_, b_, True))
-            us, vs = plane_bases(normals)
-            flat = np.linalg.norm(normals, axis=1) < 0.5  # unit or zero normals
-            for face, bot, n, u, v, no_area in zip(poly.faces, is_bottom, normals, us, vs, flat.tolist()):
-                if bot:
-                    continue
-                if no_area:
-                    notes.append(f"building {b.bid}: a face without area was skipped")
-                    continue
-                loops = []
-                for loop in face:
-                    g = gid[np.asarray(loop)]
-                    g = g[g != np.concatenate([g[-1:], g[:-1]])].tolist()
-                    if len(g) < 3:
-                        continue
-                    loops.append([curve_of(a_, b_, False) for a_, b_ in zip(g, g[1:] + g[:1])])
-                if not loops:
-                    continue
-                origin = V[face[0][0]] + np.array([0, 0, z0])
-                domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u.copy(),
-                                       v=v.copy(), normal=n.copy(), maxh=hmax))
+            # the bottom face is seen from below: the terrain lies to the left seen from above
+            seams.append(edges.add([a_ for a_, _ in directed], [b_ for _, b_ in directed], True))
+            no_area = np.linalg.norm(normals, axis=1) < 0.5  # unit or zero normals
+            for f in np.flatnonzero(no_area & ~np.array(is_bottom, dtype=bool)).tolist():
+                notes.append(f"building {b.bid}: a face without area was skipped")
+            faces = np.flatnonzero(~no_area & ~np.array(is_bottom, dtype=bool)).tolist()
+            if not faces:
+                continue
+            us, vs = plane_bases(normals[faces])
+            origins = V[[poly.faces[f][0][0] for f in faces]] + np.array([0, 0, z0])
+            for f, loops, n, u, v, origin in zip(faces, _face_loops(gid, [poly.faces[f] for f in faces]),
+                                                 normals[faces], us, vs, origins):
+                loops = [[edges.add(g, g[1:] + g[:1], False)] for g in loops]
+                if loops:
+                    domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
+                                           normal=n, maxh=hmax))
         n_given = len(b.bottom_outlines)
         n_found = sum(len(l) for l in bottoms)
         if n_given and n_given != n_found:
@@ -460,9 +476,11 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     # terrain boundary: vertices kept, curves on the ground
     bids = P.add(np.c_[boundary, ground.sample(boundary)])
-    terrain_loop = [curve_of(int(bids[i]), int(bids[(i + 1) % len(bids)]), True) for i in range(len(bids))]
-    seam_curves = [c for c, _ in seam_dir]
-    domains.insert(0, _Domain(kind="terrain", patch=0, loops=[terrain_loop, seam_dir], maxh=hmax))
+    bids = bids.tolist()
+    terrain_loop = [edges.add(bids, bids[1:] + bids[:1], True)]
+    domains.insert(0, _Domain(kind="terrain", patch=0, loops=[terrain_loop, seams], maxh=hmax))
+    curves = edges.to_curves(P.n, domains)
+    seam_curves = [c for c, _ in domains[0].loops[1]]
     timings["place"] = time.perf_counter() - t_start
 
     # ---------------- 3. size field and curve discretisation ----------------------------------
@@ -1250,46 +1268,73 @@ def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
     return out
 
 
-def _needed_lift(per_poly, ground, z0, res, clear, tol: Tolerances) -> float:
-    """Metres to raise a building so no wall's bottom (on the ground) reaches the wall's top and
-    no floating downward face is closer than ``clear`` to the ground below it."""
-    pts, limit = [], []  # ground points to sample, and the height each must stay below
-    ga, gb, glimit = [], [], []  # the walls' ground edges, sampled every res/2, and their limits
-    for poly, V, is_bottom, normals in per_poly:
-        faces = [k for k, bot in enumerate(is_bottom) if not bot]
-        if not faces:
-            continue
-        on = np.abs(V[:, 2]) <= tol.precision
-        v = np.concatenate([np.asarray(loop) for k in faces for loop in poly.faces[k]])
-        face = np.repeat(np.arange(len(faces)), [sum(len(loop) for loop in poly.faces[k]) for k in faces])
-        n_on = np.bincount(face, on[v], minlength=len(faces))
-        wall = (n_on > 0) & (n_on < np.bincount(face, minlength=len(faces)))  # partly on the ground
-        top = np.full(len(faces), np.inf)
-        np.minimum.at(top, face[~on[v]], V[v[~on[v]], 2])
-        top = z0 + top - clear
-        k = on[v] & wall[face]
-        pts.append(V[v[k], :2])
-        limit.append(top[face[k]])
-        # the outer loops' ground edges (both ends on the ground)
-        o, o_next, o_face = _loop_edges([poly.faces[k][0] for k in faces])
-        k = on[o] & on[o_next] & wall[o_face]
-        ga.append(V[o[k], :2])
-        gb.append(V[o_next[k], :2])
-        glimit.append(top[o_face[k]])
-        for f in np.flatnonzero((n_on == 0) & (normals[faces, 2] < -0.5)).tolist():  # floating, looking down
-            P3 = V[np.asarray(poly.faces[faces[f]][0])]
-            pts.append(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)]))
-            limit.append(np.full(len(P3) + 1, z0 + P3[:, 2].min() - clear))
-    if not sum(len(p) for p in pts):
-        return 0.0
+def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.ndarray:
+    """Metres to raise each building (per_poly of :func:`_prepare`, ground reference z0) so no
+    wall's bottom (on the ground) reaches the wall's top and no floating downward face is closer
+    than ``clear`` to the ground below it (n,). The ground is sampled once for all of them."""
+    pts, limit, of = [], [], []  # ground points to sample, the height each must stay below, building
+    ga, gb, glimit, g_of = [], [], [], []  # the walls' ground edges, sampled every res/2
+    for k, (per_poly, z0) in enumerate(zip(per_polys, z0s)):
+        for poly, V, is_bottom, normals in per_poly:
+            faces = [f for f, bot in enumerate(is_bottom) if not bot]
+            if not faces:
+                continue
+            on = np.abs(V[:, 2]) <= tol.precision
+            v = np.concatenate([np.asarray(loop) for f in faces for loop in poly.faces[f]])
+            face = np.repeat(np.arange(len(faces)), [sum(len(loop) for loop in poly.faces[f]) for f in faces])
+            n_on = np.bincount(face, on[v], minlength=len(faces))
+            wall = (n_on > 0) & (n_on < np.bincount(face, minlength=len(faces)))  # partly on the ground
+            top = np.full(len(faces), np.inf)
+            np.minimum.at(top, face[~on[v]], V[v[~on[v]], 2])
+            top = z0 + top - clear
+            sel = on[v] & wall[face]
+            pts.append(V[v[sel], :2])
+            limit.append(top[face[sel]])
+            # the outer loops' ground edges (both ends on the ground)
+            o, o_next, o_face = _loop_edges([poly.faces[f][0] for f in faces])
+            sel = on[o] & on[o_next] & wall[o_face]
+            ga.append(V[o[sel], :2])
+            gb.append(V[o_next[sel], :2])
+            glimit.append(top[o_face[sel]])
+            for f in np.flatnonzero((n_on == 0) & (normals[faces, 2] < -0.5)).tolist():  # floating, looking down
+                P3 = V[np.asarray(poly.faces[faces[f]][0])]
+                pts.append(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)]))
+                limit.append(np.full(len(P3) + 1, z0 + P3[:, 2].min() - clear))
+            of += [k] * (len(pts) - len(of))
+            g_of.append(np.full(len(ga[-1]), k))
+    lift = np.zeros(len(z0s))
+    if not pts:
+        return lift
     pa, pb = np.concatenate(ga), np.concatenate(gb)
     L = np.array([math.hypot(x, y) for x, y in (pb - pa).tolist()])
     n = np.maximum(2, np.ceil(L / max(res / 2, 0.5)).astype(np.int64) + 1)
     s = _linspaces(n)[:, None]
     pts.append(np.repeat(pa, n, axis=0) * (1 - s) + np.repeat(pb, n, axis=0) * s)
     limit.append(np.repeat(np.concatenate(glimit), n))
-    g = ground.sample(np.concatenate(pts))  # one call for the whole building
-    return max(0.0, float(np.max(g - np.concatenate(limit))))
+    owner = np.concatenate([np.repeat(of, [len(p) for p in pts[:-1]]), np.repeat(np.concatenate(g_of), n)])
+    over = ground.sample(np.concatenate(pts)) - np.concatenate(limit)  # one call for all buildings
+    np.maximum.at(lift, owner.astype(np.int64), over)
+    return lift
+
+
+def _face_loops(gid, faces) -> list:
+    """Each face's loops as lists of global ids gid[loop], without repeats of a point (a collapsed
+    edge), only loops of 3 or more points left: [[ids, ...], ...] per face."""
+    loops = [np.asarray(loop) for face in faces for loop in face]
+    g = gid[np.concatenate(loops)]
+    size = np.array([len(loop) for loop in loops])
+    prev = np.arange(-1, len(g) - 1)
+    prev[np.cumsum(size) - size] = np.cumsum(size) - 1
+    keep = g != g[prev]
+    n_kept = np.bincount(np.repeat(np.arange(len(loops)), size), keep, minlength=len(loops)).astype(np.int64)
+    ids = g[keep].tolist()
+    ends = np.cumsum(n_kept).tolist()
+    kept = [ids[e - k:e] for e, k in zip(ends, n_kept.tolist())]
+    out, i = [], 0
+    for face in faces:
+        out.append([loop for loop in kept[i:i + len(face)] if len(loop) >= 3])
+        i += len(face)
+    return out
 
 
 def _loop_edges(loops):
