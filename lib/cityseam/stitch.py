@@ -1774,23 +1774,26 @@ def _self_intersections(V, F, patch, lo, hi, cell, eps, max_pairs) -> int:
     pos_b = np.flatnonzero(pe > 0)
     c_start = np.searchsorted(key, key[pos_b] - pe[pos_b])
     cnt = np.searchsorted(key, key[pos_b]) - c_start
+    # the boxes in entry order: a building entry's values repeat along its pairs and its partners
+    # are runs of entries, so the pair tests below read memory in order instead of gathering
+    elo, ehi = [x[tri] for x in lo], [x[tri] for x in hi]
     hits = 0
     # in chunks of at most max_pairs candidate pairs
     csum = np.cumsum(cnt)
     bounds = np.searchsorted(csum, np.arange(0, int(csum[-1]) if len(csum) else 0, max_pairs), side="right")
     for lo_i, hi_i in zip(bounds.tolist(), bounds[1:].tolist() + [len(cnt)]):
         pb, cs, cn = pos_b[lo_i:hi_i], c_start[lo_i:hi_i], cnt[lo_i:hi_i]
-        total = int(cn.sum())
-        ra = np.repeat(pb, cn)
-        rc = np.repeat(cs - (np.cumsum(cn) - cn), cn) + np.arange(total)
+        rc = np.repeat(cs - (np.cumsum(cn) - cn), cn) + np.arange(int(cn.sum()))
         # a pair sharing several cells is taken in the first cell of their boxes' overlap: the cell
-        # where, along each axis, one of the two boxes starts
-        once = (first[ra] | first[rc]) == 7
-        a, c = tri[ra[once]], tri[rc[once]]
-        for k in range(3):
-            ov = (lo[k][a] <= hi[k][c] + eps) & (lo[k][c] <= hi[k][a] + eps)
-            a, c = a[ov], c[ov]
-        hits += _crossing_pairs(V, F, a, c, eps)
+        # where, along each axis, one of the two boxes starts; then the boxes must overlap along x
+        keep = (np.repeat(first[pb], cn) | first[rc]) == 7
+        keep &= np.repeat(elo[0][pb], cn) <= ehi[0][rc] + eps
+        keep &= elo[0][rc] <= np.repeat(ehi[0][pb], cn) + eps
+        ra, rc = np.repeat(pb, cn)[keep], rc[keep]
+        for k in (1, 2):
+            ov = (elo[k][ra] <= ehi[k][rc] + eps) & (elo[k][rc] <= ehi[k][ra] + eps)
+            ra, rc = ra[ov], rc[ov]
+        hits += _crossing_pairs(V, F, tri[ra], tri[rc], eps)
     return hits
 
 
