@@ -613,16 +613,18 @@ class _SizeField:
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, float).reshape(-1, 3)
-        if self.tree is None:
-            h = np.full(len(p), self.hmax)
-        else:
-            d, _ = self.tree.query(p, workers=-1)
-            h = np.minimum(self.hmax, self.near + self.grading * d)
+        h = np.full(len(p), self.hmax)
         if self.short_tree is not None and len(p):
             k = min(8, len(self.short_len))
             d, j = self.short_tree.query(p, k=k, workers=-1)
             d, j = d.reshape(len(p), k), j.reshape(len(p), k)
             h = np.minimum(h, np.min(self.short_len[j] + self.grading * d, axis=1))
+        if self.tree is not None:
+            # the seams' term is never below near_edge: it can lower h only where h is above that
+            far = np.flatnonzero(h > self.near)
+            if len(far):
+                d, _ = self.tree.query(p[far], workers=-1)
+                h[far] = np.minimum(h[far], np.minimum(self.hmax, self.near + self.grading * d))
         return h
 
 
