@@ -133,23 +133,30 @@ def _tri2d_name() -> str:
 def edge_use(faces: np.ndarray):
     """Undirected edges (k,2) sorted and how many triangles use each (k,); like
     cityseam.geometry.edge_use, counted in a sparse matrix (several times faster on big meshes)."""
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if not len(faces):
-        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
-    m = _edge_counts(np.minimum(a, b), np.maximum(a, b), int(faces.max()) + 1)
-    rows = np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
-    return np.stack([rows, m.indices.astype(np.int64)], axis=1), m.data
+    e, cnt, _ = _edge_table(faces)
+    return e, cnt
 
 
-def _edge_counts(a: np.ndarray, b: np.ndarray, n: int):
-    """How often each edge a[i] -> b[i] occurs, as an (n,n) CSR matrix in canonical form (rows and
-    the columns within each row sorted, duplicates summed): sorting by counting, in scipy's C++."""
+def _edge_table(faces: np.ndarray):
+    """:func:`edge_use` and the number of directed edges used more than once (inconsistently
+    oriented neighbours), from one count: each use of an undirected edge adds 1, plus 2**32 when it
+    is traversed from the larger vertex id to the smaller."""
     from scipy.sparse import csr_matrix
 
-    m = csr_matrix((np.ones(len(a), dtype=np.int64), (a, b)), shape=(n, n))
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(faces):
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64), 0
+    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    n = int(faces.max()) + 1
+    # an (n,n) CSR matrix in canonical form (rows and the columns within each row sorted,
+    # duplicates summed): sorting by counting, in scipy's C++
+    m = csr_matrix((1 + (a > b).astype(np.int64) * 2 ** 32, (np.minimum(a, b), np.maximum(a, b))), shape=(n, n))
     m.sum_duplicates()
-    return m
+    backward = m.data >> 32
+    counts = m.data & (2 ** 32 - 1)
+    rows = np.repeat(np.arange(n), np.diff(m.indptr))
+    inconsistent = int(np.sum(counts - backward > 1) + np.sum(backward > 1))
+    return np.stack([rows, m.indices.astype(np.int64)], axis=1), counts, inconsistent
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1520,14 +1527,15 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
 
     A safety net after assembly: open edges other than the terrain's outer edge come in collinear
     chains (a T-junction); the triangle on the long side is split at the chain's vertices.
-    Returns (faces, patch, number of splits, edge_use(faces) or None).
+    Returns (faces, patch, number of splits, _edge_table(faces) or None).
     """
     total = 0
     for _ in range(rounds):
-        e, cnt = edge_use(F)
+        table = _edge_table(F)
+        e, cnt = table[:2]
         be = e[cnt == 1]
         if not len(be):
-            return F, Pt, total, (e, cnt)
+            return F, Pt, total, table
         bv = np.unique(be)
         from scipy.spatial import cKDTree
 
@@ -1551,7 +1559,7 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
             if inner:
                 splits[(u, w)] = [v for _, v in sorted(inner)]
         if not splits:
-            return F, Pt, total, (e, cnt)
+            return F, Pt, total, table
         keep = np.ones(len(F), dtype=bool)
         newF, newP = [], []
         n = len(V)
@@ -1573,7 +1581,7 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
                     total += len(chain)
                     break
         if not newF:
-            return F, Pt, total, (e, cnt)
+            return F, Pt, total, table
         F = np.concatenate([F[keep], np.array(newF, dtype=np.int64)])
         Pt = np.concatenate([Pt[keep], np.array(newP, dtype=np.int64)])
     return F, Pt, total, None
@@ -1881,10 +1889,9 @@ def _segment_hits_triangle(P0, P1, A, B, C, eps):
 
 def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges=None) -> dict:
     """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
-    (geometry.triangle_quality), edges: edge_use(surface.faces), when the caller has them already."""
+    (geometry.triangle_quality), edges: _edge_table(surface.faces), when the caller has them already."""
     V, F = surface.vertices, surface.faces
-    e, cnt = edge_use(F) if edges is None else edges
-    directed = _edge_counts(F.ravel(), F[:, [1, 2, 0]].ravel(), len(V))
+    e, cnt, inconsistent = _edge_table(F) if edges is None else edges
     q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F)
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
@@ -1895,7 +1902,7 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
         "boundary_loops": _components(e[cnt == 1]),
         "boundary_edges": int(np.sum(cnt == 1)),
         "non_manifold_edges": int(np.sum(cnt > 2)),
-        "inconsistent_edges": int(np.sum(directed.data > 1)),
+        "inconsistent_edges": inconsistent,
         "self_intersections": self_intersections(V, F, surface.patch, cell),
         "degenerate": degenerate,
     }
