@@ -798,13 +798,17 @@ def _curves_xyz(cs: list[_Curve], X: np.ndarray, ts: list[np.ndarray], ground) -
     """(k,3) points at parameters ts[i] on curves cs[i], concatenated (on ground curves: xy
     interpolated, z from the ground, sampled once for all of them)."""
     cnt = [len(t) for t in ts]
-    t = np.concatenate([np.asarray(t, float) for t in ts])[:, None] if ts else np.zeros((0, 1))
-    a = np.repeat([c.a for c in cs], cnt).astype(np.int64)
-    b = np.repeat([c.b for c in cs], cnt).astype(np.int64)
+    t = np.concatenate([np.asarray(t, float) for t in ts]) if ts else np.zeros(0)
+    return _points_on(X, np.repeat([c.a for c in cs], cnt).astype(np.int64), np.repeat([c.b for c in cs], cnt).astype(np.int64),
+                      np.repeat([c.on_ground for c in cs], cnt).astype(bool), t, ground)
+
+
+def _points_on(X, a, b, on_ground, t, ground) -> np.ndarray:
+    """Points (k,3) at parameters t (k,) on the segments X[a]-X[b] (z from the ground where on_ground)."""
+    t = t[:, None]
     p = X[a] * (1 - t) + X[b] * t
-    on = np.repeat([c.on_ground for c in cs], cnt).astype(bool)
-    if on.any():
-        p[on, 2] = ground.sample(p[on, :2])
+    if on_ground.any():
+        p[on_ground, 2] = ground.sample(p[on_ground, :2])
     return p
 
 
@@ -849,16 +853,12 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     c0, c1 = cum[pos], cum[pos + 1]
     w = np.where(c1 > c0, (target - c0) / np.where(c1 > c0, c1 - c0, 1.0), 0.0)
     tt = s[pos] + w * (s[pos + 1] - s[pos])
-    starts = np.cumsum(n - 1) - (n - 1)
-    for k in np.flatnonzero(n > 1).tolist():
-        curves[k].t = tt[starts[k]:starts[k] + n[k] - 1]
-    todo = [c for c in curves if len(c.t)]
-    if todo:
-        ids = P.add(_curves_xyz(todo, X, [c.t for c in todo], ground))
-        k = 0
-        for c in todo:
-            c.ids = ids[k:k + len(c.t)]
-            k += len(c.t)
+    on_ground = np.array([c.on_ground for c in curves], dtype=bool)
+    ids = P.add(_points_on(X, a[k_of], b[k_of], on_ground[k_of], tt, ground))
+    ends = np.cumsum(n - 1).tolist()
+    for k, (i, j) in enumerate(zip([0] + ends[:-1], ends)):
+        if j > i:
+            curves[k].t, curves[k].ids = tt[i:j], ids[i:j]
 
 
 def _project(doms: list, gids: list, X: np.ndarray) -> list:
