@@ -37,8 +37,7 @@ def face_normal(points: np.ndarray) -> np.ndarray:
 
 def face_normals(vertices: np.ndarray, loops: list) -> np.ndarray:
     """:func:`face_normal` of many loops (index arrays into vertices (n,3)) at once: (f,3), the
-    same bits. Loops of equal length are done together; the dot products go through np.matmul,
-    which calls the same BLAS dot per loop as np.dot does in face_normal."""
+    same bits (loops of equal length are done together, their dot products by :func:`row_dots`)."""
     out = np.zeros((len(loops), 3))
     size = np.array([len(loop) for loop in loops], dtype=np.int64)
     for k in np.unique(size).tolist():
@@ -47,16 +46,26 @@ def face_normals(vertices: np.ndarray, loops: list) -> np.ndarray:
         q = p[:, np.roll(np.arange(k), -1)]
         c = p.mean(axis=1)[:, None]
         p, q = p - c, q - c
-
-        def dot(a, b):  # row by row dot products of (g,k) stacks
-            return (a[:, None, :] @ b[:, :, None])[:, 0, 0]
-
-        n = np.stack([dot(p[..., 1], q[..., 2]) - dot(p[..., 2], q[..., 1]),
-                      dot(p[..., 2], q[..., 0]) - dot(p[..., 0], q[..., 2]),
-                      dot(p[..., 0], q[..., 1]) - dot(p[..., 1], q[..., 0])], axis=1)
-        length = np.sqrt(dot(n, n))[:, None]
+        n = np.stack([row_dots(p[..., 1], q[..., 2]) - row_dots(p[..., 2], q[..., 1]),
+                      row_dots(p[..., 2], q[..., 0]) - row_dots(p[..., 0], q[..., 2]),
+                      row_dots(p[..., 0], q[..., 1]) - row_dots(p[..., 1], q[..., 0])], axis=1)
+        length = np.sqrt(row_dots(n, n))[:, None]
         out[sel] = n / np.where(length > 0, length, 1.0)
     return out
+
+
+def stacked_matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """M[i] @ v[i] for stacks of matrices (g,n,m) and vectors (g,m) -> (g,n).
+
+    np.matmul makes the same BLAS call for each item as ``M[i] @ v[i]`` does, so the results have
+    the same bits (numpy's own sums of products, as in einsum or a*b + c*d, round differently from
+    BLAS' fused multiply-adds): batched code reproduces per-item code exactly."""
+    return (M @ v[:, :, None])[..., 0]
+
+
+def row_dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a[i] . b[i] for (g,k) arrays -> (g,), the same bits as np.dot(a[i], b[i]) (see stacked_matvec)."""
+    return stacked_matvec(a[:, None, :], b)[:, 0]
 
 
 def _plane_basis(normal: np.ndarray):

@@ -55,8 +55,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import (face_normal, face_normals, plane_bases, triangle_areas, triangle_corners, triangle_cross,
-                       triangle_quality)
+from .geometry import (face_normal, face_normals, plane_bases, row_dots, stacked_matvec, triangle_areas,
+                       triangle_corners, triangle_cross, triangle_quality)
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -462,15 +462,15 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             # the bottom face is seen from below: the terrain lies to the left seen from above
             seams.append(edges.add([a_ for a_, _ in directed], [b_ for _, b_ in directed], True))
             no_area = np.linalg.norm(normals, axis=1) < 0.5  # unit or zero normals
-            for f in np.flatnonzero(no_area & ~np.array(is_bottom, dtype=bool)).tolist():
-                notes.append(f"building {b.bid}: a face without area was skipped")
-            faces = np.flatnonzero(~no_area & ~np.array(is_bottom, dtype=bool)).tolist()
+            side = ~np.array(is_bottom, dtype=bool)
+            notes += [f"building {b.bid}: a face without area was skipped"] * int(np.sum(no_area & side))
+            faces = np.flatnonzero(~no_area & side).tolist()
             if not faces:
                 continue
             us, vs = plane_bases(normals[faces])
             origins = V[[poly.faces[f][0][0] for f in faces]] + np.array([0, 0, z0])
-            for f, loops, n, u, v, origin in zip(faces, _face_loops(gid, [poly.faces[f] for f in faces]),
-                                                 normals[faces], us, vs, origins):
+            for loops, n, u, v, origin in zip(_face_loops(gid, [poly.faces[f] for f in faces]), normals[faces], us,
+                                              vs, origins):
                 loops = [[edges.add(g, g[1:] + g[:1], False)] for g in loops]
                 if loops:
                     domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
@@ -594,13 +594,10 @@ class _SizeField:
             self.tree = cKDTree(A[k] * (1 - s) + B[k] * s)
         else:
             self.tree = None
-        if curves:
-            A = X[[c.a for c in curves]]
-            B = X[[c.b for c in curves]]
-            L = np.linalg.norm(B - A, axis=1)
-            short = (L < near) & (L > 0)
-        else:
-            short = np.zeros(0, dtype=bool)
+        A = X[[c.a for c in curves]]
+        B = X[[c.b for c in curves]]
+        L = np.linalg.norm(B - A, axis=1)
+        short = (L < near) & (L > 0)
         # narrow gaps: two seams closer than near_edge that share no vertex (neighbouring buildings,
         # a slot in one outline) -- sizes grade down to the gap width at its narrowest place;
         # narrow faces (a 0.1 m wide panel of a round wall, a low step): the same within each face
@@ -680,20 +677,12 @@ def _seam_gaps(X, curves, seam_ids, near, floor) -> _Gaps:
 
     def dist(s, p):  # 2D distances (g,n) from the points p (g,n,3) to the other curves of sides s
         a, d = A[o[s], :2], B[o[s], :2] - A[o[s], :2]
-        u = np.clip(_matvec(p[..., :2] - a[:, None], d) / np.maximum(_matvec(d[:, None], d)[:, 0], 1e-300)[:, None],
-                    0.0, 1.0)
+        u = np.clip(stacked_matvec(p[..., :2] - a[:, None], d) / np.maximum(row_dots(d, d), 1e-300)[:, None], 0.0, 1.0)
         return np.linalg.norm(a[:, None] + u[..., None] * d[:, None] - p[..., :2], axis=-1)
 
-    L = np.sqrt(_matvec((B[c, :2] - A[c, :2])[:, None], B[c, :2] - A[c, :2])[:, 0])
+    L = np.sqrt(row_dots(B[c, :2] - A[c, :2], B[c, :2] - A[c, :2]))  # np.linalg.norm of each, the same bits
     pts, wid = _gap_points(A[c], B[c], L, np.repeat(gap, 2), dist, near, floor)
     return _Gaps(seam_ids[i], seam_ids[j], gap, pts, wid)
-
-
-def _matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """M[i] @ v[i] for a stack of matrices (g,n,m) and vectors (g,m) -> (g,n): np.matmul calls the
-    same BLAS routine per item as ``M[i] @ v[i]`` would, so the results have the same bits (a row
-    by row dot product in numpy rounds differently from BLAS' fused multiply-adds)."""
-    return (M @ v[:, :, None])[..., 0]
 
 
 def _gap_points(A, B, L, gap, dist, near, floor):
@@ -754,7 +743,7 @@ def _face_gaps(X, curves, face_curves, near, floor, max_curves=64) -> _Gaps:
     ci, cj, gap = ci[k], cj[k], gap[k]
     c, o = np.stack([ci, cj], axis=1).ravel(), np.stack([cj, ci], axis=1).ravel()  # both sides of each gap
     A, B = X[ea[c]], X[eb[c]]
-    L = np.sqrt(_matvec((B - A)[:, None], B - A)[:, 0])
+    L = np.sqrt(row_dots(B - A, B - A))  # np.linalg.norm of each, the same bits
     pts, wid = _gap_points(A, B, L, np.repeat(gap, 2),
                            lambda s, p: _point_segment_distance(p, X[ea[o[s]]][:, None], X[eb[o[s]]][:, None]),
                            near, floor)
@@ -799,8 +788,8 @@ def _curves_xyz(cs: list[_Curve], X: np.ndarray, ts: list[np.ndarray], ground) -
     interpolated, z from the ground, sampled once for all of them)."""
     cnt = [len(t) for t in ts]
     t = np.concatenate([np.asarray(t, float) for t in ts]) if ts else np.zeros(0)
-    return _points_on(X, np.repeat([c.a for c in cs], cnt).astype(np.int64), np.repeat([c.b for c in cs], cnt).astype(np.int64),
-                      np.repeat([c.on_ground for c in cs], cnt).astype(bool), t, ground)
+    a, b = (np.repeat([getattr(c, end) for c in cs], cnt).astype(np.int64) for end in ("a", "b"))
+    return _points_on(X, a, b, np.repeat([c.on_ground for c in cs], cnt).astype(bool), t, ground)
 
 
 def _points_on(X, a, b, on_ground, t, ground) -> np.ndarray:
@@ -872,7 +861,7 @@ def _project(doms: list, gids: list, X: np.ndarray) -> list:
         sel = faces[k == kk].tolist()
         o, u, v = (np.array([getattr(doms[i], a) for i in sel]) for a in ("origin", "u", "v"))
         d = X[np.array([gids[i] for i in sel])] - o[:, None]
-        for i, uv in zip(sel, np.stack([_matvec(d, u), _matvec(d, v)], axis=-1)):
+        for i, uv in zip(sel, np.stack([stacked_matvec(d, u), stacked_matvec(d, v)], axis=-1)):
             out[i] = uv
     return out
 
@@ -892,7 +881,7 @@ def _domain_inputs(domains, todo, curves):
     chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)])
     # every (domain, curve, direction) of the loops, and the chain positions along it
     refs = [(k, ci, fwd) for k, d in enumerate(todo) for loop in domains[d].loops for ci, fwd in loop]
-    dom, ci, fwd = (np.array(v, dtype=np.int64).reshape(-1) for v in zip(*refs)) if refs else (np.zeros(0, dtype=np.int64),) * 3
+    dom, ci, fwd = np.array(refs, dtype=np.int64).reshape(-1, 3).T
     L = size[ci]
     step = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
     pos = np.repeat(start[ci], L) + np.where(np.repeat(fwd, L) == 1, step, np.repeat(L - 1, L) - step)
@@ -1155,9 +1144,9 @@ def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> li
                 poly, m = collapse_short_edges(poly, thr)
                 merged[-1] += m
             polys.append((poly, np.asarray(poly.vertices, float)))
-    offset = np.cumsum([0] + [len(V) for _, V in polys])
-    normals = face_normals(np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3)),
-                           [np.asarray(face[0]) + o for (poly, _), o in zip(polys, offset.tolist()) for face in poly.faces])
+    offset = np.cumsum([0] + [len(V) for _, V in polys]).tolist()
+    outer = [np.asarray(face[0]) + o for (poly, _), o in zip(polys, offset) for face in poly.faces]
+    normals = face_normals(np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3)), outer)
     out, k, f = [], 0, 0
     for b, m in zip(buildings, merged):
         per_poly, bottoms = [], []
