@@ -54,3 +54,23 @@ def test_triangle_quality_hand_values():
     assert q[2] == 0.0                        # collinear
     s = g.quality_summary(q)
     assert s["count"] == 3 and s["below_0_1"] == 1 and s["min"] == 0.0
+
+
+def test_batched_measures_have_the_bits_of_the_per_item_ones():
+    """face_normals, plane_bases and the per-axis triangle measures reproduce face_normal,
+    _plane_basis and the (m,3) formulas bit for bit (the stitch relies on it: same surface)."""
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(300, 3)) * 50 + rng.uniform(-1e4, 1e4, 3)
+    loops = [rng.choice(300, int(rng.integers(3, 30)), replace=False) for _ in range(200)]
+    normals = g.face_normals(V, loops)
+    assert all(np.array_equal(n, g.face_normal(V[loop])) for n, loop in zip(normals, loops))
+    u, v = g.plane_bases(normals)
+    assert all(np.array_equal(a, b) for k, n in enumerate(normals) for a, b in zip((u[k], v[k]), g._plane_basis(n)))
+    F = rng.integers(0, 300, size=(5000, 3))
+    p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    assert np.array_equal(np.stack(g.triangle_cross(V, F), axis=1), np.cross(p1 - p0, p2 - p0))
+    assert np.array_equal(g.triangle_areas(V, F), 0.5 * np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=1))
+    a, b, c = (np.linalg.norm(x - y, axis=1) for x, y in ((p1, p2), (p2, p0), (p0, p1)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.clip(np.where(a * b * c > 0, (b + c - a) * (c + a - b) * (a + b - c) / (a * b * c), 0.0), 0.0, 1.0)
+    assert np.array_equal(g.triangle_quality(V, F), q)

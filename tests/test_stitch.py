@@ -356,3 +356,26 @@ def test_narrow_wall_panels_of_a_round_building_are_meshed_without_needles():
     tri = S.faces[S.patch == 1]
     assert signed_volume(S.vertices, tri) == pytest.approx(prism_volume(fp), rel=1e-9)
     assert rep["qt"]["walls"]["min"] > 0.3 and rep["qt"]["walls"]["mean"] > 0.8
+
+
+def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
+    """The grid search finds exactly the crossing pairs a test of all pairs finds (no terrain:
+    every triangle is checked), and the edge counts agree with a plain count."""
+    from cityseam.stitch import _crossing_pairs, _edge_table, edge_use as fast_edge_use, self_intersections
+
+    rng = np.random.default_rng(7)
+    V = rng.uniform(0, 20, size=(120, 3))
+    F = np.array([rng.choice(120, 3, replace=False) for _ in range(150)])
+    patch = rng.integers(1, 4, size=len(F))
+    a, b = np.triu_indices(len(F), 1)
+    a, b = a[patch[a] != patch[b]], b[patch[a] != patch[b]]
+    expected = _crossing_pairs(V, F, a, b, 1e-9)
+    assert expected > 0
+    for cell in (0.5, 3.0, 50.0):
+        assert self_intersections(V, F, patch, cell) == expected
+    e, cnt, inconsistent = _edge_table(F)
+    e0, cnt0 = edge_use(F)
+    d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    _, dcnt = np.unique(d[:, 0] * 1000 + d[:, 1], return_counts=True)
+    assert np.array_equal(e, e0) and np.array_equal(cnt, cnt0) and inconsistent == int(np.sum(dcnt > 1))
+    assert all(np.array_equal(x, y) for x, y in zip(fast_edge_use(F), (e0, cnt0)))
