@@ -618,17 +618,19 @@ class _SizeField:
     def __call__(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, float).reshape(-1, 3)
         h = np.full(len(p), self.hmax)
+        if self.tree is not None and len(p):
+            d, _ = self.tree.query(p, workers=-1)
+            h = np.minimum(self.hmax, self.near + self.grading * d)
         if self.short_tree is not None and len(p):
+            # the narrow features' term is no lower than the shortest feature + grading x the distance
+            # to the nearest one (grading >= 0, rounding is monotonic): the 8 nearest matter only
+            # where that is below h
+            d1, _ = self.short_tree.query(p, workers=-1)
+            close = np.flatnonzero(self.short_len.min() + self.grading * d1 < h)
             k = min(8, len(self.short_len))
-            d, j = self.short_tree.query(p, k=k, workers=-1)
-            d, j = d.reshape(len(p), k), j.reshape(len(p), k)
-            h = np.minimum(h, np.min(self.short_len[j] + self.grading * d, axis=1))
-        if self.tree is not None:
-            # the seams' term is never below near_edge: it can lower h only where h is above that
-            far = np.flatnonzero(h > self.near)
-            if len(far):
-                d, _ = self.tree.query(p[far], workers=-1)
-                h[far] = np.minimum(h[far], np.minimum(self.hmax, self.near + self.grading * d))
+            d, j = self.short_tree.query(p[close], k=k, workers=-1)
+            d, j = d.reshape(len(close), k), j.reshape(len(close), k)
+            h[close] = np.minimum(h[close], np.min(self.short_len[j] + self.grading * d, axis=1))
         return h
 
 
