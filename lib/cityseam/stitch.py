@@ -1633,12 +1633,13 @@ def _lift(domains, d, uv, ground) -> np.ndarray:
 def _orient(V, F, domains, counts):
     """Flip triangles so terrain normals point up and face triangles along the face normal."""
     F = F.copy()
-    n = triangle_cross(V, F)
     face = np.repeat([dom.kind == "face" for dom in domains], counts).astype(bool)
-    flip = n[2] < 0  # terrain: n . (0, 0, 1), exactly n_z
+    (x0, x1, x2), (y0, y1, y2) = triangle_corners(V, F[~face])[:2]
+    flip = np.zeros(len(F), dtype=bool)
+    flip[~face] = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) < 0  # terrain: n . (0, 0, 1), exactly n_z
     want = np.repeat([dom.normal for dom in domains if dom.kind == "face"],
                      [k for dom, k in zip(domains, counts) if dom.kind == "face"], axis=0).reshape(-1, 3)
-    flip[face] = np.einsum("ij,ij->i", np.stack([c[face] for c in n], axis=1), want) < 0
+    flip[face] = np.einsum("ij,ij->i", np.stack(triangle_cross(V, F[face]), axis=1), want) < 0
     F[flip] = F[flip][:, [0, 2, 1]]
     return F
 
@@ -1647,6 +1648,8 @@ def _compact(V, F):
     """Drop unused vertices; returns (V', F')."""
     used = np.zeros(len(V), dtype=bool)
     used[F] = True
+    if used.all():
+        return V, F
     remap = np.cumsum(used) - 1
     return V[used], remap[F]
 
