@@ -1134,15 +1134,34 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
     return Polyhedron(vertices=uniq, faces=faces), n_merged
 
 
+def _may_collapse(polys: list[Polyhedron], thr: float) -> np.ndarray:
+    """Per polyhedron (bool): collapse_short_edges may merge something, i.e. two z levels or two
+    vertex columns come within thr (with a margin over rounding); one search for all of them."""
+    from scipy.spatial import cKDTree
+
+    r = thr * (1 + 1e-9) + 1e-12
+    out = np.zeros(len(polys), dtype=bool)
+    for k, poly in enumerate(polys):
+        out[k] = np.any(np.diff(np.unique(np.asarray(poly.vertices, float)[:, 2])) < r)
+    if polys:
+        V = np.concatenate([np.asarray(poly.vertices, float) for poly in polys])
+        of = np.repeat(np.arange(len(polys)), [len(poly.vertices) for poly in polys])
+        i, j = cKDTree(V[:, :2]).query_pairs(r, output_type="ndarray").T
+        distinct = (of[i] == of[j]) & np.any(V[i, :2] != V[j, :2], axis=1)
+        out[of[i[distinct]]] = True
+    return out
+
+
 def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> list:
     """Per building: (per polyhedron (poly, vertices, is_bottom per face, normals of the outer
     loops (f,3)), bottom faces as 3D loops, footprint, merged). Short edges are collapsed first
     (thr > 0); the normals of all faces are computed together."""
     polys, merged = [], []
+    short = _may_collapse([poly for b in buildings for poly in b.polyhedra], thr) if thr > 0 else []
     for b in buildings:
         merged.append(0)
         for poly in b.polyhedra:
-            if thr > 0:
+            if thr > 0 and short[len(polys)]:
                 poly, m = collapse_short_edges(poly, thr)
                 merged[-1] += m
             polys.append((poly, np.asarray(poly.vertices, float)))
@@ -1153,14 +1172,15 @@ def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> li
     for b, m in zip(buildings, merged):
         per_poly, bottoms = [], []
         for poly, V in polys[k:k + len(b.polyhedra)]:
-            at0 = np.abs(V[:, 2]) <= tol.precision
             nf = normals[f:f + len(poly.faces)]
             f += len(poly.faces)
-            is_bottom = []
-            for face, n in zip(poly.faces, nf):
-                is_bottom.append(bool(np.all(at0[np.concatenate([np.asarray(l) for l in face])])) and n[2] < -0.5)
-                if is_bottom[-1]:
-                    bottoms.append([V[np.asarray(l)] for l in face])
+            # bottom faces: all their vertices at z = 0, looking down
+            loops = [np.asarray(loop) for face in poly.faces for loop in face]
+            face = np.repeat(np.repeat(np.arange(len(poly.faces)), [len(face) for face in poly.faces]),
+                             [len(loop) for loop in loops])
+            above = ~(np.abs(V[np.concatenate(loops), 2]) <= tol.precision) if loops else np.zeros(0, dtype=bool)
+            is_bottom = ((np.bincount(face, above, minlength=len(poly.faces)) == 0) & (nf[:, 2] < -0.5)).tolist()
+            bottoms += [[V[np.asarray(loop)] for loop in poly.faces[i]] for i, bot in enumerate(is_bottom) if bot]
             per_poly.append((poly, V, is_bottom, nf))
         k += len(b.polyhedra)
         out.append((per_poly, bottoms, _footprint_polygon(b, bottoms), m))
