@@ -1176,10 +1176,10 @@ def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> li
             f += len(poly.faces)
             # bottom faces: all their vertices at z = 0, looking down
             loops = [np.asarray(loop) for face in poly.faces for loop in face]
-            face = np.repeat(np.repeat(np.arange(len(poly.faces)), [len(face) for face in poly.faces]),
-                             [len(loop) for loop in loops])
+            face_of = np.repeat(np.repeat(np.arange(len(poly.faces)), [len(face) for face in poly.faces]),
+                                [len(loop) for loop in loops])
             above = ~(np.abs(V[np.concatenate(loops), 2]) <= tol.precision) if loops else np.zeros(0, dtype=bool)
-            is_bottom = ((np.bincount(face, above, minlength=len(poly.faces)) == 0) & (nf[:, 2] < -0.5)).tolist()
+            is_bottom = ((np.bincount(face_of, above, minlength=len(poly.faces)) == 0) & (nf[:, 2] < -0.5)).tolist()
             bottoms += [[V[np.asarray(loop)] for loop in poly.faces[i]] for i, bot in enumerate(is_bottom) if bot]
             per_poly.append((poly, V, is_bottom, nf))
         k += len(b.polyhedra)
