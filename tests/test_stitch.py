@@ -362,7 +362,7 @@ def test_a_corner_poking_a_few_mm_into_a_wall_does_not_pinch_the_outline():
     """Boston: a part's corner 3 mm inside its neighbour's wall. The union's outline crosses that
     wall at two points 6 mm apart with building between them; the short-wall collapse used to
     merge them (they are closer than its 1 cm threshold) and pinched the outline into a vertical
-    edge of four walls. Only columns joined by a wall or with terrain between them are merged."""
+    edge of four walls. Columns whose merge makes an edge of more than two faces now stay apart."""
     from test_wedges import run, stitched_on_flat
 
     a = [[0, 0], [20, 0], [20, 10], [0, 10]]
@@ -372,3 +372,26 @@ def test_a_corner_poking_a_few_mm_into_a_wall_does_not_pinch_the_outline():
     assert len(bs) == 1 and len(bs[0].polyhedra) == 1
     assert rep["inconsistent_edges"] == 0
     assert bs[0].volume == pytest.approx(200 * 10 + 50 * 14 - 0.003 ** 2 * 10, rel=1e-9)
+
+
+def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
+    """The grid search finds exactly the crossing pairs a test of all pairs finds (no terrain:
+    every triangle is checked), and the edge counts agree with a plain count."""
+    from cityseam.stitch import _crossing_pairs, _edge_table, edge_use as fast_edge_use, self_intersections
+
+    rng = np.random.default_rng(7)
+    V = rng.uniform(0, 20, size=(120, 3))
+    F = np.array([rng.choice(120, 3, replace=False) for _ in range(150)])
+    patch = rng.integers(1, 4, size=len(F))
+    a, b = np.triu_indices(len(F), 1)
+    a, b = a[patch[a] != patch[b]], b[patch[a] != patch[b]]
+    expected = _crossing_pairs(V, F, a, b, 1e-9)
+    assert expected > 0
+    for cell in (0.5, 3.0, 50.0):
+        assert self_intersections(V, F, patch, cell) == expected
+    e, cnt, inconsistent = _edge_table(F)
+    e0, cnt0 = edge_use(F)
+    d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    _, dcnt = np.unique(d[:, 0] * 1000 + d[:, 1], return_counts=True)
+    assert np.array_equal(e, e0) and np.array_equal(cnt, cnt0) and inconsistent == int(np.sum(dcnt > 1))
+    assert all(np.array_equal(x, y) for x, y in zip(fast_edge_use(F), (e0, cnt0)))

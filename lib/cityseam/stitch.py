@@ -57,8 +57,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import (face_normal, face_normals, plane_bases, triangle_areas, triangle_corners, triangle_cross,
-                       triangle_quality)
+from .geometry import (face_normal, face_normals, plane_bases, row_dots, stacked_matvec, triangle_areas,
+                       triangle_corners, triangle_cross, triangle_quality)
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -135,23 +135,30 @@ def _tri2d_name() -> str:
 def edge_use(faces: np.ndarray):
     """Undirected edges (k,2) sorted and how many triangles use each (k,); like
     cityseam.geometry.edge_use, counted in a sparse matrix (several times faster on big meshes)."""
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if not len(faces):
-        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
-    m = _edge_counts(np.minimum(a, b), np.maximum(a, b), int(faces.max()) + 1)
-    rows = np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
-    return np.stack([rows, m.indices.astype(np.int64)], axis=1), m.data
+    e, cnt, _ = _edge_table(faces)
+    return e, cnt
 
 
-def _edge_counts(a: np.ndarray, b: np.ndarray, n: int):
-    """How often each edge a[i] -> b[i] occurs, as an (n,n) CSR matrix in canonical form (rows and
-    the columns within each row sorted, duplicates summed): sorting by counting, in scipy's C++."""
+def _edge_table(faces: np.ndarray):
+    """:func:`edge_use` and the number of directed edges used more than once (inconsistently
+    oriented neighbours), from one count: each use of an undirected edge adds 1, plus 2**32 when it
+    is traversed from the larger vertex id to the smaller."""
     from scipy.sparse import csr_matrix
 
-    m = csr_matrix((np.ones(len(a), dtype=np.int64), (a, b)), shape=(n, n))
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(faces):
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64), 0
+    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    n = int(faces.max()) + 1
+    # an (n,n) CSR matrix in canonical form (rows and the columns within each row sorted,
+    # duplicates summed): sorting by counting, in scipy's C++
+    m = csr_matrix((1 + (a > b).astype(np.int64) * 2 ** 32, (np.minimum(a, b), np.maximum(a, b))), shape=(n, n))
     m.sum_duplicates()
-    return m
+    backward = m.data >> 32
+    counts = m.data & (2 ** 32 - 1)
+    rows = np.repeat(np.arange(n), np.diff(m.indptr))
+    inconsistent = int(np.sum(counts - backward > 1) + np.sum(backward > 1))
+    return np.stack([rows, m.indices.astype(np.int64)], axis=1), counts, inconsistent
 
 
 # ----------------------------------------------------------------------------------------------
@@ -200,6 +207,41 @@ class _Points:
 
     def array(self) -> np.ndarray:
         return np.concatenate(self.chunks) if self.chunks else np.zeros((0, 3))
+
+
+class _Edges:
+    """The edges named by the placement's loops, in order. Each undirected edge becomes one curve,
+    numbered by first appearance; a curve is on the ground when any of its edges is."""
+
+    def __init__(self):
+        self.a: list[int] = []
+        self.b: list[int] = []
+        self.on_ground: list[bool] = []
+
+    def add(self, a: list, b: list, on_ground: bool) -> range:
+        """Edges a[i] -> b[i]; returns their positions (a loop is a list of such ranges)."""
+        start = len(self.a)
+        self.a += a
+        self.b += b
+        self.on_ground += [on_ground] * len(a)
+        return range(start, len(self.a))
+
+    def to_curves(self, n_points: int, domains: list) -> list[_Curve]:
+        """The curves; replaces the domains' loops (lists of edge ranges) by lists of (curve, forward)."""
+        a, b = np.array(self.a, dtype=np.int64), np.array(self.b, dtype=np.int64)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        _, first, inv = np.unique(lo * n_points + hi, return_index=True, return_inverse=True)
+        order = np.argsort(first)
+        rank = np.zeros(len(first), dtype=np.int64)
+        rank[order] = np.arange(len(first))
+        ci = rank[inv.reshape(-1)]
+        ground = np.zeros(len(first), dtype=bool)
+        ground[ci[np.array(self.on_ground, dtype=bool)]] = True
+        refs = list(zip(ci.tolist(), (a == lo).tolist()))
+        for dom in domains:
+            dom.loops = [[ref for r in loop for ref in refs[r.start:r.stop]] for loop in dom.loops]
+        return [_Curve(a=x, b=y, on_ground=g) for x, y, g in
+                zip(lo[first[order]].tolist(), hi[first[order]].tolist(), ground.tolist())]
 
 
 def patch_word(bid: str) -> str:
@@ -327,27 +369,15 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     bpoly = shapely.Polygon(boundary)
     P = _Points()
-    curves: list[_Curve] = []
-    curve_key: dict[tuple[int, int], int] = {}
+    edges = _Edges()  # every loop's edges; they become the curves when the placement is done
     ground_vid: dict[tuple[int, int], int] = {}  # snapped (x, y) of bottom vertices -> global id
     domains: list[_Domain] = []
-    seam_dir: list[tuple[int, bool]] = []  # terrain loops: (curve, forward) with the terrain on the left
+    seams: list[range] = []  # terrain loops: edges with the terrain on the left
     patch_names = ["terrain"]
     used_names = {"terrain"}
     lifted = []
     building_info = []
     q = tol.precision
-
-    def curve_of(a: int, b: int, on_ground: bool) -> tuple[int, bool]:
-        key = (a, b) if a < b else (b, a)
-        ci = curve_key.get(key)
-        if ci is None:
-            ci = len(curves)
-            curves.append(_Curve(a=key[0], b=key[1], on_ground=on_ground))
-            curve_key[key] = ci
-        elif on_ground:
-            curves[ci].on_ground = True
-        return ci, a == key[0]
 
     thr = max(tol.min_edge, 0.01 * near)
     prepared = _prepare(buildings, tol, thr)
@@ -372,8 +402,9 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                                        f"touching separate buildings cannot be stitched (unite them, or snap "
                                        f"them together in the footprints); left out of the seamless surface")
     placed = [k for k, b in enumerate(buildings) if b.bid not in excluded]
-    z0s = dict(zip(placed, ground_references([prepared[k][2] for k in placed], ground, how,
-                                             max(res / 2.0, near)).tolist() if placed else []))
+    z0 = ground_references([prepared[k][2] for k in placed], ground, how, max(res / 2.0, near)) if placed else []
+    lift = _needed_lifts([prepared[k][0] for k in placed], z0, ground, res, max(0.25 * near, 10 * tol.min_edge), tol)
+    z0s, lifts = dict(zip(placed, np.asarray(z0).tolist())), dict(zip(placed, lift.tolist()))
     for kb, (b, (per_poly, bottoms, fp_geom, _)) in enumerate(zip(buildings, prepared)):
         check_cancel()
         if b.bid in excluded:
@@ -389,8 +420,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         if not bpoly.contains(fp_geom):
             raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
                                 f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
-        z0 = z0s[kb]
-        lift = _needed_lift(per_poly, ground, z0, res, max(0.25 * near, 10 * tol.min_edge), tol)
+        z0, lift = z0s[kb], lifts[kb]
         if lift > 0:
             z0 += lift
             lifted.append({"building": b.bid, "lift_m": round(float(lift), 3)})
@@ -431,29 +461,22 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                             del directed[(b_, a_)]
                         else:
                             directed[(a_, b_)] = True
-            for a_, b_ in directed:
-                # the bottom face is seen from below: the terrain lies to the left seen from above
-                seam_dir.append(curve_of(a_, b_, True))
-            us, vs = plane_bases(normals)
-            flat = np.linalg.norm(normals, axis=1) < 0.5  # unit or zero normals
-            for face, bot, n, u, v, no_area in zip(poly.faces, is_bottom, normals, us, vs, flat.tolist()):
-                if bot:
-                    continue
-                if no_area:
-                    notes.append(f"building {b.bid}: a face without area was skipped")
-                    continue
-                loops = []
-                for loop in face:
-                    g = gid[np.asarray(loop)]
-                    g = g[g != np.concatenate([g[-1:], g[:-1]])].tolist()
-                    if len(g) < 3:
-                        continue
-                    loops.append([curve_of(a_, b_, False) for a_, b_ in zip(g, g[1:] + g[:1])])
-                if not loops:
-                    continue
-                origin = V[face[0][0]] + np.array([0, 0, z0])
-                domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u.copy(),
-                                       v=v.copy(), normal=n.copy(), maxh=hmax))
+            # the bottom face is seen from below: the terrain lies to the left seen from above
+            seams.append(edges.add([a_ for a_, _ in directed], [b_ for _, b_ in directed], True))
+            no_area = np.linalg.norm(normals, axis=1) < 0.5  # unit or zero normals
+            side = ~np.array(is_bottom, dtype=bool)
+            notes += [f"building {b.bid}: a face without area was skipped"] * int(np.sum(no_area & side))
+            faces = np.flatnonzero(~no_area & side).tolist()
+            if not faces:
+                continue
+            us, vs = plane_bases(normals[faces])
+            origins = V[[poly.faces[f][0][0] for f in faces]] + np.array([0, 0, z0])
+            for loops, n, u, v, origin in zip(_face_loops(gid, [poly.faces[f] for f in faces]), normals[faces], us,
+                                              vs, origins):
+                loops = [[edges.add(g, g[1:] + g[:1], False)] for g in loops]
+                if loops:
+                    domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
+                                           normal=n, maxh=hmax))
         n_given = len(b.bottom_outlines)
         n_found = sum(len(l) for l in bottoms)
         if n_given and n_given != n_found:
@@ -462,9 +485,11 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     # terrain boundary: vertices kept, curves on the ground
     bids = P.add(np.c_[boundary, ground.sample(boundary)])
-    terrain_loop = [curve_of(int(bids[i]), int(bids[(i + 1) % len(bids)]), True) for i in range(len(bids))]
-    seam_curves = [c for c, _ in seam_dir]
-    domains.insert(0, _Domain(kind="terrain", patch=0, loops=[terrain_loop, seam_dir], maxh=hmax))
+    bids = bids.tolist()
+    terrain_loop = [edges.add(bids, bids[1:] + bids[:1], True)]
+    domains.insert(0, _Domain(kind="terrain", patch=0, loops=[terrain_loop, seams], maxh=hmax))
+    curves = edges.to_curves(P.n, domains)
+    seam_curves = [c for c, _ in domains[0].loops[1]]
     timings["place"] = time.perf_counter() - t_start
 
     # ---------------- 3. size field and curve discretisation ----------------------------------
@@ -573,13 +598,10 @@ class _SizeField:
             self.tree = cKDTree(A[k] * (1 - s) + B[k] * s)
         else:
             self.tree = None
-        if curves:
-            A = X[[c.a for c in curves]]
-            B = X[[c.b for c in curves]]
-            L = np.linalg.norm(B - A, axis=1)
-            short = (L < near) & (L > 0)
-        else:
-            short = np.zeros(0, dtype=bool)
+        A = X[[c.a for c in curves]]
+        B = X[[c.b for c in curves]]
+        L = np.linalg.norm(B - A, axis=1)
+        short = (L < near) & (L > 0)
         # narrow gaps: two seams closer than near_edge that share no vertex (neighbouring buildings,
         # a slot in one outline) -- sizes grade down to the gap width at its narrowest place;
         # narrow faces (a 0.1 m wide panel of a round wall, a low step): the same within each face
@@ -599,16 +621,20 @@ class _SizeField:
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, float).reshape(-1, 3)
-        if self.tree is None:
-            h = np.full(len(p), self.hmax)
-        else:
+        h = np.full(len(p), self.hmax)
+        if self.tree is not None and len(p):
             d, _ = self.tree.query(p, workers=-1)
             h = np.minimum(self.hmax, self.near + self.grading * d)
         if self.short_tree is not None and len(p):
+            # the narrow features' term is no lower than the shortest feature + grading x the distance
+            # to the nearest one (grading >= 0, rounding is monotonic): the 8 nearest matter only
+            # where that is below h
+            d1, _ = self.short_tree.query(p, workers=-1)
+            close = np.flatnonzero(self.short_len.min() + self.grading * d1 < h)
             k = min(8, len(self.short_len))
-            d, j = self.short_tree.query(p, k=k, workers=-1)
-            d, j = d.reshape(len(p), k), j.reshape(len(p), k)
-            h = np.minimum(h, np.min(self.short_len[j] + self.grading * d, axis=1))
+            d, j = self.short_tree.query(p[close], k=k, workers=-1)
+            d, j = d.reshape(len(close), k), j.reshape(len(close), k)
+            h[close] = np.minimum(h[close], np.min(self.short_len[j] + self.grading * d, axis=1))
         return h
 
 
@@ -657,20 +683,12 @@ def _seam_gaps(X, curves, seam_ids, near, floor) -> _Gaps:
 
     def dist(s, p):  # 2D distances (g,n) from the points p (g,n,3) to the other curves of sides s
         a, d = A[o[s], :2], B[o[s], :2] - A[o[s], :2]
-        u = np.clip(_matvec(p[..., :2] - a[:, None], d) / np.maximum(_matvec(d[:, None], d)[:, 0], 1e-300)[:, None],
-                    0.0, 1.0)
+        u = np.clip(stacked_matvec(p[..., :2] - a[:, None], d) / np.maximum(row_dots(d, d), 1e-300)[:, None], 0.0, 1.0)
         return np.linalg.norm(a[:, None] + u[..., None] * d[:, None] - p[..., :2], axis=-1)
 
-    L = np.sqrt(_matvec((B[c, :2] - A[c, :2])[:, None], B[c, :2] - A[c, :2])[:, 0])
+    L = np.sqrt(row_dots(B[c, :2] - A[c, :2], B[c, :2] - A[c, :2]))  # np.linalg.norm of each, the same bits
     pts, wid = _gap_points(A[c], B[c], L, np.repeat(gap, 2), dist, near, floor)
     return _Gaps(seam_ids[i], seam_ids[j], gap, pts, wid)
-
-
-def _matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """M[i] @ v[i] for a stack of matrices (g,n,m) and vectors (g,m) -> (g,n): np.matmul calls the
-    same BLAS routine per item as ``M[i] @ v[i]`` would, so the results have the same bits (a row
-    by row dot product in numpy rounds differently from BLAS' fused multiply-adds)."""
-    return (M @ v[:, :, None])[..., 0]
 
 
 def _gap_points(A, B, L, gap, dist, near, floor):
@@ -731,7 +749,7 @@ def _face_gaps(X, curves, face_curves, near, floor, max_curves=64) -> _Gaps:
     ci, cj, gap = ci[k], cj[k], gap[k]
     c, o = np.stack([ci, cj], axis=1).ravel(), np.stack([cj, ci], axis=1).ravel()  # both sides of each gap
     A, B = X[ea[c]], X[eb[c]]
-    L = np.sqrt(_matvec((B - A)[:, None], B - A)[:, 0])
+    L = np.sqrt(row_dots(B - A, B - A))  # np.linalg.norm of each, the same bits
     pts, wid = _gap_points(A, B, L, np.repeat(gap, 2),
                            lambda s, p: _point_segment_distance(p, X[ea[o[s]]][:, None], X[eb[o[s]]][:, None]),
                            near, floor)
@@ -775,13 +793,17 @@ def _curves_xyz(cs: list[_Curve], X: np.ndarray, ts: list[np.ndarray], ground) -
     """(k,3) points at parameters ts[i] on curves cs[i], concatenated (on ground curves: xy
     interpolated, z from the ground, sampled once for all of them)."""
     cnt = [len(t) for t in ts]
-    t = np.concatenate([np.asarray(t, float) for t in ts])[:, None] if ts else np.zeros((0, 1))
-    a = np.repeat([c.a for c in cs], cnt).astype(np.int64)
-    b = np.repeat([c.b for c in cs], cnt).astype(np.int64)
+    t = np.concatenate([np.asarray(t, float) for t in ts]) if ts else np.zeros(0)
+    a, b = (np.repeat([getattr(c, end) for c in cs], cnt).astype(np.int64) for end in ("a", "b"))
+    return _points_on(X, a, b, np.repeat([c.on_ground for c in cs], cnt).astype(bool), t, ground)
+
+
+def _points_on(X, a, b, on_ground, t, ground) -> np.ndarray:
+    """Points (k,3) at parameters t (k,) on the segments X[a]-X[b] (z from the ground where on_ground)."""
+    t = t[:, None]
     p = X[a] * (1 - t) + X[b] * t
-    on = np.repeat([c.on_ground for c in cs], cnt).astype(bool)
-    if on.any():
-        p[on, 2] = ground.sample(p[on, :2])
+    if on_ground.any():
+        p[on_ground, 2] = ground.sample(p[on_ground, :2])
     return p
 
 
@@ -826,16 +848,12 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     c0, c1 = cum[pos], cum[pos + 1]
     w = np.where(c1 > c0, (target - c0) / np.where(c1 > c0, c1 - c0, 1.0), 0.0)
     tt = s[pos] + w * (s[pos + 1] - s[pos])
-    starts = np.cumsum(n - 1) - (n - 1)
-    for k in np.flatnonzero(n > 1).tolist():
-        curves[k].t = tt[starts[k]:starts[k] + n[k] - 1]
-    todo = [c for c in curves if len(c.t)]
-    if todo:
-        ids = P.add(_curves_xyz(todo, X, [c.t for c in todo], ground))
-        k = 0
-        for c in todo:
-            c.ids = ids[k:k + len(c.t)]
-            k += len(c.t)
+    on_ground = np.array([c.on_ground for c in curves], dtype=bool)
+    ids = P.add(_points_on(X, a[k_of], b[k_of], on_ground[k_of], tt, ground))
+    ends = np.cumsum(n - 1).tolist()
+    for k, (i, j) in enumerate(zip([0] + ends[:-1], ends)):
+        if j > i:
+            curves[k].t, curves[k].ids = tt[i:j], ids[i:j]
 
 
 def _project(doms: list, gids: list, X: np.ndarray) -> list:
@@ -849,7 +867,7 @@ def _project(doms: list, gids: list, X: np.ndarray) -> list:
         sel = faces[k == kk].tolist()
         o, u, v = (np.array([getattr(doms[i], a) for i in sel]) for a in ("origin", "u", "v"))
         d = X[np.array([gids[i] for i in sel])] - o[:, None]
-        for i, uv in zip(sel, np.stack([_matvec(d, u), _matvec(d, v)], axis=-1)):
+        for i, uv in zip(sel, np.stack([stacked_matvec(d, u), stacked_matvec(d, v)], axis=-1)):
             out[i] = uv
     return out
 
@@ -869,7 +887,7 @@ def _domain_inputs(domains, todo, curves):
     chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)])
     # every (domain, curve, direction) of the loops, and the chain positions along it
     refs = [(k, ci, fwd) for k, d in enumerate(todo) for loop in domains[d].loops for ci, fwd in loop]
-    dom, ci, fwd = (np.array(v, dtype=np.int64).reshape(-1) for v in zip(*refs)) if refs else (np.zeros(0, dtype=np.int64),) * 3
+    dom, ci, fwd = np.array(refs, dtype=np.int64).reshape(-1, 3).T
     L = size[ci]
     step = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
     pos = np.repeat(start[ci], L) + np.where(np.repeat(fwd, L) == 1, step, np.repeat(L - 1, L) - step)
@@ -1162,33 +1180,53 @@ def _collapsed_faces(poly: Polyhedron, uniq: np.ndarray, inv: np.ndarray) -> tup
     return faces, pinched
 
 
+def _may_collapse(polys: list[Polyhedron], thr: float) -> np.ndarray:
+    """Per polyhedron (bool): collapse_short_edges may merge something, i.e. two z levels or two
+    vertex columns come within thr (with a margin over rounding); one search for all of them."""
+    from scipy.spatial import cKDTree
+
+    r = thr * (1 + 1e-9) + 1e-12
+    out = np.zeros(len(polys), dtype=bool)
+    for k, poly in enumerate(polys):
+        out[k] = np.any(np.diff(np.unique(np.asarray(poly.vertices, float)[:, 2])) < r)
+    if polys:
+        V = np.concatenate([np.asarray(poly.vertices, float) for poly in polys])
+        of = np.repeat(np.arange(len(polys)), [len(poly.vertices) for poly in polys])
+        i, j = cKDTree(V[:, :2]).query_pairs(r, output_type="ndarray").T
+        distinct = (of[i] == of[j]) & np.any(V[i, :2] != V[j, :2], axis=1)
+        out[of[i[distinct]]] = True
+    return out
+
+
 def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> list:
     """Per building: (per polyhedron (poly, vertices, is_bottom per face, normals of the outer
     loops (f,3)), bottom faces as 3D loops, footprint, merged). Short edges are collapsed first
     (thr > 0); the normals of all faces are computed together."""
     polys, merged = [], []
+    short = _may_collapse([poly for b in buildings for poly in b.polyhedra], thr) if thr > 0 else []
     for b in buildings:
         merged.append(0)
         for poly in b.polyhedra:
-            if thr > 0:
+            if thr > 0 and short[len(polys)]:
                 poly, m = collapse_short_edges(poly, thr)
                 merged[-1] += m
             polys.append((poly, np.asarray(poly.vertices, float)))
-    offset = np.cumsum([0] + [len(V) for _, V in polys])
-    normals = face_normals(np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3)),
-                           [np.asarray(face[0]) + o for (poly, _), o in zip(polys, offset.tolist()) for face in poly.faces])
+    offset = np.cumsum([0] + [len(V) for _, V in polys]).tolist()
+    outer = [np.asarray(face[0]) + o for (poly, _), o in zip(polys, offset) for face in poly.faces]
+    normals = face_normals(np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3)), outer)
     out, k, f = [], 0, 0
     for b, m in zip(buildings, merged):
         per_poly, bottoms = [], []
         for poly, V in polys[k:k + len(b.polyhedra)]:
-            at0 = np.abs(V[:, 2]) <= tol.precision
             nf = normals[f:f + len(poly.faces)]
             f += len(poly.faces)
-            is_bottom = []
-            for face, n in zip(poly.faces, nf):
-                is_bottom.append(bool(np.all(at0[np.concatenate([np.asarray(l) for l in face])])) and n[2] < -0.5)
-                if is_bottom[-1]:
-                    bottoms.append([V[np.asarray(l)] for l in face])
+            # bottom faces: all their vertices at z = 0, looking down
+            loops = [np.asarray(loop) for face in poly.faces for loop in face]
+            face_of = np.repeat(np.repeat(np.arange(len(poly.faces)), [len(face) for face in poly.faces]),
+                                [len(loop) for loop in loops])
+            above = ~(np.abs(V[np.concatenate(loops), 2]) <= tol.precision) if loops else np.zeros(0, dtype=bool)
+            is_bottom = ((np.bincount(face_of, above, minlength=len(poly.faces)) == 0) & (nf[:, 2] < -0.5)).tolist()
+            bottoms += [[V[np.asarray(loop)] for loop in poly.faces[i]] for i, bot in enumerate(is_bottom) if bot]
             per_poly.append((poly, V, is_bottom, nf))
         k += len(b.polyhedra)
         out.append((per_poly, bottoms, _footprint_polygon(b, bottoms), m))
@@ -1296,46 +1334,73 @@ def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
     return out
 
 
-def _needed_lift(per_poly, ground, z0, res, clear, tol: Tolerances) -> float:
-    """Metres to raise a building so no wall's bottom (on the ground) reaches the wall's top and
-    no floating downward face is closer than ``clear`` to the ground below it."""
-    pts, limit = [], []  # ground points to sample, and the height each must stay below
-    ga, gb, glimit = [], [], []  # the walls' ground edges, sampled every res/2, and their limits
-    for poly, V, is_bottom, normals in per_poly:
-        faces = [k for k, bot in enumerate(is_bottom) if not bot]
-        if not faces:
-            continue
-        on = np.abs(V[:, 2]) <= tol.precision
-        v = np.concatenate([np.asarray(loop) for k in faces for loop in poly.faces[k]])
-        face = np.repeat(np.arange(len(faces)), [sum(len(loop) for loop in poly.faces[k]) for k in faces])
-        n_on = np.bincount(face, on[v], minlength=len(faces))
-        wall = (n_on > 0) & (n_on < np.bincount(face, minlength=len(faces)))  # partly on the ground
-        top = np.full(len(faces), np.inf)
-        np.minimum.at(top, face[~on[v]], V[v[~on[v]], 2])
-        top = z0 + top - clear
-        k = on[v] & wall[face]
-        pts.append(V[v[k], :2])
-        limit.append(top[face[k]])
-        # the outer loops' ground edges (both ends on the ground)
-        o, o_next, o_face = _loop_edges([poly.faces[k][0] for k in faces])
-        k = on[o] & on[o_next] & wall[o_face]
-        ga.append(V[o[k], :2])
-        gb.append(V[o_next[k], :2])
-        glimit.append(top[o_face[k]])
-        for f in np.flatnonzero((n_on == 0) & (normals[faces, 2] < -0.5)).tolist():  # floating, looking down
-            P3 = V[np.asarray(poly.faces[faces[f]][0])]
-            pts.append(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)]))
-            limit.append(np.full(len(P3) + 1, z0 + P3[:, 2].min() - clear))
-    if not sum(len(p) for p in pts):
-        return 0.0
+def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.ndarray:
+    """Metres to raise each building (per_poly of :func:`_prepare`, ground reference z0) so no
+    wall's bottom (on the ground) reaches the wall's top and no floating downward face is closer
+    than ``clear`` to the ground below it (n,). The ground is sampled once for all of them."""
+    pts, limit, of = [], [], []  # ground points to sample, the height each must stay below, building
+    ga, gb, glimit, g_of = [], [], [], []  # the walls' ground edges, sampled every res/2
+    for k, (per_poly, z0) in enumerate(zip(per_polys, z0s)):
+        for poly, V, is_bottom, normals in per_poly:
+            faces = [f for f, bot in enumerate(is_bottom) if not bot]
+            if not faces:
+                continue
+            on = np.abs(V[:, 2]) <= tol.precision
+            v = np.concatenate([np.asarray(loop) for f in faces for loop in poly.faces[f]])
+            face = np.repeat(np.arange(len(faces)), [sum(len(loop) for loop in poly.faces[f]) for f in faces])
+            n_on = np.bincount(face, on[v], minlength=len(faces))
+            wall = (n_on > 0) & (n_on < np.bincount(face, minlength=len(faces)))  # partly on the ground
+            top = np.full(len(faces), np.inf)
+            np.minimum.at(top, face[~on[v]], V[v[~on[v]], 2])
+            top = z0 + top - clear
+            sel = on[v] & wall[face]
+            pts.append(V[v[sel], :2])
+            limit.append(top[face[sel]])
+            # the outer loops' ground edges (both ends on the ground)
+            o, o_next, o_face = _loop_edges([poly.faces[f][0] for f in faces])
+            sel = on[o] & on[o_next] & wall[o_face]
+            ga.append(V[o[sel], :2])
+            gb.append(V[o_next[sel], :2])
+            glimit.append(top[o_face[sel]])
+            for f in np.flatnonzero((n_on == 0) & (normals[faces, 2] < -0.5)).tolist():  # floating, looking down
+                P3 = V[np.asarray(poly.faces[faces[f]][0])]
+                pts.append(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)]))
+                limit.append(np.full(len(P3) + 1, z0 + P3[:, 2].min() - clear))
+            of += [k] * (len(pts) - len(of))
+            g_of.append(np.full(len(ga[-1]), k))
+    lift = np.zeros(len(z0s))
+    if not pts:
+        return lift
     pa, pb = np.concatenate(ga), np.concatenate(gb)
     L = np.array([math.hypot(x, y) for x, y in (pb - pa).tolist()])
     n = np.maximum(2, np.ceil(L / max(res / 2, 0.5)).astype(np.int64) + 1)
     s = _linspaces(n)[:, None]
     pts.append(np.repeat(pa, n, axis=0) * (1 - s) + np.repeat(pb, n, axis=0) * s)
     limit.append(np.repeat(np.concatenate(glimit), n))
-    g = ground.sample(np.concatenate(pts))  # one call for the whole building
-    return max(0.0, float(np.max(g - np.concatenate(limit))))
+    owner = np.concatenate([np.repeat(of, [len(p) for p in pts[:-1]]), np.repeat(np.concatenate(g_of), n)])
+    over = ground.sample(np.concatenate(pts)) - np.concatenate(limit)  # one call for all buildings
+    np.maximum.at(lift, owner.astype(np.int64), over)
+    return lift
+
+
+def _face_loops(gid, faces) -> list:
+    """Each face's loops as lists of global ids gid[loop], without repeats of a point (a collapsed
+    edge), only loops of 3 or more points left: [[ids, ...], ...] per face."""
+    loops = [np.asarray(loop) for face in faces for loop in face]
+    g = gid[np.concatenate(loops)]
+    size = np.array([len(loop) for loop in loops])
+    prev = np.arange(-1, len(g) - 1)
+    prev[np.cumsum(size) - size] = np.cumsum(size) - 1
+    keep = g != g[prev]
+    n_kept = np.bincount(np.repeat(np.arange(len(loops)), size), keep, minlength=len(loops)).astype(np.int64)
+    ids = g[keep].tolist()
+    ends = np.cumsum(n_kept).tolist()
+    kept = [ids[e - k:e] for e, k in zip(ends, n_kept.tolist())]
+    out, i = [], 0
+    for face in faces:
+        out.append([loop for loop in kept[i:i + len(face)] if len(loop) >= 3])
+        i += len(face)
+    return out
 
 
 def _loop_edges(loops):
@@ -1519,14 +1584,15 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
 
     A safety net after assembly: open edges other than the terrain's outer edge come in collinear
     chains (a T-junction); the triangle on the long side is split at the chain's vertices.
-    Returns (faces, patch, number of splits, edge_use(faces) or None).
+    Returns (faces, patch, number of splits, _edge_table(faces) or None).
     """
     total = 0
     for _ in range(rounds):
-        e, cnt = edge_use(F)
+        table = _edge_table(F)
+        e, cnt = table[:2]
         be = e[cnt == 1]
         if not len(be):
-            return F, Pt, total, (e, cnt)
+            return F, Pt, total, table
         bv = np.unique(be)
         from scipy.spatial import cKDTree
 
@@ -1550,7 +1616,7 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
             if inner:
                 splits[(u, w)] = [v for _, v in sorted(inner)]
         if not splits:
-            return F, Pt, total, (e, cnt)
+            return F, Pt, total, table
         keep = np.ones(len(F), dtype=bool)
         newF, newP = [], []
         n = len(V)
@@ -1572,7 +1638,7 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
                     total += len(chain)
                     break
         if not newF:
-            return F, Pt, total, (e, cnt)
+            return F, Pt, total, table
         F = np.concatenate([F[keep], np.array(newF, dtype=np.int64)])
         Pt = np.concatenate([Pt[keep], np.array(newP, dtype=np.int64)])
     return F, Pt, total, None
@@ -1633,12 +1699,13 @@ def _lift(domains, d, uv, ground) -> np.ndarray:
 def _orient(V, F, domains, counts):
     """Flip triangles so terrain normals point up and face triangles along the face normal."""
     F = F.copy()
-    n = triangle_cross(V, F)
     face = np.repeat([dom.kind == "face" for dom in domains], counts).astype(bool)
-    flip = n[2] < 0  # terrain: n . (0, 0, 1), exactly n_z
+    (x0, x1, x2), (y0, y1, y2) = triangle_corners(V, F[~face])[:2]
+    flip = np.zeros(len(F), dtype=bool)
+    flip[~face] = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) < 0  # terrain: n . (0, 0, 1), exactly n_z
     want = np.repeat([dom.normal for dom in domains if dom.kind == "face"],
                      [k for dom, k in zip(domains, counts) if dom.kind == "face"], axis=0).reshape(-1, 3)
-    flip[face] = np.einsum("ij,ij->i", np.stack([c[face] for c in n], axis=1), want) < 0
+    flip[face] = np.einsum("ij,ij->i", np.stack(triangle_cross(V, F[face]), axis=1), want) < 0
     F[flip] = F[flip][:, [0, 2, 1]]
     return F
 
@@ -1647,6 +1714,8 @@ def _compact(V, F):
     """Drop unused vertices; returns (V', F')."""
     used = np.zeros(len(V), dtype=bool)
     used[F] = True
+    if used.all():
+        return V, F
     remap = np.cumsum(used) - 1
     return V[used], remap[F]
 
@@ -1775,23 +1844,26 @@ def _self_intersections(V, F, patch, lo, hi, cell, eps, max_pairs) -> int:
     pos_b = np.flatnonzero(pe > 0)
     c_start = np.searchsorted(key, key[pos_b] - pe[pos_b])
     cnt = np.searchsorted(key, key[pos_b]) - c_start
+    # the boxes in entry order: a building entry's values repeat along its pairs and its partners
+    # are runs of entries, so the pair tests below read memory in order instead of gathering
+    elo, ehi = [x[tri] for x in lo], [x[tri] for x in hi]
     hits = 0
     # in chunks of at most max_pairs candidate pairs
     csum = np.cumsum(cnt)
     bounds = np.searchsorted(csum, np.arange(0, int(csum[-1]) if len(csum) else 0, max_pairs), side="right")
     for lo_i, hi_i in zip(bounds.tolist(), bounds[1:].tolist() + [len(cnt)]):
         pb, cs, cn = pos_b[lo_i:hi_i], c_start[lo_i:hi_i], cnt[lo_i:hi_i]
-        total = int(cn.sum())
-        ra = np.repeat(pb, cn)
-        rc = np.repeat(cs - (np.cumsum(cn) - cn), cn) + np.arange(total)
+        rc = np.repeat(cs - (np.cumsum(cn) - cn), cn) + np.arange(int(cn.sum()))
         # a pair sharing several cells is taken in the first cell of their boxes' overlap: the cell
-        # where, along each axis, one of the two boxes starts
-        once = (first[ra] | first[rc]) == 7
-        a, c = tri[ra[once]], tri[rc[once]]
-        for k in range(3):
-            ov = (lo[k][a] <= hi[k][c] + eps) & (lo[k][c] <= hi[k][a] + eps)
-            a, c = a[ov], c[ov]
-        hits += _crossing_pairs(V, F, a, c, eps)
+        # where, along each axis, one of the two boxes starts; then the boxes must overlap along x
+        keep = (np.repeat(first[pb], cn) | first[rc]) == 7
+        keep &= np.repeat(elo[0][pb], cn) <= ehi[0][rc] + eps
+        keep &= elo[0][rc] <= np.repeat(ehi[0][pb], cn) + eps
+        ra, rc = np.repeat(pb, cn)[keep], rc[keep]
+        for k in (1, 2):
+            ov = (elo[k][ra] <= ehi[k][rc] + eps) & (elo[k][rc] <= ehi[k][ra] + eps)
+            ra, rc = ra[ov], rc[ov]
+        hits += _crossing_pairs(V, F, tri[ra], tri[rc], eps)
     return hits
 
 
@@ -1877,10 +1949,9 @@ def _segment_hits_triangle(P0, P1, A, B, C, eps):
 
 def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges=None) -> dict:
     """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
-    (geometry.triangle_quality), edges: edge_use(surface.faces), when the caller has them already."""
+    (geometry.triangle_quality), edges: _edge_table(surface.faces), when the caller has them already."""
     V, F = surface.vertices, surface.faces
-    e, cnt = edge_use(F) if edges is None else edges
-    directed = _edge_counts(F.ravel(), F[:, [1, 2, 0]].ravel(), len(V))
+    e, cnt, inconsistent = _edge_table(F) if edges is None else edges
     q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F)
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
@@ -1891,7 +1962,7 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
         "boundary_loops": _components(e[cnt == 1]),
         "boundary_edges": int(np.sum(cnt == 1)),
         "non_manifold_edges": int(np.sum(cnt > 2)),
-        "inconsistent_edges": int(np.sum(directed.data > 1)),
+        "inconsistent_edges": inconsistent,
         "self_intersections": self_intersections(V, F, surface.patch, cell),
         "degenerate": degenerate,
     }
