@@ -195,3 +195,15 @@ def test_random_star_domains_are_filled_exactly_with_valid_triangles(vals, outer
         e, cnt = edge_use(t)
         b = {tuple(sorted(s)) for s in d[2].tolist()}
         assert {tuple(x) for x in e[cnt == 1].tolist()} == b and np.all(cnt <= 2), engine
+
+
+def test_the_compiled_size_field_is_the_exact_minimum_over_all_weighted_points():
+    rng = np.random.default_rng(3)
+    P = rng.uniform(-50, 50, size=(3000, 3))
+    w = rng.uniform(0.05, 8.0, size=3000)
+    Q = np.concatenate([rng.uniform(-80, 80, size=(500, 3)), P[:50] + 1e-3])
+    field = native.SizeField(P, w)
+    for grading, hmax in ((0.3, 20.0), (1.0, 5.0), (0.05, 50.0)):
+        want = np.minimum(hmax, np.min(w[None, :] + grading * np.linalg.norm(Q[:, None] - P[None], axis=2), axis=1))
+        assert np.allclose(field(Q, grading, hmax), want, rtol=0, atol=1e-12)
+    assert np.array_equal(field(Q, 0.3, 20.0, threads=1), field(Q, 0.3, 20.0, threads=3))

@@ -59,6 +59,7 @@ import numpy as np
 
 from .geometry import (face_normal, face_normals, plane_bases, row_dots, stacked_matvec, triangle_areas,
                        triangle_corners, triangle_cross, triangle_quality)
+from . import native
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
 
@@ -581,7 +582,8 @@ class _SizeField:
 
     d = 3D distance to the nearest seam (bottom outline); (m_i, L_i) = midpoint and length of
     every edge shorter than near_edge: sizes grade down to short edges the way the mesher's own
-    local size does, so the shared curves rarely need points added after meshing.
+    local size does, so the shared curves rarely need points added after meshing. Evaluated by
+    cityseam.native.SizeField when the compiled library is built, else with two cKDTrees.
     """
 
     def __init__(self, X, curves, seam_curves, near, hmax, grading, floor=1e-3, face_curves=()):
@@ -595,9 +597,9 @@ class _SizeField:
             n = np.maximum(2, np.ceil(np.linalg.norm(B - A, axis=1) / (near / 2)).astype(np.int64) + 1)
             k = np.repeat(np.arange(len(seam)), n)
             s = ((np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n - 1, n))[:, None]
-            self.tree = cKDTree(A[k] * (1 - s) + B[k] * s)
+            seam_pts = A[k] * (1 - s) + B[k] * s
         else:
-            self.tree = None
+            seam_pts = np.zeros((0, 3))
         A = X[[c.a for c in curves]]
         B = X[[c.b for c in curves]]
         L = np.linalg.norm(B - A, axis=1)
@@ -613,15 +615,26 @@ class _SizeField:
         for c in (self.gaps.ci, self.gaps.cj):
             np.minimum.at(self.curve_hmin, c, GAP_SPACING * self.gaps.gap)
         self.curve_hmin[short] = np.minimum(self.curve_hmin[short], L[short])
-        if short.any() or len(self.gaps.gap):
-            self.short_len = np.concatenate([np.maximum(L[short], floor), GAP_SPACING * self.gaps.wid])
-            self.short_tree = cKDTree(np.concatenate([0.5 * (A[short] + B[short]), self.gaps.pts]))
-        else:
-            self.short_tree = None
+        short_len = np.concatenate([np.maximum(L[short], floor), GAP_SPACING * self.gaps.wid])
+        short_pts = np.concatenate([0.5 * (A[short] + B[short]), self.gaps.pts]).reshape(-1, 3)
+        # the compiled field takes both terms as one set of weighted points (a seam sample weighs
+        # near_edge) and searches it exactly; the numpy one below takes the 8 nearest narrow features
+        self.exact = self.tree = self.short_tree = None
+        if native.available():
+            if len(seam_pts) or len(short_pts):
+                self.exact = native.SizeField(np.concatenate([seam_pts, short_pts]),
+                                              np.concatenate([np.full(len(seam_pts), near), short_len]))
+            return
+        if len(seam_pts):
+            self.tree = cKDTree(seam_pts)
+        if len(short_pts):
+            self.short_len, self.short_tree = short_len, cKDTree(short_pts)
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, float).reshape(-1, 3)
-        h = np.full(len(p), self.hmax)
+        if self.exact is not None:
+            return self.exact(p, self.grading, self.hmax)
+        h = np.full(len(p), float(self.hmax))
         if self.tree is not None and len(p):
             d, _ = self.tree.query(p, workers=-1)
             h = np.minimum(self.hmax, self.near + self.grading * d)

@@ -33,6 +33,12 @@ def _load():
         lib.csm_fetch.argtypes = [ptr, ptr, ptr, ptr, ptr, ptr, ptr, i64]
         lib.csm_free.restype = None
         lib.csm_free.argtypes = [ptr]
+        lib.csm_size_new.restype = ptr
+        lib.csm_size_new.argtypes = [i64, ptr, ptr]
+        lib.csm_size_query.restype = None
+        lib.csm_size_query.argtypes = [ptr, i64, ptr, d, d, ptr, ctypes.c_int]
+        lib.csm_size_free.restype = None
+        lib.csm_size_free.argtypes = [ptr]
         _lib = lib
     return _lib
 
@@ -89,3 +95,29 @@ def mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading: float, smoot
     return {"out_uv": out_uv, "out_pt_off": out_pt_off, "out_tri": out_tri, "out_tri_off": out_tri_off,
             "info": {"failed": fails, "rounds": 0, "points": int(n_pts), "inserted": int(n_ins),
                      "engine": "native"}}
+
+
+class SizeField:
+    """h(q) = min(hmax, min_i(w_i + grading |q - p_i|)) over weighted 3D points, exactly (a k-d tree
+    searched by branch and bound), on all cores. Raises OSError when the library is not built."""
+
+    def __init__(self, points: np.ndarray, weights: np.ndarray):
+        self._lib = _load()
+        self._p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        self._w = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
+        if len(self._p) != len(self._w):
+            raise ValueError("one weight per point")
+        self._handle = self._lib.csm_size_new(len(self._p), _ptr(self._p), _ptr(self._w))
+
+    def __call__(self, q: np.ndarray, grading: float, hmax: float, threads: int | None = None) -> np.ndarray:
+        q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 3)
+        out = np.empty(len(q))
+        if len(q):
+            self._lib.csm_size_query(self._handle, len(q), _ptr(q), float(grading), float(hmax), _ptr(out),
+                                     int(threads or max(1, min(os.cpu_count() or 1, 8))))
+        return out
+
+    def __del__(self):
+        handle, self._handle = getattr(self, "_handle", None), None
+        if handle:
+            self._lib.csm_size_free(handle)

@@ -62,18 +62,28 @@ inline double norm(double x, double y) { return std::sqrt(x * x + y * y); }
 inline double dist(const Pt& a, const Pt& b) { return norm(a.x - b.x, a.y - b.y); }
 
 // ----------------------------------------------------------------------------------------------
-// k-d tree over the boundary points: min_i(h_i + g |p - p_i|) by branch and bound
+// k-d tree over weighted points (2D: Pt, 3D: P3): min_i(h_i + g |p - p_i|) by branch and bound
 
-class SizeTree {
+struct P3 {
+    double x, y, z;
+};
+inline double coord(const Pt& p, int axis) { return axis == 0 ? p.x : p.y; }
+inline double coord(const P3& p, int axis) { return axis == 0 ? p.x : axis == 1 ? p.y : p.z; }
+inline double dist(const P3& a, const P3& b) {
+    return std::sqrt((a.x - b.x) * (a.x - b.x) + (a.y - b.y) * (a.y - b.y) + (a.z - b.z) * (a.z - b.z));
+}
+
+template <class P, int D>
+class WeightedTree {
 public:
-    SizeTree(const std::vector<Pt>& p, const std::vector<double>& h) : p_(p), h_(h) {
-        idx_.resize(p.size());
+    WeightedTree(std::vector<P> p, std::vector<double> h) : p_(std::move(p)), h_(std::move(h)) {
+        idx_.resize(p_.size());
         for (size_t i = 0; i < idx_.size(); ++i) idx_[i] = int(i);
-        if (!idx_.empty()) build(0, int(idx_.size()), 0);
+        if (!idx_.empty()) build(0, int(idx_.size()));
     }
 
     // min(best, min_i(h_i + g |q - p_i|)); with_h false: the plain nearest distance (h_i = 0, g = 1)
-    double query(const Pt& q, double g, double best, bool with_h) const {
+    double query(const P& q, double g, double best, bool with_h) const {
         if (nodes_.empty()) return best;
         int stack[128];
         int top = 0;
@@ -83,8 +93,8 @@ public:
             if (bound(n, q, g, with_h) >= best) continue;
             if (n.left < 0) {
                 for (int k = n.begin; k < n.end; ++k) {
-                    const int i = idx_[k];
-                    const double v = (with_h ? h_[i] : 0.0) + g * dist(q, p_[i]);
+                    const int i = idx_[size_t(k)];
+                    const double v = (with_h ? h_[size_t(i)] : 0.0) + g * dist(q, p_[size_t(i)]);
                     if (v < best) best = v;
                 }
                 continue;
@@ -106,47 +116,63 @@ public:
 
 private:
     struct Node {
-        Pt lo, hi;
+        double lo[D], hi[D];
         double hmin;
         int begin, end, left, right;
     };
 
-    static double bound(const Node& n, const Pt& q, double g, bool with_h) {
-        const double dx = std::max({n.lo.x - q.x, 0.0, q.x - n.hi.x});
-        const double dy = std::max({n.lo.y - q.y, 0.0, q.y - n.hi.y});
-        return (with_h ? n.hmin : 0.0) + g * norm(dx, dy);
+    static double bound(const Node& n, const P& q, double g, bool with_h) {
+        double d2 = 0.0;
+        for (int a = 0; a < D; ++a) {
+            const double c = coord(q, a);
+            const double d = std::max({n.lo[a] - c, 0.0, c - n.hi[a]});
+            d2 += d * d;
+        }
+        return (with_h ? n.hmin : 0.0) + g * std::sqrt(d2);
     }
 
-    int build(int begin, int end, int depth) {
+    int build(int begin, int end) {
         const int id = int(nodes_.size());
         nodes_.push_back(Node{});
-        Node n{{kInf, kInf}, {-kInf, -kInf}, kInf, begin, end, -1, -1};
+        Node n;
+        for (int a = 0; a < D; ++a) {
+            n.lo[a] = kInf;
+            n.hi[a] = -kInf;
+        }
+        n.hmin = kInf;
+        n.begin = begin;
+        n.end = end;
+        n.left = n.right = -1;
         for (int k = begin; k < end; ++k) {
-            const Pt& q = p_[idx_[k]];
-            n.lo.x = std::min(n.lo.x, q.x);
-            n.lo.y = std::min(n.lo.y, q.y);
-            n.hi.x = std::max(n.hi.x, q.x);
-            n.hi.y = std::max(n.hi.y, q.y);
-            n.hmin = std::min(n.hmin, h_[idx_[k]]);
+            const size_t i = size_t(idx_[size_t(k)]);
+            for (int a = 0; a < D; ++a) {
+                n.lo[a] = std::min(n.lo[a], coord(p_[i], a));
+                n.hi[a] = std::max(n.hi[a], coord(p_[i], a));
+            }
+            n.hmin = std::min(n.hmin, h_[i]);
         }
         if (end - begin > 8) {
-            const bool by_x = (n.hi.x - n.lo.x) >= (n.hi.y - n.lo.y);
+            int axis = 0;
+            for (int a = 1; a < D; ++a)
+                if (n.hi[a] - n.lo[a] > n.hi[axis] - n.lo[axis]) axis = a;
             const int mid = (begin + end) / 2;
-            std::nth_element(idx_.begin() + begin, idx_.begin() + mid, idx_.begin() + end, [&](int a, int b) {
-                return by_x ? p_[a].x < p_[b].x : p_[a].y < p_[b].y;
-            });
-            n.left = build(begin, mid, depth + 1);
-            n.right = build(mid, end, depth + 1);
+            std::nth_element(idx_.begin() + begin, idx_.begin() + mid, idx_.begin() + end,
+                             [&](int u, int v) { return coord(p_[size_t(u)], axis) < coord(p_[size_t(v)], axis); });
+            n.left = build(begin, mid);
+            n.right = build(mid, end);
         }
-        nodes_[id] = n;
+        nodes_[size_t(id)] = n;
         return id;
     }
 
-    const std::vector<Pt>& p_;
-    const std::vector<double>& h_;
+    std::vector<P> p_;
+    std::vector<double> h_;
     std::vector<int> idx_;
     std::vector<Node> nodes_;
 };
+
+using SizeTree = WeightedTree<Pt, 2>;
+using SizeTree3 = WeightedTree<P3, 3>;
 
 // ----------------------------------------------------------------------------------------------
 // uniform grid of the boundary segments' encroachment lenses (each within 0.6 L of its midpoint)
@@ -268,7 +294,7 @@ public:
             out_.pts.assign(bpts_.begin(), bpts_.end());
             return;
         }
-        tree_.reset(new SizeTree(bpts_, bh_));
+        tree_.reset(new SizeTree(bpts_, bh_));  // copies: the tree owns its points
         lens_.reset(new LensGrid(sa_, sb_));
         initial();
         refine();
@@ -983,5 +1009,31 @@ void csm_fetch(void* handle, double* out_uv, int64_t* out_pt_off, int64_t* out_t
 }
 
 void csm_free(void* handle) { delete static_cast<Result*>(handle); }
+
+// A 3D size field h(q) = min(hmax, min_i(w_i + grading |q - p_i|)) over n points p (n,3) with
+// weights w (n,): csm_size_new -> handle, csm_size_query, csm_size_free.
+void* csm_size_new(int64_t n, const double* p, const double* w) {
+    std::vector<P3> pts(static_cast<size_t>(n));
+    for (int64_t i = 0; i < n; ++i) pts[size_t(i)] = {p[3 * i], p[3 * i + 1], p[3 * i + 2]};
+    return new SizeTree3(std::move(pts), std::vector<double>(w, w + n));
+}
+
+// out (m,) = h at the m points q (m,3), on up to `threads` threads
+void csm_size_query(void* handle, int64_t m, const double* q, double grading, double hmax, double* out,
+                    int threads) {
+    const SizeTree3* tree = static_cast<SizeTree3*>(handle);
+    const int nth = std::max(1, std::min<int>(threads, int(m / 4096) + 1));
+    auto work = [&](int64_t lo, int64_t hi) {
+        for (int64_t i = lo; i < hi; ++i)
+            out[i] = tree->query(P3{q[3 * i], q[3 * i + 1], q[3 * i + 2]}, grading, hmax, true);
+    };
+    std::vector<std::thread> pool;
+    const int64_t step = (m + nth - 1) / nth;
+    for (int k = 1; k < nth; ++k) pool.emplace_back(work, std::min(m, k * step), std::min(m, (k + 1) * step));
+    work(0, std::min(m, step));
+    for (auto& th : pool) th.join();
+}
+
+void csm_size_free(void* handle) { delete static_cast<SizeTree3*>(handle); }
 
 }  // extern "C"
