@@ -891,12 +891,12 @@ def _domain_inputs(domains, todo, curves):
     # local ids: first appearance within the domain
     n = int(chain.max()) + 1 if len(chain) else 1
     key, first, inv = np.unique(g_dom * n + g, return_index=True, return_inverse=True)
+    order = np.argsort(first)
     rank = np.zeros(len(key), dtype=np.int64)
-    rank[np.argsort(first)] = np.arange(len(key))
-    key_dom = key // n
-    dom_start = np.searchsorted(key_dom, np.arange(len(todo) + 1))
+    rank[order] = np.arange(len(key))
+    dom_start = np.searchsorted(key // n, np.arange(len(todo) + 1))
     local = rank[inv.reshape(-1)] - dom_start[g_dom]
-    gids = (key % n)[np.argsort(first)]
+    gids = (key % n)[order]
     # the pieces between consecutive chain points
     seg = np.flatnonzero(step < np.repeat(L - 1, L))
     segs = np.stack([local[seg], local[seg + 1]], axis=1)
