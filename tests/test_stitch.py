@@ -373,9 +373,9 @@ def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     assert expected > 0
     for cell in (0.5, 3.0, 50.0):
         assert self_intersections(V, F, patch, cell) == expected
-    e, cnt, inconsistent = _edge_table(F)
+    cnt, once, inconsistent = _edge_table(F)
     e0, cnt0 = edge_use(F)
     d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     _, dcnt = np.unique(d[:, 0] * 1000 + d[:, 1], return_counts=True)
-    assert np.array_equal(e, e0) and np.array_equal(cnt, cnt0) and inconsistent == int(np.sum(dcnt > 1))
+    assert np.array_equal(cnt, cnt0) and np.array_equal(once, e0[cnt0 == 1]) and inconsistent == int(np.sum(dcnt > 1))
     assert all(np.array_equal(x, y) for x, y in zip(fast_edge_use(F), (e0, cnt0)))

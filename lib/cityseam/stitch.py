@@ -133,30 +133,36 @@ def _tri2d_name() -> str:
 def edge_use(faces: np.ndarray):
     """Undirected edges (k,2) sorted and how many triangles use each (k,); like
     cityseam.geometry.edge_use, counted in a sparse matrix (several times faster on big meshes)."""
-    e, cnt, _ = _edge_table(faces)
-    return e, cnt
+    m, counts, _ = _edge_matrix(faces)
+    rows = np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
+    return np.stack([rows, m.indices.astype(np.int64)], axis=1), counts
 
 
 def _edge_table(faces: np.ndarray):
-    """:func:`edge_use` and the number of directed edges used more than once (inconsistently
-    oriented neighbours), from one count: each use of an undirected edge adds 1, plus 2**32 when it
-    is traversed from the larger vertex id to the smaller."""
+    """What the checks need of :func:`edge_use`: (how many triangles use each edge (k,), the
+    edges used once (b,2) sorted, the number of directed edges used more than once)."""
+    m, counts, inconsistent = _edge_matrix(faces)
+    once = np.flatnonzero(counts == 1)
+    rows = np.searchsorted(m.indptr, once, side="right") - 1
+    return counts, np.stack([rows, m.indices[once].astype(np.int64)], axis=1), inconsistent
+
+
+def _edge_matrix(faces: np.ndarray):
+    """The undirected edges of the triangles as an (n,n) CSR matrix in canonical form (rows and
+    the columns within each row sorted; sorting by counting, in scipy's C++), how many triangles
+    use each (k,) and the number of directed edges used more than once (inconsistently oriented
+    neighbours), from one count: each use adds 1, plus 2**32 when the edge is traversed from the
+    larger vertex id to the smaller."""
     from scipy.sparse import csr_matrix
 
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if not len(faces):
-        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64), 0
     a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
-    n = int(faces.max()) + 1
-    # an (n,n) CSR matrix in canonical form (rows and the columns within each row sorted,
-    # duplicates summed): sorting by counting, in scipy's C++
+    n = int(faces.max()) + 1 if len(faces) else 0
     m = csr_matrix((1 + (a > b).astype(np.int64) * 2 ** 32, (np.minimum(a, b), np.maximum(a, b))), shape=(n, n))
     m.sum_duplicates()
     backward = m.data >> 32
     counts = m.data & (2 ** 32 - 1)
-    rows = np.repeat(np.arange(n), np.diff(m.indptr))
-    inconsistent = int(np.sum(counts - backward > 1) + np.sum(backward > 1))
-    return np.stack([rows, m.indices.astype(np.int64)], axis=1), counts, inconsistent
+    return m, counts, int(np.sum(counts - backward > 1) + np.sum(backward > 1))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1543,8 +1549,7 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
     total = 0
     for _ in range(rounds):
         table = _edge_table(F)
-        e, cnt = table[:2]
-        be = e[cnt == 1]
+        be = table[1]
         if not len(be):
             return F, Pt, total, table
         bv = np.unique(be)
@@ -1695,8 +1700,7 @@ def terrain_fit(surface: Surface, ground) -> dict:
 
 def boundary_loops(faces: np.ndarray) -> int:
     """Number of closed boundary loops (connected components of the edges used once)."""
-    e, cnt = edge_use(faces)
-    return _components(e[cnt == 1])
+    return _components(_edge_table(faces)[1])
 
 
 def _components(edges: np.ndarray) -> int:
@@ -1905,7 +1909,7 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
     """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
     (geometry.triangle_quality), edges: _edge_table(surface.faces), when the caller has them already."""
     V, F = surface.vertices, surface.faces
-    e, cnt, inconsistent = _edge_table(F) if edges is None else edges
+    cnt, once, inconsistent = _edge_table(F) if edges is None else edges
     q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F)
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
@@ -1913,7 +1917,7 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
     return {
         "triangles": int(len(F)),
         "vertices": int(len(V)),
-        "boundary_loops": _components(e[cnt == 1]),
+        "boundary_loops": _components(once),
         "boundary_edges": int(np.sum(cnt == 1)),
         "non_manifold_edges": int(np.sum(cnt > 2)),
         "inconsistent_edges": inconsistent,
