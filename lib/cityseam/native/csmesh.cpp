@@ -702,19 +702,26 @@ private:
         return {m.x + dx * lim / dl, m.y + dy * lim / dl};
     }
 
-    // ---- 3. smoothing ---------------------------------------------------------------------------
-    bool smooth_once() {
+    // the triangles at each point: items[start[v], start[v + 1]) (compressed rows)
+    void vertex_triangles(std::vector<int>& start, std::vector<int>& items) const {
         const size_t np = pts_.size(), nt = tv_.size();
-        const size_t nb = size_t(in_.n);
-        if (np <= nb) return false;
-        // vertex -> triangles (CSR)
-        std::vector<int> start(np + 1, 0), items(3 * nt);
+        start.assign(np + 1, 0);
+        items.resize(3 * nt);
         for (const auto& v : tv_)
             for (int k = 0; k < 3; ++k) ++start[size_t(v[k]) + 1];
         for (size_t i = 1; i <= np; ++i) start[i] += start[i - 1];
         std::vector<int> fill(start.begin(), start.end() - 1);
         for (size_t t = 0; t < nt; ++t)
             for (int k = 0; k < 3; ++k) items[size_t(fill[size_t(tv_[t][k])]++)] = int(t);
+    }
+
+    // ---- 3. smoothing ---------------------------------------------------------------------------
+    bool smooth_once() {
+        const size_t np = pts_.size();
+        const size_t nb = size_t(in_.n);
+        if (np <= nb) return false;
+        std::vector<int> start, items;
+        vertex_triangles(start, items);
         bool moved = false;
         for (size_t v = nb; v < np; ++v) {
             if (start[v] == start[v + 1]) continue;
@@ -789,13 +796,8 @@ private:
         const size_t nb = size_t(in_.n);
         for (int pass = 0; pass < passes; ++pass) {
             const size_t np = pts_.size(), nt = tv_.size();
-            std::vector<int> start(np + 1, 0), items(3 * nt);
-            for (const auto& v : tv_)
-                for (int k = 0; k < 3; ++k) ++start[size_t(v[k]) + 1];
-            for (size_t i = 1; i <= np; ++i) start[i] += start[i - 1];
-            std::vector<int> fill(start.begin(), start.end() - 1);
-            for (size_t t = 0; t < nt; ++t)
-                for (int k = 0; k < 3; ++k) items[size_t(fill[size_t(tv_[t][k])]++)] = int(t);
+            std::vector<int> start, items;
+            vertex_triangles(start, items);
             std::vector<char> todo(np, 0);
             for (size_t t = 0; t < nt; ++t) {
                 const auto& v = tv_[t];
