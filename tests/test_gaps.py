@@ -28,17 +28,17 @@ def test_blocks_2_mm_apart_are_snapped_into_one():
     fs = run(pair(0.002))
     u = union(fs)
     assert u.geom_type == "Polygon"  # joined: no gap left
-    # the moved corners reach 3 grid steps into the neighbour: the area is the two blocks plus the
-    # 2 mm strip at most
+    # the moved corners reach half the snap distance (25 mm) into the neighbour: the area is the two
+    # blocks plus the 2 mm strip at most
     assert 108.0 <= u.area <= 108.0 + 6 * 0.002 + 1e-6
     by = {r.fid: r for r in fs.records}
     assert by["A"].status == REPAIRED and by["B"].status == USED  # the lower one moves
     (reason,) = by["A"].reasons
     assert reason_code(reason) == R_SNAP and R_SNAP in REASONS
     assert "2 vertex(es) moved onto feature B, which was 2.0 mm away at (10.000, 0.000)" in reason
-    # the blocks keep their heights; A's moved corners lie 3 grid steps inside B's outline
+    # the blocks keep their heights; A's moved corners lie half the snap distance inside B's outline
     fa = [f for f in fs.footprints if f.fid == "A"][0]
-    assert fa.top == 9.0 and fa.shell[:, 0].max() == pytest.approx(10.002 + 0.003)
+    assert fa.top == 9.0 and fa.shell[:, 0].max() == pytest.approx(10.002 + 0.025)
 
 
 def test_a_gap_wider_than_snap_gap_is_left_alone():

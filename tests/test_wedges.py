@@ -175,4 +175,6 @@ def test_capetown_whole_site_meets_the_quality_targets():
     # and every building is in it: the pair 1.4 mm apart (c00040 was left out before) is snapped
     assert rep["excluded"] == [] and len(bs) == 723 - 1
     snapped = [r.fid for r in fs.records if any(reason_code(x) == "snapped to a neighbour" for x in r.reasons)]
-    assert sorted(snapped) == ["1027296481", "739905537"]
+    # one side moves: its corner goes 25 mm into the neighbour (half the snap distance), which also
+    # closes the 4.4 mm slot next to the contact that a move of 3 grid steps left for a second round
+    assert snapped == ["739905537"]

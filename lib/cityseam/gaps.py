@@ -4,8 +4,8 @@ Two buildings a millimetre apart (two OSM outlines drawn side by side, Cape Town
 strip of terrain no mesher can fill with good triangles and no CFD mesh can resolve; the stitch
 would have to leave them out. So every vertex of a ground-standing footprint that lies within
 ``snap`` (m) of another ground-standing footprint, outside it, is moved onto that
-footprint's boundary and a few grid steps beyond (into it), so the two overlap and the union walk
-joins them. The closest approach of two disjoint polygons is always at a vertex of one of them, so
+footprint's boundary and half the snap distance beyond (into it; 3 grid steps where the neighbour is
+thinner), so the two overlap well and the union walk joins them. The closest approach of two disjoint polygons is always at a vertex of one of them, so
 moving such vertices closes every gap narrower than ``snap``. Of a pair, the lower footprint's
 vertices move (its corners then end under the taller one's roof, adding no roof step), or the
 other's where only those are close; a second round moves the other's where a gap is still left.
@@ -85,7 +85,11 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     dist = shapely.distance(points[p_idx], polys[o_idx])
     close = (dist > 0) & (dist < snap)
     p_idx, o_idx, dist = p_idx[close], o_idx[close], dist[close]
-    push = 3.0 * tol.precision
+    # how far beyond the neighbour's boundary a vertex goes: half the snap distance, so that the
+    # neighbour's wall is crossed at two points well apart (3 grid steps gave crossings a few mm
+    # apart, which the stitch could only merge into a pinch or leave out as a slot); 3 grid steps
+    # where the neighbour is too thin for that
+    deep, push = max(3.0 * tol.precision, 0.5 * snap), 3.0 * tol.precision
     changed: set = set()
     tops = np.array([out[i].top for i in ground])
     # per ordered pair (k, o): k's vertices within snap of o (not touching it)
@@ -112,15 +116,18 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                 L = float(np.hypot(*step))
                 if L <= 0:
                     continue
-                rings[r][v] = tol.snap(q + step / L * push)
+                to = tol.snap(q + step / L * deep)
+                if not polys[o].covers(shapely.Point(to)):
+                    to = tol.snap(q + step / L * push)
+                rings[r][v] = to
                 moved.append((out[ground[o]].fid, g, float(p[0]), float(p[1])))
         if not moved:
             continue
         new = shapely.Polygon(rings[0], rings[1:])
         old = polys[k]
-        # the move may only add the sliver between the two (at most snap + push wide along the moved
+        # the move may only add the sliver between the two (at most snap + deep wide along the moved
         # edges) and must keep the polygon valid and its rings' orientation (CCW shell, CW holes)
-        limit = (snap + 2 * push) * float(old.length)
+        limit = (snap + 2 * deep) * float(old.length)
         if not new.is_valid or abs(new.area - old.area) > limit or new.area <= tol.min_area:
             continue
         if ring_area(rings[0]) <= 0 or any(ring_area(h) >= 0 for h in rings[1:]):
