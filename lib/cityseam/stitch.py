@@ -1085,9 +1085,6 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
 
     V = np.asarray(poly.vertices, float).copy()
     zs = np.unique(V[:, 2])
-    close = cKDTree(V[:, :2]).query_pairs(thr, output_type="ndarray")
-    if not np.any(np.diff(zs) < thr) and not np.any(V[close[:, 0], :2] != V[close[:, 1], :2]):
-        return poly, 0  # no z levels and no distinct columns closer than thr: nothing to merge
     n_merged = 0
     # z levels
     if len(zs) > 1:
