@@ -34,14 +34,18 @@ def domain(loops, sizes):
     return np.concatenate(uv), np.concatenate(h), np.concatenate(seg)
 
 
-def run(domains, dom_maxh, grading=0.3, engine="auto", **kw):
+def packed(domains):
+    """(uv, maxh, pt_off, seg, seg_off) of domains [(uv, maxh, seg)], as mesh_domains takes them."""
     uv = np.concatenate([d[0] for d in domains])
     maxh = np.concatenate([d[1] for d in domains])
     seg = np.concatenate([d[2] for d in domains])
     pt_off = np.cumsum([0] + [len(d[0]) for d in domains])
     seg_off = np.cumsum([0] + [len(d[2]) for d in domains])
-    out = tri2d.mesh_domains(uv, maxh, pt_off, seg, seg_off, np.asarray(dom_maxh, float), grading, engine=engine,
-                             **kw)
+    return uv, maxh, pt_off, seg, seg_off
+
+
+def run(domains, dom_maxh, grading=0.3, engine="auto", **kw):
+    out = tri2d.mesh_domains(*packed(domains), np.asarray(dom_maxh, float), grading, engine=engine, **kw)
     res = []
     for d in range(len(domains)):
         q = out["out_uv"][out["out_pt_off"][d]:out["out_pt_off"][d + 1]]
@@ -53,6 +57,13 @@ def run(domains, dom_maxh, grading=0.3, engine="auto", **kw):
 def area(q, t):
     a, b, c = q[t[:, 0]], q[t[:, 1]], q[t[:, 2]]
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def assert_boundary_is_the_segments(t, seg, what=""):
+    """Every boundary segment is a triangle edge used once; every other edge is used twice."""
+    e, cnt = edge_use(t)
+    b = {tuple(sorted(x)) for x in seg.tolist()}
+    assert {tuple(x) for x in e[cnt == 1].tolist()} == b and np.all(cnt <= 2), what
 
 
 def qt(q, t):
@@ -86,11 +97,7 @@ def test_boundary_points_kept_exactly_and_the_area_is_the_square_minus_the_hole(
     a = area(q, t)
     assert np.all(a > 0)  # counter-clockwise, none flat
     assert a.sum() == pytest.approx(200 * 200 - 30 * 20, rel=1e-12)
-    # every boundary segment is a triangle edge used once; every other edge twice
-    e, cnt = edge_use(t)
-    b = {tuple(sorted(s)) for s in seg.tolist()}
-    once = {tuple(x) for x in e[cnt == 1].tolist()}
-    assert once == b and np.all(cnt <= 2)
+    assert_boundary_is_the_segments(t, seg)
 
 
 def test_quality_and_grading(square_with_hole):
@@ -150,12 +157,7 @@ def test_a_point_on_another_domain_segment_is_rejected_alone(engine):
 def test_native_output_does_not_depend_on_the_thread_count():
     doms = [domain([ring([[0, 0], [30 + k, 0], [30 + k, 20], [0, 20]], 1.0 + 0.1 * k)], [1.0 + 0.1 * k])
             for k in range(12)]
-    uv = np.concatenate([d[0] for d in doms])
-    maxh = np.concatenate([d[1] for d in doms])
-    seg = np.concatenate([d[2] for d in doms])
-    pt_off = np.cumsum([0] + [len(d[0]) for d in doms])
-    seg_off = np.cumsum([0] + [len(d[2]) for d in doms])
-    outs = [native.mesh_domains(uv, maxh, pt_off, seg, seg_off, np.full(12, 5.0), 0.3, threads=k) for k in (1, 2, 5)]
+    outs = [native.mesh_domains(*packed(doms), np.full(12, 5.0), 0.3, threads=k) for k in (1, 2, 5)]
     for o in outs[1:]:
         for key in ("out_uv", "out_pt_off", "out_tri", "out_tri_off"):
             assert np.array_equal(o[key], outs[0][key])
@@ -192,9 +194,7 @@ def test_random_star_domains_are_filled_exactly_with_valid_triangles(vals, outer
         a = area(q, t)
         assert np.all(a > 0), engine
         assert a.sum() == pytest.approx(want, rel=1e-9), engine
-        e, cnt = edge_use(t)
-        b = {tuple(sorted(s)) for s in d[2].tolist()}
-        assert {tuple(x) for x in e[cnt == 1].tolist()} == b and np.all(cnt <= 2), engine
+        assert_boundary_is_the_segments(t, d[2], engine)
 
 
 def test_the_compiled_size_field_is_the_exact_minimum_over_all_weighted_points():
