@@ -236,17 +236,28 @@ def test_okc_on_the_constructed_terrain_meets_the_quality_targets():
     assert len(S.patch_names) == 156 and not rep["excluded"]
 
 
-def test_self_intersection_check_finds_a_crossing_and_ignores_clear_triangles():
+@pytest.mark.parametrize("engine", ["python", "native"])
+def test_self_intersection_check_finds_a_crossing_and_ignores_clear_triangles(engine):
     from cityseam.stitch import self_intersections
 
     V = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0],      # terrain: two triangles
                   [3, 6, -1], [4, 6, 3], [3, 7, 3],                     # a building triangle piercing one
                   [6, 2, 5], [7, 2, 5], [6, 3, 5]], dtype=float)        # one floating well above
     F = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [7, 8, 9]])
-    assert self_intersections(V, F, np.array([0, 0, 1, 2]), 2.0) == 1
+    assert self_intersections(V, F, np.array([0, 0, 1, 2]), 2.0, engine=engine) == 1
     V2 = V.copy()
     V2[4, 2] = 0.5  # lifted clear of the terrain
-    assert self_intersections(V2, F, np.array([0, 0, 1, 2]), 2.0) == 0
+    assert self_intersections(V2, F, np.array([0, 0, 1, 2]), 2.0, engine=engine) == 0
+    # two upright building triangles, A in the plane y = 2 and B in x = 3, crossing each other at
+    # (3, 2, 0) and each pierced by the terrain's diagonal edge (at (2, 2, 0) and (3, 3, 0)), which
+    # both terrain triangles share: 2 + 2 + 1 more pairs
+    V3 = np.vstack([V, [[1, 2, -1], [4, 2, -1], [2.5, 2, 3]], [[3, 1, -1], [3, 4, -1], [3, 2.5, 5]]])
+    F3 = np.vstack([F, [[10, 11, 12], [13, 14, 15]]])
+    assert self_intersections(V3, F3, np.array([0, 0, 1, 2, 3, 4]), 2.0, engine=engine) == 6
+    # the same two building triangles lifted 10 m clear of the terrain are not checked
+    V4 = V3.copy()
+    V4[10:, 2] += 10.0
+    assert self_intersections(V4, F3, np.array([0, 0, 1, 2, 3, 4]), 2.0, engine=engine) == 1
 
 
 @pytest.mark.slow
@@ -388,7 +399,13 @@ def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     expected = _crossing_pairs(V, F, a, b, 1e-9)
     assert expected > 0
     for cell in (0.5, 3.0, 50.0):
-        assert self_intersections(V, F, patch, cell) == expected
+        assert self_intersections(V, F, patch, cell, engine="python") == expected
+        assert self_intersections(V, F, patch, cell, engine="native") == expected
+    # with terrain: the compiled check skips the same building triangles the numpy one does
+    patch0 = patch.copy()
+    patch0[:40] = 0
+    counts = {self_intersections(V, F, patch0, cell, engine=e) for cell in (0.5, 3.0) for e in ("python", "native")}
+    assert len(counts) == 1 and counts.pop() > 0
     cnt, once, inconsistent = _edge_table(F)
     e0, cnt0 = edge_use(F)
     d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])

@@ -1774,7 +1774,7 @@ def _components(edges: np.ndarray) -> int:
 
 
 def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: float,
-                       eps: float = 1e-9, max_pairs: int = 20_000_000) -> int:
+                       eps: float = 1e-9, max_pairs: int = 20_000_000, engine: str = "auto") -> int:
     """Pairs of triangles of different patches that cross each other (sharing no vertex).
 
     Checked: every building triangle that reaches down to the terrain's height nearby (below the
@@ -1783,7 +1783,12 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     Candidate pairs are the pairs sharing a cell of a uniform grid (cell, m) over the triangles'
     boxes, each taken once; each pair whose boxes overlap is tested exactly with 6 segment-triangle
     tests. Returns the number of crossing pairs.
+
+    engine: "auto" (the compiled check in cityseam.native when it is built, else numpy),
+    "native" or "python"; both count the same pairs with the same arithmetic.
     """
+    if engine == "native" or (engine == "auto" and native.available()):
+        return native.self_intersections(V, F, patch, cell, eps)
     F = np.asarray(F)
     lo, hi = _boxes(V, F)
     terr = patch == 0

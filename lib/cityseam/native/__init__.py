@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 LIBRARY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "libcsmesh.so")
-SOURCES = [os.path.join(os.path.dirname(LIBRARY), "csmesh.cpp")]
+SOURCES = [os.path.join(os.path.dirname(LIBRARY), name) for name in ("csmesh.cpp", "cscheck.cpp")]
 _MSG_LEN = 256
 _lib = None
 
@@ -39,6 +39,8 @@ def _load():
         lib.csm_size_query.argtypes = [ptr, i64, ptr, d, d, ptr, ctypes.c_int]
         lib.csm_size_free.restype = None
         lib.csm_size_free.argtypes = [ptr]
+        lib.csm_self_intersections.restype = i64
+        lib.csm_self_intersections.argtypes = [i64, ptr, ptr, ptr, d, d, ctypes.c_int]
         _lib = lib
     return _lib
 
@@ -95,6 +97,22 @@ def mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading: float, smoot
     return {"out_uv": out_uv, "out_pt_off": out_pt_off, "out_tri": out_tri, "out_tri_off": out_tri_off,
             "info": {"failed": fails, "rounds": 0, "points": int(n_pts), "inserted": int(n_ins),
                      "engine": "native"}}
+
+
+def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: float, eps: float = 1e-9,
+                       threads: int | None = None) -> int:
+    """:func:`cityseam.stitch.self_intersections` compiled (cscheck.cpp): the same candidates and
+    arithmetic, so the same count; raises OSError when the library is not built."""
+    lib = _load()
+    V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
+    F = np.ascontiguousarray(F, dtype=np.int64).reshape(-1, 3)
+    patch = np.ascontiguousarray(patch, dtype=np.int64).reshape(-1)
+    if len(patch) != len(F):
+        raise ValueError("one patch per triangle")
+    if len(F) and (F.min() < 0 or F.max() >= len(V)):
+        raise ValueError("a triangle has a bad vertex index")
+    return int(lib.csm_self_intersections(len(F), _ptr(V), _ptr(F), _ptr(patch), float(cell), float(eps),
+                                          int(threads or max(1, min(os.cpu_count() or 1, 8)))))
 
 
 class SizeField:

@@ -1,0 +1,268 @@
+// cscheck: the surface checks of cityseam.stitch that look at pairs of triangles, compiled.
+//
+// csm_self_intersections counts the pairs of triangles of different patches that cross each other
+// and share no vertex, with the same candidates and the same arithmetic as
+// cityseam.stitch._self_intersections (the numpy version, kept as the fallback and as the
+// reference the tests compare with):
+//  - when there is terrain (patch 0) and there are buildings, a building triangle is checked only
+//    where it reaches down to the highest terrain point around it (a 2D grid of cells 4 x cell,
+//    dilated by one cell, marked at the four corner cells of each terrain triangle's box);
+//  - candidate pairs share a cell of a uniform 3D grid (cell, m) over the triangles' boxes; a pair
+//    sharing several cells is taken in the one where, along each axis, one of the two boxes
+//    starts; its boxes must overlap (within eps) along every axis;
+//  - a pair crosses when one of its 6 edge-triangle segment tests (Moller-Trumbore, strictly
+//    inside: 1e-7 in the barycentric coordinates and along the segment) hits.
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <thread>
+#include <vector>
+
+namespace {
+
+struct V3 {
+    double x, y, z;
+};
+
+inline V3 sub(const V3& a, const V3& b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+inline V3 cross(const V3& a, const V3& b) {
+    return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+inline double dot(const V3& a, const V3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+inline double len(const V3& a) { return std::sqrt(a.x * a.x + a.y * a.y + a.z * a.z); }
+
+// segment p0-p1 crosses the inside of triangle abc (as stitch._segment_hits_triangle)
+bool segment_hits(const V3& p0, const V3& p1, const V3& a, const V3& b, const V3& c) {
+    const V3 d = sub(p1, p0), e1 = sub(b, a), e2 = sub(c, a);
+    const V3 h = cross(d, e2);
+    const double det = dot(e1, h);
+    const double scale = len(e1) * len(e2) * len(d);
+    if (!(std::abs(det) > 1e-12 * std::max(scale, 1e-300))) return false;
+    const double inv = 1.0 / det;
+    const V3 s = sub(p0, a);
+    const double u = dot(s, h) * inv;
+    const V3 qv = cross(s, e1);
+    const double v = dot(d, qv) * inv;
+    const double t = dot(e2, qv) * inv;
+    const double tol = 1e-7;
+    return u > tol && v > tol && u + v < 1 - tol && t > tol && t < 1 - tol;
+}
+
+class Checker {
+public:
+    Checker(const double* V, int64_t nf, const int64_t* F, const int64_t* patch)
+        : V_(V), F_(F), patch_(patch), nf_(nf) {
+        lo_.resize(size_t(nf));
+        hi_.resize(size_t(nf));
+        for (int64_t t = 0; t < nf; ++t) {
+            V3 l{kInf, kInf, kInf}, h{-kInf, -kInf, -kInf};
+            for (int k = 0; k < 3; ++k) {
+                const V3 p = vert(F[3 * t + k]);
+                l = {std::min(l.x, p.x), std::min(l.y, p.y), std::min(l.z, p.z)};
+                h = {std::max(h.x, p.x), std::max(h.y, p.y), std::max(h.z, p.z)};
+            }
+            lo_[size_t(t)] = l;
+            hi_[size_t(t)] = h;
+        }
+    }
+
+    // the triangles to check (stitch._near_terrain)
+    std::vector<int64_t> kept(double cell, double eps) const {
+        std::vector<int64_t> all;
+        bool terr = false, bld = false;
+        for (int64_t t = 0; t < nf_; ++t) (patch_[t] == 0 ? terr : bld) = true;
+        if (!(terr && bld)) {
+            for (int64_t t = 0; t < nf_; ++t) all.push_back(t);
+            return all;
+        }
+        const double c2 = 4.0 * cell;
+        double bx = kInf, by = kInf;
+        for (int64_t t = 0; t < nf_; ++t) {
+            bx = std::min(bx, lo_[size_t(t)].x);
+            by = std::min(by, lo_[size_t(t)].y);
+        }
+        auto ij = [&](double v, double base) { return int64_t(std::floor((v - base) / c2)); };
+        int64_t sx = 0, sy = 0;
+        for (int64_t t = 0; t < nf_; ++t) {
+            sx = std::max(sx, ij(hi_[size_t(t)].x, bx));
+            sy = std::max(sy, ij(hi_[size_t(t)].y, by));
+        }
+        sx += 3;
+        sy += 3;
+        std::vector<double> zmax(size_t(sx * sy), -kInf), dil(size_t(sx * sy), -kInf);
+        auto corners = [&](int64_t t, int64_t out[4]) {
+            const int64_t i0 = std::min(ij(lo_[size_t(t)].x, bx), sx - 1), i1 = std::min(ij(hi_[size_t(t)].x, bx), sx - 1);
+            const int64_t j0 = std::min(ij(lo_[size_t(t)].y, by), sy - 1), j1 = std::min(ij(hi_[size_t(t)].y, by), sy - 1);
+            out[0] = i0 * sy + j0;
+            out[1] = i0 * sy + j1;
+            out[2] = i1 * sy + j0;
+            out[3] = i1 * sy + j1;
+        };
+        int64_t c[4];
+        for (int64_t t = 0; t < nf_; ++t) {
+            if (patch_[t] != 0) continue;
+            corners(t, c);
+            for (int64_t k : c) zmax[size_t(k)] = std::max(zmax[size_t(k)], hi_[size_t(t)].z);
+        }
+        for (int64_t i = 0; i < sx; ++i)
+            for (int64_t j = 0; j < sy; ++j) {
+                double m = -kInf;
+                for (int64_t a = -1; a <= 1; ++a)
+                    for (int64_t b = -1; b <= 1; ++b) {
+                        const int64_t ii = i + a, jj = j + b;
+                        if (ii >= 0 && ii < sx && jj >= 0 && jj < sy) m = std::max(m, zmax[size_t(ii * sy + jj)]);
+                    }
+                dil[size_t(i * sy + j)] = m;
+            }
+        for (int64_t t = 0; t < nf_; ++t) {
+            bool keep = patch_[t] == 0;
+            if (!keep) {
+                corners(t, c);
+                for (int64_t k : c) keep = keep || lo_[size_t(t)].z <= dil[size_t(k)] + eps;
+            }
+            if (keep) all.push_back(t);
+        }
+        return all;
+    }
+
+    int64_t count(const std::vector<int64_t>& tris, double cell, double eps, int threads) const {
+        bool any_building = false;
+        for (int64_t t : tris) any_building = any_building || patch_[t] != 0;
+        if (!any_building) return 0;
+        // a coarser grid while the boxes would fill too many cells
+        V3 base{kInf, kInf, kInf};
+        for (int64_t t : tris) {
+            const V3& l = lo_[size_t(t)];
+            base = {std::min(base.x, l.x), std::min(base.y, l.y), std::min(base.z, l.z)};
+        }
+        std::vector<Entry> ent;
+        for (;;) {
+            int64_t n = 0;
+            int64_t dx = 0, dy = 0, dz = 0;
+            for (int64_t t : tris) {
+                int64_t a[3], b[3];
+                cells(t, base, cell, a, b);
+                n += (b[0] - a[0] + 1) * (b[1] - a[1] + 1) * (b[2] - a[2] + 1);
+                dx = std::max(dx, b[0] + 1);
+                dy = std::max(dy, b[1] + 1);
+                dz = std::max(dz, b[2] + 1);
+            }
+            const double n_cells = double(dx) * double(dy) * double(dz);
+            if (n > std::max<int64_t>(8 * int64_t(tris.size()), 1 << 20) || n_cells > 4e18) {
+                cell *= 2;
+                continue;
+            }
+            ent.reserve(size_t(n));
+            for (int64_t t : tris) {
+                int64_t a[3], b[3];
+                cells(t, base, cell, a, b);
+                for (int64_t i = a[0]; i <= b[0]; ++i)
+                    for (int64_t j = a[1]; j <= b[1]; ++j)
+                        for (int64_t k = a[2]; k <= b[2]; ++k) {
+                            const uint8_t first = uint8_t((i == a[0]) | ((j == a[1]) << 1) | ((k == a[2]) << 2));
+                            ent.push_back({(i * dy + j) * dz + k, patch_[t], t, first});
+                        }
+            }
+            break;
+        }
+        std::sort(ent.begin(), ent.end(), [](const Entry& x, const Entry& y) {
+            return x.cell != y.cell ? x.cell < y.cell : (x.patch != y.patch ? x.patch < y.patch : x.t < y.t);
+        });
+        // runs of one cell that hold a building entry and something of a lower patch
+        std::vector<std::pair<size_t, size_t>> runs;
+        for (size_t i = 0; i < ent.size();) {
+            size_t j = i;
+            while (j < ent.size() && ent[j].cell == ent[i].cell) ++j;
+            if (ent[j - 1].patch != ent[i].patch) runs.push_back({i, j});
+            i = j;
+        }
+        std::atomic<size_t> next(0);
+        std::atomic<int64_t> hits(0);
+        auto work = [&]() {
+            int64_t local = 0;
+            for (;;) {
+                const size_t r = next.fetch_add(64);
+                if (r >= runs.size()) break;
+                for (size_t q = r; q < std::min(runs.size(), r + 64); ++q) {
+                    const auto [i0, i1] = runs[q];
+                    for (size_t a = i0; a < i1; ++a) {
+                        if (ent[a].patch == 0) continue;
+                        for (size_t b = i0; b < i1 && ent[b].patch < ent[a].patch; ++b) {
+                            if ((ent[a].first | ent[b].first) != 7) continue;
+                            if (!overlap(ent[a].t, ent[b].t, eps)) continue;
+                            if (crosses(ent[a].t, ent[b].t)) ++local;
+                        }
+                    }
+                }
+            }
+            hits += local;
+        };
+        const int nth = std::max(1, std::min<int>(threads, int(runs.size() / 256) + 1));
+        std::vector<std::thread> pool;
+        for (int k = 1; k < nth; ++k) pool.emplace_back(work);
+        work();
+        for (auto& th : pool) th.join();
+        return hits.load();
+    }
+
+private:
+    struct Entry {
+        int64_t cell, patch, t;
+        uint8_t first;
+    };
+    static constexpr double kInf = std::numeric_limits<double>::infinity();
+
+    V3 vert(int64_t i) const { return {V_[3 * i], V_[3 * i + 1], V_[3 * i + 2]}; }
+
+    void cells(int64_t t, const V3& base, double cell, int64_t a[3], int64_t b[3]) const {
+        const V3 &l = lo_[size_t(t)], &h = hi_[size_t(t)];
+        a[0] = int64_t(std::floor((l.x - base.x) / cell));
+        a[1] = int64_t(std::floor((l.y - base.y) / cell));
+        a[2] = int64_t(std::floor((l.z - base.z) / cell));
+        b[0] = int64_t(std::floor((h.x - base.x) / cell));
+        b[1] = int64_t(std::floor((h.y - base.y) / cell));
+        b[2] = int64_t(std::floor((h.z - base.z) / cell));
+    }
+
+    bool overlap(int64_t a, int64_t b, double eps) const {
+        const V3 &la = lo_[size_t(a)], &ha = hi_[size_t(a)], &lb = lo_[size_t(b)], &hb = hi_[size_t(b)];
+        return la.x <= hb.x + eps && lb.x <= ha.x + eps && la.y <= hb.y + eps && lb.y <= ha.y + eps &&
+               la.z <= hb.z + eps && lb.z <= ha.z + eps;
+    }
+
+    bool crosses(int64_t a, int64_t b) const {
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j)
+                if (F_[3 * a + i] == F_[3 * b + j]) return false;
+        for (int pass = 0; pass < 2; ++pass) {
+            const int64_t s = pass ? b : a, t = pass ? a : b;
+            const V3 A = vert(F_[3 * t]), B = vert(F_[3 * t + 1]), C = vert(F_[3 * t + 2]);
+            for (int k = 0; k < 3; ++k)
+                if (segment_hits(vert(F_[3 * s + k]), vert(F_[3 * s + (k + 1) % 3]), A, B, C)) return true;
+        }
+        return false;
+    }
+
+    const double* V_;
+    const int64_t* F_;
+    const int64_t* patch_;
+    int64_t nf_;
+    std::vector<V3> lo_, hi_;
+};
+
+}  // namespace
+
+extern "C" {
+
+// The number of crossing pairs of triangles F (nf,3) over vertices V (.,3) with patches patch (nf,)
+// (cityseam.stitch.self_intersections); cell: the grid's cell (m), eps: the box tolerance.
+int64_t csm_self_intersections(int64_t nf, const double* V, const int64_t* F, const int64_t* patch, double cell,
+                               double eps, int threads) {
+    if (nf <= 0) return 0;
+    const Checker ch(V, nf, F, patch);
+    return ch.count(ch.kept(cell, eps), cell, eps, threads);
+}
+
+}  // extern "C"
