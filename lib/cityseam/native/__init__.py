@@ -53,7 +53,7 @@ def available() -> bool:
         return False
     try:
         _load()
-    except OSError:
+    except (OSError, AttributeError):  # not loadable, or an old build without a function
         return False
     return True
 

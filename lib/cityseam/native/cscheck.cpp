@@ -154,16 +154,32 @@ public:
                 cell *= 2;
                 continue;
             }
-            ent.reserve(size_t(n));
-            for (int64_t t : tris) {
-                int64_t a[3], b[3];
-                cells(t, base, cell, a, b);
-                for (int64_t i = a[0]; i <= b[0]; ++i)
-                    for (int64_t j = a[1]; j <= b[1]; ++j)
-                        for (int64_t k = a[2]; k <= b[2]; ++k) {
-                            const uint8_t first = uint8_t((i == a[0]) | ((j == a[1]) << 1) | ((k == a[2]) << 2));
-                            ent.push_back({(i * dy + j) * dz + k, patch_[t], t, first});
-                        }
+            // the buildings' entries first; the terrain's only in cells that hold a building entry
+            std::vector<int64_t> used;  // sorted cells of building entries (or marks, below)
+            const bool dense = n_cells <= 6.4e7;
+            std::vector<char> mark(dense ? size_t(n_cells) : 0, 0);
+            for (int pass = 0; pass < 2; ++pass) {
+                for (int64_t t : tris) {
+                    if ((patch_[t] == 0) != (pass == 1)) continue;
+                    int64_t a[3], b[3];
+                    cells(t, base, cell, a, b);
+                    for (int64_t i = a[0]; i <= b[0]; ++i)
+                        for (int64_t j = a[1]; j <= b[1]; ++j)
+                            for (int64_t k = a[2]; k <= b[2]; ++k) {
+                                const int64_t c = (i * dy + j) * dz + k;
+                                if (pass == 1 && !(dense ? mark[size_t(c)] != 0 : std::binary_search(used.begin(), used.end(), c)))
+                                    continue;
+                                const uint8_t first = uint8_t((i == a[0]) | ((j == a[1]) << 1) | ((k == a[2]) << 2));
+                                ent.push_back({c, patch_[t], t, first});
+                            }
+                }
+                if (pass == 0 && dense) {
+                    for (const Entry& e : ent) mark[size_t(e.cell)] = 1;
+                } else if (pass == 0) {
+                    for (const Entry& e : ent) used.push_back(e.cell);
+                    std::sort(used.begin(), used.end());
+                    used.erase(std::unique(used.begin(), used.end()), used.end());
+                }
             }
             break;
         }

@@ -69,6 +69,10 @@ struct P3 {
 };
 inline double coord(const Pt& p, int axis) { return axis == 0 ? p.x : p.y; }
 inline double coord(const P3& p, int axis) { return axis == 0 ? p.x : axis == 1 ? p.y : p.z; }
+inline double dist2(const Pt& a, const Pt& b) { return (a.x - b.x) * (a.x - b.x) + (a.y - b.y) * (a.y - b.y); }
+inline double dist2(const P3& a, const P3& b) {
+    return (a.x - b.x) * (a.x - b.x) + (a.y - b.y) * (a.y - b.y) + (a.z - b.z) * (a.z - b.z);
+}
 inline double dist(const P3& a, const P3& b) {
     return std::sqrt((a.x - b.x) * (a.x - b.x) + (a.y - b.y) * (a.y - b.y) + (a.z - b.z) * (a.z - b.z));
 }
@@ -80,10 +84,17 @@ public:
         idx_.resize(p_.size());
         for (size_t i = 0; i < idx_.size(); ++i) idx_[i] = int(i);
         if (!idx_.empty()) build(0, int(idx_.size()));
+        lp_.reserve(idx_.size());
+        lh_.reserve(idx_.size());
+        for (int i : idx_) {
+            lp_.push_back(p_[size_t(i)]);
+            lh_.push_back(h_[size_t(i)]);
+        }
     }
 
-    // min(best, min_i(h_i + g |q - p_i|)); with_h false: the plain nearest distance (h_i = 0, g = 1)
-    double query(const P& q, double g, double best, bool with_h) const {
+    // min(best, min_i(h_i + g |q - p_i|)); with_h false: the plain nearest distance (h_i = 0, g = 1);
+    // any: return the first value found below best (enough to decide whether the minimum is)
+    double query(const P& q, double g, double best, bool with_h, bool any = false) const {
         if (nodes_.empty()) return best;
         int stack[128];
         int top = 0;
@@ -92,10 +103,19 @@ public:
             const Node& n = nodes_[size_t(stack[--top])];
             if (bound(n, q, g, with_h) >= best) continue;
             if (n.left < 0) {
+                // the leaf's points are stored in tree order (lp_, lh_); a point farther than
+                // (best - h) / g by a margin far above rounding cannot lower best (no square root
+                // needed), the others are computed exactly: the result is the same
                 for (int k = n.begin; k < n.end; ++k) {
-                    const int i = idx_[size_t(k)];
-                    const double v = (with_h ? h_[size_t(i)] : 0.0) + g * dist(q, p_[size_t(i)]);
-                    if (v < best) best = v;
+                    const double h = with_h ? lh_[size_t(k)] : 0.0;
+                    if (h >= best) continue;
+                    const double r = (best - h) / g;
+                    if (best - h > 1e-6 * best && dist2(q, lp_[size_t(k)]) > r * r * (1.0 + 1e-6)) continue;
+                    const double v = h + g * dist(q, lp_[size_t(k)]);
+                    if (v < best) {
+                        if (any) return v;
+                        best = v;
+                    }
                 }
                 continue;
             }
@@ -165,8 +185,8 @@ private:
         return id;
     }
 
-    std::vector<P> p_;
-    std::vector<double> h_;
+    std::vector<P> p_, lp_;
+    std::vector<double> h_, lh_;
     std::vector<int> idx_;
     std::vector<Node> nodes_;
 };
@@ -388,7 +408,7 @@ private:
                     continue;
                 }
                 if (!(p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y)) continue;
-                if (tree_->query(p, 1.0, 0.7 * h, false) < 0.7 * h) continue;  // within 0.7 h of the boundary
+                if (tree_->query(p, 1.0, 0.7 * h, false, true) < 0.7 * h) continue;  // within 0.7 h of the boundary
                 if (lens_->encroached(p) >= 0) continue;
                 out.push_back(p);
                 seed_h.push_back(h);
@@ -426,6 +446,7 @@ private:
         pts_ = bpts_;
         hp_ = bh_;
         std::vector<std::array<int, 3>> tris;
+        std::vector<int> mine(cdt.triangles.size(), -1);  // CDT triangle -> ours
         for (size_t t = 0; t < cdt.triangles.size(); ++t) {
             if (depth[t] % 2 != 1) continue;
             const auto& tv = cdt.triangles[t].vertices;
@@ -444,37 +465,33 @@ private:
                 }
                 a[k] = remap[size_t(i)];
             }
-            if (ok) tris.push_back(a);
+            if (ok) {
+                mine[t] = int(tris.size());
+                tris.push_back(a);
+            }
         }
         tv_ = tris;
-        link_all();
+        // neighbours from the CDT's (its neighbour k is across its edge (v_k, v_k+1), ours e across
+        // (v_e+1, v_e+2)); a boundary segment, or a triangle outside the domain, is no neighbour
+        tn_.assign(tv_.size(), {-1, -1, -1});
+        for (size_t t = 0; t < cdt.triangles.size(); ++t) {
+            const int m = mine[t];
+            if (m < 0) continue;
+            for (int e = 0; e < 3; ++e) {
+                const CDT::TriInd n = cdt.triangles[t].neighbors[size_t((e + 1) % 3)];
+                const int o = n == CDT::noNeighbor ? -1 : mine[n];
+                if (o >= 0 && !seg_of_.count(key(tv_[size_t(m)][(e + 1) % 3], tv_[size_t(m)][(e + 2) % 3])))
+                    tn_[size_t(m)][e] = o;
+            }
+        }
+        link_boundary();
     }
 
-    // neighbours from scratch (edges matched by sorting); a boundary edge has none (-1)
-    void link_all() {
-        const size_t nt = tv_.size();
-        tn_.assign(nt, {-1, -1, -1});
-        stamp_.assign(nt, 0);
-        struct HalfEdge {
-            uint64_t k;
-            int t, e;
-        };
-        std::vector<HalfEdge> he;
-        he.reserve(3 * nt);
-        for (size_t t = 0; t < nt; ++t)
-            for (int e = 0; e < 3; ++e) he.push_back({key(tv_[t][(e + 1) % 3], tv_[t][(e + 2) % 3]), int(t), e});
-        std::sort(he.begin(), he.end(), [](const HalfEdge& a, const HalfEdge& b) { return a.k < b.k; });
-        for (size_t i = 0; i + 1 < he.size(); ++i) {
-            if (he[i].k != he[i + 1].k) continue;
-            const bool constrained = seg_of_.count(he[i].k) > 0;
-            if (!constrained) {
-                tn_[size_t(he[i].t)][he[i].e] = he[i + 1].t;
-                tn_[size_t(he[i + 1].t)][he[i + 1].e] = he[i].t;
-            }
-            ++i;
-        }
+    // the triangle at each boundary segment, and fresh stamps
+    void link_boundary() {
+        stamp_.assign(tv_.size(), 0);
         seg_tri_.assign(size_t(in_.ns), -1);
-        for (size_t t = 0; t < nt; ++t)
+        for (size_t t = 0; t < tv_.size(); ++t)
             for (int e = 0; e < 3; ++e)
                 if (tn_[t][e] < 0) note_boundary(int(t), e);
     }
