@@ -43,6 +43,19 @@ def test_flat_ground_when_no_dem():
     assert g.report["source"] == "flat" and g.report["nodata_filled"] == 0
 
 
+@pytest.mark.parametrize("shape", [(37, 53), (1, 9), (8, 1), (1, 1)])
+def test_the_compiled_sampler_gives_the_numpy_samplers_bits(shape):
+    """Inside, outside (clamped to the edge values) and on cell centres; single-row and
+    single-column grids included. The plane's corners are checked by hand."""
+    rng = np.random.default_rng(3)
+    g = Ground(z=rng.normal(0.0, 10.0, shape), x0=3.0, y0=-2.0, dx=10.0, dy=7.5)
+    xy = np.r_[rng.uniform(-50.0, 600.0, (5000, 2)), [[3.0, -2.0], [13.0, 5.5], [-1e6, 1e6]]]
+    assert np.array_equal(g.sample(xy, engine="native"), g.sample(xy, engine="numpy"))
+    p = Ground(z=np.array([[0.0, 1.0], [2.0, 3.0]]), x0=0.0, y0=0.0, dx=1.0, dy=1.0)
+    q = np.array([[0.5, 0.5], [0.0, 1.0], [1.0, 0.0], [0.25, 0.0], [9.0, 9.0]])
+    assert p.sample(q, engine="native").tolist() == [1.5, 2.0, 1.0, 0.25, 3.0]
+
+
 @pytest.mark.parametrize("name", ["plane.asc", "plane.bil", "plane_aig"])
 def test_plane_sampled_exactly_in_local_frame(name):
     frame = utm_frame(origin=(634010.0, 3925005.0))

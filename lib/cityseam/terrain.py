@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import native
 from .model import CitySeamError, Frame
 from .tolerances import Tolerances
 
@@ -49,9 +50,12 @@ class Ground:
     dy: float
     report: dict = field(default_factory=dict)
 
-    def sample(self, xy: np.ndarray) -> np.ndarray:
-        """(n,2) local xy -> (n,) heights (m), bilinear."""
+    def sample(self, xy: np.ndarray, engine: str = "auto") -> np.ndarray:
+        """(n,2) local xy -> (n,) heights (m), bilinear. engine: "auto" (compiled for many points
+        when cityseam.native is built), "native" or "numpy": the same bits."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if engine == "native" or (engine == "auto" and len(xy) > 2000 and native.available()):
+            return native.bilinear(self.z, self.x0, self.y0, self.dx, self.dy, xy)
         ny, nx = self.z.shape
         fx = np.clip((xy[:, 0] - self.x0) / self.dx, 0.0, nx - 1.0)
         fy = np.clip((xy[:, 1] - self.y0) / self.dy, 0.0, ny - 1.0)

@@ -41,6 +41,8 @@ def _load():
         lib.csm_size_free.argtypes = [ptr]
         lib.csm_self_intersections.restype = i64
         lib.csm_self_intersections.argtypes = [i64, ptr, ptr, ptr, d, d, ctypes.c_int]
+        lib.csm_bilinear.restype = None
+        lib.csm_bilinear.argtypes = [i64, i64, ptr, d, d, d, d, i64, ptr, ptr]
         _lib = lib
     return _lib
 
@@ -113,6 +115,20 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
         raise ValueError("a triangle has a bad vertex index")
     return int(lib.csm_self_intersections(len(F), _ptr(V), _ptr(F), _ptr(patch), float(cell), float(eps),
                                           int(threads or max(1, min(os.cpu_count() or 1, 8)))))
+
+
+def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.ndarray) -> np.ndarray:
+    """:meth:`cityseam.terrain.Ground.sample` compiled (the same clamping and arithmetic, so the
+    same bits): the grid z (ny, nx) at the points xy (n,2). Raises OSError when not built."""
+    lib = _load()
+    z = np.ascontiguousarray(z, dtype=np.float64)
+    xy = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+    if z.ndim != 2 or z.size == 0:
+        raise ValueError("z must be a non-empty 2D grid")
+    out = np.empty(len(xy))
+    lib.csm_bilinear(z.shape[0], z.shape[1], _ptr(z), float(x0), float(y0), float(dx), float(dy), len(xy), _ptr(xy),
+                     _ptr(out))
+    return out
 
 
 class SizeField:

@@ -1,4 +1,5 @@
-// cscheck: the surface checks of cityseam.stitch that look at pairs of triangles, compiled.
+// cscheck: the surface checks of cityseam.stitch that look at pairs of triangles, and the ground's
+// bilinear sampler (cityseam.terrain.Ground.sample), compiled.
 //
 // csm_self_intersections counts the pairs of triangles of different patches that cross each other
 // and share no vertex, with the same candidates and the same arithmetic as
@@ -279,6 +280,23 @@ int64_t csm_self_intersections(int64_t nf, const double* V, const int64_t* F, co
     if (nf <= 0) return 0;
     const Checker ch(V, nf, F, patch);
     return ch.count(ch.kept(cell, eps), cell, eps, threads);
+}
+
+// out (n,) = the grid z (ny, nx) at the n local points xy (n,2), bilinear between cell centres, with
+// the same clamping and the same arithmetic (order of operations) as cityseam.terrain.Ground.sample
+void csm_bilinear(int64_t ny, int64_t nx, const double* z, double x0, double y0, double dx, double dy, int64_t n,
+                  const double* xy, double* out) {
+    const int64_t imax = std::max<int64_t>(nx - 2, 0), jmax = std::max<int64_t>(ny - 2, 0);
+    const int64_t di = nx > 1 ? 1 : 0, dj = ny > 1 ? nx : 0;
+    for (int64_t p = 0; p < n; ++p) {
+        const double fx = std::min(std::max((xy[2 * p] - x0) / dx, 0.0), double(nx) - 1.0);
+        const double fy = std::min(std::max((xy[2 * p + 1] - y0) / dy, 0.0), double(ny) - 1.0);
+        const int64_t i0 = std::min(int64_t(std::floor(fx)), imax), j0 = std::min(int64_t(std::floor(fy)), jmax);
+        const double tx = fx - double(i0), ty = fy - double(j0);
+        const double sx = 1 - tx, sy = 1 - ty;
+        const int64_t k = j0 * nx + i0;
+        out[p] = sx * sy * z[k] + tx * sy * z[k + di] + sx * ty * z[k + dj] + tx * ty * z[k + dj + di];
+    }
 }
 
 }  // extern "C"
