@@ -163,6 +163,26 @@ def test_native_output_does_not_depend_on_the_thread_count():
             assert np.array_equal(o[key], outs[0][key])
 
 
+def test_a_large_domain_meshed_on_several_threads_gives_the_same_bits_and_quality():
+    """Above 20,000 inner points a domain finds its seeds and smooths on several threads (two
+    halves, then their interface): the output must not depend on the thread count, and the mesh
+    must stay what the serial rules give (area, boundary, quality)."""
+    outer = ring([[0, 0], [400, 0], [400, 300], [0, 300]], 2.0)
+    hole = ring([[150, 100], [150, 200], [250, 200], [250, 100]], 1.0)  # clockwise
+    uv, h, seg = domain([outer, hole], [2.0, 1.0])
+    args = (uv, h, np.array([0, len(uv)]), seg, np.array([0, len(seg)]), np.array([2.0]), 0.3)
+    outs = [native.mesh_domains(*args, threads=k) for k in (1, 2, 3)]
+    for o in outs[1:]:
+        for key in ("out_uv", "out_pt_off", "out_tri", "out_tri_off"):
+            assert np.array_equal(o[key], outs[0][key])
+    P, T = outs[0]["out_uv"], outs[0]["out_tri"]
+    assert len(P) - len(uv) > 20000  # the parallel path ran
+    assert np.array_equal(P[:len(uv)], uv)
+    assert area(P, T).sum() == pytest.approx(400 * 300 - 100 * 100, rel=1e-12)
+    q = triangle_quality(np.c_[P, np.zeros(len(P))], T)
+    assert q.mean() > 0.9 and q.min() > 0.3
+
+
 def _star(vals, r0, r1, clockwise=False):
     """A polygon with one vertex in each of len(vals)//2 equal sectors around the origin (so every
     angular gap is below pi and the origin is inside), radius between r0 and r1."""

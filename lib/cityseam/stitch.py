@@ -626,6 +626,7 @@ class _SizeField:
         # the compiled field takes both terms as one set of weighted points (a seam sample weighs
         # near_edge) and searches it exactly; the numpy one below takes the 8 nearest narrow features
         self.exact = self.tree = self.short_tree = None
+        self.known = np.zeros(0)  # h at the first len(known) points of the curves' X (see _discretise)
         if native.available():
             if len(seam_pts) or len(short_pts):
                 self.exact = native.SizeField(np.concatenate([seam_pts, short_pts]),
@@ -835,6 +836,7 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
     h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
+    size.known = h_end  # h at X's first points: _mesh asks only for the points added since
     # sample finely enough to see the sizes dip at the ends (next to short edges) and at gaps
     hmin = np.minimum(np.minimum(np.minimum(h_end[a], h_end[b]), size.near), size.curve_hmin)
     m = np.clip((L / np.maximum(hmin / 4, 1e-6)).astype(np.int64) + 1, 3, 20000)
@@ -933,7 +935,8 @@ def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, c
           triangulator="cdt"):
     """Mesh the domains ``todo``: all at once with cityseam.tri2d ("cdt", in this process), or with
     Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen."""
-    h_all = size(X)
+    known = size.known[:len(X)]
+    h_all = np.concatenate([known, size(X[len(known):])])
     bounds = _domain_inputs(domains, todo, curves)
     uvs = _project([domains[d] for d in todo], [b[0] for b in bounds], X)
     # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)

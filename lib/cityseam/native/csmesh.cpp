@@ -47,6 +47,7 @@ constexpr double kQRefine = 0.6;       // quality below which a triangle is refi
 constexpr double kEncroachCos = 0.17;  // a point sees a segment under more than ~80 degrees
 constexpr double kThin = 0.45;         // no point closer than kThin * h to an existing one
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr size_t kParallelPoints = 20000;  // a domain with more inner points smooths by colour, in parallel
 
 struct Pt {
     double x, y;
@@ -294,6 +295,7 @@ struct DomainIn {
     int ns;
     double hmax, grading;
     int smooth;
+    int threads;  // threads a large domain may use for its parallel steps
 };
 
 struct DomainOut {
@@ -391,9 +393,16 @@ private:
         for (int j = 0; j < ny; ++j)
             for (int i = 0; i < nx; ++i) cells.push_back({lo.x + (i + 0.5) * s0, lo.y + (j + 0.5) * s0, s0, kInf});
         std::vector<Pt> out;
-        for (int level = 0; level < 40 && !cells.empty(); ++level) {
-            next.clear();
-            for (const Cell& c : cells) {
+        // one level at a time; a large level in chunks on several threads, whose results are joined
+        // in chunk order: the same seeds in the same order as on one thread
+        struct Part {
+            std::vector<Cell> next;
+            std::vector<Pt> out;
+            std::vector<double> h;
+        };
+        auto visit = [&](size_t i0, size_t i1, Part& part) {
+            for (size_t i = i0; i < i1; ++i) {
+                const Cell& c = cells[i];
                 const Pt p{c.x, c.y};
                 const bool splits = c.s > 0.6 * hmin_;
                 // h <= bound < 0.85 s: the cell splits whatever h is exactly
@@ -401,17 +410,33 @@ private:
                 if (h < 0.85 * c.s && splits) {
                     const double q = c.s / 4.0;
                     const double b = (h + in_.grading * q * 1.4143) * (1.0 + 1e-12);
-                    next.push_back({c.x - q, c.y - q, c.s / 2, b});
-                    next.push_back({c.x + q, c.y - q, c.s / 2, b});
-                    next.push_back({c.x - q, c.y + q, c.s / 2, b});
-                    next.push_back({c.x + q, c.y + q, c.s / 2, b});
+                    part.next.push_back({c.x - q, c.y - q, c.s / 2, b});
+                    part.next.push_back({c.x + q, c.y - q, c.s / 2, b});
+                    part.next.push_back({c.x - q, c.y + q, c.s / 2, b});
+                    part.next.push_back({c.x + q, c.y + q, c.s / 2, b});
                     continue;
                 }
                 if (!(p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y)) continue;
                 if (tree_->query(p, 1.0, 0.7 * h, false, true) < 0.7 * h) continue;  // within 0.7 h of the boundary
                 if (lens_->encroached(p) >= 0) continue;
-                out.push_back(p);
-                seed_h.push_back(h);
+                part.out.push_back(p);
+                part.h.push_back(h);
+            }
+        };
+        for (int level = 0; level < 40 && !cells.empty(); ++level) {
+            const size_t nc = cells.size();
+            const int nth = std::max(1, std::min<int>(in_.threads, int(nc / 4096)));
+            std::vector<Part> parts(static_cast<size_t>(nth));
+            std::vector<std::thread> pool;
+            for (int k = 1; k < nth; ++k)
+                pool.emplace_back(visit, nc * size_t(k) / size_t(nth), nc * size_t(k + 1) / size_t(nth), std::ref(parts[size_t(k)]));
+            visit(0, nc / size_t(nth), parts[0]);
+            for (auto& th : pool) th.join();
+            next.clear();
+            for (const Part& part : parts) {
+                next.insert(next.end(), part.next.begin(), part.next.end());
+                out.insert(out.end(), part.out.begin(), part.out.end());
+                seed_h.insert(seed_h.end(), part.h.begin(), part.h.end());
             }
             cells.swap(next);
         }
@@ -740,48 +765,86 @@ private:
         std::vector<int> start, items;
         vertex_triangles(start, items);
         bool moved = false;
-        for (size_t v = nb; v < np; ++v) {
-            if (start[v] == start[v + 1]) continue;
-            double ax = 0, ay = 0, ws = 0, emin = kInf;
-            for (int k = start[v]; k < start[v + 1]; ++k) {
-                const int t = items[size_t(k)];
-                const Geo g = geo(t);  // from the current positions (Gauss-Seidel: better than Jacobi here)
-                const Pt tg = g.qt > 0.3 ? g.cc : g.cen;
-                const double w = g.area / std::max(g.h * g.h, 1e-24);
-                ax += w * tg.x;
-                ay += w * tg.y;
-                ws += w;
-                for (int e = 0; e < 3; ++e)
-                    if (tv_[size_t(t)][e] != int(v)) emin = std::min(emin, dist(pts_[v], pts_[size_t(tv_[size_t(t)][e])]));
+        if (np - nb < kParallelPoints) {
+            // Gauss-Seidel in point order
+            for (size_t v = nb; v < np; ++v) moved = smooth_point(v, start, items) || moved;
+        } else {
+            // a large domain in two halves (inner points left and right of their median x) on two
+            // threads, each in point order; the points with a neighbour in the other half after
+            // both, in point order. No point of one half shares a triangle with the other half's
+            // moving points, so the result does not depend on the number of threads
+            std::vector<double> xs;
+            xs.reserve(np - nb);
+            for (size_t v = nb; v < np; ++v) xs.push_back(pts_[v].x);
+            std::nth_element(xs.begin(), xs.begin() + ptrdiff_t(xs.size() / 2), xs.end());
+            const double xm = xs[xs.size() / 2];
+            std::vector<char> side(np, 2);  // 0 left, 1 right, 2 boundary point or on the interface
+            for (size_t v = nb; v < np; ++v) side[v] = pts_[v].x < xm ? 0 : 1;
+            std::vector<char> inter(np, 0);
+            for (size_t v = nb; v < np; ++v)
+                for (int k = start[v]; k < start[v + 1] && !inter[v]; ++k)
+                    for (int u : tv_[size_t(items[size_t(k)])])
+                        if (size_t(u) >= nb && side[size_t(u)] != side[v]) inter[v] = 1;
+            bool moved_half[2] = {false, false};
+            auto half = [&](int h) {
+                for (size_t v = nb; v < np; ++v)
+                    if (side[v] == h && !inter[v] && smooth_point(v, start, items)) moved_half[h] = true;
+            };
+            if (in_.threads > 1) {
+                std::thread other(half, 1);
+                half(0);
+                other.join();
+            } else {
+                half(0);
+                half(1);
             }
-            if (!(ws > 0)) continue;
-            const Pt old = pts_[v];
-            double mx = ax / ws - old.x, my = ay / ws - old.y;
-            const double ml = norm(mx, my), lim = emin / 3.0;
-            if (ml > lim) {
-                mx *= lim / ml;
-                my *= lim / ml;
-            }
-            if (ml < 1e-12 * emin) continue;
-            const Pt x{old.x + mx, old.y + my};
-            if (lens_->encroached(x) >= 0) continue;
-            // no incident triangle folds or flattens
-            bool ok = true;
-            for (int k = start[v]; k < start[v + 1] && ok; ++k) {
-                const auto& w = tv_[size_t(items[size_t(k)])];
-                Pt q[3];
-                for (int e = 0; e < 3; ++e) q[e] = w[e] == int(v) ? x : pts_[size_t(w[e])];
-                Pt r[3];
-                for (int e = 0; e < 3; ++e) r[e] = pts_[size_t(w[e])];
-                const double a0 = orient(r[0], r[1], r[2]), a1 = orient(q[0], q[1], q[2]);
-                ok = a1 > 1e-3 * a0;
-            }
-            if (!ok) continue;
-            pts_[v] = x;
-            moved = true;
+            moved = moved_half[0] || moved_half[1];
+            for (size_t v = nb; v < np; ++v)
+                if (inter[v]) moved = smooth_point(v, start, items) || moved;
         }
         if (moved) delaunay_flips();
         return moved;
+    }
+
+    // one smoothing move of inner point v (its triangles: items[start[v], start[v + 1])); true if it moved
+    bool smooth_point(size_t v, const std::vector<int>& start, const std::vector<int>& items) {
+        if (start[v] == start[v + 1]) return false;
+        double ax = 0, ay = 0, ws = 0, e2min = kInf;
+        for (int k = start[v]; k < start[v + 1]; ++k) {
+            const int t = items[size_t(k)];
+            const Geo g = geo(t);  // from the current positions (Gauss-Seidel: better than Jacobi here)
+            const Pt tg = g.qt > 0.3 ? g.cc : g.cen;
+            const double w = g.area / std::max(g.h * g.h, 1e-24);
+            ax += w * tg.x;
+            ay += w * tg.y;
+            ws += w;
+            for (int e = 0; e < 3; ++e)
+                if (tv_[size_t(t)][e] != int(v)) e2min = std::min(e2min, dist2(pts_[v], pts_[size_t(tv_[size_t(t)][e])]));
+        }
+        if (!(ws > 0)) return false;
+        const double emin = std::sqrt(e2min);
+        const Pt old = pts_[v];
+        double mx = ax / ws - old.x, my = ay / ws - old.y;
+        const double ml = norm(mx, my), lim = emin / 3.0;
+        if (ml > lim) {
+            mx *= lim / ml;
+            my *= lim / ml;
+        }
+        if (ml < 1e-12 * emin) return false;
+        const Pt x{old.x + mx, old.y + my};
+        if (lens_->encroached(x) >= 0) return false;
+        // no incident triangle folds or flattens
+        for (int k = start[v]; k < start[v + 1]; ++k) {
+            const auto& w = tv_[size_t(items[size_t(k)])];
+            Pt q[3];
+            for (int e = 0; e < 3; ++e) q[e] = w[e] == int(v) ? x : pts_[size_t(w[e])];
+            Pt r[3];
+            for (int e = 0; e < 3; ++e) r[e] = pts_[size_t(w[e])];
+            const double a0 = orient(r[0], r[1], r[2]), a1 = orient(q[0], q[1], q[2]);
+            if (!(a1 > 1e-3 * a0)) return false;
+        }
+        pts_[v] = x;
+        return true;
     }
 
     // Qt = 2 r_in / R of triangle (a, b, c), -1 when it is not counter-clockwise: with r_in = A / s
@@ -962,7 +1025,7 @@ void* csm_mesh(int64_t n_dom, const double* uv, const double* maxh, const int64_
             if (k >= n_dom) return;
             const int64_t d = order[size_t(k)];
             DomainIn in{uv + 2 * pt_off[d], maxh + pt_off[d], int(pt_off[d + 1] - pt_off[d]), seg + 2 * seg_off[d],
-                        int(seg_off[d + 1] - seg_off[d]), dom_maxh[d], grading, smooth};
+                        int(seg_off[d + 1] - seg_off[d]), dom_maxh[d], grading, smooth, std::max(1, threads)};
             DomainOut& out = r->dom[size_t(d)];
             try {
                 Mesher m(in, out);
