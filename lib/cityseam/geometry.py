@@ -182,10 +182,11 @@ def norm3(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.sqrt(x * x + y * y + z * z)
 
 
-def triangle_cross(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def triangle_cross(vertices: np.ndarray, faces: np.ndarray, corners=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(p1 - p0) x (p2 - p0) per triangle as its x, y, z components (m,) each: the normal
-    scaled by twice the area (the same bits as np.cross of the (m,3) rows)."""
-    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = triangle_corners(vertices, faces)
+    scaled by twice the area (the same bits as np.cross of the (m,3) rows). corners:
+    triangle_corners(vertices, faces) when the caller has them."""
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = triangle_corners(vertices, faces) if corners is None else corners
     ux, uy, uz = x1 - x0, y1 - y0, z1 - z0
     vx, vy, vz = x2 - x0, y2 - y0, z2 - z0
     return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
@@ -196,13 +197,22 @@ def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return 0.5 * norm3(*triangle_cross(vertices, faces))
 
 
-def triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def triangle_measures(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(areas, Qt, |n_z|) per triangle (m,) each, from one gather of the corners: the same bits as
+    triangle_areas, triangle_quality and the unit normal's |z| (quality.triangle_kinds)."""
+    corners = triangle_corners(vertices, faces)
+    nx, ny, nz = triangle_cross(vertices, faces, corners)
+    n = norm3(nx, ny, nz)
+    return 0.5 * n, triangle_quality(vertices, faces, corners), np.abs(nz) / np.maximum(n, 1e-300)
+
+
+def triangle_quality(vertices: np.ndarray, faces: np.ndarray, corners=None) -> np.ndarray:
     """Qt = 2 r_inscribed / R_circumscribed per triangle (m,): 1 for equilateral, 0 for degenerate.
 
     With side lengths a, b, c: r = A / s and R = abc / (4A), so Qt = 8 A^2 / (s abc)
-    = (b+c-a)(c+a-b)(a+b-c) / (abc).
+    = (b+c-a)(c+a-b)(a+b-c) / (abc). corners: triangle_corners(vertices, faces) when known.
     """
-    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = triangle_corners(vertices, faces)
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = triangle_corners(vertices, faces) if corners is None else corners
     a = norm3(x1 - x2, y1 - y2, z1 - z2)
     b = norm3(x2 - x0, y2 - y0, z2 - z0)
     c = norm3(x0 - x1, y0 - y1, z0 - z1)

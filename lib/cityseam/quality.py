@@ -22,21 +22,23 @@ GROUPS = ("terrain", "walls", "roofs")
 COLORS = {"terrain": "#8c9f5b", "walls": "#9a9a9a", "roofs": "#c46a4a"}
 
 
-def triangle_kinds(surface: Surface) -> np.ndarray:
-    """(m,) int: 0 terrain, 1 wall (|n_z| < 0.1), 2 roof / other building triangle."""
-    nx, ny, nz = triangle_cross(surface.vertices, surface.faces)
-    nz = np.abs(nz) / np.maximum(norm3(nx, ny, nz), 1e-300)
+def triangle_kinds(surface: Surface, nz: np.ndarray = None) -> np.ndarray:
+    """(m,) int: 0 terrain, 1 wall (|n_z| < 0.1), 2 roof / other building triangle. nz: the unit
+    normals' |z| (geometry.triangle_measures) when the caller has them."""
+    if nz is None:
+        nx, ny, nz = triangle_cross(surface.vertices, surface.faces)
+        nz = np.abs(nz) / np.maximum(norm3(nx, ny, nz), 1e-300)
     kind = np.where(nz < 0.1, 1, 2)
     kind[np.asarray(surface.patch) == 0] = 0
     return kind
 
 
-def qt_statistics(surface: Surface, q: np.ndarray = None) -> dict:
+def qt_statistics(surface: Surface, q: np.ndarray = None, nz: np.ndarray = None) -> dict:
     """{mean, min, p5, below_0_3, below_0_1, count} overall and under terrain/walls/roofs/buildings.
 
-    q: the triangles' Qt (triangle_quality) when the caller has it already."""
+    q: the triangles' Qt (triangle_quality), nz: their unit normals' |z|, when the caller has them."""
     q = triangle_quality(surface.vertices, surface.faces) if q is None else q
-    kind = triangle_kinds(surface)
+    kind = triangle_kinds(surface, nz)
     out = quality_summary(q)
     for i, g in enumerate(GROUPS):
         out[g] = quality_summary(q[kind == i])

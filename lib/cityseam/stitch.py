@@ -58,7 +58,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .geometry import (face_normal, face_normals, plane_bases, row_dots, stacked_matvec, triangle_areas,
-                       triangle_corners, triangle_cross, triangle_quality)
+                       triangle_corners, triangle_cross, triangle_measures, triangle_quality)
 from . import native
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
 from .tolerances import Tolerances
@@ -552,8 +552,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     # ---------------- 6. checks and report -----------------------------------------------------
     t0 = time.perf_counter()
-    q = triangle_quality(surface.vertices, surface.faces)
-    report = check_surface(surface, tol, q, edges)
+    area, q, nz = triangle_measures(surface.vertices, surface.faces)
+    report = check_surface(surface, tol, q, edges, area)
     report["terrain_fit"] = terrain_fit(surface, ground)
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
@@ -570,7 +570,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     })
     from .quality import qt_statistics
 
-    report["qt"] = qt_statistics(surface, q)
+    report["qt"] = qt_statistics(surface, q, nz)
     # where the worst triangles are (users fix those places in their data): typically a terrain
     # triangle between boundary points at a corner sharper than ~6 degrees in an outline
     bad = np.flatnonzero(q < 0.1)
@@ -1969,13 +1969,15 @@ def _segment_hits_triangle(P0, P1, A, B, C, eps):
     return ok & (u > tol) & (v > tol) & (u + v < 1 - tol) & (t > tol) & (t < 1 - tol)
 
 
-def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges=None) -> dict:
+def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges=None,
+                  area: np.ndarray = None) -> dict:
     """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
-    (geometry.triangle_quality), edges: _edge_table(surface.faces), when the caller has them already."""
+    (geometry.triangle_quality), edges: _edge_table(surface.faces), area: their areas, when the
+    caller has them already."""
     V, F = surface.vertices, surface.faces
     cnt, once, inconsistent = _edge_table(F) if edges is None else edges
     q = triangle_quality(V, F) if q is None else q
-    area = triangle_areas(V, F)
+    area = triangle_areas(V, F) if area is None else area
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
     cell = max(4.0 * float(np.median(np.sqrt(area))) if len(area) else 1.0, 1.0)
     return {
