@@ -833,14 +833,16 @@ private:
         if (ml < 1e-12 * emin) return false;
         const Pt x{old.x + mx, old.y + my};
         if (lens_->encroached(x) >= 0) return false;
-        // no incident triangle folds or flattens
+        // no incident triangle folds or flattens: its area with v at x stays above 1e-3 of its area
+        // now (plain arithmetic is exact enough for a margin of 1e-3: rounding is ~1e-16 of it)
         for (int k = start[v]; k < start[v + 1]; ++k) {
             const auto& w = tv_[size_t(items[size_t(k)])];
-            Pt q[3];
-            for (int e = 0; e < 3; ++e) q[e] = w[e] == int(v) ? x : pts_[size_t(w[e])];
-            Pt r[3];
-            for (int e = 0; e < 3; ++e) r[e] = pts_[size_t(w[e])];
-            const double a0 = orient(r[0], r[1], r[2]), a1 = orient(q[0], q[1], q[2]);
+            const int e = w[0] == int(v) ? 0 : (w[1] == int(v) ? 1 : 2);
+            const Pt& b = pts_[size_t(w[(e + 1) % 3])];
+            const Pt& c = pts_[size_t(w[(e + 2) % 3])];
+            const double bcx = c.x - b.x, bcy = c.y - b.y;
+            const double a0 = bcx * (old.y - b.y) - bcy * (old.x - b.x);
+            const double a1 = bcx * (x.y - b.y) - bcy * (x.x - b.x);
             if (!(a1 > 1e-3 * a0)) return false;
         }
         pts_[v] = x;
