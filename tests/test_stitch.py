@@ -395,3 +395,19 @@ def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     _, dcnt = np.unique(d[:, 0] * 1000 + d[:, 1], return_counts=True)
     assert np.array_equal(cnt, cnt0) and np.array_equal(once, e0[cnt0 == 1]) and inconsistent == int(np.sum(dcnt > 1))
     assert all(np.array_equal(x, y) for x, y in zip(fast_edge_use(F), (e0, cnt0)))
+
+
+def test_a_wall_panel_between_the_collapse_and_the_seam_gap_thresholds_is_meshed_without_needles():
+    """A 10 m block with a 30 mm step in its north wall: the step is a wall panel 30 mm wide and 10 m
+    high, wider than the short-edge collapse (20 mm at near_edge 2) and narrower than the seams' gap
+    floor (40 mm). Its vertical edges used to be divided by the size field of the wall (~1 m pieces):
+    needles of Qt 0.03 (Boston: 25 mm panels where a snapped corner's walls cross its neighbour's).
+    Narrow faces now grade down to their width from the collapse threshold up."""
+    shell = [[0, 0], [20, 0], [20, 10], [10, 10], [10, 10.03], [0, 10.03]]
+    b, fp = building("step", shell, 10.0)
+    S, rep = build_surface([b], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)  # watertight, oriented, no crossings, no degenerate triangle, Qt > 0.1
+    assert rep["seam"]["collapsed_short_edges"] == 0 and not rep["excluded"]
+    tri = S.faces[S.patch == 1]
+    assert signed_volume(S.vertices, tri) == pytest.approx(prism_volume(fp), rel=1e-9)
+    assert rep["qt"]["walls"]["min"] > 0.3

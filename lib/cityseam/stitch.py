@@ -503,7 +503,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     t0 = time.perf_counter()
     X = P.array()
     face_loops = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains if dom.kind == "face"]
-    size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair, face_curves=face_loops)
+    size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair, face_curves=face_loops, face_floor=thr)
     _discretise(curves, X, P, ground, size)
     timings["discretise"] = time.perf_counter() - t0
     check_cancel()
@@ -592,7 +592,7 @@ class _SizeField:
     cityseam.native.SizeField when the compiled library is built, else with two cKDTrees.
     """
 
-    def __init__(self, X, curves, seam_curves, near, hmax, grading, floor=1e-3, face_curves=()):
+    def __init__(self, X, curves, seam_curves, near, hmax, grading, floor=1e-3, face_curves=(), face_floor=None):
         from scipy.spatial import cKDTree
 
         self.near, self.hmax, self.grading = near, hmax, grading
@@ -612,8 +612,12 @@ class _SizeField:
         short = (L < near) & (L > 0)
         # narrow gaps: two seams closer than near_edge that share no vertex (neighbouring buildings,
         # a slot in one outline) -- sizes grade down to the gap width at its narrowest place;
-        # narrow faces (a 0.1 m wide panel of a round wall, a low step): the same within each face
-        gaps = [_seam_gaps(X, curves, seam, near, floor), _face_gaps(X, curves, face_curves, near, floor)]
+        # narrow faces (a 0.1 m wide panel of a round wall, a low step): the same within each face,
+        # down to face_floor (the short-edge collapse threshold: narrower panels were collapsed; a
+        # panel between that and the seams' floor, e.g. 25 mm of wall between two crossings of a
+        # snapped corner, 14 m high, was otherwise meshed with 1 m needles, Qt 0.02)
+        face_floor = floor if face_floor is None else face_floor
+        gaps = [_seam_gaps(X, curves, seam, near, floor), _face_gaps(X, curves, face_curves, near, face_floor)]
         self.gaps = _Gaps(*(np.concatenate(v) for v in zip(*gaps)))
         # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
         # across it (aligned or staggered points); 2 widths: 0.68-0.83, 5 widths: ~0.27
