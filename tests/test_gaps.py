@@ -2,7 +2,8 @@
 
 Hand cases: two blocks 2 mm apart (snapped: one polygon, area grows by the sliver only), the same
 10 cm apart (left alone), a floating part (ignored), the key off; then the stitched surface of the
-2 mm pair, which without the snap is left out of the surface.
+2 mm pair, which without the snap is left out of the surface; a taller part snapped onto a lower
+one (Boston): flush along its wall, and its corner on the wall as a vertex of both.
 """
 import pytest
 import shapely
@@ -81,6 +82,46 @@ def test_a_corner_off_by_4_mm_next_to_an_overlap_is_snapped():
     assert min_terrain_angle(union(off)) < 5.0
     on = run(polys, fill_wedge_angle=0.0)
     by = {r.fid: r for r in on.records}
-    assert by["A"].status == USED and by["B"].status == REPAIRED
+    assert by["B"].status == REPAIRED
     assert "1 vertex(es) moved onto feature A, which was 4.0 mm away at (6.000, 5.004)" in by["B"].reasons[0]
+    # B is the taller: its corner goes onto A's north wall exactly, as a vertex of both
+    assert by["A"].status == REPAIRED and "1 vertex(es) of feature B snapped onto its outline" in by["A"].reasons[0]
+    assert [6.0, 5.0] in [f for f in on.footprints if f.fid == "A"][0].shell.tolist()
     assert min_terrain_angle(union(on)) == pytest.approx(90.0, abs=0.1)
+
+
+def test_a_taller_part_along_a_lower_ones_wall_is_snapped_flush_without_a_roof_needle():
+    """Boston c01192 by hand: a 14 m part T stands on a 7 m part L along L's south wall, drawn a few
+    cm off it: T's south-west corner 30 mm outside L's corner (a terrain gap), T's south-east corner
+    37 mm inside L's south wall, so T's south wall runs at 0.19 deg along L's and leaves a needle of
+    L's roof between them. Pushed 25 mm into L, T's corner left that needle (Qt 0.000); now T's
+    corners outside L and inside it (within snap_gap of L's outline) go onto L's outline exactly and
+    T ends flush with L's walls: the union is the two exact rectangles."""
+    L = [[0, 0], [30, 0], [30, 20], [0, 20]]
+    T = [[-0.03, -0.03], [20, 0.037], [20, 10], [-0.03, 10]]
+    fs = run({"L": (L, 7.0, 0.0), "T": (T, 14.0, 0.0)})
+    by = {r.fid: r for r in fs.records}
+    assert by["T"].status == REPAIRED and by["L"].status == REPAIRED
+    assert "3 vertex(es) moved onto feature L, which was 30.0 mm away at (-0.030, 10.000)" in by["T"].reasons[0]
+    assert "vertex(es) of feature T snapped onto its outline added to it" in by["L"].reasons[0]
+    ft = [f for f in fs.footprints if f.fid == "T"][0]
+    assert sorted(map(tuple, ft.shell.tolist())) == [(0, 0), (0, 10), (20, 0), (20, 10)]
+    bs, rep = stitched_on_flat(fs, 60.0)  # one boundary loop, manifold, no crossings (before: Qt 0.0015)
+    assert len(bs) == 1 and bs[0].volume == pytest.approx(30 * 20 * 7 + 20 * 10 * 7, abs=1e-6)
+    assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
+    assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
+
+
+def test_a_taller_parts_corner_near_a_lower_wall_touches_it_without_narrow_step_walls():
+    """Boston c00066/c01385 by hand: the 45 deg corner of a 17.5 m diamond 8 mm north of a 3.5 m
+    block's wall. Pushed 25 mm into the block, the corner stood on its roof with two step walls 24 mm
+    wide and 14 m high to the crossings (Qt 0.03); now it goes onto the wall, as a vertex of both."""
+    L = [[0, 0], [20, 0], [20, 10], [0, 10]]
+    T = [[10, 10.008], [15, 15.008], [10, 20.008], [5, 15.008]]
+    fs = run({"L": (L, 3.5, 0.0), "T": (T, 17.5, 0.0)})
+    fl = [f for f in fs.footprints if f.fid == "L"][0]
+    assert [10.0, 10.0] in fl.shell.tolist()
+    bs, rep = stitched_on_flat(fs, 40.0, near=2.0)  # Boston's near_edge (before: 32 triangles below 0.1)
+    assert len(bs) == 1 and bs[0].volume == pytest.approx(200 * 3.5 + (50 + 0.008 * 10 / 2) * 17.5, rel=1e-9)
+    assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
+    assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0

@@ -119,9 +119,9 @@ def test_a_floating_part_makes_no_wedge():
     assert [r.status for r in fs.records] == [USED, USED]
 
 
-def stitched_on_flat(fs, xmax):
+def stitched_on_flat(fs, xmax, near=1.0):
     """The walk union of fs's footprints stitched into flat ground over [-30, xmax] x [-30, 40]
-    (near_edge 1 m): (buildings, surface report), checked closed, manifold, free of crossings."""
+    (near_edge 1 m unless given): (buildings, surface report), checked closed, manifold, free of crossings."""
     from cityseam.stitch import build_surface
     from cityseam.terrain import FlatGround
     from cityseam.union.cluster import cluster_footprints
@@ -130,7 +130,7 @@ def stitched_on_flat(fs, xmax):
     box = np.array([[-30.0, -30.0], [xmax, -30.0], [xmax, 40.0], [-30.0, 40.0]])
     bs, urep = unite(cluster_footprints(fs.footprints, TOL), "walk", TOL, {"non_manifold": "separate"})
     assert not urep["failed_clusters"]
-    _, rep = build_surface(bs, FlatGround(0.0), box, {"near_edge": 1.0, "max_edge": 10.0, "grading": 0.3},
+    _, rep = build_surface(bs, FlatGround(0.0), box, {"near_edge": near, "max_edge": 10.0, "grading": 0.3},
                            {"ground_reference": "min"}, TOL)
     assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["self_intersections"] == 0
     return bs, rep

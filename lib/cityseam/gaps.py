@@ -83,32 +83,44 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     if not len(p_idx):
         return set()
     dist = shapely.distance(points[p_idx], polys[o_idx])
+    tops = np.array([out[i].top for i in ground])
+    # a vertex inside a lower neighbour, within snap of its outline: the strip of the neighbour's roof
+    # between them (Boston c00001: 13 mm wide, tapering along a 9 m wall) is a roof-level hairline gap
+    inside = (dist == 0) & (tops[vk[p_idx]] > tops[o_idx] + tol.precision)
+    dist[inside] = shapely.distance(points[p_idx[inside]], shapely.boundary(polys[o_idx[inside]]))
     close = (dist > 0) & (dist < snap)
-    p_idx, o_idx, dist = p_idx[close], o_idx[close], dist[close]
+    p_idx, o_idx, dist, inside = p_idx[close], o_idx[close], dist[close], inside[close]
     # how far beyond the neighbour's boundary a vertex goes: half the snap distance, so that the
     # neighbour's wall is crossed at two points well apart (3 grid steps gave crossings a few mm
     # apart, which the stitch could only merge into a pinch or leave out as a slot); 3 grid steps
     # where the neighbour is too thin for that
     deep, push = max(3.0 * tol.precision, 0.5 * snap), 3.0 * tol.precision
     changed: set = set()
-    tops = np.array([out[i].top for i in ground])
-    # per ordered pair (k, o): k's vertices within snap of o (not touching it)
+    # per ordered pair (k, o): k's vertices within snap of o (not touching it), outside it, and
+    # those inside it (k taller)
     near: dict = {}
-    for p, o, g in zip(p_idx.tolist(), o_idx.tolist(), dist.tolist()):
-        near.setdefault((int(vk[p]), o), []).append((int(vr[p]), int(vi[p]), g))
+    within: dict = {}
+    for p, o, g, ins in zip(p_idx.tolist(), o_idx.tolist(), dist.tolist(), inside.tolist()):
+        (within if ins else near).setdefault((int(vk[p]), o), []).append((int(vr[p]), int(vi[p]), g))
     # one side moves per pair: the lower one (its moved corners end under the taller one's roof),
-    # unless only the other has corners that close; ties go to the first
+    # unless only the other has corners that close; ties go to the first. A vertex inside a lower
+    # neighbour always moves (out onto the neighbour's outline)
     movers: dict = {}
     for (k, o) in near:
         if (o, k) in near and (tops[o], o) < (tops[k], k):
             continue
         movers.setdefault(k, []).append(o)
+    for (k, o) in within:
+        if o not in movers.get(k, []):
+            movers.setdefault(k, []).append(o)
+    inserts: list = []  # (o, point, fid of k): points to add to o's outline (k's moved vertices)
     for k, others in sorted(movers.items()):
         f = out[ground[k]]
         rings = [f.shell.copy(), *[h.copy() for h in f.holes]]
         moved = []  # (other fid, gap, x, y)
+        shared = []  # (o, point) of this footprint's vertices put on o's outline
         for o in others:
-            for r, v, g in near[(k, o)]:
+            for r, v, g in near.get((k, o), []) + within.get((k, o), []):
                 p = rings[r][v].copy()
                 line = shapely.shortest_line(shapely.Point(p), polys[o].boundary)
                 q = np.asarray(shapely.get_coordinates(line)[1])
@@ -116,9 +128,18 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                 L = float(np.hypot(*step))
                 if L <= 0:
                     continue
-                to = tol.snap(q + step / L * deep)
-                if not polys[o].covers(shapely.Point(to)):
-                    to = tol.snap(q + step / L * push)
+                if tops[k] > tops[o] + tol.precision:
+                    # the taller one's vertex goes onto the lower one's outline, exactly (the point is
+                    # added to that outline too): pushed into the lower one it would stand on its roof,
+                    # with step walls a few cm wide to the two crossings of its edges with the lower
+                    # one's wall (Boston: 25 mm wide and 14 m high, Qt 0.02), and with its edges along
+                    # the lower one's wall, a needle of roof between them (Boston c01192, Qt 0.0000)
+                    to = tol.snap(q)
+                    shared.append((o, to))
+                else:
+                    to = tol.snap(q + step / L * deep)
+                    if not polys[o].covers(shapely.Point(to)):
+                        to = tol.snap(q + step / L * push)
                 rings[r][v] = to
                 moved.append((out[ground[o]].fid, g, float(p[0]), float(p[1])))
         if not moved:
@@ -133,6 +154,7 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
         if ring_area(rings[0]) <= 0 or any(ring_area(h) >= 0 for h in rings[1:]):
             continue
         changed |= {k, *others}
+        inserts += [(o, pt, f.fid) for o, pt in shared]
         polys[k] = new
         out[ground[k]] = Footprint(fid=f.fid, building_id=f.building_id, shell=rings[0], holes=rings[1:],
                                    base=f.base, top=f.top, part=f.part)
@@ -144,4 +166,52 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                 g, x, y = min(items)
                 records[f.fid].repair(f"{R_SNAP}: {len(items)} vertex(es) moved onto feature {ofid}, which was "
                                       f"{g * 1000:.1f} mm away at ({x:.3f}, {y:.3f}) (local frame)")
+    _insert_shared(out, ground, polys, inserts, records, tol)
     return changed
+
+
+def _insert_shared(out: list[Footprint], ground: list[int], polys: np.ndarray, inserts: list, records: dict,
+                   tol: Tolerances) -> None:
+    """Add the points a taller neighbour's vertices were put on to the outlines they lie on (within a
+    grid step of an edge, after the snap to the grid), so that the two share the vertex exactly and
+    the union has no sliver between the neighbour's edge and the snapped point. inserts: (ground index
+    o, point (2,), fid of the neighbour that moved)."""
+    import shapely
+
+    by: dict = {}
+    for o, pt, fid in inserts:
+        by.setdefault(o, []).append((pt, fid))
+    for o, items in sorted(by.items()):
+        f = out[ground[o]]
+        rings = [f.shell.copy(), *[h.copy() for h in f.holes]]
+        added: dict = {}
+        for pt, fid in items:
+            best = None
+            for r, ring in enumerate(rings):
+                if np.any(np.all(ring == pt, axis=1)):
+                    best = None
+                    break
+                a, b = ring, np.roll(ring, -1, axis=0)
+                ab = b - a
+                t = np.clip(np.einsum("ij,ij->i", pt - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+                d = np.hypot(*(a + t[:, None] * ab - pt).T)
+                e = int(np.argmin(d))
+                if d[e] <= 1.5 * tol.precision and 0 < t[e] < 1 and (best is None or d[e] < best[0]):
+                    best = (float(d[e]), r, e)
+            else:
+                if best is not None:
+                    _, r, e = best
+                    rings[r] = np.insert(rings[r], e + 1, pt, axis=0)
+                    added[fid] = added.get(fid, 0) + 1
+        if not added:
+            continue
+        new = shapely.Polygon(rings[0], rings[1:])
+        if not new.is_valid or ring_area(rings[0]) <= 0 or any(ring_area(h) >= 0 for h in rings[1:]):
+            continue
+        polys[o] = new
+        out[ground[o]] = Footprint(fid=f.fid, building_id=f.building_id, shell=rings[0], holes=rings[1:],
+                                   base=f.base, top=f.top, part=f.part)
+        if f.fid in records:
+            for fid, n in added.items():
+                records[f.fid].repair(f"{R_SNAP}: {n} vertex(es) of feature {fid} snapped onto its outline "
+                                      f"added to it (moved under 1 grid step, so the two share them)")
