@@ -3,7 +3,7 @@
 Hand cases: two blocks 2 mm apart (snapped: one polygon, area grows by the sliver only), the same
 10 cm apart (left alone), a floating part (ignored), the key off; then the stitched surface of the
 2 mm pair, which without the snap is left out of the surface; a taller part snapped onto a lower
-one (Boston): flush along its wall, and its corner on the wall as a vertex of both.
+one (Boston): flush along its wall, and a corner of it pushed in and stitched without needles.
 """
 import pytest
 import shapely
@@ -82,11 +82,8 @@ def test_a_corner_off_by_4_mm_next_to_an_overlap_is_snapped():
     assert min_terrain_angle(union(off)) < 5.0
     on = run(polys, fill_wedge_angle=0.0)
     by = {r.fid: r for r in on.records}
-    assert by["B"].status == REPAIRED
+    assert by["A"].status == USED and by["B"].status == REPAIRED
     assert "1 vertex(es) moved onto feature A, which was 4.0 mm away at (6.000, 5.004)" in by["B"].reasons[0]
-    # B is the taller: its corner goes onto A's north wall exactly, as a vertex of both
-    assert by["A"].status == REPAIRED and "1 vertex(es) of feature B snapped onto its outline" in by["A"].reasons[0]
-    assert [6.0, 5.0] in [f for f in on.footprints if f.fid == "A"][0].shell.tolist()
     assert min_terrain_angle(union(on)) == pytest.approx(90.0, abs=0.1)
 
 
@@ -112,16 +109,18 @@ def test_a_taller_part_along_a_lower_ones_wall_is_snapped_flush_without_a_roof_n
     assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
 
 
-def test_a_taller_parts_corner_near_a_lower_wall_touches_it_without_narrow_step_walls():
+def test_a_taller_parts_corner_snapped_into_a_lower_one_is_stitched_without_needles():
     """Boston c00066/c01385 by hand: the 45 deg corner of a 17.5 m diamond 8 mm north of a 3.5 m
-    block's wall. Pushed 25 mm into the block, the corner stood on its roof with two step walls 24 mm
-    wide and 14 m high to the crossings (Qt 0.03); now it goes onto the wall, as a vertex of both."""
+    block's wall. A corner (its edges leave the block's wall) still goes 25 mm into the block, so the
+    two overlap (touching at a point would be a non-manifold vertex); it stands on the block's roof
+    with two step walls 24 mm wide and 14 m high to the crossings, which at near_edge 2 were meshed
+    with needles (32 triangles below Qt 0.1, min 0.037) and are now graded down to their width."""
     L = [[0, 0], [20, 0], [20, 10], [0, 10]]
     T = [[10, 10.008], [15, 15.008], [10, 20.008], [5, 15.008]]
     fs = run({"L": (L, 3.5, 0.0), "T": (T, 17.5, 0.0)})
-    fl = [f for f in fs.footprints if f.fid == "L"][0]
-    assert [10.0, 10.0] in fl.shell.tolist()
-    bs, rep = stitched_on_flat(fs, 40.0, near=2.0)  # Boston's near_edge (before: 32 triangles below 0.1)
-    assert len(bs) == 1 and bs[0].volume == pytest.approx(200 * 3.5 + (50 + 0.008 * 10 / 2) * 17.5, rel=1e-9)
+    ft = [f for f in fs.footprints if f.fid == "T"][0]
+    assert ft.shell[:, 1].min() == pytest.approx(10.0 - 0.025, abs=1e-9)
+    bs, rep = stitched_on_flat(fs, 40.0, near=2.0)  # Boston's near_edge
+    assert len(bs) == 1 and len(bs[0].polyhedra) == 1
     assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
     assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0

@@ -53,6 +53,8 @@ Rules, in the order they are applied:
     (``duplicate of <id>``).
 11. Hairline gaps (``snap_gap``, default 0.05 m; 0 turns it off): a vertex of a ground-standing
     part closer than that to another one it does not touch is moved onto it, a few grid steps in
+    (onto its outline exactly, added to that outline too, when the mover is the taller one; and a
+    taller part's vertex inside a lower one that close to its outline is moved out onto it)
     (repaired: ``snapped to a neighbour``, with the gap and the place); see :mod:`cityseam.gaps`.
 12. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
     parts touch at a point, or a slot cuts into one, and leave a wedge of terrain sharper than that

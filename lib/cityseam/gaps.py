@@ -5,7 +5,13 @@ strip of terrain no mesher can fill with good triangles and no CFD mesh can reso
 would have to leave them out. So every vertex of a ground-standing footprint that lies within
 ``snap`` (m) of another ground-standing footprint, outside it, is moved onto that
 footprint's boundary and half the snap distance beyond (into it; 3 grid steps where the neighbour is
-thinner), so the two overlap well and the union walk joins them. The closest approach of two disjoint polygons is always at a vertex of one of them, so
+thinner), so the two overlap well and the union walk joins them. A vertex of the *taller* of the two
+with an edge along the neighbour's boundary (its other end within ``snap`` of it too) goes onto the
+boundary exactly instead, and that point is added to the neighbour's outline (so both share it):
+pushed in, it would leave a needle of the lower roof along its wall. Likewise such a vertex of a
+taller footprint *inside* a lower one, within ``snap`` of its boundary, is moved out onto it: the
+strip of lower roof between them is a hairline gap at roof level. (A lone corner is pushed in as
+before: touching at a point would be a non-manifold vertex.) The closest approach of two disjoint polygons is always at a vertex of one of them, so
 moving such vertices closes every gap narrower than ``snap``. Of a pair, the lower footprint's
 vertices move (its corners then end under the taller one's roof, adding no roof step), or the
 other's where only those are close; a second round moves the other's where a gap is still left.
@@ -119,16 +125,24 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
         rings = [f.shell.copy(), *[h.copy() for h in f.holes]]
         moved = []  # (other fid, gap, x, y)
         shared = []  # (o, point) of this footprint's vertices put on o's outline
+        orig = [f.shell, *f.holes]
         for o in others:
             for r, v, g in near.get((k, o), []) + within.get((k, o), []):
                 p = rings[r][v].copy()
+                ring = orig[r]
+                # along o's outline: an edge from this vertex ends within snap of it too (else it is a
+                # corner poking into o or towards it, which overlaps o instead of touching it at a point)
+                along = min(shapely.distance(shapely.points(ring[[v - 1, (v + 1) % len(ring)]]),
+                                             polys[o].boundary)) < snap
+                if (k, o) in within and (r, v, g) in within[(k, o)] and not along:
+                    continue  # a corner a few mm inside o: left to the union (it overlaps)
                 line = shapely.shortest_line(shapely.Point(p), polys[o].boundary)
                 q = np.asarray(shapely.get_coordinates(line)[1])
                 step = q - p
                 L = float(np.hypot(*step))
                 if L <= 0:
                     continue
-                if tops[k] > tops[o] + tol.precision:
+                if tops[k] > tops[o] + tol.precision and along:
                     # the taller one's vertex goes onto the lower one's outline, exactly (the point is
                     # added to that outline too): pushed into the lower one it would stand on its roof,
                     # with step walls a few cm wide to the two crossings of its edges with the lower
