@@ -124,3 +124,23 @@ def test_a_taller_parts_corner_snapped_into_a_lower_one_is_stitched_without_need
     assert len(bs) == 1 and len(bs[0].polyhedra) == 1
     assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
     assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
+
+
+def test_a_corner_near_a_neighbour_only_across_its_own_tip_is_not_snapped():
+    """Boston 269/10218 (c00194) as drawn: T (17.5 m) shares its west wall with L (14 m); its north
+    wall ends at a corner 47 mm east of that wall, 13 cm short of the shared north-west corner, so
+    T ends in a 20 deg tip. The corner is within snap_gap of L, but the way there runs through T's
+    own tip, not across terrain: there is no gap. Put onto L's wall (the taller part's rule), the
+    tip became a spike under a grid step wide, and T's roof got a degenerate triangle (Qt 1e-6).
+    Now neither moves, and the union is the two exact prisms."""
+    T = [[14.611, 8.522], [27.233, 12.325], [26.081, 15.797], [26.43, 16.566], [25.965, 17.8], [24.99, 18.379],
+         [24.85, 19.383], [12.797, 15.233], [12.717, 15.346]]
+    L = [[12.717, 15.346], [12.077, 16.139], [4.25, 12.886], [6.556, 6.052], [8.134, 6.569], [8.67, 4.889],
+         [14.99, 7.179], [14.611, 8.522]]
+    fs = run({"L": (L, 14.0, 0.0), "T": (T, 17.5, 0.0)})
+    assert [(r.fid, r.status, r.reasons) for r in fs.records] == [("L", USED, []), ("T", USED, [])]
+    bs, rep = stitched_on_flat(fs, 60.0, near=2.0)  # Boston's near_edge
+    t, lo = shapely.Polygon(T), shapely.Polygon(L)
+    assert len(bs) == 1 and bs[0].volume == pytest.approx(t.area * 17.5 + lo.difference(t).area * 14.0, abs=1e-6)
+    assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
+    assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0

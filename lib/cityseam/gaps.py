@@ -142,6 +142,14 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                 L = float(np.hypot(*step))
                 if L <= 0:
                     continue
+                if (polys[k].boundary.distance(shapely.Point(q)) <= 1.5 * tol.precision
+                        and polys[k].contains(shapely.Point(0.5 * (p + q)))):
+                    # o is nearest at a point of this footprint's own outline (a wall the two share)
+                    # and the way there runs through this footprint, not across terrain: no gap here
+                    # (Boston 269: a corner 47 mm from its wall shared with 10218, across its own 20 deg
+                    # tip; put onto that wall, the tip became a spike under a grid step wide, which
+                    # gave a degenerate roof triangle)
+                    continue
                 if tops[k] > tops[o] + tol.precision and along:
                     # the taller one's vertex goes onto the lower one's outline, exactly (the point is
                     # added to that outline too): pushed into the lower one it would stand on its roof,
