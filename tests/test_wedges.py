@@ -1,7 +1,8 @@
 """Terrain wedges: the tip of a sharp wedge of terrain between ground-standing parts is filled.
 
 Hand cases whose fill can be computed: two parts touching at a point with a 4 deg wedge between
-them, a 3.7 deg slot in one part, a 15 deg wedge (left alone), a floating part (ignored); then the
+them, a 3.7 deg slot in one part, a 15 deg wedge (left alone), a floating part (ignored), a 0.23 deg
+wedge whose tip is a crossing of two walls (Boston); then the
 whole pipeline on two touching parts (surface Qt) and the real case, Cape Town's 2.0 deg wedge.
 """
 import math
@@ -143,6 +144,35 @@ def test_the_filled_pair_gives_a_surface_without_poor_triangles():
             for angle in (0.0, 10.0)}
     assert qmin[0.0] < 0.1 < 0.2 < qmin[10.0]
 
+
+
+def test_a_wedge_whose_tip_is_a_crossing_of_two_walls_is_filled():
+    """Boston 376/390 by hand: B's east wall crosses A's west wall at 0.23 deg, B's south-east corner
+    24 mm inside A, its north-east corner 58 mm outside (beyond snap_gap): a terrain wedge 14 m long
+    whose tip is no vertex. Its triangles were needles (2 degenerate, 16 below Qt 0.1, min 0.0007).
+    The fill runs from behind the crossing (inside both) to B's north-east corner, so it adds exactly
+    the wedge: the triangle of the crossing, that corner and its foot on A's wall."""
+    A = [[0, 0], [20, 0], [20, 30], [0, 30]]
+    B = [[-15, 5], [0.024, 5], [-0.058, 25], [-15, 25]]
+    fs = run({"A": (A, 52.5, 0.0), "B": (B, 28.0, 0.0)})
+    by = {r.fid: r for r in fs.records}
+    assert by["A"].status == USED and by["B"].status == REPAIRED
+    (reason,) = by["B"].reasons
+    assert reason_code(reason) == R_WEDGE and "0.2 deg of terrain between it and feature A at (0.000, 10.854)" in reason
+    assert "where their edges cross, filled 14.15 m deep" in reason
+    fill = [f for f in fs.footprints if f.part == 1]
+    assert len(fill) == 1 and fill[0].fid == "B" and fill[0].top == 28.0 and fill[0].base == 0.0
+    a, b = shapely.Polygon(A), shapely.Polygon(B)
+    x = 5 + 20 * 0.024 / 0.082  # the crossing on x = 0
+    wedge = 0.5 * 0.058 * (25 - x)
+    rest = shapely.union_all([shapely.Polygon(f.shell) for f in fs.footprints if f.fid == "B"])
+    assert rest.difference(a).area - b.difference(a).area == pytest.approx(wedge, abs=1e-6)
+    bs, rep = stitched_on_flat(fs, 60.0, near=2.0)  # Boston's near_edge
+    assert len(bs) == 1 and len(bs[0].polyhedra) == 1
+    assert bs[0].volume == pytest.approx(a.area * 52.5 + rest.difference(a).area * 28.0, abs=1e-6)
+    assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
+    assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
+    assert min_terrain_angle(union(fs)) > 10.0
 
 @pytest.mark.slow
 def test_capetown_whole_site_meets_the_quality_targets():

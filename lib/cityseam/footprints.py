@@ -57,8 +57,8 @@ Rules, in the order they are applied:
     taller part's vertex inside a lower one that close to its outline is moved out onto it)
     (repaired: ``snapped to a neighbour``, with the gap and the place); see :mod:`cityseam.gaps`.
 12. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
-    parts touch at a point, or a slot cuts into one, and leave a wedge of terrain sharper than that
-    angle, its tip is filled up to where it is ``fill_wedge_width`` wide with a new triangular part
+    parts touch at a point, or a slot cuts into one, or two walls facing each other cross, and leave
+    a wedge of terrain sharper than that angle, its tip is filled up to where it is ``fill_wedge_width`` wide with a new triangular part
     of the lower neighbour's feature (repaired: ``terrain wedge filled``, with the place); see
     :mod:`cityseam.wedges`.
 """

@@ -12,8 +12,17 @@ the lower of the two neighbouring tops. The fill overlaps its neighbours by a fe
 it leaves are about 90 deg. The fill becomes a new part of the lower neighbour's feature, whose
 record says ``terrain wedge filled`` with the angle, place, length and area.
 
-Not filled: wedges whose tip is a crossing of two edges rather than a vertex (not seen in city
-data), and a fill that would cover more than the wedge (a neighbour thinner than the overlap):
+Where the tip is a crossing of two edges rather than a vertex (two walls facing each other, drawn
+a fraction of a degree apart: Boston has dozens, e.g. 0.23 deg with the nearest corner 58 mm off
+the other's wall, beyond snap_gap), the union's vertex there is rounded to the grid, which at such
+an angle moves the tip by decimetres along the walls; so that fill does not start at the tip: it
+runs along the wedge's bisector from behind the crossing (inside both parts) to where the wedge is
+``width`` wide, or to the shorter side's end where the wedge ends first, and is wider than the
+wedge there, so that only its far end crosses the walls (at about 90 deg); a rectangle, or a
+triangle with its tip in the overlap where the walls do not run on far enough behind the crossing.
+It adds nothing but the wedge (checked). The record says ``where their edges cross``.
+
+Not filled: a fill that would cover more than the wedge (a neighbour thinner than the overlap):
 those are left as they are.
 
 Units: metres, local frame; angles in degrees.
@@ -143,59 +152,168 @@ def fill_terrain_wedges(footprints: list[Footprint], records: dict, angle_deg: f
     free = np.ones(len(cp), dtype=bool)
     free[hit] = False
     cand = np.unique(cp[free])
-    if not len(cand):
+    # ... or a crossing of two footprints' edges at an angle below theta, their walls facing each
+    # other (opposite directions), where the wedge's tip is no vertex (Boston 376/390: 0.23 deg, the
+    # nearest vertex 58 mm from the other's wall, beyond snap_gap); its sectors are found like a
+    # vertex's, at the union's vertex there
+    items = [(P[c], sorted(by_point.get(c, set()) | {int(own[c])}), None) for c in cand.tolist()]
+    items += _crossings(P, nxt, own, segs, theta, near)
+    if not items:
         return list(footprints)
     seen: set = set()
     fills: list[Footprint] = []
     next_part: dict[str, int] = {}
     for f in footprints:
         next_part[f.fid] = max(next_part.get(f.fid, -1), f.part)
-    for c in cand.tolist():
-        v = P[c]
+    for v, local, crossing in items:
         key = (round(v[0] / prec), round(v[1] / prec))
         if key in seen:
             continue
         seen.add(key)
-        local = sorted(by_point.get(c, set()) | {int(own[c])})
         union = shapely.unary_union([polys[k] for k in local], grid_size=prec)
         for alpha, vert, d1, l1, d2, l2 in _sectors(union, v, near):
             if alpha >= theta:
                 continue
-            L = min(width / (2.0 * math.sin(0.5 * max(alpha, 1e-9))), 0.9 * l1, 0.9 * l2)
-            delta = 5.0 * prec
-            n1 = np.array([d1[1], -d1[0]])  # clockwise of d1: the building side
-            n2 = np.array([-d2[1], d2[0]])  # counter-clockwise of d2: the building side
-            p1 = tol.snap(vert + L * d1 + delta * n1)
-            p2 = tol.snap(vert + L * d2 + delta * n2)
-            tri = shapely.Polygon([vert, p1, p2])
-            if not tri.is_valid or tri.area <= tol.min_area or ring_area(np.array([vert, p1, p2])) <= 0:
+            if crossing is None:
+                L = min(width / (2.0 * math.sin(0.5 * max(alpha, 1e-9))), 0.9 * l1, 0.9 * l2)
+                delta = 5.0 * prec
+                n1 = np.array([d1[1], -d1[0]])  # clockwise of d1: the building side
+                n2 = np.array([-d2[1], d2[0]])  # counter-clockwise of d2: the building side
+                p1 = tol.snap(vert + L * d1 + delta * n1)
+                p2 = tol.snap(vert + L * d2 + delta * n2)
+                shell = np.array([vert, p1, p2])
+                wedge = 0.5 * L * L * math.sin(alpha)
+                ends = (p1, p2)
+            else:
+                got = _crossing_fill(v, vert, crossing, alpha, d1, l1, d2, l2, width, polys, area_tree, tol)
+                if got is None:
+                    continue
+                shell, L, wedge, ends = got
+            tri = shapely.Polygon(shell)
+            if not tri.is_valid or tri.area <= tol.min_area or ring_area(shell) <= 0:
                 continue
             near_polys = area_tree.query(tri)
             cover = shapely.unary_union([polys[k] for k in near_polys.tolist()])
-            wedge = 0.5 * L * L * math.sin(alpha)
             if tri.difference(cover).area > 1.01 * wedge + L * prec:
                 continue  # the fill would cover more than the wedge
             tops = []
-            for p in (p1, p2):
+            for p in ends:  # the far corners first: the fill's top is the lower of the two there
                 inside = [k for k in near_polys.tolist() if polys[k].contains(shapely.Point(p))]
                 if not inside:
                     break
                 kt = max(inside, key=lambda k: footprints[ground[k]].top)
                 tops.append((footprints[ground[kt]].top, kt))
-            if len(tops) < 2:
+            if len(tops) < len(ends):
                 continue
-            top, kown = min(tops)
+            top, kown = min(tops[:2])
             host = footprints[ground[kown]]
-            other = footprints[ground[max(tops)[1]]]
+            other = footprints[ground[max(tops[:2])[1]]]
             next_part[host.fid] += 1
-            shell = np.array([vert, p1, p2])
             fills.append(Footprint(fid=host.fid, building_id=host.building_id, shell=shell, holes=[], base=0.0,
                                    top=float(top), part=next_part[host.fid]))
             between = "a slot of its own outline" if other.fid == host.fid else f"it and feature {other.fid}"
             deg = math.degrees(alpha)
             msg = (f"{R_WEDGE}: {deg:.1f}" if deg >= 0.1 else f"{R_WEDGE}: {deg:.2g}") + (
                 f" deg of terrain between {between} at ({vert[0]:.3f}, {vert[1]:.3f}) (local frame), "
+                + ("where their edges cross, " if crossing is not None else "") +
                 f"filled {L:.2f} m deep ({tri.area:.2f} m2, top {top:g} m)")
             if host.fid in records:
                 records[host.fid].repair(msg)
     return list(footprints) + fills
+
+
+def _crossings(P: np.ndarray, nxt: np.ndarray, own: np.ndarray, segs: np.ndarray, theta: float,
+               near: float) -> list:
+    """Crossings of two ground footprints' edges at an angle below theta whose directions are
+    opposite (walls facing each other: one of the two sharp sectors at the crossing is terrain, the
+    other the overlap): [(point (2,), footprints with a segment within ``near`` of it, the two
+    segments' ends (4,2))]."""
+    import shapely
+
+    tree = shapely.STRtree(segs)
+    i, j = tree.query(segs)  # boxes only; the exact tests in numpy (a "crosses" query took seconds)
+    keep = (i < j) & (own[i] != own[j])
+    i, j = i[keep], j[keep]
+    u, w = P[nxt[i]] - P[i], P[nxt[j]] - P[j]
+    nu, nw = np.linalg.norm(u, axis=1), np.linalg.norm(w, axis=1)
+    sharp = -np.einsum("ij,ij->i", u, w) > math.cos(theta) * nu * nw
+    i, j, u, w = i[sharp], j[sharp], u[sharp], w[sharp]
+
+    def side(a, d, p):  # sign of the cross product (d, p - a)
+        return np.sign(d[:, 0] * (p[:, 1] - a[:, 1]) - d[:, 1] * (p[:, 0] - a[:, 0]))
+
+    # a proper crossing: each segment's ends strictly on either side of the other's line
+    proper = ((side(P[i], u, P[j]) * side(P[i], u, P[nxt[j]]) < 0)
+              & (side(P[j], w, P[i]) * side(P[j], w, P[nxt[i]]) < 0))
+    i, j, u, w = i[proper], j[proper], u[proper], w[proper]
+    if not len(i):
+        return []
+    cross = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    d = P[j] - P[i]
+    t = (d[:, 0] * w[:, 1] - d[:, 1] * w[:, 0]) / cross
+    X = P[i] + t[:, None] * u
+    pk, sk = tree.query(shapely.points(X), predicate="dwithin", distance=near)
+    by: dict = {}
+    for p, s in zip(pk.tolist(), sk.tolist()):
+        by.setdefault(p, set()).add(int(own[s]))
+    return [(X[k], sorted(by.get(k, set()) | {int(own[i[k]]), int(own[j[k]])}),
+             np.array([P[i[k]], P[nxt[i[k]]], P[j[k]], P[nxt[j[k]]]])) for k in range(len(i))]
+
+
+def _crossing_fill(x: np.ndarray, vert0: np.ndarray, segs: np.ndarray, alpha: float, d1, l1: float, d2, l2: float,
+                   width: float, polys: list, area_tree, tol: Tolerances):
+    """The fill of a wedge whose tip is a crossing at x (the exact point; the union's vertex there is
+    rounded to the grid, which at a fraction of a degree moves the tip by dm along the walls, so the
+    fill cannot start at it; vert0 is that vertex, d1, l1, d2, l2 the union's sides from it). Along
+    the wedge's bisector from behind the crossing (in the overlap of the two, where both walls still
+    run) to where the wedge is ``width`` wide or, if it ends first, to the shorter side's end; wider than the wedge there by a margin, so that its sides
+    run inside the two parts and only its far end crosses their walls, at about 90 deg. A rectangle
+    (its near end crosses the walls inside the parts, at about 90 deg too), or where the walls do
+    not run far enough behind the crossing for its near corners, a triangle with its tip in the
+    overlap. Either must add to the parts nothing but the wedge. segs: the crossing segments' ends
+    (4,2). Returns (shell (k,2) ccw, depth, wedge area up to the depth, a point in either part beside
+    the wedge) or None."""
+    import shapely
+
+    prec = tol.precision
+    a = d1 + d2
+    if np.hypot(*a) == 0:
+        return None
+    a = a / np.hypot(*a)
+    n = np.array([-a[1], a[0]])
+    half = 0.5 * alpha
+    # the cheap tests the vertices had: the sector opens wider than 2 grid steps within half its
+    # sides, and a point on its bisector there is in no footprint
+    dist = min(20.0 * prec / max(alpha, 1e-12), 0.5 * min(l1, l2))
+    if dist * alpha <= 2.0 * prec or len(area_tree.query(shapely.Point(x + dist * a), predicate="intersects")):
+        return None
+    depth = width / (2.0 * math.tan(half))
+    ends = [None, None]  # the far corners on the d1 side (clockwise of the bisector) and the d2 side
+    k = 0 if l1 <= l2 else 1
+    if depth > min(l1, l2) * math.cos(half) - 20.0 * prec:
+        # the wedge ends before it is width wide: the fill ends at the shorter side's end, that vertex
+        # of the union being its corner (a corner a few mm short of it left a step of a few mm)
+        ends[k] = tol.snap(vert0 + (l1 * d1 if k == 0 else l2 * d2))
+        depth = float((ends[k] - x) @ a)
+    behind = -max(float(np.min((segs[:2] - x) @ a)), float(np.min((segs[2:] - x) @ a)))
+    if depth <= 0 or behind <= 0:
+        return None
+    back = min(10.0 * prec / max(alpha, 1e-12), 0.5 * behind)
+    w = depth * math.tan(half) + 20.0 * prec
+    side = depth / math.cos(half)
+    wedge_tri = shapely.Polygon([x, x + side * d1, x + side * d2]).buffer(2.0 * prec)
+    wedge = depth * depth * math.tan(half)
+    far = [ends[0] if ends[0] is not None else x + depth * a - w * n,
+           ends[1] if ends[1] is not None else x + depth * a + w * n]
+    for shell in (np.array([x - back * a - w * n, *far, x - back * a + w * n]), np.array([x - back * a, *far])):
+        shell = tol.snap(shell)
+        fill = shapely.Polygon(shell)
+        if not fill.is_valid or ring_area(shell) <= 0:
+            continue
+        cover = shapely.unary_union([polys[k] for k in area_tree.query(fill).tolist()])
+        left = fill.difference(cover)
+        if left.area > 1.01 * wedge + depth * prec or left.difference(wedge_tri).area > prec * prec:
+            continue  # it would cover more than the wedge (a part ends behind the crossing, or is thin)
+        probes = [x + 0.5 * depth * a + sign * (0.5 * depth * math.tan(half) + 10.0 * prec) * n for sign in (-1, 1)]
+        return shell, depth, wedge, probes
+    return None
