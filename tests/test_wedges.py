@@ -2,7 +2,8 @@
 
 Hand cases whose fill can be computed: two parts touching at a point with a 4 deg wedge between
 them, a 3.7 deg slot in one part, a 15 deg wedge (left alone), a floating part (ignored), a 0.23 deg
-wedge whose tip is a crossing of two walls (Boston); then the
+wedge whose tip is a crossing of two walls (Boston), a 0.43 deg wedge of a lower part's roof outside
+a taller part's wall (Boston; cut off); then the
 whole pipeline on two touching parts (surface Qt) and the real case, Cape Town's 2.0 deg wedge.
 """
 import math
@@ -18,7 +19,7 @@ from cityseam.footprints import REASONS, reason_code, validate
 from cityseam.model import REPAIRED, USED, Frame, RawFeature
 from cityseam.read import ReadResult
 from cityseam.tolerances import Tolerances
-from cityseam.wedges import R_WEDGE
+from cityseam.wedges import R_ROOF_WEDGE, R_WEDGE
 
 TOL = Tolerances()
 FRAME = Frame("", "EPSG:32633", (0.0, 0.0), 32633)
@@ -170,6 +171,35 @@ def test_a_wedge_whose_tip_is_a_crossing_of_two_walls_is_filled():
     bs, rep = stitched_on_flat(fs, 60.0, near=2.0)  # Boston's near_edge
     assert len(bs) == 1 and len(bs[0].polyhedra) == 1
     assert bs[0].volume == pytest.approx(a.area * 52.5 + rest.difference(a).area * 28.0, abs=1e-6)
+    assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
+    assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
+    assert min_terrain_angle(union(fs)) > 10.0
+
+
+def test_a_wedge_of_a_lower_roof_outside_a_taller_parts_wall_is_cut_off():
+    """Boston 6928 along 343 (c00227) by hand: the lower part B overlaps the taller A, and B's west
+    wall runs outside A's at 0.43 deg, from 1 mm off it at V (36 m north) to 264 mm at W, where B's
+    next edge crosses back into A: a wedge of B's 3.5 m roof 35 m long against A's 17.5 m wall
+    (19 triangles below Qt 0.1, min 0.007). V is not snapped (the way to A runs across B's own
+    roof); the wedge is cut off: V and W go onto A's wall, which gets the two points too."""
+    A = [[0, 0], [20, 0], [20, 37], [0, 37]]
+    B = [[-0.001, 36], [-0.264, 1], [15, -4], [15, 36.5]]
+    fs = run({"A": (A, 17.5, 0.0), "B": (B, 3.5, 0.0)})
+    by = {r.fid: r for r in fs.records}
+    assert by["A"].status == REPAIRED and by["B"].status == REPAIRED
+    assert [reason_code(x) for x in by["A"].reasons + by["B"].reasons] == [R_ROOF_WEDGE] * 2 and R_ROOF_WEDGE in REASONS
+    assert "0.4 deg of its roof outside feature A's wall at (-0.001, 36.000)" in by["B"].reasons[0]
+    assert "35.00 m long and 264 mm wide at its end (4.65 m2)" in by["B"].reasons[0]
+    fa, fb = ({f.fid: f for f in fs.footprints}[k] for k in "AB")
+    assert fb.shell.tolist()[:2] == [[0.0, 36.0], [0.0, 0.914]]  # on A's wall (C on the grid)
+    assert [0.0, 36.0] in fa.shell.tolist() and [0.0, 0.914] in fa.shell.tolist()
+    wedge = shapely.Polygon([B[0], B[1], [0, 1 - 5 * 0.264 / 15.264], [0, 36]]).area  # B west of A's wall
+    assert shapely.Polygon(B).area - shapely.Polygon(fb.shell).area == pytest.approx(wedge, rel=1e-3)
+    bs, rep = stitched_on_flat(fs, 60.0, near=2.0)  # Boston's near_edge
+    a, b = shapely.Polygon(fa.shell), shapely.Polygon(fb.shell)
+    assert len(bs) == 1 and len(bs[0].polyhedra) == 1
+    # the exact union of the two prisms, up to the rounding of B's crossing with A's south wall to the grid
+    assert bs[0].volume == pytest.approx(a.area * 17.5 + b.difference(a).area * 3.5, abs=1e-3)
     assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
     assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
     assert min_terrain_angle(union(fs)) > 10.0

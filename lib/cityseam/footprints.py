@@ -60,7 +60,10 @@ Rules, in the order they are applied:
     parts touch at a point, or a slot cuts into one, or two walls facing each other cross, and leave
     a wedge of terrain sharper than that angle, its tip is filled up to where it is ``fill_wedge_width`` wide with a new triangular part
     of the lower neighbour's feature (repaired: ``terrain wedge filled``, with the place); see
-    :mod:`cityseam.wedges`.
+    :mod:`cityseam.wedges`. Before that, a wedge of a lower part's roof as sharp, outside a taller
+    part's wall it overlaps (its edge leaving that wall at the angle and crossing back into it within
+    ``fill_wedge_width``), is cut off: its outline goes onto the wall, whose outline gets the points
+    too (repaired: ``roof wedge cut``, on both).
 """
 from __future__ import annotations
 
@@ -77,7 +80,7 @@ from .gaps import R_SNAP, close_hairline_gaps
 from .model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
 from .read import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
 from .tolerances import Tolerances
-from .wedges import R_WEDGE, fill_terrain_wedges
+from .wedges import R_ROOF_WEDGE, R_WEDGE, cut_roof_wedges, fill_terrain_wedges
 
 # ---------------------------------------------------------------------------------------------
 # the reason vocabulary (code -> what it means); reasons are "<code>" or "<code>: <detail>"
@@ -145,6 +148,8 @@ REASONS: dict[str, str] = {
             "(a hairline gap closed)",
     R_WEDGE: "a terrain wedge sharper than fill_wedge_angle at a contact with another part (or in a slot) "
              "was filled at its tip with a new triangular part of this feature",
+    R_ROOF_WEDGE: "a wedge of this part's roof sharper than fill_wedge_angle outside a taller part's wall was cut "
+                  "off (or: the points of such a cut were added to the taller part's outline)",
     X_NULL: "the feature has no geometry",
     X_EMPTY: "the geometry is empty",
     X_NOT_POLYGON: "points or other non-areal geometry",
@@ -892,6 +897,7 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
         footprints = close_hairline_gaps(footprints, records, snap, tol)
     angle = float(cfg_fp.get("fill_wedge_angle", 10.0) or 0.0)
     if angle > 0:
+        footprints = cut_roof_wedges(footprints, records, angle, float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
         footprints = fill_terrain_wedges(footprints, records, angle,
                                          float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
     progress("validating footprints", 1.0)

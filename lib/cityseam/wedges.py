@@ -25,6 +25,10 @@ It adds nothing but the wedge (checked). The record says ``where their edges cro
 Not filled: a fill that would cover more than the wedge (a neighbour thinner than the overlap):
 those are left as they are.
 
+Roof wedges (:func:`cut_roof_wedges`, run first): a lower part overlapping a taller one whose edge
+leaves the taller one's wall at a sharp angle, outside it, and crosses back into it within
+``width``, has a wedge of roof against that wall; it is cut off (``roof wedge cut``).
+
 Units: metres, local frame; angles in degrees.
 """
 from __future__ import annotations
@@ -317,3 +321,119 @@ def _crossing_fill(x: np.ndarray, vert0: np.ndarray, segs: np.ndarray, alpha: fl
         probes = [x + 0.5 * depth * a + sign * (0.5 * depth * math.tan(half) + 10.0 * prec) * n for sign in (-1, 1)]
         return shell, depth, wedge, probes
     return None
+
+
+R_ROOF_WEDGE = "roof wedge cut"
+
+
+def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float, width: float,
+                    tol: Tolerances) -> list[Footprint]:
+    """Footprints with sharp wedges of a lower part's roof outside a taller part's wall cut off.
+
+    Where a vertex V of a lower ground part B lies on a taller part A's wall (within 2 grid steps,
+    not inside A), B's edge from V runs along that wall outside it (the two on the same side of
+    it: B overlaps A), at an angle below ``angle_deg``, to B's vertex W at most ``width`` off the
+    wall, and B's next edge from W crosses the same wall of A at C, the piece of B outside A is the
+    thin triangle V, W, C: a wedge of B's roof against A's wall whose triangles are needles
+    whatever the mesher does (Boston 6928 along 343: 0.4 deg over 37 m, 1 mm wide at V, 27 cm at
+    W). It is cut off: V goes onto A's wall and W onto C (both on the grid, and added to A's
+    outline, so the two share that edge exactly); the terrain then reaches A's wall. B's record says
+    ``roof wedge cut`` with the angle, place, length and area, A's that the points were added.
+    Not cut: a cut that would leave B invalid or change its area by more than the wedge.
+    Returns a new list (the changed footprints are new objects).
+    """
+    import shapely
+
+    out = list(footprints)
+    if angle_deg <= 0 or len(out) < 2:
+        return out
+    theta = math.radians(angle_deg)
+    prec = tol.precision
+    near = 2.0 * prec
+    ground = [i for i, f in enumerate(out) if f.base <= prec]
+    if len(ground) < 2:
+        return out
+    shells = [out[i].shell for i in ground]  # shells only: a courtyard's wedges are left alone
+    n = np.array([len(r) for r in shells])
+    P = np.concatenate(shells)
+    own = np.repeat(np.arange(len(ground)), n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    pos = np.arange(len(P)) - first
+    nxt = first + (pos + 1) % np.repeat(n, n)
+    prv = first + (pos - 1) % np.repeat(n, n)
+    tops = np.array([out[i].top for i in ground])
+    segs = shapely.linestrings(np.stack([P, P[nxt]], axis=1))
+    pi, si = shapely.STRtree(segs).query(shapely.points(P), predicate="dwithin", distance=near)
+    keep = tops[own[pi]] < tops[own[si]] - prec
+    pi, si = pi[keep], si[keep]
+    cos_t = math.cos(theta)
+    done: set = set()  # footprints (ground index) changed: one cut each per run, on the original rings
+    cuts = []  # (kb, ka, {ring index: new point}, [points to add on A's segment s], s, message)
+    for p, s in zip(pi.tolist(), si.tolist()):
+        ka, kb = int(own[s]), int(own[p])
+        if ka in done or kb in done:
+            continue
+        a0 = P[s]
+        wa = P[nxt[s]] - a0
+        la = float(np.hypot(*wa))
+        if la <= 0:
+            continue
+        ua = wa / la
+        n_in = np.array([-ua[1], ua[0]])  # into A
+        v = P[p]
+        if float((v - a0) @ n_in) > 0:
+            continue  # V inside A
+        for fwd in (True, False):
+            iw = int(nxt[p]) if fwd else int(prv[p])  # W
+            ix = int(nxt[iw]) if fwd else int(prv[iw])  # B's vertex after W
+            w, x = P[iw], P[ix]
+            e = w - v if fwd else v - w
+            le = float(np.hypot(*e))
+            if le <= 0 or float(e @ ua) < cos_t * le:
+                continue
+            off = -float((w - a0) @ n_in)
+            if not (near < off <= width):
+                continue
+            # B's edge from W crosses A's wall s at C
+            g = x - w
+            den = float(g @ n_in)
+            if den <= 0:
+                continue  # it does not head into A
+            r = off / den
+            c = w + r * g
+            tc, tv = float((c - a0) @ ua), float((v - a0) @ ua)
+            if not (0 < r < 1) or not (0 < tc < la) or not (0 <= tv <= la) or (tc < tv if fwd else tc > tv):
+                continue
+            v2, c2 = tol.snap(a0 + tv * ua), tol.snap(c)
+            wedge = shapely.Polygon([v, w, c, a0 + tv * ua]).area  # B outside A's wall
+            alpha = math.degrees(math.atan2(off, abs(float((w - a0) @ ua) - tv)))
+            msg = (f"{R_ROOF_WEDGE}: {alpha:.1f}" if alpha >= 0.1 else f"{R_ROOF_WEDGE}: {alpha:.2g}") + (
+                f" deg of its roof outside feature {out[ground[ka]].fid}'s wall at ({v[0]:.3f}, {v[1]:.3f}) "
+                f"(local frame), {le:.2f} m long and {off * 1000:.0f} mm wide at its end ({wedge:.2f} m2), cut off "
+                f"(its outline put onto that wall)")
+            pts = [v2, c2] if tv < tc else [c2, v2]  # in the order along A's segment
+            cuts.append((kb, ka, {p - first[p]: v2, iw - first[iw]: c2}, pts, s - first[s], wedge, msg))
+            done |= {ka, kb}
+            break
+    for kb, ka, moves, pts, s_loc, wedge, msg in cuts:
+        fb, fa = out[ground[kb]], out[ground[ka]]
+        rb = fb.shell.copy()
+        for i, pt in moves.items():
+            rb[i] = pt
+        ra = np.insert(fa.shell, s_loc + 1, [q for q in pts if not np.any(np.all(fa.shell == q, axis=1))], axis=0)
+        nb, na = shapely.Polygon(rb, fb.holes), shapely.Polygon(ra, fa.holes)
+        old = shapely.Polygon(fb.shell, fb.holes)
+        if not nb.is_valid or not na.is_valid or ring_area(rb) <= 0 or ring_area(ra) <= 0:
+            continue
+        if abs(old.area - nb.area - wedge) > 0.05 * wedge + 2.0 * prec * float(np.hypot(*(pts[1] - pts[0]))):
+            continue
+        out[ground[kb]] = Footprint(fid=fb.fid, building_id=fb.building_id, shell=rb, holes=fb.holes, base=fb.base,
+                                    top=fb.top, part=fb.part)
+        out[ground[ka]] = Footprint(fid=fa.fid, building_id=fa.building_id, shell=ra, holes=fa.holes, base=fa.base,
+                                    top=fa.top, part=fa.part)
+        if fb.fid in records:
+            records[fb.fid].repair(msg)
+        if fa.fid in records and fa.fid != fb.fid:
+            records[fa.fid].repair(f"{R_ROOF_WEDGE}: {len(pts)} vertex(es) of feature {fb.fid} put onto its outline "
+                                   f"added to it (so the two share that edge)")
+    return out
