@@ -144,3 +144,29 @@ def test_a_corner_near_a_neighbour_only_across_its_own_tip_is_not_snapped():
     assert len(bs) == 1 and bs[0].volume == pytest.approx(t.area * 17.5 + lo.difference(t).area * 14.0, abs=1e-6)
     assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
     assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
+
+
+def test_a_sharp_tip_of_a_taller_part_along_a_lower_ones_wall_is_cut_off():
+    """Boston 253/2897 (c00186) as drawn: T (17.5 m) shares a wall with L (14 m) and ends in a 1.06 deg
+    tip along it, 24 mm wide at T's corner 1.3 m from the tip. Put onto L's wall, the tip was a
+    spike under a grid step wide (degenerate roof triangles, Qt 3e-6); left as it is (the way to L
+    runs across T's own tip, no gap) it is a roof needle (4 triangles below Qt 0.1, min 0.02). A tip
+    sharper than fill_wedge_angle is cut off: the corner goes onto L's wall (added to L's outline)
+    and the tip's vertex is dropped; both records say so."""
+    T = [[12.546, 14.276], [19.892, 4.542], [20.144, 4.758], [21.183, 3.399], [26.906, 8.259], [18.986, 18.119],
+         [16.466, 16.18], [14.737, 16.223], [13.556, 15.14], [13.345, 13.257]]
+    L = [[19.892, 4.542], [12.546, 14.276], [12.466, 14.389], [6.828, 9.638], [14.841, 0.22]]
+    fs = run({"L": (L, 14.0, 0.0), "T": (T, 17.5, 0.0)})
+    by = {r.fid: r for r in fs.records}
+    assert by["T"].status == REPAIRED and by["L"].status == REPAIRED
+    assert "1 vertex(es) moved onto feature L, which was 23.9 mm away at (13.345, 13.257)" in by["T"].reasons[0]
+    assert "its 1.06 deg tip along feature L's outline at (12.546, 14.276) (local frame) cut off" in by["T"].reasons[1]
+    assert "vertex(es) of feature T snapped onto its outline added to it" in by["L"].reasons[0]
+    ft, fl = ({f.fid: f for f in fs.footprints}[k] for k in "TL")
+    assert [12.546, 14.276] not in ft.shell.tolist() and [13.326, 13.243] in ft.shell.tolist()
+    assert [13.326, 13.243] in fl.shell.tolist()
+    bs, rep = stitched_on_flat(fs, 60.0, near=2.0)  # Boston's near_edge
+    t, lo = shapely.Polygon(ft.shell), shapely.Polygon(fl.shell)
+    assert len(bs) == 1 and bs[0].volume == pytest.approx(t.area * 17.5 + lo.difference(t).area * 14.0, abs=1e-6)
+    assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
+    assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0

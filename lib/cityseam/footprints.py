@@ -54,8 +54,10 @@ Rules, in the order they are applied:
 11. Hairline gaps (``snap_gap``, default 0.05 m; 0 turns it off): a vertex of a ground-standing
     part closer than that to another one it does not touch is moved onto it, a few grid steps in
     (onto its outline exactly, added to that outline too, when the mover is the taller one; and a
-    taller part's vertex inside a lower one that close to its outline is moved out onto it)
-    (repaired: ``snapped to a neighbour``, with the gap and the place); see :mod:`cityseam.gaps`.
+    taller part's vertex inside a lower one that close to its outline is moved out onto it; a
+    taller part's tip along a wall it shares with a lower one, sharper than ``fill_wedge_angle``
+    and narrower than that, is cut off) (repaired: ``snapped to a neighbour``, with the gap and the
+    place); see :mod:`cityseam.gaps`.
 12. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
     parts touch at a point, or a slot cuts into one, or two walls facing each other cross, and leave
     a wedge of terrain sharper than that angle, its tip is filled up to where it is ``fill_wedge_width`` wide with a new triangular part
@@ -893,9 +895,9 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
                                     base=float(w.base), top=float(w.top), part=k))
     records = {w.rec.fid: w.rec for w in works}
     snap = float(cfg_fp.get("snap_gap", 0.05) or 0.0)
-    if snap > 0:
-        footprints = close_hairline_gaps(footprints, records, snap, tol)
     angle = float(cfg_fp.get("fill_wedge_angle", 10.0) or 0.0)
+    if snap > 0:
+        footprints = close_hairline_gaps(footprints, records, snap, tol, tip_angle=angle)
     if angle > 0:
         footprints = cut_roof_wedges(footprints, records, angle, float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
         footprints = fill_terrain_wedges(footprints, records, angle,

@@ -11,7 +11,11 @@ boundary exactly instead, and that point is added to the neighbour's outline (so
 pushed in, it would leave a needle of the lower roof along its wall. Likewise such a vertex of a
 taller footprint *inside* a lower one, within ``snap`` of its boundary, is moved out onto it: the
 strip of lower roof between them is a hairline gap at roof level. (A lone corner is pushed in as
-before: touching at a point would be a non-manifold vertex.) The closest approach of two disjoint polygons is always at a vertex of one of them, so
+before: touching at a point would be a non-manifold vertex.) A vertex whose nearest point of the
+neighbour lies on its own outline (a wall the two share), reached across its own footprint, is no
+gap and does not move; but where that makes the taller one's tip along the shared wall sharper
+than ``tip_angle`` (a roof needle), the tip is cut off: the vertex goes onto the wall (shared) and
+the tip's vertex is dropped. The closest approach of two disjoint polygons is always at a vertex of one of them, so
 moving such vertices closes every gap narrower than ``snap``. Of a pair, the lower footprint's
 vertices move (its corners then end under the taller one's roof, adding no roof step), or the
 other's where only those are close; a second round moves the other's where a gap is still left.
@@ -23,6 +27,8 @@ Units: metres, local frame.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .geometry import ring_area
@@ -33,7 +39,7 @@ R_SNAP = "snapped to a neighbour"
 
 
 def close_hairline_gaps(footprints: list[Footprint], records: dict, snap: float,
-                        tol: Tolerances) -> list[Footprint]:
+                        tol: Tolerances, tip_angle: float = 0.0) -> list[Footprint]:
     """Footprints with gaps narrower than ``snap`` closed (see the module doc).
 
     records: {fid: FeatureRecord}; each moved footprint's feature gets a repair reason.
@@ -50,7 +56,7 @@ def close_hairline_gaps(footprints: list[Footprint], records: dict, snap: float,
     polys = np.array([shapely.Polygon(out[i].shell, out[i].holes) for i in ground])
     active = None  # round 1: every footprint; then those next to what moved
     for _ in range(3):  # a second round closes what the first left (the other side's corners)
-        moved = _snap_round(out, ground, polys, active, records, snap, tol)
+        moved = _snap_round(out, ground, polys, active, records, snap, tol, tip_angle)
         if not moved:
             break
         active = moved
@@ -58,7 +64,7 @@ def close_hairline_gaps(footprints: list[Footprint], records: dict, snap: float,
 
 
 def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, active, records: dict,
-                snap: float, tol: Tolerances) -> set:
+                snap: float, tol: Tolerances, tip_angle: float = 0.0) -> set:
     """One round, changing ``out`` and ``polys`` in place. active: ground indices whose vertices
     (and whose neighbours' vertices) are looked at, None for all. Returns the footprints that
     moved with their partners (ground indices)."""
@@ -124,6 +130,8 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
         f = out[ground[k]]
         rings = [f.shell.copy(), *[h.copy() for h in f.holes]]
         moved = []  # (other fid, gap, x, y)
+        drop: set = set()  # (ring, index) of sharp tips cut off
+        tips = []  # (other fid, angle deg, x, y) of those tips
         shared = []  # (o, point) of this footprint's vertices put on o's outline
         orig = [f.shell, *f.holes]
         for o in others:
@@ -148,7 +156,19 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                     # and the way there runs through this footprint, not across terrain: no gap here
                     # (Boston 269: a corner 47 mm from its wall shared with 10218, across its own 20 deg
                     # tip; put onto that wall, the tip became a spike under a grid step wide, which
-                    # gave a degenerate roof triangle)
+                    # gave a degenerate roof triangle). But a tip sharper than tip_angle (Boston 253
+                    # along 2897: 1.06 deg, 24 mm wide at this vertex, 1.3 m long) is a roof needle
+                    # whatever the mesher does: it is cut off, this vertex going onto o's outline
+                    # (shared) and the tip's vertex dropped
+                    tip = _sharp_tip(ring, v, polys[o], tip_angle, tol) if tops[k] > tops[o] + tol.precision else None
+                    if tip is None:
+                        continue
+                    to = tol.snap(q)
+                    shared.append((o, to))
+                    drop.add((r, tip))
+                    tips.append((out[ground[o]].fid, *tip_at(ring, tip)))
+                    rings[r][v] = to
+                    moved.append((out[ground[o]].fid, g, float(p[0]), float(p[1])))
                     continue
                 if tops[k] > tops[o] + tol.precision and along:
                     # the taller one's vertex goes onto the lower one's outline, exactly (the point is
@@ -165,6 +185,10 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                 rings[r][v] = to
                 moved.append((out[ground[o]].fid, g, float(p[0]), float(p[1])))
         if not moved:
+            continue
+        for r in {r for r, _ in drop}:
+            rings[r] = np.delete(rings[r], sorted(i for rr, i in drop if rr == r), axis=0)
+        if any(len(ring) < 3 for ring in rings):
             continue
         new = shapely.Polygon(rings[0], rings[1:])
         old = polys[k]
@@ -188,8 +212,37 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                 g, x, y = min(items)
                 records[f.fid].repair(f"{R_SNAP}: {len(items)} vertex(es) moved onto feature {ofid}, which was "
                                       f"{g * 1000:.1f} mm away at ({x:.3f}, {y:.3f}) (local frame)")
+            for ofid, deg, x, y in tips:
+                records[f.fid].repair(f"{R_SNAP}: its {deg:.2f} deg tip along feature {ofid}'s outline at "
+                                      f"({x:.3f}, {y:.3f}) (local frame) cut off (a roof needle)")
     _insert_shared(out, ground, polys, inserts, records, tol)
     return changed
+
+
+def tip_at(ring: np.ndarray, u: int) -> tuple:
+    """(interior angle deg, x, y) of vertex u of ring."""
+    n = len(ring)
+    a, b = ring[(u - 1) % n] - ring[u], ring[(u + 1) % n] - ring[u]
+    c = float(a @ b) / max(float(np.hypot(*a) * np.hypot(*b)), 1e-300)
+    return math.degrees(math.acos(max(-1.0, min(1.0, c)))), float(ring[u][0]), float(ring[u][1])
+
+
+def _sharp_tip(ring: np.ndarray, v: int, other, tip_angle: float, tol: Tolerances):
+    """The index of the neighbour of vertex v of ``ring`` that is a tip sharper than tip_angle (deg)
+    lying on ``other``'s outline (within 1.5 grid steps), or None."""
+    import shapely
+
+    if tip_angle <= 0:
+        return None
+    n = len(ring)
+    for u in ((v - 1) % n, (v + 1) % n):
+        a, b = ring[(u - 1) % n] - ring[u], ring[(u + 1) % n] - ring[u]
+        la, lb = float(np.hypot(*a)), float(np.hypot(*b))
+        if la <= 0 or lb <= 0 or other.boundary.distance(shapely.Point(ring[u])) > 1.5 * tol.precision:
+            continue
+        if tip_at(ring, u)[0] < tip_angle:
+            return u
+    return None
 
 
 def _insert_shared(out: list[Footprint], ground: list[int], polys: np.ndarray, inserts: list, records: dict,
