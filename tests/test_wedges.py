@@ -3,7 +3,8 @@
 Hand cases whose fill can be computed: two parts touching at a point with a 4 deg wedge between
 them, a 3.7 deg slot in one part, a 15 deg wedge (left alone), a floating part (ignored), a 0.23 deg
 wedge whose tip is a crossing of two walls (Boston), a 0.43 deg wedge of a lower part's roof outside
-a taller part's wall (Boston; cut off); then the
+a taller part's wall (Boston; cut off), a 1.55 deg tip of a lower roof along a taller wall (Boston;
+raised); then the
 whole pipeline on two touching parts (surface Qt) and the real case, Cape Town's 2.0 deg wedge.
 """
 import math
@@ -19,7 +20,7 @@ from cityseam.footprints import REASONS, reason_code, validate
 from cityseam.model import REPAIRED, USED, Frame, RawFeature
 from cityseam.read import ReadResult
 from cityseam.tolerances import Tolerances
-from cityseam.wedges import R_ROOF_WEDGE, R_WEDGE
+from cityseam.wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE
 
 TOL = Tolerances()
 FRAME = Frame("", "EPSG:32633", (0.0, 0.0), 32633)
@@ -203,6 +204,32 @@ def test_a_wedge_of_a_lower_roof_outside_a_taller_parts_wall_is_cut_off():
     assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
     assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
     assert min_terrain_angle(union(fs)) > 10.0
+
+
+def test_a_sharp_tip_of_a_lower_roof_along_a_taller_parts_wall_is_raised():
+    """Boston 11892/4312 (c00350) as drawn: L (14 m) shares a wall with T (17.5 m) and ends in a
+    1.55 deg tip along it, 2.44 m long and 66 mm wide at its base (beyond snap_gap): 4 roof triangles
+    below Qt 0.1 (min 0.033). The tip is given to T at T's top, from L's own two vertices to a point
+    5 mm inside T; merged with T's roof it has no sharp corner."""
+    T = [[16.892, 7.019], [16.876, 6.353], [23.719, 6.52], [23.624, 19.522], [16.865, 19.464], [16.857, 19.131]]
+    L = [[10.383, 7.067], [16.892, 7.019], [16.857, 19.131], [16.798, 16.688], [10.371, 16.733]]
+    fs = run({"L": (L, 14.0, 0.0), "T": (T, 17.5, 0.0)})
+    by = {r.fid: r for r in fs.records}
+    assert by["T"].status == REPAIRED and by["L"].status == REPAIRED
+    assert [reason_code(x) for x in by["T"].reasons + by["L"].reasons] == [R_ROOF_TIP] * 2 and R_ROOF_TIP in REASONS
+    assert "1.55 deg tip of its roof along feature T's wall at (16.857, 19.131)" in by["L"].reasons[0]
+    assert "2.44 m long and 66 mm wide, raised to 17.5 m as a part of feature T" in by["L"].reasons[0]
+    (fill,) = [f for f in fs.footprints if f.part == 1]
+    assert fill.fid == "T" and fill.top == 17.5 and fill.base == 0.0
+    assert [16.857, 19.131] in np.round(fill.shell, 6).tolist() and [16.798, 16.688] in np.round(fill.shell, 6).tolist()
+    bs, rep = stitched_on_flat(fs, 60.0, near=2.0)  # Boston's near_edge
+    t = shapely.union_all([shapely.Polygon(f.shell) for f in fs.footprints if f.fid == "T"])
+    lo = shapely.Polygon(L)
+    assert len(bs) == 1 and len(bs[0].polyhedra) == 1
+    # the exact union, up to the rounding to the grid of the step's crossing with T's wall (0.5 mm)
+    assert bs[0].volume == pytest.approx(t.area * 17.5 + lo.difference(t).area * 14.0, abs=5e-3)
+    assert rep["inconsistent_edges"] == 0 and rep["degenerate"] == 0 and rep["excluded"] == []
+    assert rep["qt"]["min"] > 0.2 and rep["qt"]["below_0_1"] == 0
 
 @pytest.mark.slow
 def test_capetown_whole_site_meets_the_quality_targets():

@@ -65,7 +65,9 @@ Rules, in the order they are applied:
     :mod:`cityseam.wedges`. Before that, a wedge of a lower part's roof as sharp, outside a taller
     part's wall it overlaps (its edge leaving that wall at the angle and crossing back into it within
     ``fill_wedge_width``), is cut off: its outline goes onto the wall, whose outline gets the points
-    too (repaired: ``roof wedge cut``, on both).
+    too (repaired: ``roof wedge cut``, on both); after it, a lower part's tip as sharp along a
+    taller part's wall is raised to the taller one's top, a new part of its feature (repaired:
+    ``roof tip raised``, on both).
 """
 from __future__ import annotations
 
@@ -82,7 +84,7 @@ from .gaps import R_SNAP, close_hairline_gaps
 from .model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
 from .read import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
 from .tolerances import Tolerances
-from .wedges import R_ROOF_WEDGE, R_WEDGE, cut_roof_wedges, fill_terrain_wedges
+from .wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE, cut_roof_wedges, fill_terrain_wedges, raise_roof_tips
 
 # ---------------------------------------------------------------------------------------------
 # the reason vocabulary (code -> what it means); reasons are "<code>" or "<code>: <detail>"
@@ -150,6 +152,8 @@ REASONS: dict[str, str] = {
             "(a hairline gap closed)",
     R_WEDGE: "a terrain wedge sharper than fill_wedge_angle at a contact with another part (or in a slot) "
              "was filled at its tip with a new triangular part of this feature",
+    R_ROOF_TIP: "a tip of a lower part's roof sharper than fill_wedge_angle along a taller part's wall was raised "
+                "to the taller part's top (a new part of the taller feature)",
     R_ROOF_WEDGE: "a wedge of this part's roof sharper than fill_wedge_angle outside a taller part's wall was cut "
                   "off (or: the points of such a cut were added to the taller part's outline)",
     X_NULL: "the feature has no geometry",
@@ -902,6 +906,7 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
         footprints = cut_roof_wedges(footprints, records, angle, float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
         footprints = fill_terrain_wedges(footprints, records, angle,
                                          float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
+        footprints = raise_roof_tips(footprints, records, angle, float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
     progress("validating footprints", 1.0)
     return FootprintSet(frame=rr.frame, footprints=footprints, records=[w.rec for w in works], source=rr.source,
                         source_crs=rr.source_crs, source_crs_wkt=rr.source_crs_wkt, driver=rr.driver,

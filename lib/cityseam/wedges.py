@@ -27,7 +27,9 @@ those are left as they are.
 
 Roof wedges (:func:`cut_roof_wedges`, run first): a lower part overlapping a taller one whose edge
 leaves the taller one's wall at a sharp angle, outside it, and crosses back into it within
-``width``, has a wedge of roof against that wall; it is cut off (``roof wedge cut``).
+``width``, has a wedge of roof against that wall; it is cut off (``roof wedge cut``). A lower
+part's tip as sharp along a taller one's wall (:func:`raise_roof_tips`, run last) is given to the
+taller one (``roof tip raised``).
 
 Units: metres, local frame; angles in degrees.
 """
@@ -437,3 +439,111 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
             records[fa.fid].repair(f"{R_ROOF_WEDGE}: {len(pts)} vertex(es) of feature {fb.fid} put onto its outline "
                                    f"added to it (so the two share that edge)")
     return out
+
+
+R_ROOF_TIP = "roof tip raised"
+
+
+def raise_roof_tips(footprints: list[Footprint], records: dict, angle_deg: float, width: float,
+                    tol: Tolerances) -> list[Footprint]:
+    """Footprints with a lower part's sharp tips along a taller part's wall given to the taller part.
+
+    Where a lower ground part B has a tip V sharper than ``angle_deg`` on a taller part A's wall
+    (within 2 grid steps), one of its edges along that wall (its other end on the wall too) and the
+    other leaving it, outside A, to B's vertex W at most ``width`` off the wall, B's roof there is a
+    needle against A's wall (Boston 11892 along 4312: 1.55 deg, 2.4 m long, 66 mm wide at W). The
+    tip is given to A: a new part of A's feature at A's top, from V and W (B's own vertices, so it
+    ends exactly at B's wall) to a point a few grid steps inside A beside W; merged with A's roof it
+    has no sharp corner, and B's roof ends at the step from W to A's wall. Both records say
+    ``roof tip raised``. Not raised: a fill that would add anything outside the two, or one leaving
+    a roof corner at W sharper than the angle.
+    Returns the footprints with the fills appended (the input list is not changed).
+    """
+    import shapely
+
+    if angle_deg <= 0 or len(footprints) < 2:
+        return list(footprints)
+    theta = math.radians(angle_deg)
+    prec = tol.precision
+    near = 2.0 * prec
+    delta = 5.0 * prec
+    ground = [i for i, f in enumerate(footprints) if f.base <= prec]
+    if len(ground) < 2:
+        return list(footprints)
+    polys = [shapely.Polygon(footprints[i].shell, footprints[i].holes) for i in ground]
+    shells = [footprints[i].shell for i in ground]
+    n = np.array([len(r) for r in shells])
+    P = np.concatenate(shells)
+    own = np.repeat(np.arange(len(ground)), n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    pos = np.arange(len(P)) - first
+    nxt = first + (pos + 1) % np.repeat(n, n)
+    prv = first + (pos - 1) % np.repeat(n, n)
+    a, b = P[prv] - P, P[nxt] - P
+    cosang = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
+    sharp = np.flatnonzero(cosang > math.cos(theta))  # tips sharper than theta
+    if not len(sharp):
+        return list(footprints)
+    tops = np.array([footprints[i].top for i in ground])
+    segs = shapely.linestrings(np.stack([P, P[nxt]], axis=1))
+    pi, si = shapely.STRtree(segs).query(shapely.points(P[sharp]), predicate="dwithin", distance=near)
+    pi = sharp[pi]
+    keep = tops[own[pi]] < tops[own[si]] - prec
+    pi, si = pi[keep], si[keep]
+    area_tree = shapely.STRtree(polys)
+    next_part: dict[str, int] = {}
+    for f in footprints:
+        next_part[f.fid] = max(next_part.get(f.fid, -1), f.part)
+    fills: list[Footprint] = []
+    seen: set = set()
+    for p, s in zip(pi.tolist(), si.tolist()):
+        if p in seen:
+            continue
+        ka, kb = int(own[s]), int(own[p])
+        a0 = P[s]
+        wa = P[nxt[s]] - a0
+        la = float(np.hypot(*wa))
+        if la <= 0:
+            continue
+        ua = wa / la
+        n_in = np.array([-ua[1], ua[0]])
+        v = P[p]
+        for iu, iw in ((int(prv[p]), int(nxt[p])), (int(nxt[p]), int(prv[p]))):
+            u, w = P[iu], P[iw]
+            if abs(float((u - a0) @ n_in)) > near or not (-near <= float((u - a0) @ ua) <= la + near):
+                continue  # the tip's edge V-U does not run along A's wall
+            off = -float((w - a0) @ n_in)
+            t = float((w - a0) @ ua)
+            if not (near < off <= width) or not (0 < t < la):
+                continue
+            pw = tol.snap(a0 + t * ua + delta * n_in)
+            shell = np.array([v, w, pw])
+            if ring_area(shell) < 0:
+                shell = shell[::-1]
+            fill = shapely.Polygon(shell)
+            if not fill.is_valid or fill.area <= tol.min_area:
+                continue
+            cover = shapely.unary_union([polys[k] for k in area_tree.query(fill).tolist()])
+            if fill.difference(cover).area > prec * prec or not polys[ka].contains(shapely.Point(pw)):
+                continue
+            iw2 = int(nxt[iw]) if iw == int(nxt[p]) else int(prv[iw])  # B's vertex after W
+            d1, d2 = pw - w, P[iw2] - w
+            corner = math.acos(max(-1.0, min(1.0, float(d1 @ d2) / max(np.hypot(*d1) * np.hypot(*d2), 1e-300))))
+            if corner < theta:
+                continue
+            seen.add(p)
+            host, fb = footprints[ground[ka]], footprints[ground[kb]]
+            next_part[host.fid] += 1
+            fills.append(Footprint(fid=host.fid, building_id=host.building_id, shell=shell, holes=[], base=0.0,
+                                   top=float(host.top), part=next_part[host.fid]))
+            deg = math.degrees(math.acos(max(-1.0, min(1.0, float(cosang[p])))))
+            what = f"{R_ROOF_TIP}: {deg:.2f} deg tip of "
+            where = (f" at ({v[0]:.3f}, {v[1]:.3f}) (local frame), {float(np.hypot(*(w - v))):.2f} m long and "
+                     f"{off * 1000:.0f} mm wide, raised to {host.top:g} m")
+            if host.fid in records:
+                records[host.fid].repair(what + f"feature {fb.fid}'s roof along this part's wall" + where)
+            if fb.fid in records and fb.fid != host.fid:
+                records[fb.fid].repair(what + f"its roof along feature {host.fid}'s wall" + where
+                                       + f" as a part of feature {host.fid}")
+            break
+    return list(footprints) + fills
