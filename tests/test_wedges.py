@@ -181,16 +181,18 @@ def test_a_wedge_of_a_lower_roof_outside_a_taller_parts_wall_is_cut_off():
     """Boston 6928 along 343 (c00227) by hand: the lower part B overlaps the taller A, and B's west
     wall runs outside A's at 0.43 deg, from 1 mm off it at V (36 m north) to 264 mm at W, where B's
     next edge crosses back into A: a wedge of B's 3.5 m roof 35 m long against A's 17.5 m wall
-    (19 triangles below Qt 0.1, min 0.007). V is not snapped (the way to A runs across B's own
-    roof); the wedge is cut off: V and W go onto A's wall, which gets the two points too."""
+    (19 triangles below Qt 0.1, min 0.007). The hairline snap pushes V 25 mm into A (the wedge's
+    tip is then a crossing); the wedge is cut off: V and W go onto A's wall, which gets the two
+    points too."""
     A = [[0, 0], [20, 0], [20, 37], [0, 37]]
     B = [[-0.001, 36], [-0.264, 1], [15, -4], [15, 36.5]]
     fs = run({"A": (A, 17.5, 0.0), "B": (B, 3.5, 0.0)})
     by = {r.fid: r for r in fs.records}
     assert by["A"].status == REPAIRED and by["B"].status == REPAIRED
-    assert [reason_code(x) for x in by["A"].reasons + by["B"].reasons] == [R_ROOF_WEDGE] * 2 and R_ROOF_WEDGE in REASONS
-    assert "0.4 deg of its roof outside feature A's wall at (-0.001, 36.000)" in by["B"].reasons[0]
-    assert "35.00 m long and 264 mm wide at its end (4.65 m2)" in by["B"].reasons[0]
+    assert [reason_code(x) for x in by["A"].reasons] == [R_ROOF_WEDGE] and R_ROOF_WEDGE in REASONS
+    assert [reason_code(x) for x in by["B"].reasons] == ["snapped to a neighbour", R_ROOF_WEDGE]
+    assert "0.4 deg of its roof outside feature A's wall at (0.025, 36.000)" in by["B"].reasons[1]
+    assert "35.00 m long and 264 mm wide at its end (4.23 m2)" in by["B"].reasons[1]
     fa, fb = ({f.fid: f for f in fs.footprints}[k] for k in "AB")
     assert fb.shell.tolist()[:2] == [[0.0, 36.0], [0.0, 0.914]]  # on A's wall (C on the grid)
     assert [0.0, 36.0] in fa.shell.tolist() and [0.0, 0.914] in fa.shell.tolist()

@@ -150,18 +150,18 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
                 L = float(np.hypot(*step))
                 if L <= 0:
                     continue
-                if (polys[k].boundary.distance(shapely.Point(q)) <= 1.5 * tol.precision
-                        and polys[k].contains(shapely.Point(0.5 * (p + q)))):
-                    # o is nearest at a point of this footprint's own outline (a wall the two share)
-                    # and the way there runs through this footprint, not across terrain: no gap here
+                tip = _own_tip(ring, v, q, polys[o], tol)
+                if tip is not None and polys[k].contains(shapely.Point(0.5 * (p + q))):
+                    # o is nearest at a point of this footprint's own outline, on the edge beyond
+                    # this vertex's neighbour (a tip along a wall the two share), and the way there
+                    # runs through this footprint, not across terrain: no gap here
                     # (Boston 269: a corner 47 mm from its wall shared with 10218, across its own 20 deg
                     # tip; put onto that wall, the tip became a spike under a grid step wide, which
                     # gave a degenerate roof triangle). But a tip sharper than tip_angle (Boston 253
                     # along 2897: 1.06 deg, 24 mm wide at this vertex, 1.3 m long) is a roof needle
                     # whatever the mesher does: it is cut off, this vertex going onto o's outline
                     # (shared) and the tip's vertex dropped
-                    tip = _sharp_tip(ring, v, polys[o], tip_angle, tol) if tops[k] > tops[o] + tol.precision else None
-                    if tip is None:
+                    if tops[k] <= tops[o] + tol.precision or tip_angle <= 0 or tip_at(ring, tip)[0] >= tip_angle:
                         continue
                     to = tol.snap(q)
                     shared.append((o, to))
@@ -227,20 +227,22 @@ def tip_at(ring: np.ndarray, u: int) -> tuple:
     return math.degrees(math.acos(max(-1.0, min(1.0, c)))), float(ring[u][0]), float(ring[u][1])
 
 
-def _sharp_tip(ring: np.ndarray, v: int, other, tip_angle: float, tol: Tolerances):
-    """The index of the neighbour of vertex v of ``ring`` that is a tip sharper than tip_angle (deg)
-    lying on ``other``'s outline (within 1.5 grid steps), or None."""
+def _own_tip(ring: np.ndarray, v: int, q: np.ndarray, other, tol: Tolerances):
+    """The neighbour u of vertex v of ``ring`` that lies on ``other``'s outline (within 1.5 grid
+    steps) and whose other edge passes within 1.5 grid steps of q (the point of ``other`` nearest to
+    v): v then faces ``other`` across the ring's own tip at u along a wall the two share. Else None
+    (a courtyard's vertex cm off a building inside it, whose edges cross its own near q, is a gap)."""
     import shapely
 
-    if tip_angle <= 0:
-        return None
     n = len(ring)
-    for u in ((v - 1) % n, (v + 1) % n):
-        a, b = ring[(u - 1) % n] - ring[u], ring[(u + 1) % n] - ring[u]
-        la, lb = float(np.hypot(*a)), float(np.hypot(*b))
-        if la <= 0 or lb <= 0 or other.boundary.distance(shapely.Point(ring[u])) > 1.5 * tol.precision:
+    h = 1.5 * tol.precision
+    for u, w in (((v - 1) % n, (v - 2) % n), ((v + 1) % n, (v + 2) % n)):
+        if other.boundary.distance(shapely.Point(ring[u])) > h:
             continue
-        if tip_at(ring, u)[0] < tip_angle:
+        a, b = ring[u], ring[w]
+        ab = b - a
+        t = min(1.0, max(0.0, float((q - a) @ ab) / max(float(ab @ ab), 1e-300)))
+        if float(np.hypot(*(a + t * ab - q))) <= h:
             return u
     return None
 

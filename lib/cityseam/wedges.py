@@ -332,8 +332,9 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
                     tol: Tolerances) -> list[Footprint]:
     """Footprints with sharp wedges of a lower part's roof outside a taller part's wall cut off.
 
-    Where a vertex V of a lower ground part B lies on a taller part A's wall (within 2 grid steps,
-    not inside A), B's edge from V runs along that wall outside it (the two on the same side of
+    Where a vertex V of a lower ground part B lies on a taller part A's wall (within 2 grid steps
+    outside it, or inside it by up to a tenth of ``width``, where the hairline snap pushes a
+    corner), B's edge from V runs along that wall outside it (the two on the same side of
     it: B overlaps A), at an angle below ``angle_deg``, to B's vertex W at most ``width`` off the
     wall, and B's next edge from W crosses the same wall of A at C, the piece of B outside A is the
     thin triangle V, W, C: a wedge of B's roof against A's wall whose triangles are needles
@@ -365,7 +366,7 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
     prv = first + (pos - 1) % np.repeat(n, n)
     tops = np.array([out[i].top for i in ground])
     segs = shapely.linestrings(np.stack([P, P[nxt]], axis=1))
-    pi, si = shapely.STRtree(segs).query(shapely.points(P), predicate="dwithin", distance=near)
+    pi, si = shapely.STRtree(segs).query(shapely.points(P), predicate="dwithin", distance=max(near, 0.1 * width))
     keep = tops[own[pi]] < tops[own[si]] - prec
     pi, si = pi[keep], si[keep]
     cos_t = math.cos(theta)
@@ -383,8 +384,9 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
         ua = wa / la
         n_in = np.array([-ua[1], ua[0]])  # into A
         v = P[p]
-        if float((v - a0) @ n_in) > 0:
-            continue  # V inside A
+        dv = float((v - a0) @ n_in)  # how far V is inside A
+        if dv > 0.1 * width or dv < -near:
+            continue  # V inside A (on its wall or where the hairline snap pushed it, 25 mm, is taken)
         for fwd in (True, False):
             iw = int(nxt[p]) if fwd else int(prv[p])  # W
             ix = int(nxt[iw]) if fwd else int(prv[iw])  # B's vertex after W
@@ -407,17 +409,23 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
             if not (0 < r < 1) or not (0 < tc < la) or not (0 <= tv <= la) or (tc < tv if fwd else tc > tv):
                 continue
             v2, c2 = tol.snap(a0 + tv * ua), tol.snap(c)
-            wedge = shapely.Polygon([v, w, c, a0 + tv * ua]).area  # B outside A's wall
+            if dv > 0:  # B outside A's wall: from where its edge V-W crosses it
+                wedge = shapely.Polygon([v + dv / (dv + off) * (w - v), w, c]).area
+            else:
+                wedge = shapely.Polygon([v, w, c, a0 + tv * ua]).area
+            # and what moving V onto the wall changes beside the wedge (its other edge)
+            other = P[int(prv[p])] if fwd else P[int(nxt[p])]
+            wedge_move = abs(float(ring_area(np.array([other, v, v2]))))
             alpha = math.degrees(math.atan2(off, abs(float((w - a0) @ ua) - tv)))
             msg = (f"{R_ROOF_WEDGE}: {alpha:.1f}" if alpha >= 0.1 else f"{R_ROOF_WEDGE}: {alpha:.2g}") + (
                 f" deg of its roof outside feature {out[ground[ka]].fid}'s wall at ({v[0]:.3f}, {v[1]:.3f}) "
                 f"(local frame), {le:.2f} m long and {off * 1000:.0f} mm wide at its end ({wedge:.2f} m2), cut off "
                 f"(its outline put onto that wall)")
             pts = [v2, c2] if tv < tc else [c2, v2]  # in the order along A's segment
-            cuts.append((kb, ka, {p - first[p]: v2, iw - first[iw]: c2}, pts, s - first[s], wedge, msg))
+            cuts.append((kb, ka, {p - first[p]: v2, iw - first[iw]: c2}, pts, s - first[s], wedge, wedge_move, msg))
             done |= {ka, kb}
             break
-    for kb, ka, moves, pts, s_loc, wedge, msg in cuts:
+    for kb, ka, moves, pts, s_loc, wedge, wedge_move, msg in cuts:
         fb, fa = out[ground[kb]], out[ground[ka]]
         rb = fb.shell.copy()
         for i, pt in moves.items():
@@ -427,7 +435,7 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
         old = shapely.Polygon(fb.shell, fb.holes)
         if not nb.is_valid or not na.is_valid or ring_area(rb) <= 0 or ring_area(ra) <= 0:
             continue
-        if abs(old.area - nb.area - wedge) > 0.05 * wedge + 2.0 * prec * float(np.hypot(*(pts[1] - pts[0]))):
+        if abs(old.area - nb.area - wedge) > 0.05 * wedge + wedge_move + 2.0 * prec * float(np.hypot(*(pts[1] - pts[0]))):
             continue
         out[ground[kb]] = Footprint(fid=fb.fid, building_id=fb.building_id, shell=rb, holes=fb.holes, base=fb.base,
                                     top=fb.top, part=fb.part)
