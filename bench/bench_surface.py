@@ -11,7 +11,10 @@ largest child process (the Netgen jobs run in children) seen so far.
 Stages: footprints (read + validate), buildings (cluster + union), ground (DEM read, fill, clip),
 surface (cityseam.stitch.build_surface: placement, curve discretisation, 2D meshing of the terrain
 and every building face, assembly, checks), write (STL + OBJ + VTU + report.html; --no-write skips it).
-Targets (issue 4): surface of OKC < 1 s, Cape Town < 5 s, Boston < 30 s. The peer numbers from the
+Targets (issue 4): surface of OKC < 1 s, Cape Town < 5 s, Boston < 30 s. The surface stage runs
+--repeat times per site (default OKC 5, Cape Town 3, Boston 1) and its best run counts, as in
+bench_walk.py: on this shared 2-core machine the same run varies by up to 1.5x; every run's time is
+printed. The peer numbers from the
 issue (City4CFD, same machine class): OKC 0.7 s with a 10 m terrain grid; ~9,900 buildings 41 s.
 
 Triangulator choice (recorded here and in cityseam.stitch), measured with --triangulator: the default
@@ -104,7 +107,7 @@ def site_configs(boston_clip):
     return out
 
 
-def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None, write_files=True):
+def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None, write_files=True, repeat=1):
     from cityseam import config, pipeline, stitch
     from cityseam.quality import write_report_html
     from cityseam.surface_io import write_surface
@@ -128,8 +131,18 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None,
         tcfg["netgen_optsteps"] = optsteps
     if triangulator:
         tcfg["triangulator"] = triangulator
-    surface, rep = measure(rows, name, "surface", stitch.build_surface, bs, ground, box, tcfg,
-                           cfg["footprints"], tol)
+    # the surface stage `repeat` times (the same input, the same output): the best run's row is kept,
+    # every run's wall time goes into the report (this machine's speed drifts by up to 1.5x)
+    walls, best = [], None
+    for _ in range(max(1, repeat)):
+        trial = []
+        surface, rep = measure(trial, name, "surface", stitch.build_surface, bs, ground, box, tcfg,
+                               cfg["footprints"], tol)
+        walls.append(trial[0][2])
+        if best is None or trial[0][2] < best[0][2]:
+            best, best_rep = trial, rep
+    rows += best
+    rep = dict(best_rep, surface_runs=walls)
     out = tempfile.mkdtemp(prefix=f"bench-surface-{name}-")
 
     def write():
@@ -153,11 +166,17 @@ def main(argv=None):
     ap.add_argument("--triangulator", default=None, help="[terrain] triangulator: cdt (default) | netgen")
     ap.add_argument("--no-write", action="store_true", help="skip the write stage (Boston: 26M triangles, "
                     "5 GB of ASCII STL)")
+    ap.add_argument("--repeat", default="okc:5,capetown:3,boston:1",
+                    help="surface runs per site, the best counts (site:N,...; or one N for all)")
     ap.add_argument("--optsteps", type=int, default=None, help="Netgen 2D optimisation steps (default 3; "
                     "1 measured on OKC: +17 %% triangles, mean Qt 0.923 instead of 0.932, 8 %% less Netgen CPU)")
     args = ap.parse_args(argv)
     clip = [float(v) for v in args.boston_clip.split(",")] if args.boston_clip else []
     configs = site_configs(clip)
+    if ":" in args.repeat:
+        repeats = {k: int(v) for k, v in (item.split(":") for item in args.repeat.split(","))}
+    else:
+        repeats = {k: int(args.repeat) for k in configs}
     rows, summary = [], []
     for name in args.sites.split(","):
         if name not in configs:
@@ -168,7 +187,8 @@ def main(argv=None):
         if args.near_edge is not None:
             raw["terrain"]["near_edge"] = args.near_edge
         n_fp, n_b, rep, out = run_site(name, raw, base, args.engine, args.margin, rows, args.optsteps,
-                                       args.triangulator, write_files=not args.no_write)
+                                       args.triangulator, write_files=not args.no_write,
+                                       repeat=repeats.get(name, 1))
         summary.append((name, n_fp, n_b, rep, out))
     print(f"{'site':10s} {'stage':11s} {'wall s':>8s} {'cpu s':>7s} {'child cpu':>9s} {'peak MiB':>9s} {'child MiB':>9s}")
     for site, stage, t, cpu, ccpu, mem, child in rows:
@@ -188,6 +208,9 @@ def main(argv=None):
         print(f"           terrain Qt {qt['terrain']['mean']:.3f} / min {qt['terrain']['min']:.3f}; walls "
               f"{qt['walls']['mean']:.3f} / {qt['walls']['min']:.3f}; roofs {qt['roofs']['mean']:.3f} / "
               f"{qt['roofs']['min']:.3f}; triangulator {rep['triangulator']}")
+        runs = rep["surface_runs"]
+        print(f"           surface runs (s): {', '.join(f'{w:.2f}' for w in runs)}: best {min(runs):.2f}, median "
+              f"{float(np.median(runs)):.2f} of {len(runs)}")
         print(f"           union: {rep['union']}; left out of the surface: {len(rep['excluded'])}")
         for e in rep["excluded"][:10]:
             print(f"             left out: {e['building']}: {e['reason']}")
