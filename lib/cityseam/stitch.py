@@ -621,11 +621,9 @@ class _SizeField:
         self.gaps = _Gaps(*(np.concatenate(v) for v in zip(*gaps)))
         # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
         # across it (aligned or staggered points); 2 widths: 0.68-0.83, 5 widths: ~0.27
-        self.curve_hmin = np.full(len(curves), np.inf)  # per curve: the narrowest gap or its own length
-        for c in (self.gaps.ci, self.gaps.cj):
-            np.minimum.at(self.curve_hmin, c, GAP_SPACING * self.gaps.gap)
-        self.curve_hmin[short] = np.minimum(self.curve_hmin[short], L[short])
         short_len = np.concatenate([np.maximum(L[short], floor), GAP_SPACING * self.gaps.wid])
+        # the field's smallest value anywhere: no size is below its smallest weight
+        self.hfloor = float(min(near, hmax, short_len.min() if len(short_len) else near))
         short_pts = np.concatenate([0.5 * (A[short] + B[short]), self.gaps.pts]).reshape(-1, 3)
         # the compiled field takes both terms as one set of weighted points (a seam sample weighs
         # near_edge) and searches it exactly; the numpy one below takes the 8 nearest narrow features
@@ -841,19 +839,33 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     L = np.linalg.norm(B - A, axis=1)
     h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
     size.known = h_end  # h at X's first points: _mesh asks only for the points added since
-    # sample finely enough to see the sizes dip at the ends (next to short edges) and at gaps
-    hmin = np.minimum(np.minimum(np.minimum(h_end[a], h_end[b]), size.near), size.curve_hmin)
-    m = np.clip((L / np.maximum(hmin / 4, 1e-6)).astype(np.int64) + 1, 3, 20000)
-    off = np.concatenate([[0], np.cumsum(m)])
-    cid = np.repeat(np.arange(len(curves)), m)
-    s = (np.arange(off[-1]) - off[cid]) / (m[cid] - 1)
-    # the first and last samples are the curve's ends (s = 0, 1: the same points, bit for bit)
-    h = np.zeros(len(s))
-    h[off[:-1]], h[off[1:] - 1] = h_end[a], h_end[b]
-    inner = np.ones(len(s), dtype=bool)
-    inner[off[:-1]] = inner[off[1:] - 1] = False
-    ci, si = cid[inner], s[inner, None]
-    h[inner] = size(A[ci] * (1 - si) + B[ci] * si)
+    # sample finely enough to see the sizes dip (next to short edges, at gaps), in two rounds: every
+    # half of the smaller end size (at most near_edge), then, since h is grading-Lipschitz, each
+    # interval again every 0.6 x the lowest h it can hold, min(h_j, h_j+1) - grading x half its
+    # length (never below the field's smallest weight): fine samples only where h dips. Within a
+    # piece h then varies by at most 0.6 grading (18 %), and 1/h is integrated to ~0.3 %
+    h1 = np.minimum(np.minimum(h_end[a], h_end[b]), size.near)
+    m = np.clip((L / np.maximum(h1 / 2, 1e-6)).astype(np.int64) + 1, 3, 20000)
+    s, h, off, cid = _curve_samples(m, A, B, h_end[a], h_end[b], size)
+    gap = L[cid[:-1]] * np.diff(s)
+    low = np.maximum(np.minimum(h[:-1], h[1:]) - 0.5 * size.grading * gap, size.hfloor)
+    k = np.clip(np.ceil(gap / (0.6 * low)), 1, 20000).astype(np.int64)
+    k[off[1:-1] - 1] = 1  # from a curve's last sample to the next curve's first: no interval
+    if (k > 1).any():
+        # every sample j followed by its interval's k_j - 1 new ones; s and h of the old ones kept
+        kk = np.append(k, 1)
+        start = np.cumsum(kk) - kk
+        j = np.repeat(np.arange(len(s)), kk)
+        step = np.arange(int(kk.sum())) - start[j]
+        nxt = np.minimum(j + 1, len(s) - 1)
+        s2 = np.where(step == 0, s[j], s[j] + (s[nxt] - s[j]) * step / kk[j])
+        fresh = step > 0
+        h2 = np.zeros(len(s2))
+        h2[~fresh] = h
+        ci, si = cid[j[fresh]], s2[fresh, None]
+        h2[fresh] = size(A[ci] * (1 - si) + B[ci] * si)
+        s, h, cid = s2, h2, cid[j]
+        off = np.concatenate([[0], np.cumsum(np.bincount(cid, minlength=len(curves)))])
     dens = L[cid] / np.maximum(h, 1e-9)
     # pieces per curve = the integral of L/h over t (trapezoids), all curves at once: one running
     # integral over the concatenated samples, restarted at each curve's first sample
@@ -879,6 +891,21 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     for k, (i, j) in enumerate(zip([0] + ends[:-1], ends)):
         if j > i:
             curves[k].t, curves[k].ids = tt[i:j], ids[i:j]
+
+
+def _curve_samples(m, A, B, h_a, h_b, size):
+    """m[c] samples along each curve A[c]-B[c], ends included (s = 0, 1: the ends' points, bit for
+    bit, with their sizes h_a, h_b); the inner ones sized by the field: (s, h, off (C+1,), curve)."""
+    off = np.concatenate([[0], np.cumsum(m)])
+    cid = np.repeat(np.arange(len(m)), m)
+    s = (np.arange(off[-1]) - off[cid]) / (m[cid] - 1)
+    h = np.zeros(len(s))
+    h[off[:-1]], h[off[1:] - 1] = h_a, h_b
+    inner = np.ones(len(s), dtype=bool)
+    inner[off[:-1]] = inner[off[1:] - 1] = False
+    ci, si = cid[inner], s[inner, None]
+    h[inner] = size(A[ci] * (1 - si) + B[ci] * si)
+    return s, h, off, cid
 
 
 def _project(doms: list, gids: list, X: np.ndarray) -> list:
