@@ -8,7 +8,7 @@ STAMP := $(VENV)/.cityseam-setup
 FREECAD_MOD := $(HOME)/.local/share/FreeCAD/Mod
 # the compiled 2D mesher (cityseam.native); without it cityseam.tri2d meshes in numpy, slower
 NATIVE := lib/cityseam/native/libcsmesh.so
-NATIVE_SRC := lib/cityseam/native/csmesh.cpp lib/cityseam/native/cscheck.cpp $(wildcard lib/cityseam/native/cdt/*.h lib/cityseam/native/cdt/*.hpp)
+NATIVE_SRC := lib/cityseam/native/csmesh.cpp lib/cityseam/native/cscheck.cpp lib/cityseam/native/csraster.cpp $(wildcard lib/cityseam/native/cdt/*.h lib/cityseam/native/cdt/*.hpp)
 
 .PHONY: setup apt native link demo test test-fast bench clean
 

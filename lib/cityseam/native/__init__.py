@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 LIBRARY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "libcsmesh.so")
-SOURCES = [os.path.join(os.path.dirname(LIBRARY), name) for name in ("csmesh.cpp", "cscheck.cpp")]
+SOURCES = [os.path.join(os.path.dirname(LIBRARY), name) for name in ("csmesh.cpp", "cscheck.cpp", "csraster.cpp")]
 _MSG_LEN = 256
 _lib = None
 
@@ -43,6 +43,9 @@ def _load():
         lib.csm_self_intersections.argtypes = [i64, ptr, ptr, ptr, d, d, ctypes.c_int]
         lib.csm_bilinear.restype = None
         lib.csm_bilinear.argtypes = [i64, i64, ptr, d, d, d, d, i64, ptr, ptr]
+        lib.csm_raster.restype = i64
+        lib.csm_raster.argtypes = [i64, ptr, i64, ptr, ptr, ctypes.c_int, ctypes.c_int, ctypes.c_int, d, d, ctypes.c_int,
+                                   ptr]
         _lib = lib
     return _lib
 
@@ -128,6 +131,37 @@ def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.n
     out = np.empty(len(xy))
     lib.csm_bilinear(z.shape[0], z.shape[1], _ptr(z), float(x0), float(y0), float(dx), float(dy), len(xy), _ptr(xy),
                      _ptr(out))
+    return out
+
+
+def raster(xyz: np.ndarray, F: np.ndarray, rgb: np.ndarray, width: int, height: int, ss: int = 3,
+           edge_px: float = 0.0, edge_shade: float = 1.0, threads: int | None = None) -> np.ndarray:
+    """Draw triangles with a z-buffer (csraster.cpp): (height, width, 3) uint8 RGB, white where none is.
+
+    xyz (n,3): the vertices in output pixels (x right, y down, pixel (i, j) covering [i, i+1) x
+    [j, j+1)) and their depth (larger = farther, linear over a triangle); F (m,3) vertex indices,
+    either winding (cull before); rgb (m,3) the triangles' colours, uint8 or floats in [0, 1].
+    Each pixel is the mean of ss x ss samples; a sample within edge_px output pixels of its
+    triangle's edge gets edge_shade x the colour. The image is drawn in bands of rows on up to
+    ``threads`` threads (the same picture on any number). Raises OSError when the library is not built."""
+    lib = _load()
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3)
+    F = np.ascontiguousarray(F, dtype=np.int64).reshape(-1, 3)
+    rgb = np.asarray(rgb)
+    if rgb.dtype != np.uint8:
+        rgb = np.rint(np.clip(np.asarray(rgb, dtype=np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
+    rgb = np.ascontiguousarray(rgb).reshape(-1, 3)
+    if len(rgb) != len(F):
+        raise ValueError("one colour per triangle")
+    if len(F) and (F.min() < 0 or F.max() >= len(xyz)):
+        raise ValueError("a triangle has a bad vertex index")
+    width, height = int(width), int(height)
+    if width <= 0 or height <= 0:
+        raise ValueError("the image needs a positive width and height")
+    out = np.empty((height, width, 3), dtype=np.uint8)
+    if lib.csm_raster(len(xyz), _ptr(xyz), len(F), _ptr(F), _ptr(rgb), width, height, int(ss), float(edge_px),
+                      float(edge_shade), int(threads or max(1, min(os.cpu_count() or 1, 8))), _ptr(out)) < 0:
+        raise MemoryError("csm_raster: out of memory")
     return out
 
 
