@@ -4,7 +4,8 @@ picture and DIR/report.html.
 Qt = 2 r_in / R_circ (1 equilateral, 0 degenerate; cityseam.geometry.triangle_quality).
 Groups: terrain (patch 0), walls (building triangles with |n_z| < 0.1), roofs (the other
 building triangles: roofs, steps, floating undersides), buildings (walls + roofs).
-Pictures are drawn with matplotlib's Agg backend (no display needed).
+Histograms are drawn with matplotlib's Agg backend (no display needed); the picture of the surface
+with the compiled z-buffer (cityseam.native.raster) when it is built, else with matplotlib too.
 """
 from __future__ import annotations
 
@@ -101,48 +102,114 @@ def write_histograms(surface: Surface, outdir: str, title: str = "") -> list[str
     return paths
 
 
-def render_surface(surface: Surface, path: str, azimuth: float = 225.0, elevation: float = 35.0,
-                   size: tuple[float, float] = (10, 7)) -> str:
-    """An oblique shaded picture of the surface (painter's algorithm, Lambert shading).
+BASE_RGB = np.array([[0.55, 0.62, 0.36], [0.78, 0.78, 0.80], [0.80, 0.45, 0.35]])  # terrain, wall, roof
+LIGHT = np.array([-0.4, 0.5, 0.77]) / np.linalg.norm([-0.4, 0.5, 0.77])
+EDGE_SHADE = 0.85  # the mesh lines: this times the triangle's colour
 
-    azimuth: degrees clockwise from north the viewer looks *from*; elevation: degrees above
-    the horizon.
-    """
-    plt = _plt()
-    from matplotlib.collections import PolyCollection
 
-    V = np.asarray(surface.vertices, float)
-    F = np.asarray(surface.faces, np.int64)
+def view_projection(surface: Surface, azimuth: float = 225.0, elevation: float = 35.0, chunk: int = 1 << 21):
+    """The picture's orthographic view: (sx, sy, depth, faces, colours).
+
+    sx, sy (n,): the vertices on the screen (m, y up); depth (n,): along the looking direction (m,
+    larger = farther); faces (k,3): the triangles facing the viewer (back faces culled), in the
+    surface's order; colours (k,3) in [0, 1] (float32): their kind's colour (triangle_kinds) times
+    the Lambert shade 0.35 + 0.65 max(0, n . light). Computed `chunk` triangles at a time (a
+    bounded working set on a large city)."""
+    V = np.asarray(surface.vertices, float).reshape(-1, 3)
+    F = np.asarray(surface.faces, np.int64).reshape(-1, 3)
+    patch = np.asarray(surface.patch)
     az, el = np.radians(azimuth), np.radians(elevation)
     view = -np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])  # looking direction
     right = np.array([np.cos(az), -np.sin(az), 0.0])
     up = np.cross(right, view)
-    c = V.mean(axis=0)
-    P = V - c
+    P = V - (V.mean(axis=0) if len(V) else 0.0)
     sx, sy, depth = P @ right, P @ up, P @ view
-    tri_depth = depth[F].mean(axis=1)
-    order = np.argsort(-tri_depth)  # far first
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
-    light = np.array([-0.4, 0.5, 0.77])
-    light /= np.linalg.norm(light)
-    shade = 0.35 + 0.65 * np.clip(n @ light, 0, 1)
-    kind = triangle_kinds(surface)
-    base = np.array([[0.55, 0.62, 0.36], [0.78, 0.78, 0.80], [0.80, 0.45, 0.35]])[kind]
-    col = np.clip(base * shade[:, None], 0, 1)
-    facing = (n @ view) < 0
-    keep = order[facing[order]]
-    polys = np.stack([sx[F[keep]], sy[F[keep]]], axis=2)
-    fig, ax = plt.subplots(figsize=size, dpi=110)
-    ax.add_collection(PolyCollection(polys, facecolors=col[keep], edgecolors=col[keep] * 0.85, linewidths=0.05))
-    ax.set_xlim(sx.min(), sx.max())
-    ax.set_ylim(sy.min(), sy.max())
-    ax.set_aspect("equal")
+    faces, cols = [], []
+    for a in range(0, len(F), chunk):
+        f = F[a:a + chunk]
+        nx, ny, nz = triangle_cross(V, f)
+        keep = np.flatnonzero(nx * view[0] + ny * view[1] + nz * view[2] < 0)  # facing the viewer
+        nx, ny, nz = nx[keep], ny[keep], nz[keep]
+        length = np.maximum(norm3(nx, ny, nz), 1e-300)
+        part = Surface(vertices=V, faces=f[keep], patch=patch[a:a + chunk][keep], patch_names=surface.patch_names)
+        kind = triangle_kinds(part, np.abs(nz) / length)
+        shade = 0.35 + 0.65 * np.clip((nx * LIGHT[0] + ny * LIGHT[1] + nz * LIGHT[2]) / length, 0, 1)
+        faces.append(part.faces)
+        cols.append(np.clip(BASE_RGB[kind] * shade[:, None], 0, 1).astype(np.float32))
+    if not faces:
+        return sx, sy, depth, np.zeros((0, 3), np.int64), np.zeros((0, 3), np.float32)
+    return sx, sy, depth, np.concatenate(faces), np.concatenate(cols)
+
+
+def _fit(sx: np.ndarray, sy: np.ndarray, width: int, height: int, margin: int):
+    """Pixel coordinates (x right, y down) of screen points, scaled (aspect equal) and centred to
+    fill the image inside a margin of `margin` pixels."""
+    if not len(sx):
+        return sx, sy
+    x0, x1, y0, y1 = sx.min(), sx.max(), sy.min(), sy.max()
+    w, h = max(width - 2 * margin, 1), max(height - 2 * margin, 1)
+    scale = min(w / max(x1 - x0, 1e-300), h / max(y1 - y0, 1e-300))
+    px = (sx - 0.5 * (x0 + x1)) * scale + 0.5 * width
+    py = (0.5 * (y0 + y1) - sy) * scale + 0.5 * height
+    return px, py
+
+
+def draw_triangles(px, py, depth, F, col, width: int, height: int, engine: str = "auto", dpi: float = 110,
+                   ss: int = 3, edge_px: float = 0.2) -> np.ndarray:
+    """(height, width, 3) uint8 RGB on white: triangles F over pixel coordinates px, py (x right,
+    y down) with per-vertex depth (larger = farther) and per-triangle colours col (floats in [0, 1]).
+
+    engine "native": the compiled z-buffer (cityseam.native.raster, ss x ss samples per pixel,
+    mesh lines EDGE_SHADE x the colour within edge_px of an edge); "matplotlib": a PolyCollection
+    drawn far first by mean depth (painter's algorithm, 0.05 pt edges); "auto": native when built."""
+    if engine not in ("auto", "native", "matplotlib"):
+        raise ValueError(f"engine must be 'auto', 'native' or 'matplotlib', not {engine!r}")
+    from . import native
+
+    F = np.asarray(F, np.int64).reshape(-1, 3)
+    if engine == "native" or (engine == "auto" and native.available()):
+        xyz = np.stack([px, py, depth], axis=1)
+        return native.raster(xyz, F, col, width, height, ss=ss, edge_px=edge_px, edge_shade=EDGE_SHADE)
+    plt = _plt()
+    from matplotlib.collections import PolyCollection
+
+    col = np.asarray(col, float).reshape(-1, 3)
+
+    order = np.argsort(-np.asarray(depth)[F].mean(axis=1), kind="stable") if len(F) else np.zeros(0, np.int64)
+    F, col = F[order], col[order]
+    fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.add_collection(PolyCollection(np.stack([px[F], py[F]], axis=2), facecolors=col,
+                                     edgecolors=col * EDGE_SHADE, linewidths=0.05))
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
     ax.axis("off")
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[:height, :width, :3]
     plt.close(fig)
+    out = np.full((height, width, 3), 255, np.uint8)  # the canvas may round its size down a pixel
+    out[:img.shape[0], :img.shape[1]] = img
+    return out
+
+
+def render_surface(surface: Surface, path: str, azimuth: float = 225.0, elevation: float = 35.0,
+                   size: tuple[float, float] = (10, 7), dpi: float = 110, engine: str = "auto") -> str:
+    """An oblique shaded picture of the surface (PNG, size x dpi pixels, white background): the
+    front faces (back faces culled) with Lambert shading in their kind's colour, fitted to the image
+    (aspect equal), hidden surfaces removed by the compiled z-buffer when built (``make native``),
+    else by matplotlib's painter's algorithm (engine: see draw_triangles).
+
+    azimuth: degrees clockwise from north the viewer looks *from*; elevation: degrees above
+    the horizon.
+    """
+    import matplotlib.image as mpimg
+
+    width, height = int(round(size[0] * dpi)), int(round(size[1] * dpi))
+    sx, sy, depth, F, col = view_projection(surface, azimuth, elevation)
+    px, py = _fit(sx, sy, width, height, margin=int(round(0.02 * max(width, height))))
+    img = draw_triangles(px, py, depth, F, col, width, height, engine=engine, dpi=dpi)
+    with atomic_path(path) as tmp:
+        mpimg.imsave(tmp, img, format="png", pil_kwargs={"compress_level": 3})  # 6 (default): 2x the time, -13 %
     return path
 
 
