@@ -96,3 +96,195 @@ def test_write_surface_all_formats_with_offset(outdir):
     assert solids["terrain"][0][0] == pytest.approx([1000.0, 2000.0, 0.0])
     with pytest.raises(KeyError):
         write_surface(s, outdir, formats=["ply"])
+
+
+# ---- the picture of the surface (render_surface): both engines, hand cases whose answer is known
+
+ENGINES = ["native", "matplotlib"]
+LIGHT = np.array([-0.4, 0.5, 0.77]) / math.sqrt(0.4 ** 2 + 0.5 ** 2 + 0.77 ** 2)
+UP_SHADE = 0.35 + 0.65 * LIGHT[2]  # a triangle facing straight up
+TERRAIN, WALL, ROOF = np.array([0.55, 0.62, 0.36]), np.array([0.78, 0.78, 0.80]), np.array([0.80, 0.45, 0.35])
+
+
+def coverage(img):
+    """Pixels covered by black triangles on white, partly covered pixels in part."""
+    return float((255.0 - img.astype(float)).mean(axis=2).sum() / 255.0)
+
+
+def read_png(path):
+    import matplotlib.image as mpimg
+
+    return np.rint(mpimg.imread(path)[..., :3] * 255).astype(int)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_one_triangle_covers_its_projected_area(engine):
+    from cityseam.quality import draw_triangles
+
+    # legs 80 and 60 px along the axes: 2400 px^2
+    img = draw_triangles(np.array([10.0, 90, 10]), np.array([10.0, 10, 70]), np.zeros(3), [[0, 1, 2]], [[0, 0, 0]],
+                         100, 80, engine=engine)
+    assert img.shape == (80, 100, 3) and img.dtype == np.uint8
+    assert coverage(img) == pytest.approx(2400, rel=0.01)
+    assert (img[12:20, 12:60] == 0).all()  # inside, clear of the edges
+    assert (img[:9] == 255).all() and (img[:, :9] == 255).all() and (img[71:] == 255).all()
+    assert (img[60:70, 60:90] == 255).all()  # beyond the hypotenuse
+    # triangles at odd positions and angles (either winding): the area of each, to 2 %
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        p = rng.uniform(5, 95, size=(3, 2))
+        area = 0.5 * abs(np.cross(p[1] - p[0], p[2] - p[0]))
+        if area < 500:
+            continue
+        img = draw_triangles(p[:, 0], p[:, 1], np.zeros(3), [[0, 1, 2]], [[0, 0, 0]], 100, 100, engine=engine)
+        assert coverage(img) == pytest.approx(area, rel=0.02)
+
+
+def test_triangles_sharing_edges_leave_no_crack_and_no_overlap():
+    from cityseam.quality import draw_triangles
+
+    # a fan of 12 triangles around (50.3, 49.7), radius 40 (no mesh lines): a regular 12-gon of area 3 r^2
+    a = np.linspace(0, 2 * np.pi, 13)[:-1]
+    px, py = np.r_[50.3, 50.3 + 40 * np.cos(a)], np.r_[49.7, 49.7 + 40 * np.sin(a)]
+    F = [[0, 1 + k, 1 + (k + 1) % 12] for k in range(12)]
+    grey = np.full((12, 3), 0.5)
+    img = draw_triangles(px, py, np.zeros(13), F, grey, 100, 100, engine="native", edge_px=0.0)
+    inner = (np.hypot(np.arange(100)[None, :] + 0.5 - 50.3, np.arange(100)[:, None] + 0.5 - 49.7) < 37)
+    assert (img[inner] == 128).all()  # every sample of a pixel drawn once: not lighter (a crack), not darker
+    black = draw_triangles(px, py, np.zeros(13), F, np.zeros((12, 3)), 100, 100, engine="native", edge_px=0.0)
+    assert coverage(black) == pytest.approx(3 * 40 ** 2, rel=0.005)
+    # a square split along its diagonal at whole pixels: the diagonal runs through sample centres,
+    # which the tie rule gives to exactly one of the two triangles
+    sq_x, sq_y = np.array([10.0, 40, 40, 10]), np.array([10.0, 10, 40, 40])
+    for F2 in ([[0, 1, 2], [0, 2, 3]], [[2, 1, 0], [3, 2, 0]]):  # either winding
+        img = draw_triangles(sq_x, sq_y, np.zeros(4), F2, np.full((2, 3), 0.5), 50, 50, engine="native", edge_px=0.0)
+        assert (img[10:40, 10:40] == 128).all() and (img[:10] == 255).all() and (img[40:] == 255).all()
+
+
+def test_mesh_lines_darken_the_edges_only():
+    from cityseam.quality import EDGE_SHADE, draw_triangles
+
+    sq_x, sq_y = np.array([10.0, 40, 40, 10]), np.array([10.0, 10, 40, 40])
+    img = draw_triangles(sq_x, sq_y, np.zeros(4), [[0, 1, 2], [0, 2, 3]], np.full((2, 3), 0.8), 50, 50,
+                         engine="native", edge_px=0.5).astype(int)
+    diagonal = np.array([img[k, k, 0] for k in range(12, 38)])
+    assert (diagonal == round(204 * EDGE_SHADE)).all()  # every sample of a diagonal pixel is within 0.5 px
+    assert img[30, 15, 0] == 204 and img[15, 30, 0] == 204  # away from every edge
+    assert img[10, 25, 0] < 204 and img[25, 39, 0] < 204  # the outline too
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("near_first", [True, False])
+def test_the_nearer_triangle_hides_the_farther(engine, near_first):
+    from cityseam.quality import draw_triangles
+
+    # A (red, depth 1): x, y >= 10, x + y <= 70; B (blue, depth 5): x, y >= 20, x + y <= 110
+    px = np.array([10.0, 60, 10, 20, 90, 20])
+    py = np.array([10.0, 10, 60, 20, 20, 90])
+    depth = np.array([1.0, 1, 1, 5, 5, 5])
+    F, col = np.array([[0, 1, 2], [3, 4, 5]]), np.array([[1.0, 0, 0], [0, 0, 1.0]])
+    if not near_first:
+        F, col = F[::-1], col[::-1]
+    img = draw_triangles(px, py, depth, F, col, 100, 100, engine=engine).astype(int)
+    red, blue = [255, 0, 0], [0, 0, 255]
+    assert (img[25:32, 25:32] == red).all()   # both: the nearer
+    assert (img[22:28, 60:75] == blue).all()  # B alone
+    assert (img[12:18, 12:18] == red).all()   # A alone
+
+
+def test_crossing_triangles_are_resolved_per_sample():
+    from cityseam.quality import draw_triangles
+
+    # two squares over x, y in [10, 90]: A (red) tilted in depth from 0 at x = 10 to 10 at x = 90,
+    # B (blue) at depth 5: they cross at x = 50; no order of whole triangles can draw this
+    px = np.array([10.0, 90, 90, 10] * 2)
+    py = np.array([10.0, 10, 90, 90] * 2)
+    depth = np.array([0.0, 10, 10, 0, 5, 5, 5, 5])
+    F = [[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]]
+    col = [[1.0, 0, 0]] * 2 + [[0, 0, 1.0]] * 2
+    img = draw_triangles(px, py, depth, F, col, 100, 100, engine="native", edge_px=0.0).astype(int)
+    assert (img[15:85, 12:49] == [255, 0, 0]).all()
+    assert (img[15:85, 51:88] == [0, 0, 255]).all()
+
+
+def stacked(roof_up: bool):
+    """Terrain triangle facing up at z = 0 under a building triangle of the same footprint at z = 10,
+    facing up (roof_up) or down."""
+    V = np.array([[0, 0, 0], [10, 0, 0], [0, 10, 0], [0, 0, 10], [10, 0, 10], [0, 10, 10]], dtype=float)
+    F = np.array([[0, 1, 2], [3, 4, 5] if roof_up else [3, 5, 4]])
+    return Surface(vertices=V, faces=F, patch=np.array([0, 1]), patch_names=["terrain", "building_x"])
+
+
+def main_colour(img):
+    """The median colour of the pixels that are not white (a uniform triangle: its colour)."""
+    return np.median(img[(img < 250).any(axis=2)], axis=0)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_back_faces_are_culled_and_colours_are_shaded(engine, outdir):
+    from cityseam.quality import view_projection
+
+    # seen from straight above: the building triangle facing up hides the terrain; facing down it is culled
+    for roof_up, expect in ((True, ROOF), (False, TERRAIN)):
+        s = stacked(roof_up)
+        assert len(view_projection(s, elevation=90.0)[3]) == (2 if roof_up else 1)
+        p = render_surface(s, os.path.join(outdir, f"stack{roof_up}.png"), elevation=90.0, size=(2, 2), dpi=50,
+                           engine=engine)
+        img = read_png(p)
+        assert img.shape == (100, 100, 3)
+        assert main_colour(img) == pytest.approx(255 * expect * UP_SHADE, abs=2)
+    # a wall facing south seen from the south, away from the light (shade 0.35), and a roof facing
+    # the light (shade 1)
+    wall = Surface(vertices=np.array([[0, 0, 0], [10, 0, 0], [0, 0, 10]], float), faces=np.array([[0, 1, 2]]),
+                   patch=np.array([1]), patch_names=["terrain", "b"])
+    u = np.cross(LIGHT, [1, 0, 0])
+    v = np.cross(LIGHT, u)
+    tilted = Surface(vertices=np.array([[0, 0, 5], 10 * u + [0, 0, 5], 10 * v + [0, 0, 5]]),
+                     faces=np.array([[0, 1, 2]]), patch=np.array([1]), patch_names=["terrain", "b"])
+    for s, az, el, expect in ((wall, 180.0, 0.0, 255 * WALL * 0.35), (tilted, 225.0, 60.0, 255 * ROOF)):
+        assert np.cross(*(s.vertices[1:] - s.vertices[0])) @ (LIGHT if s is tilted else [0, -1, 0]) > 0
+        p = render_surface(s, os.path.join(outdir, "one.png"), azimuth=az, elevation=el, size=(2, 2), dpi=50,
+                           engine=engine)
+        assert main_colour(read_png(p)) == pytest.approx(expect, abs=2)
+
+
+@pytest.fixture(scope="module")
+def small_city():
+    """A real surface: build_surface with two prism buildings on a slope."""
+    from cityseam.model import Building, Footprint
+    from cityseam.solids import prism, prism_volume
+    from cityseam.stitch import build_surface
+    from cityseam.tolerances import Tolerances
+
+    class Slope:
+        report = {"resolution_m": 5.0}
+
+        def sample(self, xy):
+            return 50.0 - 0.02 * np.asarray(xy, float).reshape(-1, 2)[:, 0]
+
+    bs = []
+    for bid, shell, top in (("a", [[0, 0], [20, 0], [20, 10], [0, 10]], 30.0),
+                            ("b", [[40, 0], [70, 0], [70, 30], [40, 30]], 12.0)):
+        fp = Footprint(fid=bid, building_id=bid, shell=np.array(shell, float), holes=[], base=0.0, top=top)
+        bs.append(Building(bid=bid, members=[bid], polyhedra=[prism(fp)], volume=prism_volume(fp), area=0.0,
+                           engine="hand", bottom_outlines=[np.c_[fp.shell, np.zeros(len(fp.shell))]]))
+    box = np.array([[-60.0, -60.0], [130.0, -60.0], [130.0, 90.0], [-60.0, 90.0]])
+    S, _ = build_surface(bs, Slope(), box, {"near_edge": 2.0, "max_edge": 20.0, "grading": 0.3},
+                         {"ground_reference": "min"}, Tolerances())
+    return S
+
+
+def test_render_surface_on_a_real_surface_both_engines_agree(small_city, outdir):
+    imgs = {}
+    for engine in ENGINES:
+        p = render_surface(small_city, os.path.join(outdir, f"{engine}.png"), engine=engine)
+        img = read_png(p)
+        assert img.shape == (770, 1100, 3)  # 10 x 7 in at 110 dpi
+        assert (img[:5] == 255).all() and (img[:, :5] == 255).all()  # a white margin
+        ys, xs = np.nonzero((img < 250).any(axis=2))
+        # fitted: the surface spans the width or the height inside the 22 px margin
+        assert (xs.min() <= 23 and xs.max() >= 1076) or (ys.min() <= 23 and ys.max() >= 746)
+        imgs[engine] = img
+    a, b = imgs["native"], imgs["matplotlib"]
+    assert (np.abs(a - b).max(axis=2) <= 24).mean() > 0.97  # the same picture, up to edges and seams
+    assert not [f for f in os.listdir(outdir) if ".part" in f]
