@@ -125,14 +125,15 @@ struct Raster {
         int64_t won = 0;
         for (int64_t y = y0; y <= y1; ++y) {
             const double sy = double(y) + 0.5;
-            // the row's span where every edge function can be >= 0, widened by a sample (the exact
-            // test below decides)
+            // the row's span where every edge function can be >= 0: sample x is inside edge c for
+            // x > -B/a - 0.5 (a > 0) or x < -B/a - 0.5 (a < 0); rounded outwards, the exact test below
+            // decides (the crossing's rounding error is far below a sample within the bounding box)
             double lo = double(x0), hi = double(x1);
             double B[3];
             for (int c = 0; c < 3; ++c) {
                 B[c] = e[c].b * sy + e[c].c;
-                if (e[c].a > 0) lo = std::max(lo, std::floor(-B[c] * inv_a[c] - 0.5) - 1.0);
-                else if (e[c].a < 0) hi = std::min(hi, std::ceil(-B[c] * inv_a[c] - 0.5) + 1.0);
+                if (e[c].a > 0) lo = std::max(lo, std::floor(-B[c] * inv_a[c] - 0.5));
+                else if (e[c].a < 0) hi = std::min(hi, std::ceil(-B[c] * inv_a[c] - 0.5));
                 else if (B[c] < 0) hi = lo - 1.0;
             }
             if (!(lo <= hi)) continue;
@@ -141,8 +142,9 @@ struct Raster {
             for (int64_t x = int64_t(lo), xb = int64_t(hi); x <= xb; ++x) {
                 const double sx = double(x) + 0.5;
                 const double w0 = e[0].a * sx + B[0], w1 = e[1].a * sx + B[1], w2 = e[2].a * sx + B[2];
-                if (!((w0 > 0 || (w0 == 0 && e[0].owns_zero)) && (w1 > 0 || (w1 == 0 && e[1].owns_zero)) &&
-                      (w2 > 0 || (w2 == 0 && e[2].owns_zero))))
+                // one branch, not six (tiny triangles: the outcome is hard to predict)
+                if (!(((w0 > 0) | ((w0 == 0) & e[0].owns_zero)) & ((w1 > 0) | ((w1 == 0) & e[1].owns_zero)) &
+                      ((w2 > 0) | ((w2 == 0) & e[2].owns_zero))))
                     continue;
                 const float z = float(zx * sx + zrow);
                 if (!(z < row[x].z)) continue;
