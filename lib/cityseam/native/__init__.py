@@ -1,11 +1,17 @@
-"""The compiled 2D mesher (csmesh.cpp) behind :func:`cityseam.tri2d.mesh_domains`, through ctypes.
+"""The compiled core of CitySeam, through ctypes (one library, ``libcsmesh.so``):
+
+- csmesh.cpp: the 2D mesher behind :func:`cityseam.tri2d.mesh_domains` (:func:`mesh_domains`) and
+  the stitch's exact size field (:class:`SizeField`);
+- cscheck.cpp: the surface's self-intersection check (:func:`self_intersections`) and the ground's
+  bilinear sampler (:func:`bilinear`), the same counts and bits as their numpy versions;
+- csraster.cpp: the z-buffer rasteriser of the report's surface picture (:func:`raster`).
 
 ``make setup`` builds ``libcsmesh.so`` next to this file (``make native``: g++ and the vendored CDT
 headers in ``cdt/``, MPL-2.0). Without it (a FreeCAD install with no compiler) ``available()`` is
-False and cityseam.tri2d meshes with its numpy rounds instead, with the same rules and slower.
+False and every caller runs its numpy (or matplotlib) version instead, with the same rules and slower.
 
-The algorithm is described at the top of csmesh.cpp. Each domain is meshed on its own (the
-domains share nothing), on up to ``threads`` threads; ctypes releases the GIL during the call.
+The mesher's algorithm is described at the top of csmesh.cpp. Each domain is meshed on its own
+(the domains share nothing), on up to ``threads`` threads; ctypes releases the GIL during the calls.
 """
 from __future__ import annotations
 
