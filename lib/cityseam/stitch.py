@@ -52,7 +52,7 @@ import math
 import re
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -172,15 +172,22 @@ def _edge_matrix(faces: np.ndarray):
 # data structures
 # ----------------------------------------------------------------------------------------------
 
-@dataclass
-class _Curve:
-    """A straight edge shared by one or two domains, discretised by parameters t in [0, 1]."""
+_NO_T = np.zeros(0)
+_NO_IDS = np.zeros(0, dtype=np.int64)
+_NO_T.flags.writeable = _NO_IDS.flags.writeable = False  # shared by every curve without inner points
 
-    a: int  # global vertex ids of the ends
-    b: int
-    on_ground: bool  # seam / terrain boundary: z of inner points = ground(xy)
-    t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # inner parameters, sorted
-    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # their global ids
+
+class _Curve:
+    """A straight edge shared by one or two domains, discretised by parameters t in [0, 1].
+
+    a, b: global vertex ids of the ends; on_ground: a seam or the terrain boundary (z of inner
+    points = ground(xy)); t: inner parameters, sorted; ids: their global ids. (A plain class with
+    slots: a city makes one per outline and face edge, and their construction showed in profiles.)"""
+
+    __slots__ = ("a", "b", "on_ground", "t", "ids")
+
+    def __init__(self, a: int, b: int, on_ground: bool, t: np.ndarray = _NO_T, ids: np.ndarray = _NO_IDS):
+        self.a, self.b, self.on_ground, self.t, self.ids = a, b, on_ground, t, ids
 
 
 @dataclass
