@@ -214,6 +214,8 @@ def main(argv=None):
         print(f"           union: {rep['union']}; left out of the surface: {len(rep['excluded'])}")
         for e in rep["excluded"][:10]:
             print(f"             left out: {e['building']}: {e['reason']}")
+        if rep.get("broken_edges"):
+            print(f"           broken edges at: {rep['broken_edges'][:10]}")
         if rep.get("poor_triangles"):
             print(f"           Qt < 0.1 at: {rep['poor_triangles'][:5]}")
         if rep.get("hairline_gaps"):

@@ -236,6 +236,23 @@ def test_okc_on_the_constructed_terrain_meets_the_quality_targets():
     assert len(S.patch_names) == 156 and not rep["excluded"]
 
 
+def test_broken_edges_are_located():
+    """Three triangles on the edge (0,0,0)-(2,0,0) (a fin): one non-manifold edge at (1,0,0); two of
+    them run it the same way, (0 -> 1): one inconsistent directed edge there too. A clean pair of
+    triangles has none."""
+    from cityseam.model import Surface
+    from cityseam.stitch import broken_edges
+
+    V = np.array([[0, 0, 0], [2, 0, 0], [1, 1, 0], [1, -1, 0], [1, 0, 1]], dtype=float)
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    S = Surface(vertices=V, faces=F, patch=np.array([0, 0, 1]), patch_names=["terrain", "building_a"])
+    out = broken_edges(S)
+    assert [(e["kind"], e["triangles"], e["at_local_xyz"]) for e in out] == [
+        ("non-manifold", 3, [1.0, 0.0, 0.0]), ("inconsistent", 2, [1.0, 0.0, 0.0])]
+    assert out[0]["patches"] == ["building_a", "terrain"] and out[1]["patches"] == ["building_a", "terrain"]
+    assert broken_edges(Surface(vertices=V, faces=F[:2], patch=np.array([0, 0]), patch_names=["terrain"])) == []
+
+
 @pytest.mark.parametrize("engine", ["python", "native"])
 def test_self_intersection_check_finds_a_crossing_and_ignores_clear_triangles(engine):
     from cityseam.stitch import self_intersections

@@ -266,7 +266,7 @@ def write_report_html(outdir: str, surface: Surface, surface_report: dict, accou
                     flat.append([f"{prefix}{k}", v if not isinstance(v, list) else json.dumps(v)[:200]])
         walk("", accounting)
         parts += ["<h2>Footprint accounting</h2>", _table(flat, ["item", "value"])]
-    extra = {k: surface_report.get(k) for k in ("excluded", "hairline_gaps", "poor_triangles", "lifted",
+    extra = {k: surface_report.get(k) for k in ("excluded", "hairline_gaps", "poor_triangles", "broken_edges", "lifted",
                                                 "terrain_fit", "seam", "timings", "triangulator", "notes")
              if k in surface_report}
     parts += ["<h2>Details</h2>", f"<pre>{html.escape(json.dumps(extra, indent=1, default=str))}</pre>"]

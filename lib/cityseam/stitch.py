@@ -586,8 +586,32 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     report["poor_triangles"] = [{"patch": patch_names[int(surface.patch[i])], "qt": round(float(q[i]), 4),
                                  "at_local_xy": [round(float(x), 3), round(float(y), 3)]}
                                 for i, (x, y) in zip(bad.tolist(), c[:, :2].tolist())]
+    if report["non_manifold_edges"] or report["inconsistent_edges"]:
+        report["broken_edges"] = broken_edges(surface)
     progress("surface done", 1.0)
     return surface, report
+
+
+def broken_edges(surface: Surface, limit: int = 20) -> list[dict]:
+    """Where the surface is not a manifold (users and developers look there): up to ``limit`` edges
+    shared by more than two triangles, then up to ``limit`` directed edges two triangles run the
+    same way (inconsistent orientation), each with its midpoint (local frame) and the patches of
+    the triangles on it."""
+    V, F, patch = surface.vertices, np.asarray(surface.faces, np.int64), np.asarray(surface.patch)
+    a, b = F.ravel(), F[:, [1, 2, 0]].ravel()
+    tri = np.repeat(np.arange(len(F)), 3)
+    n = len(V)
+    out = []
+    for kind, key in (("non-manifold", np.minimum(a, b) * n + np.maximum(a, b)), ("inconsistent", a * n + b)):
+        uniq, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+        for k in np.flatnonzero(cnt > (2 if kind == "non-manifold" else 1))[:limit].tolist():
+            u, w = divmod(int(uniq[k]), n)
+            on = tri[inv.reshape(-1) == k]
+            m = 0.5 * (V[u] + V[w])
+            out.append({"kind": kind, "triangles": int(len(on)),
+                        "patches": sorted({surface.patch_names[int(p)] for p in patch[on]}),
+                        "at_local_xyz": [round(float(x), 3) for x in m]})
+    return out
 
 
 class _SizeField:
