@@ -46,6 +46,17 @@ from .tolerances import Tolerances
 R_WEDGE = "terrain wedge filled"
 
 
+
+def _ring_table(rings: list[np.ndarray]):
+    """The rings' vertices concatenated (P (n,2)), each one's ring (n,), the position of its ring's
+    first vertex (n,), and the positions of its next and previous vertex along its ring (n,) each."""
+    n = np.array([len(r) for r in rings])
+    P = np.concatenate(rings)
+    ring = np.repeat(np.arange(len(rings)), n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    pos = np.arange(len(P)) - first
+    return P, ring, first, first + (pos + 1) % np.repeat(n, n), first + (pos - 1) % np.repeat(n, n)
+
 def _sectors(union, v: np.ndarray, near: float):
     """Terrain sectors at the union vertex closest to v (within ``near``): a list of
     (angle rad, vertex (2,), d1 (2,) unit, len1, d2 (2,) unit, len2): terrain lies counter-clockwise
@@ -106,13 +117,8 @@ def fill_terrain_wedges(footprints: list[Footprint], records: dict, angle_deg: f
         for ring in [f.shell, *f.holes]:
             rings.append(ring)
             owner.append(k)
-    n = np.array([len(r) for r in rings])
-    P = np.concatenate(rings)
-    own = np.repeat(np.array(owner), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    pos = np.arange(len(P)) - first
-    nxt = first + (pos + 1) % np.repeat(n, n)
-    prv = first + (pos - 1) % np.repeat(n, n)
+    P, ring_of, first, nxt, prv = _ring_table(rings)
+    own = np.array(owner)[ring_of]
     ray_in = np.arctan2(*(P[prv] - P).T[::-1])
     ray_out = np.arctan2(*(P[nxt] - P).T[::-1])
     len_in = np.linalg.norm(P[prv] - P, axis=1)
@@ -356,14 +362,8 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
     ground = [i for i, f in enumerate(out) if f.base <= prec]
     if len(ground) < 2:
         return out
-    shells = [out[i].shell for i in ground]  # shells only: a courtyard's wedges are left alone
-    n = np.array([len(r) for r in shells])
-    P = np.concatenate(shells)
-    own = np.repeat(np.arange(len(ground)), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    pos = np.arange(len(P)) - first
-    nxt = first + (pos + 1) % np.repeat(n, n)
-    prv = first + (pos - 1) % np.repeat(n, n)
+    # shells only: a courtyard's wedges are left alone
+    P, own, first, nxt, prv = _ring_table([out[i].shell for i in ground])
     tops = np.array([out[i].top for i in ground])
     segs = shapely.linestrings(np.stack([P, P[nxt]], axis=1))
     pi, si = shapely.STRtree(segs).query(shapely.points(P), predicate="dwithin", distance=max(near, 0.1 * width))
@@ -479,14 +479,7 @@ def raise_roof_tips(footprints: list[Footprint], records: dict, angle_deg: float
     if len(ground) < 2:
         return list(footprints)
     polys = [shapely.Polygon(footprints[i].shell, footprints[i].holes) for i in ground]
-    shells = [footprints[i].shell for i in ground]
-    n = np.array([len(r) for r in shells])
-    P = np.concatenate(shells)
-    own = np.repeat(np.arange(len(ground)), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    pos = np.arange(len(P)) - first
-    nxt = first + (pos + 1) % np.repeat(n, n)
-    prv = first + (pos - 1) % np.repeat(n, n)
+    P, own, first, nxt, prv = _ring_table([footprints[i].shell for i in ground])
     a, b = P[prv] - P, P[nxt] - P
     cosang = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
     sharp = np.flatnonzero(cosang > math.cos(theta))  # tips sharper than theta
