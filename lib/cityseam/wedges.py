@@ -47,6 +47,16 @@ R_WEDGE = "terrain wedge filled"
 
 
 
+def _edge_frame(P: np.ndarray, nxt: np.ndarray, s: int):
+    """Ring edge s (from P[s] to P[nxt[s]]): its start, unit direction, length and left normal (the
+    ring's inside for a counter-clockwise shell); direction and normal are zero for a null edge."""
+    a0 = P[s]
+    w = P[nxt[s]] - a0
+    length = float(np.hypot(*w))
+    u = w / length if length > 0 else np.zeros(2)
+    return a0, u, length, np.array([-u[1], u[0]])
+
+
 def _ring_table(rings: list[np.ndarray]):
     """The rings' vertices concatenated (P (n,2)), each one's ring (n,), the position of its ring's
     first vertex (n,), and the positions of its next and previous vertex along its ring (n,) each."""
@@ -376,13 +386,9 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
         ka, kb = int(own[s]), int(own[p])
         if ka in done or kb in done:
             continue
-        a0 = P[s]
-        wa = P[nxt[s]] - a0
-        la = float(np.hypot(*wa))
+        a0, ua, la, n_in = _edge_frame(P, nxt, s)  # n_in: into A
         if la <= 0:
             continue
-        ua = wa / la
-        n_in = np.array([-ua[1], ua[0]])  # into A
         v = P[p]
         dv = float((v - a0) @ n_in)  # how far V is inside A
         if dv > 0.1 * width or dv < -near:
@@ -501,13 +507,9 @@ def raise_roof_tips(footprints: list[Footprint], records: dict, angle_deg: float
         if p in seen:
             continue
         ka, kb = int(own[s]), int(own[p])
-        a0 = P[s]
-        wa = P[nxt[s]] - a0
-        la = float(np.hypot(*wa))
+        a0, ua, la, n_in = _edge_frame(P, nxt, s)
         if la <= 0:
             continue
-        ua = wa / la
-        n_in = np.array([-ua[1], ua[0]])
         v = P[p]
         for iu, iw in ((int(prv[p]), int(nxt[p])), (int(nxt[p]), int(prv[p]))):
             u, w = P[iu], P[iw]
