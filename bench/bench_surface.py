@@ -143,7 +143,7 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None,
             best, best_rep = trial, rep
     rows += best
     rep = dict(best_rep, surface_runs=walls)
-    out = tempfile.mkdtemp(prefix=f"bench-surface-{name}-")
+    out = tempfile.mkdtemp(prefix=f"bench-surface-{name}-") if write_files else "(not written)"
 
     def write():
         write_surface(surface, out)
