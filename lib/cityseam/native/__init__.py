@@ -73,6 +73,19 @@ def _ptr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
+def _threads(threads: int | None) -> int:
+    """The thread count to pass: the caller's, or (None or 0) all cores up to 8."""
+    return int(threads or max(1, min(os.cpu_count() or 1, 8)))
+
+
+def _triangles(F: np.ndarray, n_vertices: int) -> np.ndarray:
+    """F as contiguous (m,3) int64; raises ValueError when an index is not one of the n_vertices."""
+    F = np.ascontiguousarray(F, dtype=np.int64).reshape(-1, 3)
+    if len(F) and (F.min() < 0 or F.max() >= n_vertices):
+        raise ValueError("a triangle has a bad vertex index")
+    return F
+
+
 def mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading: float, smooth: int = 3,
                  threads: int | None = None) -> dict:
     """Arrays and result as :func:`cityseam.tri2d.mesh_domains`; raises OSError when not built."""
@@ -86,10 +99,8 @@ def mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading: float, smoot
     n_dom = len(pt_off) - 1
     if len(uv) != len(maxh) or pt_off[-1] != len(uv) or seg_off[-1] != len(seg) or len(dom_maxh) != n_dom:
         raise ValueError("inconsistent domain arrays")
-    if threads is None:
-        threads = max(1, min(os.cpu_count() or 1, 8))
     handle = lib.csm_mesh(n_dom, _ptr(uv), _ptr(maxh), _ptr(pt_off), _ptr(seg), _ptr(seg_off), _ptr(dom_maxh),
-                          float(grading), int(smooth), int(threads))
+                          float(grading), int(smooth), _threads(threads))
     try:
         n_pts, n_tri, n_fail, n_ins = (lib.csm_count(handle, k) for k in range(4))
         out_uv = np.empty((n_pts, 2))
@@ -116,14 +127,12 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     arithmetic, so the same count; raises OSError when the library is not built."""
     lib = _load()
     V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
-    F = np.ascontiguousarray(F, dtype=np.int64).reshape(-1, 3)
+    F = _triangles(F, len(V))
     patch = np.ascontiguousarray(patch, dtype=np.int64).reshape(-1)
     if len(patch) != len(F):
         raise ValueError("one patch per triangle")
-    if len(F) and (F.min() < 0 or F.max() >= len(V)):
-        raise ValueError("a triangle has a bad vertex index")
     return int(lib.csm_self_intersections(len(F), _ptr(V), _ptr(F), _ptr(patch), float(cell), float(eps),
-                                          int(threads or max(1, min(os.cpu_count() or 1, 8)))))
+                                          _threads(threads)))
 
 
 def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.ndarray) -> np.ndarray:
@@ -152,21 +161,19 @@ def raster(xyz: np.ndarray, F: np.ndarray, rgb: np.ndarray, width: int, height: 
     ``threads`` threads (the same picture on any number). Raises OSError when the library is not built."""
     lib = _load()
     xyz = np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3)
-    F = np.ascontiguousarray(F, dtype=np.int64).reshape(-1, 3)
+    F = _triangles(F, len(xyz))
     rgb = np.asarray(rgb)
     if rgb.dtype != np.uint8:
         rgb = np.rint(np.clip(np.asarray(rgb, dtype=np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
     rgb = np.ascontiguousarray(rgb).reshape(-1, 3)
     if len(rgb) != len(F):
         raise ValueError("one colour per triangle")
-    if len(F) and (F.min() < 0 or F.max() >= len(xyz)):
-        raise ValueError("a triangle has a bad vertex index")
     width, height = int(width), int(height)
     if width <= 0 or height <= 0:
         raise ValueError("the image needs a positive width and height")
     out = np.empty((height, width, 3), dtype=np.uint8)
     if lib.csm_raster(len(xyz), _ptr(xyz), len(F), _ptr(F), _ptr(rgb), width, height, int(ss), float(edge_px),
-                      float(edge_shade), int(threads or max(1, min(os.cpu_count() or 1, 8))), _ptr(out)) < 0:
+                      float(edge_shade), _threads(threads), _ptr(out)) < 0:
         raise MemoryError("csm_raster: out of memory")
     return out
 
@@ -188,7 +195,7 @@ class SizeField:
         out = np.empty(len(q))
         if len(q):
             self._lib.csm_size_query(self._handle, len(q), _ptr(q), float(grading), float(hmax), _ptr(out),
-                                     int(threads or max(1, min(os.cpu_count() or 1, 8))))
+                                     _threads(threads))
         return out
 
     def __del__(self):
