@@ -47,7 +47,7 @@ constexpr double kQRefine = 0.6;       // quality below which a triangle is refi
 constexpr double kEncroachCos = 0.17;  // a point sees a segment under more than ~80 degrees
 constexpr double kThin = 0.45;         // no point closer than kThin * h to an existing one
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr size_t kParallelPoints = 20000;  // a domain with more inner points smooths by colour, in parallel
+constexpr size_t kParallelPoints = 20000;  // a domain with more inner points smooths its two halves in parallel
 
 struct Pt {
     double x, y;
@@ -81,15 +81,16 @@ inline double dist(const P3& a, const P3& b) {
 template <class P, int D>
 class WeightedTree {
 public:
-    WeightedTree(std::vector<P> p, std::vector<double> h) : p_(std::move(p)), h_(std::move(h)) {
-        idx_.resize(p_.size());
-        for (size_t i = 0; i < idx_.size(); ++i) idx_[i] = int(i);
-        if (!idx_.empty()) build(0, int(idx_.size()));
-        lp_.reserve(idx_.size());
-        lh_.reserve(idx_.size());
-        for (int i : idx_) {
-            lp_.push_back(p_[size_t(i)]);
-            lh_.push_back(h_[size_t(i)]);
+    // the points and weights are only needed in tree order (lp_, lh_) once the tree is built
+    WeightedTree(std::vector<P> p, std::vector<double> h) {
+        std::vector<int> idx(p.size());
+        for (size_t i = 0; i < idx.size(); ++i) idx[i] = int(i);
+        if (!idx.empty()) build(p, h, idx, 0, int(idx.size()));
+        lp_.reserve(idx.size());
+        lh_.reserve(idx.size());
+        for (int i : idx) {
+            lp_.push_back(p[size_t(i)]);
+            lh_.push_back(h[size_t(i)]);
         }
     }
 
@@ -152,7 +153,7 @@ private:
         return (with_h ? n.hmin : 0.0) + g * std::sqrt(d2);
     }
 
-    int build(int begin, int end) {
+    int build(const std::vector<P>& p, const std::vector<double>& h, std::vector<int>& idx, int begin, int end) {
         const int id = int(nodes_.size());
         nodes_.push_back(Node{});
         Node n;
@@ -165,30 +166,29 @@ private:
         n.end = end;
         n.left = n.right = -1;
         for (int k = begin; k < end; ++k) {
-            const size_t i = size_t(idx_[size_t(k)]);
+            const size_t i = size_t(idx[size_t(k)]);
             for (int a = 0; a < D; ++a) {
-                n.lo[a] = std::min(n.lo[a], coord(p_[i], a));
-                n.hi[a] = std::max(n.hi[a], coord(p_[i], a));
+                n.lo[a] = std::min(n.lo[a], coord(p[i], a));
+                n.hi[a] = std::max(n.hi[a], coord(p[i], a));
             }
-            n.hmin = std::min(n.hmin, h_[i]);
+            n.hmin = std::min(n.hmin, h[i]);
         }
         if (end - begin > 8) {
             int axis = 0;
             for (int a = 1; a < D; ++a)
                 if (n.hi[a] - n.lo[a] > n.hi[axis] - n.lo[axis]) axis = a;
             const int mid = (begin + end) / 2;
-            std::nth_element(idx_.begin() + begin, idx_.begin() + mid, idx_.begin() + end,
-                             [&](int u, int v) { return coord(p_[size_t(u)], axis) < coord(p_[size_t(v)], axis); });
-            n.left = build(begin, mid);
-            n.right = build(mid, end);
+            std::nth_element(idx.begin() + begin, idx.begin() + mid, idx.begin() + end,
+                             [&](int u, int v) { return coord(p[size_t(u)], axis) < coord(p[size_t(v)], axis); });
+            n.left = build(p, h, idx, begin, mid);
+            n.right = build(p, h, idx, mid, end);
         }
         nodes_[size_t(id)] = n;
         return id;
     }
 
-    std::vector<P> p_, lp_;
-    std::vector<double> h_, lh_;
-    std::vector<int> idx_;
+    std::vector<P> lp_;
+    std::vector<double> lh_;
     std::vector<Node> nodes_;
 };
 
@@ -778,7 +778,7 @@ private:
             for (size_t v = nb; v < np; ++v) xs.push_back(pts_[v].x);
             std::nth_element(xs.begin(), xs.begin() + ptrdiff_t(xs.size() / 2), xs.end());
             const double xm = xs[xs.size() / 2];
-            std::vector<char> side(np, 2);  // 0 left, 1 right, 2 boundary point or on the interface
+            std::vector<char> side(np, 2);  // 0 left, 1 right, 2 boundary point (fixed)
             for (size_t v = nb; v < np; ++v) side[v] = pts_[v].x < xm ? 0 : 1;
             std::vector<char> inter(np, 0);
             for (size_t v = nb; v < np; ++v)
