@@ -511,7 +511,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     X = P.array()
     face_loops = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains if dom.kind == "face"]
     size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair, face_curves=face_loops, face_floor=thr)
-    _discretise(curves, X, P, ground, size)
+    h_known = _discretise(curves, X, P, ground, size)  # h at X's points (the curve ends)
     timings["discretise"] = time.perf_counter() - t0
     check_cancel()
 
@@ -534,7 +534,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         if not todo:
             break
         X = P.array()
-        _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes,
+        _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
               triangulator)
         inserted = _harvest(domains, todo, curves, P, ground, tol)
         stats["inserted_boundary_points"] += sum(inserted.values())
@@ -659,7 +659,6 @@ class _SizeField:
         # the compiled field takes both terms as one set of weighted points (a seam sample weighs
         # near_edge) and searches it exactly; the numpy one below takes the 8 nearest narrow features
         self.exact = self.tree = self.short_tree = None
-        self.known = np.zeros(0)  # h at the first len(known) points of the curves' X (see _discretise)
         if native.available():
             if len(seam_pts) or len(short_pts):
                 self.exact = native.SizeField(np.concatenate([seam_pts, short_pts]),
@@ -860,16 +859,16 @@ def _points_on(X, a, b, on_ground, t, ground) -> np.ndarray:
     return p
 
 
-def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
-    """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed."""
+def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> np.ndarray:
+    """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed. Returns
+    h at the points X (the curves' ends), which _mesh then needs not ask for again."""
     if not curves:
-        return
+        return np.zeros(0)
     a = np.array([c.a for c in curves])
     b = np.array([c.b for c in curves])
     A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
     h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
-    size.known = h_end  # h at X's first points: _mesh asks only for the points added since
     # sample finely enough to see the sizes dip (next to short edges, at gaps), in two rounds: every
     # half of the smaller end size (at most near_edge), then, since h is grading-Lipschitz, each
     # interval again every 0.6 x the lowest h it can hold, min(h_j, h_j+1) - grading x half its
@@ -922,6 +921,7 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> None:
     for k, (i, j) in enumerate(zip([0] + ends[:-1], ends)):
         if j > i:
             curves[k].t, curves[k].ids = tt[i:j], ids[i:j]
+    return h_end
 
 
 def _curve_samples(m, A, B, h_a, h_b, size):
@@ -993,11 +993,12 @@ def _domain_inputs(domains, todo, curves):
              owner[seg_start[k]:seg_start[k + 1]]) for k in range(len(todo))]
 
 
-def _mesh(domains, todo, curves, X, size, grading, optsteps, ground, progress, cancel, stats, notes,
+def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
           triangulator="cdt"):
     """Mesh the domains ``todo``: all at once with cityseam.tri2d ("cdt", in this process), or with
-    Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen."""
-    known = size.known[:len(X)]
+    Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen. h_known:
+    the size field at X's first points (only the points added since are sized here)."""
+    known = h_known[:len(X)]
     h_all = np.concatenate([known, size(X[len(known):])])
     bounds = _domain_inputs(domains, todo, curves)
     uvs = _project([domains[d] for d in todo], [b[0] for b in bounds], X)
