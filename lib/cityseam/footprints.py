@@ -60,8 +60,8 @@ Rules, in the order they are applied:
     place); see :mod:`cityseam.gaps`.
 12. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
     parts touch at a point, or a slot cuts into one, or two walls facing each other cross, and leave
-    a wedge of terrain sharper than that angle, its tip is filled up to where it is ``fill_wedge_width`` wide with a new triangular part
-    of the lower neighbour's feature (repaired: ``terrain wedge filled``, with the place); see
+    a wedge of terrain sharper than that angle, its tip is filled up to where it is
+    ``fill_wedge_width`` wide with a new triangular part of the lower neighbour's feature (repaired: ``terrain wedge filled``, with the place); see
     :mod:`cityseam.wedges`. Before that, a wedge of a lower part's roof as sharp, outside a taller
     part's wall it overlaps (its edge leaving that wall at the angle and crossing back into it within
     ``fill_wedge_width``), is cut off: its outline goes onto the wall, whose outline gets the points
@@ -903,10 +903,10 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
     if snap > 0:
         footprints = close_hairline_gaps(footprints, records, snap, tol, tip_angle=angle)
     if angle > 0:
-        footprints = cut_roof_wedges(footprints, records, angle, float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
-        footprints = fill_terrain_wedges(footprints, records, angle,
-                                         float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
-        footprints = raise_roof_tips(footprints, records, angle, float(cfg_fp.get("fill_wedge_width", 0.5)), tol)
+        width = float(cfg_fp.get("fill_wedge_width", 0.5))
+        footprints = cut_roof_wedges(footprints, records, angle, width, tol)
+        footprints = fill_terrain_wedges(footprints, records, angle, width, tol)
+        footprints = raise_roof_tips(footprints, records, angle, width, tol)
     progress("validating footprints", 1.0)
     return FootprintSet(frame=rr.frame, footprints=footprints, records=[w.rec for w in works], source=rr.source,
                         source_crs=rr.source_crs, source_crs_wkt=rr.source_crs_wkt, driver=rr.driver,

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from .geometry import ring_area
+from .geometry import angle_between, ring_area
 from .model import Footprint
 from .tolerances import Tolerances
 
@@ -222,9 +222,8 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
 def tip_at(ring: np.ndarray, u: int) -> tuple:
     """(interior angle deg, x, y) of vertex u of ring."""
     n = len(ring)
-    a, b = ring[(u - 1) % n] - ring[u], ring[(u + 1) % n] - ring[u]
-    c = float(a @ b) / max(float(np.hypot(*a) * np.hypot(*b)), 1e-300)
-    return math.degrees(math.acos(max(-1.0, min(1.0, c)))), float(ring[u][0]), float(ring[u][1])
+    angle = angle_between(ring[(u - 1) % n] - ring[u], ring[(u + 1) % n] - ring[u])
+    return math.degrees(angle), float(ring[u][0]), float(ring[u][1])
 
 
 def _own_tip(ring: np.ndarray, v: int, q: np.ndarray, other, tol: Tolerances):

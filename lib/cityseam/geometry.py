@@ -15,6 +15,12 @@ def ring_area(ring: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
+def angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle (radians, 0..pi) between two 2D vectors; pi/2 when one is null."""
+    c = float(a @ b) / max(float(np.hypot(*a) * np.hypot(*b)), 1e-300)
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
 def polygon_area(shell: np.ndarray, holes=()) -> float:
     """Area (m^2) of a polygon with holes, orientation ignored."""
     return abs(ring_area(shell)) - sum(abs(ring_area(h)) for h in holes)

@@ -39,12 +39,19 @@ import math
 
 import numpy as np
 
-from .geometry import ring_area
+from .geometry import angle_between, ring_area
 from .model import Footprint
 from .tolerances import Tolerances
 
 R_WEDGE = "terrain wedge filled"
 
+
+def _last_parts(footprints: list[Footprint]) -> dict[str, int]:
+    """Per feature, its highest part number (a new part of it gets the next one)."""
+    last: dict[str, int] = {}
+    for f in footprints:
+        last[f.fid] = max(last.get(f.fid, -1), f.part)
+    return last
 
 
 def _edge_frame(P: np.ndarray, nxt: np.ndarray, s: int):
@@ -66,6 +73,7 @@ def _ring_table(rings: list[np.ndarray]):
     first = np.repeat(np.cumsum(n) - n, n)
     pos = np.arange(len(P)) - first
     return P, ring, first, first + (pos + 1) % np.repeat(n, n), first + (pos - 1) % np.repeat(n, n)
+
 
 def _sectors(union, v: np.ndarray, near: float):
     """Terrain sectors at the union vertex closest to v (within ``near``): a list of
@@ -184,9 +192,7 @@ def fill_terrain_wedges(footprints: list[Footprint], records: dict, angle_deg: f
         return list(footprints)
     seen: set = set()
     fills: list[Footprint] = []
-    next_part: dict[str, int] = {}
-    for f in footprints:
-        next_part[f.fid] = max(next_part.get(f.fid, -1), f.part)
+    next_part = _last_parts(footprints)
     for v, local, crossing in items:
         key = (round(v[0] / prec), round(v[1] / prec))
         if key in seen:
@@ -498,9 +504,7 @@ def raise_roof_tips(footprints: list[Footprint], records: dict, angle_deg: float
     keep = tops[own[pi]] < tops[own[si]] - prec
     pi, si = pi[keep], si[keep]
     area_tree = shapely.STRtree(polys)
-    next_part: dict[str, int] = {}
-    for f in footprints:
-        next_part[f.fid] = max(next_part.get(f.fid, -1), f.part)
+    next_part = _last_parts(footprints)
     fills: list[Footprint] = []
     seen: set = set()
     for p, s in zip(pi.tolist(), si.tolist()):
@@ -531,8 +535,7 @@ def raise_roof_tips(footprints: list[Footprint], records: dict, angle_deg: float
                 continue
             iw2 = int(nxt[iw]) if iw == int(nxt[p]) else int(prv[iw])  # B's vertex after W
             d1, d2 = pw - w, P[iw2] - w
-            corner = math.acos(max(-1.0, min(1.0, float(d1 @ d2) / max(np.hypot(*d1) * np.hypot(*d2), 1e-300))))
-            if corner < theta:
+            if angle_between(d1, d2) < theta:
                 continue
             seen.add(p)
             host, fb = footprints[ground[ka]], footprints[ground[kb]]
