@@ -14,16 +14,17 @@ and every building face, assembly, checks), write (STL + OBJ + VTU + report.html
 Targets (issue 4): surface of OKC < 1 s, Cape Town < 5 s, Boston < 30 s. The surface stage runs
 --repeat times per site (default OKC 5, Cape Town 3, Boston 1) and its best run counts, as in
 bench_walk.py: on this shared 2-core machine the same run varies by up to 1.5x; every run's time is
-printed. The peer numbers from the
-issue (City4CFD, same machine class): OKC 0.7 s with a 10 m terrain grid; ~9,900 buildings 41 s.
+printed. The peer numbers from the issue (City4CFD, same machine class): OKC 0.7 s with a 10 m
+terrain grid; ~9,900 buildings 41 s.
 
 Triangulator choice (recorded here and in cityseam.stitch), measured with --triangulator: the default
 "cdt" (cityseam.tri2d: a constrained Delaunay triangulation per domain from the CDT library, MPL-2.0,
 then Delaunay refinement and ODT smoothing; compiled in cityseam.native since session 5, which meshes
 OKC's 217k triangles in ~0.3 s on 2 cores, against ~2.5 s for the numpy rounds it replaces) against
 "netgen" (Netgen's 2D mesher, LGPL, ~8k triangles per CPU second plus ~2 ms per face, in child
-processes). On OKC at near_edge 2 the CDT gives mean Qt 0.93 (Netgen 0.93). Gmsh's geo API costs ~16 us per boundary point and its synchronise step was ~2.6 s for 20k
-curves, more than the whole CDT mesh. Shewchuk's Triangle (`triangle` package) was not used: it may
+processes). On OKC at near_edge 2 the CDT gives mean Qt 0.93 (Netgen 0.93). Gmsh's geo API costs
+~16 us per boundary point and its synchronise step was ~2.6 s for 20k curves, more than the whole
+CDT mesh. Shewchuk's Triangle (`triangle` package) was not used: it may
 not be used commercially without its author's permission.
 """
 from __future__ import annotations
