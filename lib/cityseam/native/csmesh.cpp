@@ -285,6 +285,55 @@ private:
 };
 
 // ----------------------------------------------------------------------------------------------
+// the even-odd rule over the boundary segments: a point is in the domain (where the CDT's depth is
+// odd) when a ray from it to +x crosses an odd number of segments. The segments are kept per row of
+// a strip grid; a point within a rounding error of a segment may be either side
+class Parity {
+public:
+    Parity(const std::vector<Pt>& a, const std::vector<Pt>& b) : a_(a), b_(b) {
+        const size_t n = a.size();
+        if (!n) return;
+        double hi = -kInf;
+        for (size_t s = 0; s < n; ++s) {
+            lo_ = std::min({lo_, a[s].y, b[s].y});
+            hi = std::max({hi, a[s].y, b[s].y});
+        }
+        ny_ = int(std::max<size_t>(1, std::min<size_t>(1 << 16, n / 4)));
+        dy_ = std::max(hi - lo_, 1e-9) / ny_;
+        std::vector<int> count(size_t(ny_) + 1, 0);
+        for (size_t s = 0; s < n; ++s)
+            for (int j = row(std::min(a[s].y, b[s].y)), j1 = row(std::max(a[s].y, b[s].y)); j <= j1; ++j)
+                ++count[size_t(j) + 1];
+        for (size_t j = 1; j < count.size(); ++j) count[j] += count[j - 1];
+        start_ = count;
+        items_.resize(size_t(count.back()));
+        for (size_t s = 0; s < n; ++s)
+            for (int j = row(std::min(a[s].y, b[s].y)), j1 = row(std::max(a[s].y, b[s].y)); j <= j1; ++j)
+                items_[size_t(count[size_t(j)]++)] = int(s);
+    }
+
+    bool inside(const Pt& p) const {
+        if (!ny_ || p.y < lo_ || p.y > lo_ + ny_ * dy_) return false;
+        const int j = row(p.y);
+        bool odd = false;
+        for (int k = start_[size_t(j)]; k < start_[size_t(j) + 1]; ++k) {
+            const Pt &a = a_[size_t(items_[size_t(k)])], &b = b_[size_t(items_[size_t(k)])];
+            if ((a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y)) odd = !odd;
+        }
+        return odd;
+    }
+
+private:
+    int row(double y) const { return std::max(0, std::min(ny_ - 1, int(std::floor((y - lo_) / dy_)))); }
+
+    const std::vector<Pt>& a_;
+    const std::vector<Pt>& b_;
+    double lo_ = kInf, dy_ = 1.0;
+    int ny_ = 0;
+    std::vector<int> start_, items_;
+};
+
+// ----------------------------------------------------------------------------------------------
 // one domain
 
 struct DomainIn {
@@ -318,6 +367,7 @@ public:
         }
         tree_.reset(new SizeTree(bpts_, bh_));  // copies: the tree owns its points
         lens_.reset(new LensGrid(sa_, sb_));
+        parity_.reset(new Parity(sa_, sb_));
         initial();
         refine();
         for (int k = 0; k < in_.smooth; ++k)
@@ -417,9 +467,10 @@ private:
                     continue;
                 }
                 if (!(p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y)) continue;
+                if (!parity_->inside(p)) continue;  // in a hole, or outside the outer loop
                 if (tree_->query(p, 1.0, 0.7 * h, false, true) < 0.7 * h) continue;  // within 0.7 h of the boundary
                 if (lens_->encroached(p) >= 0) continue;
-                part.out.push_back(p);
+                part.out.push_back(jitter(p, c.s));
                 part.h.push_back(h);
             }
         };
@@ -441,6 +492,21 @@ private:
             cells.swap(next);
         }
         return out;
+    }
+
+    // a seed moved by a deterministic ~1e-3 of its cell size: the quadtree's cell centres form
+    // square grids whose corners are exactly cocircular, for which every incircle test of the
+    // CDT needs exact arithmetic; the smoothing moves the points far more anyway
+    static Pt jitter(const Pt& p, double s) {
+        uint64_t bx, by;
+        std::memcpy(&bx, &p.x, 8);
+        std::memcpy(&by, &p.y, 8);
+        uint64_t k = bx * 0x9E3779B97F4A7C15ull ^ (by + 0x632BE59BD9B4E019ull + (bx << 6) + (bx >> 2));
+        k ^= k >> 31;
+        k *= 0xBF58476D1CE4E5B9ull;
+        k ^= k >> 29;
+        const double u = double(k >> 11) * 0x1.0p-53 - 0.5, v = double((k * 0x94D049BB133111EBull) >> 11) * 0x1.0p-53 - 0.5;
+        return {p.x + 1e-3 * s * u, p.y + 1e-3 * s * v};
     }
 
     void initial() {
@@ -993,6 +1059,7 @@ private:
     std::vector<int> seg_tri_;
     std::unique_ptr<SizeTree> tree_;
     std::unique_ptr<LensGrid> lens_;
+    std::unique_ptr<Parity> parity_;
     std::vector<std::array<int, 3>> tv_, tn_;
     std::vector<uint32_t> stamp_;
     std::vector<char> mark_;
