@@ -74,7 +74,9 @@ def test_batched_measures_have_the_bits_of_the_per_item_ones():
     with np.errstate(divide="ignore", invalid="ignore"):
         q = np.clip(np.where(a * b * c > 0, (b + c - a) * (c + a - b) * (a + b - c) / (a * b * c), 0.0), 0.0, 1.0)
     assert np.array_equal(g.triangle_quality(V, F), q)
-    area, q2, nz = g.triangle_measures(V, F)  # the three from one gather: the same bits
     n = np.cross(p1 - p0, p2 - p0)
-    assert np.array_equal(area, g.triangle_areas(V, F)) and np.array_equal(q2, q)
-    assert np.array_equal(nz, np.abs(n[:, 2]) / np.maximum(np.linalg.norm(n, axis=1), 1e-300))
+    assert np.sum(np.ptp(F, axis=1) == 0) + np.sum(q == 0) > 0  # degenerate ones too
+    for engine in ("python", "native"):  # the three from one gather (or the compiled loop): the same bits
+        area, q2, nz = g.triangle_measures(V, F, engine=engine)
+        assert np.array_equal(area, g.triangle_areas(V, F)) and np.array_equal(q2, q)
+        assert np.array_equal(nz, np.abs(n[:, 2]) / np.maximum(np.linalg.norm(n, axis=1), 1e-300))

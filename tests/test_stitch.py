@@ -423,11 +423,15 @@ def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     patch0[:40] = 0
     counts = {self_intersections(V, F, patch0, cell, engine=e) for cell in (0.5, 3.0) for e in ("python", "native")}
     assert len(counts) == 1 and counts.pop() > 0
-    cnt, once, inconsistent = _edge_table(F)
+    F = np.concatenate([F, [[0, 1, 2], [0, 1, 3], [1, 0, 4], [0, 1, 5]]])  # edge 0-1 in four more triangles
     e0, cnt0 = edge_use(F)
     d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     _, dcnt = np.unique(d[:, 0] * 1000 + d[:, 1], return_counts=True)
-    assert np.array_equal(cnt, cnt0) and np.array_equal(once, e0[cnt0 == 1]) and inconsistent == int(np.sum(dcnt > 1))
+    assert np.sum(cnt0 == 1) > 0 and np.sum(cnt0 > 2) > 0 and np.sum(dcnt > 1) > 0  # the soup has all three
+    for engine in ("python", "native"):
+        once, many, inconsistent = _edge_table(F, engine=engine)
+        assert np.array_equal(once, e0[cnt0 == 1]) and many == int(np.sum(cnt0 > 2))
+        assert inconsistent == int(np.sum(dcnt > 1))
     assert all(np.array_equal(x, y) for x, y in zip(fast_edge_use(F), (e0, cnt0)))
 
 

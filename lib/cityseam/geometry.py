@@ -203,9 +203,16 @@ def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return 0.5 * norm3(*triangle_cross(vertices, faces))
 
 
-def triangle_measures(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def triangle_measures(vertices: np.ndarray, faces: np.ndarray,
+                      engine: str = "auto") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(areas, Qt, |n_z|) per triangle (m,) each, from one gather of the corners: the same bits as
-    triangle_areas, triangle_quality and the unit normal's |z| (quality.triangle_kinds)."""
+    triangle_areas, triangle_quality and the unit normal's |z| (quality.triangle_kinds).
+    engine: "auto" (compiled, cityseam.native, for more than 2,000 triangles when it is built: the
+    same arithmetic and bits, on all cores), "native" or "python"."""
+    from . import native
+
+    if engine == "native" or (engine == "auto" and len(faces) > 2000 and native.available()):
+        return native.measures(vertices, faces)
     corners = triangle_corners(vertices, faces)
     nx, ny, nz = triangle_cross(vertices, faces, corners)
     n = norm3(nx, ny, nz)

@@ -141,13 +141,18 @@ def edge_use(faces: np.ndarray):
     return np.stack([rows, m.indices.astype(np.int64)], axis=1), counts
 
 
-def _edge_table(faces: np.ndarray):
-    """What the checks need of :func:`edge_use`: (how many triangles use each edge (k,), the
-    edges used once (b,2) sorted, the number of directed edges used more than once)."""
+def _edge_table(faces: np.ndarray, engine: str = "auto"):
+    """What the checks need of :func:`edge_use`: (the edges used by one triangle (b,2) sorted, the
+    number of edges used by more than two, the number of directed edges used more than once).
+    engine: "auto" (compiled, cityseam.native, when it is built), "native" or "python" (scipy)."""
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if engine == "native" or (engine == "auto" and native.available()):
+        once, _, many, inconsistent, _ = native.edge_table(faces, int(faces.max()) + 1 if len(faces) else 0)
+        return once, many, inconsistent
     m, counts, inconsistent = _edge_matrix(faces)
     once = np.flatnonzero(counts == 1)
     rows = np.searchsorted(m.indptr, once, side="right") - 1
-    return counts, np.stack([rows, m.indices[once].astype(np.int64)], axis=1), inconsistent
+    return np.stack([rows, m.indices[once].astype(np.int64)], axis=1), int(np.sum(counts > 2)), inconsistent
 
 
 def _edge_matrix(faces: np.ndarray):
@@ -1671,7 +1676,7 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
     total = 0
     for _ in range(rounds):
         table = _edge_table(F)
-        be = table[1]
+        be = table[0]
         if not len(be):
             return F, Pt, total, table
         bv = np.unique(be)
@@ -1822,7 +1827,7 @@ def terrain_fit(surface: Surface, ground) -> dict:
 
 def boundary_loops(faces: np.ndarray) -> int:
     """Number of closed boundary loops (connected components of the edges used once)."""
-    return _components(_edge_table(faces)[1])
+    return _components(_edge_table(faces)[0])
 
 
 def _components(edges: np.ndarray) -> int:
@@ -2038,7 +2043,7 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
     (geometry.triangle_quality), edges: _edge_table(surface.faces), area: their areas, when the
     caller has them already."""
     V, F = surface.vertices, surface.faces
-    cnt, once, inconsistent = _edge_table(F) if edges is None else edges
+    once, many, inconsistent = _edge_table(F) if edges is None else edges
     q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F) if area is None else area
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
@@ -2047,8 +2052,8 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
         "triangles": int(len(F)),
         "vertices": int(len(V)),
         "boundary_loops": _components(once),
-        "boundary_edges": int(np.sum(cnt == 1)),
-        "non_manifold_edges": int(np.sum(cnt > 2)),
+        "boundary_edges": int(len(once)),
+        "non_manifold_edges": int(many),
         "inconsistent_edges": inconsistent,
         "self_intersections": self_intersections(V, F, surface.patch, cell),
         "degenerate": degenerate,

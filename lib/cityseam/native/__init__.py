@@ -2,8 +2,9 @@
 
 - csmesh.cpp: the 2D mesher behind :func:`cityseam.tri2d.mesh_domains` (:func:`mesh_domains`) and
   the stitch's exact size field (:class:`SizeField`);
-- cscheck.cpp: the surface's self-intersection check (:func:`self_intersections`) and the ground's
-  bilinear sampler (:func:`bilinear`), the same counts and bits as their numpy versions;
+- cscheck.cpp: the surface's self-intersection check (:func:`self_intersections`), its edge table
+  (:func:`edge_table`), the triangles' measures (:func:`measures`) and the ground's bilinear sampler
+  (:func:`bilinear`), the same counts and bits as their numpy versions;
 - csraster.cpp: the z-buffer rasteriser of the report's surface picture (:func:`raster`).
 
 ``make setup`` builds ``libcsmesh.so`` next to this file (``make native``: g++ and the vendored CDT
@@ -49,6 +50,10 @@ def _load():
         lib.csm_self_intersections.argtypes = [i64, ptr, ptr, ptr, d, d, ctypes.c_int]
         lib.csm_bilinear.restype = None
         lib.csm_bilinear.argtypes = [i64, i64, ptr, d, d, d, d, i64, ptr, ptr]
+        lib.csm_edge_table.restype = i64
+        lib.csm_edge_table.argtypes = [i64, ptr, i64, ptr, ptr, i64]
+        lib.csm_measures.restype = None
+        lib.csm_measures.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_raster.restype = i64
         lib.csm_raster.argtypes = [i64, ptr, i64, ptr, ptr, ctypes.c_int, ctypes.c_int, ctypes.c_int, d, d, ctypes.c_int,
                                    ptr]
@@ -133,6 +138,35 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
         raise ValueError("one patch per triangle")
     return int(lib.csm_self_intersections(len(F), _ptr(V), _ptr(F), _ptr(patch), float(cell), float(eps),
                                           _threads(threads)))
+
+
+def edge_table(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int, int, int, int]:
+    """The edge table of the triangles F (m,3) over n_vertices (cscheck.cpp): (the edges used by one
+    triangle (b,2), sorted, u < v; the number of undirected edges; of those used more than twice;
+    of directed edges used more than once). Raises OSError when the library is not built."""
+    lib = _load()
+    F = _triangles(F, n_vertices)
+    stats = np.zeros(4, dtype=np.int64)
+    cap = 4096 + len(F) // 8
+    while True:
+        once = np.empty((cap, 2), dtype=np.int64)
+        if lib.csm_edge_table(len(F), _ptr(F), int(n_vertices), _ptr(stats), _ptr(once), cap) < 0:
+            raise ValueError("a vertex index is out of range")
+        if stats[1] <= cap:
+            return once[:stats[1]].copy(), int(stats[0]), int(stats[2]), int(stats[3]), int(stats[1])
+        cap = int(stats[1])
+
+
+def measures(V: np.ndarray, F: np.ndarray, threads: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`cityseam.geometry.triangle_measures` compiled (the same arithmetic, so the same bits):
+    (areas, Qt, |n_z|) per triangle. Raises OSError when the library is not built."""
+    lib = _load()
+    V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
+    F = _triangles(F, len(V))
+    area, q, nz = np.empty(len(F)), np.empty(len(F)), np.empty(len(F))
+    if len(F):
+        lib.csm_measures(len(F), _ptr(V), _ptr(F), _ptr(area), _ptr(q), _ptr(nz), _threads(threads))
+    return area, q, nz
 
 
 def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.ndarray) -> np.ndarray:

@@ -13,6 +13,10 @@
 //    starts; its boxes must overlap (within eps) along every axis;
 //  - a pair crosses when one of its 6 edge-triangle segment tests (Moller-Trumbore, strictly
 //    inside: 1e-7 in the barycentric coordinates and along the segment) hits.
+//
+// csm_edge_table counts the triangles on every undirected edge (cityseam.stitch._edge_table), and
+// csm_measures gives each triangle's area, Qt and |n_z| with the arithmetic of
+// cityseam.geometry.triangle_measures (the same bits).
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -297,6 +301,93 @@ void csm_bilinear(int64_t ny, int64_t nx, const double* z, double x0, double y0,
         const int64_t k = j0 * nx + i0;
         out[p] = sx * sy * z[k] + tx * sy * z[k + di] + sx * ty * z[k + dj] + tx * ty * z[k + dj + di];
     }
+}
+
+// The edge table of triangles F (nf,3) over nv vertices (cityseam.stitch._edge_table): stats =
+// (undirected edges, edges used once, edges used more than twice, directed edges used more than
+// once); the edges used once, sorted (u < v, by u then v), in once (cap,2) when they fit (a caller
+// with fewer than stats[1] places calls again). Counting sort by the smaller vertex, then a sort
+// of each (short) row. Returns -1 when a vertex index is out of range.
+int64_t csm_edge_table(int64_t nf, const int64_t* F, int64_t nv, int64_t* stats, int64_t* once, int64_t cap) {
+    for (int k = 0; k < 4; ++k) stats[k] = 0;
+    if (nf <= 0 || nv <= 0) return 0;
+    std::vector<int64_t> start(size_t(nv) + 1, 0);
+    for (int64_t t = 0; t < nf; ++t)
+        for (int k = 0; k < 3; ++k) {
+            const int64_t a = F[3 * t + k], b = F[3 * t + (k + 1) % 3];
+            if (a < 0 || b < 0 || a >= nv || b >= nv) return -1;
+            ++start[size_t(std::min(a, b)) + 1];
+        }
+    for (size_t v = 1; v < start.size(); ++v) start[v] += start[v - 1];
+    std::vector<int64_t> fill(start.begin(), start.end() - 1);
+    std::vector<uint64_t> col(size_t(3 * nf));  // the larger vertex x 2, + 1 when traversed backwards
+    for (int64_t t = 0; t < nf; ++t)
+        for (int k = 0; k < 3; ++k) {
+            const int64_t a = F[3 * t + k], b = F[3 * t + (k + 1) % 3];
+            col[size_t(fill[size_t(std::min(a, b))]++)] = uint64_t(std::max(a, b)) * 2 + (a > b ? 1 : 0);
+        }
+    int64_t n_edges = 0, n_once = 0, n_many = 0, n_bad = 0;
+    for (int64_t u = 0; u < nv; ++u) {
+        uint64_t* r0 = col.data() + start[size_t(u)];
+        uint64_t* r1 = col.data() + start[size_t(u) + 1];
+        std::sort(r0, r1);
+        for (uint64_t* r = r0; r < r1;) {
+            const uint64_t w = *r >> 1;
+            int64_t c = 0, back = 0;
+            for (; r < r1 && (*r >> 1) == w; ++r) {
+                ++c;
+                back += int64_t(*r & 1);
+            }
+            ++n_edges;
+            if (c == 1) {
+                if (n_once < cap) {
+                    once[2 * n_once] = u;
+                    once[2 * n_once + 1] = int64_t(w);
+                }
+                ++n_once;
+            }
+            if (c > 2) ++n_many;
+            n_bad += (c - back > 1 ? 1 : 0) + (back > 1 ? 1 : 0);
+        }
+    }
+    stats[0] = n_edges;
+    stats[1] = n_once;
+    stats[2] = n_many;
+    stats[3] = n_bad;
+    return 0;
+}
+
+// area (nf,), Qt (nf,) and |n_z| (nf,) of the triangles F (nf,3) over V (.,3), with the order of
+// operations of cityseam.geometry.triangle_measures (numpy), so the same bits
+void csm_measures(int64_t nf, const double* V, const int64_t* F, double* area, double* qt, double* nz, int threads) {
+    auto part = [&](int64_t t0, int64_t t1) {
+        for (int64_t t = t0; t < t1; ++t) {
+            const double* p0 = V + 3 * F[3 * t];
+            const double* p1 = V + 3 * F[3 * t + 1];
+            const double* p2 = V + 3 * F[3 * t + 2];
+            const double ux = p1[0] - p0[0], uy = p1[1] - p0[1], uz = p1[2] - p0[2];
+            const double vx = p2[0] - p0[0], vy = p2[1] - p0[1], vz = p2[2] - p0[2];
+            const double cx = uy * vz - uz * vy, cy = uz * vx - ux * vz, cz = ux * vy - uy * vx;
+            const double n = std::sqrt(cx * cx + cy * cy + cz * cz);
+            area[t] = 0.5 * n;
+            nz[t] = std::abs(cz) / std::max(n, 1e-300);
+            const double ax = p1[0] - p2[0], ay = p1[1] - p2[1], az = p1[2] - p2[2];
+            const double bx = p2[0] - p0[0], by = p2[1] - p0[1], bz = p2[2] - p0[2];
+            const double dx = p0[0] - p1[0], dy = p0[1] - p1[1], dz = p0[2] - p1[2];
+            const double a = std::sqrt(ax * ax + ay * ay + az * az);
+            const double b = std::sqrt(bx * bx + by * by + bz * bz);
+            const double c = std::sqrt(dx * dx + dy * dy + dz * dz);
+            const double abc = a * b * c;
+            double q = 0.0;
+            if (abc > 0) q = std::min(std::max((b + c - a) * (c + a - b) * (a + b - c) / abc, 0.0), 1.0);
+            qt[t] = q;
+        }
+    };
+    const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nth; ++k) pool.emplace_back(part, nf * k / nth, nf * (k + 1) / nth);
+    part(0, nf / nth);
+    for (auto& th : pool) th.join();
 }
 
 }  // extern "C"
