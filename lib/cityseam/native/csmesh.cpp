@@ -988,18 +988,65 @@ private:
         }
     }
 
+    // Lawson flips until every edge is locally Delaunay. A large domain first flips within each
+    // half (the triangles with all corners left, or all right, of the median x of its points) on two
+    // threads, then from the edges of the other triangles on: the halves share no triangle, and a
+    // flip keeps its triangles in their half, so the result does not depend on the threads
     void delaunay_flips() {
+        const size_t nt = tv_.size();
         std::vector<std::pair<int, int>> stack;
-        for (size_t t = 0; t < tv_.size(); ++t)
-            for (int e = 0; e < 3; ++e)
-                if (tn_[t][e] > int(t)) stack.push_back({int(t), e});
+        if (pts_.size() - size_t(in_.n) < kParallelPoints) {
+            for (size_t t = 0; t < nt; ++t)
+                for (int e = 0; e < 3; ++e)
+                    if (tn_[t][e] > int(t)) stack.push_back({int(t), e});
+            lawson(stack, -1, nullptr);
+            return;
+        }
+        std::vector<double> xs;
+        xs.reserve(pts_.size());
+        for (const Pt& p : pts_) xs.push_back(p.x);
+        std::nth_element(xs.begin(), xs.begin() + ptrdiff_t(xs.size() / 2), xs.end());
+        const double xm = xs[xs.size() / 2];
+        std::vector<char> own(nt);
+        for (size_t t = 0; t < nt; ++t) {
+            int left = 0;
+            for (int v : tv_[t]) left += pts_[size_t(v)].x < xm ? 1 : 0;
+            own[t] = left == 3 ? 0 : (left == 0 ? 1 : 2);
+        }
+        auto half = [&](int h) {
+            std::vector<std::pair<int, int>> st;
+            for (size_t t = 0; t < nt; ++t)
+                if (own[t] == h)
+                    for (int e = 0; e < 3; ++e)
+                        if (tn_[t][e] > int(t) && own[size_t(tn_[t][e])] == h) st.push_back({int(t), e});
+            lawson(st, h, own.data());
+        };
+        if (in_.threads > 1) {
+            std::thread other(half, 1);
+            half(0);
+            other.join();
+        } else {
+            half(0);
+            half(1);
+        }
+        for (size_t t = 0; t < nt; ++t)
+            for (int e = 0; e < 3; ++e) {
+                const int u = tn_[t][e];
+                if (u > int(t) && (own[t] == 2 || own[size_t(u)] == 2)) stack.push_back({int(t), e});
+            }
+        lawson(stack, -1, nullptr);
+    }
+
+    // flip the edges on the stack (and those their flips make) that are not locally Delaunay; h >= 0:
+    // only edges between two triangles with own[t] == h
+    void lawson(std::vector<std::pair<int, int>>& stack, int h, const char* own) {
         size_t guard = 0;
         const size_t limit = 50 * tv_.size() + 1000;
         while (!stack.empty() && guard++ < limit) {
             const auto [t, e] = stack.back();
             stack.pop_back();
             const int u = tn_[size_t(t)][e];
-            if (u < 0) continue;
+            if (u < 0 || (h >= 0 && own[size_t(u)] != h)) continue;
             const auto& v = tv_[size_t(t)];
             int j = -1;
             for (int k = 0; k < 3; ++k)
