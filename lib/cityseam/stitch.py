@@ -396,6 +396,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     used_names = {"terrain"}
     lifted = []
     building_info = []
+    on_ground = []  # the bottom vertices' (k,3) rows in P, whose z the ground gives
     q = tol.precision
 
     thr = max(tol.min_edge, 0.01 * near)
@@ -424,6 +425,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     z0 = ground_references([prepared[k][2] for k in placed], ground, how, max(res / 2.0, near)) if placed else []
     lift = _needed_lifts([prepared[k][0] for k in placed], z0, ground, res, max(0.25 * near, 10 * tol.min_edge), tol)
     z0s, lifts = dict(zip(placed, np.asarray(z0).tolist())), dict(zip(placed, lift.tolist()))
+    frames = _face_frames([prepared[k][0] for k in placed])
     for kb, (b, (per_poly, bottoms, fp_geom, _)) in enumerate(zip(buildings, prepared)):
         check_cancel()
         if b.bid in excluded:
@@ -459,7 +461,9 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                         fresh[kk] = j
                 if fresh:
                     js = np.array(list(fresh.values()))
-                    ids = P.add(np.c_[V[js, :2], ground.sample(V[js, :2])])
+                    fresh_xyz = np.c_[V[js, :2], np.zeros(len(js))]  # z from the ground after the loop
+                    ids = P.add(fresh_xyz)
+                    on_ground.append(fresh_xyz)
                     for kk, g in zip(fresh, ids.tolist()):
                         ground_vid[kk] = g
                 gid[bi] = [ground_vid[kk] for kk in keys]
@@ -482,13 +486,10 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
                             directed[(a_, b_)] = True
             # the bottom face is seen from below: the terrain lies to the left seen from above
             seams.append(edges.add([a_ for a_, _ in directed], [b_ for _, b_ in directed], True))
-            no_area = np.linalg.norm(normals, axis=1) < 0.5  # unit or zero normals
-            side = ~np.array(is_bottom, dtype=bool)
-            notes += [f"building {b.bid}: a face without area was skipped"] * int(np.sum(no_area & side))
-            faces = np.flatnonzero(~no_area & side).tolist()
+            faces, skipped, us, vs = next(frames)
+            notes += [f"building {b.bid}: a face without area was skipped"] * skipped
             if not faces:
                 continue
-            us, vs = plane_bases(normals[faces])
             origins = V[[poly.faces[f][0][0] for f in faces]] + np.array([0, 0, z0])
             for loops, n, u, v, origin in zip(_face_loops(gid, [poly.faces[f] for f in faces]), normals[faces], us,
                                               vs, origins):
@@ -501,6 +502,11 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         if n_given and n_given != n_found:
             notes.append(f"building {b.bid}: {n_found} bottom loop(s) in the polyhedra, "
                          f"{n_given} bottom outline loop(s) given")
+
+    if on_ground:  # the bottom vertices' heights, in one call (P holds these arrays)
+        z = ground.sample(np.concatenate([xyz[:, :2] for xyz in on_ground]))
+        for xyz, zk in zip(on_ground, np.split(z, np.cumsum([len(xyz) for xyz in on_ground])[:-1])):
+            xyz[:, 2] = zk
 
     # terrain boundary: vertices kept, curves on the ground
     bids = P.add(np.c_[boundary, ground.sample(boundary)])
@@ -1468,6 +1474,25 @@ def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.nda
     over = ground.sample(np.concatenate(pts)) - np.concatenate(limit)  # one call for all buildings
     np.maximum.at(lift, owner.astype(np.int64), over)
     return lift
+
+
+def _face_frames(per_polys) -> "iter":
+    """Per polyhedron of per_polys (lists of :func:`_prepare`'s per-polyhedron tuples), in order:
+    (its side faces with an area, the number of side faces without one, their plane bases u (f,3)
+    and v (f,3)); the bases of all faces from one :func:`plane_bases` call (the same bits)."""
+    sel, skipped, normals = [], [], []
+    for per_poly in per_polys:
+        for _, _, is_bottom, n in per_poly:
+            no_area = np.linalg.norm(n, axis=1) < 0.5  # unit or zero normals
+            side = ~np.array(is_bottom, dtype=bool)
+            skipped.append(int(np.sum(no_area & side)))
+            sel.append(np.flatnonzero(~no_area & side))
+            normals.append(n[sel[-1]])
+    if not sel:
+        return iter(())
+    us, vs = plane_bases(np.concatenate(normals).reshape(-1, 3))
+    ends = np.cumsum([len(f) for f in sel])
+    return ((f.tolist(), k, us[e - len(f):e], vs[e - len(f):e]) for f, k, e in zip(sel, skipped, ends.tolist()))
 
 
 def _face_loops(gid, faces) -> list:
