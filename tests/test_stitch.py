@@ -449,3 +449,25 @@ def test_a_wall_panel_between_the_collapse_and_the_seam_gap_thresholds_is_meshed
     tri = S.faces[S.patch == 1]
     assert signed_volume(S.vertices, tri) == pytest.approx(prism_volume(fp), rel=1e-9)
     assert rep["qt"]["walls"]["min"] > 0.3
+
+
+def test_the_compiled_orientation_turns_the_triangles_numpy_turns():
+    """_orient: terrain triangles end up facing up, face triangles along their face's normal, and the
+    compiled pass turns exactly the triangles the numpy one turns (random triangles, both ways)."""
+    from cityseam.stitch import _Domain, _orient
+
+    rng = np.random.default_rng(11)
+    V = rng.uniform(-50, 50, size=(400, 3))
+    normals = rng.normal(size=(6, 3))
+    domains = [_Domain(kind="terrain", patch=0, loops=[])] + [
+        _Domain(kind="face", patch=k, loops=[], normal=n / np.linalg.norm(n)) for k, n in enumerate(normals, 1)]
+    counts = [300] + [100] * 6
+    F = np.array([rng.choice(400, 3, replace=False) for _ in range(sum(counts))])
+    out = {engine: _orient(V, F, domains, counts, engine=engine) for engine in ("python", "native")}
+    assert np.array_equal(out["python"], out["native"])
+    G = out["native"]
+    assert not np.array_equal(G, F) and np.array_equal(np.sort(G, axis=1), np.sort(F, axis=1))
+    p0, p1, p2 = V[G[:, 0]], V[G[:, 1]], V[G[:, 2]]
+    n = np.cross(p1 - p0, p2 - p0)
+    want = np.repeat([[0, 0, 1]] + [d.normal for d in domains[1:]], counts, axis=0)
+    assert np.all(np.einsum("ij,ij->i", n, want) >= 0)

@@ -1807,9 +1807,16 @@ def _lift(domains, d, uv, ground) -> np.ndarray:
     return out
 
 
-def _orient(V, F, domains, counts):
-    """Flip triangles so terrain normals point up and face triangles along the face normal."""
+def _orient(V, F, domains, counts, engine: str = "auto"):
+    """Flip triangles so terrain normals point up and face triangles along the face normal.
+    engine: "auto" (compiled, cityseam.native, when it is built), "native" or "python"."""
     F = F.copy()
+    if engine == "native" or (engine == "auto" and native.available()):
+        up = np.array([dom.kind != "face" for dom in domains], dtype=bool)
+        want = np.array([dom.normal if dom.kind == "face" else np.zeros(3) for dom in domains], dtype=float)
+        flip = native.orient(V, F, np.repeat(np.arange(len(domains)), counts), up, want)
+        F[flip] = F[flip][:, [0, 2, 1]]
+        return F
     face = np.repeat([dom.kind == "face" for dom in domains], counts).astype(bool)
     (x0, x1, x2), (y0, y1, y2) = triangle_corners(V, F[~face])[:2]
     flip = np.zeros(len(F), dtype=bool)

@@ -3,7 +3,8 @@
 - csmesh.cpp: the 2D mesher behind :func:`cityseam.tri2d.mesh_domains` (:func:`mesh_domains`) and
   the stitch's exact size field (:class:`SizeField`);
 - cscheck.cpp: the surface's self-intersection check (:func:`self_intersections`), its edge table
-  (:func:`edge_table`), the triangles' measures (:func:`measures`) and the ground's bilinear sampler
+  (:func:`edge_table`), the triangles' measures (:func:`measures`), their orientation
+  (:func:`orient`) and the ground's bilinear sampler
   (:func:`bilinear`), the same counts and bits as their numpy versions;
 - csraster.cpp: the z-buffer rasteriser of the report's surface picture (:func:`raster`).
 
@@ -54,6 +55,8 @@ def _load():
         lib.csm_edge_table.argtypes = [i64, ptr, i64, ptr, ptr, i64]
         lib.csm_measures.restype = None
         lib.csm_measures.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
+        lib.csm_orient.restype = None
+        lib.csm_orient.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_raster.restype = i64
         lib.csm_raster.argtypes = [i64, ptr, i64, ptr, ptr, ctypes.c_int, ctypes.c_int, ctypes.c_int, d, d, ctypes.c_int,
                                    ptr]
@@ -167,6 +170,25 @@ def measures(V: np.ndarray, F: np.ndarray, threads: int | None = None) -> tuple[
     if len(F):
         lib.csm_measures(len(F), _ptr(V), _ptr(F), _ptr(area), _ptr(q), _ptr(nz), _threads(threads))
     return area, q, nz
+
+
+def orient(V: np.ndarray, F: np.ndarray, dom: np.ndarray, up: np.ndarray, want: np.ndarray,
+           threads: int | None = None) -> np.ndarray:
+    """Which triangles :func:`cityseam.stitch._orient` turns (cscheck.cpp), (m,) bool: a triangle of
+    domain dom[k] with up[dom[k]] when its normal points down, any other when its normal is against
+    want[dom[k]] (D,3). Raises OSError when the library is not built."""
+    lib = _load()
+    V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
+    F = _triangles(F, len(V))
+    up = np.ascontiguousarray(up, dtype=np.uint8).reshape(-1)
+    want = np.ascontiguousarray(want, dtype=np.float64).reshape(-1, 3)
+    dom = np.ascontiguousarray(dom, dtype=np.int64).reshape(-1)
+    if len(dom) != len(F) or len(up) != len(want) or (len(dom) and (dom.min() < 0 or dom.max() >= len(up))):
+        raise ValueError("one domain per triangle, one flag and one normal per domain")
+    flip = np.zeros(len(F), dtype=np.uint8)
+    if len(F):
+        lib.csm_orient(len(F), _ptr(V), _ptr(F), _ptr(dom), _ptr(up), _ptr(want), _ptr(flip), _threads(threads))
+    return flip.astype(bool)
 
 
 def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.ndarray) -> np.ndarray:

@@ -14,9 +14,10 @@
 //  - a pair crosses when one of its 6 edge-triangle segment tests (Moller-Trumbore, strictly
 //    inside: 1e-7 in the barycentric coordinates and along the segment) hits.
 //
-// csm_edge_table counts the triangles on every undirected edge (cityseam.stitch._edge_table), and
+// csm_edge_table counts the triangles on every undirected edge (cityseam.stitch._edge_table),
 // csm_measures gives each triangle's area, Qt and |n_z| with the arithmetic of
-// cityseam.geometry.triangle_measures (the same bits).
+// cityseam.geometry.triangle_measures (the same bits), and csm_orient finds the triangles to turn
+// (cityseam.stitch._orient).
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -381,6 +382,36 @@ void csm_measures(int64_t nf, const double* V, const int64_t* F, double* area, d
             double q = 0.0;
             if (abc > 0) q = std::min(std::max((b + c - a) * (c + a - b) * (a + b - c) / abc, 0.0), 1.0);
             qt[t] = q;
+        }
+    };
+    const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nth; ++k) pool.emplace_back(part, nf * k / nth, nf * (k + 1) / nth);
+    part(0, nf / nth);
+    for (auto& th : pool) th.join();
+}
+
+// flip (nf,) = 1 for the triangles of F (nf,3) over V (.,3) that face the wrong way
+// (cityseam.stitch._orient): a triangle of a domain d (dom (nf,)) with up[d] != 0 (the terrain)
+// when its normal points down, (x1 - x0)(y2 - y0) - (y1 - y0)(x2 - x0) < 0; any other when its
+// normal (p1 - p0) x (p2 - p0) is against the domain's normal want[d] (D,3)
+void csm_orient(int64_t nf, const double* V, const int64_t* F, const int64_t* dom, const uint8_t* up,
+                const double* want, uint8_t* flip, int threads) {
+    auto part = [&](int64_t t0, int64_t t1) {
+        for (int64_t t = t0; t < t1; ++t) {
+            const double* p0 = V + 3 * F[3 * t];
+            const double* p1 = V + 3 * F[3 * t + 1];
+            const double* p2 = V + 3 * F[3 * t + 2];
+            const int64_t d = dom[t];
+            if (up[d]) {
+                flip[t] = (p1[0] - p0[0]) * (p2[1] - p0[1]) - (p1[1] - p0[1]) * (p2[0] - p0[0]) < 0 ? 1 : 0;
+                continue;
+            }
+            const double ux = p1[0] - p0[0], uy = p1[1] - p0[1], uz = p1[2] - p0[2];
+            const double vx = p2[0] - p0[0], vy = p2[1] - p0[1], vz = p2[2] - p0[2];
+            const double cx = uy * vz - uz * vy, cy = uz * vx - ux * vz, cz = ux * vy - uy * vx;
+            const double* w = want + 3 * d;
+            flip[t] = cx * w[0] + cy * w[1] + cz * w[2] < 0 ? 1 : 0;
         }
     };
     const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
