@@ -3,8 +3,10 @@
 //
 // Per domain (domains run on a few threads, each on its own):
 //  1. a constrained Delaunay triangulation (the CDT library, MPL-2.0, vendored in cdt/) of the
-//     boundary points and segments plus graded quadtree seed points; the triangles of odd depth
-//     (even-odd rule over the loops) are the domain;
+//     boundary points and segments plus graded quadtree seed points (those outside the domain
+//     dropped first by an even-odd test, each moved by a deterministic 1e-3 of its cell so no four
+//     are exactly cocircular); the triangles of odd depth (even-odd rule over the loops) are the
+//     domain;
 //  2. incremental Delaunay refinement (Bowyer-Watson, the cavity never crosses a boundary segment):
 //     the worst-sized triangle first; a triangle is bad when its circumradius R > 0.85 h, or its
 //     quality Qt < 0.6 while R > 0.35 h (h: the mean size at its corners). It proposes its
@@ -17,7 +19,10 @@
 //     folding a triangle or encroaching a segment), Lawson flips restoring the constrained
 //     Delaunay property after each pass;
 //  4. a polish of what is still poor: an inner corner of a triangle with Qt < 0.5 moves towards the
-//     mean of its neighbours where that raises the worst quality of its triangles.
+//     mean of its neighbours where that raises the worst quality of its triangles (flips from the
+//     moved points' triangles after each pass).
+// A large domain (> kParallelPoints inner points) finds its seeds, smooths and flips in two halves
+// on two threads; its output does not depend on the number of threads.
 // The size field is h(p) = min(domain max, min_i(h_i + grading |p - p_i|)) over the domain's
 // boundary points p_i with sizes h_i, evaluated exactly with a branch-and-bound k-d tree.
 //
@@ -286,51 +291,107 @@ private:
 
 // ----------------------------------------------------------------------------------------------
 // the even-odd rule over the boundary segments: a point is in the domain (where the CDT's depth is
-// odd) when a ray from it to +x crosses an odd number of segments. The segments are kept per row of
-// a strip grid; a point within a rounding error of a segment may be either side
+// odd) when a path to it from outside crosses an odd number of segments. A uniform grid keeps the
+// segments meeting each cell and the parity of each cell's centre (from the crossings of the
+// horizontal line through the centres of its row, left of it); a point's parity is its cell
+// centre's, toggled by each of the cell's segments the line from the centre to it crosses. Plain
+// floating point: a point (or a cell centre) within a rounding error of a segment may be taken
+// either side, which is harmless here (a seed kept in a hole is dropped by the CDT's depths, one
+// dropped in the domain is made up for by the refinement)
 class Parity {
 public:
     Parity(const std::vector<Pt>& a, const std::vector<Pt>& b) : a_(a), b_(b) {
         const size_t n = a.size();
         if (!n) return;
-        double hi = -kInf;
+        Pt hi{-kInf, -kInf};
         for (size_t s = 0; s < n; ++s) {
-            lo_ = std::min({lo_, a[s].y, b[s].y});
-            hi = std::max({hi, a[s].y, b[s].y});
+            lo_.x = std::min({lo_.x, a[s].x, b[s].x});
+            lo_.y = std::min({lo_.y, a[s].y, b[s].y});
+            hi.x = std::max({hi.x, a[s].x, b[s].x});
+            hi.y = std::max({hi.y, a[s].y, b[s].y});
         }
-        ny_ = int(std::max<size_t>(1, std::min<size_t>(1 << 16, n / 4)));
-        dy_ = std::max(hi - lo_, 1e-9) / ny_;
-        std::vector<int> count(size_t(ny_) + 1, 0);
-        for (size_t s = 0; s < n; ++s)
-            for (int j = row(std::min(a[s].y, b[s].y)), j1 = row(std::max(a[s].y, b[s].y)); j <= j1; ++j)
-                ++count[size_t(j) + 1];
-        for (size_t j = 1; j < count.size(); ++j) count[j] += count[j - 1];
-        start_ = count;
-        items_.resize(size_t(count.back()));
-        for (size_t s = 0; s < n; ++s)
-            for (int j = row(std::min(a[s].y, b[s].y)), j1 = row(std::max(a[s].y, b[s].y)); j <= j1; ++j)
-                items_[size_t(count[size_t(j)]++)] = int(s);
+        const double w = std::max(hi.x - lo_.x, 1e-9), hgt = std::max(hi.y - lo_.y, 1e-9);
+        cs_ = std::max(std::sqrt(w * hgt / double(n)), 1e-9);
+        nx_ = std::max(1, std::min(4096, int(std::ceil(w / cs_))));
+        ny_ = std::max(1, std::min(4096, int(std::ceil(hgt / cs_))));
+        cs_ = std::max(w / nx_, hgt / ny_) * (1.0 + 1e-12);
+        std::vector<int> count(size_t(nx_) * ny_ + 1, 0);
+        for (int pass = 0; pass < 2; ++pass) {
+            for (size_t s = 0; s < n; ++s) {
+                const int i0 = col(std::min(a[s].x, b[s].x)), i1 = col(std::max(a[s].x, b[s].x));
+                const int j0 = row(std::min(a[s].y, b[s].y)), j1 = row(std::max(a[s].y, b[s].y));
+                for (int j = j0; j <= j1; ++j)
+                    for (int i = i0; i <= i1; ++i) {
+                        const size_t c = size_t(j) * nx_ + i;
+                        if (pass == 0)
+                            ++count[c + 1];
+                        else
+                            items_[size_t(count[c]++)] = int(s);
+                    }
+            }
+            if (pass == 0) {
+                for (size_t c = 1; c < count.size(); ++c) count[c] += count[c - 1];
+                start_ = count;
+                items_.resize(size_t(count.back()));
+            }
+        }
+        // the centres' parities, row by row: the crossings of the centre line, each in its cell
+        odd_.assign(size_t(nx_) * ny_, 0);
+        std::vector<double> xs;
+        std::vector<int> per(static_cast<size_t>(nx_));
+        for (int j = 0; j < ny_; ++j) {
+            const double y = lo_.y + (j + 0.5) * cs_;
+            std::fill(per.begin(), per.end(), 0);
+            for (int i = 0; i < nx_; ++i) {
+                const size_t c = size_t(j) * nx_ + i;
+                const double cx = lo_.x + (i + 0.5) * cs_;
+                for (int k = start_[c]; k < start_[c + 1]; ++k) {
+                    const Pt &p = a_[size_t(items_[size_t(k)])], &q = b_[size_t(items_[size_t(k)])];
+                    if ((p.y > y) == (q.y > y)) continue;
+                    const double x = p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y);
+                    if (col(x) != i) continue;  // counted in the cell it crosses in
+                    ++per[size_t(i)];
+                    if (x < cx) odd_[c] ^= 1;
+                }
+            }
+            int left = 0;  // crossings in the cells to the left
+            for (int i = 0; i < nx_; ++i) {
+                odd_[size_t(j) * nx_ + i] ^= char(left & 1);
+                left += per[size_t(i)];
+            }
+        }
     }
 
     bool inside(const Pt& p) const {
-        if (!ny_ || p.y < lo_ || p.y > lo_ + ny_ * dy_) return false;
-        const int j = row(p.y);
-        bool odd = false;
-        for (int k = start_[size_t(j)]; k < start_[size_t(j) + 1]; ++k) {
+        if (!nx_) return false;
+        const double fx = (p.x - lo_.x) / cs_, fy = (p.y - lo_.y) / cs_;
+        if (!(fx >= 0 && fy >= 0 && fx < nx_ && fy < ny_)) return false;
+        const int i = int(fx), j = int(fy);
+        const size_t c = size_t(j) * nx_ + i;
+        const Pt m{lo_.x + (i + 0.5) * cs_, lo_.y + (j + 0.5) * cs_};
+        bool odd = odd_[c] != 0;
+        for (int k = start_[c]; k < start_[c + 1]; ++k) {
             const Pt &a = a_[size_t(items_[size_t(k)])], &b = b_[size_t(items_[size_t(k)])];
-            if ((a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y)) odd = !odd;
+            if (side(m, p, a) * side(m, p, b) < 0 && side(a, b, m) * side(a, b, p) < 0) odd = !odd;
         }
         return odd;
     }
 
 private:
-    int row(double y) const { return std::max(0, std::min(ny_ - 1, int(std::floor((y - lo_) / dy_)))); }
+    static double side(const Pt& a, const Pt& b, const Pt& c) {
+        const double v = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+        return v > 0 ? 1.0 : (v < 0 ? -1.0 : 0.0);
+    }
+    int col(double x) const { return std::max(0, std::min(nx_ - 1, int(std::floor((x - lo_.x) / cs_)))); }
+    int row(double y) const { return std::max(0, std::min(ny_ - 1, int(std::floor((y - lo_.y) / cs_)))); }
 
     const std::vector<Pt>& a_;
     const std::vector<Pt>& b_;
-    double lo_ = kInf, dy_ = 1.0;
-    int ny_ = 0;
+    Pt lo_{kInf, kInf};
+    double cs_ = 1.0;
+    int nx_ = 0, ny_ = 0;
     std::vector<int> start_, items_;
+    std::vector<char> odd_;
 };
 
 // ----------------------------------------------------------------------------------------------
@@ -954,6 +1015,7 @@ private:
                         if (size_t(v[k]) >= nb) todo[size_t(v[k])] = 1;
             }
             bool moved = false;
+            std::vector<std::pair<int, int>> touched;
             for (size_t v = nb; v < np; ++v) {
                 if (!todo[v]) continue;
                 const int k0 = start[v], k1 = start[v + 1];
@@ -981,10 +1043,15 @@ private:
                 if (to.x != old.x || to.y != old.y) {
                     pts_[v] = to;
                     moved = true;
+                    // only the edges of the triangles around a moved point can have stopped being
+                    // locally Delaunay: the flips start from those
+                    for (int k = k0; k < k1; ++k)
+                        for (int e = 0; e < 3; ++e)
+                            if (tn_[size_t(items[size_t(k)])][e] >= 0) touched.push_back({items[size_t(k)], e});
                 }
             }
             if (!moved) break;
-            delaunay_flips();
+            lawson(touched, -1, nullptr);
         }
     }
 
