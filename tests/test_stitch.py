@@ -471,3 +471,26 @@ def test_the_compiled_orientation_turns_the_triangles_numpy_turns():
     n = np.cross(p1 - p0, p2 - p0)
     want = np.repeat([[0, 0, 1]] + [d.normal for d in domains[1:]], counts, axis=0)
     assert np.all(np.einsum("ij,ij->i", n, want) >= 0)
+
+
+def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_or_not():
+    """One terrain triangle (1,1)-(4,1)-(1,4) on a flat grid with one 1 m cell at (2,2): its plane is
+    z = 0, the ground is 1 at its centroid (2,2), 0.25 at the midpoint (2.5,2.5) and 0 at the other
+    two midpoints: max 1, mean 0.3125. A random terrain on a random grid: both engines agree."""
+    from cityseam.model import Surface
+    from cityseam.stitch import terrain_fit
+    from cityseam.terrain import Ground
+
+    z = np.zeros((5, 5))
+    z[2, 2] = 1.0
+    ground = Ground(z=z, x0=0.0, y0=0.0, dx=1.0, dy=1.0)
+    tri = Surface(vertices=np.array([[1.0, 1, 0], [4, 1, 0], [1, 4, 0], [9, 9, 9]]),
+                  faces=np.array([[0, 1, 2], [0, 1, 3]]), patch=np.array([0, 1]), patch_names=["terrain", "b"])
+    for engine in ("python", "native"):
+        assert terrain_fit(tri, ground, engine=engine) == {"max_dev_m": 1.0, "mean_dev_m": 0.3125}
+    rng = np.random.default_rng(5)
+    ground = Ground(z=rng.normal(size=(40, 50)) * 3, x0=-2.0, y0=1.0, dx=2.5, dy=2.0)
+    V = np.c_[rng.uniform(-10, 130, size=(300, 2)), rng.normal(size=300)]
+    S = Surface(vertices=V, faces=rng.integers(0, 300, size=(4000, 3)), patch=rng.integers(0, 2, size=4000),
+                patch_names=["terrain", "b"])
+    assert terrain_fit(S, ground, engine="python") == terrain_fit(S, ground, engine="native")

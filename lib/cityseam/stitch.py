@@ -1842,15 +1842,22 @@ def _compact(V, F):
 # checks
 # ----------------------------------------------------------------------------------------------
 
-def terrain_fit(surface: Surface, ground) -> dict:
+def terrain_fit(surface: Surface, ground, engine: str = "auto") -> dict:
     """How closely the terrain triangles follow the ground between their vertices (m).
 
     Compares the ground at every terrain triangle's centroid and edge midpoints with the
     triangle's plane there: {"max_dev_m", "mean_dev_m"}. Vertices sit on the ground exactly.
+    engine: "auto" (compiled, cityseam.native, for a gridded ground when it is built: the same
+    bits), "native" or "python".
     """
+    from .terrain import Ground
+
     F = surface.faces[surface.patch == 0]
     if not len(F):
         return {"max_dev_m": 0.0, "mean_dev_m": 0.0}
+    if isinstance(ground, Ground) and (engine == "native" or (engine == "auto" and native.available())):
+        dev = native.terrain_dev(surface.vertices, F, ground.z, ground.x0, ground.y0, ground.dx, ground.dy)
+        return {"max_dev_m": float(dev.max()), "mean_dev_m": float(dev.mean())}
     px, py, pz = (np.concatenate([(a + b + c) / 3, (a + b) / 2, (b + c) / 2, (c + a) / 2])
                   for a, b, c in triangle_corners(surface.vertices, F))
     dev = np.abs(ground.sample(np.stack([px, py], axis=1)) - pz)

@@ -55,6 +55,8 @@ def _load():
         lib.csm_edge_table.argtypes = [i64, ptr, i64, ptr, ptr, i64]
         lib.csm_measures.restype = None
         lib.csm_measures.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
+        lib.csm_terrain_dev.restype = None
+        lib.csm_terrain_dev.argtypes = [i64, ptr, ptr, i64, i64, ptr, d, d, d, d, ptr, ctypes.c_int]
         lib.csm_orient.restype = None
         lib.csm_orient.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_raster.restype = i64
@@ -189,6 +191,24 @@ def orient(V: np.ndarray, F: np.ndarray, dom: np.ndarray, up: np.ndarray, want: 
     if len(F):
         lib.csm_orient(len(F), _ptr(V), _ptr(F), _ptr(dom), _ptr(up), _ptr(want), _ptr(flip), _threads(threads))
     return flip.astype(bool)
+
+
+def terrain_dev(V: np.ndarray, F: np.ndarray, z: np.ndarray, x0: float, y0: float, dx: float, dy: float,
+                threads: int | None = None) -> np.ndarray:
+    """:func:`cityseam.stitch.terrain_fit`'s deviations compiled (the same points and arithmetic, so
+    the same bits): |ground - plane| at each triangle's centroid, then at its three edge midpoints
+    (4 m,), the ground being the grid z as in :func:`bilinear`. Raises OSError when not built."""
+    lib = _load()
+    V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
+    F = _triangles(F, len(V))
+    z = np.ascontiguousarray(z, dtype=np.float64)
+    if z.ndim != 2 or z.size == 0:
+        raise ValueError("z must be a non-empty 2D grid")
+    dev = np.empty(4 * len(F))
+    if len(F):
+        lib.csm_terrain_dev(len(F), _ptr(V), _ptr(F), z.shape[0], z.shape[1], _ptr(z), float(x0), float(y0),
+                            float(dx), float(dy), _ptr(dev), _threads(threads))
+    return dev
 
 
 def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.ndarray) -> np.ndarray:

@@ -287,21 +287,59 @@ int64_t csm_self_intersections(int64_t nf, const double* V, const int64_t* F, co
     return ch.count(ch.kept(cell, eps), cell, eps, threads);
 }
 
-// out (n,) = the grid z (ny, nx) at the n local points xy (n,2), bilinear between cell centres, with
-// the same clamping and the same arithmetic (order of operations) as cityseam.terrain.Ground.sample
-void csm_bilinear(int64_t ny, int64_t nx, const double* z, double x0, double y0, double dx, double dy, int64_t n,
-                  const double* xy, double* out) {
-    const int64_t imax = std::max<int64_t>(nx - 2, 0), jmax = std::max<int64_t>(ny - 2, 0);
-    const int64_t di = nx > 1 ? 1 : 0, dj = ny > 1 ? nx : 0;
-    for (int64_t p = 0; p < n; ++p) {
-        const double fx = std::min(std::max((xy[2 * p] - x0) / dx, 0.0), double(nx) - 1.0);
-        const double fy = std::min(std::max((xy[2 * p + 1] - y0) / dy, 0.0), double(ny) - 1.0);
+// the grid z (ny, nx) at the local point (x, y), bilinear between cell centres, with the same
+// clamping and the same arithmetic (order of operations) as cityseam.terrain.Ground.sample
+struct Grid {
+    int64_t ny, nx;
+    const double* z;
+    double x0, y0, dx, dy;
+
+    double at(double x, double y) const {
+        const int64_t imax = std::max<int64_t>(nx - 2, 0), jmax = std::max<int64_t>(ny - 2, 0);
+        const int64_t di = nx > 1 ? 1 : 0, dj = ny > 1 ? nx : 0;
+        const double fx = std::min(std::max((x - x0) / dx, 0.0), double(nx) - 1.0);
+        const double fy = std::min(std::max((y - y0) / dy, 0.0), double(ny) - 1.0);
         const int64_t i0 = std::min(int64_t(std::floor(fx)), imax), j0 = std::min(int64_t(std::floor(fy)), jmax);
         const double tx = fx - double(i0), ty = fy - double(j0);
         const double sx = 1 - tx, sy = 1 - ty;
         const int64_t k = j0 * nx + i0;
-        out[p] = sx * sy * z[k] + tx * sy * z[k + di] + sx * ty * z[k + dj] + tx * ty * z[k + dj + di];
+        return sx * sy * z[k] + tx * sy * z[k + di] + sx * ty * z[k + dj] + tx * ty * z[k + dj + di];
     }
+};
+
+// out (n,) = the grid z (ny, nx) at the n local points xy (n,2) (Grid::at)
+void csm_bilinear(int64_t ny, int64_t nx, const double* z, double x0, double y0, double dx, double dy, int64_t n,
+                  const double* xy, double* out) {
+    const Grid g{ny, nx, z, x0, y0, dx, dy};
+    for (int64_t p = 0; p < n; ++p) out[p] = g.at(xy[2 * p], xy[2 * p + 1]);
+}
+
+// dev (4 nf,) = |ground - plane| at the centroid (block 0) and the edge midpoints p0p1, p1p2, p2p0
+// (blocks 1-3) of each triangle F (nf,3) over V (.,3), the ground being the grid z (ny, nx) as in
+// csm_bilinear; the points with the arithmetic of cityseam.stitch.terrain_fit (the same bits)
+void csm_terrain_dev(int64_t nf, const double* V, const int64_t* F, int64_t ny, int64_t nx, const double* z,
+                     double x0, double y0, double dx, double dy, double* dev, int threads) {
+    const Grid g{ny, nx, z, x0, y0, dx, dy};
+    auto part = [&](int64_t t0, int64_t t1) {
+        for (int64_t t = t0; t < t1; ++t) {
+            const double* a = V + 3 * F[3 * t];
+            const double* b = V + 3 * F[3 * t + 1];
+            const double* c = V + 3 * F[3 * t + 2];
+            double p[4][3];
+            for (int k = 0; k < 3; ++k) {
+                p[0][k] = (a[k] + b[k] + c[k]) / 3;
+                p[1][k] = (a[k] + b[k]) / 2;
+                p[2][k] = (b[k] + c[k]) / 2;
+                p[3][k] = (c[k] + a[k]) / 2;
+            }
+            for (int q = 0; q < 4; ++q) dev[q * nf + t] = std::abs(g.at(p[q][0], p[q][1]) - p[q][2]);
+        }
+    };
+    const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nth; ++k) pool.emplace_back(part, nf * k / nth, nf * (k + 1) / nth);
+    part(0, nf / nth);
+    for (auto& th : pool) th.join();
 }
 
 // The edge table of triangles F (nf,3) over nv vertices (cityseam.stitch._edge_table): stats =
