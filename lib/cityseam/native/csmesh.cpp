@@ -885,6 +885,19 @@ private:
     }
 
     // ---- 3. smoothing ---------------------------------------------------------------------------
+    // half(0) and half(1): on two threads when the domain may use them, else one after the other
+    template <class F>
+    void both_halves(const F& half) const {
+        if (in_.threads > 1) {
+            std::thread other(half, 1);
+            half(0);
+            other.join();
+        } else {
+            half(0);
+            half(1);
+        }
+    }
+
     bool smooth_once() {
         const size_t np = pts_.size();
         const size_t nb = size_t(in_.n);
@@ -917,14 +930,7 @@ private:
                 for (size_t v = nb; v < np; ++v)
                     if (side[v] == h && !inter[v] && smooth_point(v, start, items)) moved_half[h] = true;
             };
-            if (in_.threads > 1) {
-                std::thread other(half, 1);
-                half(0);
-                other.join();
-            } else {
-                half(0);
-                half(1);
-            }
+            both_halves(half);
             moved = moved_half[0] || moved_half[1];
             for (size_t v = nb; v < np; ++v)
                 if (inter[v]) moved = smooth_point(v, start, items) || moved;
@@ -1088,14 +1094,7 @@ private:
                         if (tn_[t][e] > int(t) && own[size_t(tn_[t][e])] == h) st.push_back({int(t), e});
             lawson(st, h, own.data());
         };
-        if (in_.threads > 1) {
-            std::thread other(half, 1);
-            half(0);
-            other.join();
-        } else {
-            half(0);
-            half(1);
-        }
+        both_halves(half);
         for (size_t t = 0; t < nt; ++t)
             for (int e = 0; e < 3; ++e) {
                 const int u = tn_[t][e];
