@@ -1430,49 +1430,65 @@ def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
 def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.ndarray:
     """Metres to raise each building (per_poly of :func:`_prepare`, ground reference z0) so no
     wall's bottom (on the ground) reaches the wall's top and no floating downward face is closer
-    than ``clear`` to the ground below it (n,). The ground is sampled once for all of them."""
-    pts, limit, of = [], [], []  # ground points to sample, the height each must stay below, building
-    ga, gb, glimit, g_of = [], [], [], []  # the walls' ground edges, sampled every res/2
+    than ``clear`` to the ground below it (n,). The side faces of all buildings are taken as one
+    table, and the ground is sampled once for all of them."""
+    lift = np.zeros(len(z0s))
+    Vs, v_parts, f_parts, o_parts, o_face_parts, floating = [], [], [], [], [], []
+    face_bld, face_z0, n_v, n_f = [], [], 0, 0
     for k, (per_poly, z0) in enumerate(zip(per_polys, z0s)):
         for poly, V, is_bottom, normals in per_poly:
             faces = [f for f, bot in enumerate(is_bottom) if not bot]
             if not faces:
                 continue
-            on = np.abs(V[:, 2]) <= tol.precision
-            v = np.concatenate([np.asarray(loop) for f in faces for loop in poly.faces[f]])
-            face = np.repeat(np.arange(len(faces)), [sum(len(loop) for loop in poly.faces[f]) for f in faces])
-            n_on = np.bincount(face, on[v], minlength=len(faces))
-            wall = (n_on > 0) & (n_on < np.bincount(face, minlength=len(faces)))  # partly on the ground
-            top = np.full(len(faces), np.inf)
-            np.minimum.at(top, face[~on[v]], V[v[~on[v]], 2])
-            top = z0 + top - clear
-            sel = on[v] & wall[face]
-            pts.append(V[v[sel], :2])
-            limit.append(top[face[sel]])
-            # the outer loops' ground edges (both ends on the ground)
-            o, o_next, o_face = _loop_edges([poly.faces[f][0] for f in faces])
-            sel = on[o] & on[o_next] & wall[o_face]
-            ga.append(V[o[sel], :2])
-            gb.append(V[o_next[sel], :2])
-            glimit.append(top[o_face[sel]])
-            for f in np.flatnonzero((n_on == 0) & (normals[faces, 2] < -0.5)).tolist():  # floating, looking down
-                P3 = V[np.asarray(poly.faces[faces[f]][0])]
-                pts.append(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)]))
-                limit.append(np.full(len(P3) + 1, z0 + P3[:, 2].min() - clear))
-            of += [k] * (len(pts) - len(of))
-            g_of.append(np.full(len(ga[-1]), k))
-    lift = np.zeros(len(z0s))
-    if not pts:
+            Vs.append(V)
+            loops = [np.asarray(loop) for f in faces for loop in poly.faces[f]]
+            v_parts.append(np.concatenate(loops) + n_v)
+            f_parts.append(np.repeat(np.repeat(np.arange(n_f, n_f + len(faces)), [len(poly.faces[f]) for f in faces]),
+                                     [len(loop) for loop in loops]))
+            outer = [np.asarray(poly.faces[f][0]) for f in faces]
+            o_parts.append(np.concatenate(outer) + n_v)
+            o_face_parts.append(np.repeat(np.arange(n_f, n_f + len(faces)), [len(loop) for loop in outer]))
+            floating += [(k, z0, V[np.asarray(poly.faces[f][0])], n_f + j) for j, f in enumerate(faces)
+                         if normals[f, 2] < -0.5]
+            face_bld += [k] * len(faces)
+            face_z0 += [z0] * len(faces)
+            n_v += len(V)
+            n_f += len(faces)
+    if not n_f:
         return lift
-    pa, pb = np.concatenate(ga), np.concatenate(gb)
-    L = np.array([math.hypot(x, y) for x, y in (pb - pa).tolist()])
+    V = np.concatenate(Vs)
+    v, face = np.concatenate(v_parts), np.concatenate(f_parts)
+    on = np.abs(V[:, 2]) <= tol.precision
+    n_on = np.bincount(face, on[v], minlength=n_f)
+    wall = (n_on > 0) & (n_on < np.bincount(face, minlength=n_f))  # partly on the ground
+    top = np.full(n_f, np.inf)
+    np.minimum.at(top, face[~on[v]], V[v[~on[v]], 2])
+    top = np.array(face_z0) + top - clear
+    bld = np.array(face_bld, dtype=np.int64)
+    sel = on[v] & wall[face]
+    pts, limit, owner = [V[v[sel], :2]], [top[face[sel]]], [bld[face[sel]]]
+    # the outer loops' ground edges (both ends on the ground), sampled every res/2
+    o, o_face = np.concatenate(o_parts), np.concatenate(o_face_parts)
+    size = np.bincount(o_face, minlength=n_f)
+    size = size[size > 0]
+    nxt = np.arange(1, len(o) + 1)
+    nxt[np.cumsum(size) - 1] = np.cumsum(size) - size
+    o_next = o[nxt]
+    sel = on[o] & on[o_next] & wall[o_face]
+    pa, pb = V[o[sel], :2], V[o_next[sel], :2]
+    L = np.hypot(*(pb - pa).T)
     n = np.maximum(2, np.ceil(L / max(res / 2, 0.5)).astype(np.int64) + 1)
     s = _linspaces(n)[:, None]
     pts.append(np.repeat(pa, n, axis=0) * (1 - s) + np.repeat(pb, n, axis=0) * s)
-    limit.append(np.repeat(np.concatenate(glimit), n))
-    owner = np.concatenate([np.repeat(of, [len(p) for p in pts[:-1]]), np.repeat(np.concatenate(g_of), n)])
+    limit.append(np.repeat(top[o_face[sel]], n))
+    owner.append(np.repeat(bld[o_face[sel]], n))
+    for k, z0, P3, f in floating:  # floating, looking down
+        if n_on[f] == 0:
+            pts.append(np.vstack([P3[:, :2], P3[:, :2].mean(axis=0)]))
+            limit.append(np.full(len(P3) + 1, z0 + P3[:, 2].min() - clear))
+            owner.append(np.full(len(P3) + 1, k, dtype=np.int64))
     over = ground.sample(np.concatenate(pts)) - np.concatenate(limit)  # one call for all buildings
-    np.maximum.at(lift, owner.astype(np.int64), over)
+    np.maximum.at(lift, np.concatenate(owner), over)
     return lift
 
 
@@ -1513,15 +1529,6 @@ def _face_loops(gid, faces) -> list:
         out.append([loop for loop in kept[i:i + len(face)] if len(loop) >= 3])
         i += len(face)
     return out
-
-
-def _loop_edges(loops):
-    """The edges of closed loops (index arrays): (start (e,), end (e,), loop of each edge (e,))."""
-    a = np.concatenate([np.asarray(loop) for loop in loops])
-    size = np.array([len(loop) for loop in loops])
-    nxt = np.arange(1, len(a) + 1)
-    nxt[np.cumsum(size) - 1] = np.cumsum(size) - size
-    return a, a[nxt], np.repeat(np.arange(len(loops)), size)
 
 
 def _linspaces(n: np.ndarray) -> np.ndarray:
