@@ -497,12 +497,12 @@ private:
         const int nx = std::max(1, int(std::ceil((hi.x - lo.x) / s0)));
         const int ny = std::max(1, int(std::ceil((hi.y - lo.y) / s0)));
         struct Cell {
-            double x, y, s, bound;  // bound: an upper bound of h at the centre (from the parent)
+            double x, y, s, bound, low;  // bounds of h at the centre (from the parent's)
         };
         std::vector<Cell> cells, next;
         if (double(nx) * ny > 4e7) throw std::runtime_error("domain too large for its maximum size");
         for (int j = 0; j < ny; ++j)
-            for (int i = 0; i < nx; ++i) cells.push_back({lo.x + (i + 0.5) * s0, lo.y + (j + 0.5) * s0, s0, kInf});
+            for (int i = 0; i < nx; ++i) cells.push_back({lo.x + (i + 0.5) * s0, lo.y + (j + 0.5) * s0, s0, kInf, 0.0});
         std::vector<Pt> out;
         // one level at a time; a large level in chunks on several threads, whose results are joined
         // in chunk order: the same seeds in the same order as on one thread
@@ -516,19 +516,24 @@ private:
                 const Cell& c = cells[i];
                 const Pt p{c.x, c.y};
                 const bool splits = c.s > 0.6 * hmin_;
-                // h <= bound < 0.85 s: the cell splits whatever h is exactly
-                const double h = splits && c.bound < 0.85 * c.s ? c.bound : size(p, c.bound);
-                if (h < 0.85 * c.s && splits) {
-                    const double q = c.s / 4.0;
-                    const double b = (h + in_.grading * q * 1.4143) * (1.0 + 1e-12);
-                    part.next.push_back({c.x - q, c.y - q, c.s / 2, b});
-                    part.next.push_back({c.x + q, c.y - q, c.s / 2, b});
-                    part.next.push_back({c.x - q, c.y + q, c.s / 2, b});
-                    part.next.push_back({c.x + q, c.y + q, c.s / 2, b});
+                // h <= bound < 0.85 s: the cell splits whatever h is exactly; h >= low >= 0.85 s: it
+                // is a leaf, and its exact h is only needed once the cheaper tests keep it
+                const bool leaf = !splits || c.low >= 0.85 * c.s;
+                const bool known = !leaf && !(splits && c.bound < 0.85 * c.s);
+                double h = leaf ? c.bound : (known ? size(p, c.bound) : c.bound);
+                if (!leaf && h < 0.85 * c.s) {
+                    const double q = c.s / 4.0, d = in_.grading * q * 1.4143;
+                    const double b = (h + d) * (1.0 + 1e-12);
+                    const double l = ((known ? h : c.low) - d) * (1.0 - 1e-12);
+                    part.next.push_back({c.x - q, c.y - q, c.s / 2, b, l});
+                    part.next.push_back({c.x + q, c.y - q, c.s / 2, b, l});
+                    part.next.push_back({c.x - q, c.y + q, c.s / 2, b, l});
+                    part.next.push_back({c.x + q, c.y + q, c.s / 2, b, l});
                     continue;
                 }
                 if (!(p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y)) continue;
                 if (!parity_->inside(p)) continue;  // in a hole, or outside the outer loop
+                if (leaf) h = size(p, c.bound);
                 if (tree_->query(p, 1.0, 0.7 * h, false, true) < 0.7 * h) continue;  // within 0.7 h of the boundary
                 if (lens_->encroached(p) >= 0) continue;
                 part.out.push_back(jitter(p, c.s));
