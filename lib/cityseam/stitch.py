@@ -48,7 +48,6 @@ Shapes: xy (n,2), points (n,3) float64 in the local frame (m); faces (m,3) int64
 """
 from __future__ import annotations
 
-import math
 import re
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -147,7 +146,7 @@ def _edge_table(faces: np.ndarray, engine: str = "auto"):
     engine: "auto" (compiled, cityseam.native, when it is built), "native" or "python" (scipy)."""
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if engine == "native" or (engine == "auto" and native.available()):
-        once, _, many, inconsistent, _ = native.edge_table(faces, int(faces.max()) + 1 if len(faces) else 0)
+        once, _, many, inconsistent = native.edge_table(faces, int(faces.max()) + 1 if len(faces) else 0)
         return once, many, inconsistent
     m, counts, inconsistent = _edge_matrix(faces)
     once = np.flatnonzero(counts == 1)
@@ -1433,7 +1432,7 @@ def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.nda
     than ``clear`` to the ground below it (n,). The side faces of all buildings are taken as one
     table, and the ground is sampled once for all of them."""
     lift = np.zeros(len(z0s))
-    Vs, v_parts, f_parts, o_parts, o_face_parts, floating = [], [], [], [], [], []
+    Vs, v_parts, f_parts, outer, floating = [], [], [], [], []
     face_bld, face_z0, n_v, n_f = [], [], 0, 0
     for k, (per_poly, z0) in enumerate(zip(per_polys, z0s)):
         for poly, V, is_bottom, normals in per_poly:
@@ -1445,9 +1444,7 @@ def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.nda
             v_parts.append(np.concatenate(loops) + n_v)
             f_parts.append(np.repeat(np.repeat(np.arange(n_f, n_f + len(faces)), [len(poly.faces[f]) for f in faces]),
                                      [len(loop) for loop in loops]))
-            outer = [np.asarray(poly.faces[f][0]) for f in faces]
-            o_parts.append(np.concatenate(outer) + n_v)
-            o_face_parts.append(np.repeat(np.arange(n_f, n_f + len(faces)), [len(loop) for loop in outer]))
+            outer += [np.asarray(poly.faces[f][0]) + n_v for f in faces]  # one per face, in face order
             floating += [(k, z0, V[np.asarray(poly.faces[f][0])], n_f + j) for j, f in enumerate(faces)
                          if normals[f, 2] < -0.5]
             face_bld += [k] * len(faces)
@@ -1468,12 +1465,7 @@ def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.nda
     sel = on[v] & wall[face]
     pts, limit, owner = [V[v[sel], :2]], [top[face[sel]]], [bld[face[sel]]]
     # the outer loops' ground edges (both ends on the ground), sampled every res/2
-    o, o_face = np.concatenate(o_parts), np.concatenate(o_face_parts)
-    size = np.bincount(o_face, minlength=n_f)
-    size = size[size > 0]
-    nxt = np.arange(1, len(o) + 1)
-    nxt[np.cumsum(size) - 1] = np.cumsum(size) - size
-    o_next = o[nxt]
+    o, o_next, o_face = _loop_edges(outer)
     sel = on[o] & on[o_next] & wall[o_face]
     pa, pb = V[o[sel], :2], V[o_next[sel], :2]
     L = np.hypot(*(pb - pa).T)
@@ -1529,6 +1521,15 @@ def _face_loops(gid, faces) -> list:
         out.append([loop for loop in kept[i:i + len(face)] if len(loop) >= 3])
         i += len(face)
     return out
+
+
+def _loop_edges(loops):
+    """The edges of closed loops (index arrays): (start (e,), end (e,), loop of each edge (e,))."""
+    a = np.concatenate([np.asarray(loop) for loop in loops])
+    size = np.array([len(loop) for loop in loops])
+    nxt = np.arange(1, len(a) + 1)
+    nxt[np.cumsum(size) - 1] = np.cumsum(size) - size
+    return a, a[nxt], np.repeat(np.arange(len(loops)), size)
 
 
 def _linspaces(n: np.ndarray) -> np.ndarray:

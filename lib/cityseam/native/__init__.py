@@ -4,7 +4,7 @@
   the stitch's exact size field (:class:`SizeField`);
 - cscheck.cpp: the surface's self-intersection check (:func:`self_intersections`), its edge table
   (:func:`edge_table`), the triangles' measures (:func:`measures`), their orientation
-  (:func:`orient`) and the ground's bilinear sampler
+  (:func:`orient`), the terrain fit (:func:`terrain_dev`) and the ground's bilinear sampler
   (:func:`bilinear`), the same counts and bits as their numpy versions;
 - csraster.cpp: the z-buffer rasteriser of the report's surface picture (:func:`raster`).
 
@@ -145,7 +145,7 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
                                           _threads(threads)))
 
 
-def edge_table(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int, int, int, int]:
+def edge_table(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int, int, int]:
     """The edge table of the triangles F (m,3) over n_vertices (cscheck.cpp): (the edges used by one
     triangle (b,2), sorted, u < v; the number of undirected edges; of those used more than twice;
     of directed edges used more than once). Raises OSError when the library is not built."""
@@ -158,7 +158,7 @@ def edge_table(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int, int, in
         if lib.csm_edge_table(len(F), _ptr(F), int(n_vertices), _ptr(stats), _ptr(once), cap) < 0:
             raise ValueError("a vertex index is out of range")
         if stats[1] <= cap:
-            return once[:stats[1]].copy(), int(stats[0]), int(stats[2]), int(stats[3]), int(stats[1])
+            return once[:stats[1]].copy(), int(stats[0]), int(stats[2]), int(stats[3])
         cap = int(stats[1])
 
 

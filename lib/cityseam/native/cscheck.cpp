@@ -16,8 +16,9 @@
 //
 // csm_edge_table counts the triangles on every undirected edge (cityseam.stitch._edge_table),
 // csm_measures gives each triangle's area, Qt and |n_z| with the arithmetic of
-// cityseam.geometry.triangle_measures (the same bits), and csm_orient finds the triangles to turn
-// (cityseam.stitch._orient).
+// cityseam.geometry.triangle_measures (the same bits), csm_orient finds the triangles to turn
+// (cityseam.stitch._orient) and csm_terrain_dev the terrain's deviations from the ground
+// (cityseam.stitch.terrain_fit, the same bits).
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -274,6 +275,16 @@ private:
     std::vector<V3> lo_, hi_;
 };
 
+// part(t0, t1) over [0, n) in contiguous chunks of at least 50,000, one per thread (up to threads)
+template <class F>
+void in_chunks(int64_t n, int threads, const F& part) {
+    const int nth = std::max(1, std::min<int>(threads, int(n / 50000) + 1));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nth; ++k) pool.emplace_back(part, n * k / nth, n * (k + 1) / nth);
+    part(0, n / nth);
+    for (auto& th : pool) th.join();
+}
+
 }  // namespace
 
 extern "C" {
@@ -335,11 +346,7 @@ void csm_terrain_dev(int64_t nf, const double* V, const int64_t* F, int64_t ny, 
             for (int q = 0; q < 4; ++q) dev[q * nf + t] = std::abs(g.at(p[q][0], p[q][1]) - p[q][2]);
         }
     };
-    const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < nth; ++k) pool.emplace_back(part, nf * k / nth, nf * (k + 1) / nth);
-    part(0, nf / nth);
-    for (auto& th : pool) th.join();
+    in_chunks(nf, threads, part);
 }
 
 // The edge table of triangles F (nf,3) over nv vertices (cityseam.stitch._edge_table): stats =
@@ -422,11 +429,7 @@ void csm_measures(int64_t nf, const double* V, const int64_t* F, double* area, d
             qt[t] = q;
         }
     };
-    const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < nth; ++k) pool.emplace_back(part, nf * k / nth, nf * (k + 1) / nth);
-    part(0, nf / nth);
-    for (auto& th : pool) th.join();
+    in_chunks(nf, threads, part);
 }
 
 // flip (nf,) = 1 for the triangles of F (nf,3) over V (.,3) that face the wrong way
@@ -452,11 +455,7 @@ void csm_orient(int64_t nf, const double* V, const int64_t* F, const int64_t* do
             flip[t] = cx * w[0] + cy * w[1] + cz * w[2] < 0 ? 1 : 0;
         }
     };
-    const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < nth; ++k) pool.emplace_back(part, nf * k / nth, nf * (k + 1) / nth);
-    part(0, nf / nth);
-    for (auto& th : pool) th.join();
+    in_chunks(nf, threads, part);
 }
 
 }  // extern "C"

@@ -337,7 +337,6 @@ public:
         }
         // the centres' parities, row by row: the crossings of the centre line, each in its cell
         odd_.assign(size_t(nx_) * ny_, 0);
-        std::vector<double> xs;
         std::vector<int> per(static_cast<size_t>(nx_));
         for (int j = 0; j < ny_; ++j) {
             const double y = lo_.y + (j + 0.5) * cs_;
