@@ -1858,13 +1858,16 @@ def terrain_fit(surface: Surface, ground, engine: str = "auto") -> dict:
     engine: "auto" (compiled, cityseam.native, for a gridded ground when it is built: the same
     bits), "native" or "python".
     """
-    from .terrain import Ground
+    from .terrain import FlatGround, Ground
 
     F = surface.faces[surface.patch == 0]
     if not len(F):
         return {"max_dev_m": 0.0, "mean_dev_m": 0.0}
-    if isinstance(ground, Ground) and (engine == "native" or (engine == "auto" and native.available())):
-        dev = native.terrain_dev(surface.vertices, F, ground.z, ground.x0, ground.y0, ground.dx, ground.dy)
+    if isinstance(ground, (Ground, FlatGround)) and (engine == "native" or (engine == "auto" and native.available())):
+        # flat ground: a one-cell grid at its elevation (the grid's weights there are exactly 1, 0)
+        z, x0, y0, dx, dy = ((ground.z, ground.x0, ground.y0, ground.dx, ground.dy) if isinstance(ground, Ground)
+                             else (np.full((1, 1), float(ground.elevation)), 0.0, 0.0, 1.0, 1.0))
+        dev = native.terrain_dev(surface.vertices, F, z, x0, y0, dx, dy)
         return {"max_dev_m": float(dev.max()), "mean_dev_m": float(dev.mean())}
     px, py, pz = (np.concatenate([(a + b + c) / 3, (a + b) / 2, (b + c) / 2, (c + a) / 2])
                   for a, b, c in triangle_corners(surface.vertices, F))

@@ -41,7 +41,6 @@
 #include <queue>
 #include <string>
 #include <thread>
-#include <unordered_map>
 #include <vector>
 
 namespace {
@@ -460,15 +459,74 @@ private:
                 throw std::runtime_error("a boundary segment has a bad point index");
             sa_[s] = bpts_[size_t(u)];
             sb_[s] = bpts_[size_t(v)];
-            seg_of_[key(int(u), int(v))] = s;
+        }
+        // the segments at each boundary point (CSR), for seg_index
+        adj_start_.assign(size_t(in_.n) + 1, 0);
+        for (int s = 0; s < in_.ns; ++s) {
+            ++adj_start_[size_t(in_.seg[2 * s]) + 1];
+            ++adj_start_[size_t(in_.seg[2 * s + 1]) + 1];
+        }
+        for (size_t i = 1; i < adj_start_.size(); ++i) adj_start_[i] += adj_start_[i - 1];
+        adj_.resize(size_t(2 * in_.ns));
+        std::vector<int> fill(adj_start_.begin(), adj_start_.end() - 1);
+        for (int s = 0; s < in_.ns; ++s) {
+            const int u = int(in_.seg[2 * s]), v = int(in_.seg[2 * s + 1]);
+            adj_[size_t(fill[size_t(u)]++)] = {v, s};
+            adj_[size_t(fill[size_t(v)]++)] = {u, s};
         }
         hmin_ = kInf;
         for (double v : bh_) hmin_ = std::min(hmin_, v);
     }
 
-    static uint64_t key(int a, int b) {
-        if (a > b) std::swap(a, b);
-        return (uint64_t(uint32_t(a)) << 32) | uint32_t(b);
+    // the boundary segment between points u and v (either way round; the last one given), or -1
+    int seg_index(int u, int v) const {
+        if (u < 0 || v < 0 || u >= in_.n || v >= in_.n) return -1;
+        int found = -1;
+        for (int k = adj_start_[size_t(u)]; k < adj_start_[size_t(u) + 1]; ++k)
+            if (adj_[size_t(k)].first == v) found = std::max(found, adj_[size_t(k)].second);
+        return found;
+    }
+
+    // each CDT triangle's depth: the fewest boundary segments a path from outside (a triangle at
+    // the super triangle's corners) crosses to reach it, by a 0-1 breadth-first search; the same
+    // layers as the CDT library's calculateTriangleDepths (no segments overlap here), without its
+    // hash sets
+    template <class Tri>
+    std::vector<int> depths(const Tri& cdt) const {
+        const size_t nt = cdt.triangles.size();
+        std::vector<int> depth(nt, std::numeric_limits<int>::max());
+        std::vector<int> dq(3 * nt + 1);  // a deque in one array: front grows down, back up (<= 2 pushes a triangle)
+        size_t front = nt, back = nt;
+        for (size_t t = 0; t < nt; ++t) {
+            const auto& tv = cdt.triangles[t].vertices;
+            if (tv[0] < 3 || tv[1] < 3 || tv[2] < 3) {
+                depth[t] = 0;
+                dq[back++] = int(t);
+            }
+        }
+        std::vector<char> done(nt, 0);
+        while (front < back) {
+            const int t = dq[front++];
+            if (done[size_t(t)]) continue;
+            done[size_t(t)] = 1;
+            const auto& tri = cdt.triangles[size_t(t)];
+            for (int k = 0; k < 3; ++k) {
+                const CDT::TriInd n = tri.neighbors[size_t(k)];
+                if (n == CDT::noNeighbor || done[n]) continue;
+                const int a = int(tri.vertices[size_t(k)]) - 3, b = int(tri.vertices[size_t((k + 1) % 3)]) - 3;
+                const int w = seg_index(a, b) >= 0 ? 1 : 0;
+                const int d = depth[size_t(t)] + w;
+                if (d >= depth[n]) continue;
+                depth[n] = d;
+                if (w) {
+                    dq[back++] = int(n);
+                } else {
+                    if (front == 0) throw std::runtime_error("depth search overflow");
+                    dq[--front] = int(n);
+                }
+            }
+        }
+        return depth;
     }
 
     // h(p), given an upper bound of it (h is grading-Lipschitz: h(p) <= h(q) + grading |p - q|)
@@ -593,7 +651,7 @@ private:
             if (sp.empty()) throw std::runtime_error("a point lies on a boundary segment");
             throw std::runtime_error("a seed point fell on a boundary segment");
         }
-        const std::vector<CDT::LayerDepth> depth = cdt.calculateTriangleDepths();
+        const std::vector<int> depth = depths(cdt);
 
         // points: the boundary, then the seeds some inside triangle uses
         const int nb = in_.n;
@@ -636,7 +694,7 @@ private:
             for (int e = 0; e < 3; ++e) {
                 const CDT::TriInd n = cdt.triangles[t].neighbors[size_t((e + 1) % 3)];
                 const int o = n == CDT::noNeighbor ? -1 : mine[n];
-                if (o >= 0 && !seg_of_.count(key(tv_[size_t(m)][(e + 1) % 3], tv_[size_t(m)][(e + 2) % 3])))
+                if (o >= 0 && seg_index(tv_[size_t(m)][(e + 1) % 3], tv_[size_t(m)][(e + 2) % 3]) < 0)
                     tn_[size_t(m)][e] = o;
             }
         }
@@ -653,8 +711,8 @@ private:
     }
 
     void note_boundary(int t, int e) {
-        auto it = seg_of_.find(key(tv_[size_t(t)][(e + 1) % 3], tv_[size_t(t)][(e + 2) % 3]));
-        if (it != seg_of_.end()) seg_tri_[size_t(it->second)] = t;
+        const int s = seg_index(tv_[size_t(t)][(e + 1) % 3], tv_[size_t(t)][(e + 2) % 3]);
+        if (s >= 0) seg_tri_[size_t(s)] = t;
     }
 
     // ---- triangle measures ----------------------------------------------------------------------
@@ -828,9 +886,8 @@ private:
             if (at < 0) {
                 if (ht < 0) continue;  // the walk failed (cannot happen on a valid mesh)
                 const auto& v = tv_[size_t(ht)];
-                const auto f = seg_of_.find(key(v[(he + 1) % 3], v[(he + 2) % 3]));
-                if (f == seg_of_.end()) continue;
-                offend = f->second;
+                offend = seg_index(v[(he + 1) % 3], v[(he + 2) % 3]);
+                if (offend < 0) continue;
             } else {
                 offend = lens_->encroached(c);
             }
@@ -1172,7 +1229,8 @@ private:
     std::vector<Pt> bpts_, sa_, sb_, pts_;
     std::vector<double> bh_, hp_;
     double hmin_ = 0;
-    std::unordered_map<uint64_t, int> seg_of_;
+    std::vector<int> adj_start_;             // seg_index: the segments at each boundary point
+    std::vector<std::pair<int, int>> adj_;   // (other point, segment)
     std::vector<int> seg_tri_;
     std::unique_ptr<SizeTree> tree_;
     std::unique_ptr<LensGrid> lens_;
