@@ -42,7 +42,7 @@ def _load():
         lib.csm_free.restype = None
         lib.csm_free.argtypes = [ptr]
         lib.csm_size_new.restype = ptr
-        lib.csm_size_new.argtypes = [i64, ptr, ptr]
+        lib.csm_size_new.argtypes = [i64, ptr, ptr, ctypes.c_int]
         lib.csm_size_query.restype = None
         lib.csm_size_query.argtypes = [ptr, i64, ptr, d, d, ptr, ctypes.c_int]
         lib.csm_size_free.restype = None
@@ -258,13 +258,13 @@ class SizeField:
     """h(q) = min(hmax, min_i(w_i + grading |q - p_i|)) over weighted 3D points, exactly (a k-d tree
     searched by branch and bound), on all cores. Raises OSError when the library is not built."""
 
-    def __init__(self, points: np.ndarray, weights: np.ndarray):
+    def __init__(self, points: np.ndarray, weights: np.ndarray, threads: int | None = None):
         self._lib = _load()
         self._p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         self._w = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
         if len(self._p) != len(self._w):
             raise ValueError("one weight per point")
-        self._handle = self._lib.csm_size_new(len(self._p), _ptr(self._p), _ptr(self._w))
+        self._handle = self._lib.csm_size_new(len(self._p), _ptr(self._p), _ptr(self._w), _threads(threads))
 
     def __call__(self, q: np.ndarray, grading: float, hmax: float, threads: int | None = None) -> np.ndarray:
         q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 3)

@@ -85,11 +85,12 @@ inline double dist(const P3& a, const P3& b) {
 template <class P, int D>
 class WeightedTree {
 public:
-    // the points and weights are only needed in tree order (lp_, lh_) once the tree is built
-    WeightedTree(std::vector<P> p, std::vector<double> h) {
+    // the points and weights are only needed in tree order (lp_, lh_) once the tree is built; a
+    // large tree builds its two halves on two threads (the same tree, its nodes in another order)
+    WeightedTree(std::vector<P> p, std::vector<double> h, int threads = 1) {
         std::vector<int> idx(p.size());
         for (size_t i = 0; i < idx.size(); ++i) idx[i] = int(i);
-        if (!idx.empty()) build(p, h, idx, 0, int(idx.size()));
+        if (!idx.empty()) build(p, h, idx, 0, int(idx.size()), nodes_, threads);
         lp_.reserve(idx.size());
         lh_.reserve(idx.size());
         for (int i : idx) {
@@ -157,9 +158,10 @@ private:
         return (with_h ? n.hmin : 0.0) + g * std::sqrt(d2);
     }
 
-    int build(const std::vector<P>& p, const std::vector<double>& h, std::vector<int>& idx, int begin, int end) {
-        const int id = int(nodes_.size());
-        nodes_.push_back(Node{});
+    static int build(const std::vector<P>& p, const std::vector<double>& h, std::vector<int>& idx, int begin, int end,
+                     std::vector<Node>& nodes, int threads) {
+        const int id = int(nodes.size());
+        nodes.push_back(Node{});
         Node n;
         for (int a = 0; a < D; ++a) {
             n.lo[a] = kInf;
@@ -184,10 +186,25 @@ private:
             const int mid = (begin + end) / 2;
             std::nth_element(idx.begin() + begin, idx.begin() + mid, idx.begin() + end,
                              [&](int u, int v) { return coord(p[size_t(u)], axis) < coord(p[size_t(v)], axis); });
-            n.left = build(p, h, idx, begin, mid);
-            n.right = build(p, h, idx, mid, end);
+            if (threads > 1 && end - begin > 100000) {
+                std::vector<Node> right;  // the right half's nodes, appended after the left half's
+                std::thread other([&] { build(p, h, idx, mid, end, right, threads / 2); });
+                n.left = build(p, h, idx, begin, mid, nodes, threads - threads / 2);
+                other.join();
+                const int off = int(nodes.size());
+                for (Node& m : right)
+                    if (m.left >= 0) {
+                        m.left += off;
+                        m.right += off;
+                    }
+                n.right = off;
+                nodes.insert(nodes.end(), right.begin(), right.end());
+            } else {
+                n.left = build(p, h, idx, begin, mid, nodes, 1);
+                n.right = build(p, h, idx, mid, end, nodes, 1);
+            }
         }
-        nodes_[size_t(id)] = n;
+        nodes[size_t(id)] = n;
         return id;
     }
 
@@ -424,7 +441,7 @@ public:
             out_.pts.assign(bpts_.begin(), bpts_.end());
             return;
         }
-        tree_.reset(new SizeTree(bpts_, bh_));  // copies: the tree owns its points
+        tree_.reset(new SizeTree(bpts_, bh_, in_.threads));  // copies: the tree owns its points
         lens_.reset(new LensGrid(sa_, sb_));
         parity_.reset(new Parity(sa_, sb_));
         initial();
@@ -1338,10 +1355,10 @@ void csm_free(void* handle) { delete static_cast<Result*>(handle); }
 
 // A 3D size field h(q) = min(hmax, min_i(w_i + grading |q - p_i|)) over n points p (n,3) with
 // weights w (n,): csm_size_new -> handle, csm_size_query, csm_size_free.
-void* csm_size_new(int64_t n, const double* p, const double* w) {
+void* csm_size_new(int64_t n, const double* p, const double* w, int threads) {
     std::vector<P3> pts(static_cast<size_t>(n));
     for (int64_t i = 0; i < n; ++i) pts[size_t(i)] = {p[3 * i], p[3 * i + 1], p[3 * i + 2]};
-    return new SizeTree3(std::move(pts), std::vector<double>(w, w + n));
+    return new SizeTree3(std::move(pts), std::vector<double>(w, w + n), std::max(1, threads));
 }
 
 // out (m,) = h at the m points q (m,3), on up to `threads` threads
