@@ -473,6 +473,50 @@ def test_the_compiled_orientation_turns_the_triangles_numpy_turns():
     assert np.all(np.einsum("ij,ij->i", n, want) >= 0)
 
 
+def test_lift_puts_face_points_on_their_planes_and_terrain_points_on_the_ground_the_same_compiled_or_not():
+    """_lift: a face point (a, b) becomes origin + a u + b v (hand case: the face x = 5 with u = y,
+    v = z takes (2, 3) to (5, 2, 3)); a terrain point gets the ground's height. Random faces: the
+    compiled and numpy engines give the same bits."""
+    from cityseam.stitch import _Domain, _lift
+
+    ground = FlatGround(1.5)
+    wall = _Domain(kind="face", patch=1, loops=[], origin=np.array([5.0, 0, 0]), u=np.array([0.0, 1, 0]),
+                   v=np.array([0.0, 0, 1]))
+    domains = [_Domain(kind="terrain", patch=0, loops=[]), wall]
+    for engine in ("python", "native"):
+        out = _lift(domains, np.array([1, 0]), np.array([[2.0, 3.0], [7.0, 8.0]]), ground, engine=engine)
+        assert out.tolist() == [[5.0, 2.0, 3.0], [7.0, 8.0, 1.5]]
+    rng = np.random.default_rng(3)
+    domains = [_Domain(kind="terrain", patch=0, loops=[])] + [
+        _Domain(kind="face", patch=k, loops=[], origin=rng.normal(size=3) * 100, u=rng.normal(size=3),
+                v=rng.normal(size=3)) for k in range(1, 30)]
+    d = rng.integers(0, 30, size=5000)
+    uv = rng.normal(size=(5000, 2)) * 40
+    a, b = (_lift(domains, d, uv, ground, engine=e) for e in ("python", "native"))
+    assert np.array_equal(a, b) and np.all(a[d == 0, 2] == 1.5)
+
+
+def test_lacking_curve_points_skips_only_exact_meshes_of_unchanged_curves():
+    """_lacking_curve_points with the changed curves gives the full check's answer: two domains share
+    curve 0, which got a point (id 9) after both were meshed; the one whose mesh holds it lacks
+    nothing, the other lacks it; an exact mesh of an unchanged curve lacks nothing; a mesh that is
+    not exact (matched by position) is checked even when its curves did not change."""
+    from cityseam.stitch import _Curve, _Domain, _lacking_curve_points
+
+    c0 = _Curve(0, 1, False, np.array([0.5]), np.array([9]))
+    c1 = _Curve(1, 2, False)
+    c2 = _Curve(2, 3, False, np.array([0.5]), np.array([8]))
+    doms = []
+    for loops, gid, exact in (([[(0, 1)]], [0, 1, 9], True), ([[(0, 0)]], [0, 1], True),
+                              ([[(1, 1)]], [1, 2], True), ([[(2, 1)]], [2, 3], False)):
+        dom = _Domain(kind="face", patch=1, loops=loops, exact=exact)
+        dom.result = (np.zeros((len(gid), 2)), np.zeros((0, 3), dtype=np.int64), np.array(gid))
+        doms.append(dom)
+    want = [False, True, False, True]
+    assert _lacking_curve_points(doms, [c0, c1, c2], 10).tolist() == want
+    assert _lacking_curve_points(doms, [c0, c1, c2], 10, changed={0}).tolist() == want
+
+
 def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_or_not():
     """One terrain triangle (1,1)-(4,1)-(1,4) on a flat grid with one 1 m cell at (2,2): its plane is
     z = 0, the ground is 1 at its centroid (2,2), 0.25 at the midpoint (2.5,2.5) and 0 at the other

@@ -207,6 +207,7 @@ class _Domain:
     normal: np.ndarray = None
     maxh: float = 50.0
     result: tuple = None  # (uv (q,2), tri (t,3), gid (q,) global ids or -1)
+    exact: bool = False  # its mesh holds every point its curves had when it was meshed (_harvest)
 
 
 class _Points:
@@ -540,6 +541,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             notes.append("the compiled mesher is not built (make native): the numpy mesher ran (slower)")
     if triangulator not in ("cdt", "netgen"):
         raise CitySeamError(f"[terrain] triangulator = {triangulator!r}: allowed are 'cdt' and 'netgen'")
+    changed: set[int] = set()  # the curves that got points from the meshes (_harvest)
     for rnd in range(3):
         if not todo:
             break
@@ -547,6 +549,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
               triangulator)
         inserted = _harvest(domains, todo, curves, P, ground, tol)
+        changed.update(inserted)
         stats["inserted_boundary_points"] += sum(inserted.values())
         if rnd == 2 or not inserted:
             break
@@ -558,7 +561,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
 
     # ---------------- 5. assembly ------------------------------------------------------------
     t0 = time.perf_counter()
-    V, F, Pt, counts = _assemble(domains, curves, P.array(), ground, stats)
+    V, F, Pt, counts = _assemble(domains, curves, P.array(), ground, stats, changed)
     # orient: terrain up, faces along their outward normal
     F = _orient(V, F, domains, counts)
     V, F = _compact(V, F)
@@ -1554,6 +1557,7 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
     for d in todo:
         dom = domains[d]
         uv, tri, exact, gids, segs, owner, uv_in = dom.result
+        dom.exact = bool(exact)
         if exact:
             dom.result = (uv, tri, np.concatenate([gids, np.full(len(uv) - len(gids), -1, dtype=np.int64)]))
             continue
@@ -1763,12 +1767,13 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
     return F, Pt, total, None
 
 
-def _assemble(domains, curves, X, ground, stats):
+def _assemble(domains, curves, X, ground, stats, changed=None):
     """Every domain's mesh in one surface: (vertices (n,3), faces (m,3), patch (m,), triangles per
     domain). Interior mesh points are appended to X, domain after domain, lifted to 3D; triangles
-    along a curve with points the domain's mesh lacks are split first (_split_t_junctions)."""
+    along a curve with points the domain's mesh lacks are split first (_split_t_junctions).
+    changed: the curves that got points after meshing began (None: any may have)."""
     tris = [_split_t_junctions(dom.result[1], dom.result[2], curves, dom, stats) if lacks else dom.result[1]
-            for dom, lacks in zip(domains, _lacking_curve_points(domains, curves, len(X)))]
+            for dom, lacks in zip(domains, _lacking_curve_points(domains, curves, len(X), changed))]
     n_pts = np.array([len(dom.result[2]) for dom in domains])
     gid = np.concatenate([dom.result[2] for dom in domains]).astype(np.int64)
     new = gid < 0
@@ -1783,12 +1788,21 @@ def _assemble(domains, curves, X, ground, stats):
     return V, F, np.repeat([dom.patch for dom in domains], counts).astype(np.int64), counts
 
 
-def _lacking_curve_points(domains, curves, n_points: int) -> np.ndarray:
+def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.ndarray:
     """Per domain (bool): its mesh lacks a point of one of its curves (a point the mesher inserted
-    on the other side), all domains at once."""
+    on the other side), all domains at once. changed: the curves that got points after meshing
+    began; an exact mesh (dom.exact) none of whose curves changed lacks nothing and is skipped."""
+    out = np.zeros(len(domains), dtype=bool)
+    cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains]
+    if changed is not None:
+        todo = [k for k, (dom, cl) in enumerate(zip(domains, cs))
+                if not dom.exact or any(ci in changed for ci in cl)]
+        if len(todo) < len(domains):
+            if todo:
+                out[todo] = _lacking_curve_points([domains[k] for k in todo], curves, n_points)
+            return out
     n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
     ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)]).astype(np.int64)
-    cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains]
     ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
     k = n_ids[ci]
     need_dom = np.repeat(np.repeat(np.arange(len(domains)), [len(cl) for cl in cs]), k)
@@ -1797,21 +1811,28 @@ def _lacking_curve_points(domains, curves, n_points: int) -> np.ndarray:
     have = np.concatenate([dom.result[2] for dom in domains]).astype(np.int64)
     have_dom, have = have_dom[have >= 0], have[have >= 0]  # interior points (-1) are no curve point
     missing = ~np.isin(need_dom * n_points + need, have_dom * n_points + have)
-    out = np.zeros(len(domains), dtype=bool)
     out[need_dom[missing]] = True
     return out
 
 
-def _lift(domains, d, uv, ground) -> np.ndarray:
-    """2D coordinates uv (k,2) of the domains d (k,) -> 3D points (terrain: heights from the ground)."""
+def _lift(domains, d, uv, ground, engine: str = "auto") -> np.ndarray:
+    """2D coordinates uv (k,2) of the domains d (k,) -> 3D points (terrain: heights from the ground).
+    engine: "auto" (the faces compiled, cityseam.native, when it is built), "native" or "python"."""
     out = np.zeros((len(uv), 3))
-    terrain = np.array([dom.kind == "terrain" for dom in domains])[d]
+    is_face = np.array([dom.kind == "face" for dom in domains], dtype=bool)
+    terrain = ~is_face[d]
     out[terrain] = np.c_[uv[terrain], ground.sample(uv[terrain])]
     face = ~terrain
-    df = d[face]
-    o, u, v = (np.array([getattr(dom, a) if dom.kind == "face" else np.zeros(3) for dom in domains])[df]
+    fi = np.flatnonzero(is_face)
+    row = np.full(len(domains), -1, dtype=np.int64)
+    row[fi] = np.arange(len(fi))
+    df = row[d[face]]  # the points' rows in the face tables
+    o, u, v = (np.array([getattr(domains[i], a) for i in fi.tolist()], dtype=float).reshape(-1, 3)
                for a in ("origin", "u", "v"))
-    out[face] = o + uv[face, :1] * u + uv[face, 1:2] * v
+    if engine == "native" or (engine == "auto" and native.available()):
+        out[face] = native.lift(uv[face], df, o, u, v)
+    else:
+        out[face] = o[df] + uv[face, :1] * u[df] + uv[face, 1:2] * v[df]
     return out
 
 

@@ -49,6 +49,8 @@ def _load():
         lib.csm_size_free.argtypes = [ptr]
         lib.csm_self_intersections.restype = i64
         lib.csm_self_intersections.argtypes = [i64, ptr, ptr, ptr, d, d, ctypes.c_int]
+        lib.csm_lift.restype = None
+        lib.csm_lift.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr]
         lib.csm_bilinear.restype = None
         lib.csm_bilinear.argtypes = [i64, i64, ptr, d, d, d, d, i64, ptr, ptr]
         lib.csm_edge_table.restype = i64
@@ -209,6 +211,24 @@ def terrain_dev(V: np.ndarray, F: np.ndarray, z: np.ndarray, x0: float, y0: floa
         lib.csm_terrain_dev(len(F), _ptr(V), _ptr(F), z.shape[0], z.shape[1], _ptr(z), float(x0), float(y0),
                             float(dx), float(dy), _ptr(dev), _threads(threads))
     return dev
+
+
+def lift(uv: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """:func:`cityseam.stitch._lift` for planar faces compiled (the same arithmetic, so the same
+    bits): o[d] + uv[:, 0] u[d] + uv[:, 1] v[d] (n,3) for the points uv (n,2) of the faces d (n,),
+    rows of o, u, v (f,3). Raises OSError when not built."""
+    lib = _load()
+    uv = np.ascontiguousarray(uv, dtype=np.float64).reshape(-1, 2)
+    d = np.ascontiguousarray(d, dtype=np.int64).reshape(-1)
+    o, u, v = (np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 3) for a in (o, u, v))
+    if len(d) != len(uv) or not (len(o) == len(u) == len(v)):
+        raise ValueError("inconsistent face arrays")
+    if len(d) and (d.min() < 0 or d.max() >= len(o)):
+        raise ValueError("a point's face index is out of range")
+    out = np.empty((len(uv), 3))
+    if len(uv):
+        lib.csm_lift(len(uv), _ptr(uv), _ptr(d), _ptr(o), _ptr(u), _ptr(v), _ptr(out))
+    return out
 
 
 def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.ndarray) -> np.ndarray:

@@ -318,6 +318,18 @@ struct Grid {
     }
 };
 
+// out (n,3) = o[d] + uv[:,0] u[d] + uv[:,1] v[d]: the n points uv (n,2) of planar faces d (n,) (rows
+// of the face tables o, u, v (., 3)) in 3D, with the arithmetic of cityseam.stitch._lift's numpy
+// (the same bits)
+void csm_lift(int64_t n, const double* uv, const int64_t* d, const double* o, const double* u, const double* v,
+              double* out) {
+    for (int64_t i = 0; i < n; ++i) {
+        const int64_t f = 3 * d[i];
+        const double a = uv[2 * i], b = uv[2 * i + 1];
+        for (int k = 0; k < 3; ++k) out[3 * i + k] = o[f + k] + a * u[f + k] + b * v[f + k];
+    }
+}
+
 // out (n,) = the grid z (ny, nx) at the n local points xy (n,2) (Grid::at)
 void csm_bilinear(int64_t ny, int64_t nx, const double* z, double x0, double y0, double dx, double dy, int64_t n,
                   const double* xy, double* out) {
