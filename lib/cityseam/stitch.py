@@ -661,7 +661,11 @@ class _SizeField:
         # panel between that and the seams' floor, e.g. 25 mm of wall between two crossings of a
         # snapped corner, 14 m high, was otherwise meshed with 1 m needles, Qt 0.02)
         face_floor = floor if face_floor is None else face_floor
-        gaps = [_seam_gaps(X, curves, seam, near, floor), _face_gaps(X, curves, face_curves, near, face_floor)]
+        # the two searches on two threads (shapely's and numpy's array calls release the GIL)
+        with ThreadPoolExecutor(max_workers=2) as ex:
+            jobs = [ex.submit(_seam_gaps, X, curves, seam, near, floor),
+                    ex.submit(_face_gaps, X, curves, face_curves, near, face_floor)]
+            gaps = [j.result() for j in jobs]
         self.gaps = _Gaps(*(np.concatenate(v) for v in zip(*gaps)))
         # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
         # across it (aligned or staggered points); 2 widths: 0.68-0.83, 5 widths: ~0.27
@@ -1013,30 +1017,34 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
     the size field at X's first points (only the points added since are sized here)."""
     known = h_known[:len(X)]
     h_all = np.concatenate([known, size(X[len(known):])])
-    bounds = _domain_inputs(domains, todo, curves)
-    uvs = _project([domains[d] for d in todo], [b[0] for b in bounds], X)
-    # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)
-    n_pts = np.array([len(b[0]) for b in bounds], dtype=np.int64)
-    at = np.cumsum(n_pts) - n_pts
-    h_cat = h_all[np.concatenate([b[0] for b in bounds])] if todo else np.zeros(0)
-    uv_cat = np.concatenate(uvs) if todo else np.zeros((0, 2))
-    h_max = np.maximum.reduceat(h_cat, at) if todo else np.zeros(0)
-    span = np.max(np.maximum.reduceat(uv_cat, at) - np.minimum.reduceat(uv_cat, at), axis=1) if todo else h_max
     inputs = {}
-    for k, (d, (gids, segs, owner), uv) in enumerate(zip(todo, bounds, uvs)):
-        h = h_cat[at[k]:at[k] + n_pts[k]]
-        if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
-            seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
-            adj = np.zeros(len(gids))
-            np.maximum.at(adj, segs[:, 0], seglen)
-            np.maximum.at(adj, segs[:, 1], seglen)
-            h = np.maximum(h, 1.25 * adj)
-            h_max[k] = h.max()
-        if domains[d].kind == "face":
-            dmax = min(size.hmax, max(float(h_max[k]), 1e-3), max(float(span[k]), 1e-3))
-        else:
-            dmax = size.hmax
-        inputs[d] = (gids, segs, owner, uv, h, dmax)
+
+    def prepare(todo):  # each domain's mesher input (the same whichever domains are prepared with it)
+        if not todo:
+            return
+        bounds = _domain_inputs(domains, todo, curves)
+        uvs = _project([domains[d] for d in todo], [b[0] for b in bounds], X)
+        # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)
+        n_pts = np.array([len(b[0]) for b in bounds], dtype=np.int64)
+        at = np.cumsum(n_pts) - n_pts
+        h_cat = h_all[np.concatenate([b[0] for b in bounds])]
+        uv_cat = np.concatenate(uvs)
+        h_max = np.maximum.reduceat(h_cat, at)
+        span = np.max(np.maximum.reduceat(uv_cat, at) - np.minimum.reduceat(uv_cat, at), axis=1)
+        for k, (d, (gids, segs, owner), uv) in enumerate(zip(todo, bounds, uvs)):
+            h = h_cat[at[k]:at[k] + n_pts[k]]
+            if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
+                seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
+                adj = np.zeros(len(gids))
+                np.maximum.at(adj, segs[:, 0], seglen)
+                np.maximum.at(adj, segs[:, 1], seglen)
+                h = np.maximum(h, 1.25 * adj)
+                h_max[k] = h.max()
+            if domains[d].kind == "face":
+                dmax = min(size.hmax, max(float(h_max[k]), 1e-3), max(float(span[k]), 1e-3))
+            else:
+                dmax = size.hmax
+            inputs[d] = (gids, segs, owner, uv, h, dmax)
 
     def arrays_of(group):
         return {"uv": np.concatenate([inputs[d][3] for d in group]),
@@ -1053,13 +1061,16 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         from . import tri2d
 
         progress(f"meshing {len(todo)} domains (CDT)", 0.0)
-        if tri2d.native.available():  # one call: the compiled mesher spreads the domains over the cores
-            parts = [list(todo)]
-        else:  # the terrain and the faces in two threads (the CDT and numpy release the GIL)
-            parts = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
-            parts = [g for g in parts if g]
+        # the terrain and the faces in two threads (the compiled mesher, the CDT and numpy release
+        # the GIL): the terrain is meshed while the faces' inputs are prepared
+        parts = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
+        parts = [g for g in parts if g]
         with ThreadPoolExecutor(max_workers=len(parts)) as ex:
-            outs = list(ex.map(lambda g: tri2d.mesh_domains_job(arrays_of(g), {"grading": grading}), parts))
+            jobs = []
+            for g in parts:
+                prepare(g)
+                jobs.append(ex.submit(lambda g: tri2d.mesh_domains_job(arrays_of(g), {"grading": grading}), g))
+            outs = [j.result() for j in jobs]
         netgen_todo = []
         for group, out in zip(parts, outs):
             info = out.pop("info")
@@ -1073,6 +1084,8 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         if cancel is not None and cancel.cancelled:
             raise Cancelled("cancelled by the user")
 
+    if triangulator != "cdt":
+        prepare(todo)
     groups = [[d for d in netgen_todo if domains[d].kind == "terrain"],
               [d for d in netgen_todo if domains[d].kind == "face"]]
     groups = [g for g in groups if g]
