@@ -496,6 +496,28 @@ def test_lift_puts_face_points_on_their_planes_and_terrain_points_on_the_ground_
     assert np.array_equal(a, b) and np.all(a[d == 0, 2] == 1.5)
 
 
+def test_global_faces_maps_local_indices_and_encoded_curve_points():
+    """native.global_faces (the compiled step of _assemble): domain 0 has points with global ids
+    [10, 11, 12] and one triangle (0, 1, 2); domain 1 has [20, 21] and a triangle (1, 0, -8), whose
+    -8 is the inserted curve point 7: F = [[10, 11, 12], [21, 20, 7]]. An index past its domain's
+    points is an error. Random domains: the numpy expression gives the same array."""
+    from cityseam import native
+
+    F = native.global_faces(np.array([[0, 1, 2], [1, 0, -8]]), [1, 1], [3, 2], np.array([10, 11, 12, 20, 21]))
+    assert F.tolist() == [[10, 11, 12], [21, 20, 7]]
+    with pytest.raises(ValueError):
+        native.global_faces(np.array([[0, 1, 2], [1, 2, 0]]), [1, 1], [3, 2], np.array([10, 11, 12, 20, 21]))
+    rng = np.random.default_rng(2)
+    n_pts = rng.integers(3, 40, size=4000)  # ~120k rows: 3 threads split them mid-domain
+    counts = rng.integers(0, 60, size=4000)
+    tri = np.concatenate([rng.integers(-50, k, size=(c, 3)) for k, c in zip(n_pts, counts)])
+    gid = rng.integers(0, 10**6, size=int(n_pts.sum()))
+    first = np.repeat(np.cumsum(n_pts) - n_pts, counts)[:, None]
+    want = np.where(tri >= 0, gid[np.clip(tri, 0, None) + first], -tri - 1)
+    for threads in (1, 2, 3):
+        assert np.array_equal(native.global_faces(tri, counts, n_pts, gid, threads=threads), want)
+
+
 def test_lacking_curve_points_skips_only_exact_meshes_of_unchanged_curves():
     """_lacking_curve_points with the changed curves gives the full check's answer: two domains share
     curve 0, which got a point (id 9) after both were meshed; the one whose mesh holds it lacks

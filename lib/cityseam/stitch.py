@@ -1795,9 +1795,12 @@ def _assemble(domains, curves, X, ground, stats, changed=None):
     V = np.concatenate([X, _lift(domains, dom_of, np.concatenate([dom.result[0] for dom in domains])[new], ground)])
     counts = [len(t) for t in tris]
     tri = np.concatenate(tris).reshape(-1, 3)
-    first = np.repeat(np.cumsum(n_pts) - n_pts, counts)[:, None]  # each triangle's domain's first point
     # local indices (>= 0) and the global ids of inserted curve points (-g-1)
-    F = np.where(tri >= 0, gid[np.clip(tri, 0, None) + first], -tri - 1).astype(np.int64)
+    if native.available():
+        F = native.global_faces(tri, counts, n_pts, gid)
+    else:
+        first = np.repeat(np.cumsum(n_pts) - n_pts, counts)[:, None]  # each triangle's domain's first point
+        F = np.where(tri >= 0, gid[np.clip(tri, 0, None) + first], -tri - 1).astype(np.int64)
     return V, F, np.repeat([dom.patch for dom in domains], counts).astype(np.int64), counts
 
 

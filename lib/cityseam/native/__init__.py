@@ -49,6 +49,8 @@ def _load():
         lib.csm_size_free.argtypes = [ptr]
         lib.csm_self_intersections.restype = i64
         lib.csm_self_intersections.argtypes = [i64, ptr, ptr, ptr, d, d, ctypes.c_int]
+        lib.csm_global_faces.restype = i64
+        lib.csm_global_faces.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_lift.restype = None
         lib.csm_lift.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr]
         lib.csm_bilinear.restype = None
@@ -211,6 +213,27 @@ def terrain_dev(V: np.ndarray, F: np.ndarray, z: np.ndarray, x0: float, y0: floa
         lib.csm_terrain_dev(len(F), _ptr(V), _ptr(F), z.shape[0], z.shape[1], _ptr(z), float(x0), float(y0),
                             float(dx), float(dy), _ptr(dev), _threads(threads))
     return dev
+
+
+def global_faces(tri: np.ndarray, tri_counts: np.ndarray, pt_counts: np.ndarray, gid: np.ndarray,
+                 threads: int | None = None) -> np.ndarray:
+    """:func:`cityseam.stitch._assemble`'s global triangles compiled (integers: the same result): the
+    triangles tri (m,3) of consecutive domains (tri_counts rows each) whose points are consecutive
+    in gid (pt_counts each); a local index i >= 0 of domain d becomes gid[first point of d + i], an
+    entry -g-1 the global id g. Raises ValueError when a local index is outside its domain,
+    OSError when the library is not built."""
+    lib = _load()
+    tri = np.ascontiguousarray(tri, dtype=np.int64).reshape(-1, 3)
+    gid = np.ascontiguousarray(gid, dtype=np.int64).reshape(-1)
+    tri_off = np.ascontiguousarray(np.concatenate([[0], np.cumsum(tri_counts)]), dtype=np.int64)
+    pt_off = np.ascontiguousarray(np.concatenate([[0], np.cumsum(pt_counts)]), dtype=np.int64)
+    if len(tri_off) != len(pt_off) or tri_off[-1] != len(tri) or pt_off[-1] != len(gid):
+        raise ValueError("inconsistent domain counts")
+    F = np.empty((len(tri), 3), dtype=np.int64)
+    if len(tri) and lib.csm_global_faces(len(tri_off) - 1, _ptr(tri_off), _ptr(pt_off), _ptr(tri), _ptr(gid), _ptr(F),
+                                         _threads(threads)):
+        raise ValueError("a triangle's local index is outside its domain")
+    return F
 
 
 def lift(uv: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:

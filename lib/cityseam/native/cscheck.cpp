@@ -361,6 +361,41 @@ void csm_terrain_dev(int64_t nf, const double* V, const int64_t* F, int64_t ny, 
     in_chunks(nf, threads, part);
 }
 
+// F (m,3) = the global vertex ids of the triangles tri (m,3) of n_dom domains (tri_off (n_dom+1,):
+// each domain's rows): a local index i >= 0 of domain d is gid[pt_off[d] + i], an entry -g-1 is the
+// global id g (cityseam.stitch._assemble). Returns the number of local indices outside their domain.
+int64_t csm_global_faces(int64_t n_dom, const int64_t* tri_off, const int64_t* pt_off, const int64_t* tri,
+                         const int64_t* gid, int64_t* F, int threads) {
+    const int64_t m = tri_off[n_dom];
+    std::atomic<int64_t> bad(0);
+    auto part = [&](int64_t lo, int64_t hi) {
+        if (lo >= hi) return;
+        // the domain of row lo: the last d with tri_off[d] <= lo
+        int64_t d = int64_t(std::upper_bound(tri_off, tri_off + n_dom + 1, lo) - tri_off) - 1;
+        int64_t nbad = 0;
+        for (int64_t r = lo; r < hi; ++r) {
+            while (r >= tri_off[d + 1]) ++d;
+            const int64_t base = pt_off[d], n = pt_off[d + 1] - base;
+            for (int k = 0; k < 3; ++k) {
+                const int64_t t = tri[3 * r + k];
+                if (t >= 0) {
+                    if (t >= n) {
+                        ++nbad;
+                        F[3 * r + k] = -1;
+                    } else {
+                        F[3 * r + k] = gid[base + t];
+                    }
+                } else {
+                    F[3 * r + k] = -t - 1;
+                }
+            }
+        }
+        bad += nbad;
+    };
+    in_chunks(m, threads, part);
+    return bad.load();
+}
+
 // The edge table of triangles F (nf,3) over nv vertices (cityseam.stitch._edge_table): stats =
 // (undirected edges, edges used once, edges used more than twice, directed edges used more than
 // once); the edges used once, sorted (u < v, by u then v), in once (cap,2) when they fit (a caller
