@@ -259,8 +259,7 @@ class _Edges:
         refs = list(zip(ci.tolist(), (a == lo).tolist()))
         for dom in domains:
             dom.loops = [[ref for r in loop for ref in refs[r.start:r.stop]] for loop in dom.loops]
-        return [_Curve(a=x, b=y, on_ground=g) for x, y, g in
-                zip(lo[first[order]].tolist(), hi[first[order]].tolist(), ground.tolist())]
+        return list(map(_Curve, lo[first[order]].tolist(), hi[first[order]].tolist(), ground.tolist()))
 
 
 def patch_word(bid: str) -> str:
