@@ -435,6 +435,22 @@ def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     assert all(np.array_equal(x, y) for x, y in zip(fast_edge_use(F), (e0, cnt0)))
 
 
+def test_self_intersections_of_a_large_soup_are_the_same_on_one_or_two_threads_and_in_numpy():
+    """20,000 small random triangles in 5 patches (about half a million grid entries, enough for the
+    compiled check to sort its entries in two halves on two threads and merge them): the same count
+    on 1 and 2 threads as in numpy, and some pairs do cross."""
+    from cityseam import native
+    from cityseam.stitch import self_intersections
+
+    rng = np.random.default_rng(9)
+    c = rng.uniform(0, 60, size=(20000, 1, 3))
+    V = (c + rng.normal(scale=1.0, size=(20000, 3, 3))).reshape(-1, 3)
+    F = np.arange(len(V)).reshape(-1, 3)
+    patch = rng.integers(1, 6, size=len(F))
+    counts = [native.self_intersections(V, F, patch, 0.5, 1e-9, threads=t) for t in (1, 2)]
+    assert counts[0] == counts[1] == self_intersections(V, F, patch, 0.5, engine="python") > 0
+
+
 def test_a_wall_panel_between_the_collapse_and_the_seam_gap_thresholds_is_meshed_without_needles():
     """A 10 m block with a 30 mm step in its north wall: the step is a wall panel 30 mm wide and 10 m
     high, wider than the short-edge collapse (20 mm at near_edge 2) and narrower than the seams' gap

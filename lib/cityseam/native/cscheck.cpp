@@ -190,9 +190,20 @@ public:
             }
             break;
         }
-        std::sort(ent.begin(), ent.end(), [](const Entry& x, const Entry& y) {
+        // sorted by (cell, patch, triangle), a total order: on two threads, the halves sorted apart
+        // and merged, the same order as one sort
+        auto less = [](const Entry& x, const Entry& y) {
             return x.cell != y.cell ? x.cell < y.cell : (x.patch != y.patch ? x.patch < y.patch : x.t < y.t);
-        });
+        };
+        if (threads > 1 && ent.size() > 200000) {
+            const auto mid = ent.begin() + std::ptrdiff_t(ent.size() / 2);
+            std::thread other([&] { std::sort(mid, ent.end(), less); });
+            std::sort(ent.begin(), mid, less);
+            other.join();
+            std::inplace_merge(ent.begin(), mid, ent.end(), less);
+        } else {
+            std::sort(ent.begin(), ent.end(), less);
+        }
         // runs of one cell that hold a building entry and something of a lower patch
         std::vector<std::pair<size_t, size_t>> runs;
         for (size_t i = 0; i < ent.size();) {
