@@ -1018,11 +1018,11 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
     h_all = np.concatenate([known, size(X[len(known):])])
     inputs = {}
 
-    def prepare(todo):  # each domain's mesher input (the same whichever domains are prepared with it)
-        if not todo:
+    def prepare(group):  # each domain's mesher input (the same whichever domains are prepared with it)
+        if not group:
             return
-        bounds = _domain_inputs(domains, todo, curves)
-        uvs = _project([domains[d] for d in todo], [b[0] for b in bounds], X)
+        bounds = _domain_inputs(domains, group, curves)
+        uvs = _project([domains[d] for d in group], [b[0] for b in bounds], X)
         # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)
         n_pts = np.array([len(b[0]) for b in bounds], dtype=np.int64)
         at = np.cumsum(n_pts) - n_pts
@@ -1030,7 +1030,7 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         uv_cat = np.concatenate(uvs)
         h_max = np.maximum.reduceat(h_cat, at)
         span = np.max(np.maximum.reduceat(uv_cat, at) - np.minimum.reduceat(uv_cat, at), axis=1)
-        for k, (d, (gids, segs, owner), uv) in enumerate(zip(todo, bounds, uvs)):
+        for k, (d, (gids, segs, owner), uv) in enumerate(zip(group, bounds, uvs)):
             h = h_cat[at[k]:at[k] + n_pts[k]]
             if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
                 seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
@@ -1809,24 +1809,25 @@ def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.nd
     began; an exact mesh (dom.exact) none of whose curves changed lacks nothing and is skipped."""
     out = np.zeros(len(domains), dtype=bool)
     cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains]
+    sel = np.arange(len(domains))  # the domains checked
     if changed is not None:
-        todo = [k for k, (dom, cl) in enumerate(zip(domains, cs))
-                if not dom.exact or any(ci in changed for ci in cl)]
-        if len(todo) < len(domains):
-            if todo:
-                out[todo] = _lacking_curve_points([domains[k] for k in todo], curves, n_points)
+        sel = np.array([k for k, (dom, cl) in enumerate(zip(domains, cs))
+                        if not dom.exact or any(ci in changed for ci in cl)], dtype=np.int64)
+        if not len(sel):
             return out
+        cs = [cs[k] for k in sel.tolist()]
+    doms = [domains[k] for k in sel.tolist()]
     n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
     ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)]).astype(np.int64)
     ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
     k = n_ids[ci]
-    need_dom = np.repeat(np.repeat(np.arange(len(domains)), [len(cl) for cl in cs]), k)
+    need_dom = np.repeat(np.repeat(np.arange(len(doms)), [len(cl) for cl in cs]), k)
     need = ids[np.repeat(np.cumsum(n_ids)[ci] - k, k) + np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)]
-    have_dom = np.repeat(np.arange(len(domains)), [len(dom.result[2]) for dom in domains])
-    have = np.concatenate([dom.result[2] for dom in domains]).astype(np.int64)
+    have_dom = np.repeat(np.arange(len(doms)), [len(dom.result[2]) for dom in doms])
+    have = np.concatenate([dom.result[2] for dom in doms]).astype(np.int64)
     have_dom, have = have_dom[have >= 0], have[have >= 0]  # interior points (-1) are no curve point
     missing = ~np.isin(need_dom * n_points + need, have_dom * n_points + have)
-    out[need_dom[missing]] = True
+    out[sel[need_dom[missing]]] = True
     return out
 
 
