@@ -79,6 +79,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "building_id_field": Key("str", "", "attribute grouping several polygons into one building"),
         "clip": Key("bbox", [], "optional [xmin, ymin, xmax, ymax] in the target CRS"),
         "ground_reference": Key("str", "min", "roof = ground under the footprint + height", choices=("min", "mean", "max", "centroid")),
+        "simplify": Key("float", 0.1, "outline vertices whose removal moves the outline less than this (m) are "
+                        "dropped (Douglas-Peucker; vertices near other parts stay); 0 = off", check=_non_negative),
         "snap_gap": Key("float", 0.05, "ground-standing parts closer than this (m) without touching are snapped "
                         "together (the gap cannot be meshed or resolved); 0 = off", check=_non_negative),
         "fill_wedge_angle": Key("float", 10.0, "terrain wedges sharper than this (deg) where ground-standing parts touch "

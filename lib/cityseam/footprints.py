@@ -51,14 +51,18 @@ Rules, in the order they are applied:
    rejected``.)
 10. Exact duplicates (same snapped geometry, same base and top): the later one is rejected
     (``duplicate of <id>``).
-11. Hairline gaps (``snap_gap``, default 0.05 m; 0 turns it off): a vertex of a ground-standing
+11. Simplification (``simplify``, default 0.1 m; 0 turns it off): each ring is simplified by
+    Douglas-Peucker within that distance, vertices whose edges come within 2 simplify + snap_gap of
+    another part staying (repaired: ``outline simplified``, with the number of vertices dropped); see
+    :mod:`cityseam.simplify`.
+12. Hairline gaps (``snap_gap``, default 0.05 m; 0 turns it off): a vertex of a ground-standing
     part closer than that to another one it does not touch is moved onto it, a few grid steps in
     (onto its outline exactly, added to that outline too, when the mover is the taller one; and a
     taller part's vertex inside a lower one that close to its outline is moved out onto it; a
     taller part's tip along a wall it shares with a lower one, sharper than ``fill_wedge_angle``
     and narrower than that, is cut off) (repaired: ``snapped to a neighbour``, with the gap and the
     place); see :mod:`cityseam.gaps`.
-12. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
+13. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
     parts touch at a point, or a slot cuts into one, or two walls facing each other cross, and leave
     a wedge of terrain sharper than that angle, its tip is filled up to where it is
     ``fill_wedge_width`` wide with a new triangular part of the lower neighbour's feature (repaired: ``terrain wedge filled``, with the place); see
@@ -82,6 +86,7 @@ import numpy as np
 
 from .gaps import R_SNAP, close_hairline_gaps
 from .model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
+from .simplify import R_SIMPLIFIED, simplify_outlines
 from .read import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
 from .tolerances import Tolerances
 from .wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE, cut_roof_wedges, fill_terrain_wedges, raise_roof_tips
@@ -148,6 +153,8 @@ REASONS: dict[str, str] = {
     R_DEFAULT_HEIGHT: "no height attribute: default_height was used",
     R_PARTS: "an OSM building outline whose building:part features are extruded instead",
     R_PARTS_REJECTED: "an OSM building outline extruded itself because all of its parts were rejected",
+    R_SIMPLIFIED: "outline vertices within simplify (m) of the outline without them were dropped (Douglas-Peucker; "
+                  "vertices near other parts kept)",
     R_SNAP: "vertices within snap_gap of another ground-standing part it did not touch were moved onto it "
             "(a hairline gap closed)",
     R_WEDGE: "a terrain wedge sharper than fill_wedge_angle at a contact with another part (or in a slot) "
@@ -900,6 +907,9 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
     records = {w.rec.fid: w.rec for w in works}
     snap = float(cfg_fp.get("snap_gap", 0.05) or 0.0)
     angle = float(cfg_fp.get("fill_wedge_angle", 10.0) or 0.0)
+    simplify = float(cfg_fp.get("simplify", 0.1) or 0.0)
+    if simplify > 0:
+        footprints = simplify_outlines(footprints, records, simplify, 2.0 * simplify + snap + tol.precision, tol)
     if snap > 0:
         footprints = close_hairline_gaps(footprints, records, snap, tol, tip_angle=angle)
     if angle > 0:

@@ -39,7 +39,9 @@ of narrow gaps between seams that share no vertex (so a 0.5 m strip between two 
 at ~0.5 m instead of with slivers); gaps narrower than max(min_edge, 0.02 near_edge) are treated
 as touching (the smaller building is left out and the place is reported). The footprint stage
 snaps parts closer than [footprints] snap_gap (5 cm) together (:mod:`cityseam.gaps`), so such gaps
-reach this stage only when that is turned off. A wedge of terrain with a
+reach this stage only when that is turned off. It also simplifies outlines ([footprints] simplify,
+0.1 m, :mod:`cityseam.simplify`): a round facade digitised every 0.2 m would otherwise be 0.2 m wall
+panels, each meshed with triangles that small up its whole height. A wedge of terrain with a
 sharp angle where two buildings touch at a point has no good triangulation at its tip (an angle of
 2 deg caps Qt at 0.07): the footprint stage fills such tips ([footprints] fill_wedge_angle,
 :mod:`cityseam.wedges`), so they do not reach this stage.
