@@ -104,3 +104,20 @@ def test_the_simplified_round_building_is_stitched_with_fewer_and_better_wall_tr
     assert reps[0.1]["triangles"] < 0.5 * reps[0.0]["triangles"]
     assert reps[0.1]["qt"]["mean"] >= reps[0.0]["qt"]["mean"] - 0.005
     assert reps[0.1]["qt"]["min"] > 0.3
+
+
+def test_a_corner_that_dropping_a_vertex_would_sharpen_stays_as_it_was():
+    """The tip at (0, 0) is 7.97 deg (its edge to (1, 0.14)); (1, 0.14) lies 0.09 m from the chord
+    (0, 0)-(10, 0.5), but dropping it would make the tip 2.86 deg: nothing is dropped. Moved 0.2 m
+    along, the tip's edge runs to (1.2, 0.14), and the same chord leaves the same 2.86 deg tip,
+    which is still sharper than the old 6.7 deg one."""
+    for u in ([1, 0.14], [1.2, 0.14]):
+        fp = Footprint(fid="A", building_id="A", shell=np.array([[0, 0], [10, 0], [10, 0.5], u], float), holes=[],
+                       base=0.0, top=9.0)
+        rec = FeatureRecord(source="mem", fid="A")
+        (out,) = simplify_outlines([fp], {"A": rec}, 0.1, 0.25, TOL)
+        assert out is fp and rec.status == USED
+    # a blunt corner (the square's) may lose its neighbour: 1 vertex 5 cm off its edge goes
+    fp = Footprint(fid="A", building_id="A", shell=np.array(square_with(0.05), float), holes=[], base=0.0, top=9.0)
+    (out,) = simplify_outlines([fp], {"A": FeatureRecord(source="mem", fid="A")}, 0.1, 0.25, TOL)
+    assert len(out.shell) == 4

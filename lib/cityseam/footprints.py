@@ -85,6 +85,7 @@ from typing import Optional
 import numpy as np
 
 from .gaps import R_SNAP, close_hairline_gaps
+from .geometry import vertex_angles_deg
 from .model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
 from .simplify import R_SIMPLIFIED, simplify_outlines
 from .read import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
@@ -395,17 +396,6 @@ def _heights(attrs: dict, cfg: dict, tol: Tolerances, rec: FeatureRecord) -> Opt
 # ---------------------------------------------------------------------------------------------
 # rings
 
-def _interior_angles_deg(r: np.ndarray) -> np.ndarray:
-    """Angle (degrees, 0..180) at each vertex of an open ring (n,2) between its two edges."""
-    u = np.roll(r, 1, axis=0) - r
-    w = np.roll(r, -1, axis=0) - r
-    nu = np.linalg.norm(u, axis=1)
-    nw = np.linalg.norm(w, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        c = np.einsum("ij,ij->i", u, w) / (nu * nw)
-    return np.degrees(np.arccos(np.clip(np.nan_to_num(c, nan=1.0), -1.0, 1.0)))
-
-
 def clean_ring(ring: np.ndarray, tol: Tolerances, notes: set) -> Optional[np.ndarray]:
     """Clean one ring (n,2), already shifted and snapped: returns an open ring (k,2), k >= 3, or None.
 
@@ -431,7 +421,7 @@ def clean_ring(ring: np.ndarray, tol: Tolerances, notes: set) -> Optional[np.nda
             r = _collapse_short(r, tol.min_edge)
             notes.add(R_SHORT)
             continue
-        spikes = _interior_angles_deg(r) < tol.spike_angle_deg
+        spikes = vertex_angles_deg(r) < tol.spike_angle_deg
         if spikes.any():
             # remove non-adjacent spikes at once; adjacent ones on the next pass
             first = spikes & ~np.roll(spikes, 1)

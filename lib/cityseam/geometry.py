@@ -15,6 +15,18 @@ def ring_area(ring: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
+def vertex_angles_deg(r: np.ndarray) -> np.ndarray:
+    """Angle (degrees, 0..180) at each vertex of an open ring (n,2) between its two edges (the
+    interior angle, or 360 minus it at a reflex vertex)."""
+    u = np.roll(r, 1, axis=0) - r
+    w = np.roll(r, -1, axis=0) - r
+    nu = np.linalg.norm(u, axis=1)
+    nw = np.linalg.norm(w, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.einsum("ij,ij->i", u, w) / (nu * nw)
+    return np.degrees(np.arccos(np.clip(np.nan_to_num(c, nan=1.0), -1.0, 1.0)))
+
+
 def angle_between(a: np.ndarray, b: np.ndarray) -> float:
     """The angle (radians, 0..pi) between two 2D vectors; pi/2 when one is null."""
     c = float(a @ b) / max(float(np.hypot(*a) * np.hypot(*b)), 1e-300)

@@ -16,7 +16,9 @@ footprints share, and the places where they nearly touch, are unchanged, and the
 repairs that follow (:mod:`cityseam.gaps`, :mod:`cityseam.wedges`) see the same contacts. A ring
 with no vertex kept that way is split into two chains at its lowest-left vertex and the vertex
 farthest from it. A footprint keeps its original rings when the simplified polygon would be invalid,
-when a ring would have fewer than 3 vertices, or when a ring's orientation would flip.
+when a ring would have fewer than 3 vertices or flip its orientation, or when it would have a corner
+sharper than 30 deg and than every corner it had (the angle at a corner caps the quality of the
+triangles in it).
 
 Each simplified footprint's feature gets the repair reason ``outline simplified`` with the number
 of vertices dropped.
@@ -27,11 +29,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import ring_area
+from .geometry import ring_area, vertex_angles_deg
 from .model import Footprint
 from .tolerances import Tolerances
 
 R_SIMPLIFIED = "outline simplified"
+SHARP_DEG = 30.0  # a simplified outline may not have a corner sharper than this and than every old one
 
 
 def simplify_outlines(footprints: list[Footprint], records: dict, tolerance: float, clearance: float,
@@ -71,7 +74,7 @@ def simplify_outlines(footprints: list[Footprint], records: dict, tolerance: flo
         new = [r[m] for r, m in zip(rings[k], ks)]
         if any(len(r) < 3 for r in new) or any((ring_area(a) > 0) != (ring_area(b) > 0) for a, b in zip(new, rings[k])):
             continue
-        if not shapely.Polygon(new[0], new[1:]).is_valid:
+        if _sharper(new, rings[k]) or not shapely.Polygon(new[0], new[1:]).is_valid:
             continue
         out[k] = Footprint(fid=f.fid, building_id=f.building_id, shell=new[0], holes=new[1:], base=f.base,
                            top=f.top, part=f.part)
@@ -79,6 +82,14 @@ def simplify_outlines(footprints: list[Footprint], records: dict, tolerance: flo
     for fid, n in dropped.items():
         records[fid].repair(f"{R_SIMPLIFIED}: {n} vertex(es) within {tolerance:g} m of the new outline dropped")
     return out
+
+
+def _sharper(new: list[np.ndarray], old: list[np.ndarray]) -> bool:
+    """True when the new rings have a corner sharper than SHARP_DEG and than every corner of the old
+    ones (dropping the vertices next to a corner can sharpen it, and a sharp corner caps the Qt of
+    the triangles in it)."""
+    a_new = min(float(vertex_angles_deg(r).min()) for r in new)
+    return a_new < SHARP_DEG and a_new < min(float(vertex_angles_deg(r).min()) for r in old) - 1e-9
 
 
 def _near_others(footprints, flat, owner, lens, clearance) -> list[np.ndarray]:
