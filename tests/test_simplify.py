@@ -121,3 +121,14 @@ def test_a_corner_that_dropping_a_vertex_would_sharpen_stays_as_it_was():
     fp = Footprint(fid="A", building_id="A", shell=np.array(square_with(0.05), float), holes=[], base=0.0, top=9.0)
     (out,) = simplify_outlines([fp], {"A": FeatureRecord(source="mem", fid="A")}, 0.1, 0.25, TOL)
     assert len(out.shell) == 4
+
+
+def test_a_negative_simplify_is_a_config_error_naming_the_key(tmp_path):
+    from cityseam import config
+    from conftest import OKC_SHP
+
+    raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M", "simplify": -0.1}}
+    with pytest.raises(config.ConfigError) as err:
+        config.from_dict(raw, source="bad.toml", base_dir=str(tmp_path))
+    assert err.value.problems == ["[footprints] simplify = -0.1: must be >= 0"]
+    assert config.defaults()["footprints"]["simplify"] == 0.1
