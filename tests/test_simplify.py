@@ -88,6 +88,13 @@ def test_a_chord_that_would_cut_a_hole_leaves_the_footprint_as_it_was():
     rec = FeatureRecord(source="mem", fid="A")
     (out,) = simplify_outlines([fp], {"A": rec}, 0.1, 0.25, TOL)
     assert out is fp and rec.status == USED
+    # a flat hole 9 cm thick (both its side vertices within 0.1 m of the chord between its ends)
+    # would collapse to a line: the footprint stays as it was
+    flat = np.array([[2, 2], [3, 1.955], [4, 2], [3, 2.045]], float)[::-1].copy()  # clockwise
+    fp3 = Footprint(fid="A", building_id="A", shell=np.array(square_with(0.2), float), holes=[flat], base=0.0, top=9.0)
+    rec3 = FeatureRecord(source="mem", fid="A")
+    (out,) = simplify_outlines([fp3], {"A": rec3}, 0.1, 0.25, TOL)
+    assert out is fp3 and rec3.status == USED
     # without the hole, the same vertex goes
     fp2 = Footprint(fid="A", building_id="A", shell=shell, holes=[], base=0.0, top=9.0)
     (out,) = simplify_outlines([fp2], {"A": rec}, 0.1, 0.25, TOL)

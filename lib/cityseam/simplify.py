@@ -16,9 +16,9 @@ footprints share, and the places where they nearly touch, are unchanged, and the
 repairs that follow (:mod:`cityseam.gaps`, :mod:`cityseam.wedges`) see the same contacts. A ring
 with no vertex kept that way is split into two chains at its lowest-left vertex and the vertex
 farthest from it. A footprint keeps its original rings when the simplified polygon would be invalid,
-when a ring would have fewer than 3 vertices or flip its orientation, or when it would have a corner
-sharper than 30 deg and than every corner it had (the angle at a corner caps the quality of the
-triangles in it).
+when a ring would have fewer than 3 vertices, an area below min_area or the other orientation, or
+when it would have a corner sharper than 30 deg and than every corner it had (the angle at a corner
+caps the quality of the triangles in it).
 
 Each simplified footprint's feature gets the repair reason ``outline simplified`` with the number
 of vertices dropped.
@@ -72,8 +72,9 @@ def simplify_outlines(footprints: list[Footprint], records: dict, tolerance: flo
         if all(m.all() for m in ks):
             continue
         new = [r[m] for r, m in zip(rings[k], ks)]
-        if any(len(r) < 3 for r in new) or any((ring_area(a) > 0) != (ring_area(b) > 0) for a, b in zip(new, rings[k])):
-            continue
+        areas = [ring_area(r) if len(r) >= 3 else 0.0 for r in new]
+        if any(abs(a) < tol.min_area or (a > 0) != (ring_area(b) > 0) for a, b in zip(areas, rings[k])):
+            continue  # a ring too small, or flipped
         if _sharper(new, rings[k]) or not shapely.Polygon(new[0], new[1:]).is_valid:
             continue
         out[k] = Footprint(fid=f.fid, building_id=f.building_id, shell=new[0], holes=new[1:], base=f.base,
