@@ -584,3 +584,34 @@ def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_
     for engine in ("python", "native"):
         assert terrain_fit(tri, FlatGround(7.0), engine=engine) == {"max_dev_m": 1.5, "mean_dev_m": 1.0}
     assert terrain_fit(S, FlatGround(0.25), engine="python") == terrain_fit(S, FlatGround(0.25), engine="native")
+
+
+def test_the_assembly_is_told_every_curve_any_meshing_round_gave_points(monkeypatch):
+    """The curves that got points in every meshing round reach _assemble (its T-junction pass skips
+    the exact domains none of whose curves changed). The rounds are driven by hand: each harvest
+    also reports a curve of the first wall (so that wall is re-meshed, up to the third round) and a
+    made-up curve index of its own, and every face counts as missing points."""
+    from cityseam import stitch
+
+    harvest, assemble, rounds, seen = stitch._harvest, stitch._assemble, [], {}
+
+    def fake_harvest(domains, *args, **kw):
+        out = dict(harvest(domains, *args, **kw))
+        rounds.append(len(rounds))
+        wall = next(d for d in domains if d.kind == "face")
+        out.setdefault(wall.loops[0][0][0], 0)
+        out[10_000 + len(rounds)] = 1  # no curve has that index: only the bookkeeping sees it
+        return out
+
+    def record(domains, curves, X, ground, stats, changed=None):
+        seen["changed"] = set(changed)
+        return assemble(domains, curves, X, ground, stats, {c for c in changed if c < len(curves)})
+
+    monkeypatch.setattr(stitch, "_harvest", fake_harvest)
+    monkeypatch.setattr(stitch, "_misses", lambda dom, curves: True)
+    monkeypatch.setattr(stitch, "_assemble", record)
+    a, _ = building("a", [[0, 0], [20, 0], [20, 10], [0, 10]], 10.0)
+    S, rep = build_surface([a], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    assert rounds == [0, 1, 2]
+    assert {10_001, 10_002, 10_003} <= seen["changed"]
+    assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0

@@ -554,9 +554,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         stats["inserted_boundary_points"] += sum(inserted.values())
         if rnd == 2 or not inserted:
             break
-        changed = set(inserted)
         todo = [d for d, dom in enumerate(domains) if dom.kind == "face" and
-                any(ci in changed for loop in dom.loops for ci, _ in loop) and _misses(dom, curves)]
+                any(ci in inserted for loop in dom.loops for ci, _ in loop) and _misses(dom, curves)]
         stats["remeshed_faces"] += len(todo)
     timings["mesh"] = time.perf_counter() - t0
 
