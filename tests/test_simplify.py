@@ -26,6 +26,12 @@ def square_with(dy):
     return [[0, 0], [5, -dy], [10, 0], [10, 10], [0, 10]]
 
 
+def round_ring(radius=10.0, n=64):
+    """A regular n-gon of the radius (m) around the origin, on the 1 mm grid."""
+    return [[round(radius * math.cos(2 * math.pi * k / n), 3), round(radius * math.sin(2 * math.pi * k / n), 3)]
+            for k in range(n)]
+
+
 def polygon(ring):
     return {"A": (ring, 9.0, 0.0)}
 
@@ -52,9 +58,7 @@ def test_a_round_building_keeps_the_vertices_its_chords_need():
     """A 64-gon of radius 10 m: a chord c has sagitta c^2 / (8 R) <= 0.1 m, so c <= 2.83 m, and the
     64 vertices (0.98 m apart) become 22 to 32; every dropped vertex lies within 0.1 m of the new
     outline, and the new vertices are old ones."""
-    R = 10.0
-    ring = [[round(R * math.cos(2 * math.pi * k / 64), 3), round(R * math.sin(2 * math.pi * k / 64), 3)]
-            for k in range(64)]
+    ring = round_ring()
     fs = run(polygon(ring))
     (f,) = fs.footprints
     assert 22 <= len(f.shell) <= 32
@@ -104,9 +108,7 @@ def test_a_chord_that_would_cut_a_hole_leaves_the_footprint_as_it_was():
 def test_the_simplified_round_building_is_stitched_with_fewer_and_better_wall_triangles():
     """The 64-gon, 20 m high, a 0.98 m panel per edge: stitched with near_edge 2 m, simplified (d =
     0.1 m) it needs fewer than half the triangles, with a mean Qt no lower."""
-    R = 10.0
-    ring = [[round(R * math.cos(2 * math.pi * k / 64), 3), round(R * math.sin(2 * math.pi * k / 64), 3)]
-            for k in range(64)]
+    ring = round_ring()
     reps = {d: stitched_on_flat(run({"A": (ring, 20.0, 0.0)}, simplify=d), 30.0, near=2.0)[1] for d in (0.0, 0.1)}
     assert reps[0.1]["triangles"] < 0.5 * reps[0.0]["triangles"]
     assert reps[0.1]["qt"]["mean"] >= reps[0.0]["qt"]["mean"] - 0.005

@@ -87,8 +87,8 @@ import numpy as np
 from .gaps import R_SNAP, close_hairline_gaps
 from .geometry import vertex_angles_deg
 from .model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
-from .simplify import R_SIMPLIFIED, simplify_outlines
 from .read import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
+from .simplify import R_SIMPLIFIED, simplify_outlines
 from .tolerances import Tolerances
 from .wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE, cut_roof_wedges, fill_terrain_wedges, raise_roof_tips
 
