@@ -578,8 +578,6 @@ def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_
     assert terrain_fit(S, ground, engine="python") == terrain_fit(S, ground, engine="native")
     # flat ground at 7 m: the triangle (7, 7, 10 m corners) deviates by 1 m at its centroid, by
     # 1.5 m at the two midpoints next to the 10 m corner and 0 at the third: max 1.5, mean 1
-    from cityseam.terrain import FlatGround
-
     tri.vertices[:, 2] = [7.0, 7.0, 10.0, 0.0]
     for engine in ("python", "native"):
         assert terrain_fit(tri, FlatGround(7.0), engine=engine) == {"max_dev_m": 1.5, "mean_dev_m": 1.0}
