@@ -103,12 +103,16 @@ public:
     // any: return the first value found below best (enough to decide whether the minimum is)
     double query(const P& q, double g, double best, bool with_h, bool any = false) const {
         if (nodes_.empty()) return best;
+        // the stack holds each node with its lower bound, computed once when it is pushed
         int stack[128];
+        double low[128];
         int top = 0;
-        stack[top++] = 0;
+        stack[top] = 0;
+        low[top++] = bound(nodes_[0], q, g, with_h);
         while (top) {
-            const Node& n = nodes_[size_t(stack[--top])];
-            if (bound(n, q, g, with_h) >= best) continue;
+            --top;
+            if (low[top] >= best) continue;
+            const Node& n = nodes_[size_t(stack[top])];
             if (n.left < 0) {
                 // the leaf's points are stored in tree order (lp_, lh_); a point farther than
                 // (best - h) / g by a margin far above rounding cannot lower best (no square root
@@ -130,12 +134,16 @@ public:
             const double la = bound(nodes_[size_t(n.left)], q, g, with_h);
             const double lr = bound(nodes_[size_t(n.right)], q, g, with_h);
             if (top + 2 > 128) continue;  // cannot happen for balanced trees of < 2^60 points
-            if (la < lr) {
-                if (lr < best) stack[top++] = n.right;
-                if (la < best) stack[top++] = n.left;
-            } else {
-                if (la < best) stack[top++] = n.left;
-                if (lr < best) stack[top++] = n.right;
+            const bool left_first = la < lr;
+            const int first = left_first ? n.left : n.right, second = left_first ? n.right : n.left;
+            const double lf = left_first ? la : lr, ls = left_first ? lr : la;
+            if (ls < best) {
+                stack[top] = second;
+                low[top++] = ls;
+            }
+            if (lf < best) {
+                stack[top] = first;
+                low[top++] = lf;
             }
         }
         return best;
@@ -1366,9 +1374,21 @@ void csm_size_query(void* handle, int64_t m, const double* q, double grading, do
                     int threads) {
     const SizeTree3* tree = static_cast<SizeTree3*>(handle);
     const int nth = std::max(1, std::min<int>(threads, int(m / 4096) + 1));
+    // consecutive query points are mostly near each other (samples along a curve): h is
+    // grading-Lipschitz, so the previous answer + grading x the step bounds this one from above
+    // (inflated far beyond rounding), and the search starts from that bound; the minimum is the
+    // same point and the same value as searched from hmax, bit for bit
     auto work = [&](int64_t lo, int64_t hi) {
-        for (int64_t i = lo; i < hi; ++i)
-            out[i] = tree->query(P3{q[3 * i], q[3 * i + 1], q[3 * i + 2]}, grading, hmax, true);
+        double prev_h = kInf;
+        P3 prev{0.0, 0.0, 0.0};
+        for (int64_t i = lo; i < hi; ++i) {
+            const P3 p{q[3 * i], q[3 * i + 1], q[3 * i + 2]};
+            const double warm = (prev_h + grading * dist(p, prev)) * (1.0 + 1e-12);
+            out[i] = tree->query(p, grading, std::min(hmax, warm), true);
+            if (out[i] >= warm) out[i] = tree->query(p, grading, hmax, true);  // cannot happen; kept exact
+            prev_h = out[i];
+            prev = p;
+        }
     };
     std::vector<std::thread> pool;
     const int64_t step = (m + nth - 1) / nth;
