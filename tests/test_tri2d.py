@@ -227,3 +227,23 @@ def test_the_compiled_size_field_is_the_exact_minimum_over_all_weighted_points()
         want = np.minimum(hmax, np.min(w[None, :] + grading * np.linalg.norm(Q[:, None] - P[None], axis=2), axis=1))
         assert np.allclose(field(Q, grading, hmax), want, rtol=0, atol=1e-12)
     assert np.array_equal(field(Q, 0.3, 20.0, threads=1), field(Q, 0.3, 20.0, threads=3))
+
+
+def test_size_queries_along_a_curve_start_from_the_previous_answer_and_give_the_same_bits():
+    # consecutive samples along lines (how _discretise asks): each search starts from the previous
+    # answer + grading x the step; the answers must be the exact minimum, and the same bits as
+    # when the same points are asked in a shuffled order (where that bound rarely helps)
+    rng = np.random.default_rng(5)
+    P = rng.uniform(-30, 30, size=(2000, 3))
+    w = np.where(rng.random(2000) < 0.5, 2.0, rng.uniform(0.02, 2.0, size=2000))
+    field = native.SizeField(P, w)
+    s = np.linspace(0.0, 1.0, 400)[:, None]
+    Q = np.concatenate([a * (1 - s) + b * s for a, b in rng.uniform(-40, 40, size=(20, 2, 3))])
+    perm = rng.permutation(len(Q))
+    for grading, hmax in ((0.3, 50.0), (0.3, 1.0), (2.0, 5.0)):
+        along = field(Q, grading, hmax, threads=1)
+        shuffled = np.empty(len(Q))
+        shuffled[perm] = field(Q[perm], grading, hmax, threads=1)
+        assert np.array_equal(along, shuffled)
+        want = np.minimum(hmax, np.min(w[None, :] + grading * np.linalg.norm(Q[:, None] - P[None], axis=2), axis=1))
+        assert np.allclose(along, want, rtol=0, atol=1e-12)
