@@ -9,6 +9,8 @@ Conventions: coordinates are metres in the *local frame* (projected CRS shifted 
 """
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
@@ -179,3 +181,19 @@ class CancelToken:
 
 def no_progress(message: str, fraction: float) -> None:
     """The default progress callback: does nothing."""
+
+
+@contextmanager
+def paused_gc():
+    """Python's cyclic garbage collector paused, and restored as it was. For stages that make
+    hundreds of thousands of lists, tuples and small objects and no reference cycles: each
+    collection they trigger scans every live object, the caller's too (the walk: 6 % of OKC 8x8;
+    Boston's surface: its 515k curve objects took 1.2 s to make with the collector on, 0.12 s
+    with it paused)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()

@@ -61,7 +61,7 @@ import numpy as np
 from .geometry import (face_normal, face_normals, plane_bases, row_dots, stacked_matvec, triangle_areas,
                        triangle_corners, triangle_cross, triangle_measures, triangle_quality)
 from . import native
-from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress
+from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress, paused_gc
 from .tolerances import Tolerances
 
 TRIANGULATOR = "netgen.geom2d"
@@ -302,6 +302,10 @@ def ground_references(geoms: list, ground, how: str, spacing: float) -> np.ndarr
     and one point-in-polygon call for all of them."""
     import shapely
 
+    from .terrain import FlatGround
+
+    if isinstance(ground, FlatGround):  # one height everywhere
+        return np.full(len(geoms), float(ground.elevation))
     if how == "centroid":
         xy = []
         for geom in geoms:
@@ -336,17 +340,23 @@ def ground_references(geoms: list, ground, how: str, spacing: float) -> np.ndarr
         grid, g_of = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
     # each footprint's heights: its boundary's, then its grid's (both grouped by footprint), or
     # its centroid's when it has no point
-    zb, zg = ground.sample(b_xy), ground.sample(grid)
-    b_at = np.searchsorted(b_of, np.arange(len(geoms) + 1)).tolist()
-    g_at = np.searchsorted(g_of, np.arange(len(geoms) + 1)).tolist()
-    reduce = {"min": np.min, "max": np.max, "mean": np.mean}[how]
+    # (all at once: the samples sorted by footprint, boundary ones first, then reduced per footprint)
+    z = np.concatenate([ground.sample(b_xy), ground.sample(grid)])
+    of = np.concatenate([b_of, g_of]).astype(np.int64)
+    order = np.argsort(of, kind="stable")
+    z, of = z[order], of[order]
+    count = np.bincount(of, minlength=len(geoms))
     out = np.zeros(len(geoms))
-    for k in range(len(geoms)):
-        z = np.concatenate([zb[b_at[k]:b_at[k + 1]], zg[g_at[k]:g_at[k + 1]]])
-        if not len(z):
-            c = geoms[k].centroid
-            z = ground.sample(np.array([[c.x, c.y]]))
-        out[k] = reduce(z)
+    has = np.flatnonzero(count)
+    if len(has):
+        at = np.searchsorted(of, has)
+        if how == "mean":
+            out[has] = np.add.reduceat(z, at) / count[has]
+        else:
+            out[has] = (np.minimum if how == "min" else np.maximum).reduceat(z, at)
+    for k in np.flatnonzero(count == 0).tolist():  # no sample inside: its centroid's height
+        c = geoms[k].centroid
+        out[k] = float(ground.sample(np.array([[c.x, c.y]]))[0])
     return out
 
 
@@ -364,6 +374,11 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     ground_reference. Raises CitySeamError when a building lies outside the boundary or the
     result fails its checks badly (the report still lists every count).
     """
+    with paused_gc():  # it makes a million small objects and no cycles
+        return _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progress, cancel)
+
+
+def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progress, cancel):
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     near = float(cfg_terrain.get("near_edge", 2.0))
@@ -523,12 +538,23 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     X = P.array()
     face_loops = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains if dom.kind == "face"]
     size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair, face_curves=face_loops, face_floor=thr)
-    h_known = _discretise(curves, X, P, ground, size)  # h at X's points (the curve ends)
+    # the terrain's curves first: its mesh (the largest domain) starts while the faces' other
+    # curves are discretised and their inputs prepared (_mesh); the curves come out the same
+    in_terrain = np.zeros(len(curves), dtype=bool)
+    in_terrain[[ci for loop in domains[0].loops for ci, _ in loop]] = True
+    h_known = _discretise([curves[c] for c in np.flatnonzero(in_terrain)], X, P, ground, size)  # h at X
+    rest = [curves[c] for c in np.flatnonzero(~in_terrain)]
     timings["discretise"] = time.perf_counter() - t0
     check_cancel()
 
+    def discretise_rest():  # their ends are points of X, whose sizes h_known holds
+        t1 = time.perf_counter()
+        _discretise(rest, X, P, ground, size, h_known)
+        rest.clear()
+        timings["discretise"] += time.perf_counter() - t1
+
     # ---------------- 4. meshing rounds -----------------------------------------------------
-    t0 = time.perf_counter()
+    t0, t_disc = time.perf_counter(), timings["discretise"]
     stats = {"collapsed_short_edges": collapsed, "inserted_boundary_points": 0, "remeshed_faces": 0, "split_triangles": 0, "fallback_faces": 0}
     todo = list(range(len(domains)))
     optsteps = int(cfg_terrain.get("netgen_optsteps", 3))  # not a schema key: benchmarks only
@@ -548,7 +574,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
             break
         X = P.array()
         _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
-              triangulator)
+              triangulator, before_faces=discretise_rest if rest else None, points=P)
         inserted = _harvest(domains, todo, curves, P, ground, tol)
         changed.update(inserted)
         stats["inserted_boundary_points"] += sum(inserted.values())
@@ -557,7 +583,7 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
         todo = [d for d, dom in enumerate(domains) if dom.kind == "face" and
                 any(ci in inserted for loop in dom.loops for ci, _ in loop) and _misses(dom, curves)]
         stats["remeshed_faces"] += len(todo)
-    timings["mesh"] = time.perf_counter() - t0
+    timings["mesh"] = time.perf_counter() - t0 - (timings["discretise"] - t_disc)
 
     # ---------------- 5. assembly ------------------------------------------------------------
     t0 = time.perf_counter()
@@ -876,16 +902,18 @@ def _points_on(X, a, b, on_ground, t, ground) -> np.ndarray:
     return p
 
 
-def _discretise(curves, X, P: _Points, ground, size: _SizeField) -> np.ndarray:
+def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarray = None) -> np.ndarray:
     """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed. Returns
-    h at the points X (the curves' ends), which _mesh then needs not ask for again."""
+    h at the points X (the curves' ends), which _mesh then needs not ask for again; h_end: those
+    sizes when known (from an earlier call on other curves with the same X)."""
+    if h_end is None:
+        h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
     if not curves:
-        return np.zeros(0)
+        return h_end
     a = np.array([c.a for c in curves])
     b = np.array([c.b for c in curves])
     A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
-    h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
     # sample finely enough to see the sizes dip (next to short edges, at gaps), in two rounds: every
     # half of the smaller end size (at most near_edge), then, since h is grading-Lipschitz, each
     # interval again every 0.6 x the lowest h it can hold, min(h_j, h_j+1) - grading x half its
@@ -1011,13 +1039,24 @@ def _domain_inputs(domains, todo, curves):
 
 
 def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
-          triangulator="cdt"):
+          triangulator="cdt", before_faces=None, points=None):
     """Mesh the domains ``todo``: all at once with cityseam.tri2d ("cdt", in this process), or with
     Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen. h_known:
-    the size field at X's first points (only the points added since are sized here)."""
+    the size field at X's first points (only the points added since are sized here).
+    before_faces: called once the terrain's mesh has started (cdt) and before the faces' inputs
+    are prepared (it may add points to ``points``, the _Points X came from: the faces' curves)."""
     known = h_known[:len(X)]
     h_all = np.concatenate([known, size(X[len(known):])])
     inputs = {}
+
+    def faces_ready():
+        nonlocal X, h_all, before_faces
+        if before_faces is None:
+            return
+        before_faces()
+        before_faces = None
+        X = points.array()
+        h_all = np.concatenate([h_all, size(X[len(h_all):])])
 
     def prepare(group):  # each domain's mesher input (the same whichever domains are prepared with it)
         if not group:
@@ -1068,6 +1107,8 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         with ThreadPoolExecutor(max_workers=len(parts)) as ex:
             jobs = []
             for g in parts:
+                if domains[g[0]].kind == "face":
+                    faces_ready()
                 prepare(g)
                 jobs.append(ex.submit(lambda g: tri2d.mesh_domains_job(arrays_of(g), {"grading": grading}), g))
             outs = [j.result() for j in jobs]
@@ -1085,6 +1126,7 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
             raise Cancelled("cancelled by the user")
 
     if triangulator != "cdt":
+        faces_ready()
         prepare(todo)
     groups = [[d for d in netgen_todo if domains[d].kind == "terrain"],
               [d for d in netgen_todo if domains[d].kind == "face"]]
@@ -2135,7 +2177,8 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
     q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F) if area is None else area
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
-    cell = max(4.0 * float(np.median(np.sqrt(area))) if len(area) else 1.0, 1.0)
+    # the broad phase's grid cell (any size gives the same count): from every k-th triangle's area
+    cell = max(4.0 * float(np.sqrt(np.median(area[::max(1, len(area) // 1_000_000)]))) if len(area) else 1.0, 1.0)
     return {
         "triangles": int(len(F)),
         "vertices": int(len(V)),

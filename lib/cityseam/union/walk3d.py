@@ -37,15 +37,13 @@ per-face formulation it replaced (bench/README.md has the timings).
 """
 from __future__ import annotations
 
-import gc
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from math import gcd
 
 import numpy as np
 
 from ..geometry import is_consistently_oriented, is_watertight, signed_volume, triangulate_faces
-from ..model import Footprint, Polyhedron
+from ..model import Footprint, Polyhedron, paused_gc
 from ..tolerances import Tolerances
 from .walk2d import (Segments, WalkError, _contains_doubled, _expand, boundary_loops_flat, build_arrangement,
                      components, from_grid, loop_area2, perm_cycles, split_pinched, to_grid, unique_rows)
@@ -243,22 +241,8 @@ def grid_prisms(footprints: list[Footprint], tol: Tolerances) -> list[GridPrism]
 def unite_prisms(prisms: list[GridPrism], tol: Tolerances, non_manifold: str = "separate",
                  check: bool = True) -> PrismUnion:
     """Boundary of the union of grid prisms (see the module docstring). Raises WalkError."""
-    with _no_gc():
+    with paused_gc():
         return _unite_prisms(prisms, tol, non_manifold, check)
-
-
-@contextmanager
-def _no_gc():
-    """Python's cyclic garbage collector paused: the walk makes thousands of lists and arrays and no
-    reference cycles, and each collection it triggers scans every live object of the caller too
-    (a pipeline holds all footprints: measured 6 % of the OKC 8x8 walk, more in a full process)."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
 
 
 def _cross_rows(A: np.ndarray, B: np.ndarray) -> np.ndarray:
