@@ -12,7 +12,7 @@ from conftest import OKC_SHP, SAMPLES
 from cityseam.geometry import edge_use, is_consistently_oriented, ring_area, signed_volume, triangle_quality
 from cityseam.model import Building, Footprint
 from cityseam.solids import prism, prism_volume
-from cityseam.stitch import build_surface, patch_word
+from cityseam.stitch import build_surface, ground_references, patch_word
 from cityseam.terrain import FlatGround
 from cityseam.tolerances import Tolerances
 
@@ -114,6 +114,29 @@ def test_every_bottom_loop_is_in_the_terrain_as_constraint_edges(flat):
                 assert len(on) >= max(2, int(np.ceil(np.linalg.norm(d) / 2.0 * 0.7)))
                 for u, v in zip(on[:-1], on[1:]):
                     assert (min(u, v), max(u, v)) in terrain_edges
+
+
+class Tilted:  # z = x
+    def sample(self, xy):
+        return np.asarray(xy, float).reshape(-1, 2)[:, 0].copy()
+
+
+def test_ground_references_of_many_footprints_by_hand():
+    import shapely
+
+    # squares [x0, x0 + 10] x [0, 10] on the ground z = x: min x0, max x0 + 10, centroid x0 + 5,
+    # mean near x0 + 5 (the ring's first point is sampled twice); a footprint too thin for any
+    # grid point still has its boundary samples. All at once = one at a time (no footprint's
+    # samples counted for another), and flat ground gives its elevation whatever the mode
+    geoms = [shapely.box(x0, 0, x0 + 10, 10) for x0 in (0.0, 30.0, -20.0)] + [shapely.box(50, 0, 50.01, 10)]
+    want = {"min": [0, 30, -20, 50], "max": [10, 40, -10, 50.01], "centroid": [5, 35, -15, 50.005],
+            "mean": [5, 35, -15, 50.005]}
+    for how, w in want.items():
+        z = ground_references(geoms, Tilted(), how, 1.0)
+        assert np.allclose(z, w, atol=0.05 if how == "mean" else 1e-9), how
+        assert np.array_equal(z, [ground_references([g], Tilted(), how, 1.0)[0] for g in geoms]), how
+    for how in want:
+        assert np.array_equal(ground_references(geoms, FlatGround(7.5), how, 1.0), np.full(4, 7.5))
 
 
 @pytest.mark.parametrize("how", ["min", "mean", "max", "centroid"])
