@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import re
 import time
+from itertools import chain
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -259,8 +260,9 @@ class _Edges:
         ground = np.zeros(len(first), dtype=bool)
         ground[ci[np.array(self.on_ground, dtype=bool)]] = True
         refs = list(zip(ci.tolist(), (a == lo).tolist()))
-        for dom in domains:
-            dom.loops = [[ref for r in loop for ref in refs[r.start:r.stop]] for loop in dom.loops]
+        for dom in domains:  # most loops are one range (a face's loop): one list slice
+            dom.loops = [refs[loop[0].start:loop[0].stop] if len(loop) == 1 else
+                         list(chain.from_iterable(refs[r.start:r.stop] for r in loop)) for loop in dom.loops]
         return list(map(_Curve, lo[first[order]].tolist(), hi[first[order]].tolist(), ground.tolist()))
 
 
@@ -274,19 +276,39 @@ def patch_word(bid: str) -> str:
 # placement: the ground reference
 # ----------------------------------------------------------------------------------------------
 
-def _footprint_polygon(b: Building, bottoms: list[list[np.ndarray]]):
-    """The building's ground footprint as a shapely geometry (bottom faces, else the hull)."""
+def _footprint_polygons(buildings: list[Building], bottoms: list[list[list[np.ndarray]]]) -> list:
+    """Each building's ground footprint as a shapely geometry: the valid union of its bottom faces
+    (bottoms[k]: per face, its 3D loops, outer first), else the hull of its vertices. The same
+    GEOS calls per building as one at a time, made for all buildings at once."""
     import shapely
 
-    polys = []
-    for loops in bottoms:
-        shell = loops[0][:, :2]
-        holes = [h[:, :2] for h in loops[1:]]
-        polys.append(shapely.Polygon(shell, holes))
-    if polys:
-        return shapely.make_valid(shapely.union_all(polys))
-    pts = np.concatenate([p.vertices[:, :2] for p in b.polyhedra])
-    return shapely.MultiPoint(pts).convex_hull
+    coords, ring_of, poly_of, bld_of = [], [], [], []
+    n_rings = n_polys = 0
+    for k, faces in enumerate(bottoms):
+        for loops in faces:
+            for loop in loops:
+                coords.append(np.asarray(loop)[:, :2])
+                ring_of.append(np.full(len(loop), n_rings))
+                poly_of.append(n_polys)
+                n_rings += 1
+            bld_of.append(k)
+            n_polys += 1
+    out = [None] * len(buildings)
+    if n_polys:
+        rings = shapely.linearrings(np.concatenate(coords), indices=np.concatenate(ring_of))
+        polys = shapely.polygons(rings, indices=np.array(poly_of))
+        bld_of = np.array(bld_of)
+        count = np.bincount(bld_of, minlength=len(buildings))
+        grid = np.full((len(buildings), int(count.max())), None, dtype=object)  # one row per building
+        col = np.arange(n_polys) - (np.cumsum(count) - count)[bld_of]
+        grid[bld_of, col] = polys
+        has = np.flatnonzero(count)
+        for k, geom in zip(has.tolist(), shapely.make_valid(shapely.union_all(grid[has], axis=1)).tolist()):
+            out[k] = geom
+    for k in np.flatnonzero([g is None for g in out]).tolist():
+        pts = np.concatenate([p.vertices[:, :2] for p in buildings[k].polyhedra])
+        out[k] = shapely.MultiPoint(pts).convex_hull
+    return out
 
 
 def ground_reference(geom, ground, how: str, spacing: float) -> float:
@@ -1337,11 +1359,14 @@ def _may_collapse(polys: list[Polyhedron], thr: float) -> np.ndarray:
 
     r = thr * (1 + 1e-9) + 1e-12
     out = np.zeros(len(polys), dtype=bool)
-    for k, poly in enumerate(polys):
-        out[k] = np.any(np.diff(np.unique(np.asarray(poly.vertices, float)[:, 2])) < r)
     if polys:
         V = np.concatenate([np.asarray(poly.vertices, float) for poly in polys])
         of = np.repeat(np.arange(len(polys)), [len(poly.vertices) for poly in polys])
+        # two distinct z levels of a polyhedron closer than r: its heights sorted, neighbours compared
+        o = np.lexsort((V[:, 2], of))
+        z, oz = V[o, 2], of[o]
+        dz = np.diff(z)
+        out[oz[1:][(oz[1:] == oz[:-1]) & (dz > 0) & (dz < r)]] = True
         i, j = cKDTree(V[:, :2]).query_pairs(r, output_type="ndarray").T
         distinct = (of[i] == of[j]) & np.any(V[i, :2] != V[j, :2], axis=1)
         out[of[i[distinct]]] = True
@@ -1361,25 +1386,40 @@ def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> li
                 poly, m = collapse_short_edges(poly, thr)
                 merged[-1] += m
             polys.append((poly, np.asarray(poly.vertices, float)))
-    offset = np.cumsum([0] + [len(V) for _, V in polys]).tolist()
-    outer = [np.asarray(face[0]) + o for (poly, _), o in zip(polys, offset) for face in poly.faces]
-    normals = face_normals(np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3)), outer)
+    # every loop of every face of every polyhedron in one flat index array into all vertices
+    faces = [face for poly, _ in polys for face in poly.faces]
+    loops = list(chain.from_iterable(faces))
+    loop_len = np.fromiter(map(len, loops), dtype=np.int64, count=len(loops))
+    face_nl = np.fromiter(map(len, faces), dtype=np.int64, count=len(faces))
+    poly_nf = [len(poly.faces) for poly, _ in polys]
+    offset = np.cumsum([0] + [len(V) for _, V in polys])[:-1].astype(np.int64)
+    face_of_loop = np.repeat(np.arange(len(faces)), face_nl)
+    idx = np.fromiter(chain.from_iterable(loops), dtype=np.int64, count=int(loop_len.sum()))
+    idx += np.repeat(np.repeat(offset, poly_nf)[face_of_loop], loop_len)
+    V_all = np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3))
+    at = np.cumsum(loop_len) - loop_len
+    first = np.cumsum(face_nl) - face_nl  # each face's outer loop
+    outer = [idx[at[j]:at[j] + loop_len[j]] for j in first[face_nl > 0].tolist()]
+    normals = face_normals(V_all, outer)
+    # bottom faces: all their vertices at z = 0, looking down
+    above = ~(np.abs(V_all[idx, 2]) <= tol.precision)
+    n_above = np.bincount(np.repeat(face_of_loop, loop_len), above, minlength=len(faces))
+    bottom = (n_above == 0) & (normals[:, 2] < -0.5)
     out, k, f = [], 0, 0
     for b, m in zip(buildings, merged):
         per_poly, bottoms = [], []
         for poly, V in polys[k:k + len(b.polyhedra)]:
             nf = normals[f:f + len(poly.faces)]
+            is_bottom = bottom[f:f + len(poly.faces)].tolist()
+            for i in np.flatnonzero(bottom[f:f + len(poly.faces)]).tolist():
+                j = first[f + i]
+                bottoms.append([V_all[idx[at[j + r]:at[j + r] + loop_len[j + r]]] for r in range(face_nl[f + i])])
             f += len(poly.faces)
-            # bottom faces: all their vertices at z = 0, looking down
-            loops = [np.asarray(loop) for face in poly.faces for loop in face]
-            face_of = np.repeat(np.repeat(np.arange(len(poly.faces)), [len(face) for face in poly.faces]),
-                                [len(loop) for loop in loops])
-            above = ~(np.abs(V[np.concatenate(loops), 2]) <= tol.precision) if loops else np.zeros(0, dtype=bool)
-            is_bottom = ((np.bincount(face_of, above, minlength=len(poly.faces)) == 0) & (nf[:, 2] < -0.5)).tolist()
-            bottoms += [[V[np.asarray(loop)] for loop in poly.faces[i]] for i, bot in enumerate(is_bottom) if bot]
             per_poly.append((poly, V, is_bottom, nf))
         k += len(b.polyhedra)
-        out.append((per_poly, bottoms, _footprint_polygon(b, bottoms), m))
+        out.append((per_poly, bottoms, None, m))
+    for i, geom in enumerate(_footprint_polygons(buildings, [o[1] for o in out])):
+        out[i] = (out[i][0], out[i][1], geom, out[i][3])
     return out
 
 
@@ -1430,19 +1470,17 @@ def _slivers(buildings, prepared, excluded, width: float) -> dict[str, str]:
     """
     import shapely
 
-    segs, owner = [], []
-    for i, (b, p) in enumerate(zip(buildings, prepared)):
-        if b.bid in excluded:
-            continue
-        for loops in p[1]:
-            for loop in loops:
-                xy = np.asarray(loop)[:, :2]
-                segs.append(np.stack([xy, np.concatenate([xy[1:], xy[:1]])], axis=1))
-                owner.append(np.full(len(xy), i))
-    if not segs:
+    rings = [(i, loop) for i, (b, p) in enumerate(zip(buildings, prepared)) if b.bid not in excluded
+             for loops in p[1] for loop in loops]
+    if not rings:
         return {}
-    S = np.concatenate(segs)
-    own = np.concatenate(owner)
+    # every outline edge (its start, its end: the next vertex of its ring) and its building
+    xy = np.concatenate([np.asarray(loop)[:, :2] for _, loop in rings])
+    n = np.array([len(loop) for _, loop in rings], dtype=np.int64)
+    nxt = np.arange(1, len(xy) + 1)
+    nxt[np.cumsum(n) - 1] = np.cumsum(n) - n
+    S = np.stack([xy, xy[nxt]], axis=1)
+    own = np.repeat([i for i, _ in rings], n)
     lines = shapely.linestrings(S)
     tree = shapely.STRtree(lines)
     i, j = tree.query(lines, predicate="dwithin", distance=width)
