@@ -229,6 +229,23 @@ def test_the_compiled_size_field_is_the_exact_minimum_over_all_weighted_points()
     assert np.array_equal(field(Q, 0.3, 20.0, threads=1), field(Q, 0.3, 20.0, threads=3))
 
 
+def test_points_added_to_a_size_field_give_the_bits_of_one_field_of_all_the_points():
+    rng = np.random.default_rng(7)
+    P = rng.uniform(-30, 30, size=(1500, 3))
+    w = rng.uniform(0.05, 4.0, size=1500)
+    Q = np.concatenate([rng.uniform(-40, 40, size=(800, 3)), P[:40] + 1e-3])
+    one = native.SizeField(P, w)
+    two = native.SizeField(P[:1000], w[:1000])
+    two.add(P[1000:], w[1000:])
+    for grading, hmax in ((0.3, 50.0), (1.0, 3.0)):
+        assert np.array_equal(one(Q, grading, hmax), two(Q, grading, hmax))
+    # an add replaces the earlier one
+    two.add(P[1000:1001], w[1000:1001])
+    three = native.SizeField(P[:1001], w[:1001])
+    assert np.array_equal(two(Q, 0.3, 50.0), three(Q, 0.3, 50.0))
+    assert not np.array_equal(two(Q, 0.3, 50.0), one(Q, 0.3, 50.0))
+
+
 def test_size_queries_along_a_curve_start_from_the_previous_answer_and_give_the_same_bits():
     # consecutive samples along lines (how _discretise asks): each search starts from the previous
     # answer + grading x the step; the answers must be the exact minimum, and the same bits as

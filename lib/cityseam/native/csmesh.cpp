@@ -1362,17 +1362,38 @@ void csm_fetch(void* handle, double* out_uv, int64_t* out_pt_off, int64_t* out_t
 void csm_free(void* handle) { delete static_cast<Result*>(handle); }
 
 // A 3D size field h(q) = min(hmax, min_i(w_i + grading |q - p_i|)) over n points p (n,3) with
-// weights w (n,): csm_size_new -> handle, csm_size_query, csm_size_free.
-void* csm_size_new(int64_t n, const double* p, const double* w, int threads) {
+// weights w (n,): csm_size_new -> handle, csm_size_add (more weighted points, in a second tree:
+// the minimum over both trees is the minimum over all points, bit for bit), csm_size_query,
+// csm_size_free.
+struct SizeField3 {
+    std::unique_ptr<SizeTree3> main, extra;
+};
+
+static std::unique_ptr<SizeTree3> size_tree(int64_t n, const double* p, const double* w, int threads) {
     std::vector<P3> pts(static_cast<size_t>(n));
     for (int64_t i = 0; i < n; ++i) pts[size_t(i)] = {p[3 * i], p[3 * i + 1], p[3 * i + 2]};
-    return new SizeTree3(std::move(pts), std::vector<double>(w, w + n), std::max(1, threads));
+    return std::unique_ptr<SizeTree3>(new SizeTree3(std::move(pts), std::vector<double>(w, w + n), std::max(1, threads)));
+}
+
+void* csm_size_new(int64_t n, const double* p, const double* w, int threads) {
+    SizeField3* f = new SizeField3;
+    f->main = size_tree(n, p, w, threads);
+    return f;
+}
+
+void csm_size_add(void* handle, int64_t n, const double* p, const double* w, int threads) {
+    static_cast<SizeField3*>(handle)->extra = size_tree(n, p, w, threads);
 }
 
 // out (m,) = h at the m points q (m,3), on up to `threads` threads
 void csm_size_query(void* handle, int64_t m, const double* q, double grading, double hmax, double* out,
                     int threads) {
-    const SizeTree3* tree = static_cast<SizeTree3*>(handle);
+    const SizeField3* f = static_cast<SizeField3*>(handle);
+    const SizeTree3* extra = f->extra.get();
+    auto field = [&](const P3& p, double best) {
+        const double h = f->main->query(p, grading, best, true);
+        return extra ? extra->query(p, grading, h, true) : h;
+    };
     const int nth = std::max(1, std::min<int>(threads, int(m / 4096) + 1));
     // consecutive query points are mostly near each other (samples along a curve): h is
     // grading-Lipschitz, so the previous answer + grading x the step bounds this one from above
@@ -1384,8 +1405,8 @@ void csm_size_query(void* handle, int64_t m, const double* q, double grading, do
         for (int64_t i = lo; i < hi; ++i) {
             const P3 p{q[3 * i], q[3 * i + 1], q[3 * i + 2]};
             const double warm = (prev_h + grading * dist(p, prev)) * (1.0 + 1e-12);
-            out[i] = tree->query(p, grading, std::min(hmax, warm), true);
-            if (out[i] >= warm) out[i] = tree->query(p, grading, hmax, true);  // cannot happen; kept exact
+            out[i] = field(p, std::min(hmax, warm));
+            if (out[i] >= warm) out[i] = field(p, hmax);  // cannot happen; kept exact
             prev_h = out[i];
             prev = p;
         }
@@ -1397,6 +1418,6 @@ void csm_size_query(void* handle, int64_t m, const double* q, double grading, do
     for (auto& th : pool) th.join();
 }
 
-void csm_size_free(void* handle) { delete static_cast<SizeTree3*>(handle); }
+void csm_size_free(void* handle) { delete static_cast<SizeField3*>(handle); }
 
 }  // extern "C"
