@@ -490,6 +490,38 @@ def test_a_wall_panel_between_the_collapse_and_the_seam_gap_thresholds_is_meshed
     assert rep["qt"]["walls"]["min"] > 0.3
 
 
+def test_a_tall_tower_s_narrow_panels_and_small_roof_are_sized_by_their_widths_not_their_height():
+    """A 120 m tower whose footprint has a 2.5 m wide, 4 m deep bay: the bay's walls are panels
+    2.5-4 m wide (wider than near_edge, so no narrow-gap term) and its roof edges are 2.5-12 m long.
+    Graded from the ground, the size at 60-120 m is 20-38 m: the bay's vertical edges were divided
+    every ~20 m, needles of Qt ~0.1 (Boston: a 2.43 m panel of a 161 m tower, Qt 0.098). Wide
+    features bound the size to 2 x their width where it would exceed that, and nowhere else."""
+    shell = [[0, 0], [12, 0], [12, 8], [7.25, 8], [7.25, 12], [4.75, 12], [4.75, 8], [0, 8]]
+    b, fp = building("tower", shell, 120.0)
+    S, rep = build_surface([b], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    check_basic(S, rep)
+    tri = S.faces[S.patch == 1]
+    assert signed_volume(S.vertices, tri) == pytest.approx(prism_volume(fp), rel=1e-9)
+    assert rep["qt"]["walls"]["min"] > 0.5 and rep["qt"]["roofs"]["min"] > 0.5
+    # the bay's 2.5 m front wall (y = 12) at every height: no edge much longer than 2 x 2.5 m
+    V = S.vertices
+    front = tri[np.all(np.abs(V[tri][:, :, 1] - 12.0) < 1e-9, axis=1)]
+    assert len(front)
+    e = np.linalg.norm(V[front] - V[np.roll(front, 1, axis=1)], axis=2)
+    assert e.max() < 2 * 2.0 * 2.5
+    # a low building of the same footprint gets no such term: the same triangles as without them
+    low, _ = building("low", shell, 6.0)
+    S2, rep2 = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    import cityseam.stitch as st
+    old = st.WIDE_SPACING
+    try:
+        st.WIDE_SPACING = 1e9  # wmax <= near_edge: no wide terms at all
+        S3, _ = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
+    finally:
+        st.WIDE_SPACING = old
+    assert np.array_equal(S2.vertices, S3.vertices) and np.array_equal(S2.faces, S3.faces)
+
+
 def test_the_compiled_orientation_turns_the_triangles_numpy_turns():
     """_orient: terrain triangles end up facing up, face triangles along their face's normal, and the
     compiled pass turns exactly the triangles the numpy one turns (random triangles, both ways)."""

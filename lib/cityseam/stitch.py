@@ -67,6 +67,7 @@ from .tolerances import Tolerances
 
 TRIANGULATOR = "netgen.geom2d"
 GAP_SPACING = 1.0  # boundary spacing along a narrow gap or face, in gap widths
+WIDE_SPACING = 2.0  # the largest size across a panel or along an edge wider than near_edge, in widths
 
 
 # ----------------------------------------------------------------------------------------------
@@ -680,8 +681,11 @@ class _SizeField:
 
     d = 3D distance to the nearest seam (bottom outline); (m_i, L_i) = midpoint and length of
     every edge shorter than near_edge: sizes grade down to short edges the way the mesher's own
-    local size does, so the shared curves rarely need points added after meshing. Evaluated by
-    cityseam.native.SizeField when the compiled library is built, else with two cKDTrees.
+    local size does, so the shared curves rarely need points added after meshing. Narrow gaps
+    (between seams, within faces) add points weighing their local width; wider features (panels
+    and edges from near_edge up) points weighing WIDE_SPACING x their width, where they bind
+    (:func:`_wide_features`). Evaluated by cityseam.native.SizeField when the compiled library is
+    built, else with two cKDTrees.
     """
 
     def __init__(self, X, curves, seam_curves, near, hmax, grading, floor=1e-3, face_curves=(), face_floor=None):
@@ -709,10 +713,11 @@ class _SizeField:
         # panel between that and the seams' floor, e.g. 25 mm of wall between two crossings of a
         # snapped corner, 14 m high, was otherwise meshed with 1 m needles, Qt 0.02)
         face_floor = floor if face_floor is None else face_floor
+        pairs = _face_curve_pairs(X, curves, face_curves, near, 64)
         # the two searches on two threads (shapely's and numpy's array calls release the GIL)
         with ThreadPoolExecutor(max_workers=2) as ex:
             jobs = [ex.submit(_seam_gaps, X, curves, seam, near, floor),
-                    ex.submit(_face_gaps, X, curves, face_curves, near, face_floor)]
+                    ex.submit(_face_gaps, X, curves, face_curves, near, face_floor, 64, pairs)]
             gaps = [j.result() for j in jobs]
         self.gaps = _Gaps(*(np.concatenate(v) for v in zip(*gaps)))
         # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
@@ -721,13 +726,31 @@ class _SizeField:
         # the field's smallest value anywhere: no size is below its smallest weight
         self.hfloor = float(min(near, hmax, short_len.min() if len(short_len) else near))
         short_pts = np.concatenate([0.5 * (A[short] + B[short]), self.gaps.pts]).reshape(-1, 3)
+        self._build(seam_pts, short_pts, short_len)
+        # wide features: high up on a tower the size grows with the height (grading) far beyond
+        # its panels' widths and its roofs' edges; a panel w wide (w >= near_edge) or an edge L long
+        # bounds the size to WIDE_SPACING x w (x L) where the field above exceeds that -- a term
+        # that does not bind at its own point binds nowhere (the field is grading-Lipschitz). Boston:
+        # a 2.43 m panel of a 161 m tower was meshed with 22 m x 2.4 m needles (Qt 0.098)
+        wide_pts, wide_w = _wide_features(X, curves, (pairs[0][:pairs[2]], pairs[1][:pairs[2]]), near, hmax,
+                                          grading, self)
+        self.wide_terms = len(wide_pts)
+        if len(wide_pts) and self.exact is not None:
+            self.exact.add(wide_pts, wide_w)  # a second tree: the same values as one of all the points
+        elif len(wide_pts):
+            self._build(seam_pts, np.concatenate([short_pts, wide_pts]), np.concatenate([short_len, wide_w]))
+
+    def _build(self, seam_pts, short_pts, short_len):
+        """The field from the seam samples (weight near_edge) and the weighted feature points."""
+        from scipy.spatial import cKDTree
+
         # the compiled field takes both terms as one set of weighted points (a seam sample weighs
         # near_edge) and searches it exactly; the numpy one below takes the 8 nearest narrow features
         self.exact = self.tree = self.short_tree = None
         if native.available():
             if len(seam_pts) or len(short_pts):
                 self.exact = native.SizeField(np.concatenate([seam_pts, short_pts]),
-                                              np.concatenate([np.full(len(seam_pts), near), short_len]))
+                                              np.concatenate([np.full(len(seam_pts), self.near), short_len]))
             return
         if len(seam_pts):
             self.tree = cKDTree(seam_pts)
@@ -837,11 +860,12 @@ def _point_segment_distance(p, a, b):
     return np.linalg.norm(a + t[..., None] * d - p, axis=-1)
 
 
-def _face_gaps(X, curves, face_curves, near, floor, max_curves=64) -> _Gaps:
+def _face_gaps(X, curves, face_curves, near, floor, max_curves=64, pairs=None) -> _Gaps:
     """Narrow places inside building faces: pairs of a face's curves that share no vertex and come
     closer than ``near`` (3D). Same output as :func:`_seam_gaps`. Faces with more than
-    ``max_curves`` curves are checked only between curves whose boxes come within ``near``."""
-    ci, cj = _face_curve_pairs(X, curves, face_curves, near, max_curves)
+    ``max_curves`` curves are checked only between curves whose boxes come within ``near``.
+    pairs: :func:`_face_curve_pairs` of these arguments, when the caller has them."""
+    ci, cj, _ = _face_curve_pairs(X, curves, face_curves, near, max_curves) if pairs is None else pairs
     if not len(ci):
         return _no_gaps()
     ea = np.array([c.a for c in curves])
@@ -876,10 +900,11 @@ def _face_gaps(X, curves, face_curves, near, floor, max_curves=64) -> _Gaps:
 def _face_curve_pairs(X, curves, face_curves, near, max_curves):
     """All pairs (ci, cj) of distinct curves of the same face, for faces of 4 or more curves (faces
     with more than ``max_curves``: only pairs whose boxes come within ``near``); unordered, repeats
-    possible."""
+    possible. Returns (ci, cj, n): the first n pairs are those of the faces of up to max_curves."""
+    none = np.zeros(0, dtype=np.int64)
     sizes = np.array([len(cl) for cl in face_curves], dtype=np.int64)
     if not sizes.sum():
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return none, none, 0
     face = np.repeat(np.arange(len(face_curves)), sizes)
     key = np.unique(face * len(curves) + np.concatenate([np.asarray(cl, dtype=np.int64) for cl in face_curves]))
     face, cid = key // len(curves), key % len(curves)  # each face's distinct curves, sorted
@@ -891,6 +916,7 @@ def _face_curve_pairs(X, curves, face_curves, near, max_curves):
         i, j = np.triu_indices(kk, 1)
         pa.append(cl[:, i].ravel())
         pb.append(cl[:, j].ravel())
+    n_small = sum(len(x) for x in pa)
     from scipy.spatial import cKDTree
 
     for f in np.flatnonzero(k > max_curves).tolist():
@@ -902,8 +928,62 @@ def _face_curve_pairs(X, curves, face_curves, near, max_curves):
         pa.append(cl[pairs[:, 0]])
         pb.append(cl[pairs[:, 1]])
     if not pa:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    return np.concatenate(pa), np.concatenate(pb)
+        return none, none, 0
+    return np.concatenate(pa), np.concatenate(pb), n_small
+
+
+def _wide_features(X, curves, pairs, near, hmax, grading, field) -> tuple[np.ndarray, np.ndarray]:
+    """The size terms of features at least ``near`` wide that bind the size ``field``: points (k,3)
+    and weights (k,). Each edge of length L in [near, hmax / WIDE_SPACING) weighs WIDE_SPACING x L
+    at its midpoint; each pair of curves of one face (up to 64 curves) sharing no vertex, with a gap
+    in that range, gets points along both curves (one per gap width) weighing WIDE_SPACING x the
+    local width. Kept: the terms below the field at their own points (elsewhere they cannot bind).
+    A curve's field is at most (h_a + h_b + grading L) / 2 (grading-Lipschitz from its ends), which
+    rules out most edges and pairs (low walls) before any sampling. pairs: (ci, cj) of
+    :func:`_face_curve_pairs` for the faces of up to 64 curves."""
+    wmax = hmax / WIDE_SPACING
+    none = (np.zeros((0, 3)), np.zeros(0))
+    if not curves or wmax <= near:
+        return none
+    ea = np.array([c.a for c in curves])
+    eb = np.array([c.b for c in curves])
+    L = np.linalg.norm(X[eb] - X[ea], axis=1)
+    hX = field(X)
+    top = 0.5 * (hX[ea] + hX[eb] + grading * L)  # the most the field reaches along each curve
+    e = np.flatnonzero((L >= near) & (L < wmax) & (top > WIDE_SPACING * L))
+    pts, w = [0.5 * (X[ea[e]] + X[eb[e]])], [WIDE_SPACING * L[e]]
+    ci, cj = pairs
+    sel = np.flatnonzero(np.maximum(top[ci], top[cj]) > WIDE_SPACING * near)  # no term weighs less
+    ci, cj = ci[sel], cj[sel]
+    lo, hi = np.minimum(X[ea], X[eb]), np.maximum(X[ea], X[eb])
+    box = np.max(np.maximum(lo[ci] - hi[cj], lo[cj] - hi[ci]), axis=1)  # the gap is at least this
+    m = ((ea[ci] != ea[cj]) & (ea[ci] != eb[cj]) & (eb[ci] != ea[cj]) & (eb[ci] != eb[cj]) & (box < wmax) &
+         (np.maximum(top[ci], top[cj]) > WIDE_SPACING * np.maximum(box, near)))
+    if m.any():
+        key = np.unique(np.minimum(ci[m], cj[m]) * len(curves) + np.maximum(ci[m], cj[m]))
+        ci, cj = key // len(curves), key % len(curves)
+        s = np.linspace(0.0, 1.0, 9)[None, :, None]
+        gap = np.full(len(ci), np.inf)
+        for u, v in ((ci, cj), (cj, ci)):
+            p = X[ea[u]][:, None] * (1 - s) + X[eb[u]][:, None] * s
+            gap = np.minimum(gap, _point_segment_distance(p, X[ea[v]][:, None], X[eb[v]][:, None]).min(axis=1))
+        k = (gap >= near) & (gap < wmax)
+        c, o = np.stack([ci[k], cj[k]], axis=1).ravel(), np.stack([cj[k], ci[k]], axis=1).ravel()
+        g2 = np.repeat(gap[k], 2)
+        need = top[c] > WIDE_SPACING * g2  # a side whose field stays below the term's least weight: none
+        c, o, g2 = c[need], o[need], g2[need]
+        if len(c):
+            A, B = X[ea[c]], X[eb[c]]
+            gp, gw = _gap_points(A, B, np.sqrt(row_dots(B - A, B - A)), g2,
+                                 lambda sd, p: _point_segment_distance(p, X[ea[o[sd]]][:, None], X[eb[o[sd]]][:, None]),
+                                 wmax, near * (1.0 - 1e-12))
+            pts.append(gp)
+            w.append(WIDE_SPACING * gw)
+    pts, w = np.concatenate(pts).reshape(-1, 3), np.concatenate(w)
+    if not len(w):
+        return none
+    keep = field(pts) > w * (1.0 + 1e-9)
+    return pts[keep], w[keep]
 
 
 def _curves_xyz(cs: list[_Curve], X: np.ndarray, ts: list[np.ndarray], ground) -> np.ndarray:
