@@ -217,11 +217,18 @@ def test_random_star_domains_are_filled_exactly_with_valid_triangles(vals, outer
         assert_boundary_is_the_segments(t, d[2], engine)
 
 
+def weighted_points(seed, n, span, w_max, n_query, n_near):
+    """n random weighted points in a cube of side 2 span, and n_query query points in a larger one
+    plus n_near points 1 mm from the first of them."""
+    rng = np.random.default_rng(seed)
+    P = rng.uniform(-span, span, size=(n, 3))
+    w = rng.uniform(0.05, w_max, size=n)
+    Q = np.concatenate([rng.uniform(-1.6 * span, 1.6 * span, size=(n_query, 3)), P[:n_near] + 1e-3])
+    return P, w, Q
+
+
 def test_the_compiled_size_field_is_the_exact_minimum_over_all_weighted_points():
-    rng = np.random.default_rng(3)
-    P = rng.uniform(-50, 50, size=(3000, 3))
-    w = rng.uniform(0.05, 8.0, size=3000)
-    Q = np.concatenate([rng.uniform(-80, 80, size=(500, 3)), P[:50] + 1e-3])
+    P, w, Q = weighted_points(3, 3000, 50.0, 8.0, 500, 50)
     field = native.SizeField(P, w)
     for grading, hmax in ((0.3, 20.0), (1.0, 5.0), (0.05, 50.0)):
         want = np.minimum(hmax, np.min(w[None, :] + grading * np.linalg.norm(Q[:, None] - P[None], axis=2), axis=1))
@@ -230,10 +237,7 @@ def test_the_compiled_size_field_is_the_exact_minimum_over_all_weighted_points()
 
 
 def test_points_added_to_a_size_field_give_the_bits_of_one_field_of_all_the_points():
-    rng = np.random.default_rng(7)
-    P = rng.uniform(-30, 30, size=(1500, 3))
-    w = rng.uniform(0.05, 4.0, size=1500)
-    Q = np.concatenate([rng.uniform(-40, 40, size=(800, 3)), P[:40] + 1e-3])
+    P, w, Q = weighted_points(7, 1500, 30.0, 4.0, 800, 40)
     one = native.SizeField(P, w)
     two = native.SizeField(P[:1000], w[:1000])
     two.add(P[1000:], w[1000:])
