@@ -15,6 +15,18 @@ def ring_area(ring: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
+def ring_table(rings: list[np.ndarray]):
+    """The rings' vertices concatenated (P (n,...)), each one's ring (n,), the position of its ring's
+    first vertex (n,), and the positions of its next and previous vertex along its ring (n,) each.
+    Rings are open (first vertex not repeated): points (k,2) or index arrays (k,)."""
+    n = np.array([len(r) for r in rings], dtype=np.int64)
+    P = np.concatenate(rings)
+    ring = np.repeat(np.arange(len(rings)), n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    pos = np.arange(len(P)) - first
+    return P, ring, first, first + (pos + 1) % np.repeat(n, n), first + (pos - 1) % np.repeat(n, n)
+
+
 def vertex_angles_deg(r: np.ndarray) -> np.ndarray:
     """Angle (degrees, 0..180) at each vertex of an open ring (n,2) between its two edges (the
     interior angle, or 360 minus it at a reflex vertex)."""

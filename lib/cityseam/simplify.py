@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import ring_area, vertex_angles_deg
+from .geometry import ring_area, ring_table, vertex_angles_deg
 from .model import Footprint
 from .tolerances import Tolerances
 
@@ -97,19 +97,14 @@ def _near_others(footprints, flat, owner, lens, clearance) -> list[np.ndarray]:
     """Per ring, (n,) bool: the vertices with an edge within ``clearance`` of another footprint."""
     import shapely
 
-    starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
-    pts = np.concatenate(flat)
-    nxt = np.arange(len(pts)) + 1
-    nxt[np.cumsum(lens) - 1] = starts  # the closing edge of each ring
-    edges = shapely.linestrings(np.stack([pts, pts[nxt]], axis=1))
-    edge_owner = np.repeat(owner, lens)
+    pts, ring, _, nxt, prev = ring_table(flat)
+    edges = shapely.linestrings(np.stack([pts, pts[nxt]], axis=1))  # each vertex's edge to the next
+    edge_owner = owner[ring]
     polys = [shapely.Polygon(f.shell, f.holes) for f in footprints]
     near = np.zeros(len(pts), bool)
     if len(polys) > 1:
         e, p = shapely.STRtree(polys).query(edges, predicate="dwithin", distance=clearance)
         near[e[edge_owner[e] != p]] = True
-    prev = np.arange(len(pts)) - 1
-    prev[starts] = np.cumsum(lens) - 1
     kept = near | near[prev]  # an edge near another footprint keeps both its ends
     return np.split(kept, np.cumsum(lens)[:-1])
 

@@ -59,8 +59,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import (face_normal, face_normals, plane_bases, row_dots, stacked_matvec, triangle_areas,
-                       triangle_corners, triangle_cross, triangle_measures, triangle_quality)
+from .geometry import (face_normal, face_normals, plane_bases, ring_table, row_dots, stacked_matvec,
+                       triangle_areas, triangle_corners, triangle_cross, triangle_measures, triangle_quality)
 from . import native
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress, paused_gc
 from .tolerances import Tolerances
@@ -702,8 +702,8 @@ class _SizeField:
             seam_pts = A[k] * (1 - s) + B[k] * s
         else:
             seam_pts = np.zeros((0, 3))
-        A = X[[c.a for c in curves]]
-        B = X[[c.b for c in curves]]
+        ends = (np.array([c.a for c in curves], dtype=np.int64), np.array([c.b for c in curves], dtype=np.int64))
+        A, B = X[ends[0]], X[ends[1]]
         L = np.linalg.norm(B - A, axis=1)
         short = (L < near) & (L > 0)
         # narrow gaps: two seams closer than near_edge that share no vertex (neighbouring buildings,
@@ -717,7 +717,7 @@ class _SizeField:
         # the two searches on two threads (shapely's and numpy's array calls release the GIL)
         with ThreadPoolExecutor(max_workers=2) as ex:
             jobs = [ex.submit(_seam_gaps, X, curves, seam, near, floor),
-                    ex.submit(_face_gaps, X, curves, face_curves, near, face_floor, 64, pairs)]
+                    ex.submit(_face_gaps, X, curves, face_curves, near, face_floor, 64, pairs, ends)]
             gaps = [j.result() for j in jobs]
         self.gaps = _Gaps(*(np.concatenate(v) for v in zip(*gaps)))
         # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
@@ -732,9 +732,8 @@ class _SizeField:
         # bounds the size to WIDE_SPACING x w (x L) where the field above exceeds that -- a term
         # that does not bind at its own point binds nowhere (the field is grading-Lipschitz). Boston:
         # a 2.43 m panel of a 161 m tower was meshed with 22 m x 2.4 m needles (Qt 0.098)
-        wide_pts, wide_w = _wide_features(X, curves, (pairs[0][:pairs[2]], pairs[1][:pairs[2]]), near, hmax,
+        wide_pts, wide_w = _wide_features(X, ends, (pairs[0][:pairs[2]], pairs[1][:pairs[2]]), near, hmax,
                                           grading, self)
-        self.wide_terms = len(wide_pts)
         if len(wide_pts) and self.exact is not None:
             self.exact.add(wide_pts, wide_w)  # a second tree: the same values as one of all the points
         elif len(wide_pts):
@@ -860,41 +859,60 @@ def _point_segment_distance(p, a, b):
     return np.linalg.norm(a + t[..., None] * d - p, axis=-1)
 
 
-def _face_gaps(X, curves, face_curves, near, floor, max_curves=64, pairs=None) -> _Gaps:
+def _face_gaps(X, curves, face_curves, near, floor, max_curves=64, pairs=None, ends=None) -> _Gaps:
     """Narrow places inside building faces: pairs of a face's curves that share no vertex and come
     closer than ``near`` (3D). Same output as :func:`_seam_gaps`. Faces with more than
     ``max_curves`` curves are checked only between curves whose boxes come within ``near``.
-    pairs: :func:`_face_curve_pairs` of these arguments, when the caller has them."""
+    pairs: :func:`_face_curve_pairs` of these arguments, and ends: the curves' end vertices (ea,
+    eb), when the caller has them."""
     ci, cj, _ = _face_curve_pairs(X, curves, face_curves, near, max_curves) if pairs is None else pairs
     if not len(ci):
         return _no_gaps()
-    ea = np.array([c.a for c in curves])
-    eb = np.array([c.b for c in curves])
-    m = (ea[ci] != ea[cj]) & (ea[ci] != eb[cj]) & (eb[ci] != ea[cj]) & (eb[ci] != eb[cj])
-    ci, cj = ci[m], cj[m]
-    key = np.unique(np.minimum(ci, cj) * len(curves) + np.maximum(ci, cj))
-    ci, cj = key // len(curves), key % len(curves)
+    ea, eb = (np.array([c.a for c in curves]), np.array([c.b for c in curves])) if ends is None else ends
+    ci, cj = _distinct_pairs(ea, eb, ci, cj)
     # curves whose boxes lie farther apart than near (by more than any rounding) are no gap
-    lo, hi = np.minimum(X[ea], X[eb]), np.maximum(X[ea], X[eb])
-    k = np.max(np.maximum(lo[ci] - hi[cj], lo[cj] - hi[ci]), axis=1) <= near + 1e-6
+    k = _box_gaps(X, ea, eb, ci, cj) <= near + 1e-6
     ci, cj = ci[k], cj[k]
     if not len(ci):
         return _no_gaps()
-    # coarse: 9 samples on each curve against the other segment, both ways
+    gap = _coarse_gaps(X, ea, eb, ci, cj)
+    k = (gap > floor) & (gap < near)
+    ci, cj, gap = ci[k], cj[k], gap[k]
+    c, o = np.stack([ci, cj], axis=1).ravel(), np.stack([cj, ci], axis=1).ravel()  # both sides of each gap
+    pts, wid = _side_points(X, ea, eb, c, o, np.repeat(gap, 2), near, floor)
+    return _Gaps(ci, cj, gap, pts, wid)
+
+
+def _distinct_pairs(ea, eb, ci, cj):
+    """The pairs of curves (ci, cj) that share no end vertex (curve ends ea, eb), each once, sorted."""
+    m = (ea[ci] != ea[cj]) & (ea[ci] != eb[cj]) & (eb[ci] != ea[cj]) & (eb[ci] != eb[cj])
+    key = np.unique(np.minimum(ci[m], cj[m]) * len(ea) + np.maximum(ci[m], cj[m]))
+    return key // len(ea), key % len(ea)
+
+
+def _box_gaps(X, ea, eb, ci, cj) -> np.ndarray:
+    """The gaps between the boxes of curves ci and cj (a lower bound of the curves' distances)."""
+    lo, hi = np.minimum(X[ea], X[eb]), np.maximum(X[ea], X[eb])
+    return np.max(np.maximum(lo[ci] - hi[cj], lo[cj] - hi[ci]), axis=1)
+
+
+def _coarse_gaps(X, ea, eb, ci, cj) -> np.ndarray:
+    """The distances of curves ci and cj from 9 samples on each curve to the other one, both ways."""
     s = np.linspace(0.0, 1.0, 9)[None, :, None]
     gap = np.full(len(ci), np.inf)
     for u, w in ((ci, cj), (cj, ci)):
         p = X[ea[u]][:, None] * (1 - s) + X[eb[u]][:, None] * s
         gap = np.minimum(gap, _point_segment_distance(p, X[ea[w]][:, None], X[eb[w]][:, None]).min(axis=1))
-    k = (gap > floor) & (gap < near)
-    ci, cj, gap = ci[k], cj[k], gap[k]
-    c, o = np.stack([ci, cj], axis=1).ravel(), np.stack([cj, ci], axis=1).ravel()  # both sides of each gap
+    return gap
+
+
+def _side_points(X, ea, eb, c, o, gap, near, floor):
+    """:func:`_gap_points` along curves c against curves o (a gap's sides, gap widths gap)."""
     A, B = X[ea[c]], X[eb[c]]
     L = np.sqrt(row_dots(B - A, B - A))  # np.linalg.norm of each, the same bits
-    pts, wid = _gap_points(A, B, L, np.repeat(gap, 2),
-                           lambda s, p: _point_segment_distance(p, X[ea[o[s]]][:, None], X[eb[o[s]]][:, None]),
-                           near, floor)
-    return _Gaps(ci, cj, gap, pts, wid)
+    return _gap_points(A, B, L, gap,
+                       lambda s, p: _point_segment_distance(p, X[ea[o[s]]][:, None], X[eb[o[s]]][:, None]),
+                       near, floor)
 
 
 def _face_curve_pairs(X, curves, face_curves, near, max_curves):
@@ -932,21 +950,20 @@ def _face_curve_pairs(X, curves, face_curves, near, max_curves):
     return np.concatenate(pa), np.concatenate(pb), n_small
 
 
-def _wide_features(X, curves, pairs, near, hmax, grading, field) -> tuple[np.ndarray, np.ndarray]:
+def _wide_features(X, ends, pairs, near, hmax, grading, field) -> tuple[np.ndarray, np.ndarray]:
     """The size terms of features at least ``near`` wide that bind the size ``field``: points (k,3)
     and weights (k,). Each edge of length L in [near, hmax / WIDE_SPACING) weighs WIDE_SPACING x L
     at its midpoint; each pair of curves of one face (up to 64 curves) sharing no vertex, with a gap
     in that range, gets points along both curves (one per gap width) weighing WIDE_SPACING x the
     local width. Kept: the terms below the field at their own points (elsewhere they cannot bind).
     A curve's field is at most (h_a + h_b + grading L) / 2 (grading-Lipschitz from its ends), which
-    rules out most edges and pairs (low walls) before any sampling. pairs: (ci, cj) of
-    :func:`_face_curve_pairs` for the faces of up to 64 curves."""
+    rules out most edges and pairs (low walls) before any sampling. ends: the curves' end vertices
+    (ea, eb); pairs: (ci, cj) of :func:`_face_curve_pairs` for the faces of up to 64 curves."""
     wmax = hmax / WIDE_SPACING
     none = (np.zeros((0, 3)), np.zeros(0))
-    if not curves or wmax <= near:
+    ea, eb = ends
+    if not len(ea) or wmax <= near:
         return none
-    ea = np.array([c.a for c in curves])
-    eb = np.array([c.b for c in curves])
     L = np.linalg.norm(X[eb] - X[ea], axis=1)
     hX = field(X)
     top = 0.5 * (hX[ea] + hX[eb] + grading * L)  # the most the field reaches along each curve
@@ -954,29 +971,18 @@ def _wide_features(X, curves, pairs, near, hmax, grading, field) -> tuple[np.nda
     pts, w = [0.5 * (X[ea[e]] + X[eb[e]])], [WIDE_SPACING * L[e]]
     ci, cj = pairs
     sel = np.flatnonzero(np.maximum(top[ci], top[cj]) > WIDE_SPACING * near)  # no term weighs less
-    ci, cj = ci[sel], cj[sel]
-    lo, hi = np.minimum(X[ea], X[eb]), np.maximum(X[ea], X[eb])
-    box = np.max(np.maximum(lo[ci] - hi[cj], lo[cj] - hi[ci]), axis=1)  # the gap is at least this
-    m = ((ea[ci] != ea[cj]) & (ea[ci] != eb[cj]) & (eb[ci] != ea[cj]) & (eb[ci] != eb[cj]) & (box < wmax) &
-         (np.maximum(top[ci], top[cj]) > WIDE_SPACING * np.maximum(box, near)))
-    if m.any():
-        key = np.unique(np.minimum(ci[m], cj[m]) * len(curves) + np.maximum(ci[m], cj[m]))
-        ci, cj = key // len(curves), key % len(curves)
-        s = np.linspace(0.0, 1.0, 9)[None, :, None]
-        gap = np.full(len(ci), np.inf)
-        for u, v in ((ci, cj), (cj, ci)):
-            p = X[ea[u]][:, None] * (1 - s) + X[eb[u]][:, None] * s
-            gap = np.minimum(gap, _point_segment_distance(p, X[ea[v]][:, None], X[eb[v]][:, None]).min(axis=1))
+    ci, cj = _distinct_pairs(ea, eb, ci[sel], cj[sel])
+    box = _box_gaps(X, ea, eb, ci, cj)  # the gap is at least this
+    k = (box < wmax) & (np.maximum(top[ci], top[cj]) > WIDE_SPACING * np.maximum(box, near))
+    ci, cj = ci[k], cj[k]
+    if len(ci):
+        gap = _coarse_gaps(X, ea, eb, ci, cj)
         k = (gap >= near) & (gap < wmax)
         c, o = np.stack([ci[k], cj[k]], axis=1).ravel(), np.stack([cj[k], ci[k]], axis=1).ravel()
         g2 = np.repeat(gap[k], 2)
         need = top[c] > WIDE_SPACING * g2  # a side whose field stays below the term's least weight: none
-        c, o, g2 = c[need], o[need], g2[need]
-        if len(c):
-            A, B = X[ea[c]], X[eb[c]]
-            gp, gw = _gap_points(A, B, np.sqrt(row_dots(B - A, B - A)), g2,
-                                 lambda sd, p: _point_segment_distance(p, X[ea[o[sd]]][:, None], X[eb[o[sd]]][:, None]),
-                                 wmax, near * (1.0 - 1e-12))
+        if need.any():
+            gp, gw = _side_points(X, ea, eb, c[need], o[need], g2[need], wmax, near * (1.0 - 1e-12))
             pts.append(gp)
             w.append(WIDE_SPACING * gw)
     pts, w = np.concatenate(pts).reshape(-1, 3), np.concatenate(w)
@@ -1497,10 +1503,9 @@ def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> li
             f += len(poly.faces)
             per_poly.append((poly, V, is_bottom, nf))
         k += len(b.polyhedra)
-        out.append((per_poly, bottoms, None, m))
-    for i, geom in enumerate(_footprint_polygons(buildings, [o[1] for o in out])):
-        out[i] = (out[i][0], out[i][1], geom, out[i][3])
-    return out
+        out.append((per_poly, bottoms, m))
+    geoms = _footprint_polygons(buildings, [bottoms for _, bottoms, _ in out])
+    return [(per_poly, bottoms, geom, m) for (per_poly, bottoms, m), geom in zip(out, geoms)]
 
 
 def _touching(buildings, prepared, tol: Tolerances) -> dict[str, str]:
@@ -1555,12 +1560,9 @@ def _slivers(buildings, prepared, excluded, width: float) -> dict[str, str]:
     if not rings:
         return {}
     # every outline edge (its start, its end: the next vertex of its ring) and its building
-    xy = np.concatenate([np.asarray(loop)[:, :2] for _, loop in rings])
-    n = np.array([len(loop) for _, loop in rings], dtype=np.int64)
-    nxt = np.arange(1, len(xy) + 1)
-    nxt[np.cumsum(n) - 1] = np.cumsum(n) - n
+    xy, ring, _, nxt, _ = ring_table([np.asarray(loop)[:, :2] for _, loop in rings])
     S = np.stack([xy, xy[nxt]], axis=1)
-    own = np.repeat([i for i, _ in rings], n)
+    own = np.array([i for i, _ in rings], dtype=np.int64)[ring]
     lines = shapely.linestrings(S)
     tree = shapely.STRtree(lines)
     i, j = tree.query(lines, predicate="dwithin", distance=width)
@@ -1701,11 +1703,8 @@ def _face_loops(gid, faces) -> list:
 
 def _loop_edges(loops):
     """The edges of closed loops (index arrays): (start (e,), end (e,), loop of each edge (e,))."""
-    a = np.concatenate([np.asarray(loop) for loop in loops])
-    size = np.array([len(loop) for loop in loops])
-    nxt = np.arange(1, len(a) + 1)
-    nxt[np.cumsum(size) - 1] = np.cumsum(size) - size
-    return a, a[nxt], np.repeat(np.arange(len(loops)), size)
+    a, of, _, nxt, _ = ring_table([np.asarray(loop) for loop in loops])
+    return a, a[nxt], of
 
 
 def _linspaces(n: np.ndarray) -> np.ndarray:

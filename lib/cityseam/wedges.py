@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 
-from .geometry import angle_between, ring_area
+from .geometry import angle_between, ring_area, ring_table
 from .model import Footprint
 from .tolerances import Tolerances
 
@@ -62,17 +62,6 @@ def _edge_frame(P: np.ndarray, nxt: np.ndarray, s: int):
     length = float(np.hypot(*w))
     u = w / length if length > 0 else np.zeros(2)
     return a0, u, length, np.array([-u[1], u[0]])
-
-
-def _ring_table(rings: list[np.ndarray]):
-    """The rings' vertices concatenated (P (n,2)), each one's ring (n,), the position of its ring's
-    first vertex (n,), and the positions of its next and previous vertex along its ring (n,) each."""
-    n = np.array([len(r) for r in rings])
-    P = np.concatenate(rings)
-    ring = np.repeat(np.arange(len(rings)), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    pos = np.arange(len(P)) - first
-    return P, ring, first, first + (pos + 1) % np.repeat(n, n), first + (pos - 1) % np.repeat(n, n)
 
 
 def _sectors(union, v: np.ndarray, near: float):
@@ -135,7 +124,7 @@ def fill_terrain_wedges(footprints: list[Footprint], records: dict, angle_deg: f
         for ring in [f.shell, *f.holes]:
             rings.append(ring)
             owner.append(k)
-    P, ring_of, first, nxt, prv = _ring_table(rings)
+    P, ring_of, first, nxt, prv = ring_table(rings)
     own = np.array(owner)[ring_of]
     ray_in = np.arctan2(*(P[prv] - P).T[::-1])
     ray_out = np.arctan2(*(P[nxt] - P).T[::-1])
@@ -379,7 +368,7 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
     if len(ground) < 2:
         return out
     # shells only: a courtyard's wedges are left alone
-    P, own, first, nxt, prv = _ring_table([out[i].shell for i in ground])
+    P, own, first, nxt, prv = ring_table([out[i].shell for i in ground])
     tops = np.array([out[i].top for i in ground])
     segs = shapely.linestrings(np.stack([P, P[nxt]], axis=1))
     pi, si = shapely.STRtree(segs).query(shapely.points(P), predicate="dwithin", distance=max(near, 0.1 * width))
@@ -491,7 +480,7 @@ def raise_roof_tips(footprints: list[Footprint], records: dict, angle_deg: float
     if len(ground) < 2:
         return list(footprints)
     polys = [shapely.Polygon(footprints[i].shell, footprints[i].holes) for i in ground]
-    P, own, first, nxt, prv = _ring_table([footprints[i].shell for i in ground])
+    P, own, first, nxt, prv = ring_table([footprints[i].shell for i in ground])
     a, b = P[prv] - P, P[nxt] - P
     cosang = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
     sharp = np.flatnonzero(cosang > math.cos(theta))  # tips sharper than theta

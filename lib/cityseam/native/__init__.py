@@ -318,7 +318,6 @@ class SizeField:
         w = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
         if len(p) != len(w):
             raise ValueError("one weight per point")
-        self._extra = (p, w)
         self._lib.csm_size_add(self._handle, len(p), _ptr(p), _ptr(w), _threads(threads))
 
     def __call__(self, q: np.ndarray, grading: float, hmax: float, threads: int | None = None) -> np.ndarray:
