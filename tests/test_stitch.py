@@ -490,7 +490,7 @@ def test_a_wall_panel_between_the_collapse_and_the_seam_gap_thresholds_is_meshed
     assert rep["qt"]["walls"]["min"] > 0.3
 
 
-def test_a_tall_tower_s_narrow_panels_and_small_roof_are_sized_by_their_widths_not_their_height():
+def test_a_tall_tower_s_narrow_panels_and_small_roof_are_sized_by_their_widths_not_their_height(monkeypatch):
     """A 120 m tower whose footprint has a 2.5 m wide, 4 m deep bay: the bay's walls are panels
     2.5-4 m wide (wider than near_edge, so no narrow-gap term) and its roof edges are 2.5-12 m long.
     Graded from the ground, the size at 60-120 m is 20-38 m: the bay's vertical edges were divided
@@ -512,13 +512,8 @@ def test_a_tall_tower_s_narrow_panels_and_small_roof_are_sized_by_their_widths_n
     # a low building of the same footprint gets no such term: the same triangles as without them
     low, _ = building("low", shell, 6.0)
     S2, rep2 = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
-    import cityseam.stitch as st
-    old = st.WIDE_SPACING
-    try:
-        st.WIDE_SPACING = 1e9  # wmax <= near_edge: no wide terms at all
-        S3, _ = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
-    finally:
-        st.WIDE_SPACING = old
+    monkeypatch.setattr("cityseam.stitch.WIDE_SPACING", 1e9)  # wmax <= near_edge: no wide terms at all
+    S3, _ = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
     assert np.array_equal(S2.vertices, S3.vertices) and np.array_equal(S2.faces, S3.faces)
 
 
