@@ -181,6 +181,11 @@ def test_a_large_domain_meshed_on_several_threads_gives_the_same_bits_and_qualit
     assert area(P, T).sum() == pytest.approx(400 * 300 - 100 * 100, rel=1e-12)
     q = triangle_quality(np.c_[P, np.zeros(len(P))], T)
     assert q.mean() > 0.9 and q.min() > 0.3
+    # its inner points and triangles come out renumbered along a Hilbert curve (for the cache):
+    # consecutive ones about an edge apart (h = 2 here), not scattered over the 400 x 300 m domain
+    step = np.linalg.norm(np.diff(P[len(uv):], axis=0), axis=1)
+    assert step.mean() < 3.0
+    assert np.linalg.norm(np.diff(P[T].mean(axis=1), axis=0), axis=1).mean() < 3.0
 
 
 def _star(vals, r0, r1, clockwise=False):

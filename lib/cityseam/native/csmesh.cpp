@@ -22,7 +22,9 @@
 //     mean of its neighbours where that raises the worst quality of its triangles (flips from the
 //     moved points' triangles after each pass).
 // A large domain (> kParallelPoints inner points) finds its seeds, smooths and flips in two halves
-// on two threads; its output does not depend on the number of threads.
+// on two threads; its output does not depend on the number of threads. Its inner points and
+// triangles are renumbered along a Hilbert curve before and after the refinement, so the later
+// passes over them stay in the cache (Boston's terrain: smoothing 8.5 -> 3.3 s).
 // The size field is h(p) = min(domain max, min_i(h_i + grading |p - p_i|)) over the domain's
 // boundary points p_i with sizes h_i, evaluated exactly with a branch-and-bound k-d tree.
 //
@@ -453,7 +455,9 @@ public:
         lens_.reset(new LensGrid(sa_, sb_));
         parity_.reset(new Parity(sa_, sb_));
         initial();
+        reorder();
         refine();
+        reorder();
         for (int k = 0; k < in_.smooth; ++k)
             if (!smooth_once()) break;
         polish(3);
@@ -891,6 +895,100 @@ private:
                 return;
             }
         throw std::runtime_error("broken adjacency");
+    }
+
+    // the position of p along a Hilbert curve over a 2^16 x 2^16 grid from lo (1 / cell size: inv)
+    static uint32_t hilbert(const Pt& p, const Pt& lo, double inv) {
+        uint32_t x = uint32_t(std::min(65535.0, std::max(0.0, (p.x - lo.x) * inv)));
+        uint32_t y = uint32_t(std::min(65535.0, std::max(0.0, (p.y - lo.y) * inv)));
+        uint32_t d = 0;
+        for (uint32_t s = 1u << 15; s > 0; s >>= 1) {
+            const uint32_t rx = (x & s) ? 1 : 0, ry = (y & s) ? 1 : 0;
+            d += s * s * ((3 * rx) ^ ry);
+            if (ry == 0) {
+                if (rx == 1) {
+                    x = 65535 - x;
+                    y = 65535 - y;
+                }
+                std::swap(x, y);
+            }
+        }
+        return d;
+    }
+
+    // a large domain's inner points renumbered along a Hilbert curve, and its triangles in the order
+    // of their last corner: the smoothing and the flips then visit them in an order that stays in
+    // the cache. Radix and counting sorts (the keys are 32 bits): the same order as a stable sort
+    void reorder() {
+        const size_t nb = size_t(in_.n), np = pts_.size(), nt = tv_.size();
+        if (np - nb < kParallelPoints) return;
+        Pt lo{kInf, kInf}, hi{-kInf, -kInf};
+        for (size_t v = nb; v < np; ++v) {
+            const Pt& p = pts_[v];
+            lo.x = std::min(lo.x, p.x);
+            lo.y = std::min(lo.y, p.y);
+            hi.x = std::max(hi.x, p.x);
+            hi.y = std::max(hi.y, p.y);
+        }
+        const double inv = 65535.0 / std::max({hi.x - lo.x, hi.y - lo.y, 1e-300});
+        const size_t m = np - nb;
+        std::vector<uint32_t> key(m), key2(m);
+        std::vector<int> ord(m), ord2(m);
+        for (size_t k = 0; k < m; ++k) {
+            key[k] = hilbert(pts_[nb + k], lo, inv);
+            ord[k] = int(nb + k);
+        }
+        for (int shift = 0; shift < 32; shift += 8) {  // LSD radix sort of (key, point)
+            size_t count[257] = {0};
+            for (size_t k = 0; k < m; ++k) ++count[((key[k] >> shift) & 255) + 1];
+            for (int b = 0; b < 256; ++b) count[b + 1] += count[b];
+            for (size_t k = 0; k < m; ++k) {
+                const size_t to = count[(key[k] >> shift) & 255]++;
+                key2[to] = key[k];
+                ord2[to] = ord[k];
+            }
+            key.swap(key2);
+            ord.swap(ord2);
+        }
+        std::vector<int> nid(np);
+        for (size_t v = 0; v < nb; ++v) nid[v] = int(v);
+        std::vector<Pt> p2(np);
+        std::vector<double> h2(np);
+        std::copy(pts_.begin(), pts_.begin() + ptrdiff_t(nb), p2.begin());
+        std::copy(hp_.begin(), hp_.begin() + ptrdiff_t(nb), h2.begin());
+        for (size_t k = 0; k < m; ++k) {
+            const size_t v = size_t(ord[k]);
+            nid[v] = int(nb + k);
+            p2[nb + k] = pts_[v];
+            h2[nb + k] = hp_[v];
+        }
+        pts_.swap(p2);
+        hp_.swap(h2);
+        // triangles by their largest new corner index (a counting sort)
+        std::vector<int> start(np + 1, 0), last(nt);
+        for (size_t t = 0; t < nt; ++t) {
+            const auto& v = tv_[t];
+            last[t] = std::max({nid[size_t(v[0])], nid[size_t(v[1])], nid[size_t(v[2])]});
+            ++start[size_t(last[t]) + 1];
+        }
+        for (size_t v = 0; v < np; ++v) start[v + 1] += start[v];
+        std::vector<int> tid(nt);
+        for (size_t t = 0; t < nt; ++t) tid[t] = start[size_t(last[t])]++;
+        std::vector<std::array<int, 3>> tv2(nt), tn2(nt);
+        for (size_t t = 0; t < nt; ++t) {
+            const size_t k = size_t(tid[t]);
+            for (int e = 0; e < 3; ++e) {
+                tv2[k][e] = nid[size_t(tv_[t][e])];
+                tn2[k][e] = tn_[t][e] < 0 ? -1 : tid[size_t(tn_[t][e])];
+            }
+        }
+        tv_.swap(tv2);
+        tn_.swap(tn2);
+        for (int& t : seg_tri_)
+            if (t >= 0) t = tid[size_t(t)];
+        stamp_.assign(nt, 0);
+        mark_.assign(nt, 0);
+        queue_ = std::priority_queue<Item>();
     }
 
     // ---- 2. refinement ------------------------------------------------------------------------
