@@ -663,3 +663,68 @@ def test_the_assembly_is_told_every_curve_any_meshing_round_gave_points(monkeypa
     assert rounds == [0, 1, 2]
     assert {10_001, 10_002, 10_003} <= seen["changed"]
     assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0
+
+
+class _Cones:
+    """A size field by hand: h(p) = min(hmax, min_i(w_i + grading |p - p_i|)), what _SizeField is."""
+
+    def __init__(self, pts, w, grading=0.3, hmax=1e9):
+        self.p, self.w = np.asarray(pts, float).reshape(-1, 3), np.asarray(w, float)
+        self.grading, self.hmax, self.hfloor, self.near = grading, hmax, float(self.w.min()), 2.0
+
+    def __call__(self, q):
+        d = np.linalg.norm(np.asarray(q, float)[:, None, :] - self.p[None], axis=2)
+        return np.minimum(self.hmax, (self.w + self.grading * d).min(axis=1))
+
+
+def _discretised(size, X):
+    from cityseam.stitch import _Curve, _discretise, _Points
+    P = _Points()
+    P.add(X)
+    curves = [_Curve(0, 1, False)]
+    h_end, h_new = _discretise(curves, X, P, FlatGround(0.0), size)
+    assert np.array_equal(h_end, size(X)) and len(h_new) == len(curves[0].ids)
+    return curves[0], P.array(), h_new
+
+
+def test_a_curve_along_a_linear_size_gets_the_exact_integral_of_its_pieces():
+    """Along a 100 m curve from the field's only weighted point (w = 1, grading 0.3), h(s) = 1 + 0.3 s:
+    the pieces number round(ln(31) / 0.3) = round(11.45) = 11, and the i-th point is where the
+    integral of 1/h reaches i/11 of it: s_i = (31^(i/11) - 1) / 0.3."""
+    from cityseam.stitch import _curve_samples
+    X = np.array([[0.0, 0, 0], [100.0, 0, 0]])
+    size = _Cones([[0, 0, 0]], [1.0])
+    curve, pts, h_new = _discretised(size, X)
+    assert len(curve.ids) == 10
+    expect = (31.0 ** (np.arange(1, 11) / 11) - 1) / 0.3
+    assert np.allclose(pts[curve.ids, 0], expect, rtol=1e-9, atol=1e-9)
+    assert np.allclose(pts[curve.ids, 1:], 0.0)
+    assert np.allclose(h_new, 1 + 0.3 * expect, rtol=1e-9)  # the new points' sizes come along
+    # the samples: far fewer than one per metre, each interval within 1 x h at its smaller end
+    s, h, off, cid = _curve_samples(np.array([100.0]), np.array([1.0]), np.array([31.0]), X[:1], X[1:], size)
+    assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) > 0) and off.tolist() == [0, len(s)]
+    assert np.allclose(h, 1 + 30 * s)
+    assert np.all(100 * np.diff(s) <= np.minimum(h[:-1], h[1:]))
+    assert len(s) < 30
+
+
+def test_a_size_dip_between_coarse_curve_ends_is_sampled_and_counted():
+    """hmax 10 at both ends of a 100 m curve, but a weighted point 5 m off its middle (w = 0.5) makes h
+    dip to 2 there: the samples must find the dip (every interval within 1 x the true minimum of h
+    on it, from a dense evaluation) and the pieces match the integral of 1/h (dense trapezoids)."""
+    from cityseam.stitch import _curve_samples
+    X = np.array([[0.0, 0, 0], [100.0, 0, 0]])
+    size = _Cones([[50, 5, 0]], [0.5], hmax=10.0)
+    s, h, off, cid = _curve_samples(np.array([100.0]), np.array([10.0]), np.array([10.0]), X[:1], X[1:], size)
+    dense = np.linspace(0, 1, 200001)
+    hd = size(np.c_[100 * dense, np.zeros((len(dense), 2))])
+    lo = np.minimum.reduceat(hd, np.searchsorted(dense, s[:-1]))  # the true minimum on each interval
+    assert np.all(100 * np.diff(s) <= lo * (1 + 1e-9))
+    assert h.min() == pytest.approx(2.0, abs=0.05)
+    curve, pts, h_new = _discretised(size, X)
+    assert np.allclose(h_new, size(pts[curve.ids]), rtol=0.1)  # linear between samples: near h
+    exact = np.trapz(100 / hd, dense)
+    assert len(curve.ids) + 1 == round(exact)
+    # consecutive points about h apart near the dip: 2 m, and up to 10 m at the ends
+    gaps = np.diff(np.r_[0, np.sort(pts[curve.ids, 0]), 100])
+    assert gaps.min() == pytest.approx(2.0, rel=0.1) and gaps.max() <= 10.0 * 1.05

@@ -565,16 +565,17 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     # curves are discretised and their inputs prepared (_mesh); the curves come out the same
     in_terrain = np.zeros(len(curves), dtype=bool)
     in_terrain[[ci for loop in domains[0].loops for ci, _ in loop]] = True
-    h_known = _discretise([curves[c] for c in np.flatnonzero(in_terrain)], X, P, ground, size)  # h at X
+    h_known = np.concatenate(_discretise([curves[c] for c in np.flatnonzero(in_terrain)], X, P, ground, size))
     rest = [curves[c] for c in np.flatnonzero(~in_terrain)]
     timings["discretise"] = time.perf_counter() - t0
     check_cancel()
 
     def discretise_rest():  # their ends are points of X, whose sizes h_known holds
         t1 = time.perf_counter()
-        _discretise(rest, X, P, ground, size, h_known)
+        _, h_new = _discretise(rest, X, P, ground, size, h_known[:len(X)])
         rest.clear()
         timings["discretise"] += time.perf_counter() - t1
+        return h_new
 
     # ---------------- 4. meshing rounds -----------------------------------------------------
     t0, t_disc = time.perf_counter(), timings["discretise"]
@@ -1010,50 +1011,30 @@ def _points_on(X, a, b, on_ground, t, ground) -> np.ndarray:
     return p
 
 
-def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarray = None) -> np.ndarray:
+def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarray = None):
     """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed. Returns
-    h at the points X (the curves' ends), which _mesh then needs not ask for again; h_end: those
-    sizes when known (from an earlier call on other curves with the same X)."""
+    (h at the points X (the curves' ends), h at the points added, in the order of their ids), which
+    _mesh then needs not ask for again; h_end: the first when known (from an earlier call on other
+    curves with the same X). The added points' sizes are the samples' h, linear between them (the
+    model the pieces were counted with, within the samples' fineness of the field)."""
     if h_end is None:
         h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
     if not curves:
-        return h_end
+        return h_end, np.zeros(0)
     a = np.array([c.a for c in curves])
     b = np.array([c.b for c in curves])
     A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
-    # sample finely enough to see the sizes dip (next to short edges, at gaps), in two rounds: every
-    # half of the smaller end size (at most near_edge), then, since h is grading-Lipschitz, each
-    # interval again every 0.6 x the lowest h it can hold, min(h_j, h_j+1) - grading x half its
-    # length (never below the field's smallest weight): fine samples only where h dips. Within a
-    # piece h then varies by at most 0.6 grading (18 %), and 1/h is integrated to ~0.3 %
-    h1 = np.minimum(np.minimum(h_end[a], h_end[b]), size.near)
-    m = np.clip((L / np.maximum(h1 / 2, 1e-6)).astype(np.int64) + 1, 3, 20000)
-    s, h, off, cid = _curve_samples(m, A, B, h_end[a], h_end[b], size)
-    gap = L[cid[:-1]] * np.diff(s)
-    low = np.maximum(np.minimum(h[:-1], h[1:]) - 0.5 * size.grading * gap, size.hfloor)
-    k = np.clip(np.ceil(gap / (0.6 * low)), 1, 20000).astype(np.int64)
-    k[off[1:-1] - 1] = 1  # from a curve's last sample to the next curve's first: no interval
-    if (k > 1).any():
-        # every sample j followed by its interval's k_j - 1 new ones; s and h of the old ones kept
-        kk = np.append(k, 1)
-        start = np.cumsum(kk) - kk
-        j = np.repeat(np.arange(len(s)), kk)
-        step = np.arange(int(kk.sum())) - start[j]
-        nxt = np.minimum(j + 1, len(s) - 1)
-        s2 = np.where(step == 0, s[j], s[j] + (s[nxt] - s[j]) * step / kk[j])
-        fresh = step > 0
-        h2 = np.zeros(len(s2))
-        h2[~fresh] = h
-        ci, si = cid[j[fresh]], s2[fresh, None]
-        h2[fresh] = size(A[ci] * (1 - si) + B[ci] * si)
-        s, h, cid = s2, h2, cid[j]
-        off = np.concatenate([[0], np.cumsum(np.bincount(cid, minlength=len(curves)))])
-    dens = L[cid] / np.maximum(h, 1e-9)
-    # pieces per curve = the integral of L/h over t (trapezoids), all curves at once: one running
-    # integral over the concatenated samples, restarted at each curve's first sample
+    s, h, off, cid = _curve_samples(L, h_end[a], h_end[b], A, B, size)
+    # pieces per curve = the integral of L/h over t, with h linear between samples (exact for
+    # a cone of the field), all curves at once: one running integral over the concatenated
+    # samples, restarted at each curve's first sample
+    h = np.maximum(h, 1e-9)
+    h0, h1 = h[:-1], h[1:]
+    dh = h1 - h0
+    curved = np.abs(dh) > 1e-6 * h0
     inc = np.zeros(len(s))
-    inc[1:] = 0.5 * (dens[1:] + dens[:-1]) * np.diff(s)
+    inc[1:] = L[cid[1:]] * np.diff(s) * np.where(curved, np.log(h1 / h0) / np.where(curved, dh, 1.0), 2.0 / (h0 + h1))
     inc[off[:-1]] = 0.0
     cum = np.cumsum(inc)
     base = cum[off[:-1]]
@@ -1065,30 +1046,71 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarr
     # cum is non-decreasing over the concatenation (each curve starts at its predecessor's end)
     pos = np.searchsorted(cum, target, side="right") - 1
     pos = np.clip(pos, off[k_of], off[k_of + 1] - 2)
-    c0, c1 = cum[pos], cum[pos + 1]
-    w = np.where(c1 > c0, (target - c0) / np.where(c1 > c0, c1 - c0, 1.0), 0.0)
-    tt = s[pos] + w * (s[pos + 1] - s[pos])
+    # within its interval, where the integral of L/h (h linear) reaches the target: exact
+    ds, ha, dh, Lk = s[pos + 1] - s[pos], h[pos], h[pos + 1] - h[pos], L[k_of]
+    r = np.maximum(target - cum[pos], 0.0)
+    bent = np.abs(dh) > 1e-6 * ha
+    x = np.where(bent, ds * ha / np.where(bent, dh, 1.0) * np.expm1(r * dh / (Lk * np.maximum(ds, 1e-300))), r * ha / Lk)
+    x = np.clip(x, 0.0, ds)
+    tt = s[pos] + x
+    h_new = ha + dh * (x / np.maximum(ds, 1e-300))
     on_ground = np.array([c.on_ground for c in curves], dtype=bool)
     ids = P.add(_points_on(X, a[k_of], b[k_of], on_ground[k_of], tt, ground))
     ends = np.cumsum(n - 1).tolist()
     for k, (i, j) in enumerate(zip([0] + ends[:-1], ends)):
         if j > i:
             curves[k].t, curves[k].ids = tt[i:j], ids[i:j]
-    return h_end
+    return h_end, h_new
 
 
-def _curve_samples(m, A, B, h_a, h_b, size):
-    """m[c] samples along each curve A[c]-B[c], ends included (s = 0, 1: the ends' points, bit for
-    bit, with their sizes h_a, h_b); the inner ones sized by the field: (s, h, off (C+1,), curve)."""
-    off = np.concatenate([[0], np.cumsum(m)])
-    cid = np.repeat(np.arange(len(m)), m)
-    s = (np.arange(off[-1]) - off[cid]) / (m[cid] - 1)
-    h = np.zeros(len(s))
-    h[off[:-1]], h[off[1:] - 1] = h_a, h_b
-    inner = np.ones(len(s), dtype=bool)
-    inner[off[:-1]] = inner[off[1:] - 1] = False
-    ci, si = cid[inner], s[inner, None]
-    h[inner] = size(A[ci] * (1 - si) + B[ci] * si)
+def _curve_samples(L, h_a, h_b, A, B, size, fine=1.0, max_split=16, rounds=64):
+    """Samples along every curve A[c]-B[c] (length L[c]) at which h is known, fine enough that
+    each interval is at most ``fine`` x a lower bound of h on it: since h is grading-Lipschitz,
+    min(h_j, h_j+1) - grading x half the interval (never below the field's smallest weight) is one.
+    Within an interval h then varies by at most one grading (30 %, as along one piece of the
+    discretisation), and the integral of 1/h, h linear between samples, is within 0.5 % on average.
+    From the ends (s = 0, 1: the ends' points, bit for bit, with their sizes h_a, h_b), rounds split
+    the intervals that are not fine enough into up to ``max_split`` pieces, each about ``fine`` x
+    the smaller of their end sizes: samples only where h is small or dips, about 1.5 per piece of
+    the discretisation. Returns (s, h, off (C+1,), curve), sorted by curve, then s."""
+    C = len(L)
+    g, floor = size.grading, size.hfloor
+    cur = np.arange(C)
+    s0, s1, h0, h1 = np.zeros(C), np.ones(C), np.asarray(h_a, float), np.asarray(h_b, float)
+    S, H, K = [s0, s1], [h0, h1], [cur, cur]
+    for _ in range(rounds):
+        gap = L[cur] * (s1 - s0)
+        hm = np.minimum(h0, h1)
+        split = gap > fine * np.maximum(hm - 0.5 * g * gap, floor)
+        split &= gap > 1e-9 * np.maximum(L[cur], 1.0)  # never below rounding
+        if not split.any():
+            break
+        cur, s0, s1, h0, h1, gap, hm = (x[split] for x in (cur, s0, s1, h0, h1, gap, hm))
+        # pieces short enough to pass the test if h is no lower inside than at their ends
+        want = fine * np.maximum(hm, floor) / (1.0 + 0.5 * g * fine)
+        k = np.clip(np.ceil(gap / want), 2, max_split).astype(np.int64)
+        # the k - 1 new samples of each interval split
+        rep = np.repeat(np.arange(len(k)), k - 1)
+        j = np.arange(len(rep)) - np.repeat(np.cumsum(k - 1) - (k - 1), k - 1) + 1
+        s_new = s0[rep] + (s1[rep] - s0[rep]) * j / k[rep]
+        c_new = cur[rep]
+        h_new = size(A[c_new] * (1 - s_new[:, None]) + B[c_new] * s_new[:, None])
+        S.append(s_new), H.append(h_new), K.append(c_new)
+        # its k pieces: from the interval's start or a new sample to the next new sample or its end
+        first = np.cumsum(k - 1) - (k - 1)  # each interval's first new sample in s_new
+        piece = np.repeat(np.arange(len(k)), k)
+        q = np.arange(len(piece)) - np.repeat(np.cumsum(k) - k, k)  # 0 .. k-1
+        lo_new, hi_new = first[piece] + q - 1, first[piece] + q
+        is_first, is_last = q == 0, q == k[piece] - 1
+        cur = cur[piece]
+        s0 = np.where(is_first, s0[piece], s_new[np.maximum(lo_new, 0)])
+        h0 = np.where(is_first, h0[piece], h_new[np.maximum(lo_new, 0)])
+        s1 = np.where(is_last, s1[piece], s_new[np.minimum(hi_new, len(s_new) - 1)])
+        h1 = np.where(is_last, h1[piece], h_new[np.minimum(hi_new, len(s_new) - 1)])
+    s, h, cid = np.concatenate(S), np.concatenate(H), np.concatenate(K)
+    order = np.lexsort((s, cid))
+    s, h, cid = s[order], h[order], cid[order]
+    off = np.concatenate([[0], np.cumsum(np.bincount(cid, minlength=C))])
     return s, h, off, cid
 
 
@@ -1152,7 +1174,8 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
     Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen. h_known:
     the size field at X's first points (only the points added since are sized here).
     before_faces: called once the terrain's mesh has started (cdt) and before the faces' inputs
-    are prepared (it may add points to ``points``, the _Points X came from: the faces' curves)."""
+    are prepared (it may add points to ``points``, the _Points X came from: the faces' curves, and
+    returns their sizes)."""
     known = h_known[:len(X)]
     h_all = np.concatenate([known, size(X[len(known):])])
     inputs = {}
@@ -1161,10 +1184,11 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         nonlocal X, h_all, before_faces
         if before_faces is None:
             return
-        before_faces()
+        h_new = before_faces()
         before_faces = None
         X = points.array()
-        h_all = np.concatenate([h_all, size(X[len(h_all):])])
+        h_all = np.concatenate([h_all, h_new])
+        h_all = np.concatenate([h_all, size(X[len(h_all):])])  # nothing left, unless added elsewhere
 
     def prepare(group):  # each domain's mesher input (the same whichever domains are prepared with it)
         if not group:
