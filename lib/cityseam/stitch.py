@@ -2129,7 +2129,8 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     engine: "auto" (the compiled check in cityseam.native when it is built, else numpy),
     "native" or "python"; both count the same pairs with the same arithmetic.
     """
-    if engine == "native" or (engine == "auto" and native.available()):
+    fits = len(F) < 2 ** 32 and (not len(patch) or 0 <= np.min(patch) <= np.max(patch) < 2 ** 29)
+    if engine == "native" or (engine == "auto" and native.available() and fits):
         return native.self_intersections(V, F, patch, cell, eps)
     F = np.asarray(F)
     lo, hi = _boxes(V, F)

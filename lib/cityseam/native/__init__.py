@@ -147,6 +147,8 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     patch = np.ascontiguousarray(patch, dtype=np.int64).reshape(-1)
     if len(patch) != len(F):
         raise ValueError("one patch per triangle")
+    if len(F) >= 2 ** 32 or (len(patch) and not 0 <= patch.min() <= patch.max() < 2 ** 29):
+        raise ValueError("the compiled check takes up to 2^32 triangles and patches 0 .. 2^29 - 1")
     return int(lib.csm_self_intersections(len(F), _ptr(V), _ptr(F), _ptr(patch), float(cell), float(eps),
                                           _threads(threads)))
 

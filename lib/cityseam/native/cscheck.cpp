@@ -161,6 +161,7 @@ public:
                 cell *= 2;
                 continue;
             }
+            ent.reserve(size_t(n));  // at most n (the terrain's only where a building's are)
             // the buildings' entries first; the terrain's only in cells that hold a building entry
             std::vector<int64_t> used;  // sorted cells of building entries (or marks, below)
             const bool dense = n_cells <= 6.4e7;
@@ -176,8 +177,8 @@ public:
                                 const int64_t c = (i * dy + j) * dz + k;
                                 if (pass == 1 && !(dense ? mark[size_t(c)] != 0 : std::binary_search(used.begin(), used.end(), c)))
                                     continue;
-                                const uint8_t first = uint8_t((i == a[0]) | ((j == a[1]) << 1) | ((k == a[2]) << 2));
-                                ent.push_back({c, patch_[t], t, first});
+                                const uint64_t first = uint64_t((i == a[0]) | ((j == a[1]) << 1) | ((k == a[2]) << 2));
+                                ent.push_back({c, (uint64_t(patch_[t]) << 35) | (uint64_t(t) << 3) | first});
                             }
                 }
                 if (pass == 0 && dense) {
@@ -192,9 +193,7 @@ public:
         }
         // sorted by (cell, patch, triangle), a total order: on two threads, the halves sorted apart
         // and merged, the same order as one sort
-        auto less = [](const Entry& x, const Entry& y) {
-            return x.cell != y.cell ? x.cell < y.cell : (x.patch != y.patch ? x.patch < y.patch : x.t < y.t);
-        };
+        auto less = [](const Entry& x, const Entry& y) { return x.cell != y.cell ? x.cell < y.cell : x.key < y.key; };
         if (threads > 1 && ent.size() > 200000) {
             const auto mid = ent.begin() + std::ptrdiff_t(ent.size() / 2);
             std::thread other([&] { std::sort(mid, ent.end(), less); });
@@ -209,7 +208,7 @@ public:
         for (size_t i = 0; i < ent.size();) {
             size_t j = i;
             while (j < ent.size() && ent[j].cell == ent[i].cell) ++j;
-            if (ent[j - 1].patch != ent[i].patch) runs.push_back({i, j});
+            if (ent[j - 1].patch() != ent[i].patch()) runs.push_back({i, j});
             i = j;
         }
         std::atomic<size_t> next(0);
@@ -222,11 +221,11 @@ public:
                 for (size_t q = r; q < std::min(runs.size(), r + 64); ++q) {
                     const auto [i0, i1] = runs[q];
                     for (size_t a = i0; a < i1; ++a) {
-                        if (ent[a].patch == 0) continue;
-                        for (size_t b = i0; b < i1 && ent[b].patch < ent[a].patch; ++b) {
-                            if ((ent[a].first | ent[b].first) != 7) continue;
-                            if (!overlap(ent[a].t, ent[b].t, eps)) continue;
-                            if (crosses(ent[a].t, ent[b].t)) ++local;
+                        if (ent[a].patch() == 0) continue;
+                        for (size_t b = i0; b < i1 && ent[b].patch() < ent[a].patch(); ++b) {
+                            if ((ent[a].first() | ent[b].first()) != 7) continue;
+                            if (!overlap(ent[a].t(), ent[b].t(), eps)) continue;
+                            if (crosses(ent[a].t(), ent[b].t())) ++local;
                         }
                     }
                 }
@@ -242,9 +241,14 @@ public:
     }
 
 private:
+    // a triangle in a grid cell: key = patch << 35 | triangle << 3 | first (bit k: the cell is where
+    // its box starts along axis k), so (cell, key) sorts by (cell, patch, triangle) in 16 bytes
     struct Entry {
-        int64_t cell, patch, t;
-        uint8_t first;
+        int64_t cell;
+        uint64_t key;
+        int64_t patch() const { return int64_t(key >> 35); }
+        int64_t t() const { return int64_t((key >> 3) & 0xFFFFFFFFull); }
+        unsigned first() const { return unsigned(key & 7); }
     };
     static constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -301,7 +305,8 @@ void in_chunks(int64_t n, int threads, const F& part) {
 extern "C" {
 
 // The number of crossing pairs of triangles F (nf,3) over vertices V (.,3) with patches patch (nf,)
-// (cityseam.stitch.self_intersections); cell: the grid's cell (m), eps: the box tolerance.
+// (cityseam.stitch.self_intersections); cell: the grid's cell (m), eps: the box tolerance. Up to
+// 2^32 triangles and patches below 2^29 (the callers check).
 int64_t csm_self_intersections(int64_t nf, const double* V, const int64_t* F, const int64_t* patch, double cell,
                                double eps, int threads) {
     if (nf <= 0) return 0;
