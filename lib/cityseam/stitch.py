@@ -1114,26 +1114,28 @@ def _curve_samples(L, h_a, h_b, A, B, size, fine=1.0, max_split=16, rounds=64):
     return s, h, off, cid
 
 
-def _project(doms: list, gids: list, X: np.ndarray) -> list:
-    """The points X[gids[i]] (k,3) in the 2D coordinates of the domains doms[i] -> [(k,2)]. Faces
-    with the same number of points are projected together (np.matmul: the same BLAS calls, and
-    bits, as one face at a time)."""
-    out = [X[g][:, :2].copy() if dom.kind == "terrain" else None for dom, g in zip(doms, gids)]
-    faces = np.array([i for i, dom in enumerate(doms) if dom.kind == "face"], dtype=np.int64)
-    k = np.array([len(gids[i]) for i in faces], dtype=np.int64)
-    for kk in np.unique(k).tolist():
-        sel = faces[k == kk].tolist()
-        o, u, v = (np.array([getattr(doms[i], a) for i in sel]) for a in ("origin", "u", "v"))
-        d = X[np.array([gids[i] for i in sel])] - o[:, None]
-        for i, uv in zip(sel, np.stack([stacked_matvec(d, u), stacked_matvec(d, v)], axis=-1)):
-            out[i] = uv
+def _project(doms: list, gids: np.ndarray, pt_off: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The points X[gids] (N,3), domain k's at [pt_off[k], pt_off[k + 1]), in the 2D coordinates of
+    their domains doms[k] -> (N,2): the terrain's x, y; a face's (p - origin) . u, . v (row_dots)."""
+    dom_of = np.repeat(np.arange(len(doms)), np.diff(pt_off))
+    P = X[gids]
+    out = P[:, :2].copy()
+    face = np.array([dom.kind == "face" for dom in doms], dtype=bool)
+    if face.any():
+        o, u, v = (np.array([getattr(dom, a) if dom.kind == "face" else np.zeros(3) for dom in doms], dtype=float)
+                   for a in ("origin", "u", "v"))
+        on = face[dom_of]
+        k = dom_of[on]
+        d = P[on] - o[k]
+        out[on] = np.stack([row_dots(d, u[k]), row_dots(d, v[k])], axis=1)
     return out
 
 
 def _domain_inputs(domains, todo, curves):
-    """The boundaries of the domains todo, all at once: per domain (global ids (k,) in the order
-    the loops first reach them, segments (s,2) in those local indices, segment owners (s,3):
-    curve, forward (0/1), piece j along the loop's direction)."""
+    """The boundaries of the domains todo, all at once, concatenated: (global ids (N,), domain k's
+    at [pt_off[k], pt_off[k + 1]) in the order its loops first reach them; segments (S,2) in those
+    local indices, domain k's at [seg_off[k], seg_off[k + 1]); segment owners (S,3): curve,
+    forward (0/1), piece j along the loop's direction) = (gids, pt_off, segs, seg_off, owner)."""
     n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
     size = n_ids + 2  # every curve's chain: a, its points, b
     start = np.cumsum(size) - size
@@ -1164,8 +1166,7 @@ def _domain_inputs(domains, todo, curves):
     segs = np.stack([local[seg], local[seg + 1]], axis=1)
     owner = np.stack([np.repeat(ci, L)[seg], np.repeat(fwd, L)[seg], step[seg]], axis=1)
     seg_start = np.searchsorted(g_dom[seg], np.arange(len(todo) + 1))
-    return [(gids[dom_start[k]:dom_start[k + 1]], segs[seg_start[k]:seg_start[k + 1]],
-             owner[seg_start[k]:seg_start[k + 1]]) for k in range(len(todo))]
+    return gids, dom_start, segs, seg_start, owner
 
 
 def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
@@ -1190,34 +1191,41 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         h_all = np.concatenate([h_all, h_new])
         h_all = np.concatenate([h_all, size(X[len(h_all):])])  # nothing left, unless added elsewhere
 
+    flat = {}  # id(group) -> (group, the mesher's arrays of the domains prepared together)
+
     def prepare(group):  # each domain's mesher input (the same whichever domains are prepared with it)
         if not group:
             return
-        bounds = _domain_inputs(domains, group, curves)
-        uvs = _project([domains[d] for d in group], [b[0] for b in bounds], X)
+        gids, pt_off, segs, seg_off, owner = _domain_inputs(domains, group, curves)
+        doms = [domains[d] for d in group]
+        uv = _project(doms, gids, pt_off, X)
         # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)
-        n_pts = np.array([len(b[0]) for b in bounds], dtype=np.int64)
-        at = np.cumsum(n_pts) - n_pts
-        h_cat = h_all[np.concatenate([b[0] for b in bounds])]
-        uv_cat = np.concatenate(uvs)
-        h_max = np.maximum.reduceat(h_cat, at)
-        span = np.max(np.maximum.reduceat(uv_cat, at) - np.minimum.reduceat(uv_cat, at), axis=1)
-        for k, (d, (gids, segs, owner), uv) in enumerate(zip(group, bounds, uvs)):
-            h = h_cat[at[k]:at[k] + n_pts[k]]
-            if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
-                seglen = np.linalg.norm(uv[segs[:, 0]] - uv[segs[:, 1]], axis=1)
-                adj = np.zeros(len(gids))
-                np.maximum.at(adj, segs[:, 0], seglen)
-                np.maximum.at(adj, segs[:, 1], seglen)
-                h = np.maximum(h, 1.25 * adj)
-                h_max[k] = h.max()
-            if domains[d].kind == "face":
-                dmax = min(size.hmax, max(float(h_max[k]), 1e-3), max(float(span[k]), 1e-3))
-            else:
-                dmax = size.hmax
-            inputs[d] = (gids, segs, owner, uv, h, dmax)
+        at = pt_off[:-1]
+        h = h_all[gids]
+        if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
+            seg_dom = np.repeat(np.arange(len(group)), np.diff(seg_off))
+            a, b = segs[:, 0] + at[seg_dom], segs[:, 1] + at[seg_dom]
+            seglen = np.linalg.norm(uv[a] - uv[b], axis=1)
+            adj = np.zeros(len(gids))
+            np.maximum.at(adj, a, seglen)
+            np.maximum.at(adj, b, seglen)
+            h = np.maximum(h, 1.25 * adj)
+        h_max = np.maximum.reduceat(h, at)
+        span = np.max(np.maximum.reduceat(uv, at) - np.minimum.reduceat(uv, at), axis=1)
+        face = np.array([dom.kind == "face" for dom in doms], dtype=bool)
+        dmax = np.where(face, np.minimum(size.hmax, np.minimum(np.maximum(h_max, 1e-3), np.maximum(span, 1e-3))),
+                        size.hmax).astype(float)
+        cuts, seg_cuts = pt_off[1:-1], seg_off[1:-1]
+        for d, g, s, o, u, hh, m in zip(group, np.split(gids, cuts), np.split(segs, seg_cuts),
+                                        np.split(owner, seg_cuts), np.split(uv, cuts), np.split(h, cuts),
+                                        dmax.tolist()):
+            inputs[d] = (g, s, o, u, hh, m)
+        flat[id(group)] = (group, {"uv": uv, "maxh": h, "pt_off": pt_off.astype(np.int64), "seg": segs,
+                                   "seg_off": seg_off.astype(np.int64), "dom_maxh": dmax})
 
     def arrays_of(group):
+        if flat.get(id(group), (None,))[0] is group:  # prepared together: no copies
+            return flat[id(group)][1]
         return {"uv": np.concatenate([inputs[d][3] for d in group]),
                 "maxh": np.concatenate([inputs[d][4] for d in group]),
                 "pt_off": np.cumsum([0] + [len(inputs[d][3]) for d in group]).astype(np.int64),
@@ -1278,7 +1286,7 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
             results += list(ex.map(run, groups))
     redo = set(netgen_todo) if triangulator == "cdt" else set()
     for r, (group, out, failed) in enumerate(results):
-        same = _same_first_points(out, [inputs[d][3] for d in group]) if r < n_cdt else None
+        same = _same_first_points(out, arrays_of(group)) if r < n_cdt else None
         for k, d in enumerate(group):
             if d in redo and r < n_cdt:
                 continue  # the CDT rejected it; Netgen's result follows
@@ -1302,16 +1310,17 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
             dom.result = (uv, tri, exact, gids, segs, owner, uv_in)
 
 
-def _same_first_points(out: dict, uv_in: list) -> np.ndarray:
-    """Per domain of a mesher's output (bool): its points start with the domain's input points uv_in[k]."""
-    n_in = np.array([len(uv) for uv in uv_in], dtype=np.int64)
+def _same_first_points(out: dict, given: dict) -> np.ndarray:
+    """Per domain of a mesher's output (bool): its points start with the domain's input points (the
+    mesher's input arrays ``given``: uv, pt_off)."""
+    n_in = np.diff(given["pt_off"])
     off = out["out_pt_off"]
     ok = np.diff(off) >= n_in
     pos = np.repeat(off[:-1], n_in) + np.arange(int(n_in.sum())) - np.repeat(np.cumsum(n_in) - n_in, n_in)
     if not len(pos) or not len(out["out_uv"]):
         return ok
-    differ = np.any(out["out_uv"][np.minimum(pos, len(out["out_uv"]) - 1)] != np.concatenate(uv_in), axis=1)
-    return ok & (np.bincount(np.repeat(np.arange(len(uv_in)), n_in), differ, minlength=len(uv_in)) == 0)
+    differ = np.any(out["out_uv"][np.minimum(pos, len(out["out_uv"]) - 1)] != given["uv"], axis=1)
+    return ok & (np.bincount(np.repeat(np.arange(len(n_in)), n_in), differ, minlength=len(n_in)) == 0)
 
 
 def _earcut(uv_in, segs, dom):
