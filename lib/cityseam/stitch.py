@@ -623,8 +623,16 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     # ---------------- 6. checks and report -----------------------------------------------------
     t0 = time.perf_counter()
     area, q, nz = triangle_measures(surface.vertices, surface.faces)
-    report = check_surface(surface, tol, q, edges, area)
-    report["terrain_fit"] = terrain_fit(surface, ground)
+    from .quality import qt_statistics
+
+    # the checks (mostly compiled, the GIL released) on a thread while the Qt statistics and the
+    # terrain fit are taken here
+    with ThreadPoolExecutor(max_workers=1) as ex:
+        checks = ex.submit(check_surface, surface, tol, q, edges, area)
+        qt = qt_statistics(surface, q, nz)
+        fit = terrain_fit(surface, ground)
+        report = checks.result()
+    report["terrain_fit"] = fit
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     report.update({
@@ -638,9 +646,7 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
         "notes": notes,
         "timings": {k: round(v, 3) for k, v in timings.items()},
     })
-    from .quality import qt_statistics
-
-    report["qt"] = qt_statistics(surface, q, nz)
+    report["qt"] = qt
     # where the worst triangles are (users fix those places in their data): typically a terrain
     # triangle between boundary points at a corner sharper than ~6 degrees in an outline
     bad = np.flatnonzero(q < 0.1)
