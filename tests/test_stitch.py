@@ -700,18 +700,21 @@ def test_a_curve_along_a_linear_size_gets_the_exact_integral_of_its_pieces():
     assert np.allclose(pts[curve.ids, 0], expect, rtol=1e-9, atol=1e-9)
     assert np.allclose(pts[curve.ids, 1:], 0.0)
     assert np.allclose(h_new, 1 + 0.3 * expect, rtol=1e-9)  # the new points' sizes come along
-    # the samples: far fewer than one per metre, each interval within 1 x h at its smaller end
-    s, h, off, cid = _curve_samples(np.array([100.0]), np.array([1.0]), np.array([31.0]), X[:1], X[1:], size)
-    assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) > 0) and off.tolist() == [0, len(s)]
-    assert np.allclose(h, 1 + 30 * s)
-    assert np.all(100 * np.diff(s) <= np.minimum(h[:-1], h[1:]))
-    assert len(s) < 30
+    # the samples: far fewer than one per metre, each interval within `fine` x h at its smaller end
+    for fine in (1.0, 2.0):
+        s, h, off, cid = _curve_samples(np.array([100.0]), np.array([1.0]), np.array([31.0]), X[:1], X[1:], size,
+                                        fine=fine)
+        assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) > 0) and off.tolist() == [0, len(s)]
+        assert np.allclose(h, 1 + 30 * s)
+        assert np.all(100 * np.diff(s) <= fine * np.minimum(h[:-1], h[1:]))
+        assert len(s) < 30
 
 
 def test_a_size_dip_between_coarse_curve_ends_is_sampled_and_counted():
     """hmax 10 at both ends of a 100 m curve, but a weighted point 5 m off its middle (w = 0.5) makes h
-    dip to 2 there: the samples must find the dip (every interval within 1 x the true minimum of h
-    on it, from a dense evaluation) and the pieces match the integral of 1/h (dense trapezoids)."""
+    dip to 2 there: the samples must find the dip (every interval within `fine` (2) x the true
+    minimum of h on it, from a dense evaluation) and the pieces match the integral of 1/h (dense
+    trapezoids)."""
     from cityseam.stitch import _curve_samples
     X = np.array([[0.0, 0, 0], [100.0, 0, 0]])
     size = _Cones([[50, 5, 0]], [0.5], hmax=10.0)
@@ -719,7 +722,7 @@ def test_a_size_dip_between_coarse_curve_ends_is_sampled_and_counted():
     dense = np.linspace(0, 1, 200001)
     hd = size(np.c_[100 * dense, np.zeros((len(dense), 2))])
     lo = np.minimum.reduceat(hd, np.searchsorted(dense, s[:-1]))  # the true minimum on each interval
-    assert np.all(100 * np.diff(s) <= lo * (1 + 1e-9))
+    assert np.all(100 * np.diff(s) <= 2.0 * lo * (1 + 1e-9))
     assert h.min() == pytest.approx(2.0, abs=0.05)
     curve, pts, h_new = _discretised(size, X)
     assert np.allclose(h_new, size(pts[curve.ids]), rtol=0.1)  # linear between samples: near h

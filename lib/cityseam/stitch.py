@@ -1069,15 +1069,17 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarr
     return h_end, h_new
 
 
-def _curve_samples(L, h_a, h_b, A, B, size, fine=1.0, max_split=16, rounds=64):
+def _curve_samples(L, h_a, h_b, A, B, size, fine=2.0, max_split=16, rounds=64):
     """Samples along every curve A[c]-B[c] (length L[c]) at which h is known, fine enough that
     each interval is at most ``fine`` x a lower bound of h on it: since h is grading-Lipschitz,
     min(h_j, h_j+1) - grading x half the interval (never below the field's smallest weight) is one.
-    Within an interval h then varies by at most one grading (30 %, as along one piece of the
-    discretisation), and the integral of 1/h, h linear between samples, is within 0.5 % on average.
+    Within an interval h then varies by at most 2 gradings (60 %), and the integral of 1/h, h linear
+    between samples (a cone of the field is nearly linear along a line a few sizes from its apex),
+    is within 0.7 % on average: on Boston's building faces, against samples 10 x finer, 1.8 % of
+    the curves get one piece more or less (1.7 % with fine = 1, which takes 60 % more samples).
     From the ends (s = 0, 1: the ends' points, bit for bit, with their sizes h_a, h_b), rounds split
     the intervals that are not fine enough into up to ``max_split`` pieces, each about ``fine`` x
-    the smaller of their end sizes: samples only where h is small or dips, about 1.5 per piece of
+    the smaller of their end sizes: samples only where h is small or dips, about one per piece of
     the discretisation. Returns (s, h, off (C+1,), curve), sorted by curve, then s."""
     C = len(L)
     g, floor = size.grading, size.hfloor
