@@ -731,3 +731,26 @@ def test_a_size_dip_between_coarse_curve_ends_is_sampled_and_counted():
     # consecutive points about h apart near the dip: 2 m, and up to 10 m at the ends
     gaps = np.diff(np.r_[0, np.sort(pts[curve.ids, 0]), 100])
     assert gaps.min() == pytest.approx(2.0, rel=0.1) and gaps.max() <= 10.0 * 1.05
+
+
+def test_flat_ground_lifts_only_low_parts_and_gives_what_the_sampled_ground_gives():
+    """On flat ground only a building with a vertex off the ground lower than the clearance (0.5 m
+    here: max(0.25 near_edge, 10 min_edge)) is lifted: a 0.3 m high box by 0.2 m, a canopy 0.2 m up
+    by 0.3 m, a 10 m block not at all. The shortcut gives the bits of the general sampling."""
+    from cityseam.stitch import _needed_lifts, _prepare
+
+    class Level:  # flat, but not a FlatGround: the general path
+        report = {"resolution_m": 5.0}
+
+        def sample(self, xy):
+            return np.zeros(len(np.asarray(xy, float).reshape(-1, 2)))
+
+    blds = [building("box", [[0, 0], [10, 0], [10, 10], [0, 10]], 0.3)[0],
+            building("canopy", [[20, 0], [30, 0], [30, 10], [20, 10]], 3.0, base=0.2)[0],
+            building("block", [[40, 0], [50, 0], [50, 10], [40, 10]], 10.0)[0]]
+    per = [p[0] for p in _prepare(blds, TOL)]
+    z0 = [0.0, 0.0, 0.0]
+    fast = _needed_lifts(per, z0, FlatGround(0.0), 5.0, 0.5, TOL)
+    slow = _needed_lifts(per, z0, Level(), 5.0, 0.5, TOL)
+    assert np.array_equal(fast, slow)
+    assert fast == pytest.approx([0.2, 0.3, 0.0], abs=1e-12)

@@ -1649,7 +1649,23 @@ def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.nda
     """Metres to raise each building (per_poly of :func:`_prepare`, ground reference z0) so no
     wall's bottom (on the ground) reaches the wall's top and no floating downward face is closer
     than ``clear`` to the ground below it (n,). The side faces of all buildings are taken as one
-    table, and the ground is sampled once for all of them."""
+    table, and the ground is sampled once for all of them. On flat ground a building at the
+    ground's elevation can need a lift only if one of its vertices off the ground is lower than
+    ``clear`` (a low wall, a low floating face): only those buildings are looked at."""
+    from .terrain import FlatGround
+
+    if isinstance(ground, FlatGround) and len(z0s):
+        e = float(ground.elevation)
+        low = [min((float(z[np.abs(z) > tol.precision].min()) for _, V, _, _ in per_poly
+                    for z in (V[:, 2],) if np.any(np.abs(z) > tol.precision)), default=np.inf)
+               for per_poly in per_polys]
+        look = [k for k, (z0, m) in enumerate(zip(z0s, low)) if float(z0) != e or m <= clear + 1e-6]
+        if len(look) < len(z0s):
+            lift = np.zeros(len(z0s))
+            if look:
+                lift[look] = _needed_lifts([per_polys[k] for k in look], [z0s[k] for k in look], ground, res, clear,
+                                           tol)
+            return lift
     lift = np.zeros(len(z0s))
     Vs, v_parts, f_parts, outer, floating = [], [], [], [], []
     face_bld, face_z0, n_v, n_f = [], [], 0, 0
