@@ -1199,11 +1199,9 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         h_all = np.concatenate([h_all, h_new])
         h_all = np.concatenate([h_all, size(X[len(h_all):])])  # nothing left, unless added elsewhere
 
-    flat = {}  # id(group) -> (group, the mesher's arrays of the domains prepared together)
-
-    def prepare(group):  # each domain's mesher input (the same whichever domains are prepared with it)
-        if not group:
-            return
+    def prepare(group):
+        """Each domain's mesher input (the same whichever domains are prepared with it), kept in
+        ``inputs``; returns the mesher's arrays of the group (arrays_of(group), without copies)."""
         gids, pt_off, segs, seg_off, owner = _domain_inputs(domains, group, curves)
         doms = [domains[d] for d in group]
         uv = _project(doms, gids, pt_off, X)
@@ -1228,12 +1226,10 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
                                         np.split(owner, seg_cuts), np.split(uv, cuts), np.split(h, cuts),
                                         dmax.tolist()):
             inputs[d] = (g, s, o, u, hh, m)
-        flat[id(group)] = (group, {"uv": uv, "maxh": h, "pt_off": pt_off.astype(np.int64), "seg": segs,
-                                   "seg_off": seg_off.astype(np.int64), "dom_maxh": dmax})
+        return {"uv": uv, "maxh": h, "pt_off": pt_off.astype(np.int64), "seg": segs,
+                "seg_off": seg_off.astype(np.int64), "dom_maxh": dmax}
 
-    def arrays_of(group):
-        if flat.get(id(group), (None,))[0] is group:  # prepared together: no copies
-            return flat[id(group)][1]
+    def arrays_of(group):  # of domains prepared (in any groups)
         return {"uv": np.concatenate([inputs[d][3] for d in group]),
                 "maxh": np.concatenate([inputs[d][4] for d in group]),
                 "pt_off": np.cumsum([0] + [len(inputs[d][3]) for d in group]).astype(np.int64),
@@ -1252,13 +1248,14 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         # the GIL): the terrain is meshed while the faces' inputs are prepared
         parts = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
         parts = [g for g in parts if g]
+        given = []  # the mesher's input arrays of each part
         with ThreadPoolExecutor(max_workers=len(parts)) as ex:
             jobs = []
             for g in parts:
                 if domains[g[0]].kind == "face":
                     faces_ready()
-                prepare(g)
-                jobs.append(ex.submit(lambda g: tri2d.mesh_domains_job(arrays_of(g), {"grading": grading}), g))
+                given.append(prepare(g))
+                jobs.append(ex.submit(tri2d.mesh_domains_job, given[-1], {"grading": grading}))
             outs = [j.result() for j in jobs]
         netgen_todo = []
         for group, out in zip(parts, outs):
@@ -1275,7 +1272,8 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
 
     if triangulator != "cdt":
         faces_ready()
-        prepare(todo)
+        if todo:
+            prepare(todo)
     groups = [[d for d in netgen_todo if domains[d].kind == "terrain"],
               [d for d in netgen_todo if domains[d].kind == "face"]]
     groups = [g for g in groups if g]
@@ -1294,7 +1292,7 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
             results += list(ex.map(run, groups))
     redo = set(netgen_todo) if triangulator == "cdt" else set()
     for r, (group, out, failed) in enumerate(results):
-        same = _same_first_points(out, arrays_of(group)) if r < n_cdt else None
+        same = _same_first_points(out, given[r]) if r < n_cdt else None
         for k, d in enumerate(group):
             if d in redo and r < n_cdt:
                 continue  # the CDT rejected it; Netgen's result follows
@@ -1655,11 +1653,14 @@ def _needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.nda
     from .terrain import FlatGround
 
     if isinstance(ground, FlatGround) and len(z0s):
+        def lowest_off_ground(per_poly):  # of the building's vertices not on the ground
+            z = np.concatenate([V[:, 2] for _, V, _, _ in per_poly] + [np.zeros(0)])
+            z = z[np.abs(z) > tol.precision]
+            return float(z.min()) if len(z) else np.inf
+
         e = float(ground.elevation)
-        low = [min((float(z[np.abs(z) > tol.precision].min()) for _, V, _, _ in per_poly
-                    for z in (V[:, 2],) if np.any(np.abs(z) > tol.precision)), default=np.inf)
-               for per_poly in per_polys]
-        look = [k for k, (z0, m) in enumerate(zip(z0s, low)) if float(z0) != e or m <= clear + 1e-6]
+        look = [k for k, (per_poly, z0) in enumerate(zip(per_polys, z0s))
+                if float(z0) != e or lowest_off_ground(per_poly) <= clear + 1e-6]
         if len(look) < len(z0s):
             lift = np.zeros(len(z0s))
             if look:
@@ -2162,8 +2163,7 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     engine: "auto" (the compiled check in cityseam.native when it is built, else numpy),
     "native" or "python"; both count the same pairs with the same arithmetic.
     """
-    fits = len(F) < 2 ** 32 and (not len(patch) or 0 <= np.min(patch) <= np.max(patch) < 2 ** 29)
-    if engine == "native" or (engine == "auto" and native.available() and fits):
+    if engine == "native" or (engine == "auto" and native.available() and native.self_intersections_fit(F, patch)):
         return native.self_intersections(V, F, patch, cell, eps)
     F = np.asarray(F)
     lo, hi = _boxes(V, F)

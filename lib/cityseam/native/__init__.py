@@ -137,6 +137,13 @@ def mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading: float, smoot
                      "engine": "native"}}
 
 
+def self_intersections_fit(F, patch) -> bool:
+    """Whether :func:`self_intersections` takes these triangles (fewer than 2^32) and patches (0 ..
+    2^29 - 1: a grid entry packs the patch, the triangle and 3 flag bits into 64 bits)."""
+    patch = np.asarray(patch)
+    return len(F) < 2 ** 32 and (not len(patch) or 0 <= patch.min() <= patch.max() < 2 ** 29)
+
+
 def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: float, eps: float = 1e-9,
                        threads: int | None = None) -> int:
     """:func:`cityseam.stitch.self_intersections` compiled (cscheck.cpp): the same candidates and
@@ -147,7 +154,7 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     patch = np.ascontiguousarray(patch, dtype=np.int64).reshape(-1)
     if len(patch) != len(F):
         raise ValueError("one patch per triangle")
-    if len(F) >= 2 ** 32 or (len(patch) and not 0 <= patch.min() <= patch.max() < 2 ** 29):
+    if not self_intersections_fit(F, patch):
         raise ValueError("the compiled check takes up to 2^32 triangles and patches 0 .. 2^29 - 1")
     return int(lib.csm_self_intersections(len(F), _ptr(V), _ptr(F), _ptr(patch), float(cell), float(eps),
                                           _threads(threads)))
