@@ -62,6 +62,7 @@ import numpy as np
 from .geometry import (face_normal, face_normals, plane_bases, ring_table, row_dots, stacked_matvec,
                        triangle_areas, triangle_corners, triangle_cross, triangle_measures, triangle_quality)
 from . import native
+from .heap import retained_heap
 from .model import Building, Cancelled, CitySeamError, Polyhedron, Surface, no_progress, paused_gc
 from .tolerances import Tolerances
 
@@ -397,7 +398,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     ground_reference. Raises CitySeamError when a building lies outside the boundary or the
     result fails its checks badly (the report still lists every count).
     """
-    with paused_gc():  # it makes a million small objects and no cycles
+    # it makes a million small objects and no cycles, and large arrays by the thousand
+    with paused_gc(), retained_heap():
         return _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progress, cancel)
 
 
