@@ -12,7 +12,7 @@ Stages: footprints (read + validate), buildings (cluster + union), ground (DEM r
 surface (cityseam.stitch.build_surface: placement, curve discretisation, 2D meshing of the terrain
 and every building face, assembly, checks), write (STL + OBJ + VTU + report.html; --no-write skips it).
 Targets (issue 4): surface of OKC < 1 s, Cape Town < 5 s, Boston < 30 s. The surface stage runs
---repeat times per site (default OKC 5, Cape Town 3, Boston 1) and its best run counts, as in
+--repeat times per site (default OKC 5, Cape Town 3, Boston 3) and its best run counts, as in
 bench_walk.py: on this shared 2-core machine the same run varies by up to 1.5x; every run's time is
 printed. The peer numbers from the issue (City4CFD, same machine class): OKC 0.7 s with a 10 m
 terrain grid; ~9,900 buildings 41 s.
@@ -134,9 +134,10 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None,
         tcfg["triangulator"] = triangulator
     # the surface stage `repeat` times (the same input, the same output): the best run's row is kept,
     # every run's wall time goes into the report (this machine's speed drifts by up to 1.5x)
-    walls, best = [], None
+    walls, best, surface = [], None, None
     for _ in range(max(1, repeat)):
         trial = []
+        surface = None  # the previous run's surface is not part of this run's peak memory
         surface, rep = measure(trial, name, "surface", stitch.build_surface, bs, ground, box, tcfg,
                                cfg["footprints"], tol)
         walls.append(trial[0][2])
@@ -167,7 +168,7 @@ def main(argv=None):
     ap.add_argument("--triangulator", default=None, help="[terrain] triangulator: cdt (default) | netgen")
     ap.add_argument("--no-write", action="store_true", help="skip the write stage (Boston: 26M triangles, "
                     "5 GB of ASCII STL)")
-    ap.add_argument("--repeat", default="okc:5,capetown:3,boston:1",
+    ap.add_argument("--repeat", default="okc:5,capetown:3,boston:3",
                     help="surface runs per site, the best counts (site:N,...; or one N for all)")
     ap.add_argument("--optsteps", type=int, default=None, help="Netgen 2D optimisation steps (default 3; "
                     "1 measured on OKC: +17 %% triangles, mean Qt 0.923 instead of 0.932, 8 %% less Netgen CPU)")

@@ -6,7 +6,7 @@ of them starts on pages the kernel has to fault in and zero again. On Boston's s
 triangles, arrays of 100-450 MB made and dropped over and over) that zeroing was about a tenth of
 the CPU time. Inside :func:`retained_heap` malloc takes no mmaps and keeps freed memory, so a freed
 array's pages serve the next one; on leaving, the defaults come back and the free memory is given
-back to the system (``malloc_trim``). The cost is a somewhat higher peak (Boston: 5.2 -> 5.8 GB).
+back to the system (``malloc_trim``). The cost is a somewhat higher peak (Boston: 5.3 -> 5.6 GB).
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from contextlib import contextmanager
 
 _M_TRIM_THRESHOLD, _M_MMAP_MAX = -1, -4  # mallopt parameters (malloc.h)
 _DEFAULT_TRIM_THRESHOLD, _DEFAULT_MMAP_MAX = 128 * 1024, 65536
-_KEPT_TRIM_THRESHOLD = 2 ** 31 - 1  # mallopt takes an int: free memory above 2 GiB at the top is still returned
+_KEPT_TRIM_THRESHOLD = 512 * 2 ** 20  # free memory beyond this at the heap's top is still returned
 
 _lock = threading.Lock()
 _depth = 0
