@@ -134,7 +134,7 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None,
         tcfg["triangulator"] = triangulator
     # the surface stage `repeat` times (the same input, the same output): the best run's row is kept,
     # every run's wall time goes into the report (this machine's speed drifts by up to 1.5x)
-    walls, best, surface = [], None, None
+    walls, best = [], None
     for _ in range(max(1, repeat)):
         trial = []
         surface = None  # the previous run's surface is not part of this run's peak memory

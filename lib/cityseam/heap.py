@@ -4,9 +4,9 @@ glibc serves every allocation above its mmap threshold (at most 32 MiB) with a f
 unmaps it when freed, so each large numpy array or mesher buffer of a stage that makes thousands
 of them starts on pages the kernel has to fault in and zero again. On Boston's surface (18.9 million
 triangles, arrays of 100-450 MB made and dropped over and over) that zeroing was about a tenth of
-the CPU time. Inside :func:`retained_heap` malloc takes no mmaps and keeps freed memory, so a freed
-array's pages serve the next one; on leaving, the defaults come back and the free memory is given
-back to the system (``malloc_trim``). The cost is a somewhat higher peak (Boston: 5.3 -> 5.6 GB).
+the CPU time. Inside :func:`retained_heap` malloc takes no mmaps and keeps freed memory (up to
+512 MB free at the heap's top), so a freed array's pages serve the next one; on leaving, the
+defaults come back and the free memory is given back to the system (``malloc_trim``). The cost is a somewhat higher peak (Boston: 5.3 -> 5.6 GB).
 """
 from __future__ import annotations
 
@@ -49,8 +49,12 @@ def available() -> bool:
 
 @contextmanager
 def retained_heap():
-    """malloc without mmaps and without trimming inside; the defaults back, and the free memory
-    returned to the system, when the outermost of nested (or concurrent) uses ends."""
+    """malloc without mmaps inside, and keeping up to 512 MB free at the heap's top; glibc's default
+    thresholds back, and the free memory returned to the system, when the outermost of nested (or
+    concurrent) uses ends. (Any mallopt call turns glibc's dynamic mmap threshold off for the rest
+    of the process: afterwards it stays at the 128 KiB default instead of growing with the freed
+    blocks. A later stage measured no slower: Cape Town's surface files written 3.5-4.2 s after it,
+    3.4-5.5 s without it.)"""
     global _depth
     lib = _glibc()
     if lib is None:
