@@ -6,7 +6,8 @@ of them starts on pages the kernel has to fault in and zero again. On Boston's s
 triangles, arrays of 100-450 MB made and dropped over and over) that zeroing was about a tenth of
 the CPU time. Inside :func:`retained_heap` malloc takes no mmaps and keeps freed memory (up to
 512 MB free at the heap's top), so a freed array's pages serve the next one; on leaving, the
-defaults come back and the free memory is given back to the system (``malloc_trim``). The cost is a somewhat higher peak (Boston: 5.3 -> 5.6 GB).
+defaults come back and the free memory is given back to the system (``malloc_trim``). The cost
+is a somewhat higher peak (Boston: 5.3 -> 5.6 GB).
 """
 from __future__ import annotations
 
