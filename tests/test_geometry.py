@@ -80,3 +80,16 @@ def test_batched_measures_have_the_bits_of_the_per_item_ones():
         area, q2, nz = g.triangle_measures(V, F, engine=engine)
         assert np.array_equal(area, g.triangle_areas(V, F)) and np.array_equal(q2, q)
         assert np.array_equal(nz, np.abs(n[:, 2]) / np.maximum(np.linalg.norm(n, axis=1), 1e-300))
+
+
+def test_low_percentile_has_the_bits_of_numpys():
+    """geometry.low_percentile (the report's p5 without partitioning all of Qt) gives np.percentile's
+    value bit for bit: large arrays with and without ties, constant ones, a NaN, small ones."""
+    rng = np.random.default_rng(3)
+    cases = [rng.random(200_000), np.round(rng.random(150_000), 2), rng.beta(5, 1, 100_000),
+             np.full(70_000, 0.7), rng.random(1000), np.r_[rng.random(80_000), np.nan]]
+    for x in cases:
+        for pct in (0.0, 1.0, 5.0, 5.5, 20.0, 50.0):
+            want = float(np.percentile(x, pct))
+            got = g.low_percentile(x, pct)
+            assert got == want or (np.isnan(got) and np.isnan(want)), (len(x), pct)

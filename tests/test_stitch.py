@@ -474,6 +474,36 @@ def test_self_intersections_of_a_large_soup_are_the_same_on_one_or_two_threads_a
     assert counts[0] == counts[1] == self_intersections(V, F, patch, 0.5, engine="python") > 0
 
 
+def test_the_compiled_checks_split_in_parts_give_the_numpy_counts():
+    """A 250 x 250 grid of terrain (patch 0, 124,500 triangles) under 20,000 small random building
+    triangles (patches 1-5) near the ground: enough for the compiled checks to work in parts on
+    threads (the near-terrain filter and its float boxes, the edge table's vertex ranges). The
+    self-intersection count and the edge table are the same on 1, 2 and 3 threads as in numpy."""
+    from cityseam import native
+    from cityseam.stitch import _edge_table, self_intersections
+
+    if not native.available():
+        pytest.skip("the compiled library is not built")
+    rng = np.random.default_rng(11)
+    n = 250
+    x, y = np.meshgrid(np.arange(n + 1, dtype=float), np.arange(n + 1, dtype=float))
+    Vt = np.c_[x.ravel(), y.ravel(), rng.uniform(-0.05, 0.05, (n + 1) ** 2)]
+    i = (np.arange(n)[:, None] * (n + 1) + np.arange(n)[None, :]).ravel()
+    Ft = np.concatenate([np.c_[i, i + 1, i + n + 2], np.c_[i, i + n + 2, i + n + 1]])
+    c = np.c_[rng.uniform(0, n, (20000, 2)), rng.uniform(-0.3, 1.0, 20000)][:, None, :]
+    Vb = (c + rng.normal(scale=0.6, size=(20000, 3, 3))).reshape(-1, 3)
+    V = np.concatenate([Vt, Vb])
+    F = np.concatenate([Ft, len(Vt) + np.arange(len(Vb)).reshape(-1, 3)])
+    patch = np.concatenate([np.zeros(len(Ft), dtype=np.int64), rng.integers(1, 6, size=20000)])
+    counts = [native.self_intersections(V, F, patch, 1.0, 1e-9, threads=t) for t in (1, 2, 3)]
+    assert counts[0] == counts[1] == counts[2] == self_intersections(V, F, patch, 1.0, engine="python") > 1000
+    once, many, inconsistent = _edge_table(F, engine="python")
+    assert len(once) == 4 * n + 3 * 20000 and many == 0 and inconsistent == 0
+    for t in (1, 2, 3):
+        o, _, m, inc = native.edge_table(F, len(V), threads=t)
+        assert np.array_equal(o, once) and (m, inc) == (many, inconsistent)
+
+
 def test_a_wall_panel_between_the_collapse_and_the_seam_gap_thresholds_is_meshed_without_needles():
     """A 10 m block with a 30 mm step in its north wall: the step is a wall panel 30 mm wide and 10 m
     high, wider than the short-edge collapse (20 mm at near_edge 2) and narrower than the seams' gap

@@ -624,16 +624,18 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
 
     # ---------------- 6. checks and report -----------------------------------------------------
     t0 = time.perf_counter()
-    area, q, nz = triangle_measures(surface.vertices, surface.faces)
     from .quality import qt_statistics
 
-    # the checks (mostly compiled, the GIL released) on a thread while the Qt statistics and the
-    # terrain fit are taken here
+    # the self-intersection check (compiled, the GIL released) on a thread from the start, its grid
+    # cell from about 100,000 of the triangles; the triangles' measures, the other checks, the Qt
+    # statistics and the terrain fit are taken here meanwhile
     with ThreadPoolExecutor(max_workers=1) as ex:
-        checks = ex.submit(check_surface, surface, tol, q, edges, area)
+        sample = F[::max(1, len(F) // 100_000)]
+        crossings = ex.submit(self_intersections, V, F, Pt, _grid_cell(triangle_areas(V, sample)))
+        area, q, nz = triangle_measures(surface.vertices, surface.faces)
         qt = qt_statistics(surface, q, nz)
         fit = terrain_fit(surface, ground)
-        report = checks.result()
+        report = check_surface(surface, tol, q, edges, area, crossings)
     report["terrain_fit"] = fit
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
@@ -2345,24 +2347,33 @@ def _segment_hits_triangle(P0, P1, A, B, C, eps):
 
 
 def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges=None,
-                  area: np.ndarray = None) -> dict:
+                  area: np.ndarray = None, crossings=None) -> dict:
     """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
     (geometry.triangle_quality), edges: _edge_table(surface.faces), area: their areas, when the
-    caller has them already."""
+    caller has them already; crossings: a Future of their self_intersections (with any grid cell:
+    the count is the same) when the caller started it already."""
     V, F = surface.vertices, surface.faces
     once, many, inconsistent = _edge_table(F) if edges is None else edges
     q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F) if area is None else area
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
-    # the broad phase's grid cell (any size gives the same count): from every k-th triangle's area
-    cell = max(4.0 * float(np.sqrt(np.median(area[::max(1, len(area) // 1_000_000)]))) if len(area) else 1.0, 1.0)
-    return {
+    report = {
         "triangles": int(len(F)),
         "vertices": int(len(V)),
         "boundary_loops": _components(once),
         "boundary_edges": int(len(once)),
         "non_manifold_edges": int(many),
         "inconsistent_edges": inconsistent,
-        "self_intersections": self_intersections(V, F, surface.patch, cell),
-        "degenerate": degenerate,
     }
+    report["self_intersections"] = (crossings.result() if crossings is not None else
+                                    self_intersections(V, F, surface.patch, _grid_cell(area)))
+    report["degenerate"] = degenerate
+    return report
+
+
+def _grid_cell(area: np.ndarray) -> float:
+    """The self-intersection check's grid cell (any size gives the same count): 4 x the square root
+    of the median of (up to about a million of) these triangle areas, at least 1 m."""
+    if not len(area):
+        return 1.0
+    return max(4.0 * float(np.sqrt(np.median(area[::max(1, len(area) // 1_000_000)]))), 1.0)

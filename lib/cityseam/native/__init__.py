@@ -58,7 +58,7 @@ def _load():
         lib.csm_bilinear.restype = None
         lib.csm_bilinear.argtypes = [i64, i64, ptr, d, d, d, d, i64, ptr, ptr]
         lib.csm_edge_table.restype = i64
-        lib.csm_edge_table.argtypes = [i64, ptr, i64, ptr, ptr, i64]
+        lib.csm_edge_table.argtypes = [i64, ptr, i64, ptr, ptr, i64, ctypes.c_int]
         lib.csm_measures.restype = None
         lib.csm_measures.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_terrain_dev.restype = None
@@ -146,7 +146,7 @@ def self_intersections_fit(F, patch) -> bool:
 
 def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: float, eps: float = 1e-9,
                        threads: int | None = None) -> int:
-    """:func:`cityseam.stitch.self_intersections` compiled (cscheck.cpp): the same candidates and
+    """:func:`cityseam.stitch.self_intersections` compiled (cscheck.cpp): the same rules and
     arithmetic, so the same count; raises OSError when the library is not built."""
     lib = _load()
     V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
@@ -160,17 +160,18 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
                                           _threads(threads)))
 
 
-def edge_table(F: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int, int, int]:
+def edge_table(F: np.ndarray, n_vertices: int, threads: int | None = None) -> tuple[np.ndarray, int, int, int]:
     """The edge table of the triangles F (m,3) over n_vertices (cscheck.cpp): (the edges used by one
     triangle (b,2), sorted, u < v; the number of undirected edges; of those used more than twice;
-    of directed edges used more than once). Raises OSError when the library is not built."""
+    of directed edges used more than once), the same on any number of threads. Raises OSError when
+    the library is not built."""
     lib = _load()
     F = _triangles(F, n_vertices)
     stats = np.zeros(4, dtype=np.int64)
     cap = 4096 + len(F) // 8
     while True:
         once = np.empty((cap, 2), dtype=np.int64)
-        if lib.csm_edge_table(len(F), _ptr(F), int(n_vertices), _ptr(stats), _ptr(once), cap) < 0:
+        if lib.csm_edge_table(len(F), _ptr(F), int(n_vertices), _ptr(stats), _ptr(once), cap, _threads(threads)) < 0:
             raise ValueError("a vertex index is out of range")
         if stats[1] <= cap:
             return once[:stats[1]].copy(), int(stats[0]), int(stats[2]), int(stats[3])

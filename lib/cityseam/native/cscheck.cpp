@@ -2,9 +2,9 @@
 // bilinear sampler (cityseam.terrain.Ground.sample), compiled.
 //
 // csm_self_intersections counts the pairs of triangles of different patches that cross each other
-// and share no vertex, with the same candidates and the same arithmetic as
+// and share no vertex, with the same rules and the same arithmetic as
 // cityseam.stitch._self_intersections (the numpy version, kept as the fallback and as the
-// reference the tests compare with):
+// reference the tests compare with), so the same count:
 //  - when there is terrain (patch 0) and there are buildings, a building triangle is checked only
 //    where it reaches down to the highest terrain point around it (a 2D grid of cells 4 x cell,
 //    dilated by one cell, marked at the four corner cells of each terrain triangle's box);
@@ -13,6 +13,10 @@
 //    starts; its boxes must overlap (within eps) along every axis;
 //  - a pair crosses when one of its 6 edge-triangle segment tests (Moller-Trumbore, strictly
 //    inside: 1e-7 in the barycentric coordinates and along the segment) hits.
+// The grid and the box tests take the kept triangles' boxes in floats, rounded outwards (each
+// holds the exact box, and rounding is monotonic: every pair whose exact boxes overlap is still a
+// candidate, in one cell; a few more are tested). Boston (19M triangles, 6M kept): 0.9 GB of boxes
+// in doubles for all -> 0.14 GB, 2.7 -> 1.9 s.
 //
 // csm_edge_table counts the triangles on every undirected edge (cityseam.stitch._edge_table),
 // csm_measures gives each triangle's area, Qt and |n_z| with the arithmetic of
@@ -57,107 +61,170 @@ bool segment_hits(const V3& p0, const V3& p1, const V3& a, const V3& b, const V3
     return u > tol && v > tol && u + v < 1 - tol && t > tol && t < 1 - tol;
 }
 
+// a triangle's box in floats, rounded outwards: it holds the exact (double) box, so it overlaps
+// wherever that does
+struct FBox {
+    float lo[3], hi[3];
+};
+
+inline float down(double v) {
+    const float f = float(v);
+    return double(f) > v ? std::nextafter(f, -std::numeric_limits<float>::infinity()) : f;
+}
+inline float up(double v) {
+    const float f = float(v);
+    return double(f) < v ? std::nextafter(f, std::numeric_limits<float>::infinity()) : f;
+}
+
 class Checker {
 public:
     Checker(const double* V, int64_t nf, const int64_t* F, const int64_t* patch)
-        : V_(V), F_(F), patch_(patch), nf_(nf) {
-        lo_.resize(size_t(nf));
-        hi_.resize(size_t(nf));
-        for (int64_t t = 0; t < nf; ++t) {
-            V3 l{kInf, kInf, kInf}, h{-kInf, -kInf, -kInf};
-            for (int k = 0; k < 3; ++k) {
-                const V3 p = vert(F[3 * t + k]);
-                l = {std::min(l.x, p.x), std::min(l.y, p.y), std::min(l.z, p.z)};
-                h = {std::max(h.x, p.x), std::max(h.y, p.y), std::max(h.z, p.z)};
-            }
-            lo_[size_t(t)] = l;
-            hi_[size_t(t)] = h;
-        }
-    }
+        : V_(V), F_(F), patch_(patch), nf_(nf) {}
 
-    // the triangles to check (stitch._near_terrain)
-    std::vector<int64_t> kept(double cell, double eps) const {
-        std::vector<int64_t> all;
+    // the triangles to check (stitch._near_terrain), from their exact boxes (computed on the fly:
+    // Boston's 19M boxes in doubles would take 0.9 GB), with the float boxes of those kept (for
+    // count); in contiguous chunks on up to threads threads, joined in chunk order
+    std::vector<uint32_t> kept(double cell, double eps, int threads) {
+        const int nth = std::max(1, std::min<int>(threads, int(nf_ / 50000) + 1));
+        struct Part {
+            double bx = kInf, by = kInf, ex = -kInf, ey = -kInf;
+            bool terr = false, bld = false;
+            std::vector<double> zmax;
+            size_t n = 0, at = 0;  // triangles kept, the first one's place in the result
+        };
+        std::vector<Part> parts(static_cast<size_t>(nth));
+        auto in_parts = [&](auto&& part) {
+            std::vector<std::thread> pool;
+            for (int k = 1; k < nth; ++k) pool.emplace_back(part, std::ref(parts[size_t(k)]), nf_ * k / nth, nf_ * (k + 1) / nth);
+            part(parts[0], int64_t(0), nf_ / nth);
+            for (auto& th : pool) th.join();
+        };
+        in_parts([&](Part& pt, int64_t t0, int64_t t1) {
+            for (int64_t t = t0; t < t1; ++t) {
+                (patch_[t] == 0 ? pt.terr : pt.bld) = true;
+                V3 l, h;
+                box(t, l, h);
+                pt.bx = std::min(pt.bx, l.x);
+                pt.by = std::min(pt.by, l.y);
+                pt.ex = std::max(pt.ex, h.x);
+                pt.ey = std::max(pt.ey, h.y);
+            }
+        });
         bool terr = false, bld = false;
-        for (int64_t t = 0; t < nf_; ++t) (patch_[t] == 0 ? terr : bld) = true;
-        if (!(terr && bld)) {
-            for (int64_t t = 0; t < nf_; ++t) all.push_back(t);
-            return all;
+        double bx = kInf, by = kInf, ex = -kInf, ey = -kInf;
+        for (const Part& pt : parts) {
+            terr = terr || pt.terr;
+            bld = bld || pt.bld;
+            bx = std::min(bx, pt.bx);
+            by = std::min(by, pt.by);
+            ex = std::max(ex, pt.ex);
+            ey = std::max(ey, pt.ey);
         }
+        const bool all = !(terr && bld);
         const double c2 = 4.0 * cell;
-        double bx = kInf, by = kInf;
-        for (int64_t t = 0; t < nf_; ++t) {
-            bx = std::min(bx, lo_[size_t(t)].x);
-            by = std::min(by, lo_[size_t(t)].y);
-        }
-        auto ij = [&](double v, double base) { return int64_t(std::floor((v - base) / c2)); };
-        int64_t sx = 0, sy = 0;
-        for (int64_t t = 0; t < nf_; ++t) {
-            sx = std::max(sx, ij(hi_[size_t(t)].x, bx));
-            sy = std::max(sy, ij(hi_[size_t(t)].y, by));
-        }
-        sx += 3;
-        sy += 3;
-        std::vector<double> zmax(size_t(sx * sy), -kInf), dil(size_t(sx * sy), -kInf);
-        auto corners = [&](int64_t t, int64_t out[4]) {
-            const int64_t i0 = std::min(ij(lo_[size_t(t)].x, bx), sx - 1), i1 = std::min(ij(hi_[size_t(t)].x, bx), sx - 1);
-            const int64_t j0 = std::min(ij(lo_[size_t(t)].y, by), sy - 1), j1 = std::min(ij(hi_[size_t(t)].y, by), sy - 1);
+        // v >= base (the smallest of the boxes' bottoms), so floor is the truncation (not a libm call)
+        auto ij = [&](double v, double base) { return int64_t((v - base) / c2); };
+        // the largest cell index of any box's top (floor is monotonic: the largest top's)
+        const int64_t sx = all ? 1 : std::max<int64_t>(0, ij(ex, bx)) + 3;
+        const int64_t sy = all ? 1 : std::max<int64_t>(0, ij(ey, by)) + 3;
+        auto corners = [&](const V3& l, const V3& h, int64_t out[4]) {
+            const int64_t i0 = std::min(ij(l.x, bx), sx - 1), i1 = std::min(ij(h.x, bx), sx - 1);
+            const int64_t j0 = std::min(ij(l.y, by), sy - 1), j1 = std::min(ij(h.y, by), sy - 1);
             out[0] = i0 * sy + j0;
             out[1] = i0 * sy + j1;
             out[2] = i1 * sy + j0;
             out[3] = i1 * sy + j1;
         };
-        int64_t c[4];
-        for (int64_t t = 0; t < nf_; ++t) {
-            if (patch_[t] != 0) continue;
-            corners(t, c);
-            for (int64_t k : c) zmax[size_t(k)] = std::max(zmax[size_t(k)], hi_[size_t(t)].z);
+        std::vector<double> dil(size_t(sx * sy), -kInf);
+        if (!all) {
+            in_parts([&](Part& pt, int64_t t0, int64_t t1) {
+                pt.zmax.assign(size_t(sx * sy), -kInf);
+                int64_t c[4];
+                for (int64_t t = t0; t < t1; ++t) {
+                    if (patch_[t] != 0) continue;
+                    V3 l, h;
+                    box(t, l, h);
+                    corners(l, h, c);
+                    for (int64_t k : c) pt.zmax[size_t(k)] = std::max(pt.zmax[size_t(k)], h.z);
+                }
+            });
+            std::vector<double>& zmax = parts[0].zmax;
+            for (size_t k = 1; k < parts.size(); ++k)
+                for (size_t c = 0; c < zmax.size(); ++c) zmax[c] = std::max(zmax[c], parts[k].zmax[c]);
+            for (int64_t i = 0; i < sx; ++i)
+                for (int64_t j = 0; j < sy; ++j) {
+                    double m = -kInf;
+                    for (int64_t a = -1; a <= 1; ++a)
+                        for (int64_t b = -1; b <= 1; ++b) {
+                            const int64_t ii = i + a, jj = j + b;
+                            if (ii >= 0 && ii < sx && jj >= 0 && jj < sy) m = std::max(m, zmax[size_t(ii * sy + jj)]);
+                        }
+                    dil[size_t(i * sy + j)] = m;
+                }
+            for (Part& pt : parts) std::vector<double>().swap(pt.zmax);
         }
-        for (int64_t i = 0; i < sx; ++i)
-            for (int64_t j = 0; j < sy; ++j) {
-                double m = -kInf;
-                for (int64_t a = -1; a <= 1; ++a)
-                    for (int64_t b = -1; b <= 1; ++b) {
-                        const int64_t ii = i + a, jj = j + b;
-                        if (ii >= 0 && ii < sx && jj >= 0 && jj < sy) m = std::max(m, zmax[size_t(ii * sy + jj)]);
-                    }
-                dil[size_t(i * sy + j)] = m;
+        // which to keep (a byte each), then their boxes straight into place: no growing vectors,
+        // whose fresh pages cost more than the boxes (Boston: 0.7 -> 0.2 s)
+        std::vector<uint8_t> keep(size_t(nf_), 0);
+        in_parts([&](Part& pt, int64_t t0, int64_t t1) {
+            int64_t c[4];
+            for (int64_t t = t0; t < t1; ++t) {
+                bool k = all || patch_[t] == 0;
+                if (!k) {
+                    V3 l, h;
+                    box(t, l, h);
+                    corners(l, h, c);
+                    for (int64_t e : c) k = k || l.z <= dil[size_t(e)] + eps;
+                }
+                keep[size_t(t)] = k;
+                pt.n += k;
             }
-        for (int64_t t = 0; t < nf_; ++t) {
-            bool keep = patch_[t] == 0;
-            if (!keep) {
-                corners(t, c);
-                for (int64_t k : c) keep = keep || lo_[size_t(t)].z <= dil[size_t(k)] + eps;
-            }
-            if (keep) all.push_back(t);
+        });
+        size_t n = 0;
+        for (Part& pt : parts) {
+            pt.at = n;
+            n += pt.n;
         }
-        return all;
+        std::vector<uint32_t> out(n);
+        boxes_.resize(n);
+        in_parts([&](Part& pt, int64_t t0, int64_t t1) {
+            size_t q = pt.at;
+            for (int64_t t = t0; t < t1; ++t) {
+                if (!keep[size_t(t)]) continue;
+                V3 l, h;
+                box(t, l, h);
+                out[q] = uint32_t(t);
+                boxes_[q++] = {{down(l.x), down(l.y), down(l.z)}, {up(h.x), up(h.y), up(h.z)}};
+            }
+        });
+        return out;
     }
 
-    int64_t count(const std::vector<int64_t>& tris, double cell, double eps, int threads) const {
+    // tris: kept(), whose float boxes it made; the grid, its entries and the box tests on these
+    // (each holds its exact box: the same crossing pairs pass, a few more candidates are tested)
+    int64_t count(const std::vector<uint32_t>& tris, double cell, double eps, int threads) const {
         bool any_building = false;
-        for (int64_t t : tris) any_building = any_building || patch_[t] != 0;
+        for (uint32_t t : tris) any_building = any_building || patch_[t] != 0;
         if (!any_building) return 0;
         // a coarser grid while the boxes would fill too many cells
         V3 base{kInf, kInf, kInf};
-        for (int64_t t : tris) {
-            const V3& l = lo_[size_t(t)];
-            base = {std::min(base.x, l.x), std::min(base.y, l.y), std::min(base.z, l.z)};
-        }
+        for (const FBox& b : boxes_) base = {std::min(base.x, double(b.lo[0])), std::min(base.y, double(b.lo[1])),
+                                            std::min(base.z, double(b.lo[2]))};
+        const size_t m = boxes_.size();
         std::vector<Entry> ent;
         for (;;) {
             int64_t n = 0;
             int64_t dx = 0, dy = 0, dz = 0;
-            for (int64_t t : tris) {
+            for (size_t i = 0; i < m; ++i) {
                 int64_t a[3], b[3];
-                cells(t, base, cell, a, b);
+                cells(i, base, cell, a, b);
                 n += (b[0] - a[0] + 1) * (b[1] - a[1] + 1) * (b[2] - a[2] + 1);
                 dx = std::max(dx, b[0] + 1);
                 dy = std::max(dy, b[1] + 1);
                 dz = std::max(dz, b[2] + 1);
             }
             const double n_cells = double(dx) * double(dy) * double(dz);
-            if (n > std::max<int64_t>(8 * int64_t(tris.size()), 1 << 20) || n_cells > 4e18) {
+            if (n > std::max<int64_t>(8 * int64_t(m), 1 << 20) || n_cells > 4e18) {
                 cell *= 2;
                 continue;
             }
@@ -167,10 +234,11 @@ public:
             const bool dense = n_cells <= 6.4e7;
             std::vector<char> mark(dense ? size_t(n_cells) : 0, 0);
             for (int pass = 0; pass < 2; ++pass) {
-                for (int64_t t : tris) {
-                    if ((patch_[t] == 0) != (pass == 1)) continue;
+                for (size_t q = 0; q < m; ++q) {
+                    const int64_t p = patch_[tris[q]];
+                    if ((p == 0) != (pass == 1)) continue;
                     int64_t a[3], b[3];
-                    cells(t, base, cell, a, b);
+                    cells(q, base, cell, a, b);
                     for (int64_t i = a[0]; i <= b[0]; ++i)
                         for (int64_t j = a[1]; j <= b[1]; ++j)
                             for (int64_t k = a[2]; k <= b[2]; ++k) {
@@ -178,7 +246,7 @@ public:
                                 if (pass == 1 && !(dense ? mark[size_t(c)] != 0 : std::binary_search(used.begin(), used.end(), c)))
                                     continue;
                                 const uint64_t first = uint64_t((i == a[0]) | ((j == a[1]) << 1) | ((k == a[2]) << 2));
-                                ent.push_back({c, (uint64_t(patch_[t]) << 35) | (uint64_t(t) << 3) | first});
+                                ent.push_back({c, (uint64_t(p) << 35) | (uint64_t(q) << 3) | first});
                             }
                 }
                 if (pass == 0 && dense) {
@@ -224,8 +292,8 @@ public:
                         if (ent[a].patch() == 0) continue;
                         for (size_t b = i0; b < i1 && ent[b].patch() < ent[a].patch(); ++b) {
                             if ((ent[a].first() | ent[b].first()) != 7) continue;
-                            if (!overlap(ent[a].t(), ent[b].t(), eps)) continue;
-                            if (crosses(ent[a].t(), ent[b].t())) ++local;
+                            if (!overlap(ent[a].q(), ent[b].q(), eps)) continue;
+                            if (crosses(tris[ent[a].q()], tris[ent[b].q()])) ++local;
                         }
                     }
                 }
@@ -241,33 +309,41 @@ public:
     }
 
 private:
-    // a triangle in a grid cell: key = patch << 35 | triangle << 3 | first (bit k: the cell is where
-    // its box starts along axis k), so (cell, key) sorts by (cell, patch, triangle) in 16 bytes
+    // a kept triangle in a grid cell: key = patch << 35 | q << 3 | first (q: its place in kept();
+    // bit k of first: the cell is where its box starts along axis k), so (cell, key) sorts by
+    // (cell, patch, triangle) in 16 bytes
     struct Entry {
         int64_t cell;
         uint64_t key;
         int64_t patch() const { return int64_t(key >> 35); }
-        int64_t t() const { return int64_t((key >> 3) & 0xFFFFFFFFull); }
+        size_t q() const { return size_t((key >> 3) & 0xFFFFFFFFull); }
         unsigned first() const { return unsigned(key & 7); }
     };
     static constexpr double kInf = std::numeric_limits<double>::infinity();
 
     V3 vert(int64_t i) const { return {V_[3 * i], V_[3 * i + 1], V_[3 * i + 2]}; }
 
-    void cells(int64_t t, const V3& base, double cell, int64_t a[3], int64_t b[3]) const {
-        const V3 &l = lo_[size_t(t)], &h = hi_[size_t(t)];
-        a[0] = int64_t(std::floor((l.x - base.x) / cell));
-        a[1] = int64_t(std::floor((l.y - base.y) / cell));
-        a[2] = int64_t(std::floor((l.z - base.z) / cell));
-        b[0] = int64_t(std::floor((h.x - base.x) / cell));
-        b[1] = int64_t(std::floor((h.y - base.y) / cell));
-        b[2] = int64_t(std::floor((h.z - base.z) / cell));
+    void box(int64_t t, V3& l, V3& h) const {
+        const V3 a = vert(F_[3 * t]), b = vert(F_[3 * t + 1]), c = vert(F_[3 * t + 2]);
+        l = {std::min(std::min(a.x, b.x), c.x), std::min(std::min(a.y, b.y), c.y), std::min(std::min(a.z, b.z), c.z)};
+        h = {std::max(std::max(a.x, b.x), c.x), std::max(std::max(a.y, b.y), c.y), std::max(std::max(a.z, b.z), c.z)};
     }
 
-    bool overlap(int64_t a, int64_t b, double eps) const {
-        const V3 &la = lo_[size_t(a)], &ha = hi_[size_t(a)], &lb = lo_[size_t(b)], &hb = hi_[size_t(b)];
-        return la.x <= hb.x + eps && lb.x <= ha.x + eps && la.y <= hb.y + eps && lb.y <= ha.y + eps &&
-               la.z <= hb.z + eps && lb.z <= ha.z + eps;
+    void cells(size_t q, const V3& base, double cell, int64_t a[3], int64_t b[3]) const {
+        const FBox& x = boxes_[q];
+        const double o[3] = {base.x, base.y, base.z};
+        for (int k = 0; k < 3; ++k) {
+            // >= 0 (base: the smallest of the boxes' bottoms): floor is the truncation
+            a[k] = int64_t((double(x.lo[k]) - o[k]) / cell);
+            b[k] = int64_t((double(x.hi[k]) - o[k]) / cell);
+        }
+    }
+
+    bool overlap(size_t a, size_t b, double eps) const {
+        const FBox &x = boxes_[a], &y = boxes_[b];
+        for (int k = 0; k < 3; ++k)
+            if (!(double(x.lo[k]) <= double(y.hi[k]) + eps && double(y.lo[k]) <= double(x.hi[k]) + eps)) return false;
+        return true;
     }
 
     bool crosses(int64_t a, int64_t b) const {
@@ -287,7 +363,7 @@ private:
     const int64_t* F_;
     const int64_t* patch_;
     int64_t nf_;
-    std::vector<V3> lo_, hi_;
+    std::vector<FBox> boxes_;  // of the triangles kept() returned, in its order
 };
 
 // part(t0, t1) over [0, n) in contiguous chunks of at least 50,000, one per thread (up to threads)
@@ -300,6 +376,90 @@ void in_chunks(int64_t n, int threads, const F& part) {
     for (auto& th : pool) th.join();
 }
 
+// csm_edge_table's work (Idx: the integer type of its rows and columns): a counting sort by the
+// smaller vertex, then a sort of each (short) row, on up to threads threads, each taking the rows
+// of one range of vertices (each reads all of F, and writes only its rows)
+template <class Idx>
+int64_t edge_table(int64_t nf, const int64_t* F, int64_t nv, int64_t* stats, int64_t* once, int64_t cap, int threads) {
+    const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
+    auto lo_of = [&](int k) { return nv * k / nth; };
+    std::vector<Idx> start(size_t(nv) + 1, 0);
+    std::atomic<bool> bad(false);
+    auto run = [&](auto&& part) {
+        std::vector<std::thread> pool;
+        for (int k = 1; k < nth; ++k) pool.emplace_back(part, k);
+        part(0);
+        for (auto& th : pool) th.join();
+    };
+    run([&](int k) {
+        const int64_t lo = lo_of(k), hi = lo_of(k + 1);
+        for (int64_t t = 0; t < nf; ++t)
+            for (int e = 0; e < 3; ++e) {
+                const int64_t a = F[3 * t + e], b = F[3 * t + (e + 1) % 3];
+                if (a < 0 || b < 0 || a >= nv || b >= nv) {
+                    bad = true;
+                    return;
+                }
+                const int64_t u = std::min(a, b);
+                if (u >= lo && u < hi) ++start[size_t(u) + 1];
+            }
+    });
+    if (bad) return -1;
+    for (size_t v = 1; v < start.size(); ++v) start[v] += start[v - 1];
+    // the larger vertex x 2, + 1 when traversed backwards; row u at [start[u], start[u + 1])
+    std::vector<Idx> col(size_t(3 * nf));
+    struct Part {
+        int64_t edges = 0, many = 0, bad = 0;
+        std::vector<int64_t> once;  // u, v pairs
+    };
+    std::vector<Part> parts(static_cast<size_t>(nth));
+    run([&](int k) {
+        const int64_t lo = lo_of(k), hi = lo_of(k + 1);
+        std::vector<Idx> fill(start.begin() + lo, start.begin() + hi);
+        for (int64_t t = 0; t < nf; ++t)
+            for (int e = 0; e < 3; ++e) {
+                const int64_t a = F[3 * t + e], b = F[3 * t + (e + 1) % 3];
+                const int64_t u = std::min(a, b);
+                if (u >= lo && u < hi) col[size_t(fill[size_t(u - lo)]++)] = Idx(std::max(a, b) * 2 + (a > b ? 1 : 0));
+            }
+        Part& pt = parts[size_t(k)];
+        for (int64_t u = lo; u < hi; ++u) {
+            Idx* r0 = col.data() + start[size_t(u)];
+            Idx* r1 = col.data() + start[size_t(u) + 1];
+            std::sort(r0, r1);
+            for (Idx* r = r0; r < r1;) {
+                const Idx w = *r >> 1;
+                int64_t c = 0, back = 0;
+                for (; r < r1 && (*r >> 1) == w; ++r) {
+                    ++c;
+                    back += int64_t(*r & 1);
+                }
+                ++pt.edges;
+                if (c == 1) {
+                    pt.once.push_back(u);
+                    pt.once.push_back(int64_t(w));
+                }
+                if (c > 2) ++pt.many;
+                pt.bad += (c - back > 1 ? 1 : 0) + (back > 1 ? 1 : 0);
+            }
+        }
+    });
+    for (int k = 0; k < 4; ++k) stats[k] = 0;
+    for (const Part& pt : parts) {
+        for (size_t i = 0; i < pt.once.size(); i += 2) {
+            if (stats[1] < cap) {
+                once[2 * stats[1]] = pt.once[i];
+                once[2 * stats[1] + 1] = pt.once[i + 1];
+            }
+            ++stats[1];
+        }
+        stats[0] += pt.edges;
+        stats[2] += pt.many;
+        stats[3] += pt.bad;
+    }
+    return 0;
+}
+
 }  // namespace
 
 extern "C" {
@@ -310,8 +470,9 @@ extern "C" {
 int64_t csm_self_intersections(int64_t nf, const double* V, const int64_t* F, const int64_t* patch, double cell,
                                double eps, int threads) {
     if (nf <= 0) return 0;
-    const Checker ch(V, nf, F, patch);
-    return ch.count(ch.kept(cell, eps), cell, eps, threads);
+    Checker ch(V, nf, F, patch);
+    const std::vector<uint32_t> tris = ch.kept(cell, eps, threads);
+    return ch.count(tris, cell, eps, threads);
 }
 
 // the grid z (ny, nx) at the local point (x, y), bilinear between cell centres, with the same
@@ -415,55 +576,16 @@ int64_t csm_global_faces(int64_t n_dom, const int64_t* tri_off, const int64_t* p
 // The edge table of triangles F (nf,3) over nv vertices (cityseam.stitch._edge_table): stats =
 // (undirected edges, edges used once, edges used more than twice, directed edges used more than
 // once); the edges used once, sorted (u < v, by u then v), in once (cap,2) when they fit (a caller
-// with fewer than stats[1] places calls again). Counting sort by the smaller vertex, then a sort
-// of each (short) row. Returns -1 when a vertex index is out of range.
-int64_t csm_edge_table(int64_t nf, const int64_t* F, int64_t nv, int64_t* stats, int64_t* once, int64_t cap) {
+// with fewer than stats[1] places calls again); on up to threads threads (edge_table). Returns -1
+// when a vertex index is out of range.
+int64_t csm_edge_table(int64_t nf, const int64_t* F, int64_t nv, int64_t* stats, int64_t* once, int64_t cap,
+                       int threads) {
     for (int k = 0; k < 4; ++k) stats[k] = 0;
     if (nf <= 0 || nv <= 0) return 0;
-    std::vector<int64_t> start(size_t(nv) + 1, 0);
-    for (int64_t t = 0; t < nf; ++t)
-        for (int k = 0; k < 3; ++k) {
-            const int64_t a = F[3 * t + k], b = F[3 * t + (k + 1) % 3];
-            if (a < 0 || b < 0 || a >= nv || b >= nv) return -1;
-            ++start[size_t(std::min(a, b)) + 1];
-        }
-    for (size_t v = 1; v < start.size(); ++v) start[v] += start[v - 1];
-    std::vector<int64_t> fill(start.begin(), start.end() - 1);
-    std::vector<uint64_t> col(size_t(3 * nf));  // the larger vertex x 2, + 1 when traversed backwards
-    for (int64_t t = 0; t < nf; ++t)
-        for (int k = 0; k < 3; ++k) {
-            const int64_t a = F[3 * t + k], b = F[3 * t + (k + 1) % 3];
-            col[size_t(fill[size_t(std::min(a, b))]++)] = uint64_t(std::max(a, b)) * 2 + (a > b ? 1 : 0);
-        }
-    int64_t n_edges = 0, n_once = 0, n_many = 0, n_bad = 0;
-    for (int64_t u = 0; u < nv; ++u) {
-        uint64_t* r0 = col.data() + start[size_t(u)];
-        uint64_t* r1 = col.data() + start[size_t(u) + 1];
-        std::sort(r0, r1);
-        for (uint64_t* r = r0; r < r1;) {
-            const uint64_t w = *r >> 1;
-            int64_t c = 0, back = 0;
-            for (; r < r1 && (*r >> 1) == w; ++r) {
-                ++c;
-                back += int64_t(*r & 1);
-            }
-            ++n_edges;
-            if (c == 1) {
-                if (n_once < cap) {
-                    once[2 * n_once] = u;
-                    once[2 * n_once + 1] = int64_t(w);
-                }
-                ++n_once;
-            }
-            if (c > 2) ++n_many;
-            n_bad += (c - back > 1 ? 1 : 0) + (back > 1 ? 1 : 0);
-        }
-    }
-    stats[0] = n_edges;
-    stats[1] = n_once;
-    stats[2] = n_many;
-    stats[3] = n_bad;
-    return 0;
+    // 32-bit rows and columns when they fit: half the memory traffic
+    if (3 * nf < (int64_t(1) << 32) && nv < (int64_t(1) << 31))
+        return edge_table<uint32_t>(nf, F, nv, stats, once, cap, threads);
+    return edge_table<uint64_t>(nf, F, nv, stats, once, cap, threads);
 }
 
 // area (nf,), Qt (nf,) and |n_z| (nf,) of the triangles F (nf,3) over V (.,3), with the order of
