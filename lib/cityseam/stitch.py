@@ -467,6 +467,9 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     lift = _needed_lifts([prepared[k][0] for k in placed], z0, ground, res, max(0.25 * near, 10 * tol.min_edge), tol)
     z0s, lifts = dict(zip(placed, np.asarray(z0).tolist())), dict(zip(placed, lift.tolist()))
     frames = _face_frames([prepared[k][0] for k in placed])
+    shapely.prepare(bpoly)
+    inside = dict(zip(placed, shapely.contains(bpoly, [prepared[k][2] for k in placed]).tolist()))
+    later = []  # per polyhedron: (its seam edges (a, b), (gid, faces, patch, normals, us, vs, origins) or None)
     for kb, (b, (per_poly, bottoms, fp_geom, _)) in enumerate(zip(buildings, prepared)):
         check_cancel()
         if b.bid in excluded:
@@ -479,7 +482,7 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
         used_names.add(name)
         patch_id = len(patch_names)
         patch_names.append(name)
-        if not bpoly.contains(fp_geom):
+        if not inside[kb]:
             raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
                                 f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
         z0, lift = z0s[kb], lifts[kb]
@@ -495,14 +498,15 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
             # bottom vertices: merged by snapped xy (shared with the terrain), height from the ground
             bi = np.nonzero(bottom_v)[0]
             if len(bi):
-                keys = [tuple(k) for k in np.round(V[bi, :2] / q).astype(np.int64).tolist()]
+                keys = list(map(tuple, np.round(V[bi, :2] / q).astype(np.int64).tolist()))
                 fresh = {}
                 for j, kk in zip(bi, keys):
                     if kk not in ground_vid and kk not in fresh:
                         fresh[kk] = j
                 if fresh:
                     js = np.array(list(fresh.values()))
-                    fresh_xyz = np.c_[V[js, :2], np.zeros(len(js))]  # z from the ground after the loop
+                    fresh_xyz = np.zeros((len(js), 3))  # z from the ground after the loop
+                    fresh_xyz[:, :2] = V[js, :2]
                     ids = P.add(fresh_xyz)
                     on_ground.append(fresh_xyz)
                     for kk, g in zip(fresh, ids.tolist()):
@@ -526,23 +530,34 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
                         else:
                             directed[(a_, b_)] = True
             # the bottom face is seen from below: the terrain lies to the left seen from above
-            seams.append(edges.add([a_ for a_, _ in directed], [b_ for _, b_ in directed], True))
+            seam_ab = ([a_ for a_, _ in directed], [b_ for _, b_ in directed])
             faces, skipped, us, vs = next(frames)
             notes += [f"building {b.bid}: a face without area was skipped"] * skipped
             if not faces:
+                later.append((seam_ab, None))
                 continue
             origins = V[[poly.faces[f][0][0] for f in faces]] + np.array([0, 0, z0])
-            for loops, n, u, v, origin in zip(_face_loops(gid, [poly.faces[f] for f in faces]), normals[faces], us,
-                                              vs, origins):
-                loops = [[edges.add(g, g[1:] + g[:1], False)] for g in loops]
-                if loops:
-                    domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
-                                           normal=n, maxh=hmax))
+            later.append((seam_ab, (gid, [poly.faces[f] for f in faces], patch_id, normals[faces], us, vs, origins)))
         n_given = len(b.bottom_outlines)
         n_found = sum(len(l) for l in bottoms)
         if n_given and n_given != n_found:
             notes.append(f"building {b.bid}: {n_found} bottom loop(s) in the polyhedra, "
                          f"{n_given} bottom outline loop(s) given")
+
+    # every polyhedron's seam edges, then its faces' loops and domains, in the placement's order
+    # (which numbers the curves); the faces' loops of all polyhedra in one call
+    loops_of = iter(_face_loops([rest[:2] for _, rest in later if rest is not None]))
+    for seam_ab, rest in later:
+        seams.append(edges.add(*seam_ab, True))
+        if rest is None:
+            continue
+        _, _, patch_id, normals, us, vs, origins = rest
+        for loops, n, u, v, origin in zip(next(loops_of), normals, us, vs, origins):
+            loops = [[edges.add(g, g[1:] + g[:1], False)] for g in loops]
+            if loops:
+                domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
+                                       normal=n, maxh=hmax))
+    del later
 
     if on_ground:  # the bottom vertices' heights, in one call (P holds these arrays)
         z = ground.sample(np.concatenate([xyz[:, :2] for xyz in on_ground]))
@@ -1743,12 +1758,20 @@ def _face_frames(per_polys) -> "iter":
     return ((f.tolist(), k, us[e - len(f):e], vs[e - len(f):e]) for f, k, e in zip(sel, skipped, ends.tolist()))
 
 
-def _face_loops(gid, faces) -> list:
-    """Each face's loops as lists of global ids gid[loop], without repeats of a point (a collapsed
-    edge), only loops of 3 or more points left: [[ids, ...], ...] per face."""
-    loops = [np.asarray(loop) for face in faces for loop in face]
-    g = gid[np.concatenate(loops)]
-    size = np.array([len(loop) for loop in loops])
+def _face_loops(items) -> list:
+    """Per (gid, faces) of items (a polyhedron's global ids of its vertices and the faces taken):
+    each face's loops as lists of global ids gid[loop], without repeats of a point (a collapsed
+    edge), only loops of 3 or more points left: [[[ids, ...], ...] per face] per item, all items'
+    loops in a few array calls."""
+    if not items:
+        return []
+    gids = [gid for gid, _ in items]
+    base = np.cumsum([0] + [len(g) for g in gids[:-1]])
+    loops = [loop for _, faces in items for face in faces for loop in face]
+    n_loops = np.array([sum(map(len, faces)) for _, faces in items], dtype=np.int64)
+    size = np.fromiter(map(len, loops), dtype=np.int64, count=len(loops))
+    local = np.fromiter(chain.from_iterable(loops), dtype=np.int64, count=int(size.sum()))
+    g = np.concatenate(gids)[local + np.repeat(np.repeat(base, n_loops), size)]
     prev = np.arange(-1, len(g) - 1)
     prev[np.cumsum(size) - size] = np.cumsum(size) - 1
     keep = g != g[prev]
@@ -1757,9 +1780,12 @@ def _face_loops(gid, faces) -> list:
     ends = np.cumsum(n_kept).tolist()
     kept = [ids[e - k:e] for e, k in zip(ends, n_kept.tolist())]
     out, i = [], 0
-    for face in faces:
-        out.append([loop for loop in kept[i:i + len(face)] if len(loop) >= 3])
-        i += len(face)
+    for _, faces in items:
+        per_face = []
+        for face in faces:
+            per_face.append([loop for loop in kept[i:i + len(face)] if len(loop) >= 3])
+            i += len(face)
+        out.append(per_face)
     return out
 
 
