@@ -950,7 +950,7 @@ def _face_curve_pairs(X, curves, face_curves, near, max_curves):
     if not sizes.sum():
         return none, none, 0
     face = np.repeat(np.arange(len(face_curves)), sizes)
-    key = np.unique(face * len(curves) + np.concatenate([np.asarray(cl, dtype=np.int64) for cl in face_curves]))
+    key = np.unique(face * len(curves) + np.fromiter(chain.from_iterable(face_curves), dtype=np.int64, count=int(sizes.sum())))
     face, cid = key // len(curves), key % len(curves)  # each face's distinct curves, sorted
     start = np.searchsorted(face, np.arange(len(face_curves) + 1))
     k = np.diff(start)
@@ -1171,7 +1171,7 @@ def _domain_inputs(domains, todo, curves):
     inner[start] = inner[start + size - 1] = False
     chain[start] = [c.a for c in curves]
     chain[start + size - 1] = [c.b for c in curves]
-    chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)])
+    chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
     # every (domain, curve, direction) of the loops, and the chain positions along it
     refs = [(k, ci, fwd) for k, d in enumerate(todo) for loop in domains[d].loops for ci, fwd in loop]
     dom, ci, fwd = np.array(refs, dtype=np.int64).reshape(-1, 3).T
@@ -1819,7 +1819,10 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
         uv, tri, exact, gids, segs, owner, uv_in = dom.result
         dom.exact = bool(exact)
         if exact:
-            dom.result = (uv, tri, np.concatenate([gids, np.full(len(uv) - len(gids), -1, dtype=np.int64)]))
+            gid = np.empty(len(uv), dtype=np.int64)  # (faster than a concatenate, per domain)
+            gid[:len(gids)] = gids
+            gid[len(gids):] = -1
+            dom.result = (uv, tri, gid)
             continue
         gid = np.full(len(uv), -1, dtype=np.int64)
         if len(uv):
@@ -2035,13 +2038,15 @@ def _assemble(domains, curves, X, ground, stats, changed=None):
     tris = [_split_t_junctions(dom.result[1], dom.result[2], curves, dom, stats) if lacks else dom.result[1]
             for dom, lacks in zip(domains, _lacking_curve_points(domains, curves, len(X), changed))]
     n_pts = np.array([len(dom.result[2]) for dom in domains])
-    gid = np.concatenate([dom.result[2] for dom in domains]).astype(np.int64)
+    # (a dtype given: numpy then skips promoting the types of 185,000 arrays, a third of the time)
+    gid = np.concatenate([dom.result[2] for dom in domains], dtype=np.int64)
     new = gid < 0
     gid[new] = np.arange(len(X), len(X) + int(new.sum()))
     dom_of = np.repeat(np.arange(len(domains)), n_pts)[new]
-    V = np.concatenate([X, _lift(domains, dom_of, np.concatenate([dom.result[0] for dom in domains])[new], ground)])
+    V = np.concatenate([X, _lift(domains, dom_of, np.concatenate([dom.result[0] for dom in domains], dtype=float)[new],
+                                 ground)])
     counts = [len(t) for t in tris]
-    tri = np.concatenate(tris).reshape(-1, 3)
+    tri = np.concatenate(tris, dtype=np.int64).reshape(-1, 3)
     # local indices (>= 0) and the global ids of inserted curve points (-g-1)
     if native.available():
         F = native.global_faces(tri, counts, n_pts, gid)
@@ -2066,13 +2071,13 @@ def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.nd
         cs = [cs[k] for k in sel.tolist()]
     doms = [domains[k] for k in sel.tolist()]
     n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
-    ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)]).astype(np.int64)
+    ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
     ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
     k = n_ids[ci]
     need_dom = np.repeat(np.repeat(np.arange(len(doms)), [len(cl) for cl in cs]), k)
     need = ids[np.repeat(np.cumsum(n_ids)[ci] - k, k) + np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)]
     have_dom = np.repeat(np.arange(len(doms)), [len(dom.result[2]) for dom in doms])
-    have = np.concatenate([dom.result[2] for dom in doms]).astype(np.int64)
+    have = np.concatenate([dom.result[2] for dom in doms], dtype=np.int64)
     have_dom, have = have_dom[have >= 0], have[have >= 0]  # interior points (-1) are no curve point
     missing = ~np.isin(need_dom * n_points + need, have_dom * n_points + have)
     out[sel[need_dom[missing]]] = True
