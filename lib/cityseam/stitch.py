@@ -2067,7 +2067,8 @@ def _assemble(domains, curves, X, ground, stats, changed=None):
     else:
         first = np.repeat(np.cumsum(n_pts) - n_pts, counts)[:, None]  # each triangle's domain's first point
         F = np.where(tri >= 0, gid[np.clip(tri, 0, None) + first], -tri - 1).astype(np.int64)
-    return V, F, np.repeat([dom.patch for dom in domains], counts).astype(np.int64), counts
+    patch = np.fromiter((dom.patch for dom in domains), dtype=np.int64, count=len(domains))
+    return V, F, np.repeat(patch, np.asarray(counts, dtype=np.int64)), counts
 
 
 def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.ndarray:
@@ -2075,15 +2076,19 @@ def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.nd
     on the other side), all domains at once. changed: the curves that got points after meshing
     began; an exact mesh (dom.exact) none of whose curves changed lacks nothing and is skipped."""
     out = np.zeros(len(domains), dtype=bool)
-    cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains]
     sel = np.arange(len(domains))  # the domains checked
     if changed is not None:
-        sel = np.array([k for k, (dom, cl) in enumerate(zip(domains, cs))
-                        if not dom.exact or any(ci in changed for ci in cl)], dtype=np.int64)
+        take = ~np.fromiter((dom.exact for dom in domains), dtype=bool, count=len(domains))
+        if changed:  # and those with a changed curve
+            cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains]
+            flat = np.fromiter(chain.from_iterable(cs), dtype=np.int64, count=sum(map(len, cs)))
+            hit = np.isin(flat, np.fromiter(changed, dtype=np.int64, count=len(changed)))
+            take[np.repeat(np.arange(len(domains)), [len(cl) for cl in cs])[hit]] = True
+        sel = np.flatnonzero(take)
         if not len(sel):
             return out
-        cs = [cs[k] for k in sel.tolist()]
     doms = [domains[k] for k in sel.tolist()]
+    cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in doms]
     n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
     ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
     ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
@@ -2110,7 +2115,8 @@ def _lift(domains, d, uv, ground, engine: str = "auto") -> np.ndarray:
     row = np.full(len(domains), -1, dtype=np.int64)
     row[fi] = np.arange(len(fi))
     df = row[d[face]]  # the points' rows in the face tables
-    o, u, v = (np.array([getattr(domains[i], a) for i in fi.tolist()], dtype=float).reshape(-1, 3)
+    # (one concatenate of 185,000 rows, a dtype given: several times faster than np.array of them)
+    o, u, v = (np.concatenate([getattr(domains[i], a) for i in fi.tolist()] + [np.zeros(0)], dtype=float).reshape(-1, 3)
                for a in ("origin", "u", "v"))
     if engine == "native" or (engine == "auto" and native.available()):
         out[face] = native.lift(uv[face], df, o, u, v)
@@ -2125,7 +2131,8 @@ def _orient(V, F, domains, counts, engine: str = "auto"):
     F = F.copy()
     if engine == "native" or (engine == "auto" and native.available()):
         up = np.array([dom.kind != "face" for dom in domains], dtype=bool)
-        want = np.array([dom.normal if dom.kind == "face" else np.zeros(3) for dom in domains], dtype=float)
+        zero = np.zeros(3)
+        want = np.concatenate([dom.normal if dom.kind == "face" else zero for dom in domains], dtype=float).reshape(-1, 3)
         flip = native.orient(V, F, np.repeat(np.arange(len(domains)), counts), up, want)
         F[flip] = F[flip][:, [0, 2, 1]]
         return F
@@ -2147,7 +2154,7 @@ def _compact(V, F):
     if used.all():
         return V, F
     remap = np.cumsum(used) - 1
-    return V[used], remap[F]
+    return V[used], np.take(remap, F)  # (take: several times faster than remap[F] on 19M triangles)
 
 
 # ----------------------------------------------------------------------------------------------
