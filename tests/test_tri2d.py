@@ -241,22 +241,18 @@ def test_the_compiled_size_field_is_the_exact_minimum_over_all_weighted_points()
     assert np.array_equal(field(Q, 0.3, 20.0, threads=1), field(Q, 0.3, 20.0, threads=3))
 
 
-def test_points_added_or_absorbed_into_a_size_field_give_the_bits_of_one_field_of_all_the_points():
+def test_points_added_to_a_size_field_give_the_bits_of_one_field_of_all_the_points():
     P, w, Q = weighted_points(7, 1500, 30.0, 4.0, 800, 40)
     one = native.SizeField(P, w)
     two = native.SizeField(P[:1000], w[:1000])
     two.add(P[1000:], w[1000:])
     for grading, hmax in ((0.3, 50.0), (1.0, 3.0)):
         assert np.array_equal(one(Q, grading, hmax), two(Q, grading, hmax))
-    # three trees built apart (the stitch builds two on threads), joined: the same bits; the one
-    # absorbed is left empty (hmax everywhere); a field of the first 1000 points only differs
-    parts = [native.SizeField(P[a:b], w[a:b], threads=1) for a, b in ((0, 600), (600, 1000), (1000, 1500))]
-    parts[0].absorb(parts[1])
-    parts[0].add(P[:0], w[:0])  # an empty tree changes nothing
-    parts[0].absorb(parts[2])
-    assert np.array_equal(parts[0](Q, 0.3, 50.0), one(Q, 0.3, 50.0))
-    assert np.all(parts[1](Q, 0.3, 50.0) == 50.0)
-    assert not np.array_equal(native.SizeField(P[:1000], w[:1000])(Q, 0.3, 50.0), one(Q, 0.3, 50.0))
+    # an add replaces the earlier one
+    two.add(P[1000:1001], w[1000:1001])
+    three = native.SizeField(P[:1001], w[:1001])
+    assert np.array_equal(two(Q, 0.3, 50.0), three(Q, 0.3, 50.0))
+    assert not np.array_equal(two(Q, 0.3, 50.0), one(Q, 0.3, 50.0))
 
 
 def test_size_queries_along_a_curve_start_from_the_previous_answer_and_give_the_same_bits():

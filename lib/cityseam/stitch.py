@@ -740,37 +740,19 @@ class _SizeField:
         # snapped corner, 14 m high, was otherwise meshed with 1 m needles, Qt 0.02)
         face_floor = floor if face_floor is None else face_floor
         pairs = _face_curve_pairs(X, curves, face_curves, near, 64)
-        edge_pts, edge_len = 0.5 * (A[short] + B[short]), np.maximum(L[short], floor)
-        compiled = native.available()
-
-        # the two searches on two threads (shapely's and numpy's array calls release the GIL), each
-        # then building (compiled) the tree of its points: the seams' one also of the seam samples
-        # and the short edges; the trees make one field, the same values as one tree of all points
-        def seam_job():
-            gaps = _seam_gaps(X, curves, seam, near, floor)
-            return gaps, native.SizeField(np.concatenate([seam_pts, edge_pts, gaps.pts.reshape(-1, 3)]),
-                                          np.concatenate([np.full(len(seam_pts), near), edge_len,
-                                                          GAP_SPACING * gaps.wid]), threads=1) if compiled else None
-
-        def face_job():
-            gaps = _face_gaps(X, curves, face_curves, near, face_floor, 64, pairs, ends)
-            return gaps, native.SizeField(gaps.pts, GAP_SPACING * gaps.wid, threads=1) if compiled else None
-
+        # the two searches on two threads (shapely's and numpy's array calls release the GIL)
         with ThreadPoolExecutor(max_workers=2) as ex:
-            jobs = [ex.submit(seam_job), ex.submit(face_job)]
-            (seam_gaps, field), (face_gaps, face_field) = [j.result() for j in jobs]
-        self.gaps = _Gaps(*(np.concatenate(v) for v in zip(seam_gaps, face_gaps)))
+            jobs = [ex.submit(_seam_gaps, X, curves, seam, near, floor),
+                    ex.submit(_face_gaps, X, curves, face_curves, near, face_floor, 64, pairs, ends)]
+            gaps = [j.result() for j in jobs]
+        self.gaps = _Gaps(*(np.concatenate(v) for v in zip(*gaps)))
         # boundary points one gap width apart on both sides of a strip give triangles of Qt 0.83-0.95
         # across it (aligned or staggered points); 2 widths: 0.68-0.83, 5 widths: ~0.27
-        short_len = np.concatenate([edge_len, GAP_SPACING * self.gaps.wid])
+        short_len = np.concatenate([np.maximum(L[short], floor), GAP_SPACING * self.gaps.wid])
         # the field's smallest value anywhere: no size is below its smallest weight
         self.hfloor = float(min(near, hmax, short_len.min() if len(short_len) else near))
-        short_pts = np.concatenate([edge_pts, self.gaps.pts]).reshape(-1, 3)
-        if compiled:
-            field.absorb(face_field)
-            self.exact, self.tree, self.short_tree = field, None, None
-        else:
-            self._build(seam_pts, short_pts, short_len)
+        short_pts = np.concatenate([0.5 * (A[short] + B[short]), self.gaps.pts]).reshape(-1, 3)
+        self._build(seam_pts, short_pts, short_len)
         # wide features: high up on a tower the size grows with the height (grading) far beyond
         # its panels' widths and its roofs' edges; a panel w wide (w >= near_edge) or an edge L long
         # bounds the size to WIDE_SPACING x w (x L) where the field above exceeds that -- a term
@@ -779,18 +761,22 @@ class _SizeField:
         wide_pts, wide_w = _wide_features(X, ends, (pairs[0][:pairs[2]], pairs[1][:pairs[2]]), near, hmax,
                                           grading, self)
         if len(wide_pts) and self.exact is not None:
-            self.exact.add(wide_pts, wide_w)  # one more tree: the same values as one of all the points
+            self.exact.add(wide_pts, wide_w)  # a second tree: the same values as one of all the points
         elif len(wide_pts):
             self._build(seam_pts, np.concatenate([short_pts, wide_pts]), np.concatenate([short_len, wide_w]))
 
     def _build(self, seam_pts, short_pts, short_len):
-        """The numpy field (no compiled library) from the seam samples and the weighted feature
-        points: a cKDTree of each. (The compiled field, built in __init__, takes both terms as one
-        set of weighted points, a seam sample weighing near_edge, and searches it exactly; the
-        numpy one takes the 8 nearest narrow features.)"""
+        """The field from the seam samples (weight near_edge) and the weighted feature points."""
         from scipy.spatial import cKDTree
 
+        # the compiled field takes both terms as one set of weighted points (a seam sample weighs
+        # near_edge) and searches it exactly; the numpy one below takes the 8 nearest narrow features
         self.exact = self.tree = self.short_tree = None
+        if native.available():
+            if len(seam_pts) or len(short_pts):
+                self.exact = native.SizeField(np.concatenate([seam_pts, short_pts]),
+                                              np.concatenate([np.full(len(seam_pts), self.near), short_len]))
+            return
         if len(seam_pts):
             self.tree = cKDTree(seam_pts)
         if len(short_pts):

@@ -45,8 +45,6 @@ def _load():
         lib.csm_size_new.argtypes = [i64, ptr, ptr, ctypes.c_int]
         lib.csm_size_add.restype = None
         lib.csm_size_add.argtypes = [ptr, i64, ptr, ptr, ctypes.c_int]
-        lib.csm_size_absorb.restype = None
-        lib.csm_size_absorb.argtypes = [ptr, ptr]
         lib.csm_size_query.restype = None
         lib.csm_size_query.argtypes = [ptr, i64, ptr, d, d, ptr, ctypes.c_int]
         lib.csm_size_free.restype = None
@@ -324,18 +322,13 @@ class SizeField:
         self._handle = self._lib.csm_size_new(len(self._p), _ptr(self._p), _ptr(self._w), _threads(threads))
 
     def add(self, points: np.ndarray, weights: np.ndarray, threads: int | None = None) -> None:
-        """More weighted points, in one more tree: the field is then the minimum over all of them,
-        the same values as one field of all the points."""
+        """More weighted points (replacing those of an earlier add): the field is then the minimum
+        over all of them, the same values as one field of all the points."""
         p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         w = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
         if len(p) != len(w):
             raise ValueError("one weight per point")
         self._lib.csm_size_add(self._handle, len(p), _ptr(p), _ptr(w), _threads(threads))
-
-    def absorb(self, other: "SizeField") -> None:
-        """other's points too (its trees move here; other is left empty): the same values as one
-        field of all the points. Fields built on several threads become one this way."""
-        self._lib.csm_size_absorb(self._handle, other._handle)
 
     def __call__(self, q: np.ndarray, grading: float, hmax: float, threads: int | None = None) -> np.ndarray:
         q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 3)

@@ -1460,11 +1460,11 @@ void csm_fetch(void* handle, double* out_uv, int64_t* out_pt_off, int64_t* out_t
 void csm_free(void* handle) { delete static_cast<Result*>(handle); }
 
 // A 3D size field h(q) = min(hmax, min_i(w_i + grading |q - p_i|)) over n points p (n,3) with
-// weights w (n,): csm_size_new -> handle, csm_size_add (more weighted points, in one more tree:
-// the minimum over the trees is the minimum over all points, bit for bit), csm_size_absorb (the
-// trees of another handle, built apart, e.g. on another thread), csm_size_query, csm_size_free.
+// weights w (n,): csm_size_new -> handle, csm_size_add (more weighted points, in a second tree:
+// the minimum over both trees is the minimum over all points, bit for bit), csm_size_query,
+// csm_size_free.
 struct SizeField3 {
-    std::vector<std::unique_ptr<SizeTree3>> trees;
+    std::unique_ptr<SizeTree3> main, extra;
 };
 
 static std::unique_ptr<SizeTree3> size_tree(int64_t n, const double* p, const double* w, int threads) {
@@ -1475,29 +1475,22 @@ static std::unique_ptr<SizeTree3> size_tree(int64_t n, const double* p, const do
 
 void* csm_size_new(int64_t n, const double* p, const double* w, int threads) {
     SizeField3* f = new SizeField3;
-    f->trees.push_back(size_tree(n, p, w, threads));
+    f->main = size_tree(n, p, w, threads);
     return f;
 }
 
 void csm_size_add(void* handle, int64_t n, const double* p, const double* w, int threads) {
-    static_cast<SizeField3*>(handle)->trees.push_back(size_tree(n, p, w, threads));
-}
-
-// handle takes the trees of other, which is left empty (and still to be freed)
-void csm_size_absorb(void* handle, void* other) {
-    SizeField3* f = static_cast<SizeField3*>(handle);
-    SizeField3* o = static_cast<SizeField3*>(other);
-    for (auto& t : o->trees) f->trees.push_back(std::move(t));
-    o->trees.clear();
+    static_cast<SizeField3*>(handle)->extra = size_tree(n, p, w, threads);
 }
 
 // out (m,) = h at the m points q (m,3), on up to `threads` threads
 void csm_size_query(void* handle, int64_t m, const double* q, double grading, double hmax, double* out,
                     int threads) {
     const SizeField3* f = static_cast<SizeField3*>(handle);
+    const SizeTree3* extra = f->extra.get();
     auto field = [&](const P3& p, double best) {
-        for (const auto& t : f->trees) best = t->query(p, grading, best, true);
-        return best;
+        const double h = f->main->query(p, grading, best, true);
+        return extra ? extra->query(p, grading, h, true) : h;
     };
     const int nth = std::max(1, std::min<int>(threads, int(m / 4096) + 1));
     // consecutive query points are mostly near each other (samples along a curve): h is
