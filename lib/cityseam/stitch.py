@@ -1311,27 +1311,30 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
             results += list(ex.map(run, groups))
     redo = set(netgen_todo) if triangulator == "cdt" else set()
     for r, (group, out, failed) in enumerate(results):
-        same = _same_first_points(out, given[r]) if r < n_cdt else None
+        # (the offsets as lists, the arrays in locals: this loop runs once per domain, 185,000 on Boston)
+        same = _same_first_points(out, given[r]).tolist() if r < n_cdt else None
+        out_uv, out_tri = out["out_uv"], out["out_tri"]
+        p_off, t_off = out["out_pt_off"].tolist(), out["out_tri_off"].tolist()
+        skip = redo if r < n_cdt else ()
         for k, d in enumerate(group):
-            if d in redo and r < n_cdt:
+            if d in skip:
                 continue  # the CDT rejected it; Netgen's result follows
             gids, segs, owner, uv_in, _, _ = inputs[d]
-            uv = out["out_uv"][out["out_pt_off"][k]:out["out_pt_off"][k + 1]]
-            tri = out["out_tri"][out["out_tri_off"][k]:out["out_tri_off"][k + 1]]
+            uv = out_uv[p_off[k]:p_off[k + 1]]
+            tri = out_tri[t_off[k]:t_off[k + 1]]
             dom = domains[d]
-            if k in failed:
+            if failed and k in failed:
                 if dom.kind == "terrain":
                     raise CitySeamError(f"terrain meshing failed (Netgen): {failed[k]}")
                 # fallback: ear clipping of the boundary points (watertight, lower quality)
                 uv, tri = _earcut(uv_in, segs, dom)
                 stats["fallback_faces"] += 1
                 notes.append(f"face of patch {dom.patch}: Netgen failed ({failed[k]}); ear clipping used")
-            # the CDT (and ear clipping) return the input points first, unchanged, and never split a
-            # boundary segment (tri2d raises if a point falls on one): no point to look up
-            if k in failed:
                 exact = len(uv) >= len(uv_in) and np.array_equal(uv[:len(uv_in)], uv_in)
             else:
-                exact = r < n_cdt and bool(same[k])
+                # the CDT returns the input points first, unchanged, and never splits a boundary
+                # segment (tri2d raises if a point falls on one): no point to look up
+                exact = r < n_cdt and same[k]
             dom.result = (uv, tri, exact, gids, segs, owner, uv_in)
 
 
@@ -1814,16 +1817,25 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
 
     X = P.array()
     pending: dict[int, list[tuple[float, int, int]]] = {}  # curve -> [(t, domain, local point)]
-    for d in todo:
+    # the exact meshes (their points start with the input points): their ids in one array, each
+    # domain's a slice of it (the input points' ids, then -1), without numpy calls per domain
+    exact_doms = [d for d in todo if domains[d].result[2]]
+    n_uv = np.fromiter((len(domains[d].result[0]) for d in exact_doms), dtype=np.int64, count=len(exact_doms))
+    n_in = np.fromiter((len(domains[d].result[3]) for d in exact_doms), dtype=np.int64, count=len(exact_doms))
+    ids = np.full(int(n_uv.sum()), -1, dtype=np.int64)
+    ids[np.repeat(np.cumsum(n_uv) - n_uv - (np.cumsum(n_in) - n_in), n_in) + np.arange(int(n_in.sum()))] = \
+        np.concatenate([domains[d].result[3] for d in exact_doms] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
+    for d, a, b in zip(exact_doms, (np.cumsum(n_uv) - n_uv).tolist(), np.cumsum(n_uv).tolist()):
         dom = domains[d]
-        uv, tri, exact, gids, segs, owner, uv_in = dom.result
-        dom.exact = bool(exact)
-        if exact:
-            gid = np.empty(len(uv), dtype=np.int64)  # (faster than a concatenate, per domain)
-            gid[:len(gids)] = gids
-            gid[len(gids):] = -1
-            dom.result = (uv, tri, gid)
+        dom.exact = True
+        dom.result = (dom.result[0], dom.result[1], ids[a:b])
+    done = set(exact_doms)
+    for d in todo:
+        if d in done:
             continue
+        dom = domains[d]
+        uv, tri, _, gids, segs, owner, uv_in = dom.result
+        dom.exact = False
         gid = np.full(len(uv), -1, dtype=np.int64)
         if len(uv):
             scale = max(1.0, float(np.abs(uv_in).max()))
