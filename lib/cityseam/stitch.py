@@ -1149,8 +1149,9 @@ def _project(doms: list, gids: np.ndarray, pt_off: np.ndarray, X: np.ndarray) ->
     out = P[:, :2].copy()
     face = np.array([dom.kind == "face" for dom in doms], dtype=bool)
     if face.any():
-        o, u, v = (np.array([getattr(dom, a) if dom.kind == "face" else np.zeros(3) for dom in doms], dtype=float)
-                   for a in ("origin", "u", "v"))
+        zero = np.zeros(3)  # (one concatenate with a dtype: several times faster than np.array of rows)
+        o, u, v = (np.concatenate([getattr(dom, a) if dom.kind == "face" else zero for dom in doms], dtype=float)
+                   .reshape(-1, 3) for a in ("origin", "u", "v"))
         on = face[dom_of]
         k = dom_of[on]
         d = P[on] - o[k]
@@ -1163,24 +1164,30 @@ def _domain_inputs(domains, todo, curves):
     at [pt_off[k], pt_off[k + 1]) in the order its loops first reach them; segments (S,2) in those
     local indices, domain k's at [seg_off[k], seg_off[k + 1]); segment owners (S,3): curve,
     forward (0/1), piece j along the loop's direction) = (gids, pt_off, segs, seg_off, owner)."""
-    n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
+    # (np.fromiter and flat iterators: half a million curves and a million loop entries on Boston,
+    # where lists of tuples made into arrays took twice as long)
+    nc = len(curves)
+    n_ids = np.fromiter((len(c.ids) for c in curves), dtype=np.int64, count=nc)
     size = n_ids + 2  # every curve's chain: a, its points, b
     start = np.cumsum(size) - size
-    chain = np.zeros(int(size.sum()), dtype=np.int64)
-    inner = np.ones(len(chain), dtype=bool)
+    ids_chain = np.zeros(int(size.sum()), dtype=np.int64)
+    inner = np.ones(len(ids_chain), dtype=bool)
     inner[start] = inner[start + size - 1] = False
-    chain[start] = [c.a for c in curves]
-    chain[start + size - 1] = [c.b for c in curves]
-    chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
+    ids_chain[start] = np.fromiter((c.a for c in curves), dtype=np.int64, count=nc)
+    ids_chain[start + size - 1] = np.fromiter((c.b for c in curves), dtype=np.int64, count=nc)
+    ids_chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
     # every (domain, curve, direction) of the loops, and the chain positions along it
-    refs = [(k, ci, fwd) for k, d in enumerate(todo) for loop in domains[d].loops for ci, fwd in loop]
-    dom, ci, fwd = np.array(refs, dtype=np.int64).reshape(-1, 3).T
+    loops = [domains[d].loops for d in todo]
+    n_refs = np.fromiter((sum(map(len, ls)) for ls in loops), dtype=np.int64, count=len(loops))
+    flat = chain.from_iterable  # domains -> loops -> (curve, forward) -> numbers
+    ci, fwd = np.fromiter(flat(flat(flat(loops))), dtype=np.int64, count=2 * int(n_refs.sum())).reshape(-1, 2).T
+    dom = np.repeat(np.arange(len(loops), dtype=np.int64), n_refs)
     L = size[ci]
     step = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
     pos = np.repeat(start[ci], L) + np.where(np.repeat(fwd, L) == 1, step, np.repeat(L - 1, L) - step)
-    g, g_dom = chain[pos], np.repeat(dom, L)
+    g, g_dom = ids_chain[pos], np.repeat(dom, L)
     # local ids: first appearance within the domain
-    n = int(chain.max()) + 1 if len(chain) else 1
+    n = int(ids_chain.max()) + 1 if len(ids_chain) else 1
     key, first, inv = np.unique(g_dom * n + g, return_index=True, return_inverse=True)
     order = np.argsort(first)
     rank = np.zeros(len(key), dtype=np.int64)
