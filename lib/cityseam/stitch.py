@@ -1046,8 +1046,8 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarr
         h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
     if not curves:
         return h_end, np.zeros(0)
-    a = np.array([c.a for c in curves])
-    b = np.array([c.b for c in curves])
+    a = np.fromiter((c.a for c in curves), dtype=np.int64, count=len(curves))
+    b = np.fromiter((c.b for c in curves), dtype=np.int64, count=len(curves))
     A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
     s, h, off, cid = _curve_samples(L, h_end[a], h_end[b], A, B, size)
@@ -1079,7 +1079,7 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarr
     x = np.clip(x, 0.0, ds)
     tt = s[pos] + x
     h_new = ha + dh * (x / np.maximum(ds, 1e-300))
-    on_ground = np.array([c.on_ground for c in curves], dtype=bool)
+    on_ground = np.fromiter((c.on_ground for c in curves), dtype=bool, count=len(curves))
     ids = P.add(_points_on(X, a[k_of], b[k_of], on_ground[k_of], tt, ground))
     ends = np.cumsum(n - 1).tolist()
     for k, (i, j) in enumerate(zip([0] + ends[:-1], ends)):
