@@ -215,6 +215,19 @@ class _Domain:
     exact: bool = False  # its mesh holds every point its curves had when it was meshed (_harvest)
 
 
+def _face_table(doms: list, attr: str) -> np.ndarray:
+    """(len(doms), 3): each face domain's origin, u, v or normal (attr), zeros for the terrain. One
+    concatenate with a dtype: several times faster than np.array of 185,000 rows (Boston)."""
+    zero = np.zeros(3)
+    return np.concatenate([getattr(dom, attr) if dom.kind == "face" else zero for dom in doms] + [np.zeros(0)],
+                          dtype=float).reshape(-1, 3)
+
+
+def _curves_of(dom: _Domain) -> list:
+    """The curves of a domain's loops, in loop order."""
+    return [ci for loop in dom.loops for ci, _ in loop]
+
+
 class _Points:
     """The growing global vertex table."""
 
@@ -576,12 +589,12 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     # ---------------- 3. size field and curve discretisation ----------------------------------
     t0 = time.perf_counter()
     X = P.array()
-    face_loops = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains if dom.kind == "face"]
+    face_loops = [_curves_of(dom) for dom in domains if dom.kind == "face"]
     size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair, face_curves=face_loops, face_floor=thr)
     # the terrain's curves first: its mesh (the largest domain) starts while the faces' other
     # curves are discretised and their inputs prepared (_mesh); the curves come out the same
     in_terrain = np.zeros(len(curves), dtype=bool)
-    in_terrain[[ci for loop in domains[0].loops for ci, _ in loop]] = True
+    in_terrain[_curves_of(domains[0])] = True
     h_known = np.concatenate(_discretise([curves[c] for c in np.flatnonzero(in_terrain)], X, P, ground, size))
     rest = [curves[c] for c in np.flatnonzero(~in_terrain)]
     timings["discretise"] = time.perf_counter() - t0
@@ -1149,9 +1162,7 @@ def _project(doms: list, gids: np.ndarray, pt_off: np.ndarray, X: np.ndarray) ->
     out = P[:, :2].copy()
     face = np.array([dom.kind == "face" for dom in doms], dtype=bool)
     if face.any():
-        zero = np.zeros(3)  # (one concatenate with a dtype: several times faster than np.array of rows)
-        o, u, v = (np.concatenate([getattr(dom, a) if dom.kind == "face" else zero for dom in doms], dtype=float)
-                   .reshape(-1, 3) for a in ("origin", "u", "v"))
+        o, u, v = (_face_table(doms, a) for a in ("origin", "u", "v"))
         on = face[dom_of]
         k = dom_of[on]
         d = P[on] - o[k]
@@ -1829,10 +1840,11 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
     exact_doms = [d for d in todo if domains[d].result[2]]
     n_uv = np.fromiter((len(domains[d].result[0]) for d in exact_doms), dtype=np.int64, count=len(exact_doms))
     n_in = np.fromiter((len(domains[d].result[3]) for d in exact_doms), dtype=np.int64, count=len(exact_doms))
-    ids = np.full(int(n_uv.sum()), -1, dtype=np.int64)
-    ids[np.repeat(np.cumsum(n_uv) - n_uv - (np.cumsum(n_in) - n_in), n_in) + np.arange(int(n_in.sum()))] = \
+    uv_end = np.cumsum(n_uv)
+    ids = np.full(int(uv_end[-1]) if len(uv_end) else 0, -1, dtype=np.int64)
+    ids[np.repeat(uv_end - n_uv - (np.cumsum(n_in) - n_in), n_in) + np.arange(int(n_in.sum()))] = \
         np.concatenate([domains[d].result[3] for d in exact_doms] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
-    for d, a, b in zip(exact_doms, (np.cumsum(n_uv) - n_uv).tolist(), np.cumsum(n_uv).tolist()):
+    for d, a, b in zip(exact_doms, (uv_end - n_uv).tolist(), uv_end.tolist()):
         dom = domains[d]
         dom.exact = True
         dom.result = (dom.result[0], dom.result[1], ids[a:b])
@@ -2082,18 +2094,19 @@ def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.nd
     began; an exact mesh (dom.exact) none of whose curves changed lacks nothing and is skipped."""
     out = np.zeros(len(domains), dtype=bool)
     sel = np.arange(len(domains))  # the domains checked
+    cs_all = None  # every domain's curves, when the selection needed them
     if changed is not None:
         take = ~np.fromiter((dom.exact for dom in domains), dtype=bool, count=len(domains))
         if changed:  # and those with a changed curve
-            cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in domains]
-            flat = np.fromiter(chain.from_iterable(cs), dtype=np.int64, count=sum(map(len, cs)))
+            cs_all = [_curves_of(dom) for dom in domains]
+            flat = np.fromiter(chain.from_iterable(cs_all), dtype=np.int64, count=sum(map(len, cs_all)))
             hit = np.isin(flat, np.fromiter(changed, dtype=np.int64, count=len(changed)))
-            take[np.repeat(np.arange(len(domains)), [len(cl) for cl in cs])[hit]] = True
+            take[np.repeat(np.arange(len(domains)), [len(cl) for cl in cs_all])[hit]] = True
         sel = np.flatnonzero(take)
         if not len(sel):
             return out
     doms = [domains[k] for k in sel.tolist()]
-    cs = [[ci for loop in dom.loops for ci, _ in loop] for dom in doms]
+    cs = [cs_all[k] for k in sel.tolist()] if cs_all is not None else [_curves_of(dom) for dom in doms]
     n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
     ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
     ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
@@ -2120,9 +2133,8 @@ def _lift(domains, d, uv, ground, engine: str = "auto") -> np.ndarray:
     row = np.full(len(domains), -1, dtype=np.int64)
     row[fi] = np.arange(len(fi))
     df = row[d[face]]  # the points' rows in the face tables
-    # (one concatenate of 185,000 rows, a dtype given: several times faster than np.array of them)
-    o, u, v = (np.concatenate([getattr(domains[i], a) for i in fi.tolist()] + [np.zeros(0)], dtype=float).reshape(-1, 3)
-               for a in ("origin", "u", "v"))
+    faces = [domains[i] for i in fi.tolist()]
+    o, u, v = (_face_table(faces, a) for a in ("origin", "u", "v"))
     if engine == "native" or (engine == "auto" and native.available()):
         out[face] = native.lift(uv[face], df, o, u, v)
     else:
@@ -2136,8 +2148,7 @@ def _orient(V, F, domains, counts, engine: str = "auto"):
     F = F.copy()
     if engine == "native" or (engine == "auto" and native.available()):
         up = np.array([dom.kind != "face" for dom in domains], dtype=bool)
-        zero = np.zeros(3)
-        want = np.concatenate([dom.normal if dom.kind == "face" else zero for dom in domains], dtype=float).reshape(-1, 3)
+        want = _face_table(domains, "normal")
         flip = native.orient(V, F, np.repeat(np.arange(len(domains)), counts), up, want)
         F[flip] = F[flip][:, [0, 2, 1]]
         return F

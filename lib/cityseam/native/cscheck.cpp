@@ -61,6 +61,24 @@ bool segment_hits(const V3& p0, const V3& p1, const V3& a, const V3& b, const V3
     return u > tol && v > tol && u + v < 1 - tol && t > tol && t < 1 - tol;
 }
 
+// how many parts (threads) to split n items into: up to threads, each of at least 50,000
+inline int parts_of(int64_t n, int threads) { return std::max(1, std::min<int>(threads, int(n / 50000) + 1)); }
+
+// part(k, t0, t1) for the nth contiguous parts [n k / nth, n (k + 1) / nth) of [0, n), one per thread
+template <class F>
+void in_parts(int nth, int64_t n, const F& part) {
+    std::vector<std::thread> pool;
+    for (int k = 1; k < nth; ++k) pool.emplace_back(part, k, n * k / nth, n * (k + 1) / nth);
+    part(0, int64_t(0), n / nth);
+    for (auto& th : pool) th.join();
+}
+
+// part(t0, t1) over [0, n) in contiguous chunks of at least 50,000, one per thread (up to threads)
+template <class F>
+void in_chunks(int64_t n, int threads, const F& part) {
+    in_parts(parts_of(n, threads), n, [&](int, int64_t t0, int64_t t1) { part(t0, t1); });
+}
+
 // a triangle's box in floats, rounded outwards: it holds the exact (double) box, so it overlaps
 // wherever that does
 struct FBox {
@@ -85,7 +103,7 @@ public:
     // Boston's 19M boxes in doubles would take 0.9 GB), with the float boxes of those kept (for
     // count); in contiguous chunks on up to threads threads, joined in chunk order
     std::vector<uint32_t> kept(double cell, double eps, int threads) {
-        const int nth = std::max(1, std::min<int>(threads, int(nf_ / 50000) + 1));
+        const int nth = parts_of(nf_, threads);
         struct Part {
             double bx = kInf, by = kInf, ex = -kInf, ey = -kInf;
             bool terr = false, bld = false;
@@ -93,13 +111,10 @@ public:
             size_t n = 0, at = 0;  // triangles kept, the first one's place in the result
         };
         std::vector<Part> parts(static_cast<size_t>(nth));
-        auto in_parts = [&](auto&& part) {
-            std::vector<std::thread> pool;
-            for (int k = 1; k < nth; ++k) pool.emplace_back(part, std::ref(parts[size_t(k)]), nf_ * k / nth, nf_ * (k + 1) / nth);
-            part(parts[0], int64_t(0), nf_ / nth);
-            for (auto& th : pool) th.join();
+        auto each_part = [&](auto&& part) {  // part(its Part, t0, t1) over the triangles
+            in_parts(nth, nf_, [&](int k, int64_t t0, int64_t t1) { part(parts[size_t(k)], t0, t1); });
         };
-        in_parts([&](Part& pt, int64_t t0, int64_t t1) {
+        each_part([&](Part& pt, int64_t t0, int64_t t1) {
             for (int64_t t = t0; t < t1; ++t) {
                 (patch_[t] == 0 ? pt.terr : pt.bld) = true;
                 V3 l, h;
@@ -137,7 +152,7 @@ public:
         };
         std::vector<double> dil(size_t(sx * sy), -kInf);
         if (!all) {
-            in_parts([&](Part& pt, int64_t t0, int64_t t1) {
+            each_part([&](Part& pt, int64_t t0, int64_t t1) {
                 pt.zmax.assign(size_t(sx * sy), -kInf);
                 int64_t c[4];
                 for (int64_t t = t0; t < t1; ++t) {
@@ -166,7 +181,7 @@ public:
         // which to keep (a byte each), then their boxes straight into place: no growing vectors,
         // whose fresh pages cost more than the boxes (Boston: 0.7 -> 0.2 s)
         std::vector<uint8_t> keep(size_t(nf_), 0);
-        in_parts([&](Part& pt, int64_t t0, int64_t t1) {
+        each_part([&](Part& pt, int64_t t0, int64_t t1) {
             int64_t c[4];
             for (int64_t t = t0; t < t1; ++t) {
                 bool k = all || patch_[t] == 0;
@@ -187,7 +202,7 @@ public:
         }
         std::vector<uint32_t> out(n);
         boxes_.resize(n);
-        in_parts([&](Part& pt, int64_t t0, int64_t t1) {
+        each_part([&](Part& pt, int64_t t0, int64_t t1) {
             size_t q = pt.at;
             for (int64_t t = t0; t < t1; ++t) {
                 if (!keep[size_t(t)]) continue;
@@ -366,33 +381,16 @@ private:
     std::vector<FBox> boxes_;  // of the triangles kept() returned, in its order
 };
 
-// part(t0, t1) over [0, n) in contiguous chunks of at least 50,000, one per thread (up to threads)
-template <class F>
-void in_chunks(int64_t n, int threads, const F& part) {
-    const int nth = std::max(1, std::min<int>(threads, int(n / 50000) + 1));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < nth; ++k) pool.emplace_back(part, n * k / nth, n * (k + 1) / nth);
-    part(0, n / nth);
-    for (auto& th : pool) th.join();
-}
 
 // csm_edge_table's work (Idx: the integer type of its rows and columns): a counting sort by the
 // smaller vertex, then a sort of each (short) row, on up to threads threads, each taking the rows
 // of one range of vertices (each reads all of F, and writes only its rows)
 template <class Idx>
 int64_t edge_table(int64_t nf, const int64_t* F, int64_t nv, int64_t* stats, int64_t* once, int64_t cap, int threads) {
-    const int nth = std::max(1, std::min<int>(threads, int(nf / 50000) + 1));
-    auto lo_of = [&](int k) { return nv * k / nth; };
+    const int nth = parts_of(nf, threads);  // threads by the triangles' count; parts by vertex range
     std::vector<Idx> start(size_t(nv) + 1, 0);
     std::atomic<bool> bad(false);
-    auto run = [&](auto&& part) {
-        std::vector<std::thread> pool;
-        for (int k = 1; k < nth; ++k) pool.emplace_back(part, k);
-        part(0);
-        for (auto& th : pool) th.join();
-    };
-    run([&](int k) {
-        const int64_t lo = lo_of(k), hi = lo_of(k + 1);
+    in_parts(nth, nv, [&](int, int64_t lo, int64_t hi) {
         for (int64_t t = 0; t < nf; ++t)
             for (int e = 0; e < 3; ++e) {
                 const int64_t a = F[3 * t + e], b = F[3 * t + (e + 1) % 3];
@@ -413,8 +411,7 @@ int64_t edge_table(int64_t nf, const int64_t* F, int64_t nv, int64_t* stats, int
         std::vector<int64_t> once;  // u, v pairs
     };
     std::vector<Part> parts(static_cast<size_t>(nth));
-    run([&](int k) {
-        const int64_t lo = lo_of(k), hi = lo_of(k + 1);
+    in_parts(nth, nv, [&](int k, int64_t lo, int64_t hi) {
         std::vector<Idx> fill(start.begin() + lo, start.begin() + hi);
         for (int64_t t = 0; t < nf; ++t)
             for (int e = 0; e < 3; ++e) {
