@@ -144,6 +144,21 @@ def test_a_narrow_channel_is_filled_without_slivers_when_its_sides_are_fine_enou
     assert qt(q, t).min() > 0.5
 
 
+def test_a_segment_that_is_no_delaunay_edge_of_the_points_is_kept(engine):
+    # a shallow V: its lowest inner corner (5, 0.01) lies in every circle through (0, 0) and (10, 0)
+    # that leaves out the far corners, so the bottom side is no edge of the points' Delaunay
+    # triangulation (the compiled mesher's own triangulation of small domains gives way to the CDT
+    # library's); it must still be a segment of the mesh, the domain filled exactly
+    pts = np.array([[0, 0], [10, 0], [10, 1], [5, 0.01], [0, 1]], float)
+    seg = np.c_[np.arange(5), (np.arange(5) + 1) % 5]
+    (res,), info = run([(pts, np.full(5, 2.0), seg)], [2.0], engine=engine)
+    assert not info["failed"]
+    q, t = res
+    assert np.array_equal(q[:5], pts) and np.all(area(q, t) > 0)
+    assert area(q, t).sum() == pytest.approx(ring_area(pts), rel=1e-12)
+    assert_boundary_is_the_segments(t, seg)
+
+
 def test_a_point_on_another_domain_segment_is_rejected_alone(engine):
     # a loop whose point (5, 0) lies on its own segment (0,0)-(10,0): the CDT would split the segment
     pts = np.array([[0, 0], [10, 0], [10, 10], [5, 0.0], [0, 10]], float)

@@ -6,7 +6,10 @@
 //     boundary points and segments plus graded quadtree seed points (those outside the domain
 //     dropped first by an even-odd test, each moved by a deterministic 1e-3 of its cell so no four
 //     are exactly cocircular); the triangles of odd depth (even-odd rule over the loops) are the
-//     domain;
+//     domain. A small domain (at most kOwnPoints points and seeds: every building face) is first
+//     triangulated without the library, by Bowyer-Watson insertion (initial_own); when all its
+//     segments are edges of that Delaunay triangulation it is the constrained one (Boston: all but
+//     8 of 185,000 faces; their mesher time 6-9 % less);
 //  2. incremental Delaunay refinement (Bowyer-Watson, the cavity never crosses a boundary segment):
 //     the worst-sized triangle first; a triangle is bad when its circumradius R > 0.85 h, or its
 //     quality Qt < 0.6 while R > 0.35 h (h: the mean size at its corners). It proposes its
@@ -52,8 +55,11 @@ constexpr double kRQual = 0.35;        // quality refinement only while R > kRQu
 constexpr double kQRefine = 0.6;       // quality below which a triangle is refined
 constexpr double kEncroachCos = 0.17;  // a point sees a segment under more than ~80 degrees
 constexpr double kThin = 0.45;         // no point closer than kThin * h to an existing one
+// a quadtree cell of side s splits while h < kSeedCell * s at its centre
+constexpr double kSeedCell = 0.85;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr size_t kParallelPoints = 20000;  // a domain with more inner points smooths its two halves in parallel
+constexpr size_t kOwnPoints = 4096;  // a domain with at most this many points + seeds is triangulated without the CDT library
 
 struct Pt {
     double x, y;
@@ -516,46 +522,100 @@ private:
         return found;
     }
 
-    // each CDT triangle's depth: the fewest boundary segments a path from outside (a triangle at
-    // the super triangle's corners) crosses to reach it, by a 0-1 breadth-first search; the same
-    // layers as the CDT library's calculateTriangleDepths (no segments overlap here), without its
-    // hash sets
-    template <class Tri>
-    std::vector<int> depths(const Tri& cdt) const {
-        const size_t nt = cdt.triangles.size();
-        std::vector<int> depth(nt, std::numeric_limits<int>::max());
-        std::vector<int> dq(3 * nt + 1);  // a deque in one array: front grows down, back up (<= 2 pushes a triangle)
+    // the depth of each of nt triangles (corner(t, k): its k-th vertex, 0-2 those of the far triangle
+    // around all; across(t, e): the triangle across its edge (corner e+1, corner e+2), or -1): the
+    // fewest boundary segments a path from outside (a triangle at the far corners) crosses to reach
+    // it, by a 0-1 breadth-first search; the same layers as the CDT library's
+    // calculateTriangleDepths (no segments overlap here), without its hash sets
+    template <class Corner, class Across>
+    const std::vector<int>& depths(size_t nt, const Corner& corner, const Across& across) {
+        std::vector<int>& depth = depth_;
+        depth.assign(nt, std::numeric_limits<int>::max());
+        std::vector<int>& dq = dq_;  // a deque in one array: front grows down, back up (<= 2 pushes a triangle)
+        dq.assign(3 * nt + 1, 0);
         size_t front = nt, back = nt;
-        for (size_t t = 0; t < nt; ++t) {
-            const auto& tv = cdt.triangles[t].vertices;
-            if (tv[0] < 3 || tv[1] < 3 || tv[2] < 3) {
+        for (size_t t = 0; t < nt; ++t)
+            if (corner(t, 0) < 3 || corner(t, 1) < 3 || corner(t, 2) < 3) {
                 depth[t] = 0;
                 dq[back++] = int(t);
             }
-        }
-        std::vector<char> done(nt, 0);
+        std::vector<char>& done = done_;
+        done.assign(nt, 0);
         while (front < back) {
             const int t = dq[front++];
             if (done[size_t(t)]) continue;
             done[size_t(t)] = 1;
-            const auto& tri = cdt.triangles[size_t(t)];
-            for (int k = 0; k < 3; ++k) {
-                const CDT::TriInd n = tri.neighbors[size_t(k)];
-                if (n == CDT::noNeighbor || done[n]) continue;
-                const int a = int(tri.vertices[size_t(k)]) - 3, b = int(tri.vertices[size_t((k + 1) % 3)]) - 3;
-                const int w = seg_index(a, b) >= 0 ? 1 : 0;
+            for (int e = 0; e < 3; ++e) {
+                const int n = across(size_t(t), e);
+                if (n < 0 || done[size_t(n)]) continue;
+                const int w = seg_index(corner(size_t(t), (e + 1) % 3) - 3, corner(size_t(t), (e + 2) % 3) - 3) >= 0 ? 1 : 0;
                 const int d = depth[size_t(t)] + w;
-                if (d >= depth[n]) continue;
-                depth[n] = d;
+                if (d >= depth[size_t(n)]) continue;
+                depth[size_t(n)] = d;
                 if (w) {
-                    dq[back++] = int(n);
+                    dq[back++] = n;
                 } else {
                     if (front == 0) throw std::runtime_error("depth search overflow");
-                    dq[--front] = int(n);
+                    dq[--front] = n;
                 }
             }
         }
         return depth;
+    }
+
+    // the domain from a triangulation of the boundary points and the seeds sp (its vertices: the
+    // three far ones, then those, as depths() takes them): its triangles of odd depth, the boundary
+    // points then the seeds those use (in the order of the triangles), and their neighbours (none
+    // across a boundary segment or outside the domain)
+    template <class Corner, class Across>
+    void adopt(size_t nt, const Corner& corner, const Across& across, const std::vector<Pt>& sp,
+               const std::vector<double>& seed_h) {
+        const std::vector<int>& depth = depths(nt, corner, across);
+        const int nb = in_.n;
+        std::vector<int>& remap = remap_;
+        remap.assign(size_t(nb) + sp.size(), -1);
+        for (int i = 0; i < nb; ++i) remap[size_t(i)] = i;
+        pts_ = bpts_;
+        hp_ = bh_;
+        tv_.clear();
+        std::vector<int>& mine = mine_;  // triangle -> ours
+        mine.assign(nt, -1);
+        for (size_t t = 0; t < nt; ++t) {
+            if (depth[t] % 2 != 1) continue;
+            std::array<int, 3> a;
+            bool ok = true;
+            for (int k = 0; k < 3 && ok; ++k) {
+                const int i = corner(t, k) - 3;  // the far triangle's three vertices come first
+                if (i < 0) {
+                    ok = false;
+                    break;
+                }
+                if (remap[size_t(i)] < 0) {
+                    remap[size_t(i)] = int(pts_.size());
+                    pts_.push_back(sp[size_t(i - nb)]);
+                    hp_.push_back(seed_h[size_t(i - nb)]);
+                }
+                a[k] = remap[size_t(i)];
+            }
+            if (ok) {
+                mine[t] = int(tv_.size());
+                tv_.push_back(a);
+            }
+        }
+        // ours: neighbour e across (v_e+1, v_e+2), as across(); a boundary segment, or a triangle
+        // outside the domain, is no neighbour
+        tn_.assign(tv_.size(), {-1, -1, -1});
+        for (size_t t = 0; t < nt; ++t) {
+            const int m = mine[t];
+            if (m < 0) continue;
+            for (int e = 0; e < 3; ++e) {
+                const int n = across(t, e);
+                const int o = n < 0 ? -1 : mine[size_t(n)];
+                if (o >= 0 && seg_index(tv_[size_t(m)][(e + 1) % 3], tv_[size_t(m)][(e + 2) % 3]) < 0)
+                    tn_[size_t(m)][e] = o;
+            }
+        }
+        link_boundary();
     }
 
     // h(p), given an upper bound of it (h is grading-Lipschitz: h(p) <= h(q) + grading |p - q|)
@@ -602,12 +662,13 @@ private:
                 const Cell& c = cells[i];
                 const Pt p{c.x, c.y};
                 const bool splits = c.s > 0.6 * hmin_;
-                // h <= bound < 0.85 s: the cell splits whatever h is exactly; h >= low >= 0.85 s: it
-                // is a leaf, and its exact h is only needed once the cheaper tests keep it
-                const bool leaf = !splits || c.low >= 0.85 * c.s;
-                const bool known = !leaf && !(splits && c.bound < 0.85 * c.s);
+                // h <= bound < kSeedCell s: the cell splits whatever h is exactly; h >= low >=
+                // kSeedCell s: it is a leaf, and its exact h is only needed once the cheaper tests
+                // keep it
+                const bool leaf = !splits || c.low >= kSeedCell * c.s;
+                const bool known = !leaf && !(splits && c.bound < kSeedCell * c.s);
                 double h = leaf ? c.bound : (known ? size(p, c.bound) : c.bound);
-                if (!leaf && h < 0.85 * c.s) {
+                if (!leaf && h < kSeedCell * c.s) {
                     const double q = c.s / 4.0, d = in_.grading * q * 1.4143;
                     const double b = (h + d) * (1.0 + 1e-12);
                     const double l = ((known ? h : c.low) - d) * (1.0 - 1e-12);
@@ -664,6 +725,7 @@ private:
     void initial() {
         std::vector<double> seed_h;
         const std::vector<Pt> sp = seeds(seed_h);
+        if (in_.n + sp.size() <= kOwnPoints && initial_own(sp, seed_h)) return;
         CDT::Triangulation<double> cdt(CDT::VertexInsertionOrder::Auto, CDT::IntersectingConstraintEdges::NotAllowed,
                                        0.0);
         // all points first, then the segments: flips before the constraints exist are cheaper
@@ -680,54 +742,75 @@ private:
             if (sp.empty()) throw std::runtime_error("a point lies on a boundary segment");
             throw std::runtime_error("a seed point fell on a boundary segment");
         }
-        const std::vector<int> depth = depths(cdt);
-
-        // points: the boundary, then the seeds some inside triangle uses
-        const int nb = in_.n;
-        std::vector<int> remap(bpts_.size() + sp.size(), -1);
-        for (int i = 0; i < nb; ++i) remap[size_t(i)] = i;
-        pts_ = bpts_;
-        hp_ = bh_;
-        std::vector<std::array<int, 3>> tris;
-        std::vector<int> mine(cdt.triangles.size(), -1);  // CDT triangle -> ours
-        for (size_t t = 0; t < cdt.triangles.size(); ++t) {
-            if (depth[t] % 2 != 1) continue;
-            const auto& tv = cdt.triangles[t].vertices;
-            std::array<int, 3> a;
-            bool ok = true;
-            for (int k = 0; k < 3; ++k) {
-                const int i = int(tv[k]) - 3;  // the super triangle's three vertices come first
-                if (i < 0) {
-                    ok = false;
-                    break;
-                }
-                if (remap[size_t(i)] < 0) {
-                    remap[size_t(i)] = int(pts_.size());
-                    pts_.push_back(sp[size_t(i - nb)]);
-                    hp_.push_back(seed_h[size_t(i - nb)]);
-                }
-                a[k] = remap[size_t(i)];
-            }
-            if (ok) {
-                mine[t] = int(tris.size());
-                tris.push_back(a);
-            }
-        }
-        tv_ = tris;
-        // neighbours from the CDT's (its neighbour k is across its edge (v_k, v_k+1), ours e across
-        // (v_e+1, v_e+2)); a boundary segment, or a triangle outside the domain, is no neighbour
-        tn_.assign(tv_.size(), {-1, -1, -1});
-        for (size_t t = 0; t < cdt.triangles.size(); ++t) {
-            const int m = mine[t];
-            if (m < 0) continue;
-            for (int e = 0; e < 3; ++e) {
+        // its neighbour k is across (v_k, v_k+1): ours e is across (v_e+1, v_e+2)
+        adopt(
+            cdt.triangles.size(), [&](size_t t, int k) { return int(cdt.triangles[t].vertices[size_t(k)]); },
+            [&](size_t t, int e) {
                 const CDT::TriInd n = cdt.triangles[t].neighbors[size_t((e + 1) % 3)];
-                const int o = n == CDT::noNeighbor ? -1 : mine[n];
-                if (o >= 0 && seg_index(tv_[size_t(m)][(e + 1) % 3], tv_[size_t(m)][(e + 2) % 3]) < 0)
-                    tn_[size_t(m)][e] = o;
-            }
+                return n == CDT::noNeighbor ? -1 : int(n);
+            },
+            sp, seed_h);
+    }
+
+    // 1b. a small domain's triangulation without the CDT library: Bowyer-Watson insertion of the
+    // boundary points, then the seeds, into a triangle far around them (exact predicates; each point
+    // found by a walk from the last new triangle). When every boundary segment is one of its edges,
+    // this Delaunay triangulation is the constrained one (the library's, up to the diagonals chosen
+    // among cocircular points), and the domain's triangles, points and neighbours are set as the
+    // library path sets them. Else (a segment missing, a point twice) false: the library is used
+    bool initial_own(const std::vector<Pt>& sp, const std::vector<double>& seed_h) {
+        const int nb = in_.n, n = nb + int(sp.size());
+        std::vector<Pt>& P = own_p_;  // 0-2: the far triangle, then the boundary points and the seeds
+        P.resize(size_t(n) + 3);
+        Pt lo{kInf, kInf}, hi{-kInf, -kInf};
+        for (int i = 0; i < n; ++i) {
+            const Pt& p = i < nb ? bpts_[size_t(i)] : sp[size_t(i - nb)];
+            P[size_t(i) + 3] = p;
+            lo = {std::min(lo.x, p.x), std::min(lo.y, p.y)};
+            hi = {std::max(hi.x, p.x), std::max(hi.y, p.y)};
         }
-        link_boundary();
+        const double cx = 0.5 * (lo.x + hi.x), cy = 0.5 * (lo.y + hi.y);
+        const double d = std::max({hi.x - lo.x, hi.y - lo.y, 1e-9 * (1.0 + std::abs(cx) + std::abs(cy))});
+        P[0] = {cx - 30 * d, cy - 20 * d};
+        P[1] = {cx + 30 * d, cy - 20 * d};
+        P[2] = {cx, cy + 40 * d};
+        auto& T = own_t_;
+        auto& N = own_n_;  // N[t][e]: the triangle across (T[t][e+1], T[t][e+2]), -1 none
+        auto& mark = own_mark_;
+        T.assign(1, {0, 1, 2});
+        N.assign(1, {-1, -1, -1});
+        mark.assign(1, 0);
+        int last = 0;
+        for (int i = 3; i < n + 3; ++i) {
+            const Pt& p = P[size_t(i)];
+            int t = last;
+            for (size_t step = 0;; ++step) {  // the visibility walk (it ends in a Delaunay triangulation)
+                if (step > T.size() + 8) return false;
+                int e = 0;
+                while (e < 3 && orient(P[size_t(T[size_t(t)][(e + 1) % 3])], P[size_t(T[size_t(t)][(e + 2) % 3])], p) >= 0) ++e;
+                if (e == 3) break;
+                t = N[size_t(t)][e];
+                if (t < 0) return false;
+            }
+            for (int v : T[size_t(t)])
+                if (P[size_t(v)].x == p.x && P[size_t(v)].y == p.y) return false;
+            if (!cavity(P, T, N, mark, t, p, std::numeric_limits<size_t>::max())) return false;
+            if (fill_fan(T, N, i, [&] { mark.push_back(0); })) return false;
+            last = slot_.back();
+        }
+        // every boundary segment an edge?
+        std::vector<char>& found = own_found_;
+        found.assign(size_t(in_.ns), 0);
+        for (const auto& w : T)
+            for (int e = 0; e < 3; ++e) {
+                const int s = seg_index(w[(e + 1) % 3] - 3, w[(e + 2) % 3] - 3);
+                if (s >= 0) found[size_t(s)] = 1;
+            }
+        for (char f : found)
+            if (!f) return false;
+        adopt(T.size(), [&](size_t t, int k) { return T[t][size_t(k)]; }, [&](size_t t, int e) { return N[t][size_t(e)]; },
+              sp, seed_h);
+        return true;
     }
 
     // the triangle at each boundary segment, and fresh stamps
@@ -809,92 +892,120 @@ private:
 
     // ---- Bowyer-Watson insertion ------------------------------------------------------------------
     bool insert(const Pt& p, int t0, double h) {
-        cav_.clear();
-        cav_.push_back(t0);
-        mark_[size_t(t0)] = 1;
-        bool ok = true;
-        for (size_t i = 0; i < cav_.size() && ok; ++i) {
-            const int t = cav_[i];
-            for (int e = 0; e < 3; ++e) {
-                const int n = tn_[size_t(t)][e];
-                if (n < 0 || mark_[size_t(n)]) continue;
-                const auto& w = tv_[size_t(n)];
-                if (incircle(pts_[size_t(w[0])], pts_[size_t(w[1])], pts_[size_t(w[2])], p) > 0) {
-                    mark_[size_t(n)] = 1;
-                    cav_.push_back(n);
-                    if (cav_.size() > 4096) ok = false;
-                }
-            }
-        }
-        // boundary of the cavity: (a, b, outside neighbour), ccw seen from inside
-        rim_.clear();
+        if (!cavity(pts_, tv_, tn_, mark_, t0, p, 4096)) return false;
         double dmin = kInf;
-        for (int t : cav_) {
-            const auto& v = tv_[size_t(t)];
-            for (int e = 0; e < 3; ++e) {
-                dmin = std::min(dmin, dist(pts_[size_t(v[e])], p));
-                const int n = tn_[size_t(t)][e];
-                if (n >= 0 && mark_[size_t(n)]) continue;
-                rim_.push_back({v[(e + 1) % 3], v[(e + 2) % 3], n});
-            }
-        }
-        for (int t : cav_) mark_[size_t(t)] = 0;
-        if (!ok || dmin < kThin * h || rim_.size() != cav_.size() + 2) return false;
-        for (const Rim& r : rim_)
-            if (orient(pts_[size_t(r.a)], pts_[size_t(r.b)], p) <= 0) return false;  // not star-shaped
-        // each rim vertex starts exactly one rim edge (a simple loop)
-        std::sort(rim_.begin(), rim_.end(), [](const Rim& x, const Rim& y) { return x.a < y.a; });
-        for (size_t i = 1; i < rim_.size(); ++i)
-            if (rim_[i].a == rim_[i - 1].a) return false;
+        for (int t : cav_)
+            for (int v : tv_[size_t(t)]) dmin = std::min(dmin, dist(pts_[size_t(v)], p));
+        if (dmin < kThin * h) return false;
         // commit
         const int ip = int(pts_.size());
         pts_.push_back(p);
         hp_.push_back(h);
         ++out_.inserted;
-        std::vector<int>& slot = slot_;
-        slot.assign(rim_.size(), -1);
-        for (size_t i = 0; i < rim_.size(); ++i) {
-            if (i < cav_.size()) {
-                slot[i] = cav_[i];
-            } else {
-                slot[i] = int(tv_.size());
-                tv_.push_back({0, 0, 0});
-                tn_.push_back({-1, -1, -1});
+        if (const char* broken = fill_fan(tv_, tn_, ip, [&] {
                 stamp_.push_back(0);
                 mark_.push_back(0);
-            }
-        }
+            }))
+            throw std::runtime_error(broken);
         for (size_t i = 0; i < rim_.size(); ++i) {
-            const int t = slot[i];
-            tv_[size_t(t)] = {rim_[i].a, rim_[i].b, ip};
-            ++stamp_[size_t(t)];
-            tn_[size_t(t)][2] = rim_[i].n;
-            if (rim_[i].n >= 0)
-                set_neighbour_by_edge(rim_[i].n, rim_[i].b, rim_[i].a, t);
-            else
-                note_boundary(t, 2);
+            ++stamp_[size_t(slot_[i])];
+            if (rim_[i].n < 0) note_boundary(slot_[i], 2);
         }
-        // around p: triangle (a, b, p) meets (b, c, p) across (b, p)
-        for (size_t i = 0; i < rim_.size(); ++i) {
-            const int b = rim_[i].b;
-            const auto it = std::lower_bound(rim_.begin(), rim_.end(), b, [](const Rim& x, int v) { return x.a < v; });
-            if (it == rim_.end() || it->a != b) throw std::runtime_error("cavity is not a loop");
-            const int j = slot[size_t(it - rim_.begin())];
-            tn_[size_t(slot[i])][0] = j;
-            tn_[size_t(j)][1] = slot[i];
-        }
-        for (size_t i = 0; i < rim_.size(); ++i) consider(slot[i]);
+        for (int t : slot_) consider(t);
         return true;
     }
 
-    void set_neighbour_by_edge(int n, int a, int b, int t) {  // n's edge a->b now faces t
-        auto& v = tv_[size_t(n)];
+    // ---- Bowyer-Watson steps on a triangulation (P, T, N; N[t][e]: the triangle across (T[t][e+1],
+    // T[t][e+2]), -1 none): the refinement's (pts_, tv_, tn_) and initial_own's ---------------------
+    using Tris = std::vector<std::array<int, 3>>;
+
+    // the cavity of p from triangle t0 (which holds it): cav_, the triangles connected to t0 whose
+    // circumcircle holds p; rim_, its boundary edges (a, b, the triangle outside or -1), ccw seen
+    // from inside, sorted by a. False (mark left clear either way) when it has more than cap
+    // triangles, p does not see every rim edge from inside (not star-shaped), or the rim is no
+    // simple loop (a rim vertex starting two rim edges)
+    bool cavity(const std::vector<Pt>& P, const Tris& T, const Tris& N, std::vector<char>& mark, int t0, const Pt& p,
+                size_t cap) {
+        cav_.assign(1, t0);
+        mark[size_t(t0)] = 1;
+        bool ok = true;
+        for (size_t i = 0; i < cav_.size() && ok; ++i) {
+            const int t = cav_[i];
+            for (int e = 0; e < 3; ++e) {
+                const int n = N[size_t(t)][e];
+                if (n < 0 || mark[size_t(n)]) continue;
+                const auto& w = T[size_t(n)];
+                if (incircle(P[size_t(w[0])], P[size_t(w[1])], P[size_t(w[2])], p) > 0) {
+                    mark[size_t(n)] = 1;
+                    cav_.push_back(n);
+                    if (cav_.size() > cap) ok = false;
+                }
+            }
+        }
+        rim_.clear();
+        for (int t : cav_)
+            for (int e = 0; e < 3; ++e) {
+                const int n = N[size_t(t)][e];
+                if (n >= 0 && mark[size_t(n)]) continue;
+                rim_.push_back({T[size_t(t)][(e + 1) % 3], T[size_t(t)][(e + 2) % 3], n});
+            }
+        for (int t : cav_) mark[size_t(t)] = 0;
+        if (!ok || rim_.size() != cav_.size() + 2) return false;
+        for (const Rim& r : rim_)
+            if (orient(P[size_t(r.a)], P[size_t(r.b)], p) <= 0) return false;
+        std::sort(rim_.begin(), rim_.end(), [](const Rim& x, const Rim& y) { return x.a < y.a; });
+        for (size_t i = 1; i < rim_.size(); ++i)
+            if (rim_[i].a == rim_[i - 1].a) return false;
+        return true;
+    }
+
+    // the fan of point ip over the cavity: a triangle (a, b, ip) per rim edge, in slot_ (the
+    // cavity's triangles, then new ones at the ends of T and N, grow() called for each), facing
+    // its rim edge's outside triangle (whose side is turned to it) and its two fan neighbours.
+    // nullptr, or what is broken (cannot happen on a valid triangulation)
+    template <class Grow>
+    const char* fill_fan(Tris& T, Tris& N, int ip, const Grow& grow) {
+        slot_.resize(rim_.size());
+        for (size_t k = 0; k < rim_.size(); ++k) {
+            if (k < cav_.size()) {
+                slot_[k] = cav_[k];
+            } else {
+                slot_[k] = int(T.size());
+                T.push_back({0, 0, 0});
+                N.push_back({-1, -1, -1});
+                grow();
+            }
+        }
+        for (size_t k = 0; k < rim_.size(); ++k) {
+            const int t = slot_[k], n = rim_[k].n;
+            T[size_t(t)] = {rim_[k].a, rim_[k].b, ip};
+            N[size_t(t)][2] = n;
+            if (n >= 0 && !face_to(T, N, n, rim_[k].b, rim_[k].a, t)) return "broken adjacency";
+        }
+        for (size_t k = 0; k < rim_.size(); ++k) {  // (a, b, ip) meets (b, c, ip) across (b, ip)
+            const int b = rim_[k].b;
+            const auto it = std::lower_bound(rim_.begin(), rim_.end(), b, [](const Rim& x, int v) { return x.a < v; });
+            if (it == rim_.end() || it->a != b) return "cavity is not a loop";
+            const int j = slot_[size_t(it - rim_.begin())];
+            N[size_t(slot_[k])][0] = j;
+            N[size_t(j)][1] = slot_[k];
+        }
+        return nullptr;
+    }
+
+    // triangle n's edge a->b now faces t; false when n has no such edge
+    static bool face_to(const Tris& T, Tris& N, int n, int a, int b, int t) {
+        const auto& v = T[size_t(n)];
         for (int e = 0; e < 3; ++e)
             if (v[(e + 1) % 3] == a && v[(e + 2) % 3] == b) {
-                tn_[size_t(n)][e] = t;
-                return;
+                N[size_t(n)][e] = t;
+                return true;
             }
-        throw std::runtime_error("broken adjacency");
+        return false;
+    }
+
+    void set_neighbour_by_edge(int n, int a, int b, int t) {  // n's edge a->b now faces t
+        if (!face_to(tv_, tn_, n, a, b, t)) throw std::runtime_error("broken adjacency");
     }
 
     // the position of p along a Hilbert curve over a 2^16 x 2^16 grid from lo (1 / cell size: inv)
@@ -1195,15 +1306,20 @@ private:
         const size_t nb = size_t(in_.n);
         for (int pass = 0; pass < passes; ++pass) {
             const size_t np = pts_.size(), nt = tv_.size();
-            std::vector<int> start, items;
-            vertex_triangles(start, items);
             std::vector<char> todo(np, 0);
+            bool any = false;
             for (size_t t = 0; t < nt; ++t) {
                 const auto& v = tv_[t];
                 if (quality(pts_[size_t(v[0])], pts_[size_t(v[1])], pts_[size_t(v[2])]) < 0.5)
                     for (int k = 0; k < 3; ++k)
-                        if (size_t(v[k]) >= nb) todo[size_t(v[k])] = 1;
+                        if (size_t(v[k]) >= nb) {
+                            todo[size_t(v[k])] = 1;
+                            any = true;
+                        }
             }
+            if (!any) break;  // nothing to move (most small domains)
+            std::vector<int> start, items;
+            vertex_triangles(start, items);
             bool moved = false;
             std::vector<std::pair<int, int>> touched;
             for (size_t v = nb; v < np; ++v) {
@@ -1364,6 +1480,11 @@ private:
     std::priority_queue<Item> queue_;
     std::vector<int> cav_, slot_;
     std::vector<Rim> rim_;
+    // initial_own's, and the buffers of depths() and adopt()
+    std::vector<Pt> own_p_;
+    std::vector<std::array<int, 3>> own_t_, own_n_;
+    std::vector<char> own_mark_, own_found_, done_;
+    std::vector<int> depth_, dq_, remap_, mine_;
 };
 
 struct Result {
