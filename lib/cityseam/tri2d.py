@@ -50,6 +50,7 @@ def name() -> str:
     return NATIVE_TRIANGULATOR if native.available() else TRIANGULATOR
 
 _R_SIZE = 0.85  # refine when R > _R_SIZE * h  (an equilateral triangle of edge h has R = 0.577 h)
+_SEED_CELL = 0.75  # a seed cell of side s splits while h < _SEED_CELL * s (as the compiled mesher)
 _R_QUAL = 0.35  # quality refinement only while R > _R_QUAL * h
 _Q_REFINE = 0.6
 _ENCROACH_COS = 0.17  # a point sees a segment under more than ~80 degrees: too close to it
@@ -431,7 +432,7 @@ def _seed(Pb, pt_off, good, shift, uv, dom_maxh, bnd: _Boundary):
         if not len(c):
             break
         h = bnd.size(c, cd)
-        split = (h < 0.85 * cs) & (cs > 0.6 * hmin)
+        split = (h < _SEED_CELL * cs) & (cs > 0.6 * hmin)
         emit = ~split
         out_p.append(c[emit])
         out_d.append(cd[emit])

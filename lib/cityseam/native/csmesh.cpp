@@ -55,8 +55,10 @@ constexpr double kRQual = 0.35;        // quality refinement only while R > kRQu
 constexpr double kQRefine = 0.6;       // quality below which a triangle is refined
 constexpr double kEncroachCos = 0.17;  // a point sees a segment under more than ~80 degrees
 constexpr double kThin = 0.45;         // no point closer than kThin * h to an existing one
-// a quadtree cell of side s splits while h < kSeedCell * s at its centre
-constexpr double kSeedCell = 0.85;
+// a quadtree cell of side s splits while h < kSeedCell * s at its centre: the seeds (one per leaf)
+// are 0.67-1.33 h apart, the inner edges 0.92 h long on average after smoothing (Boston's faces;
+// 0.87 h at 0.85, with 9 % more triangles and the same quality)
+constexpr double kSeedCell = 0.75;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr size_t kParallelPoints = 20000;  // a domain with more inner points smooths its two halves in parallel
 constexpr size_t kOwnPoints = 4096;  // a domain with at most this many points + seeds is triangulated without the CDT library
