@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import re
 import time
-from itertools import chain
+from itertools import chain, repeat
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -1177,6 +1177,18 @@ def _domain_inputs(domains, todo, curves):
     forward (0/1), piece j along the loop's direction) = (gids, pt_off, segs, seg_off, owner)."""
     # (np.fromiter and flat iterators: half a million curves and a million loop entries on Boston,
     # where lists of tuples made into arrays took twice as long)
+    # every (domain, curve, direction) of the loops
+    loops = [domains[d].loops for d in todo]
+    n_refs = np.fromiter((sum(map(len, ls)) for ls in loops), dtype=np.int64, count=len(loops))
+    flat = chain.from_iterable  # domains -> loops -> (curve, forward) -> numbers
+    ci, fwd = np.fromiter(flat(flat(flat(loops))), dtype=np.int64, count=2 * int(n_refs.sum())).reshape(-1, 2).T
+    dom = np.repeat(np.arange(len(loops), dtype=np.int64), n_refs)
+    # the chains (a, its points, b) of the curves they use (the terrain alone: a fraction of them),
+    # numbered as ci then is
+    cg = ci  # the curves' own numbers, for the owners
+    if 2 * len(ci) < len(curves):
+        used, ci = np.unique(ci, return_inverse=True)
+        curves = [curves[c] for c in used.tolist()]
     nc = len(curves)
     n_ids = np.fromiter((len(c.ids) for c in curves), dtype=np.int64, count=nc)
     size = n_ids + 2  # every curve's chain: a, its points, b
@@ -1187,12 +1199,6 @@ def _domain_inputs(domains, todo, curves):
     ids_chain[start] = np.fromiter((c.a for c in curves), dtype=np.int64, count=nc)
     ids_chain[start + size - 1] = np.fromiter((c.b for c in curves), dtype=np.int64, count=nc)
     ids_chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
-    # every (domain, curve, direction) of the loops, and the chain positions along it
-    loops = [domains[d].loops for d in todo]
-    n_refs = np.fromiter((sum(map(len, ls)) for ls in loops), dtype=np.int64, count=len(loops))
-    flat = chain.from_iterable  # domains -> loops -> (curve, forward) -> numbers
-    ci, fwd = np.fromiter(flat(flat(flat(loops))), dtype=np.int64, count=2 * int(n_refs.sum())).reshape(-1, 2).T
-    dom = np.repeat(np.arange(len(loops), dtype=np.int64), n_refs)
     L = size[ci]
     step = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
     pos = np.repeat(start[ci], L) + np.where(np.repeat(fwd, L) == 1, step, np.repeat(L - 1, L) - step)
@@ -1209,7 +1215,7 @@ def _domain_inputs(domains, todo, curves):
     # the pieces between consecutive chain points
     seg = np.flatnonzero(step < np.repeat(L - 1, L))
     segs = np.stack([local[seg], local[seg + 1]], axis=1)
-    owner = np.stack([np.repeat(ci, L)[seg], np.repeat(fwd, L)[seg], step[seg]], axis=1)
+    owner = np.stack([np.repeat(cg, L)[seg], np.repeat(fwd, L)[seg], step[seg]], axis=1)
     seg_start = np.searchsorted(g_dom[seg], np.arange(len(todo) + 1))
     return gids, dom_start, segs, seg_start, owner
 
@@ -1258,21 +1264,26 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         face = np.array([dom.kind == "face" for dom in doms], dtype=bool)
         dmax = np.where(face, np.minimum(size.hmax, np.minimum(np.maximum(h_max, 1e-3), np.maximum(span, 1e-3))),
                         size.hmax).astype(float)
-        cuts, seg_cuts = pt_off[1:-1], seg_off[1:-1]
-        for d, g, s, o, u, hh, m in zip(group, np.split(gids, cuts), np.split(segs, seg_cuts),
-                                        np.split(owner, seg_cuts), np.split(uv, cuts), np.split(h, cuts),
-                                        dmax.tolist()):
-            inputs[d] = (g, s, o, u, hh, m)
+        # each domain's rows are sliced from the group's arrays when needed (input_of): np.split
+        # into 185,000 pieces per array (Boston) cost more than the slicing of the results loop
+        part = (gids, segs, owner, uv, h, dmax, pt_off.tolist(), seg_off.tolist())
+        inputs.update(zip(group, zip(repeat(part), range(len(group)))))
         return {"uv": uv, "maxh": h, "pt_off": pt_off.astype(np.int64), "seg": segs,
                 "seg_off": seg_off.astype(np.int64), "dom_maxh": dmax}
 
+    def input_of(d):  # (global ids, segments, owners, uv, sizes, largest size) of domain d
+        (gids, segs, owner, uv, h, dmax, po, so), k = inputs[d]
+        a, b, sa, sb = po[k], po[k + 1], so[k], so[k + 1]
+        return gids[a:b], segs[sa:sb], owner[sa:sb], uv[a:b], h[a:b], float(dmax[k])
+
     def arrays_of(group):  # of domains prepared (in any groups)
-        return {"uv": np.concatenate([inputs[d][3] for d in group]),
-                "maxh": np.concatenate([inputs[d][4] for d in group]),
-                "pt_off": np.cumsum([0] + [len(inputs[d][3]) for d in group]).astype(np.int64),
-                "seg": np.concatenate([inputs[d][1] for d in group]),
-                "seg_off": np.cumsum([0] + [len(inputs[d][1]) for d in group]).astype(np.int64),
-                "dom_maxh": np.array([inputs[d][5] for d in group], dtype=float)}
+        rows = [input_of(d) for d in group]
+        return {"uv": np.concatenate([r[3] for r in rows]),
+                "maxh": np.concatenate([r[4] for r in rows]),
+                "pt_off": np.cumsum([0] + [len(r[3]) for r in rows]).astype(np.int64),
+                "seg": np.concatenate([r[1] for r in rows]),
+                "seg_off": np.cumsum([0] + [len(r[1]) for r in rows]).astype(np.int64),
+                "dom_maxh": np.array([r[5] for r in rows], dtype=float)}
 
     results = []  # (group, out arrays, {local index: failure message})
     netgen_todo = list(todo)
@@ -1337,7 +1348,7 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         for k, d in enumerate(group):
             if d in skip:
                 continue  # the CDT rejected it; Netgen's result follows
-            gids, segs, owner, uv_in, _, _ = inputs[d]
+            gids, segs, owner, uv_in, _, _ = input_of(d)
             uv = out_uv[p_off[k]:p_off[k + 1]]
             tri = out_tri[t_off[k]:t_off[k + 1]]
             dom = domains[d]
