@@ -782,8 +782,20 @@ private:
         T.assign(1, {0, 1, 2});
         N.assign(1, {-1, -1, -1});
         mark.assign(1, 0);
+        // the boundary points coarse to fine along their loops (every top-th, then the odd
+        // multiples of top/2, ...), then the seeds: points that follow each other along a straight
+        // side cut through far fewer triangles' circumcircles than in loop order (Boston's faces:
+        // 61 % fewer triangles in the boundary points' cavities, 21 % longer walks)
+        std::vector<int>& order = own_order_;
+        order.clear();
+        int top = 1;
+        while (2 * top < nb) top *= 2;
+        for (int j = 0; j < nb; j += top) order.push_back(j + 3);
+        for (int step = top / 2; step >= 1; step /= 2)
+            for (int j = step; j < nb; j += 2 * step) order.push_back(j + 3);
+        for (int i = nb; i < n; ++i) order.push_back(i + 3);
         int last = 0;
-        for (int i = 3; i < n + 3; ++i) {
+        for (const int i : order) {
             const Pt& p = P[size_t(i)];
             int t = last;
             for (size_t step = 0;; ++step) {  // the visibility walk (it ends in a Delaunay triangulation)
@@ -1486,7 +1498,7 @@ private:
     std::vector<Pt> own_p_;
     std::vector<std::array<int, 3>> own_t_, own_n_;
     std::vector<char> own_mark_, own_found_, done_;
-    std::vector<int> depth_, dq_, remap_, mine_;
+    std::vector<int> depth_, dq_, remap_, mine_, own_order_;
 };
 
 struct Result {
