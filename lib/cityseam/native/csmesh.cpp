@@ -1180,17 +1180,21 @@ private:
         return {m.x + dx * lim / dl, m.y + dy * lim / dl};
     }
 
-    // the triangles at each point: items[start[v], start[v + 1]) (compressed rows)
-    void vertex_triangles(std::vector<int>& start, std::vector<int>& items) const {
+    // the triangles at each point: items[start[v], start[v + 1]) (compressed rows, in triangle
+    // order); given only, just at the points v with only[v] set (the others' rows empty)
+    void vertex_triangles(std::vector<int>& start, std::vector<int>& items, const std::vector<char>* only = nullptr) const {
         const size_t np = pts_.size(), nt = tv_.size();
         start.assign(np + 1, 0);
-        items.resize(3 * nt);
+        const auto wanted = [&](int v) { return only == nullptr || (*only)[size_t(v)]; };
         for (const auto& v : tv_)
-            for (int k = 0; k < 3; ++k) ++start[size_t(v[k]) + 1];
+            for (int k = 0; k < 3; ++k)
+                if (wanted(v[k])) ++start[size_t(v[k]) + 1];
         for (size_t i = 1; i <= np; ++i) start[i] += start[i - 1];
+        items.resize(size_t(start[np]));
         std::vector<int> fill(start.begin(), start.end() - 1);
         for (size_t t = 0; t < nt; ++t)
-            for (int k = 0; k < 3; ++k) items[size_t(fill[size_t(tv_[t][k])]++)] = int(t);
+            for (int k = 0; k < 3; ++k)
+                if (wanted(tv_[t][k])) items[size_t(fill[size_t(tv_[t][k])]++)] = int(t);
     }
 
     // ---- 3. smoothing ---------------------------------------------------------------------------
@@ -1333,7 +1337,7 @@ private:
             }
             if (!any) break;  // nothing to move (most small domains)
             std::vector<int> start, items;
-            vertex_triangles(start, items);
+            vertex_triangles(start, items, &todo);  // the poor triangles' corners' rows only
             bool moved = false;
             std::vector<std::pair<int, int>> touched;
             for (size_t v = nb; v < np; ++v) {
