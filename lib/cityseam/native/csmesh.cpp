@@ -20,7 +20,8 @@
 //  3. density-weighted ODT smoothing of the inner points (each moves to the weighted mean of its
 //     triangles' circumcentres, weights area / h^2, at most a third of its shortest edge, never
 //     folding a triangle or encroaching a segment), Lawson flips restoring the constrained
-//     Delaunay property after each pass;
+//     Delaunay property after each pass; the third pass on only the points whose triangles were
+//     not all of Qt >= kSkipQ in the second;
 //  4. a polish of what is still poor: an inner corner of a triangle with Qt < 0.5 moves towards the
 //     mean of its neighbours where that raises the worst quality of its triangles (flips from the
 //     moved points' triangles after each pass).
@@ -60,6 +61,10 @@ constexpr double kThin = 0.45;         // no point closer than kThin * h to an e
 // 0.87 h at 0.85, with 9 % more triangles and the same quality)
 constexpr double kSeedCell = 0.75;
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// from the third smoothing pass on, a point whose triangles were all of Qt >= kSkipQ when the pass
+// before visited it stays (Boston: 70 % of the third pass's points; the terrain's mean Qt 0.0019
+// below three full passes, the faces' 0.0006; two passes: 0.0036 and 0.0020)
+constexpr double kSkipQ = 0.8;
 constexpr size_t kParallelPoints = 20000;  // a domain with more inner points smooths its two halves in parallel
 constexpr size_t kOwnPoints = 4096;  // a domain with at most this many points + seeds is triangulated without the CDT library
 
@@ -467,7 +472,7 @@ public:
         refine();
         reorder();
         for (int k = 0; k < in_.smooth; ++k)
-            if (!smooth_once()) break;
+            if (!smooth_once(k >= 2)) break;
         polish(3);
         emit();
     }
@@ -1211,10 +1216,12 @@ private:
         }
     }
 
-    bool smooth_once() {
+    bool smooth_once(bool lazy) {
         const size_t np = pts_.size();
         const size_t nb = size_t(in_.n);
         if (np <= nb) return false;
+        lazy_ = lazy;  // skip the points whose star was good (star_q_, from the pass before)
+        star_q_.resize(np, 0.0f);
         std::vector<int> start, items;
         vertex_triangles(start, items);
         bool moved = false;
@@ -1255,11 +1262,13 @@ private:
     // one smoothing move of inner point v (its triangles: items[start[v], start[v + 1])); true if it moved
     bool smooth_point(size_t v, const std::vector<int>& start, const std::vector<int>& items) {
         if (start[v] == start[v + 1]) return false;
-        double ax = 0, ay = 0, ws = 0, e2min = kInf;
+        if (lazy_ && star_q_[v] >= kSkipQ) return false;
+        double ax = 0, ay = 0, ws = 0, e2min = kInf, qmin = kInf;
         for (int k = start[v]; k < start[v + 1]; ++k) {
             const int t = items[size_t(k)];
             const Geo g = geo(t);  // from the current positions (Gauss-Seidel: better than Jacobi here)
             const Pt tg = g.qt > 0.3 ? g.cc : g.cen;
+            qmin = std::min(qmin, g.qt);
             const double w = g.area / std::max(g.h * g.h, 1e-24);
             ax += w * tg.x;
             ay += w * tg.y;
@@ -1267,6 +1276,7 @@ private:
             for (int e = 0; e < 3; ++e)
                 if (tv_[size_t(t)][e] != int(v)) e2min = std::min(e2min, dist2(pts_[v], pts_[size_t(tv_[size_t(t)][e])]));
         }
+        star_q_[v] = float(qmin);
         if (!(ws > 0)) return false;
         const double emin = std::sqrt(e2min);
         const Pt old = pts_[v];
@@ -1503,6 +1513,8 @@ private:
     std::vector<std::array<int, 3>> own_t_, own_n_;
     std::vector<char> own_mark_, own_found_, done_;
     std::vector<int> depth_, dq_, remap_, mine_, own_order_;
+    std::vector<float> star_q_;
+    bool lazy_ = false;
 };
 
 struct Result {
