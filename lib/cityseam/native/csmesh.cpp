@@ -72,10 +72,30 @@ struct Pt {
     double x, y;
 };
 
+// the adaptive predicates' first, floating-point stage inline (the same operations and error
+// bounds as predicates.h, so the same values): only when it cannot decide is the library's
+// exact evaluation called
+constexpr double kEps = 0x1p-53;
+constexpr double kCcwBoundA = (3.0 + 16.0 * kEps) * kEps;
+constexpr double kIccBoundA = (10.0 + 96.0 * kEps) * kEps;
+
 inline double orient(const Pt& a, const Pt& b, const Pt& c) {  // > 0: c left of a->b
+    const double acx = a.x - c.x, bcx = b.x - c.x, acy = a.y - c.y, bcy = b.y - c.y;
+    const double detleft = acx * bcy, detright = acy * bcx, det = detleft - detright;
+    if ((detleft < 0) != (detright < 0) || detleft == 0 || detright == 0) return det;
+    if (std::abs(det) >= std::abs(kCcwBoundA * std::abs(detleft + detright))) return det;
     return predicates::orient2d(a.x, a.y, b.x, b.y, c.x, c.y);
 }
 inline double incircle(const Pt& a, const Pt& b, const Pt& c, const Pt& d) {  // > 0: d inside
+    const double adx = a.x - d.x, bdx = b.x - d.x, cdx = c.x - d.x;
+    const double ady = a.y - d.y, bdy = b.y - d.y, cdy = c.y - d.y;
+    const double bdxcdy = bdx * cdy, cdxbdy = cdx * bdy, cdxady = cdx * ady;
+    const double adxcdy = adx * cdy, adxbdy = adx * bdy, bdxady = bdx * ady;
+    const double alift = adx * adx + ady * ady, blift = bdx * bdx + bdy * bdy, clift = cdx * cdx + cdy * cdy;
+    const double det = alift * (bdxcdy - cdxbdy) + blift * (cdxady - adxcdy) + clift * (adxbdy - bdxady);
+    const double permanent = (std::abs(bdxcdy) + std::abs(cdxbdy)) * alift + (std::abs(cdxady) + std::abs(adxcdy)) * blift +
+                             (std::abs(adxbdy) + std::abs(bdxady)) * clift;
+    if (std::abs(det) >= std::abs(kIccBoundA * permanent)) return det;
     return predicates::incircle(a.x, a.y, b.x, b.y, c.x, c.y, d.x, d.y);
 }
 inline double norm(double x, double y) { return std::sqrt(x * x + y * y); }
