@@ -1240,14 +1240,13 @@ private:
         const size_t np = pts_.size();
         const size_t nb = size_t(in_.n);
         if (np <= nb) return false;
-        lazy_ = lazy;  // skip the points whose star was good (star_q_, from the pass before)
-        star_q_.resize(np, 0.0f);
+        star_q_.resize(np, 0.0f);  // lazy: skip the points whose star was good (from the pass before)
         std::vector<int> start, items;
         vertex_triangles(start, items);
         bool moved = false;
         if (np - nb < kParallelPoints) {
             // Gauss-Seidel in point order
-            for (size_t v = nb; v < np; ++v) moved = smooth_point(v, start, items) || moved;
+            for (size_t v = nb; v < np; ++v) moved = smooth_point(v, start, items, lazy) || moved;
         } else {
             // a large domain in two halves (inner points left and right of their median x) on two
             // threads, each in point order; the points with a neighbour in the other half after
@@ -1268,21 +1267,22 @@ private:
             bool moved_half[2] = {false, false};
             auto half = [&](int h) {
                 for (size_t v = nb; v < np; ++v)
-                    if (side[v] == h && !inter[v] && smooth_point(v, start, items)) moved_half[h] = true;
+                    if (side[v] == h && !inter[v] && smooth_point(v, start, items, lazy)) moved_half[h] = true;
             };
             both_halves(half);
             moved = moved_half[0] || moved_half[1];
             for (size_t v = nb; v < np; ++v)
-                if (inter[v]) moved = smooth_point(v, start, items) || moved;
+                if (inter[v]) moved = smooth_point(v, start, items, lazy) || moved;
         }
         if (moved) delaunay_flips();
         return moved;
     }
 
-    // one smoothing move of inner point v (its triangles: items[start[v], start[v + 1])); true if it moved
-    bool smooth_point(size_t v, const std::vector<int>& start, const std::vector<int>& items) {
+    // one smoothing move of inner point v (its triangles: items[start[v], start[v + 1])); true if it
+    // moved. Its star's worst Qt goes to star_q_; lazy: it stays when that was >= kSkipQ
+    bool smooth_point(size_t v, const std::vector<int>& start, const std::vector<int>& items, bool lazy) {
         if (start[v] == start[v + 1]) return false;
-        if (lazy_ && star_q_[v] >= kSkipQ) return false;
+        if (lazy && star_q_[v] >= kSkipQ) return false;
         double ax = 0, ay = 0, ws = 0, e2min = kInf, qmin = kInf;
         for (int k = start[v]; k < start[v + 1]; ++k) {
             const int t = items[size_t(k)];
@@ -1533,8 +1533,7 @@ private:
     std::vector<std::array<int, 3>> own_t_, own_n_;
     std::vector<char> own_mark_, own_found_, done_;
     std::vector<int> depth_, dq_, remap_, mine_, own_order_;
-    std::vector<float> star_q_;
-    bool lazy_ = false;
+    std::vector<float> star_q_;  // each inner point's worst Qt around it, when smoothing last visited it
 };
 
 struct Result {
