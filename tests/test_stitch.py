@@ -681,9 +681,9 @@ def test_the_assembly_is_told_every_curve_any_meshing_round_gave_points(monkeypa
         out[10_000 + len(rounds)] = 1  # no curve has that index: only the bookkeeping sees it
         return out
 
-    def record(domains, curves, X, ground, stats, changed=None):
+    def record(domains, curves, X, ground, stats, changed=None, *rest):
         seen["changed"] = set(changed)
-        return assemble(domains, curves, X, ground, stats, {c for c in changed if c < len(curves)})
+        return assemble(domains, curves, X, ground, stats, {c for c in changed if c < len(curves)}, *rest)
 
     monkeypatch.setattr(stitch, "_harvest", fake_harvest)
     monkeypatch.setattr(stitch, "_misses", lambda dom, curves: True)

@@ -191,12 +191,85 @@ class _Curve:
 
     a, b: global vertex ids of the ends; on_ground: a seam or the terrain boundary (z of inner
     points = ground(xy)); t: inner parameters, sorted; ids: their global ids. (A plain class with
-    slots: a city makes one per outline and face edge, and their construction showed in profiles.)"""
+    slots: a city makes one per outline and face edge, and their construction showed in profiles.)
+    A curve of a :class:`_Curves` set that _discretise gave points reads t and ids from the set's
+    tables when they are first asked for (Boston: 370,000 curves, whose pairs of slices the
+    common path never needs); setting them detaches it from the tables."""
 
-    __slots__ = ("a", "b", "on_ground", "t", "ids")
+    __slots__ = ("a", "b", "on_ground", "_t", "_ids", "_set", "_k")
 
     def __init__(self, a: int, b: int, on_ground: bool, t: np.ndarray = _NO_T, ids: np.ndarray = _NO_IDS):
-        self.a, self.b, self.on_ground, self.t, self.ids = a, b, on_ground, t, ids
+        self.a, self.b, self.on_ground, self._t, self._ids, self._set = a, b, on_ground, t, ids, None
+
+    def _take(self) -> None:  # detached: its own arrays hold its points from now on
+        cs, k, self._set = self._set, self._k, None
+        self._t, self._ids = cs.points_of(k)
+        cs.dirty[k] = True
+
+    @property
+    def t(self) -> np.ndarray:
+        if self._set is not None:
+            self._take()
+        return self._t
+
+    @t.setter
+    def t(self, value) -> None:
+        if self._set is not None:
+            self._take()
+        self._t = value
+
+    @property
+    def ids(self) -> np.ndarray:
+        if self._set is not None:
+            self._take()
+        return self._ids
+
+    @ids.setter
+    def ids(self, value) -> None:
+        if self._set is not None:
+            self._take()
+        self._ids = value
+
+
+class _Curves(list):
+    """The curves (a list of :class:`_Curve`) with their ends and ground flags as arrays (a, b,
+    on_ground), and the points _discretise gave them as tables: curve k's inner points are the ids
+    first[k] .. first[k] + n_ids[k] - 1 at parameters t_flat[chunk[k]][t_at[k]:][:n_ids[k]], unless
+    dirty[k] (not given by set_points, or its t or ids asked for or set since: the curve's own
+    arrays hold them)."""
+
+    def __init__(self, curves, a, b, on_ground):
+        super().__init__(curves)
+        self.a, self.b, self.on_ground = (np.asarray(x) for x in (a, b, on_ground))
+        n = len(self)
+        self.n_ids = np.zeros(n, dtype=np.int64)
+        self.first = np.zeros(n, dtype=np.int64)
+        self.t_at = np.zeros(n, dtype=np.int64)
+        self.chunk = np.zeros(n, dtype=np.int64)
+        self.dirty = np.ones(n, dtype=bool)  # until set_points: the curves' own (empty) arrays
+        self.t_flat: list[np.ndarray] = []
+
+    def set_points(self, idx: np.ndarray, n: np.ndarray, t: np.ndarray, first: int) -> None:
+        """Curves idx get n[i] inner points each, at the parameters t (concatenated, curve after
+        curve), numbered consecutively from first (_Points.add)."""
+        self.t_flat.append(t)
+        self.n_ids[idx] = n
+        self.t_at[idx] = np.cumsum(n) - n
+        self.first[idx] = first + self.t_at[idx]
+        self.chunk[idx] = len(self.t_flat) - 1
+        self.dirty[idx] = False
+        for k in idx.tolist():
+            c = self[k]
+            c._set, c._k = self, k
+
+    def points_of(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(t, ids) of curve k from the tables."""
+        n, at = int(self.n_ids[k]), int(self.t_at[k])
+        return self.t_flat[int(self.chunk[k])][at:at + n], np.arange(self.first[k], self.first[k] + n, dtype=np.int64)
+
+    def clean(self, idx: np.ndarray) -> np.ndarray:
+        """Of the curves idx, which the tables describe (not dirty)."""
+        return ~self.dirty[idx]
 
 
 @dataclass
@@ -211,8 +284,55 @@ class _Domain:
     v: np.ndarray = None
     normal: np.ndarray = None
     maxh: float = 50.0
-    result: tuple = None  # (uv (q,2), tri (t,3), gid (q,) global ids or -1)
+    result: tuple = None  # (uv (q,2), tri (t,3), gid (q,) global ids or -1); see _result_of
     exact: bool = False  # its mesh holds every point its curves had when it was meshed (_harvest)
+    pack: tuple = None  # (_Pack, k): its exact mesh is the k-th of a pack's, and result is None
+
+
+class _Pack:
+    """The exact meshes (each beginning with its input points, unchanged) of one mesher call's
+    domains, kept in the mesher's arrays: domain doms[k]'s points are uv[p_off[k]:p_off[k + 1]], its
+    triangles tri[t_off[k]:t_off[k + 1]] (local indices), the global ids of its input points
+    gids[g_off[k]:g_off[k + 1]]; ids (after _harvest) the global id of every point (-1: inner).
+    Boston's 185,000 faces are assembled from these arrays, not from 185,000 tuples of slices."""
+
+    __slots__ = ("doms", "uv", "tri", "p_off", "t_off", "gids", "g_off", "ids")
+
+    def __init__(self, doms, uv, tri, p_off, t_off, gids, g_off):
+        self.doms, self.uv, self.tri, self.gids = np.asarray(doms, dtype=np.int64), uv, tri, gids
+        self.p_off, self.t_off = np.asarray(p_off, dtype=np.int64), np.asarray(t_off, dtype=np.int64)
+        self.g_off = None if g_off is None else np.asarray(g_off, dtype=np.int64)
+        self.ids = None
+
+    def set_ids(self, ks: np.ndarray) -> None:
+        """The ids of the points of meshes ks: their input points' global ids, then -1."""
+        if self.ids is None:
+            self.ids = np.full(len(self.uv), -1, dtype=np.int64)
+        n_in = self.g_off[ks + 1] - self.g_off[ks]
+        step = np.arange(int(n_in.sum())) - np.repeat(np.cumsum(n_in) - n_in, n_in)
+        self.ids[np.repeat(self.p_off[ks], n_in) + step] = self.gids[np.repeat(self.g_off[ks], n_in) + step]
+
+    def result(self, k: int) -> tuple:
+        """Mesh k as a domain's result (uv, tri, gid): views of the pack's arrays."""
+        a, b = int(self.p_off[k]), int(self.p_off[k + 1])
+        return self.uv[a:b], self.tri[int(self.t_off[k]):int(self.t_off[k + 1])], self.ids[a:b]
+
+
+def _result_of(dom: _Domain) -> tuple:
+    """The domain's mesh (uv, tri, gid), taken out of its pack when it is in one."""
+    if dom.result is None and dom.pack is not None:
+        dom.result = dom.pack[0].result(dom.pack[1])
+        dom.pack = None
+    return dom.result
+
+
+def _curve_ends(curves, idx=None) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) (k,) of the curves idx (all when None), from a _Curves set's arrays when it is one."""
+    if isinstance(curves, _Curves):
+        return (curves.a, curves.b) if idx is None else (curves.a[idx], curves.b[idx])
+    cs = curves if idx is None else [curves[c] for c in np.asarray(idx, dtype=np.int64).tolist()]
+    return (np.fromiter((c.a for c in cs), dtype=np.int64, count=len(cs)),
+            np.fromiter((c.b for c in cs), dtype=np.int64, count=len(cs)))
 
 
 def _face_table(doms: list, attr: str) -> np.ndarray:
@@ -278,7 +398,8 @@ class _Edges:
         for dom in domains:  # most loops are one range (a face's loop): one list slice
             dom.loops = [refs[loop[0].start:loop[0].stop] if len(loop) == 1 else
                          list(chain.from_iterable(refs[r.start:r.stop] for r in loop)) for loop in dom.loops]
-        return list(map(_Curve, lo[first[order]].tolist(), hi[first[order]].tolist(), ground.tolist()))
+        ca, cb = lo[first[order]], hi[first[order]]
+        return _Curves(map(_Curve, ca.tolist(), cb.tolist(), ground.tolist()), ca, cb, ground)
 
 
 def patch_word(bid: str) -> str:
@@ -560,17 +681,25 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     # every polyhedron's seam edges, then its faces' loops and domains, in the placement's order
     # (which numbers the curves); the faces' loops of all polyhedra in one call
     loops_of = iter(_face_loops([rest[:2] for _, rest in later if rest is not None]))
+    frame_rows = [np.zeros((1, 4, 3))]  # each domain's (origin, u, v, normal), the terrain's zeros
     for seam_ab, rest in later:
         seams.append(edges.add(*seam_ab, True))
         if rest is None:
             continue
         _, _, patch_id, normals, us, vs, origins = rest
-        for loops, n, u, v, origin in zip(next(loops_of), normals, us, vs, origins):
+        kept = []
+        for f, (loops, n, u, v, origin) in enumerate(zip(next(loops_of), normals, us, vs, origins)):
             loops = [[edges.add(g, g[1:] + g[:1], False)] for g in loops]
             if loops:
                 domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
                                        normal=n, maxh=hmax))
+                kept.append(f)
+        if kept:
+            frame_rows.append(np.stack([origins, us, vs, normals], axis=1)[kept])
     del later
+    frames = np.concatenate(frame_rows, dtype=float)
+    tables = {a: np.ascontiguousarray(frames[:, k]) for k, a in enumerate(("origin", "u", "v", "normal"))}
+    del frames, frame_rows
 
     if on_ground:  # the bottom vertices' heights, in one call (P holds these arrays)
         z = ground.sample(np.concatenate([xyz[:, :2] for xyz in on_ground]))
@@ -595,15 +724,14 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     # curves are discretised and their inputs prepared (_mesh); the curves come out the same
     in_terrain = np.zeros(len(curves), dtype=bool)
     in_terrain[_curves_of(domains[0])] = True
-    h_known = np.concatenate(_discretise([curves[c] for c in np.flatnonzero(in_terrain)], X, P, ground, size))
-    rest = [curves[c] for c in np.flatnonzero(~in_terrain)]
+    h_known = np.concatenate(_discretise(curves, X, P, ground, size, idx=np.flatnonzero(in_terrain)))
+    rest = [np.flatnonzero(~in_terrain)]  # emptied once they are discretised
     timings["discretise"] = time.perf_counter() - t0
     check_cancel()
 
     def discretise_rest():  # their ends are points of X, whose sizes h_known holds
         t1 = time.perf_counter()
-        _, h_new = _discretise(rest, X, P, ground, size, h_known[:len(X)])
-        rest.clear()
+        _, h_new = _discretise(curves, X, P, ground, size, h_known[:len(X)], idx=rest.pop())
         timings["discretise"] += time.perf_counter() - t1
         return h_new
 
@@ -628,7 +756,7 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
             break
         X = P.array()
         _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
-              triangulator, before_faces=discretise_rest if rest else None, points=P)
+              triangulator, before_faces=discretise_rest if rest else None, points=P, tables=tables)
         inserted = _harvest(domains, todo, curves, P, ground, tol)
         changed.update(inserted)
         stats["inserted_boundary_points"] += sum(inserted.values())
@@ -641,29 +769,37 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
 
     # ---------------- 5. assembly ------------------------------------------------------------
     t0 = time.perf_counter()
-    V, F, Pt, counts = _assemble(domains, curves, P.array(), ground, stats, changed)
-    # orient: terrain up, faces along their outward normal
-    F = _orient(V, F, domains, counts)
-    V, F = _compact(V, F)
-    F, Pt, repaired, edges = _repair_t_junctions(V, F, Pt, tol)
-    stats["t_junctions_repaired"] = repaired
-    surface = Surface(vertices=V, faces=F, patch=Pt, patch_names=patch_names)
-    timings["assemble"] = time.perf_counter() - t0
-
-    # ---------------- 6. checks and report -----------------------------------------------------
-    t0 = time.perf_counter()
-    from .quality import qt_statistics
-
-    # the self-intersection check (compiled, the GIL released) on a thread from the start, its grid
-    # cell from about 100,000 of the triangles; the triangles' measures, the other checks, the Qt
-    # statistics and the terrain fit are taken here meanwhile
-    with ThreadPoolExecutor(max_workers=1) as ex:
+    V, F, Pt, counts = _assemble(domains, curves, P.array(), ground, stats, changed, tables)
+    # the self-intersection check (compiled, the GIL released) on a thread from here on, its grid
+    # cell from about 100,000 of the triangles: the count depends on neither the orientation nor
+    # the vertex numbering, so it runs while those are settled and the other checks are taken
+    ex = ThreadPoolExecutor(max_workers=1)
+    try:
         sample = F[::max(1, len(F) // 100_000)]
         crossings = ex.submit(self_intersections, V, F, Pt, _grid_cell(triangle_areas(V, sample)))
+        # orient: terrain up, faces along their outward normal
+        F = _orient(V, F, domains, counts, normal=tables["normal"])
+        V, F = _compact(V, F)
+        F, Pt, repaired, edges = _repair_t_junctions(V, F, Pt, tol)
+        stats["t_junctions_repaired"] = repaired
+        if repaired:  # triangles split: the check again, on the surface as it now is
+            crossings.cancel()
+            crossings = ex.submit(self_intersections, V, F, Pt, _grid_cell(triangle_areas(V, sample)))
+        surface = Surface(vertices=V, faces=F, patch=Pt, patch_names=patch_names)
+        timings["assemble"] = time.perf_counter() - t0
+
+        # ---------------- 6. checks and report -------------------------------------------------
+        t0 = time.perf_counter()
+        from .quality import qt_statistics
+
+        # the triangles' measures, the other checks, the Qt statistics and the terrain fit are
+        # taken here meanwhile
         area, q, nz = triangle_measures(surface.vertices, surface.faces)
         qt = qt_statistics(surface, q, nz)
         fit = terrain_fit(surface, ground)
         report = check_surface(surface, tol, q, edges, area, crossings)
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
     report["terrain_fit"] = fit
     timings["check"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
@@ -733,15 +869,15 @@ class _SizeField:
         self.near, self.hmax, self.grading = near, hmax, grading
         seam = sorted(set(seam_curves))
         if seam:  # points every near/2 along every seam curve, ends included
-            A = X[[curves[c].a for c in seam]]
-            B = X[[curves[c].b for c in seam]]
+            ea, eb = _curve_ends(curves, seam)
+            A, B = X[ea], X[eb]
             n = np.maximum(2, np.ceil(np.linalg.norm(B - A, axis=1) / (near / 2)).astype(np.int64) + 1)
             k = np.repeat(np.arange(len(seam)), n)
             s = ((np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n - 1, n))[:, None]
             seam_pts = A[k] * (1 - s) + B[k] * s
         else:
             seam_pts = np.zeros((0, 3))
-        ends = (np.array([c.a for c in curves], dtype=np.int64), np.array([c.b for c in curves], dtype=np.int64))
+        ends = _curve_ends(curves)
         A, B = X[ends[0]], X[ends[1]]
         L = np.linalg.norm(B - A, axis=1)
         short = (L < near) & (L > 0)
@@ -845,8 +981,7 @@ def _seam_gaps(X, curves, seam_ids, near, floor) -> _Gaps:
     if len(seam_ids) < 2:
         return _no_gaps()
     seam_ids = np.asarray(seam_ids)
-    ea = np.array([curves[c].a for c in seam_ids])
-    eb = np.array([curves[c].b for c in seam_ids])
+    ea, eb = _curve_ends(curves, seam_ids)
     A, B = X[ea], X[eb]
     lines = shapely.linestrings(np.stack([A[:, :2], B[:, :2]], axis=1))
     i, j = shapely.STRtree(lines).query(lines, predicate="dwithin", distance=near)
@@ -907,7 +1042,7 @@ def _face_gaps(X, curves, face_curves, near, floor, max_curves=64, pairs=None, e
     ci, cj, _ = _face_curve_pairs(X, curves, face_curves, near, max_curves) if pairs is None else pairs
     if not len(ci):
         return _no_gaps()
-    ea, eb = (np.array([c.a for c in curves]), np.array([c.b for c in curves])) if ends is None else ends
+    ea, eb = _curve_ends(curves) if ends is None else ends
     ci, cj = _distinct_pairs(ea, eb, ci, cj)
     # curves whose boxes lie farther apart than near (by more than any rounding) are no gap
     k = _box_gaps(X, ea, eb, ci, cj) <= near + 1e-6
@@ -1049,18 +1184,28 @@ def _points_on(X, a, b, on_ground, t, ground) -> np.ndarray:
     return p
 
 
-def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarray = None):
+def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarray = None, idx=None):
     """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed. Returns
     (h at the points X (the curves' ends), h at the points added, in the order of their ids), which
     _mesh then needs not ask for again; h_end: the first when known (from an earlier call on other
     curves with the same X). The added points' sizes are the samples' h, linear between them (the
-    model the pieces were counted with, within the samples' fineness of the field)."""
+    model the pieces were counted with, within the samples' fineness of the field). idx: the
+    curves to discretise, of the :class:`_Curves` set ``curves`` (its tables then get the points),
+    else every curve of the list ``curves``."""
     if h_end is None:
         h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
-    if not curves:
-        return h_end, np.zeros(0)
-    a = np.fromiter((c.a for c in curves), dtype=np.int64, count=len(curves))
-    b = np.fromiter((c.b for c in curves), dtype=np.int64, count=len(curves))
+    table = idx is not None
+    if table:
+        idx = np.asarray(idx, dtype=np.int64)
+        if not len(idx):
+            return h_end, np.zeros(0)
+        a, b, on_ground = curves.a[idx], curves.b[idx], curves.on_ground[idx]
+    else:
+        if not curves:
+            return h_end, np.zeros(0)
+        a = np.fromiter((c.a for c in curves), dtype=np.int64, count=len(curves))
+        b = np.fromiter((c.b for c in curves), dtype=np.int64, count=len(curves))
+        on_ground = np.fromiter((c.on_ground for c in curves), dtype=bool, count=len(curves))
     A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
     s, h, off, cid = _curve_samples(L, h_end[a], h_end[b], A, B, size)
@@ -1078,7 +1223,7 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarr
     base = cum[off[:-1]]
     total = cum[off[1:] - 1] - base
     n = np.maximum(1, np.round(total)).astype(np.int64)
-    k_of = np.repeat(np.arange(len(curves)), n - 1)
+    k_of = np.repeat(np.arange(len(a)), n - 1)
     j = np.arange(int((n - 1).sum())) - np.repeat(np.cumsum(n - 1) - (n - 1), n - 1) + 1
     target = base[k_of] + j * total[k_of] / n[k_of]
     # cum is non-decreasing over the concatenation (each curve starts at its predecessor's end)
@@ -1092,8 +1237,10 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarr
     x = np.clip(x, 0.0, ds)
     tt = s[pos] + x
     h_new = ha + dh * (x / np.maximum(ds, 1e-300))
-    on_ground = np.fromiter((c.on_ground for c in curves), dtype=bool, count=len(curves))
     ids = P.add(_points_on(X, a[k_of], b[k_of], on_ground[k_of], tt, ground))
+    if table:  # consecutive ids, curve after curve
+        curves.set_points(idx, n - 1, tt, int(ids[0]) if len(ids) else P.n)
+        return h_end, h_new
     ends = np.cumsum(n - 1).tolist()
     for k, (i, j) in enumerate(zip([0] + ends[:-1], ends)):
         if j > i:
@@ -1154,15 +1301,16 @@ def _curve_samples(L, h_a, h_b, A, B, size, fine=2.0, max_split=16, rounds=64):
     return s, h, off, cid
 
 
-def _project(doms: list, gids: np.ndarray, pt_off: np.ndarray, X: np.ndarray) -> np.ndarray:
+def _project(doms: list, gids: np.ndarray, pt_off: np.ndarray, X: np.ndarray, frames=None) -> np.ndarray:
     """The points X[gids] (N,3), domain k's at [pt_off[k], pt_off[k + 1]), in the 2D coordinates of
-    their domains doms[k] -> (N,2): the terrain's x, y; a face's (p - origin) . u, . v (row_dots)."""
+    their domains doms[k] -> (N,2): the terrain's x, y; a face's (p - origin) . u, . v (row_dots).
+    frames: (origin, u, v), each (len(doms),3), when the caller has them (else from doms)."""
     dom_of = np.repeat(np.arange(len(doms)), np.diff(pt_off))
     P = X[gids]
     out = P[:, :2].copy()
     face = np.array([dom.kind == "face" for dom in doms], dtype=bool)
     if face.any():
-        o, u, v = (_face_table(doms, a) for a in ("origin", "u", "v"))
+        o, u, v = frames if frames is not None else (_face_table(doms, a) for a in ("origin", "u", "v"))
         on = face[dom_of]
         k = dom_of[on]
         d = P[on] - o[k]
@@ -1186,19 +1334,33 @@ def _domain_inputs(domains, todo, curves):
     # the chains (a, its points, b) of the curves they use (the terrain alone: a fraction of them),
     # numbered as ci then is
     cg = ci  # the curves' own numbers, for the owners
+    sel = np.arange(len(curves))  # the curves used (all, or the fraction used)
     if 2 * len(ci) < len(curves):
-        used, ci = np.unique(ci, return_inverse=True)
-        curves = [curves[c] for c in used.tolist()]
-    nc = len(curves)
-    n_ids = np.fromiter((len(c.ids) for c in curves), dtype=np.int64, count=nc)
+        sel, ci = np.unique(ci, return_inverse=True)
+    nc = len(sel)
+    if isinstance(curves, _Curves):  # ends and inner points from the tables
+        a, b, n_ids, id0 = curves.a[sel], curves.b[sel], curves.n_ids[sel], curves.first[sel]
+        own = np.flatnonzero(curves.dirty[sel])  # the curves (in sel) whose own arrays hold their points
+    else:
+        a = np.fromiter((curves[c].a for c in sel.tolist()), dtype=np.int64, count=nc)
+        b = np.fromiter((curves[c].b for c in sel.tolist()), dtype=np.int64, count=nc)
+        n_ids, id0, own = np.zeros(nc, dtype=np.int64), np.zeros(nc, dtype=np.int64), np.arange(nc)
+    objs = [curves[c] for c in sel[own].tolist()]
+    if len(own):
+        n_ids = n_ids.copy()
+        n_ids[own] = [len(c.ids) for c in objs]
     size = n_ids + 2  # every curve's chain: a, its points, b
     start = np.cumsum(size) - size
     ids_chain = np.zeros(int(size.sum()), dtype=np.int64)
-    inner = np.ones(len(ids_chain), dtype=bool)
-    inner[start] = inner[start + size - 1] = False
-    ids_chain[start] = np.fromiter((c.a for c in curves), dtype=np.int64, count=nc)
-    ids_chain[start + size - 1] = np.fromiter((c.b for c in curves), dtype=np.int64, count=nc)
-    ids_chain[inner] = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
+    ids_chain[start] = a
+    ids_chain[start + size - 1] = b
+    # inner points: consecutive ids (the tables), then those of the curves with their own arrays
+    step = np.arange(int(n_ids.sum())) - np.repeat(np.cumsum(n_ids) - n_ids, n_ids)
+    ids_chain[np.repeat(start + 1, n_ids) + step] = np.repeat(id0, n_ids) + step
+    if len(own):
+        m = n_ids[own]
+        pos = np.repeat(start[own] + 1, m) + np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
+        ids_chain[pos] = np.concatenate([c.ids for c in objs] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
     L = size[ci]
     step = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
     pos = np.repeat(start[ci], L) + np.where(np.repeat(fwd, L) == 1, step, np.repeat(L - 1, L) - step)
@@ -1221,13 +1383,14 @@ def _domain_inputs(domains, todo, curves):
 
 
 def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
-          triangulator="cdt", before_faces=None, points=None):
+          triangulator="cdt", before_faces=None, points=None, tables=None):
     """Mesh the domains ``todo``: all at once with cityseam.tri2d ("cdt", in this process), or with
     Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen. h_known:
     the size field at X's first points (only the points added since are sized here).
     before_faces: called once the terrain's mesh has started (cdt) and before the faces' inputs
     are prepared (it may add points to ``points``, the _Points X came from: the faces' curves, and
-    returns their sizes)."""
+    returns their sizes). tables: the domains' frames ("origin", "u", "v": (D,3) each, a row per
+    domain), when the caller has them."""
     known = h_known[:len(X)]
     h_all = np.concatenate([known, size(X[len(known):])])
     inputs = {}
@@ -1247,7 +1410,8 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         ``inputs``; returns the mesher's arrays of the group (arrays_of(group), without copies)."""
         gids, pt_off, segs, seg_off, owner = _domain_inputs(domains, group, curves)
         doms = [domains[d] for d in group]
-        uv = _project(doms, gids, pt_off, X)
+        frames = None if tables is None else tuple(tables[a][group] for a in ("origin", "u", "v"))
+        uv = _project(doms, gids, pt_off, X, frames)
         # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)
         at = pt_off[:-1]
         h = h_all[gids]
@@ -1345,13 +1509,23 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
         out_uv, out_tri = out["out_uv"], out["out_tri"]
         p_off, t_off = out["out_pt_off"].tolist(), out["out_tri_off"].tolist()
         skip = redo if r < n_cdt else ()
+        pack = None
+        if r < n_cdt:  # the CDT's exact meshes stay in its arrays (the group's inputs: one part)
+            part = inputs[group[0]][0]
+            pack = _Pack(group, out_uv, out_tri, out["out_pt_off"], out["out_tri_off"], part[0], part[6])
         for k, d in enumerate(group):
             if d in skip:
                 continue  # the CDT rejected it; Netgen's result follows
+            dom = domains[d]
+            if pack is not None and same[k]:
+                # the CDT returns the input points first, unchanged, and never splits a boundary
+                # segment (tri2d raises if a point falls on one): no point to look up
+                dom.result, dom.pack = None, (pack, k)
+                continue
+            dom.pack = None
             gids, segs, owner, uv_in, _, _ = input_of(d)
             uv = out_uv[p_off[k]:p_off[k + 1]]
             tri = out_tri[t_off[k]:t_off[k + 1]]
-            dom = domains[d]
             if failed and k in failed:
                 if dom.kind == "terrain":
                     raise CitySeamError(f"terrain meshing failed (Netgen): {failed[k]}")
@@ -1361,9 +1535,7 @@ def _mesh(domains, todo, curves, X, size, h_known, grading, optsteps, ground, pr
                 notes.append(f"face of patch {dom.patch}: Netgen failed ({failed[k]}); ear clipping used")
                 exact = len(uv) >= len(uv_in) and np.array_equal(uv[:len(uv_in)], uv_in)
             else:
-                # the CDT returns the input points first, unchanged, and never splits a boundary
-                # segment (tri2d raises if a point falls on one): no point to look up
-                exact = r < n_cdt and same[k]
+                exact = False  # matched by position (_harvest)
             dom.result = (uv, tri, exact, gids, segs, owner, uv_in)
 
 
@@ -1451,6 +1623,16 @@ def collapse_short_edges(poly: Polyhedron, thr: float) -> tuple[Polyhedron, int]
             break  # the pinch was in the input, not made by a merge
         blocked |= block
     n_merged += n_cols
+    # the vertices no face uses any more (of collapsed faces) dropped: they would be surface
+    # vertices no triangle has
+    used = np.zeros(len(uniq), dtype=bool)
+    for face in faces:
+        for loop in face:
+            used[np.asarray(loop, dtype=np.int64)] = True
+    if not used.all():
+        remap = np.cumsum(used) - 1
+        uniq = uniq[used]
+        faces = [[remap[np.asarray(loop, dtype=np.int64)] for loop in face] for face in faces]
     return Polyhedron(vertices=uniq, faces=faces), n_merged
 
 
@@ -1838,31 +2020,30 @@ def _linspaces(n: np.ndarray) -> np.ndarray:
 def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict:
     """Map mesh points to global ids; boundary points the mesher inserted become curve points.
 
-    Sets dom.result = (uv (q,2), tri (t,3), gid (q,)) with gid = -1 for interior points.
-    Points inserted on the same curve from its two sides closer than 20 % of the local spacing
-    are merged. Returns {curve index: number of points added}.
+    Sets dom.result = (uv (q,2), tri (t,3), gid (q,)) with gid = -1 for interior points (the
+    exact meshes kept in a pack: its ids; _result_of). Points inserted on the same curve from its
+    two sides closer than 20 % of the local spacing are merged. Returns {curve index: number of
+    points added}.
     """
     from scipy.spatial import cKDTree
 
     X = P.array()
     pending: dict[int, list[tuple[float, int, int]]] = {}  # curve -> [(t, domain, local point)]
-    # the exact meshes (their points start with the input points): their ids in one array, each
-    # domain's a slice of it (the input points' ids, then -1), without numpy calls per domain
-    exact_doms = [d for d in todo if domains[d].result[2]]
-    n_uv = np.fromiter((len(domains[d].result[0]) for d in exact_doms), dtype=np.int64, count=len(exact_doms))
-    n_in = np.fromiter((len(domains[d].result[3]) for d in exact_doms), dtype=np.int64, count=len(exact_doms))
-    uv_end = np.cumsum(n_uv)
-    ids = np.full(int(uv_end[-1]) if len(uv_end) else 0, -1, dtype=np.int64)
-    ids[np.repeat(uv_end - n_uv - (np.cumsum(n_in) - n_in), n_in) + np.arange(int(n_in.sum()))] = \
-        np.concatenate([domains[d].result[3] for d in exact_doms] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
-    for d, a, b in zip(exact_doms, (uv_end - n_uv).tolist(), uv_end.tolist()):
-        dom = domains[d]
-        dom.exact = True
-        dom.result = (dom.result[0], dom.result[1], ids[a:b])
-    done = set(exact_doms)
+    # the exact meshes (their points start with the input points): the ids of each pack's points
+    # in one array (the input points' ids, then -1), without numpy calls per domain
+    packs: dict[int, tuple] = {}
+    rest = []
     for d in todo:
-        if d in done:
+        dom = domains[d]
+        if dom.pack is None:
+            rest.append(d)
             continue
+        dom.exact = True
+        pack, k = dom.pack
+        packs.setdefault(id(pack), (pack, []))[1].append(k)
+    for pack, ks in packs.values():
+        pack.set_ids(np.array(ks, dtype=np.int64))
+    for d in rest:
         dom = domains[d]
         uv, tri, _, gids, segs, owner, uv_in = dom.result
         dom.exact = False
@@ -1930,9 +2111,10 @@ def _harvest(domains, todo, curves, P: _Points, ground, tol: Tolerances) -> dict
 
 def _misses(dom: _Domain, curves) -> bool:
     """True when a curve of the domain has points its current mesh does not contain."""
-    if dom.result is None or len(dom.result) != 3:
+    result = _result_of(dom)
+    if result is None or len(result) != 3:
         return True
-    have = set(dom.result[2][dom.result[2] >= 0].tolist())
+    have = set(result[2][result[2] >= 0].tolist())
     for loop in dom.loops:
         for ci, _ in loop:
             if not set(curves[ci].ids.tolist()) <= have:
@@ -2072,31 +2254,67 @@ def _repair_t_junctions(V, F, Pt, tol: Tolerances, rounds: int = 3):
     return F, Pt, total, None
 
 
-def _assemble(domains, curves, X, ground, stats, changed=None):
+def _assemble(domains, curves, X, ground, stats, changed=None, tables=None):
     """Every domain's mesh in one surface: (vertices (n,3), faces (m,3), patch (m,), triangles per
     domain). Interior mesh points are appended to X, domain after domain, lifted to 3D; triangles
     along a curve with points the domain's mesh lacks are split first (_split_t_junctions).
-    changed: the curves that got points after meshing began (None: any may have)."""
-    tris = [_split_t_junctions(dom.result[1], dom.result[2], curves, dom, stats) if lacks else dom.result[1]
-            for dom, lacks in zip(domains, _lacking_curve_points(domains, curves, len(X), changed))]
-    n_pts = np.array([len(dom.result[2]) for dom in domains])
-    # (a dtype given: numpy then skips promoting the types of 185,000 arrays, a third of the time)
-    gid = np.concatenate([dom.result[2] for dom in domains], dtype=np.int64)
-    new = gid < 0
-    gid[new] = np.arange(len(X), len(X) + int(new.sum()))
-    dom_of = np.repeat(np.arange(len(domains)), n_pts)[new]
-    V = np.concatenate([X, _lift(domains, dom_of, np.concatenate([dom.result[0] for dom in domains], dtype=float)[new],
-                                 ground)])
-    counts = [len(t) for t in tris]
-    tri = np.concatenate(tris, dtype=np.int64).reshape(-1, 3)
-    # local indices (>= 0) and the global ids of inserted curve points (-g-1)
-    if native.available():
-        F = native.global_faces(tri, counts, n_pts, gid)
-    else:
-        first = np.repeat(np.cumsum(n_pts) - n_pts, counts)[:, None]  # each triangle's domain's first point
-        F = np.where(tri >= 0, gid[np.clip(tri, 0, None) + first], -tri - 1).astype(np.int64)
+    changed: the curves that got points after meshing began (None: any may have); tables: the
+    domains' frames, as _lift takes them."""
+    lacking = _lacking_curve_points(domains, curves, len(X), changed)
+    packs = _whole_packs(domains) if not lacking.any() else None
+    if packs is None:  # the meshes as one pack
+        results = [_result_of(dom) for dom in domains]
+        tris = [_split_t_junctions(r[1], r[2], curves, dom, stats) if lacks else r[1]
+                for dom, r, lacks in zip(domains, results, lacking)]
+        # (a dtype given: numpy then skips promoting the types of 185,000 arrays, a third of the time)
+        packs = [_Pack(range(len(domains)), np.concatenate([r[0] for r in results], dtype=float).reshape(-1, 2),
+                       np.concatenate(tris, dtype=np.int64).reshape(-1, 3),
+                       np.cumsum([0] + [len(r[2]) for r in results]), np.cumsum([0] + [len(t) for t in tris]),
+                       None, None)]
+        packs[0].ids = np.concatenate([r[2] for r in results], dtype=np.int64)
+    # every pack's inner points (-1) numbered after X, pack after pack, and lifted to 3D
+    gids, uv, dom_of, n = [], [], [], len(X)
+    for p in packs:
+        g = p.ids.copy()
+        new = g < 0
+        g[new] = np.arange(n, n + int(new.sum()))
+        n += int(new.sum())
+        gids.append(g)
+        uv.append(p.uv[new])
+        dom_of.append(np.repeat(p.doms, np.diff(p.p_off))[new])
+    V = np.concatenate([X, _lift(domains, np.concatenate(dom_of), np.concatenate(uv), ground, tables=tables)])
+    counts = np.concatenate([np.diff(p.t_off) for p in packs])
+    F = np.empty((int(counts.sum()), 3), dtype=np.int64)
+    t = 0
+    for p, g in zip(packs, gids):  # local indices (>= 0) and the global ids of inserted curve points (-g-1)
+        rows = F[t:t + len(p.tri)]
+        t += len(p.tri)
+        if native.available():
+            native.global_faces(p.tri, np.diff(p.t_off), np.diff(p.p_off), g, out=rows)
+        else:
+            first = np.repeat(p.p_off[:-1], np.diff(p.t_off))[:, None]  # each triangle's domain's first point
+            rows[:] = np.where(p.tri >= 0, g[np.clip(p.tri, 0, None) + first], -p.tri - 1)
     patch = np.fromiter((dom.patch for dom in domains), dtype=np.int64, count=len(domains))
     return V, F, np.repeat(patch, np.asarray(counts, dtype=np.int64)), counts
+
+
+def _whole_packs(domains) -> list | None:
+    """The packs holding every domain's mesh, in domain order, when they do (each pack's domains
+    consecutive and in its order, and none taken out of it); else None."""
+    packs, n = [], 0
+    while n < len(domains):
+        dom = domains[n]
+        if dom.pack is None or dom.pack[1] != 0 or dom.pack[0].ids is None:
+            return None
+        pack = dom.pack[0]
+        end = n + len(pack.doms)
+        if end > len(domains) or not np.array_equal(pack.doms, np.arange(n, end)):
+            return None
+        if any(d.pack is None or d.pack[0] is not pack or d.pack[1] != k for k, d in enumerate(domains[n:end])):
+            return None
+        packs.append(pack)
+        n = end
+    return packs
 
 
 def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.ndarray:
@@ -2124,28 +2342,33 @@ def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.nd
     k = n_ids[ci]
     need_dom = np.repeat(np.repeat(np.arange(len(doms)), [len(cl) for cl in cs]), k)
     need = ids[np.repeat(np.cumsum(n_ids)[ci] - k, k) + np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)]
-    have_dom = np.repeat(np.arange(len(doms)), [len(dom.result[2]) for dom in doms])
-    have = np.concatenate([dom.result[2] for dom in doms], dtype=np.int64)
+    results = [_result_of(dom) for dom in doms]
+    have_dom = np.repeat(np.arange(len(doms)), [len(r[2]) for r in results])
+    have = np.concatenate([r[2] for r in results], dtype=np.int64)
     have_dom, have = have_dom[have >= 0], have[have >= 0]  # interior points (-1) are no curve point
     missing = ~np.isin(need_dom * n_points + need, have_dom * n_points + have)
     out[sel[need_dom[missing]]] = True
     return out
 
 
-def _lift(domains, d, uv, ground, engine: str = "auto") -> np.ndarray:
+def _lift(domains, d, uv, ground, engine: str = "auto", tables=None) -> np.ndarray:
     """2D coordinates uv (k,2) of the domains d (k,) -> 3D points (terrain: heights from the ground).
-    engine: "auto" (the faces compiled, cityseam.native, when it is built), "native" or "python"."""
+    engine: "auto" (the faces compiled, cityseam.native, when it is built), "native" or "python";
+    tables: the domains' frames ("origin", "u", "v": (len(domains),3) each), when the caller has them."""
     out = np.zeros((len(uv), 3))
     is_face = np.array([dom.kind == "face" for dom in domains], dtype=bool)
     terrain = ~is_face[d]
     out[terrain] = np.c_[uv[terrain], ground.sample(uv[terrain])]
     face = ~terrain
-    fi = np.flatnonzero(is_face)
-    row = np.full(len(domains), -1, dtype=np.int64)
-    row[fi] = np.arange(len(fi))
-    df = row[d[face]]  # the points' rows in the face tables
-    faces = [domains[i] for i in fi.tolist()]
-    o, u, v = (_face_table(faces, a) for a in ("origin", "u", "v"))
+    if tables is not None:
+        o, u, v = (tables[a] for a in ("origin", "u", "v"))
+        df = d[face]  # the points' rows in the tables
+    else:
+        fi = np.flatnonzero(is_face)
+        row = np.full(len(domains), -1, dtype=np.int64)
+        row[fi] = np.arange(len(fi))
+        df = row[d[face]]  # the points' rows in the face tables
+        o, u, v = (_face_table([domains[i] for i in fi.tolist()], a) for a in ("origin", "u", "v"))
     if engine == "native" or (engine == "auto" and native.available()):
         out[face] = native.lift(uv[face], df, o, u, v)
     else:
@@ -2153,16 +2376,20 @@ def _lift(domains, d, uv, ground, engine: str = "auto") -> np.ndarray:
     return out
 
 
-def _orient(V, F, domains, counts, engine: str = "auto"):
+def _orient(V, F, domains, counts, engine: str = "auto", normal=None):
     """Flip triangles so terrain normals point up and face triangles along the face normal.
-    engine: "auto" (compiled, cityseam.native, when it is built), "native" or "python"."""
-    F = F.copy()
+    engine: "auto" (compiled, cityseam.native, when it is built), "native" or "python"; normal:
+    the domains' normals (len(domains),3) (zeros for the terrain), when the caller has them.
+    Returns F itself when no triangle turns (Boston's 17 million: none), else a new array."""
     if engine == "native" or (engine == "auto" and native.available()):
         up = np.array([dom.kind != "face" for dom in domains], dtype=bool)
-        want = _face_table(domains, "normal")
+        want = _face_table(domains, "normal") if normal is None else normal
         flip = native.orient(V, F, np.repeat(np.arange(len(domains)), counts), up, want)
-        F[flip] = F[flip][:, [0, 2, 1]]
+        if flip.any():
+            F = F.copy()
+            F[flip] = F[flip][:, [0, 2, 1]]
         return F
+    F = F.copy()
     face = np.repeat([dom.kind == "face" for dom in domains], counts).astype(bool)
     (x0, x1, x2), (y0, y1, y2) = triangle_corners(V, F[~face])[:2]
     flip = np.zeros(len(F), dtype=bool)

@@ -228,12 +228,13 @@ def terrain_dev(V: np.ndarray, F: np.ndarray, z: np.ndarray, x0: float, y0: floa
 
 
 def global_faces(tri: np.ndarray, tri_counts: np.ndarray, pt_counts: np.ndarray, gid: np.ndarray,
-                 threads: int | None = None) -> np.ndarray:
+                 threads: int | None = None, out: np.ndarray = None) -> np.ndarray:
     """:func:`cityseam.stitch._assemble`'s global triangles compiled (integers: the same result): the
     triangles tri (m,3) of consecutive domains (tri_counts rows each) whose points are consecutive
     in gid (pt_counts each); a local index i >= 0 of domain d becomes gid[first point of d + i], an
-    entry -g-1 the global id g. Raises ValueError when a local index is outside its domain,
-    OSError when the library is not built."""
+    entry -g-1 the global id g. out: a C-contiguous (m,3) int64 array to write them to (returned).
+    Raises ValueError when a local index is outside its domain, OSError when the library is not
+    built."""
     lib = _load()
     tri = np.ascontiguousarray(tri, dtype=np.int64).reshape(-1, 3)
     gid = np.ascontiguousarray(gid, dtype=np.int64).reshape(-1)
@@ -241,7 +242,12 @@ def global_faces(tri: np.ndarray, tri_counts: np.ndarray, pt_counts: np.ndarray,
     pt_off = np.ascontiguousarray(np.concatenate([[0], np.cumsum(pt_counts)]), dtype=np.int64)
     if len(tri_off) != len(pt_off) or tri_off[-1] != len(tri) or pt_off[-1] != len(gid):
         raise ValueError("inconsistent domain counts")
-    F = np.empty((len(tri), 3), dtype=np.int64)
+    if out is None:
+        F = np.empty((len(tri), 3), dtype=np.int64)
+    elif out.shape != (len(tri), 3) or out.dtype != np.int64 or not out.flags.c_contiguous:
+        raise ValueError("out: a C-contiguous (m,3) int64 array, one row per triangle")
+    else:
+        F = out
     if len(tri) and lib.csm_global_faces(len(tri_off) - 1, _ptr(tri_off), _ptr(pt_off), _ptr(tri), _ptr(gid), _ptr(F),
                                          _threads(threads)):
         raise ValueError("a triangle's local index is outside its domain")
