@@ -784,3 +784,25 @@ def test_flat_ground_lifts_only_low_parts_and_gives_what_the_sampled_ground_give
     slow = _needed_lifts(per, z0, Level(), 5.0, 0.5, TOL)
     assert np.array_equal(fast, slow)
     assert fast == pytest.approx([0.2, 0.3, 0.0], abs=1e-12)
+
+
+def test_the_curve_tables_give_what_the_curves_hold_before_and_after_points_are_set():
+    """_Curves: three curves, two given points by set_points (ids from 10 up, consecutive): the
+    tables and the lazily made _Curve objects agree; a curve whose points are then set (as
+    _harvest sets them), or one never given any, is read from its own arrays (dirty)."""
+    from cityseam.stitch import _Curves, _curve_ends, _inner_ids
+
+    cs = _Curves([0, 1, 2], [1, 2, 0], [True, False, False])
+    cs.set_points(np.array([0, 2]), np.array([2, 1]), np.array([0.25, 0.5, 0.75]), 10)
+    n, ids = _inner_ids(cs, np.arange(3))
+    assert n.tolist() == [2, 0, 1] and ids.tolist() == [10, 11, 12]
+    assert [a.tolist() for a in _curve_ends(cs, [2, 0])] == [[2, 0], [0, 1]]
+    assert cs[0] is cs[0] and cs[0].on_ground is True and cs[1].on_ground is False
+    assert cs[0].ids.tolist() == [10, 11] and cs[0].t.tolist() == [0.25, 0.5] and cs.dirty[0]
+    assert cs[2].t.tolist() == [0.75] and cs[2].ids.tolist() == [12]
+    cs[2].t, cs[2].ids = np.array([0.5, 0.75]), np.array([40, 12])
+    cs[1].ids, cs[1].t = np.array([7]), np.array([0.5])
+    n, ids = _inner_ids(cs, np.array([2, 1, 0]))
+    assert n.tolist() == [2, 1, 2] and ids.tolist() == [40, 12, 7, 10, 11]
+    with pytest.raises(IndexError):
+        cs[3]

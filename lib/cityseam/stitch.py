@@ -231,23 +231,44 @@ class _Curve:
         self._ids = value
 
 
-class _Curves(list):
-    """The curves (a list of :class:`_Curve`) with their ends and ground flags as arrays (a, b,
-    on_ground), and the points _discretise gave them as tables: curve k's inner points are the ids
-    first[k] .. first[k] + n_ids[k] - 1 at parameters t_flat[chunk[k]][t_at[k]:][:n_ids[k]], unless
-    dirty[k] (not given by set_points, or its t or ids asked for or set since: the curve's own
-    arrays hold them)."""
+class _Curves:
+    """The curves as arrays: ends a, b and ground flags (k,) each, and the points _discretise gave
+    them as tables: curve k's inner points are the ids first[k] .. first[k] + n_ids[k] - 1 at
+    parameters t_flat[chunk[k]][t_at[k]:][:n_ids[k]], unless dirty[k] (not given by set_points,
+    or its t or ids asked for or set since: its _Curve's own arrays hold them). curves[k] is curve
+    k as a :class:`_Curve`, made when first asked for (Boston has 515,000 curves; the common path
+    asks for none of them)."""
 
-    def __init__(self, curves, a, b, on_ground):
-        super().__init__(curves)
-        self.a, self.b, self.on_ground = (np.asarray(x) for x in (a, b, on_ground))
-        n = len(self)
+    def __init__(self, a, b, on_ground):
+        self.a = np.asarray(a, dtype=np.int64)
+        self.b = np.asarray(b, dtype=np.int64)
+        self.on_ground = np.asarray(on_ground, dtype=bool)
+        n = len(self.a)
         self.n_ids = np.zeros(n, dtype=np.int64)
         self.first = np.zeros(n, dtype=np.int64)
         self.t_at = np.zeros(n, dtype=np.int64)
         self.chunk = np.zeros(n, dtype=np.int64)
         self.dirty = np.ones(n, dtype=bool)  # until set_points: the curves' own (empty) arrays
         self.t_flat: list[np.ndarray] = []
+        self._made: dict[int, _Curve] = {}
+
+    def __len__(self) -> int:
+        return len(self.a)
+
+    def __getitem__(self, k) -> _Curve:
+        k = int(k)
+        c = self._made.get(k)
+        if c is None:
+            if not -len(self.a) <= k < len(self.a):
+                raise IndexError(f"curve {k} of {len(self.a)}")
+            k %= len(self.a)
+            c = self._made[k] = _Curve(int(self.a[k]), int(self.b[k]), bool(self.on_ground[k]))
+            if not self.dirty[k]:
+                c._set, c._k = self, k
+        return c
+
+    def __iter__(self):
+        return (self[k] for k in range(len(self)))
 
     def set_points(self, idx: np.ndarray, n: np.ndarray, t: np.ndarray, first: int) -> None:
         """Curves idx get n[i] inner points each, at the parameters t (concatenated, curve after
@@ -258,18 +279,37 @@ class _Curves(list):
         self.first[idx] = first + self.t_at[idx]
         self.chunk[idx] = len(self.t_flat) - 1
         self.dirty[idx] = False
-        for k in idx.tolist():
-            c = self[k]
-            c._set, c._k = self, k
+        for k in set(self._made).intersection(idx.tolist()):  # curves made already read the tables
+            self._made[k]._set, self._made[k]._k = self, k
 
     def points_of(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(t, ids) of curve k from the tables."""
         n, at = int(self.n_ids[k]), int(self.t_at[k])
         return self.t_flat[int(self.chunk[k])][at:at + n], np.arange(self.first[k], self.first[k] + n, dtype=np.int64)
 
-    def clean(self, idx: np.ndarray) -> np.ndarray:
-        """Of the curves idx, which the tables describe (not dirty)."""
-        return ~self.dirty[idx]
+
+def _inner_ids(curves, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(number of inner points (k,), their ids, concatenated curve after curve) of the curves sel:
+    from the tables of a :class:`_Curves` set (each curve's ids consecutive) and the own arrays of
+    its dirty curves, or from the _Curve objects of a list."""
+    sel = np.asarray(sel, dtype=np.int64)
+    if isinstance(curves, _Curves):
+        n_ids, id0 = curves.n_ids[sel], curves.first[sel]
+        own = np.flatnonzero(curves.dirty[sel])  # positions in sel
+    else:
+        n_ids, id0, own = np.zeros(len(sel), dtype=np.int64), np.zeros(len(sel), dtype=np.int64), np.arange(len(sel))
+    objs = [curves[c] for c in sel[own].tolist()]
+    if len(own):
+        n_ids = n_ids.copy()
+        n_ids[own] = [len(c.ids) for c in objs]
+    at = np.cumsum(n_ids) - n_ids
+    step = np.arange(int(n_ids.sum())) - np.repeat(at, n_ids)
+    ids = np.repeat(id0, n_ids) + step
+    if len(own):
+        m = n_ids[own]
+        pos = np.repeat(at[own], m) + np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
+        ids[pos] = np.concatenate([c.ids for c in objs] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
+    return n_ids, ids
 
 
 @dataclass
@@ -398,8 +438,7 @@ class _Edges:
         for dom in domains:  # most loops are one range (a face's loop): one list slice
             dom.loops = [refs[loop[0].start:loop[0].stop] if len(loop) == 1 else
                          list(chain.from_iterable(refs[r.start:r.stop] for r in loop)) for loop in dom.loops]
-        ca, cb = lo[first[order]], hi[first[order]]
-        return _Curves(map(_Curve, ca.tolist(), cb.tolist(), ground.tolist()), ca, cb, ground)
+        return _Curves(lo[first[order]], hi[first[order]], ground)
 
 
 def patch_word(bid: str) -> str:
@@ -1113,8 +1152,8 @@ def _face_curve_pairs(X, curves, face_curves, near, max_curves):
 
     for f in np.flatnonzero(k > max_curves).tolist():
         cl = cid[start[f]:start[f + 1]]
-        A = X[[curves[c].a for c in cl]]
-        B = X[[curves[c].b for c in cl]]
+        ea, eb = _curve_ends(curves, cl)
+        A, B = X[ea], X[eb]
         half = 0.5 * np.linalg.norm(B - A, axis=1)
         pairs = cKDTree(0.5 * (A + B)).query_pairs(near + 2 * float(half.max()), output_type="ndarray")
         pa.append(cl[pairs[:, 0]])
@@ -1337,30 +1376,16 @@ def _domain_inputs(domains, todo, curves):
     sel = np.arange(len(curves))  # the curves used (all, or the fraction used)
     if 2 * len(ci) < len(curves):
         sel, ci = np.unique(ci, return_inverse=True)
-    nc = len(sel)
-    if isinstance(curves, _Curves):  # ends and inner points from the tables
-        a, b, n_ids, id0 = curves.a[sel], curves.b[sel], curves.n_ids[sel], curves.first[sel]
-        own = np.flatnonzero(curves.dirty[sel])  # the curves (in sel) whose own arrays hold their points
-    else:
-        a = np.fromiter((curves[c].a for c in sel.tolist()), dtype=np.int64, count=nc)
-        b = np.fromiter((curves[c].b for c in sel.tolist()), dtype=np.int64, count=nc)
-        n_ids, id0, own = np.zeros(nc, dtype=np.int64), np.zeros(nc, dtype=np.int64), np.arange(nc)
-    objs = [curves[c] for c in sel[own].tolist()]
-    if len(own):
-        n_ids = n_ids.copy()
-        n_ids[own] = [len(c.ids) for c in objs]
+    a, b = _curve_ends(curves, sel)
+    n_ids, inner_ids = _inner_ids(curves, sel)
     size = n_ids + 2  # every curve's chain: a, its points, b
     start = np.cumsum(size) - size
     ids_chain = np.zeros(int(size.sum()), dtype=np.int64)
+    inner = np.ones(len(ids_chain), dtype=bool)
+    inner[start] = inner[start + size - 1] = False
     ids_chain[start] = a
     ids_chain[start + size - 1] = b
-    # inner points: consecutive ids (the tables), then those of the curves with their own arrays
-    step = np.arange(int(n_ids.sum())) - np.repeat(np.cumsum(n_ids) - n_ids, n_ids)
-    ids_chain[np.repeat(start + 1, n_ids) + step] = np.repeat(id0, n_ids) + step
-    if len(own):
-        m = n_ids[own]
-        pos = np.repeat(start[own] + 1, m) + np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
-        ids_chain[pos] = np.concatenate([c.ids for c in objs] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
+    ids_chain[inner] = inner_ids
     L = size[ci]
     step = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
     pos = np.repeat(start[ci], L) + np.where(np.repeat(fwd, L) == 1, step, np.repeat(L - 1, L) - step)
@@ -2336,8 +2361,7 @@ def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.nd
             return out
     doms = [domains[k] for k in sel.tolist()]
     cs = [cs_all[k] for k in sel.tolist()] if cs_all is not None else [_curves_of(dom) for dom in doms]
-    n_ids = np.array([len(c.ids) for c in curves], dtype=np.int64)
-    ids = np.concatenate([c.ids for c in curves] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
+    n_ids, ids = _inner_ids(curves, np.arange(len(curves)))
     ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
     k = n_ids[ci]
     need_dom = np.repeat(np.repeat(np.arange(len(doms)), [len(cl) for cl in cs]), k)
