@@ -17,7 +17,7 @@ setup: apt $(STAMP) native link
 native: $(NATIVE)
 
 $(NATIVE): $(NATIVE_SRC)
-	g++ -O3 -std=c++17 -fPIC -shared -pthread -o $@.tmp $(filter %.cpp,$^) && mv $@.tmp $@
+	g++ -O3 -ffp-contract=off -std=c++17 -fPIC -shared -pthread -o $@.tmp $(filter %.cpp,$^) && mv $@.tmp $@
 
 apt:
 	@missing=""; for p in $(APT_PACKAGES); do \

@@ -806,3 +806,30 @@ def test_the_curve_tables_give_what_the_curves_hold_before_and_after_points_are_
     assert n.tolist() == [2, 1, 2] and ids.tolist() == [40, 12, 7, 10, 11]
     with pytest.raises(IndexError):
         cs[3]
+
+
+def test_the_compiled_projection_gives_numpys_plane_coordinates():
+    """_project: a wall with origin (1, 2, 3), u = x, v = z takes (4, 5, 9) to (3, 6); the terrain
+    keeps x, y; on random faces the compiled pass and numpy's agree (to rounding: BLAS' dot may
+    fuse its multiply-adds on another CPU)."""
+    from cityseam.geometry import plane_bases
+    from cityseam.stitch import _Domain, _project
+
+    X = np.array([[4.0, 5.0, 9.0], [7.0, -1.0, 2.0]])
+    doms = [_Domain(kind="terrain", patch=0, loops=[]),
+            _Domain(kind="face", patch=1, loops=[], origin=np.array([1.0, 2.0, 3.0]), u=np.array([1.0, 0, 0]),
+                    v=np.array([0, 0, 1.0]))]
+    for engine in ("python", "native"):
+        out = _project(doms, np.array([1, 0, 1]), np.array([0, 1, 3]), X, engine=engine)
+        assert out.tolist() == [[7.0, -1.0], [3.0, 6.0], [6.0, -1.0]]
+    rng = np.random.default_rng(4)
+    n = rng.normal(size=(300, 3))
+    us, vs = plane_bases(n / np.linalg.norm(n, axis=1)[:, None])
+    doms = [_Domain(kind="terrain", patch=0, loops=[])] + [
+        _Domain(kind="face", patch=1, loops=[], origin=o, u=u, v=v)
+        for o, u, v in zip(rng.uniform(-900, 900, size=(300, 3)), us, vs)]
+    X = rng.uniform(-1000, 1000, size=(5000, 3))
+    pt_off = np.concatenate([[0], np.cumsum(rng.integers(3, 30, size=len(doms)))])
+    gids = rng.integers(0, len(X), size=int(pt_off[-1]))
+    a, b = (_project(doms, gids, pt_off, X, engine=e) for e in ("python", "native"))
+    assert np.allclose(a, b, rtol=0, atol=1e-9) and np.array_equal(a[:pt_off[1]], X[gids[:pt_off[1]], :2])

@@ -1340,20 +1340,25 @@ def _curve_samples(L, h_a, h_b, A, B, size, fine=2.0, max_split=16, rounds=64):
     return s, h, off, cid
 
 
-def _project(doms: list, gids: np.ndarray, pt_off: np.ndarray, X: np.ndarray, frames=None) -> np.ndarray:
+def _project(doms: list, gids: np.ndarray, pt_off: np.ndarray, X: np.ndarray, frames=None,
+             engine: str = "auto") -> np.ndarray:
     """The points X[gids] (N,3), domain k's at [pt_off[k], pt_off[k + 1]), in the 2D coordinates of
     their domains doms[k] -> (N,2): the terrain's x, y; a face's (p - origin) . u, . v (row_dots).
-    frames: (origin, u, v), each (len(doms),3), when the caller has them (else from doms)."""
+    frames: (origin, u, v), each (len(doms),3), when the caller has them (else from doms).
+    engine: "auto" (compiled, cityseam.native, when it is built), "native" or "python"."""
     dom_of = np.repeat(np.arange(len(doms)), np.diff(pt_off))
+    face = np.array([dom.kind == "face" for dom in doms], dtype=bool)
+    if not face.any():
+        return X[gids, :2].copy()
+    o, u, v = frames if frames is not None else (_face_table(doms, a) for a in ("origin", "u", "v"))
+    if engine == "native" or (engine == "auto" and native.available()):
+        return native.project(X, gids, np.where(face[dom_of], dom_of, -1), o, u, v)
     P = X[gids]
     out = P[:, :2].copy()
-    face = np.array([dom.kind == "face" for dom in doms], dtype=bool)
-    if face.any():
-        o, u, v = frames if frames is not None else (_face_table(doms, a) for a in ("origin", "u", "v"))
-        on = face[dom_of]
-        k = dom_of[on]
-        d = P[on] - o[k]
-        out[on] = np.stack([row_dots(d, u[k]), row_dots(d, v[k])], axis=1)
+    on = face[dom_of]
+    k = dom_of[on]
+    d = P[on] - o[k]
+    out[on] = np.stack([row_dots(d, u[k]), row_dots(d, v[k])], axis=1)
     return out
 
 

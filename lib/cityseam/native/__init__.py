@@ -55,6 +55,8 @@ def _load():
         lib.csm_global_faces.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_lift.restype = None
         lib.csm_lift.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr]
+        lib.csm_project.restype = None
+        lib.csm_project.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_bilinear.restype = None
         lib.csm_bilinear.argtypes = [i64, i64, ptr, d, d, d, d, i64, ptr, ptr]
         lib.csm_edge_table.restype = i64
@@ -252,6 +254,26 @@ def global_faces(tri: np.ndarray, tri_counts: np.ndarray, pt_counts: np.ndarray,
                                          _threads(threads)):
         raise ValueError("a triangle's local index is outside its domain")
     return F
+
+
+def project(X: np.ndarray, g: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.ndarray, v: np.ndarray,
+            threads: int | None = None) -> np.ndarray:
+    """:func:`cityseam.stitch._project` compiled: the points X[g] (n,3) in the planes of their faces d
+    (n,), rows of o, u, v (f,3): ((p - o) . u, (p - o) . v) (n,2) with the bits of
+    cityseam.geometry.row_dots; a point with d < 0 keeps its x, y. Raises OSError when not built."""
+    lib = _load()
+    X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, 3)
+    g = np.ascontiguousarray(g, dtype=np.int64).reshape(-1)
+    d = np.ascontiguousarray(d, dtype=np.int64).reshape(-1)
+    o, u, v = (np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 3) for a in (o, u, v))
+    if len(d) != len(g) or not (len(o) == len(u) == len(v)):
+        raise ValueError("inconsistent point or face arrays")
+    if len(g) and (g.min() < 0 or g.max() >= len(X) or d.max() >= len(o)):
+        raise ValueError("a point or face index is out of range")
+    out = np.empty((len(g), 2))
+    if len(g):
+        lib.csm_project(len(g), _ptr(X), _ptr(g), _ptr(d), _ptr(o), _ptr(u), _ptr(v), _ptr(out), _threads(threads))
+    return out
 
 
 def lift(uv: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -504,6 +504,29 @@ void csm_lift(int64_t n, const double* uv, const int64_t* d, const double* o, co
     }
 }
 
+// out (n,2) = the points X[g] (.,3) of the faces d (n,) in their planes: ((p - o[d]) . u[d],
+// (p - o[d]) . v[d]), each dot product summed left to right without fused multiply-adds (what
+// OpenBLAS' ddot does for 3 elements here: cityseam.geometry.row_dots' bits on this machine); a
+// point with d < 0 keeps its x, y (the terrain)
+void csm_project(int64_t n, const double* X, const int64_t* g, const int64_t* d, const double* o, const double* u,
+                 const double* v, double* out, int threads) {
+    auto part = [&](int64_t lo, int64_t hi) {
+        for (int64_t i = lo; i < hi; ++i) {
+            const double* p = X + 3 * g[i];
+            if (d[i] < 0) {
+                out[2 * i] = p[0];
+                out[2 * i + 1] = p[1];
+                continue;
+            }
+            const int64_t f = 3 * d[i];
+            const double q0 = p[0] - o[f], q1 = p[1] - o[f + 1], q2 = p[2] - o[f + 2];
+            out[2 * i] = (q0 * u[f] + q1 * u[f + 1]) + q2 * u[f + 2];
+            out[2 * i + 1] = (q0 * v[f] + q1 * v[f + 1]) + q2 * v[f + 2];
+        }
+    };
+    in_chunks(n, threads, part);
+}
+
 // out (n,) = the grid z (ny, nx) at the n local points xy (n,2) (Grid::at)
 void csm_bilinear(int64_t ny, int64_t nx, const double* z, double x0, double y0, double dx, double dy, int64_t n,
                   const double* xy, double* out) {
