@@ -93,3 +93,17 @@ def test_low_percentile_has_the_bits_of_numpys():
             want = float(np.percentile(x, pct))
             got = g.low_percentile(x, pct)
             assert got == want or (np.isnan(got) and np.isnan(want)), (len(x), pct)
+
+
+def test_face_normals_of_flat_loops_are_those_of_the_loop_list():
+    """face_normals takes its loops as a list or as (indices concatenated, lengths): the same bits;
+    a unit square in the xy plane, counter-clockwise, has the normal +z."""
+    from cityseam.geometry import face_normals
+
+    rng = np.random.default_rng(3)
+    V = rng.uniform(-100, 100, size=(500, 3))
+    loops = [rng.choice(500, k, replace=False) for k in rng.integers(3, 12, size=400)]
+    flat = (np.concatenate(loops), np.array([len(lp) for lp in loops]))
+    assert np.array_equal(face_normals(V, loops), face_normals(V, flat))
+    sq = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    assert face_normals(sq, (np.arange(4), np.array([4]))).tolist() == [[0.0, 0.0, 1.0]]

@@ -65,14 +65,21 @@ def face_normal(points: np.ndarray) -> np.ndarray:
     return n / length if length > 0 else n
 
 
-def face_normals(vertices: np.ndarray, loops: list) -> np.ndarray:
+def face_normals(vertices: np.ndarray, loops) -> np.ndarray:
     """:func:`face_normal` of many loops (index arrays into vertices (n,3)) at once: (f,3), the
-    same bits (loops of equal length are done together, their dot products by :func:`row_dots`)."""
-    out = np.zeros((len(loops), 3))
-    size = np.array([len(loop) for loop in loops], dtype=np.int64)
+    same bits (loops of equal length are done together, their dot products by :func:`row_dots`).
+    loops: a list of index arrays, or (their indices concatenated, their lengths)."""
+    if isinstance(loops, tuple):
+        flat, size = np.asarray(loops[0], dtype=np.int64), np.asarray(loops[1], dtype=np.int64)
+        start = np.cumsum(size) - size
+    else:
+        size = np.array([len(loop) for loop in loops], dtype=np.int64)
+    out = np.zeros((len(size), 3))
     for k in np.unique(size).tolist():
         sel = np.flatnonzero(size == k)
-        p = np.asarray(vertices, float)[np.array([loops[i] for i in sel], dtype=np.int64).reshape(len(sel), k)]
+        rows = flat[start[sel][:, None] + np.arange(k)] if isinstance(loops, tuple) else \
+            np.array([loops[i] for i in sel], dtype=np.int64).reshape(len(sel), k)
+        p = np.asarray(vertices, float)[rows]
         q = p[:, np.roll(np.arange(k), -1)]
         c = p.mean(axis=1)[:, None]
         p, q = p - c, q - c

@@ -312,7 +312,7 @@ def _inner_ids(curves, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return n_ids, ids
 
 
-@dataclass
+@dataclass(slots=True)
 class _Domain:
     """A 2D domain: the terrain (xy) or one planar building face (its own u,v basis)."""
 
@@ -432,6 +432,7 @@ class _Edges:
         rank = np.zeros(len(first), dtype=np.int64)
         rank[order] = np.arange(len(first))
         ci = rank[inv.reshape(-1)]
+        self.curve_of = ci  # each edge's curve
         ground = np.zeros(len(first), dtype=bool)
         ground[ci[np.array(self.on_ground, dtype=bool)]] = True
         refs = list(zip(ci.tolist(), (a == lo).tolist()))
@@ -721,6 +722,7 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     # (which numbers the curves); the faces' loops of all polyhedra in one call
     loops_of = iter(_face_loops([rest[:2] for _, rest in later if rest is not None]))
     frame_rows = [np.zeros((1, 4, 3))]  # each domain's (origin, u, v, normal), the terrain's zeros
+    face_edges = []  # each face domain's edges: (first, end), in the domains' order
     for seam_ab, rest in later:
         seams.append(edges.add(*seam_ab, True))
         if rest is None:
@@ -728,8 +730,10 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
         _, _, patch_id, normals, us, vs, origins = rest
         kept = []
         for f, (loops, n, u, v, origin) in enumerate(zip(next(loops_of), normals, us, vs, origins)):
+            e0 = len(edges.a)
             loops = [[edges.add(g, g[1:] + g[:1], False)] for g in loops]
             if loops:
+                face_edges.append((e0, len(edges.a)))
                 domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
                                        normal=n, maxh=hmax))
                 kept.append(f)
@@ -757,7 +761,10 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     # ---------------- 3. size field and curve discretisation ----------------------------------
     t0 = time.perf_counter()
     X = P.array()
-    face_loops = [_curves_of(dom) for dom in domains if dom.kind == "face"]
+    # each face's curves in loop order (its edges are consecutive): one flat array and the counts
+    e0, e1 = np.array(face_edges, dtype=np.int64).reshape(-1, 2).T
+    face_loops = (edges.curve_of[np.repeat(e0, e1 - e0) + np.arange(int((e1 - e0).sum())) -
+                                 np.repeat(np.cumsum(e1 - e0) - (e1 - e0), e1 - e0)], e1 - e0)
     size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair, face_curves=face_loops, face_floor=thr)
     # the terrain's curves first: its mesh (the largest domain) starts while the faces' other
     # curves are discretised and their inputs prepared (_mesh); the curves come out the same
@@ -1128,18 +1135,27 @@ def _side_points(X, ea, eb, c, o, gap, near, floor):
                        near, floor)
 
 
+def _flat_lists(lists) -> tuple[np.ndarray, np.ndarray]:
+    """Lists of curve indices as (all of them concatenated, the count of each); given as that
+    pair already, or as a sequence of lists."""
+    if isinstance(lists, tuple) and len(lists) == 2 and isinstance(lists[0], np.ndarray):
+        return np.asarray(lists[0], dtype=np.int64), np.asarray(lists[1], dtype=np.int64)
+    sizes = np.array([len(cl) for cl in lists], dtype=np.int64)
+    return np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=int(sizes.sum())), sizes
+
+
 def _face_curve_pairs(X, curves, face_curves, near, max_curves):
     """All pairs (ci, cj) of distinct curves of the same face, for faces of 4 or more curves (faces
     with more than ``max_curves``: only pairs whose boxes come within ``near``); unordered, repeats
     possible. Returns (ci, cj, n): the first n pairs are those of the faces of up to max_curves."""
     none = np.zeros(0, dtype=np.int64)
-    sizes = np.array([len(cl) for cl in face_curves], dtype=np.int64)
+    flat, sizes = _flat_lists(face_curves)
     if not sizes.sum():
         return none, none, 0
-    face = np.repeat(np.arange(len(face_curves)), sizes)
-    key = np.unique(face * len(curves) + np.fromiter(chain.from_iterable(face_curves), dtype=np.int64, count=int(sizes.sum())))
+    face = np.repeat(np.arange(len(sizes)), sizes)
+    key = np.unique(face * len(curves) + flat)
     face, cid = key // len(curves), key % len(curves)  # each face's distinct curves, sorted
-    start = np.searchsorted(face, np.arange(len(face_curves) + 1))
+    start = np.searchsorted(face, np.arange(len(sizes) + 1))
     k = np.diff(start)
     pa, pb = [], []
     for kk in np.unique(k[(k >= 4) & (k <= max_curves)]).tolist():
@@ -1782,13 +1798,15 @@ def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> li
     poly_nf = [len(poly.faces) for poly, _ in polys]
     offset = np.cumsum([0] + [len(V) for _, V in polys])[:-1].astype(np.int64)
     face_of_loop = np.repeat(np.arange(len(faces)), face_nl)
-    idx = np.fromiter(chain.from_iterable(loops), dtype=np.int64, count=int(loop_len.sum()))
+    idx = np.concatenate(loops + [np.zeros(0, dtype=np.int64)], dtype=np.int64, casting="same_kind")
     idx += np.repeat(np.repeat(offset, poly_nf)[face_of_loop], loop_len)
     V_all = np.concatenate([V for _, V in polys]) if polys else np.zeros((0, 3))
     at = np.cumsum(loop_len) - loop_len
     first = np.cumsum(face_nl) - face_nl  # each face's outer loop
-    outer = [idx[at[j]:at[j] + loop_len[j]] for j in first[face_nl > 0].tolist()]
-    normals = face_normals(V_all, outer)
+    j = first[face_nl > 0]
+    n_outer = loop_len[j]
+    outer = idx[np.repeat(at[j], n_outer) + np.arange(int(n_outer.sum())) - np.repeat(np.cumsum(n_outer) - n_outer, n_outer)]
+    normals = face_normals(V_all, (outer, n_outer))
     # bottom faces: all their vertices at z = 0, looking down
     above = ~(np.abs(V_all[idx, 2]) <= tol.precision)
     n_above = np.bincount(np.repeat(face_of_loop, loop_len), above, minlength=len(faces))
