@@ -617,9 +617,16 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     thr = max(tol.min_edge, 0.01 * near)
     prepared = _prepare(buildings, tol, thr)
     collapsed = sum(p[3] for p in prepared)
-    excluded = _touching(buildings, prepared, tol)
-    excluded.update(_slivers(buildings, prepared, excluded, tol.min_edge))
-    gaps = _hairline_gaps(buildings, prepared, excluded, max(tol.min_edge, 0.05 * near))
+    # the three searches at once (shapely's array calls release the GIL), each over all buildings:
+    # slivers are within one building and gaps between two, so those of buildings left out by an
+    # earlier search are dropped afterwards (the same results as searching only the others)
+    with ThreadPoolExecutor(max_workers=3) as ex:
+        jobs = [ex.submit(_touching, buildings, prepared, tol),
+                ex.submit(_slivers, buildings, prepared, {}, tol.min_edge),
+                ex.submit(_hairline_gaps, buildings, prepared, {}, max(tol.min_edge, 0.05 * near))]
+        excluded = jobs[0].result()
+        excluded.update({k: v for k, v in jobs[1].result().items() if k not in excluded})
+        gaps = [g for g in jobs[2].result() if not any(bid in excluded for bid in g["buildings"])]
     # the narrowest gaps are treated as touching: a terrain strip a few mm wide between two
     # near-parallel walls can only be meshed with slivers (Cape Town: 1.35 mm between two OSM
     # outlines gave 8 triangles below Qt 0.1 and 4 degenerate ones); wider gaps get sizes graded
@@ -1885,11 +1892,20 @@ def _slivers(buildings, prepared, excluded, width: float) -> dict[str, str]:
     own = np.array([i for i, _ in rings], dtype=np.int64)[ring]
     lines = shapely.linestrings(S)
     tree = shapely.STRtree(lines)
-    i, j = tree.query(lines, predicate="dwithin", distance=width)
+    # candidates: the edges whose boxes come within width (a little more: every pair dwithin is
+    # one), of one building and sharing no end; then GEOS' dwithin on those alone (most boxes that
+    # meet are of neighbouring edges of a ring, whose distance is 0)
+    lo, hi = S.min(axis=1), S.max(axis=1)
+    pad = width * (1 + 1e-9) + 1e-12
+    i, j = tree.query(shapely.box(lo[:, 0] - pad, lo[:, 1] - pad, hi[:, 0] + pad, hi[:, 1] + pad))
     k = (i < j) & (own[i] == own[j])
     i, j = i[k], j[k]
     adjacent = np.all(S[i][:, :, None, :] == S[j][:, None, :, :], axis=-1).any(axis=(1, 2))  # a shared end
     i, j = i[~adjacent], j[~adjacent]
+    k = shapely.dwithin(lines[i], lines[j], width)
+    i, j = i[k], j[k]
+    o = np.lexsort((j, i))
+    i, j = i[o], j[o]
     _, first = np.unique(own[i], return_index=True)  # the first such pair of each building
     out: dict[str, str] = {}
     for k in np.sort(first).tolist():
@@ -1913,8 +1929,9 @@ def _hairline_gaps(buildings, prepared, excluded, width: float) -> list[dict]:
     geoms = [prepared[i][2] for i in idx]
     tree = shapely.STRtree(geoms)
     a, b = tree.query(geoms, predicate="dwithin", distance=width)
+    o = np.lexsort((b, a))  # in the buildings' order
     out = []
-    for i, j in zip(a.tolist(), b.tolist()):
+    for i, j in zip(a[o].tolist(), b[o].tolist()):
         if i < j:
             d = float(geoms[i].distance(geoms[j]))
             if d > 0:
