@@ -833,3 +833,25 @@ def test_the_compiled_projection_gives_numpys_plane_coordinates():
     gids = rng.integers(0, len(X), size=int(pt_off[-1]))
     a, b = (_project(doms, gids, pt_off, X, engine=e) for e in ("python", "native"))
     assert np.allclose(a, b, rtol=0, atol=1e-9) and np.array_equal(a[:pt_off[1]], X[gids[:pt_off[1]], :2])
+
+
+def test_first_ids_numbers_each_domains_points_by_first_appearance():
+    """native.first_ids: domain 0 = [5, 3, 5, 7] -> local [0, 1, 0, 2], ids [5, 3, 7]; an empty domain;
+    domain 2 = [3, 3] -> [0, 0], ids [3]; on random domains it matches numpy's unique-based numbering."""
+    from cityseam import native
+
+    local, ids, off = native.first_ids(np.array([5, 3, 5, 7, 3, 3]), np.array([0, 4, 4, 6]), 8)
+    assert local.tolist() == [0, 1, 0, 2, 0, 0] and ids.tolist() == [5, 3, 7, 3] and off.tolist() == [0, 3, 3, 4]
+    with pytest.raises(ValueError):
+        native.first_ids(np.array([8]), np.array([0, 1]), 8)
+    rng = np.random.default_rng(8)
+    sizes = rng.integers(0, 40, size=3000)
+    g = rng.integers(0, 500, size=int(sizes.sum()))
+    g_off = np.concatenate([[0], np.cumsum(sizes)])
+    local, ids, off = native.first_ids(g, g_off, 500)
+    for d in range(0, 3000, 97):
+        part = g[g_off[d]:g_off[d + 1]]
+        _, first = np.unique(part, return_index=True)
+        want = part[np.sort(first)]
+        assert ids[off[d]:off[d + 1]].tolist() == want.tolist()
+        assert np.array_equal(want[local[g_off[d]:g_off[d + 1]]], part)

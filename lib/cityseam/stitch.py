@@ -413,15 +413,26 @@ class _Edges:
     def __init__(self):
         self.a: list[int] = []
         self.b: list[int] = []
-        self.on_ground: list[bool] = []
+        self.ground: list[range] = []  # the positions of the edges on the ground
 
     def add(self, a: list, b: list, on_ground: bool) -> range:
         """Edges a[i] -> b[i]; returns their positions (a loop is a list of such ranges)."""
         start = len(self.a)
         self.a += a
         self.b += b
-        self.on_ground += [on_ground] * len(a)
+        if on_ground:
+            self.ground.append(range(start, len(self.a)))
         return range(start, len(self.a))
+
+    def add_loops(self, loops: list) -> list:
+        """Closed loops of vertex ids, off the ground: their edges' ranges, a list per loop."""
+        a, b, out = self.a, self.b, []
+        for g in loops:
+            start = len(a)
+            a += g
+            b += g[1:] + g[:1]
+            out.append([range(start, len(a))])
+        return out
 
     def to_curves(self, n_points: int, domains: list) -> list[_Curve]:
         """The curves; replaces the domains' loops (lists of edge ranges) by lists of (curve, forward)."""
@@ -434,7 +445,10 @@ class _Edges:
         ci = rank[inv.reshape(-1)]
         self.curve_of = ci  # each edge's curve
         ground = np.zeros(len(first), dtype=bool)
-        ground[ci[np.array(self.on_ground, dtype=bool)]] = True
+        on = np.zeros(len(a), dtype=bool)
+        for r in self.ground:
+            on[r.start:r.stop] = True
+        ground[ci[on]] = True
         refs = list(zip(ci.tolist(), (a == lo).tolist()))
         for dom in domains:  # most loops are one range (a face's loop): one list slice
             dom.loops = [refs[loop[0].start:loop[0].stop] if len(loop) == 1 else
@@ -738,7 +752,7 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
         kept = []
         for f, (loops, n, u, v, origin) in enumerate(zip(next(loops_of), normals, us, vs, origins)):
             e0 = len(edges.a)
-            loops = [[edges.add(g, g[1:] + g[:1], False)] for g in loops]
+            loops = edges.add_loops(loops)
             if loops:
                 face_edges.append((e0, len(edges.a)))
                 domains.append(_Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
@@ -1420,13 +1434,16 @@ def _domain_inputs(domains, todo, curves):
     g, g_dom = ids_chain[pos], np.repeat(dom, L)
     # local ids: first appearance within the domain
     n = int(ids_chain.max()) + 1 if len(ids_chain) else 1
-    key, first, inv = np.unique(g_dom * n + g, return_index=True, return_inverse=True)
-    order = np.argsort(first)
-    rank = np.zeros(len(key), dtype=np.int64)
-    rank[order] = np.arange(len(key))
-    dom_start = np.searchsorted(key // n, np.arange(len(todo) + 1))
-    local = rank[inv.reshape(-1)] - dom_start[g_dom]
-    gids = (key % n)[order]
+    if native.available():
+        local, gids, dom_start = native.first_ids(g, np.searchsorted(g_dom, np.arange(len(todo) + 1)), n)
+    else:
+        key, first, inv = np.unique(g_dom * n + g, return_index=True, return_inverse=True)
+        order = np.argsort(first)
+        rank = np.zeros(len(key), dtype=np.int64)
+        rank[order] = np.arange(len(key))
+        dom_start = np.searchsorted(key // n, np.arange(len(todo) + 1))
+        local = rank[inv.reshape(-1)] - dom_start[g_dom]
+        gids = (key % n)[order]
     # the pieces between consecutive chain points
     seg = np.flatnonzero(step < np.repeat(L - 1, L))
     segs = np.stack([local[seg], local[seg + 1]], axis=1)

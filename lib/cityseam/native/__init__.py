@@ -55,6 +55,8 @@ def _load():
         lib.csm_global_faces.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_lift.restype = None
         lib.csm_lift.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr]
+        lib.csm_first_ids.restype = i64
+        lib.csm_first_ids.argtypes = [i64, ptr, ptr, i64, ptr, ptr, ptr]
         lib.csm_project.restype = None
         lib.csm_project.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_bilinear.restype = None
@@ -254,6 +256,24 @@ def global_faces(tri: np.ndarray, tri_counts: np.ndarray, pt_counts: np.ndarray,
                                          _threads(threads)):
         raise ValueError("a triangle's local index is outside its domain")
     return F
+
+
+def first_ids(g: np.ndarray, g_off: np.ndarray, n_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points g (m,) of domains whose entries are g[g_off[d]:g_off[d + 1]], numbered within their
+    domain by first appearance (cscheck.cpp): (local (m,), each domain's distinct points in that
+    order (k,), their offsets (D+1,)). Raises ValueError when a point is outside [0, n_points),
+    OSError when the library is not built."""
+    lib = _load()
+    g = np.ascontiguousarray(g, dtype=np.int64).reshape(-1)
+    g_off = np.ascontiguousarray(g_off, dtype=np.int64).reshape(-1)
+    if not len(g_off) or g_off[0] != 0 or g_off[-1] != len(g) or np.any(np.diff(g_off) < 0):
+        raise ValueError("g_off: non-decreasing offsets from 0 to len(g)")
+    local, ids = np.empty(len(g), dtype=np.int64), np.empty(len(g), dtype=np.int64)
+    off = np.empty(len(g_off), dtype=np.int64)
+    k = lib.csm_first_ids(len(g_off) - 1, _ptr(g_off), _ptr(g), int(n_points), _ptr(local), _ptr(ids), _ptr(off))
+    if k < 0:
+        raise ValueError("a point is outside [0, n_points)")
+    return local, ids[:k].copy(), off
 
 
 def project(X: np.ndarray, g: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.ndarray, v: np.ndarray,

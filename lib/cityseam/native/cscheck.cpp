@@ -527,6 +527,32 @@ void csm_project(int64_t n, const double* X, const int64_t* g, const int64_t* d,
     in_chunks(n, threads, part);
 }
 
+// The points g (m,) of n_dom domains, domain d's at [g_off[d], g_off[d + 1]), numbered within
+// their domain by first appearance: local (m,) their numbers, ids (<= m) each domain's distinct
+// points in that order, domain after domain, ids_off (n_dom + 1) where each domain's begin there.
+// g in [0, n_points). Returns the number of ids, or -1 when a point is out of range.
+int64_t csm_first_ids(int64_t n_dom, const int64_t* g_off, const int64_t* g, int64_t n_points, int64_t* local,
+                      int64_t* ids, int64_t* ids_off) {
+    std::vector<int64_t> at(static_cast<size_t>(n_points), -1);  // a point's number in the current domain
+    int64_t k = 0;
+    ids_off[0] = 0;
+    for (int64_t d = 0; d < n_dom; ++d) {
+        const int64_t begin = k;
+        for (int64_t i = g_off[d]; i < g_off[d + 1]; ++i) {
+            const int64_t p = g[i];
+            if (p < 0 || p >= n_points) return -1;
+            int64_t& a = at[size_t(p)];
+            if (a < begin) {  // not yet seen in this domain (numbers of earlier domains are lower)
+                a = k;
+                ids[k++] = p;
+            }
+            local[i] = a - begin;
+        }
+        ids_off[d + 1] = k;
+    }
+    return k;
+}
+
 // out (n,) = the grid z (ny, nx) at the n local points xy (n,2) (Grid::at)
 void csm_bilinear(int64_t ny, int64_t nx, const double* z, double x0, double y0, double dx, double dy, int64_t n,
                   const double* xy, double* out) {
