@@ -1445,10 +1445,13 @@ def _domain_inputs(domains, todo, curves):
         local = rank[inv.reshape(-1)] - dom_start[g_dom]
         gids = (key % n)[order]
     # the pieces between consecutive chain points
+    # (every chain entry but each chain's last starts one; their owners repeat per chain)
     seg = np.flatnonzero(step < np.repeat(L - 1, L))
-    segs = np.stack([local[seg], local[seg + 1]], axis=1)
-    owner = np.stack([np.repeat(cg, L)[seg], np.repeat(fwd, L)[seg], step[seg]], axis=1)
-    seg_start = np.searchsorted(g_dom[seg], np.arange(len(todo) + 1))
+    segs = np.empty((len(seg), 2), dtype=np.int64)
+    segs[:, 0], segs[:, 1] = local[seg], local[seg + 1]
+    owner = np.empty((len(seg), 3), dtype=np.int64)
+    owner[:, 0], owner[:, 1], owner[:, 2] = np.repeat(cg, L - 1), np.repeat(fwd, L - 1), step[seg]
+    seg_start = np.searchsorted(np.repeat(dom, L - 1), np.arange(len(todo) + 1))
     return gids, dom_start, segs, seg_start, owner
 
 
