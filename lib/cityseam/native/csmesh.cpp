@@ -1603,21 +1603,13 @@ int64_t csm_count(void* handle, int what) {
 void csm_fetch(void* handle, double* out_uv, int64_t* out_pt_off, int64_t* out_tri, int64_t* out_tri_off,
                int64_t* failed, char* messages, int64_t msg_len) {
     const Result* r = static_cast<Result*>(handle);
-    int64_t p = 0, t = 0, f = 0;
+    const size_t nd = r->dom.size();
+    int64_t f = 0;
     out_pt_off[0] = out_tri_off[0] = 0;
-    for (size_t d = 0; d < r->dom.size(); ++d) {
+    for (size_t d = 0; d < nd; ++d) {
         const DomainOut& o = r->dom[d];
-        for (const Pt& q : o.pts) {
-            out_uv[2 * p] = q.x;
-            out_uv[2 * p + 1] = q.y;
-            ++p;
-        }
-        for (const auto& v : o.tri) {
-            for (int k = 0; k < 3; ++k) out_tri[3 * t + k] = v[k];
-            ++t;
-        }
-        out_pt_off[d + 1] = p;
-        out_tri_off[d + 1] = t;
+        out_pt_off[d + 1] = out_pt_off[d] + int64_t(o.pts.size());
+        out_tri_off[d + 1] = out_tri_off[d] + int64_t(o.tri.size());
         if (!o.error.empty()) {
             failed[f] = int64_t(d);
             std::strncpy(messages + f * msg_len, o.error.c_str(), size_t(msg_len - 1));
@@ -1625,6 +1617,40 @@ void csm_fetch(void* handle, double* out_uv, int64_t* out_pt_off, int64_t* out_t
             ++f;
         }
     }
+    // the copies in contiguous runs of domains on a few threads (Boston's faces: 13M triangles;
+    // each output row's place is fixed by the offsets, so the result is the same on any number)
+    auto copy = [&](size_t d0, size_t d1) {
+        for (size_t d = d0; d < d1; ++d) {
+            const DomainOut& o = r->dom[d];
+            double* uv = out_uv + 2 * out_pt_off[d];
+            for (const Pt& q : o.pts) {
+                *uv++ = q.x;
+                *uv++ = q.y;
+            }
+            int64_t* t = out_tri + 3 * out_tri_off[d];
+            for (const auto& v : o.tri)
+                for (int k = 0; k < 3; ++k) *t++ = v[k];
+        }
+    };
+    const int64_t work = out_pt_off[nd] + out_tri_off[nd];
+    const int nth = int(std::max<int64_t>(1, std::min<int64_t>(std::min(4u, std::max(1u, std::thread::hardware_concurrency())),
+                                                               work / 500000)));
+    std::vector<std::thread> pool;
+    size_t d0 = 0;
+    for (int k = 1; k <= nth; ++k) {  // split where the cumulative work passes k / nth of it
+        size_t d1 = nd;
+        if (k < nth) {
+            const int64_t goal = work * k / nth;
+            d1 = d0;
+            while (d1 < nd && out_pt_off[d1] + out_tri_off[d1] < goal) ++d1;
+        }
+        if (k < nth)
+            pool.emplace_back(copy, d0, d1);
+        else
+            copy(d0, d1);
+        d0 = d1;
+    }
+    for (auto& th : pool) th.join();
 }
 
 void csm_free(void* handle) { delete static_cast<Result*>(handle); }
