@@ -619,11 +619,11 @@ def test_lacking_curve_points_skips_only_exact_meshes_of_unchanged_curves():
     curve 0, which got a point (id 9) after both were meshed; the one whose mesh holds it lacks
     nothing, the other lacks it; an exact mesh of an unchanged curve lacks nothing; a mesh that is
     not exact (matched by position) is checked even when its curves did not change."""
-    from cityseam.stitch import _Curve, _Domain, _lacking_curve_points
+    from cityseam.stitch import _Curves, _Domain, _lacking_curve_points
 
-    c0 = _Curve(0, 1, False, np.array([0.5]), np.array([9]))
-    c1 = _Curve(1, 2, False)
-    c2 = _Curve(2, 3, False, np.array([0.5]), np.array([8]))
+    curves = _Curves([0, 1, 2], [1, 2, 3], [False] * 3)
+    curves[0].t, curves[0].ids = np.array([0.5]), np.array([9])
+    curves[2].t, curves[2].ids = np.array([0.5]), np.array([8])
     doms = []
     for loops, gid, exact in (([[(0, 1)]], [0, 1, 9], True), ([[(0, 0)]], [0, 1], True),
                               ([[(1, 1)]], [1, 2], True), ([[(2, 1)]], [2, 3], False)):
@@ -631,8 +631,8 @@ def test_lacking_curve_points_skips_only_exact_meshes_of_unchanged_curves():
         dom.result = (np.zeros((len(gid), 2)), np.zeros((0, 3), dtype=np.int64), np.array(gid))
         doms.append(dom)
     want = [False, True, False, True]
-    assert _lacking_curve_points(doms, [c0, c1, c2], 10).tolist() == want
-    assert _lacking_curve_points(doms, [c0, c1, c2], 10, changed={0}).tolist() == want
+    assert _lacking_curve_points(doms, curves, 10).tolist() == want
+    assert _lacking_curve_points(doms, curves, 10, changed={0}).tolist() == want
 
 
 def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_or_not():
@@ -708,10 +708,10 @@ class _Cones:
 
 
 def _discretised(size, X):
-    from cityseam.stitch import _Curve, _discretise, _Points
+    from cityseam.stitch import _Curves, _discretise, _Points
     P = _Points()
     P.add(X)
-    curves = [_Curve(0, 1, False)]
+    curves = _Curves([0], [1], [False])
     h_end, h_new = _discretise(curves, X, P, FlatGround(0.0), size)
     assert np.array_equal(h_end, size(X)) and len(h_new) == len(curves[0].ids)
     return curves[0], P.array(), h_new

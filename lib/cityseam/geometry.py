@@ -71,15 +71,14 @@ def face_normals(vertices: np.ndarray, loops) -> np.ndarray:
     loops: a list of index arrays, or (their indices concatenated, their lengths)."""
     if isinstance(loops, tuple):
         flat, size = np.asarray(loops[0], dtype=np.int64), np.asarray(loops[1], dtype=np.int64)
-        start = np.cumsum(size) - size
     else:
         size = np.array([len(loop) for loop in loops], dtype=np.int64)
+        flat = np.concatenate([np.asarray(loop, dtype=np.int64).reshape(-1) for loop in loops] + [np.zeros(0, dtype=np.int64)])
+    start = np.cumsum(size) - size
     out = np.zeros((len(size), 3))
     for k in np.unique(size).tolist():
         sel = np.flatnonzero(size == k)
-        rows = flat[start[sel][:, None] + np.arange(k)] if isinstance(loops, tuple) else \
-            np.array([loops[i] for i in sel], dtype=np.int64).reshape(len(sel), k)
-        p = np.asarray(vertices, float)[rows]
+        p = np.asarray(vertices, float)[flat[start[sel][:, None] + np.arange(k)]]
         q = p[:, np.roll(np.arange(k), -1)]
         c = p.mean(axis=1)[:, None]
         p, q = p - c, q - c

@@ -206,29 +206,21 @@ class _Curve:
         self._t, self._ids = cs.points_of(k)
         cs.dirty[k] = True
 
-    @property
-    def t(self) -> np.ndarray:
-        if self._set is not None:
-            self._take()
-        return self._t
+    def _tabled(slot: str) -> property:  # an attribute read from the tables until it is detached
+        def get(self) -> np.ndarray:
+            if self._set is not None:
+                self._take()
+            return getattr(self, slot)
 
-    @t.setter
-    def t(self, value) -> None:
-        if self._set is not None:
-            self._take()
-        self._t = value
+        def put(self, value) -> None:
+            if self._set is not None:
+                self._take()
+            setattr(self, slot, value)
 
-    @property
-    def ids(self) -> np.ndarray:
-        if self._set is not None:
-            self._take()
-        return self._ids
+        return property(get, put)
 
-    @ids.setter
-    def ids(self, value) -> None:
-        if self._set is not None:
-            self._take()
-        self._ids = value
+    t, ids = _tabled("_t"), _tabled("_ids")
+    del _tabled
 
 
 class _Curves:
@@ -288,27 +280,26 @@ class _Curves:
         return self.t_flat[int(self.chunk[k])][at:at + n], np.arange(self.first[k], self.first[k] + n, dtype=np.int64)
 
 
-def _inner_ids(curves, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _runs(start: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The positions start[i], start[i] + 1, ..., start[i] + n[i] - 1 of every run i, concatenated."""
+    n = np.asarray(n, dtype=np.int64)
+    return np.repeat(np.asarray(start, dtype=np.int64) - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
+
+
+def _inner_ids(curves: _Curves, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(number of inner points (k,), their ids, concatenated curve after curve) of the curves sel:
-    from the tables of a :class:`_Curves` set (each curve's ids consecutive) and the own arrays of
-    its dirty curves, or from the _Curve objects of a list."""
+    from the set's tables (each curve's ids consecutive) and the own arrays of its dirty curves."""
     sel = np.asarray(sel, dtype=np.int64)
-    if isinstance(curves, _Curves):
-        n_ids, id0 = curves.n_ids[sel], curves.first[sel]
-        own = np.flatnonzero(curves.dirty[sel])  # positions in sel
-    else:
-        n_ids, id0, own = np.zeros(len(sel), dtype=np.int64), np.zeros(len(sel), dtype=np.int64), np.arange(len(sel))
+    n_ids, id0 = curves.n_ids[sel], curves.first[sel]
+    own = np.flatnonzero(curves.dirty[sel])  # positions in sel
     objs = [curves[c] for c in sel[own].tolist()]
     if len(own):
         n_ids = n_ids.copy()
         n_ids[own] = [len(c.ids) for c in objs]
-    at = np.cumsum(n_ids) - n_ids
-    step = np.arange(int(n_ids.sum())) - np.repeat(at, n_ids)
-    ids = np.repeat(id0, n_ids) + step
+    ids = _runs(id0, n_ids)
     if len(own):
-        m = n_ids[own]
-        pos = np.repeat(at[own], m) + np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
-        ids[pos] = np.concatenate([c.ids for c in objs] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
+        ids[_runs((np.cumsum(n_ids) - n_ids)[own], n_ids[own])] = \
+            np.concatenate([c.ids for c in objs] + [np.zeros(0, dtype=np.int64)], dtype=np.int64)
     return n_ids, ids
 
 
@@ -349,8 +340,7 @@ class _Pack:
         if self.ids is None:
             self.ids = np.full(len(self.uv), -1, dtype=np.int64)
         n_in = self.g_off[ks + 1] - self.g_off[ks]
-        step = np.arange(int(n_in.sum())) - np.repeat(np.cumsum(n_in) - n_in, n_in)
-        self.ids[np.repeat(self.p_off[ks], n_in) + step] = self.gids[np.repeat(self.g_off[ks], n_in) + step]
+        self.ids[_runs(self.p_off[ks], n_in)] = self.gids[_runs(self.g_off[ks], n_in)]
 
     def result(self, k: int) -> tuple:
         """Mesh k as a domain's result (uv, tri, gid): views of the pack's arrays."""
@@ -366,13 +356,9 @@ def _result_of(dom: _Domain) -> tuple:
     return dom.result
 
 
-def _curve_ends(curves, idx=None) -> tuple[np.ndarray, np.ndarray]:
-    """(a, b) (k,) of the curves idx (all when None), from a _Curves set's arrays when it is one."""
-    if isinstance(curves, _Curves):
-        return (curves.a, curves.b) if idx is None else (curves.a[idx], curves.b[idx])
-    cs = curves if idx is None else [curves[c] for c in np.asarray(idx, dtype=np.int64).tolist()]
-    return (np.fromiter((c.a for c in cs), dtype=np.int64, count=len(cs)),
-            np.fromiter((c.b for c in cs), dtype=np.int64, count=len(cs)))
+def _curve_ends(curves: _Curves, idx=None) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) (k,) of the curves idx (all when None)."""
+    return (curves.a, curves.b) if idx is None else (curves.a[idx], curves.b[idx])
 
 
 def _face_table(doms: list, attr: str) -> np.ndarray:
@@ -414,6 +400,7 @@ class _Edges:
         self.a: list[int] = []
         self.b: list[int] = []
         self.ground: list[range] = []  # the positions of the edges on the ground
+        self.curve_of: np.ndarray = None  # each edge's curve (to_curves)
 
     def add(self, a: list, b: list, on_ground: bool) -> range:
         """Edges a[i] -> b[i]; returns their positions (a loop is a list of such ranges)."""
@@ -434,7 +421,7 @@ class _Edges:
             out.append([range(start, len(a))])
         return out
 
-    def to_curves(self, n_points: int, domains: list) -> list[_Curve]:
+    def to_curves(self, n_points: int, domains: list) -> "_Curves":
         """The curves; replaces the domains' loops (lists of edge ranges) by lists of (curve, forward)."""
         a, b = np.array(self.a, dtype=np.int64), np.array(self.b, dtype=np.int64)
         lo, hi = np.minimum(a, b), np.maximum(a, b)
@@ -784,8 +771,7 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     X = P.array()
     # each face's curves in loop order (its edges are consecutive): one flat array and the counts
     e0, e1 = np.array(face_edges, dtype=np.int64).reshape(-1, 2).T
-    face_loops = (edges.curve_of[np.repeat(e0, e1 - e0) + np.arange(int((e1 - e0).sum())) -
-                                 np.repeat(np.cumsum(e1 - e0) - (e1 - e0), e1 - e0)], e1 - e0)
+    face_loops = (edges.curve_of[_runs(e0, e1 - e0)], e1 - e0)
     size = _SizeField(X, curves, seam_curves, near, hmax, grading, floor=hair, face_curves=face_loops, face_floor=thr)
     # the terrain's curves first: its mesh (the largest domain) starts while the faces' other
     # curves are discretised and their inputs prepared (_mesh); the curves come out the same
@@ -1260,28 +1246,20 @@ def _points_on(X, a, b, on_ground, t, ground) -> np.ndarray:
     return p
 
 
-def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarray = None, idx=None):
+def _discretise(curves: "_Curves", X, P: _Points, ground, size: _SizeField, h_end: np.ndarray = None, idx=None):
     """Graded inner points on every curve: ~ one piece per h(s) of arc, equidistributed. Returns
     (h at the points X (the curves' ends), h at the points added, in the order of their ids), which
     _mesh then needs not ask for again; h_end: the first when known (from an earlier call on other
     curves with the same X). The added points' sizes are the samples' h, linear between them (the
     model the pieces were counted with, within the samples' fineness of the field). idx: the
-    curves to discretise, of the :class:`_Curves` set ``curves`` (its tables then get the points),
-    else every curve of the list ``curves``."""
+    curves of the :class:`_Curves` set ``curves`` to discretise (None: all); its tables get the
+    points."""
     if h_end is None:
         h_end = size(X)  # every curve end is a point of X: h once per point, not once per curve end
-    table = idx is not None
-    if table:
-        idx = np.asarray(idx, dtype=np.int64)
-        if not len(idx):
-            return h_end, np.zeros(0)
-        a, b, on_ground = curves.a[idx], curves.b[idx], curves.on_ground[idx]
-    else:
-        if not curves:
-            return h_end, np.zeros(0)
-        a = np.fromiter((c.a for c in curves), dtype=np.int64, count=len(curves))
-        b = np.fromiter((c.b for c in curves), dtype=np.int64, count=len(curves))
-        on_ground = np.fromiter((c.on_ground for c in curves), dtype=bool, count=len(curves))
+    idx = np.arange(len(curves)) if idx is None else np.asarray(idx, dtype=np.int64)
+    if not len(idx):
+        return h_end, np.zeros(0)
+    a, b, on_ground = curves.a[idx], curves.b[idx], curves.on_ground[idx]
     A, B = X[a], X[b]
     L = np.linalg.norm(B - A, axis=1)
     s, h, off, cid = _curve_samples(L, h_end[a], h_end[b], A, B, size)
@@ -1314,13 +1292,7 @@ def _discretise(curves, X, P: _Points, ground, size: _SizeField, h_end: np.ndarr
     tt = s[pos] + x
     h_new = ha + dh * (x / np.maximum(ds, 1e-300))
     ids = P.add(_points_on(X, a[k_of], b[k_of], on_ground[k_of], tt, ground))
-    if table:  # consecutive ids, curve after curve
-        curves.set_points(idx, n - 1, tt, int(ids[0]) if len(ids) else P.n)
-        return h_end, h_new
-    ends = np.cumsum(n - 1).tolist()
-    for k, (i, j) in enumerate(zip([0] + ends[:-1], ends)):
-        if j > i:
-            curves[k].t, curves[k].ids = tt[i:j], ids[i:j]
+    curves.set_points(idx, n - 1, tt, int(ids[0]) if len(ids) else P.n)  # consecutive ids, curve after curve
     return h_end, h_new
 
 
@@ -1618,7 +1590,7 @@ def _same_first_points(out: dict, given: dict) -> np.ndarray:
     n_in = np.diff(given["pt_off"])
     off = out["out_pt_off"]
     ok = np.diff(off) >= n_in
-    pos = np.repeat(off[:-1], n_in) + np.arange(int(n_in.sum())) - np.repeat(np.cumsum(n_in) - n_in, n_in)
+    pos = _runs(off[:-1], n_in)
     if not len(pos) or not len(out["out_uv"]):
         return ok
     differ = np.any(out["out_uv"][np.minimum(pos, len(out["out_uv"]) - 1)] != given["uv"], axis=1)
@@ -1831,9 +1803,7 @@ def _prepare(buildings: list[Building], tol: Tolerances, thr: float = 0.0) -> li
     at = np.cumsum(loop_len) - loop_len
     first = np.cumsum(face_nl) - face_nl  # each face's outer loop
     j = first[face_nl > 0]
-    n_outer = loop_len[j]
-    outer = idx[np.repeat(at[j], n_outer) + np.arange(int(n_outer.sum())) - np.repeat(np.cumsum(n_outer) - n_outer, n_outer)]
-    normals = face_normals(V_all, (outer, n_outer))
+    normals = face_normals(V_all, (idx[_runs(at[j], loop_len[j])], loop_len[j]))
     # bottom faces: all their vertices at z = 0, looking down
     above = ~(np.abs(V_all[idx, 2]) <= tol.precision)
     n_above = np.bincount(np.repeat(face_of_loop, loop_len), above, minlength=len(faces))
@@ -2425,7 +2395,7 @@ def _lacking_curve_points(domains, curves, n_points: int, changed=None) -> np.nd
     ci = np.array([c for cl in cs for c in cl], dtype=np.int64)
     k = n_ids[ci]
     need_dom = np.repeat(np.repeat(np.arange(len(doms)), [len(cl) for cl in cs]), k)
-    need = ids[np.repeat(np.cumsum(n_ids)[ci] - k, k) + np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)]
+    need = ids[_runs(np.cumsum(n_ids)[ci] - k, k)]
     results = [_result_of(dom) for dom in doms]
     have_dom = np.repeat(np.arange(len(doms)), [len(r[2]) for r in results])
     have = np.concatenate([r[2] for r in results], dtype=np.int64)
