@@ -6,7 +6,7 @@ APT_PACKAGES := freecad-python3 freecad python3-gdal gdal-bin python3-pyshp pyth
 	xvfb xauth openfoam gmsh g++
 STAMP := $(VENV)/.cityseam-setup
 FREECAD_MOD := $(HOME)/.local/share/FreeCAD/Mod
-# the compiled 2D mesher (cityseam.native); without it cityseam.tri2d meshes in numpy, slower
+# the compiled 2D mesher (cityseam.native); without it cityseam.mesh2d.tri2d meshes in numpy, slower
 NATIVE := lib/cityseam/native/libcsmesh.so
 NATIVE_SRC := lib/cityseam/native/csmesh.cpp lib/cityseam/native/cscheck.cpp lib/cityseam/native/csraster.cpp $(wildcard lib/cityseam/native/cdt/*.h lib/cityseam/native/cdt/*.hpp)
 

@@ -32,9 +32,9 @@ CASES = {
 
 def _run(name: str, repeat: int, out) -> None:
     from cityseam import config
-    from cityseam.footprints import validate
-    from cityseam.read import read_features
-    from cityseam.tolerances import Tolerances
+    from cityseam.footprints.load import validate
+    from cityseam.ingest.vector import read_features
+    from cityseam.core.tolerances import Tolerances
 
     path, extra = CASES[name]
     cfg = config.defaults()["footprints"]

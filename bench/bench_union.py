@@ -7,7 +7,7 @@ Per stage: wall time (s), CPU time of this process (s) and peak resident memory 
 kernel's peak-RSS counter is reset before each stage through /proc/self/clear_refs, so it starts
 from what the earlier stages left resident: Python and OCC keep freed memory).
 Stages:
-  ingest   read, reproject, validate, repair (cityseam.footprints.load_footprints; a plain
+  ingest   read, reproject, validate, repair (cityseam.footprints.load.load_footprints; a plain
            pyshp/GDAL reader stands in while that module is missing -- the table says which)
   extrude  every footprint to its prism, as arrays (solids.prism) and as a Part.Solid (prism_solid)
   cluster  STRtree clustering of touching prisms (union.cluster.cluster_footprints)
@@ -28,8 +28,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(ROOT, "lib"))
 
-from cityseam.model import Footprint  # noqa: E402
-from cityseam.tolerances import Tolerances  # noqa: E402
+from cityseam.core.model import Footprint  # noqa: E402
+from cityseam.core.tolerances import Tolerances  # noqa: E402
 
 OKC_TOML = os.path.join(ROOT, "samples", "okc", "okc.toml")
 OKC_SHP = os.path.join(ROOT, "samples", "okc", "OKCSmallDomainJU2003.shp")
@@ -69,7 +69,7 @@ def measure(func, *args):
 
 def ingest_cityseam(cfg_raw: dict, base_dir: str, tol: Tolerances):
     from cityseam import config
-    from cityseam.footprints import load_footprints
+    from cityseam.footprints.load import load_footprints
 
     cfg = config.from_dict(cfg_raw, source="bench", base_dir=base_dir)
     fset = load_footprints(cfg["footprints"], cfg["project"], tol)
@@ -133,7 +133,7 @@ def ingest_plain_ogr(path: str, tol: Tolerances, floors_field: str, floor_height
 def ingest(site: str, path: str, tol: Tolerances):
     """(footprints, which reader)."""
     try:
-        import cityseam.footprints  # noqa: F401
+        import cityseam.footprints.load  # noqa: F401
         have = True
     except ImportError:
         have = False
@@ -165,8 +165,8 @@ def tile(fps: list[Footprint], n: int) -> list[Footprint]:
 
 def extrude(fps):
     """Prisms as arrays and as solids; footprints OCC refuses are counted, not fatal."""
-    from cityseam.model import CitySeamError
-    from cityseam.solids import prism, prism_solid
+    from cityseam.core.model import CitySeamError
+    from cityseam.union.solids import prism, prism_solid
     polys, solids, refused = [], [], 0
     for f in fps:
         polys.append(prism(f))
@@ -221,7 +221,7 @@ def main(argv=None):
     ap.add_argument("--boston-peer", action="store_true", help="also run the plain multiFuse on Boston (slow)")
     args = ap.parse_args(argv)
 
-    from cityseam.occ import part
+    from cityseam.core.occ import part
     part()
     tol = Tolerances.from_precision(0.001)
     infos = []

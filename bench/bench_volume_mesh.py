@@ -51,7 +51,7 @@ def run_case(case) -> dict:
     """Mesh one case in this process (called in the per-case subprocess); the measured row."""
     from okc_domain import okc_closed
 
-    from cityseam.volume_mesh import mesh_volume
+    from cityseam.volume.mesh import mesh_volume
 
     label, surf, engine, bs, ts, ms, opt, threads, extra = case
     near, mx, surf_max = SURFACES[surf]

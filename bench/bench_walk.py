@@ -35,8 +35,8 @@ sys.path.insert(0, HERE)
 
 from bench_union import BOSTON, BOSTON_SHARED, OKC_SHP, _peak_mib, _reset_peak, ingest, tile  # noqa: E402
 
-from cityseam.model import Footprint  # noqa: E402
-from cityseam.tolerances import Tolerances  # noqa: E402
+from cityseam.core.model import Footprint  # noqa: E402
+from cityseam.core.tolerances import Tolerances  # noqa: E402
 
 
 REPEAT = 1  # runs per engine and set; the best wall and CPU time count (set per data set in main)
@@ -114,7 +114,7 @@ def run_walk_runner(fps, tol):
 
 
 def run_occ(fps, tol):
-    from cityseam.solids import prism_solid
+    from cityseam.union.solids import prism_solid
 
     solids = [prism_solid(f) for f in fps]
     fused = solids[0].multiFuse(solids[1:], tol.fuzzy) if len(solids) > 1 else solids[0]
@@ -154,7 +154,7 @@ def _warm_imports():
     import shapely  # noqa: F401
     from shapely.geometry import Polygon  # noqa: F401
 
-    from cityseam.solids import prism_solid  # noqa: F401  (FreeCAD's Part)
+    from cityseam.union.solids import prism_solid  # noqa: F401  (FreeCAD's Part)
     from cityseam.union import walk2d, walk3d  # noqa: F401
     from cityseam.union.cluster import cluster_footprints  # noqa: F401
     from cityseam.union.runner import unite  # noqa: F401

@@ -22,8 +22,8 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), "lib"))
 
-from cityseam.model import Polyhedron  # noqa: E402
-from cityseam.tolerances import Tolerances  # noqa: E402
+from cityseam.core.model import Polyhedron  # noqa: E402
+from cityseam.core.tolerances import Tolerances  # noqa: E402
 
 TOL = Tolerances()
 
@@ -96,7 +96,7 @@ def run_walk(polys):
 
 
 def run_occ(polys):
-    from cityseam.solids import polyhedron_to_solid
+    from cityseam.union.solids import polyhedron_to_solid
 
     solids = [polyhedron_to_solid(p) for p in polys]
     return solids[0].multiFuse(solids[1:], float(TOL.fuzzy)).removeSplitter().Volume
@@ -128,7 +128,7 @@ def main(argv=None):
     side = 2.0 * np.sqrt(a.n)  # about 3-4 neighbours per box
     engines = [("walk (general)", run_walk), ("manifold3d", run_manifold)]
     if not a.skip_occ:
-        from cityseam.occ import part
+        from cityseam.core.occ import part
 
         part()
         engines.append(("OCC multiFuse", run_occ))

@@ -17,7 +17,7 @@ ROOT = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(ROOT, "lib"))
 
 from cityseam import config as config_mod  # noqa: E402
-from cityseam.model import Surface  # noqa: E402
+from cityseam.core.model import Surface  # noqa: E402
 
 OKC = os.path.join(ROOT, "samples", "okc")
 
@@ -46,9 +46,9 @@ def okc_closed(near_edge=2.0, max_edge=50.0, max_size=60.0, terrain=True, engine
             info = json.loads(bytes(z["info"]).decode())
             return Surface(z["vertices"], z["faces"], z["patch"], names), info["spec"], info["seconds"]
     from cityseam import pipeline
-    from cityseam.domain import close_domain, ease_ground, size_domain
-    from cityseam.stitch import build_surface
-    from cityseam.terrain import load_ground
+    from cityseam.domain.sizing import close_domain, ease_ground, size_domain
+    from cityseam.surface.stitch import build_surface
+    from cityseam.ingest.dem import load_ground
 
     cfg = config_mod.from_dict(raw, source="okc-bench", base_dir=OKC)
     tol = pipeline.tolerances(cfg)

@@ -11,7 +11,7 @@ import traceback
 import FreeCAD
 from PySide import QtCore, QtGui  # FreeCAD's shim: widgets live in QtGui on Qt5 and Qt6
 
-from cityseam.model import Cancelled, CancelToken, CitySeamError
+from cityseam.core.model import Cancelled, CancelToken, CitySeamError
 
 from .objects import base
 

@@ -1,7 +1,7 @@
 """Jobs for tests/test_child.py, run in a child process."""
 import os
 
-from cityseam.child import report_progress
+from cityseam.core.child import report_progress
 
 
 def double(arrays, params):

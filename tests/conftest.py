@@ -26,5 +26,5 @@ def outdir(tmp_path):
 @pytest.fixture(scope="session")
 def Part():
     """FreeCAD's Part module (OpenCASCADE)."""
-    from cityseam.occ import part
+    from cityseam.core.occ import part
     return part()

@@ -6,11 +6,11 @@ layer tops at z = 0.2, 0.44 and 0.728 m over the ground and 10.2, 10.44, 10.728 
 import numpy as np
 import pytest
 
-from cityseam.child import run_in_child
-from cityseam.domain import close_domain, size_domain
-from cityseam.geometry import signed_volume, triangle_areas
-from cityseam.netgen_job import boundary_of, face_groups, feature_chains
-from cityseam.volume_mesh import mesh_volume, tet_volumes
+from cityseam.core.child import run_in_child
+from cityseam.domain.sizing import close_domain, size_domain
+from cityseam.core.geometry import signed_volume, triangle_areas
+from cityseam.volume.netgen_job import boundary_of, face_groups, feature_chains
+from cityseam.volume.mesh import mesh_volume, tet_volumes
 
 from test_domain import COST, box_building, city_surface
 
@@ -41,7 +41,7 @@ def job_params(closed, cfg=MESH):
 def meshed():
     spec, closed = cube_domain()
     arrays = {"vertices": closed.vertices, "faces": closed.faces, "patch": closed.patch}
-    out, info = run_in_child("cityseam.netgen_job:mesh_job", arrays, job_params(closed), timeout=300)
+    out, info = run_in_child("cityseam.volume.netgen_job:mesh_job", arrays, job_params(closed), timeout=300)
     return spec, closed, out, info
 
 
@@ -107,7 +107,7 @@ def test_side_walls_carry_the_layer_quads_and_stay_closed(meshed):
         normal = np.linalg.svd(c - c.mean(axis=0))[2][-1]
         assert np.abs((P[np.unique(B[BP == i])] - c.mean(axis=0)) @ normal).max() < 1e-9, n
     # each terrain edge along a side wall gets 3 quads there, 2 triangles each
-    from cityseam.netgen_job import _edge_pairs
+    from cityseam.volume.netgen_job import _edge_pairs
     e, a, b = _edge_pairs(closed.faces)
     ti = closed.patch_names.index("terrain")
     for n in SIDES:
@@ -181,7 +181,7 @@ def test_sloped_ground_at_the_side_walls_stays_closed():
     surf, _ = city_surface(spec.boundary, [CUBE], h_terrain=4.0, h_building=2.0, ground=ground)
     closed = close_domain(surf, spec, COST, max_size=10.0)
     arrays = {"vertices": closed.vertices, "faces": closed.faces, "patch": closed.patch}
-    out, info = run_in_child("cityseam.netgen_job:mesh_job", arrays, job_params(closed), timeout=300)
+    out, info = run_in_child("cityseam.volume.netgen_job:mesh_job", arrays, job_params(closed), timeout=300)
     assert any("put back onto their patch" in n for n in info["notes"])
     assert 1e-3 < info["layers"]["side_snap_m"] < 0.2
     P, T, B, BP = out["points"], out["tets"], out["bfaces"], out["bpatch"]
@@ -226,7 +226,7 @@ def test_okc_coarse_with_three_layers():
     closed = pl.stage_close(cfg, surface, spec, tol)
     cfg_mesh = dict(cfg["mesh"], boundary_layers=3, first_layer=0.2)
     arrays = {"vertices": closed.vertices, "faces": closed.faces, "patch": closed.patch}
-    out, info = run_in_child("cityseam.netgen_job:mesh_job", arrays, job_params(closed, cfg_mesh), timeout=900)
+    out, info = run_in_child("cityseam.volume.netgen_job:mesh_job", arrays, job_params(closed, cfg_mesh), timeout=900)
     walls = int(np.isin(closed.patch, [closed.patch_names.index(n) for n in ("terrain", "buildings")]).sum())
     assert info["layers"]["prisms"] == 3 * walls
     assert info["patch_names"] == list(closed.patch_names)

@@ -4,8 +4,8 @@ import os
 import numpy as np
 import pytest
 
-from cityseam.child import run_in_child
-from cityseam.model import CitySeamError
+from cityseam.core.child import run_in_child
+from cityseam.core.model import CitySeamError
 
 
 @pytest.fixture(autouse=True)

@@ -91,7 +91,7 @@ def test_boundary_layers_need_the_netgen_engine(tmp_path):
 
 
 def test_engine_auto_is_gmsh_unless_layers_are_asked_for(tmp_path):
-    from cityseam.volume_mesh import resolve_engine
+    from cityseam.volume.mesh import resolve_engine
 
     raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M"}}
     m = config.from_dict(raw, base_dir=str(tmp_path))["mesh"]

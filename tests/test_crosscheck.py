@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from cityseam.model import Building, Cluster, Footprint
-from cityseam.tolerances import Tolerances
+from cityseam.core.model import Building, Cluster, Footprint
+from cityseam.core.tolerances import Tolerances
 from cityseam.union import get_engine
 from cityseam.union.crosscheck import CrosscheckEngine, compare_buildings, crosscheck_report, snap_bounds
 
@@ -102,7 +102,7 @@ def boston_clusters():
 
     from conftest import DATA
     from cityseam import config
-    from cityseam.footprints import load_footprints
+    from cityseam.footprints.load import load_footprints
     from cityseam.union.cluster import cluster_footprints
 
     path = os.path.join(DATA, "boston", "boston_buildings_utm19n.gpkg")

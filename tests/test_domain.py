@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from cityseam.domain import (close_domain, ease_ground, patch_areas, patch_type, size_domain, verify_closed,
+from cityseam.domain.sizing import (close_domain, ease_ground, patch_areas, patch_type, size_domain, verify_closed,
                              _hex_grid)
-from cityseam.geometry import (is_consistently_oriented, is_watertight, ring_area, signed_volume)
-from cityseam.model import Building, CitySeamError, Polyhedron, Surface
+from cityseam.core.geometry import (is_consistently_oriented, is_watertight, ring_area, signed_volume)
+from cityseam.core.model import Building, CitySeamError, Polyhedron, Surface
 
 COST = {"guideline": "cost732", "wind_from": 270.0, "shape": "rectangle", "inlet": 5.0, "outlet": 15.0,
         "lateral": 5.0, "top": 5.0, "max_blockage": 0.03, "flat_margin": 0.0, "patch_per_building": False}

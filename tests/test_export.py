@@ -6,10 +6,10 @@ import struct
 import numpy as np
 import pytest
 
-from cityseam.export import EXPORTERS, building_triangles, write_buildings
-from cityseam.geometry import is_consistently_oriented, is_watertight, signed_volume
-from cityseam.model import Building, CitySeamError, Frame, Polyhedron
-from cityseam.solids import polyhedron_area, prism, prism_volume
+from cityseam.export.buildings import EXPORTERS, building_triangles, write_buildings
+from cityseam.core.geometry import is_consistently_oriented, is_watertight, signed_volume
+from cityseam.core.model import Building, CitySeamError, Frame, Polyhedron
+from cityseam.union.solids import polyhedron_area, prism, prism_volume
 from cityseam.union.cluster import cluster_footprints
 from cityseam.union.runner import unite
 from test_union_occ import HAND, TOL, fp, okc_footprints, rect
@@ -216,7 +216,7 @@ def test_open_shell_is_exported_as_faces(Part, outdir, caplog):
     p = prism(fp("box", rect(0, 0, 1, 1), 0, 1))
     open_box = Building(bid="open", members=["box"], polyhedra=[Polyhedron(p.vertices, p.faces[:-1])],
                         volume=0.0, area=5.0, engine="walk")
-    with caplog.at_level("WARNING", logger="cityseam.export"):
+    with caplog.at_level("WARNING", logger="cityseam.export.buildings"):
         paths = write_buildings([open_box], outdir, ["step"], FRAME, "demo")
     assert "exported as faces" in caplog.text
     shape = Part.read(paths[0])

@@ -9,12 +9,12 @@ import shapely
 
 from conftest import DATA, OKC_SHP, ROOT
 from cityseam import config
-from cityseam.footprints import (REASONS, FootprintSet, load_footprints, reason_code, validate,
+from cityseam.footprints.load import (REASONS, FootprintSet, load_footprints, reason_code, validate,
                                  write_rejected_geojson)
-from cityseam.geometry import ring_area
-from cityseam.model import REJECTED, REPAIRED, USED, CitySeamError, Frame, RawFeature
-from cityseam.read import ReadResult, read_features
-from cityseam.tolerances import Tolerances
+from cityseam.core.geometry import ring_area
+from cityseam.core.model import REJECTED, REPAIRED, USED, CitySeamError, Frame, RawFeature
+from cityseam.ingest.vector import ReadResult, read_features
+from cityseam.core.tolerances import Tolerances
 
 FIX = os.path.join(DATA, "footprints")
 RULES = os.path.join(FIX, "rules.geojson")

@@ -8,10 +8,10 @@ one (Boston): flush along its wall, and a corner of it pushed in and stitched wi
 import pytest
 import shapely
 
-from cityseam.footprints import REASONS, reason_code
-from cityseam.gaps import R_SNAP
-from cityseam.model import REPAIRED, USED
-from cityseam.tolerances import Tolerances
+from cityseam.footprints.load import REASONS, reason_code
+from cityseam.footprints.gaps import R_SNAP
+from cityseam.core.model import REPAIRED, USED
+from cityseam.core.tolerances import Tolerances
 from test_wedges import run, stitched_on_flat, union
 
 TOL = Tolerances()

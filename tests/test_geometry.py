@@ -1,7 +1,7 @@
 """Array geometry on hand cases with exact answers."""
 import numpy as np
 
-from cityseam import geometry as g
+from cityseam.core import geometry as g
 
 
 def unit_cube():
@@ -98,7 +98,7 @@ def test_low_percentile_has_the_bits_of_numpys():
 def test_face_normals_of_flat_loops_are_those_of_the_loop_list():
     """face_normals takes its loops as a list or as (indices concatenated, lengths): the same bits;
     a unit square in the xy plane, counter-clockwise, has the normal +z."""
-    from cityseam.geometry import face_normals
+    from cityseam.core.geometry import face_normals
 
     rng = np.random.default_rng(3)
     V = rng.uniform(-100, 100, size=(500, 3))

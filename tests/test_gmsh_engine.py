@@ -6,12 +6,12 @@ import sys
 import numpy as np
 import pytest
 
-from cityseam.domain import close_domain, size_domain
-from cityseam.gmsh_job import free_faces, face_keys, min_dihedral, repair_slivers
-from cityseam.mesh_export import write_mesh
-from cityseam.model import CitySeamError
-from cityseam.openfoam_case import foam_bashrc, foam_run
-from cityseam.volume_mesh import TET_FACES, mesh_volume, tet_volumes
+from cityseam.domain.sizing import close_domain, size_domain
+from cityseam.volume.gmsh_job import free_faces, face_keys, min_dihedral, repair_slivers
+from cityseam.export.mesh import write_mesh
+from cityseam.core.model import CitySeamError
+from cityseam.export.openfoam_case import foam_bashrc, foam_run
+from cityseam.volume.mesh import TET_FACES, mesh_volume, tet_volumes
 
 from test_domain import COST, box_building, city_surface
 from test_mesh_export import FRAME, PATCHES, TYPES, needs_foam

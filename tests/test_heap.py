@@ -1,10 +1,10 @@
-"""cityseam.heap: freed large arrays are reused inside retained_heap, and the defaults come back."""
+"""cityseam.core.heap: freed large arrays are reused inside retained_heap, and the defaults come back."""
 import resource
 
 import numpy as np
 import pytest
 
-from cityseam import heap
+from cityseam.core import heap
 
 pytestmark = pytest.mark.skipif(not heap.available(), reason="not glibc")
 

@@ -4,7 +4,7 @@ import stat
 
 import pytest
 
-from cityseam.io_util import atomic_dir, atomic_open
+from cityseam.core.io_util import atomic_dir, atomic_open
 
 
 def test_file_appears_whole_with_umask_permissions(tmp_path):

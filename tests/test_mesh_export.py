@@ -7,12 +7,12 @@ import subprocess
 import numpy as np
 import pytest
 
-from cityseam.geometry import signed_volume, triangle_areas
-from cityseam.mesh_export import foam_word, patch_words, write_mesh
-from cityseam.mesh_export.openfoam import face_topology
-from cityseam.model import CitySeamError, Frame
-from cityseam.openfoam_case import foam_bashrc, foam_run
-from cityseam.volume_mesh import mesh_volume
+from cityseam.core.geometry import signed_volume, triangle_areas
+from cityseam.export.mesh import foam_word, patch_words, write_mesh
+from cityseam.export.mesh.openfoam import face_topology
+from cityseam.core.model import CitySeamError, Frame
+from cityseam.export.openfoam_case import foam_bashrc, foam_run
+from cityseam.volume.mesh import mesh_volume
 
 from test_volume_mesh import MESH, two_box_domain
 
@@ -222,7 +222,7 @@ def test_rows_text_is_what_savetxt_writes(shape, fmt):
     """The writers' fast row formatting gives np.savetxt's text exactly (chunk boundaries included)."""
     import io
 
-    from cityseam.mesh_export import rows_text
+    from cityseam.export.mesh import rows_text
 
     rng = np.random.default_rng(len(str(fmt)))
     rows = rng.integers(0, 10 ** 6, shape) if "%d" in str(fmt) or "%x" in str(fmt) else rng.normal(size=shape) * 1e3
@@ -231,5 +231,5 @@ def test_rows_text_is_what_savetxt_writes(shape, fmt):
     buf = io.StringIO()
     np.savetxt(buf, rows, fmt=fmt)
     assert rows_text(rows, fmt) == buf.getvalue()
-    from cityseam.mesh_export import format_rows
+    from cityseam.export.mesh import format_rows
     assert "".join(format_rows(rows, fmt, chunk=7)) == buf.getvalue()

@@ -6,10 +6,10 @@ import re
 import numpy as np
 import pytest
 
-from cityseam.domain import close_domain, size_domain
-from cityseam.model import CitySeamError, Frame
-from cityseam.openfoam_case import foam_bashrc, foam_run, log_law, write_case
-from cityseam.volume_mesh import mesh_volume
+from cityseam.domain.sizing import close_domain, size_domain
+from cityseam.core.model import CitySeamError, Frame
+from cityseam.export.openfoam_case import foam_bashrc, foam_run, log_law, write_case
+from cityseam.volume.mesh import mesh_volume
 
 from test_domain import COST, box_building, city_surface
 from test_volume_mesh import MESH, two_box_domain
@@ -114,7 +114,7 @@ def test_okc_coarse_case_runs(tmp_path):
 
     from cityseam import config as config_mod
     from cityseam import pipeline
-    from cityseam.mesh_export import write_mesh
+    from cityseam.export.mesh import write_mesh
 
     okc = os.path.join(SAMPLES, "okc")
     raw = {"project": {"name": "okc"},

@@ -108,7 +108,7 @@ def test_okc_end_to_end(tmp_path):
 def test_stage_export_writes_only_the_parts_asked_for(tmp_path):
     """The one export function (used by `cityseam run` and the workbench's Export object)."""
     from cityseam import config, pipeline
-    from cityseam.report import Report
+    from cityseam.core.report import Report
 
     cfg = config.load(str(_okc_config(tmp_path)))
     tol = pipeline.tolerances(cfg)

@@ -8,9 +8,9 @@ import shapefile
 
 from conftest import DATA, OKC_SHP
 from cityseam import config
-from cityseam.model import CitySeamError
-from cityseam.read import group_rings, parse_hstore, read_features, signed_area, source_fields, utm_epsg
-from cityseam.tolerances import Tolerances
+from cityseam.core.model import CitySeamError
+from cityseam.ingest.vector import group_rings, parse_hstore, read_features, signed_area, source_fields, utm_epsg
+from cityseam.core.tolerances import Tolerances
 
 FIX = os.path.join(DATA, "footprints")
 HELSINKI = os.path.join(DATA, "helsinki", "Helsinki.osm.pbf")

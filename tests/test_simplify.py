@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import shapely
 
-from cityseam.footprints import REASONS, reason_code
-from cityseam.model import REPAIRED, USED, FeatureRecord, Footprint
-from cityseam.simplify import R_SIMPLIFIED, simplify_outlines
-from cityseam.tolerances import Tolerances
+from cityseam.footprints.load import REASONS, reason_code
+from cityseam.core.model import REPAIRED, USED, FeatureRecord, Footprint
+from cityseam.footprints.simplify import R_SIMPLIFIED, simplify_outlines
+from cityseam.core.tolerances import Tolerances
 from test_wedges import run, stitched_on_flat
 
 TOL = Tolerances()

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from cityseam.geometry import is_consistently_oriented, is_watertight, signed_volume
-from cityseam.model import CitySeamError, Footprint, Polyhedron
-from cityseam.solids import (polyhedron_area, polyhedron_to_solid, polyhedron_volume, prism, prism_solid,
+from cityseam.core.geometry import is_consistently_oriented, is_watertight, signed_volume
+from cityseam.core.model import CitySeamError, Footprint, Polyhedron
+from cityseam.union.solids import (polyhedron_area, polyhedron_to_solid, polyhedron_volume, prism, prism_solid,
                              prism_volume, shape_to_polyhedra)
 
 
@@ -33,7 +33,7 @@ def test_prism_cube_arrays_exact():
     assert polyhedron_volume(p) == pytest.approx(8.0, abs=1e-12)
     assert polyhedron_area(p) == pytest.approx(24.0, abs=1e-12)
     # bottom faces down, top up
-    from cityseam.geometry import face_normal
+    from cityseam.core.geometry import face_normal
     assert np.allclose(face_normal(p.vertices[p.faces[0][0]]), [0, 0, -1])
     assert np.allclose(face_normal(p.vertices[p.faces[1][0]]), [0, 0, 1])
     # first wall: edge (0,0)->(2,0), outward -y
@@ -92,7 +92,7 @@ def test_polyhedron_to_solid_round_trip(Part, f):
 
 def test_shape_to_polyhedra_holes_are_clockwise(Part):
     q = shape_to_polyhedra(prism_solid(COURTYARD))[0]
-    from cityseam.geometry import face_normal
+    from cityseam.core.geometry import face_normal
     caps = [f for f in q.faces if len(f) == 2]
     assert len(caps) == 2
     for face in caps:
@@ -124,7 +124,7 @@ def test_bad_footprints_are_rejected():
 
 @pytest.mark.parametrize("f", [fp(square(0, 0, 2), 1.0, 3.0), L_SHAPE, COURTYARD, fp(square(0, 0, 1), 0.0005, 2.0)])
 def test_closed_forms_agree_with_the_arrays(f):
-    from cityseam.solids import ground_outlines, prism_area, prism_ground_outlines
+    from cityseam.union.solids import ground_outlines, prism_area, prism_ground_outlines
     p = prism(f)
     assert prism_area(f) == pytest.approx(polyhedron_area(p), rel=1e-12)
     a = prism_ground_outlines(f, 0.0, 0.001)
@@ -149,7 +149,7 @@ def test_prism_solid_checks(Part):
 
 
 def test_zero_area_triangles_are_split_away():
-    from cityseam.solids import _flip_degenerate
+    from cityseam.union.solids import _flip_degenerate
     V = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0]], dtype=float)
     # an ear clipper's answer with the zero-area ear (0, 1, 2) over the collinear vertex 1
     t = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4]])
@@ -162,7 +162,7 @@ def test_zero_area_triangles_are_split_away():
 
 
 def test_polyhedron_triangles_quads():
-    from cityseam.solids import polyhedron_triangles
+    from cityseam.union.solids import polyhedron_triangles
     V = np.array([[0, 0, 0], [4, 0, 0], [4, 4, 0], [3, 1, 0], [0, 0, 1], [1, 0, 1], [2, 0, 1], [2, 1, 1]], float)
     dart = np.array([0, 1, 2, 3])        # concave at vertex 3: the (0, 2) split would fold outside
     collinear = np.array([4, 5, 6, 7])   # vertex 5 on the edge 4-6: a zero-area split must not appear

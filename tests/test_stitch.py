@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from conftest import OKC_SHP, SAMPLES
-from cityseam.geometry import edge_use, is_consistently_oriented, ring_area, signed_volume, triangle_quality
-from cityseam.model import Building, Footprint
-from cityseam.solids import prism, prism_volume
-from cityseam.stitch import build_surface, ground_references, patch_word
-from cityseam.terrain import FlatGround
-from cityseam.tolerances import Tolerances
+from cityseam.core.geometry import edge_use, is_consistently_oriented, ring_area, signed_volume, triangle_quality
+from cityseam.core.model import Building, Footprint
+from cityseam.union.solids import prism, prism_volume
+from cityseam.surface.stitch import build_surface, ground_references, patch_word
+from cityseam.ingest.dem import FlatGround
+from cityseam.core.tolerances import Tolerances
 
 TOL = Tolerances()
 TCFG = {"near_edge": 2.0, "max_edge": 50.0, "grading": 0.3}
@@ -237,8 +237,8 @@ def okc_buildings():
 
 @pytest.mark.slow
 def test_okc_on_the_constructed_terrain_meets_the_quality_targets():
-    from cityseam.model import Frame
-    from cityseam.terrain import load_ground
+    from cityseam.core.model import Frame
+    from cityseam.ingest.dem import load_ground
     from osgeo import osr
 
     bs, origin = okc_buildings()
@@ -263,8 +263,8 @@ def test_broken_edges_are_located():
     """Three triangles on the edge (0,0,0)-(2,0,0) (a fin): one non-manifold edge at (1,0,0); two of
     them run it the same way, (0 -> 1): one inconsistent directed edge there too. A clean pair of
     triangles has none."""
-    from cityseam.model import Surface
-    from cityseam.stitch import broken_edges
+    from cityseam.core.model import Surface
+    from cityseam.surface.stitch import broken_edges
 
     V = np.array([[0, 0, 0], [2, 0, 0], [1, 1, 0], [1, -1, 0], [1, 0, 1]], dtype=float)
     F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
@@ -278,7 +278,7 @@ def test_broken_edges_are_located():
 
 @pytest.mark.parametrize("engine", ["python", "native"])
 def test_self_intersection_check_finds_a_crossing_and_ignores_clear_triangles(engine):
-    from cityseam.stitch import self_intersections
+    from cityseam.surface.stitch import self_intersections
 
     V = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0],      # terrain: two triangles
                   [3, 6, -1], [4, 6, 3], [3, 7, 3],                     # a building triangle piercing one
@@ -306,7 +306,7 @@ def test_capetown_window_on_the_real_dem():
     import shapely
 
     from cityseam import config, pipeline
-    from cityseam.terrain import load_ground
+    from cityseam.ingest.dem import load_ground
     from cityseam.union.cluster import cluster_footprints
     from cityseam.union.runner import unite
 
@@ -428,7 +428,7 @@ def test_a_corner_poking_a_few_mm_into_a_wall_does_not_pinch_the_outline():
 def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     """The grid search finds exactly the crossing pairs a test of all pairs finds (no terrain:
     every triangle is checked), and the edge counts agree with a plain count."""
-    from cityseam.stitch import _crossing_pairs, _edge_table, edge_use as fast_edge_use, self_intersections
+    from cityseam.surface.stitch import _crossing_pairs, _edge_table, edge_use as fast_edge_use, self_intersections
 
     rng = np.random.default_rng(7)
     V = rng.uniform(0, 20, size=(120, 3))
@@ -463,7 +463,7 @@ def test_self_intersections_of_a_large_soup_are_the_same_on_one_or_two_threads_a
     compiled check to sort its entries in two halves on two threads and merge them): the same count
     on 1 and 2 threads as in numpy, and some pairs do cross."""
     from cityseam import native
-    from cityseam.stitch import self_intersections
+    from cityseam.surface.stitch import self_intersections
 
     rng = np.random.default_rng(9)
     c = rng.uniform(0, 60, size=(20000, 1, 3))
@@ -480,7 +480,7 @@ def test_the_compiled_checks_split_in_parts_give_the_numpy_counts():
     threads (the near-terrain filter and its float boxes, the edge table's vertex ranges). The
     self-intersection count and the edge table are the same on 1, 2 and 3 threads as in numpy."""
     from cityseam import native
-    from cityseam.stitch import _edge_table, self_intersections
+    from cityseam.surface.stitch import _edge_table, self_intersections
 
     if not native.available():
         pytest.skip("the compiled library is not built")
@@ -542,7 +542,7 @@ def test_a_tall_tower_s_narrow_panels_and_small_roof_are_sized_by_their_widths_n
     # a low building of the same footprint gets no such term: the same triangles as without them
     low, _ = building("low", shell, 6.0)
     S2, rep2 = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
-    monkeypatch.setattr("cityseam.stitch.WIDE_SPACING", 1e9)  # wmax <= near_edge: no wide terms at all
+    monkeypatch.setattr("cityseam.surface.stitch.WIDE_SPACING", 1e9)  # wmax <= near_edge: no wide terms at all
     S3, _ = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
     assert np.array_equal(S2.vertices, S3.vertices) and np.array_equal(S2.faces, S3.faces)
 
@@ -550,7 +550,7 @@ def test_a_tall_tower_s_narrow_panels_and_small_roof_are_sized_by_their_widths_n
 def test_the_compiled_orientation_turns_the_triangles_numpy_turns():
     """_orient: terrain triangles end up facing up, face triangles along their face's normal, and the
     compiled pass turns exactly the triangles the numpy one turns (random triangles, both ways)."""
-    from cityseam.stitch import _Domain, _orient
+    from cityseam.surface.stitch import _Domain, _orient
 
     rng = np.random.default_rng(11)
     V = rng.uniform(-50, 50, size=(400, 3))
@@ -573,7 +573,7 @@ def test_lift_puts_face_points_on_their_planes_and_terrain_points_on_the_ground_
     """_lift: a face point (a, b) becomes origin + a u + b v (hand case: the face x = 5 with u = y,
     v = z takes (2, 3) to (5, 2, 3)); a terrain point gets the ground's height. Random faces: the
     compiled and numpy engines give the same bits."""
-    from cityseam.stitch import _Domain, _lift
+    from cityseam.surface.stitch import _Domain, _lift
 
     ground = FlatGround(1.5)
     wall = _Domain(kind="face", patch=1, loops=[], origin=np.array([5.0, 0, 0]), u=np.array([0.0, 1, 0]),
@@ -619,7 +619,7 @@ def test_lacking_curve_points_skips_only_exact_meshes_of_unchanged_curves():
     curve 0, which got a point (id 9) after both were meshed; the one whose mesh holds it lacks
     nothing, the other lacks it; an exact mesh of an unchanged curve lacks nothing; a mesh that is
     not exact (matched by position) is checked even when its curves did not change."""
-    from cityseam.stitch import _Curves, _Domain, _lacking_curve_points
+    from cityseam.surface.stitch import _Curves, _Domain, _lacking_curve_points
 
     curves = _Curves([0, 1, 2], [1, 2, 3], [False] * 3)
     curves[0].t, curves[0].ids = np.array([0.5]), np.array([9])
@@ -639,9 +639,9 @@ def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_
     """One terrain triangle (1,1)-(4,1)-(1,4) on a flat grid with one 1 m cell at (2,2): its plane is
     z = 0, the ground is 1 at its centroid (2,2), 0.25 at the midpoint (2.5,2.5) and 0 at the other
     two midpoints: max 1, mean 0.3125. A random terrain on a random grid: both engines agree."""
-    from cityseam.model import Surface
-    from cityseam.stitch import terrain_fit
-    from cityseam.terrain import Ground
+    from cityseam.core.model import Surface
+    from cityseam.surface.stitch import terrain_fit
+    from cityseam.ingest.dem import Ground
 
     z = np.zeros((5, 5))
     z[2, 2] = 1.0
@@ -669,7 +669,7 @@ def test_the_assembly_is_told_every_curve_any_meshing_round_gave_points(monkeypa
     the exact domains none of whose curves changed). The rounds are driven by hand: each harvest
     also reports a curve of the first wall (so that wall is re-meshed, up to the third round) and a
     made-up curve index of its own, and every face counts as missing points."""
-    from cityseam import stitch
+    from cityseam.surface import stitch
 
     harvest, assemble, rounds, seen = stitch._harvest, stitch._assemble, [], {}
 
@@ -708,7 +708,7 @@ class _Cones:
 
 
 def _discretised(size, X):
-    from cityseam.stitch import _Curves, _discretise, _Points
+    from cityseam.surface.stitch import _Curves, _discretise, _Points
     P = _Points()
     P.add(X)
     curves = _Curves([0], [1], [False])
@@ -721,7 +721,7 @@ def test_a_curve_along_a_linear_size_gets_the_exact_integral_of_its_pieces():
     """Along a 100 m curve from the field's only weighted point (w = 1, grading 0.3), h(s) = 1 + 0.3 s:
     the pieces number round(ln(31) / 0.3) = round(11.45) = 11, and the i-th point is where the
     integral of 1/h reaches i/11 of it: s_i = (31^(i/11) - 1) / 0.3."""
-    from cityseam.stitch import _curve_samples
+    from cityseam.surface.stitch import _curve_samples
     X = np.array([[0.0, 0, 0], [100.0, 0, 0]])
     size = _Cones([[0, 0, 0]], [1.0])
     curve, pts, h_new = _discretised(size, X)
@@ -745,7 +745,7 @@ def test_a_size_dip_between_coarse_curve_ends_is_sampled_and_counted():
     dip to 2 there: the samples must find the dip (every interval within `fine` (2) x the true
     minimum of h on it, from a dense evaluation) and the pieces match the integral of 1/h (dense
     trapezoids)."""
-    from cityseam.stitch import _curve_samples
+    from cityseam.surface.stitch import _curve_samples
     X = np.array([[0.0, 0, 0], [100.0, 0, 0]])
     size = _Cones([[50, 5, 0]], [0.5], hmax=10.0)
     s, h, off, cid = _curve_samples(np.array([100.0]), np.array([10.0]), np.array([10.0]), X[:1], X[1:], size)
@@ -767,7 +767,7 @@ def test_flat_ground_lifts_only_low_parts_and_gives_what_the_sampled_ground_give
     """On flat ground only a building with a vertex off the ground lower than the clearance (0.5 m
     here: max(0.25 near_edge, 10 min_edge)) is lifted: a 0.3 m high box by 0.2 m, a canopy 0.2 m up
     by 0.3 m, a 10 m block not at all. The shortcut gives the bits of the general sampling."""
-    from cityseam.stitch import _needed_lifts, _prepare
+    from cityseam.surface.stitch import _needed_lifts, _prepare
 
     class Level:  # flat, but not a FlatGround: the general path
         report = {"resolution_m": 5.0}
@@ -790,7 +790,7 @@ def test_the_curve_tables_give_what_the_curves_hold_before_and_after_points_are_
     """_Curves: three curves, two given points by set_points (ids from 10 up, consecutive): the
     tables and the lazily made _Curve objects agree; a curve whose points are then set (as
     _harvest sets them), or one never given any, is read from its own arrays (dirty)."""
-    from cityseam.stitch import _Curves, _curve_ends, _inner_ids
+    from cityseam.surface.stitch import _Curves, _curve_ends, _inner_ids
 
     cs = _Curves([0, 1, 2], [1, 2, 0], [True, False, False])
     cs.set_points(np.array([0, 2]), np.array([2, 1]), np.array([0.25, 0.5, 0.75]), 10)
@@ -812,8 +812,8 @@ def test_the_compiled_projection_gives_numpys_plane_coordinates():
     """_project: a wall with origin (1, 2, 3), u = x, v = z takes (4, 5, 9) to (3, 6); the terrain
     keeps x, y; on random faces the compiled pass and numpy's agree (to rounding: BLAS' dot may
     fuse its multiply-adds on another CPU)."""
-    from cityseam.geometry import plane_bases
-    from cityseam.stitch import _Domain, _project
+    from cityseam.core.geometry import plane_bases
+    from cityseam.surface.stitch import _Domain, _project
 
     X = np.array([[4.0, 5.0, 9.0], [7.0, -1.0, 2.0]])
     doms = [_Domain(kind="terrain", patch=0, loops=[]),

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from conftest import DATA, SAMPLES
-from cityseam.model import CitySeamError, Frame
-from cityseam.terrain import FlatGround, Ground, load_ground
-from cityseam.tolerances import Tolerances
+from cityseam.core.model import CitySeamError, Frame
+from cityseam.ingest.dem import FlatGround, Ground, load_ground
+from cityseam.core.tolerances import Tolerances
 
 T = os.path.join(DATA, "terrain")
 X0, Y0 = 634000.0, 3925000.0

@@ -1,12 +1,13 @@
-"""cityseam.tri2d: both engines (the compiled mesher, cityseam.native, and the numpy rounds) keep
+"""cityseam.mesh2d.tri2d: both engines (the compiled mesher, cityseam.native, and the numpy rounds) keep
 their boundary exactly, fill each domain (areas by hand), grade their sizes and reach the quality the
 surface needs."""
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from cityseam import native, tri2d
-from cityseam.geometry import edge_use, ring_area, triangle_quality
+from cityseam import native
+from cityseam.mesh2d import tri2d
+from cityseam.core.geometry import edge_use, ring_area, triangle_quality
 
 ENGINES = ["native", "python"]
 

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from cityseam.model import Footprint
-from cityseam.tolerances import Tolerances
+from cityseam.core.model import Footprint
+from cityseam.core.tolerances import Tolerances
 from cityseam.union import ENGINES, UnionFailed, get_engine
 from cityseam.union.cluster import cluster_footprints
 from cityseam.union.runner import unite

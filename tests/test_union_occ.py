@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from cityseam.model import Footprint
-from cityseam.tolerances import Tolerances
+from cityseam.core.model import Footprint
+from cityseam.core.tolerances import Tolerances
 from cityseam.union.cluster import cluster_footprints, touching_pairs
 
 TOL = Tolerances.from_precision(0.001)
@@ -60,11 +60,11 @@ def test_cluster_building_id_keeps_parts_together_and_is_deterministic():
 
 # ---- the OCC engine on hand cases -------------------------------------------------------------
 
-from cityseam.geometry import is_consistently_oriented, is_watertight, ring_area, signed_volume  # noqa: E402
-from cityseam.model import Cluster  # noqa: E402
+from cityseam.core.geometry import is_consistently_oriented, is_watertight, ring_area, signed_volume  # noqa: E402
+from cityseam.core.model import Cluster  # noqa: E402
 from cityseam.union import ENGINES, UnionFailed, get_engine  # noqa: E402
 from cityseam.union.runner import unite  # noqa: E402
-from cityseam.solids import prism_volume  # noqa: E402
+from cityseam.union.solids import prism_volume  # noqa: E402
 
 
 def tri(*pts):
@@ -195,7 +195,7 @@ def test_unite_report_and_failure_containment(Part, monkeypatch):
 
 
 def test_unite_cancel(Part):
-    from cityseam.model import CancelToken, Cancelled
+    from cityseam.core.model import CancelToken, Cancelled
     token = CancelToken()
     token.cancel()
     with pytest.raises(Cancelled):
@@ -211,7 +211,7 @@ def okc_footprints():
     """The OKC footprints in the local frame and the frame, through the ingest (samples/okc/okc.toml)."""
     from conftest import OKC_TOML
     from cityseam import config
-    from cityseam.footprints import load_footprints
+    from cityseam.footprints.load import load_footprints
     cfg = config.load(OKC_TOML)
     fset = load_footprints(cfg["footprints"], cfg["project"], TOL)
     return fset.footprints, fset.frame
@@ -226,7 +226,7 @@ def okc_union():
 
 
 def test_okc_union_volume_equals_prism_sum(Part, okc_union):
-    from cityseam.solids import prism_volume
+    from cityseam.union.solids import prism_volume
     fps, clusters, buildings, rep = okc_union
     assert len(fps) == 155
     assert len(clusters) == 155 and rep["clusters"] == 155  # the footprints are disjoint
@@ -244,7 +244,7 @@ def test_okc_union_volume_equals_prism_sum(Part, okc_union):
 
 def test_okc_multifuse_agrees(Part, okc_union):
     """A plain multiFuse of all 155 prisms (the peer) gives the same volume and 155 solids."""
-    from cityseam.solids import prism_solid
+    from cityseam.union.solids import prism_solid
     fps, _, _, rep = okc_union
     solids = [prism_solid(f) for f in fps]
     fused = solids[0].multiFuse(solids[1:], TOL.fuzzy)
@@ -273,7 +273,7 @@ def _boston_cluster(name):
 
 
 def test_boston_collinear_walls_give_a_watertight_boundary(Part, occ):
-    from cityseam.solids import _degenerate, polyhedron_triangles, prism_volume
+    from cityseam.union.solids import _degenerate, polyhedron_triangles, prism_volume
     clusters = _boston_cluster("boston_collinear_walls")
     assert len(clusters) == 1 and len(clusters[0].footprints) == 2
     b = occ.unite_cluster(clusters[0], TOL, {})

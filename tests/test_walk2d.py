@@ -4,8 +4,8 @@ import pytest
 import shapely
 from shapely.geometry import Polygon
 
-from cityseam.geometry import ring_area
-from cityseam.tolerances import Tolerances
+from cityseam.core.geometry import ring_area
+from cityseam.core.tolerances import Tolerances
 from cityseam.union.walk2d import (Segments, WalkError, build_arrangement, split_pinched, to_grid,
                                    union_polygons)
 

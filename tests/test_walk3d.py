@@ -6,9 +6,9 @@ outlines; every shell watertight, consistently oriented, positive volume, a vali
 import numpy as np
 import pytest
 
-from cityseam.geometry import is_consistently_oriented, is_watertight, ring_area, signed_volume
-from cityseam.model import Cluster, Footprint
-from cityseam.tolerances import Tolerances
+from cityseam.core.geometry import is_consistently_oriented, is_watertight, ring_area, signed_volume
+from cityseam.core.model import Cluster, Footprint
+from cityseam.core.tolerances import Tolerances
 from cityseam.union import get_engine
 from cityseam.union.walk import WalkEngine, walk_solid
 from cityseam.union.walk3d import grid_prisms, unite_prisms
@@ -218,7 +218,7 @@ def test_runner_joint_batches_equal_one_cluster_at_a_time(monkeypatch):
 def okc():
     from conftest import OKC_TOML
     from cityseam import config
-    from cityseam.footprints import load_footprints
+    from cityseam.footprints.load import load_footprints
     from cityseam.union.cluster import cluster_footprints
 
     cfg = config.load(OKC_TOML)
@@ -227,7 +227,7 @@ def okc():
 
 
 def test_okc_walk_volume_equals_prism_sum(okc):
-    from cityseam.solids import prism_volume
+    from cityseam.union.solids import prism_volume
     from cityseam.union.runner import unite
 
     fps, clusters = okc

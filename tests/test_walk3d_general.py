@@ -13,10 +13,10 @@ from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 from shapely.geometry import Polygon
 
-from cityseam.geometry import is_consistently_oriented, is_watertight, signed_volume
-from cityseam.model import Cluster, Footprint, Polyhedron
-from cityseam.solids import polyhedron_to_solid, polyhedron_volume, prism
-from cityseam.tolerances import Tolerances
+from cityseam.core.geometry import is_consistently_oriented, is_watertight, signed_volume
+from cityseam.core.model import Cluster, Footprint, Polyhedron
+from cityseam.union.solids import polyhedron_to_solid, polyhedron_volume, prism
+from cityseam.core.tolerances import Tolerances
 from cityseam.union import UnionFailed
 from cityseam.union.walk import WalkEngine, walk_solid
 from cityseam.union.walk3d import triangulate_checked, unite_prisms
@@ -77,7 +77,7 @@ def gable_house() -> Polyhedron:
 
 def occ_volume(polys):
     """OCC multiFuse (no fuzzy), enclosed voids filled (outer shells only), as the walk does."""
-    from cityseam.occ import part
+    from cityseam.core.occ import part
 
     solids = [polyhedron_to_solid(p) for p in polys]
     fused = solids[0].multiFuse(solids[1:]) if len(solids) > 1 else solids[0]
@@ -530,7 +530,7 @@ def _property(polys, Part, occ=True):
     # which moves a face by at most eps: the volume may differ by up to eps x the surface area
     # (hypothesis found a snapped rotated box whose two halves of a side are 0.23 um out of plane:
     # 2.3e-8 m^3 of 1.158 m^3, more than rel 1e-9)
-    from cityseam.geometry import triangle_areas
+    from cityseam.core.geometry import triangle_areas
 
     dv = 1e-3 * TOL.precision * sum(float(triangle_areas(p.vertices, p.triangles()).sum()) for p in polys)
     assert res.volume == pytest.approx(manifold_volume(polys), rel=1e-9, abs=dv)
@@ -575,7 +575,7 @@ def test_edge_bent_within_eps_where_nearly_coplanar_facets_meet_a_third():
     t = p.triangles()
     # the bent point is gone
     assert np.linalg.norm(p.vertices - [0.8844202588949953, 1.1155797411050046, 0.0], axis=1).min() > 1e-3
-    from cityseam.geometry import triangle_areas
+    from cityseam.core.geometry import triangle_areas
 
     dv = 1e-3 * TOL.precision * sum(float(triangle_areas(q.vertices, q.triangles()).sum()) for q in polys)
     assert res.volume == pytest.approx(manifold_volume(polys), abs=dv)
@@ -594,7 +594,7 @@ def test_random_convex_polyhedra_match_manifold3d_and_occ(Part, polys):
 @FAST
 @given(st.lists(st.one_of(tilted_star_prism(), rotated_box(), random_hull()), min_size=1, max_size=4))
 def test_random_tilted_non_convex_prisms_with_courtyards(Part, polys):
-    from cityseam.geometry import face_normal
+    from cityseam.core.geometry import face_normal
 
     for p in polys:  # the inputs themselves: planar on the grid
         for face in p.faces:

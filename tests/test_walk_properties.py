@@ -13,9 +13,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
-from cityseam.geometry import is_consistently_oriented, is_watertight, signed_volume
-from cityseam.model import Cluster, Footprint
-from cityseam.tolerances import Tolerances
+from cityseam.core.geometry import is_consistently_oriented, is_watertight, signed_volume
+from cityseam.core.model import Cluster, Footprint
+from cityseam.core.tolerances import Tolerances
 from cityseam.union.crosscheck import snap_bounds
 from cityseam.union.walk import WalkEngine, walk_solid
 from cityseam.union.walk2d import union_polygons

@@ -16,11 +16,11 @@ import shapely
 
 from conftest import ROOT
 from cityseam import config
-from cityseam.footprints import REASONS, reason_code, validate
-from cityseam.model import REPAIRED, USED, Frame, RawFeature
-from cityseam.read import ReadResult
-from cityseam.tolerances import Tolerances
-from cityseam.wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE
+from cityseam.footprints.load import REASONS, reason_code, validate
+from cityseam.core.model import REPAIRED, USED, Frame, RawFeature
+from cityseam.ingest.vector import ReadResult
+from cityseam.core.tolerances import Tolerances
+from cityseam.footprints.wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE
 
 TOL = Tolerances()
 FRAME = Frame("", "EPSG:32633", (0.0, 0.0), 32633)
@@ -125,8 +125,8 @@ def test_a_floating_part_makes_no_wedge():
 def stitched_on_flat(fs, xmax, near=1.0):
     """The walk union of fs's footprints stitched into flat ground over [-30, xmax] x [-30, 40]
     (near_edge 1 m unless given): (buildings, surface report), checked closed, manifold, free of crossings."""
-    from cityseam.stitch import build_surface
-    from cityseam.terrain import FlatGround
+    from cityseam.surface.stitch import build_surface
+    from cityseam.ingest.dem import FlatGround
     from cityseam.union.cluster import cluster_footprints
     from cityseam.union.runner import unite
 
@@ -239,8 +239,8 @@ def test_capetown_whole_site_meets_the_quality_targets():
     houses at (519.461, 1081.043) is filled, the two buildings 1.4 mm apart are snapped together, and
     the surface holds every building and meets issue 4's Qt targets."""
     from cityseam import pipeline
-    from cityseam.stitch import build_surface
-    from cityseam.terrain import load_ground
+    from cityseam.surface.stitch import build_surface
+    from cityseam.ingest.dem import load_ground
     from cityseam.union.cluster import cluster_footprints
     from cityseam.union.runner import unite
 

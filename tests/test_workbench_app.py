@@ -13,7 +13,8 @@ def test_property_names_are_unique_per_object():
     import importlib
     import sys
 
-    from cityseam import config, occ
+    from cityseam import config
+    from cityseam.core import occ
 
     occ.app()  # FreeCAD importable in this interpreter
     if ROOT not in sys.path:

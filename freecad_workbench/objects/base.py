@@ -29,7 +29,7 @@ from typing import Any, Optional
 import FreeCAD
 
 from cityseam import config as cs_config
-from cityseam.model import CitySeamError
+from cityseam.core.model import CitySeamError
 
 # config key kind -> FreeCAD property type
 _KIND_TYPES = {
@@ -490,7 +490,7 @@ def stage_function(name: str):
 
 def set_report(obj, data) -> None:
     """Store a stage report (dict) as JSON in obj.Report."""
-    from cityseam.report import _jsonable
+    from cityseam.core.report import _jsonable
 
     obj.Report = json.dumps(_jsonable(data), indent=1, default=str)
 
@@ -523,6 +523,6 @@ def site_members(site) -> list:
 
 def set_report_attr(obj, prop: str, data) -> None:
     """Store JSON-able data in the string property ``prop``."""
-    from cityseam.report import _jsonable
+    from cityseam.core.report import _jsonable
 
     setattr(obj, prop, json.dumps(_jsonable(data), default=str))

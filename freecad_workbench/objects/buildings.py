@@ -9,7 +9,7 @@ from . import base
 
 def building_solids(buildings) -> list:
     """Part solids of the buildings: the OCC engine's own shape, else built from the polyhedra."""
-    from cityseam import solids
+    from cityseam.union import solids
 
     out = []
     for b in buildings:

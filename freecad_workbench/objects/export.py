@@ -71,7 +71,7 @@ def site_from_results(cfg, tol, r: dict):
 def export_site(cfg, site, outdir: str, r: dict, progress) -> list:
     """The export stage (pipeline.stage_export, the same writer as `cityseam run`) and report.json."""
     from cityseam import pipeline
-    from cityseam.report import Report
+    from cityseam.core.report import Report
 
     report = Report(cfg.source, cfg.to_dict())
     paths = pipeline.stage_export(cfg, site, outdir, report, ("footprints",))

@@ -1,4 +1,4 @@
-"""Library surfaces (cityseam.model.Surface) as FreeCAD meshes coloured by patch."""
+"""Library surfaces (cityseam.core.model.Surface) as FreeCAD meshes coloured by patch."""
 import numpy as np
 
 # patch name -> RGB (0..1); anything else takes the next colour of PALETTE
@@ -49,7 +49,7 @@ def surface_to_mesh(surface):
 
 def surface_facts(surface) -> dict:
     """Watertightness, orientation, volume and triangle quality of a library surface."""
-    from cityseam import geometry
+    from cityseam.core import geometry
 
     faces = np.asarray(surface.faces, dtype=np.int64)
     verts = np.asarray(surface.vertices, dtype=float)

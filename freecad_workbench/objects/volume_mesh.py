@@ -52,8 +52,8 @@ SMESH_ORDER = [0, 2, 1, 3]  # its own inverse
 def from_fem_mesh(fm):
     """The library VolumeMesh of a FemMesh made by :func:`to_fem_mesh` (after a document reopens);
     the nodes come back in metres to within a rounding of the x 1000 scale (~1e-13 relative)."""
-    from cityseam.domain import patch_type
-    from cityseam.volume_mesh import VolumeMesh
+    from cityseam.domain.sizing import patch_type
+    from cityseam.volume.mesh import VolumeMesh
 
     node_ids = sorted(fm.Nodes)
     index = {nid: i for i, nid in enumerate(node_ids)}
@@ -96,7 +96,7 @@ def save_npz(vmesh, path: str) -> str:
 
 def load_npz(path: str):
     """The library VolumeMesh saved by :func:`save_npz` (exactly: same points and cells)."""
-    from cityseam.volume_mesh import VolumeMesh
+    from cityseam.volume.mesh import VolumeMesh
 
     with np.load(path, allow_pickle=False) as z:
         meta = json.loads(str(z["meta"]))

@@ -10,8 +10,8 @@ def attribute_names(path: str, layer: str = "") -> list:
     (the stage itself reports the real read error)."""
     if not path or not os.path.exists(path):
         return []
-    from cityseam.model import CitySeamError
-    from cityseam.read import source_fields
+    from cityseam.core.model import CitySeamError
+    from cityseam.ingest.vector import source_fields
     try:
         return list(source_fields(path, layer))
     except CitySeamError:

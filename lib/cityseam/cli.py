@@ -10,7 +10,7 @@ import sys
 import traceback
 
 from . import __version__
-from .model import Cancelled, CitySeamError
+from cityseam.core.model import Cancelled, CitySeamError
 
 EXIT_OK, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2
 

@@ -12,7 +12,7 @@ import tomllib
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
-from .model import CitySeamError
+from cityseam.core.model import CitySeamError
 
 
 class ConfigError(CitySeamError):

@@ -15,9 +15,9 @@ from typing import Any, Optional
 import numpy as np
 
 from .config import Config
-from .model import CancelToken, CitySeamError, no_progress
-from .report import Report
-from .tolerances import Tolerances
+from cityseam.core.model import CancelToken, CitySeamError, no_progress
+from cityseam.core.report import Report
+from cityseam.core.tolerances import Tolerances
 
 
 @dataclass
@@ -55,15 +55,15 @@ def _check(cancel: Optional[CancelToken]) -> None:
 
 def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
     """Read, reproject, validate and repair the footprints (every feature accounted for)."""
-    from .footprints import load_footprints
+    from cityseam.footprints.load import load_footprints
 
     return load_footprints(cfg["footprints"], cfg["project"], tol, progress)
 
 
 def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, cancel=None):
     """Cluster touching footprints and unite each cluster with the configured engine."""
-    from .union.runner import unite
-    from .union.cluster import cluster_footprints
+    from cityseam.union.runner import unite
+    from cityseam.union.cluster import cluster_footprints
 
     clusters = cluster_footprints(fset.footprints, tol)
     _check(cancel)
@@ -83,7 +83,7 @@ def stage_domain(cfg: Config, buildings: list):
     """Size the CFD domain from the buildings and the wind ([domain]); None when disabled."""
     if not cfg["domain"]["enabled"]:
         return None
-    from .domain import size_domain
+    from cityseam.domain.sizing import size_domain
 
     return size_domain(buildings, cfg["domain"])
 
@@ -102,15 +102,15 @@ def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, pro
 
     Returns (ground, surface, report section "surface" with the ground's report under "ground").
     """
-    from .stitch import build_surface
-    from .terrain import load_ground
+    from cityseam.surface.stitch import build_surface
+    from cityseam.ingest.dem import load_ground
 
     boundary = terrain_boundary(cfg, fset, spec)
     lo, hi = boundary.min(axis=0), boundary.max(axis=0)
     ground = load_ground(cfg["terrain"], fset.frame, (lo[0], lo[1], hi[0], hi[1]), tol)
     ground_report = dict(getattr(ground, "report", {}) or {})
     if spec is not None:
-        from .domain import ease_ground
+        from cityseam.domain.sizing import ease_ground
 
         ground = ease_ground(ground, spec)
     _check(cancel)
@@ -122,7 +122,7 @@ def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, pro
 
 def stage_close(cfg: Config, surface, spec, tol: Optional[Tolerances] = None):
     """Close the seamless surface with sides and top into the fluid domain's boundary (named patches)."""
-    from .domain import close_domain
+    from cityseam.domain.sizing import close_domain
 
     spec.set_z_top(float(np.max(surface.vertices[:, 2])))
     return close_domain(surface, spec, cfg["domain"], max_size=cfg["mesh"]["max_size"],
@@ -131,22 +131,22 @@ def stage_close(cfg: Config, surface, spec, tol: Optional[Tolerances] = None):
 
 def stage_volume_mesh(cfg: Config, closed, workdir: Optional[str] = None, progress=no_progress, cancel=None):
     """Tetrahedralise the closed domain with Netgen (in a child process)."""
-    from .volume_mesh import mesh_volume
+    from cityseam.volume.mesh import mesh_volume
 
     return mesh_volume(closed, cfg["mesh"], workdir, progress, cancel)
 
 
 def stage_export_buildings(cfg: Config, site: Site, outdir: str) -> list[str]:
     """Write the building solids in the [output] formats."""
-    from .export import write_buildings
+    from cityseam.export.buildings import write_buildings
 
     return write_buildings(site.buildings, outdir, cfg["output"]["formats"], site.footprints.frame, cfg.name)
 
 
 def stage_export_surface(cfg: Config, site: Site, outdir: str, surface_report: dict, accounting: dict) -> list[str]:
     """surface.stl/.obj/.vtu, the Qt histograms, the rendered picture and report.html."""
-    from .quality import write_report_html
-    from .surface_io import write_surface
+    from cityseam.surface.quality import write_report_html
+    from cityseam.export.surface import write_surface
 
     paths = write_surface(site.surface, outdir, stem="surface")
     html = write_report_html(outdir, site.surface, surface_report, accounting, title=f"CitySeam: {cfg.name}")
@@ -156,11 +156,11 @@ def stage_export_surface(cfg: Config, site: Site, outdir: str, surface_report: d
 
 def stage_export_mesh(cfg: Config, site: Site, outdir: str) -> list[str]:
     """The volume mesh in the [mesh] formats and, with [case] enabled, the OpenFOAM case in DIR/openfoam."""
-    from .mesh_export import write_mesh
+    from cityseam.export.mesh import write_mesh
 
     paths = write_mesh(site.vmesh, outdir, cfg["mesh"]["formats"], site.footprints.frame, cfg.name)
     if cfg["case"]["enabled"]:
-        from .openfoam_case import write_case
+        from cityseam.export.openfoam_case import write_case
 
         paths.append(write_case(site.vmesh, site.spec, cfg["case"], os.path.join(outdir, "openfoam"),
                                 site.footprints.frame))
@@ -186,7 +186,7 @@ def stage_export(cfg: Config, site: Site, outdir: str, report: Report, parts=EXP
     if unknown:
         raise ValueError(f"stage_export: unknown parts {sorted(unknown)}; allowed are {list(EXPORT_PARTS)}")
     if "footprints" in parts and site.footprints is not None:
-        from .footprints import write_rejected_geojson
+        from cityseam.footprints.load import write_rejected_geojson
 
         report.section("frame", site.footprints.frame.to_dict())
         report.section("footprints", site.footprints.summary())

@@ -43,7 +43,7 @@ def elevation(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def main() -> None:
     from osgeo import gdal, osr
 
-    from cityseam.io_util import atomic_path
+    from cityseam.core.io_util import atomic_path
 
     x0 = np.floor((XMIN - MARGIN) / CELL) * CELL
     y1 = np.ceil((YMAX + MARGIN) / CELL) * CELL

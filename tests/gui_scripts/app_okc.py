@@ -72,7 +72,7 @@ try:
     res["first"] = snapshot(doc)
     fp = objs["footprints"]
     # the exact volume: the sum of the prisms (the OKC footprints are disjoint)
-    from cityseam import geometry
+    from cityseam.core import geometry
     fset = fp.Proxy.result()
     res["prism_volume"] = float(sum(geometry.polygon_area(f.shell, f.holes) * (f.top - f.base)
                                     for f in fset.footprints))

@@ -1,6 +1,6 @@
 """The compiled core of CitySeam, through ctypes (one library, ``libcsmesh.so``):
 
-- csmesh.cpp: the 2D mesher behind :func:`cityseam.tri2d.mesh_domains` (:func:`mesh_domains`) and
+- csmesh.cpp: the 2D mesher behind :func:`cityseam.mesh2d.tri2d.mesh_domains` (:func:`mesh_domains`) and
   the stitch's exact size field (:class:`SizeField`);
 - cscheck.cpp: the surface's self-intersection check (:func:`self_intersections`), its edge table
   (:func:`edge_table`), the triangles' measures (:func:`measures`), their orientation
@@ -108,7 +108,7 @@ def _triangles(F: np.ndarray, n_vertices: int) -> np.ndarray:
 
 def mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading: float, smooth: int = 3,
                  threads: int | None = None) -> dict:
-    """Arrays and result as :func:`cityseam.tri2d.mesh_domains`; raises OSError when not built."""
+    """Arrays and result as :func:`cityseam.mesh2d.tri2d.mesh_domains`; raises OSError when not built."""
     lib = _load()
     uv = np.ascontiguousarray(uv, dtype=np.float64).reshape(-1, 2)
     maxh = np.ascontiguousarray(maxh, dtype=np.float64).reshape(-1)
@@ -150,7 +150,7 @@ def self_intersections_fit(F, patch) -> bool:
 
 def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: float, eps: float = 1e-9,
                        threads: int | None = None) -> int:
-    """:func:`cityseam.stitch.self_intersections` compiled (cscheck.cpp): the same rules and
+    """:func:`cityseam.surface.stitch.self_intersections` compiled (cscheck.cpp): the same rules and
     arithmetic, so the same count; raises OSError when the library is not built."""
     lib = _load()
     V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
@@ -183,7 +183,7 @@ def edge_table(F: np.ndarray, n_vertices: int, threads: int | None = None) -> tu
 
 
 def measures(V: np.ndarray, F: np.ndarray, threads: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`cityseam.geometry.triangle_measures` compiled (the same arithmetic, so the same bits):
+    """:func:`cityseam.core.geometry.triangle_measures` compiled (the same arithmetic, so the same bits):
     (areas, Qt, |n_z|) per triangle. Raises OSError when the library is not built."""
     lib = _load()
     V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
@@ -196,7 +196,7 @@ def measures(V: np.ndarray, F: np.ndarray, threads: int | None = None) -> tuple[
 
 def orient(V: np.ndarray, F: np.ndarray, dom: np.ndarray, up: np.ndarray, want: np.ndarray,
            threads: int | None = None) -> np.ndarray:
-    """Which triangles :func:`cityseam.stitch._orient` turns (cscheck.cpp), (m,) bool: a triangle of
+    """Which triangles :func:`cityseam.surface.stitch._orient` turns (cscheck.cpp), (m,) bool: a triangle of
     domain dom[k] with up[dom[k]] when its normal points down, any other when its normal is against
     want[dom[k]] (D,3). Raises OSError when the library is not built."""
     lib = _load()
@@ -215,7 +215,7 @@ def orient(V: np.ndarray, F: np.ndarray, dom: np.ndarray, up: np.ndarray, want: 
 
 def terrain_dev(V: np.ndarray, F: np.ndarray, z: np.ndarray, x0: float, y0: float, dx: float, dy: float,
                 threads: int | None = None) -> np.ndarray:
-    """:func:`cityseam.stitch.terrain_fit`'s deviations compiled (the same points and arithmetic, so
+    """:func:`cityseam.surface.stitch.terrain_fit`'s deviations compiled (the same points and arithmetic, so
     the same bits): |ground - plane| at each triangle's centroid, then at its three edge midpoints
     (4 m,), the ground being the grid z as in :func:`bilinear`. Raises OSError when not built."""
     lib = _load()
@@ -233,7 +233,7 @@ def terrain_dev(V: np.ndarray, F: np.ndarray, z: np.ndarray, x0: float, y0: floa
 
 def global_faces(tri: np.ndarray, tri_counts: np.ndarray, pt_counts: np.ndarray, gid: np.ndarray,
                  threads: int | None = None, out: np.ndarray = None) -> np.ndarray:
-    """:func:`cityseam.stitch._assemble`'s global triangles compiled (integers: the same result): the
+    """:func:`cityseam.surface.stitch._assemble`'s global triangles compiled (integers: the same result): the
     triangles tri (m,3) of consecutive domains (tri_counts rows each) whose points are consecutive
     in gid (pt_counts each); a local index i >= 0 of domain d becomes gid[first point of d + i], an
     entry -g-1 the global id g. out: a C-contiguous (m,3) int64 array to write them to (returned).
@@ -278,9 +278,9 @@ def first_ids(g: np.ndarray, g_off: np.ndarray, n_points: int) -> tuple[np.ndarr
 
 def project(X: np.ndarray, g: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.ndarray, v: np.ndarray,
             threads: int | None = None) -> np.ndarray:
-    """:func:`cityseam.stitch._project` compiled: the points X[g] (n,3) in the planes of their faces d
+    """:func:`cityseam.surface.stitch._project` compiled: the points X[g] (n,3) in the planes of their faces d
     (n,), rows of o, u, v (f,3): ((p - o) . u, (p - o) . v) (n,2) with the bits of
-    cityseam.geometry.row_dots; a point with d < 0 keeps its x, y. Raises OSError when not built."""
+    cityseam.core.geometry.row_dots; a point with d < 0 keeps its x, y. Raises OSError when not built."""
     lib = _load()
     X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, 3)
     g = np.ascontiguousarray(g, dtype=np.int64).reshape(-1)
@@ -297,7 +297,7 @@ def project(X: np.ndarray, g: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.nd
 
 
 def lift(uv: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """:func:`cityseam.stitch._lift` for planar faces compiled (the same arithmetic, so the same
+    """:func:`cityseam.surface.stitch._lift` for planar faces compiled (the same arithmetic, so the same
     bits): o[d] + uv[:, 0] u[d] + uv[:, 1] v[d] (n,3) for the points uv (n,2) of the faces d (n,),
     rows of o, u, v (f,3). Raises OSError when not built."""
     lib = _load()
@@ -315,7 +315,7 @@ def lift(uv: np.ndarray, d: np.ndarray, o: np.ndarray, u: np.ndarray, v: np.ndar
 
 
 def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.ndarray) -> np.ndarray:
-    """:meth:`cityseam.terrain.Ground.sample` compiled (the same clamping and arithmetic, so the
+    """:meth:`cityseam.ingest.dem.Ground.sample` compiled (the same clamping and arithmetic, so the
     same bits): the grid z (ny, nx) at the points xy (n,2). Raises OSError when not built."""
     lib = _load()
     z = np.ascontiguousarray(z, dtype=np.float64)

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from ..model import Building, Cluster
-from ..tolerances import Tolerances
+from cityseam.core.model import Building, Cluster
+from cityseam.core.tolerances import Tolerances
 
 
 class UnionEngine(Protocol):

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import Cluster, Footprint
-from ..tolerances import Tolerances
+from cityseam.core.model import Cluster, Footprint
+from cityseam.core.tolerances import Tolerances
 
 __all__ = ["cluster_footprints", "footprint_polygon", "touching_pairs"]
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import Building, Cluster
-from ..tolerances import Tolerances
+from cityseam.core.model import Building, Cluster
+from cityseam.core.tolerances import Tolerances
 from . import UnionFailed, register_engine
 
 __all__ = ["CrosscheckEngine", "compare_buildings", "snap_bounds", "crosscheck_report", "REL_TOL", "SYMDIFF_TOL"]

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import is_watertight, signed_volume
-from ..model import Building, CitySeamError, Cluster
-from ..solids import (ground_outlines, polyhedron_triangles, prism, prism_area, prism_ground_outlines, prism_solid,
+from cityseam.core.geometry import is_watertight, signed_volume
+from cityseam.core.model import Building, CitySeamError, Cluster
+from .solids import (ground_outlines, polyhedron_triangles, prism, prism_area, prism_ground_outlines, prism_solid,
                       prism_volume, shape_to_polyhedra)
-from ..tolerances import Tolerances
+from cityseam.core.tolerances import Tolerances
 from . import UnionFailed, register_engine
 
 __all__ = ["OccEngine", "GROUND_Z"]
@@ -96,7 +96,7 @@ class OccEngine:
     @staticmethod
     def _outer_solids(fused, cid: str, notes: list[str]):
         """A Solid (one) or Compound (several) of the fused solids, each reduced to its outer shell."""
-        from ..occ import part
+        from cityseam.core.occ import part
 
         Part = part()
         solids = list(fused.Solids)

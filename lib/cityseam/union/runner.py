@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from typing import Optional
 
-from ..model import Building, Cancelled, CancelToken, CitySeamError, Cluster, no_progress
-from ..solids import prism, prism_area, prism_ground_outlines, prism_volume
-from ..tolerances import Tolerances
+from cityseam.core.model import Building, Cancelled, CancelToken, CitySeamError, Cluster, no_progress
+from .solids import prism, prism_area, prism_ground_outlines, prism_volume
+from cityseam.core.tolerances import Tolerances
 
 __all__ = ["unite", "separate_buildings"]
 

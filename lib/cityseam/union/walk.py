@@ -1,7 +1,7 @@
 """The walk union engine ("walk"): the method's exact external-boundary walk, no OpenCASCADE.
 
 :class:`WalkEngine` unites one cluster through :func:`cityseam.union.walk3d.unite_prisms` and
-returns a :class:`~cityseam.model.Building` with polyhedra (closed, outward, 2-manifold shells
+returns a :class:`~cityseam.core.model.Building` with polyhedra (closed, outward, 2-manifold shells
 with coplanar faces merged), the exact volume, the boundary area, ground outlines and notes.
 :meth:`WalkEngine.unite_clusters` does many clusters in one walk (one arrangement for all: the
 fast path for whole cities) and gives the same Buildings.
@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import Building, CitySeamError, Cluster
-from ..tolerances import Tolerances
+from cityseam.core.model import Building, CitySeamError, Cluster
+from cityseam.core.tolerances import Tolerances
 from . import UnionFailed, register_engine
 from .walk2d import WalkError
 from .walk3d import GridPrism, PrismUnion, grid_prisms, unite_prisms
@@ -41,10 +41,10 @@ def _check_options(options: dict) -> str:
 def walk_solid(poly):
     """A valid Part.Solid from a walk polyhedron (shared vertices and edges, as STEP wants).
 
-    cityseam.solids.polyhedron_to_solid (which also repairs faces whose hole wires OCC takes the
+    cityseam.union.solids.polyhedron_to_solid (which also repairs faces whose hole wires OCC takes the
     wrong way round); raises UnionFailed when no valid solid results.
     """
-    from ..solids import polyhedron_to_solid
+    from .solids import polyhedron_to_solid
 
     try:
         return polyhedron_to_solid(poly)
@@ -53,7 +53,7 @@ def walk_solid(poly):
 
 
 def _shape(polyhedra):
-    from ..occ import part
+    from cityseam.core.occ import part
 
     solids = [walk_solid(p) for p in polyhedra]
     return solids[0] if len(solids) == 1 else part().Compound(solids)

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
-from ..tolerances import Tolerances
+from cityseam.core.tolerances import Tolerances
 
 GRID_LIMIT = 2 ** 40  # |grid coordinate| bound: keeps every orientation product inside int64
 MAX_ROUNDS = 8  # snap-rounding rounds before a cluster is given up
@@ -915,7 +915,7 @@ class Union2D:
 
     @property
     def area(self) -> float:
-        from ..geometry import ring_area
+        from cityseam.core.geometry import ring_area
 
         return sum(ring_area(o) + sum(ring_area(h) for h in hs) for o, hs in self.polygons)
 

@@ -42,9 +42,9 @@ from math import gcd
 
 import numpy as np
 
-from ..geometry import is_consistently_oriented, is_watertight, signed_volume, triangulate_faces
-from ..model import Footprint, Polyhedron, paused_gc
-from ..tolerances import Tolerances
+from cityseam.core.geometry import is_consistently_oriented, is_watertight, signed_volume, triangulate_faces
+from cityseam.core.model import Footprint, Polyhedron, paused_gc
+from cityseam.core.tolerances import Tolerances
 from .walk2d import (Segments, WalkError, _contains_doubled, _expand, boundary_loops_flat, build_arrangement,
                      components, from_grid, loop_area2, perm_cycles, split_pinched, to_grid, unique_rows)
 
@@ -79,9 +79,9 @@ def _flat(vertices: np.ndarray, tri: np.ndarray) -> np.ndarray:
 
 def _cdt_face(vertices: np.ndarray, face) -> np.ndarray:
     """Outward triangles of one planar face by a constrained Delaunay triangulation of its loops
-    (cityseam.tri2d's CDT) in the face's plane; an empty array when the CDT refuses the loops."""
-    from ..geometry import _plane_basis, face_normal
-    from ..tri2d import MeshError, _cdt, _inside
+    (cityseam.mesh2d.tri2d's CDT) in the face's plane; an empty array when the CDT refuses the loops."""
+    from cityseam.core.geometry import _plane_basis, face_normal
+    from cityseam.mesh2d.tri2d import MeshError, _cdt, _inside
 
     loops = [np.asarray(lp, np.int64) for lp in face]
     idx = np.concatenate(loops)
@@ -109,7 +109,7 @@ def _cdt_face(vertices: np.ndarray, face) -> np.ndarray:
 def triangulate_checked(vertices: np.ndarray, faces) -> np.ndarray:
     """(m,3) int64 outward triangles of planar faces with holes, conforming to every face vertex.
 
-    Uses cityseam.geometry.triangulate_faces (earcut) and checks each face: earcut drops a vertex
+    Uses cityseam.core.geometry.triangulate_faces (earcut) and checks each face: earcut drops a vertex
     that falls in line with a hole bridge (a hole edge collinear with an outer edge, common on
     city roofs), leaving a T-junction. Such a face is triangulated again with its vertices moved
     by a tiny deterministic jitter (1e-7 of its size) so that nothing is exactly collinear; the
@@ -117,7 +117,7 @@ def triangulate_checked(vertices: np.ndarray, faces) -> np.ndarray:
     """
     import mapbox_earcut as earcut
 
-    from ..geometry import _plane_basis, face_normal
+    from cityseam.core.geometry import _plane_basis, face_normal
 
     out = []
     for face in faces:

@@ -64,8 +64,8 @@ from typing import Optional
 
 import numpy as np
 
-from ..model import Polyhedron
-from ..tolerances import Tolerances
+from cityseam.core.model import Polyhedron
+from cityseam.core.tolerances import Tolerances
 from . import UnionFailed
 from .walk3d import WalkPolyhedron
 
@@ -1377,7 +1377,7 @@ def as_grid_prism(poly: Polyhedron, tol: Tolerances):
     for lp in top:
         g = to_grid(V[np.asarray(lp, np.int64), :2], tol)
         rings.append(g)
-    from ..geometry import ring_area
+    from cityseam.core.geometry import ring_area
 
     if ring_area(rings[0].astype(float)) <= 0:
         return None

@@ -1,0 +1,294 @@
+"""Building exports: STEP, ASCII STL, binary STL, OBJ and BREP, through one registry.
+
+Every file is in metres, in the *local frame* (projected CRS coordinates minus
+:attr:`Frame.origin`), written atomically (io_util), and byte-for-byte deterministic for the same
+buildings. The frame (CRS and origin shift) is stated where the format allows it: a comment in
+OBJ, the 80-byte header of binary STL, FILE_DESCRIPTION in STEP, and ``<name>_buildings.frame.json``
+beside them (ASCII STL has no comment syntax; its ``solid`` lines carry only the building id so
+that OpenFOAM and other readers get clean patch names).
+
+Files (``name`` is the site name):
+  step        <name>_buildings.step       one product per building named by its id (a solid, or a
+                                          compound when the union has several separate solids)
+  stl         <name>_buildings.stl        ASCII, one ``solid <id>`` ... ``endsolid <id>`` per building
+  stl_binary  <name>_buildings_binary.stl binary (float32), all buildings
+  obj         <name>_buildings.obj        one ``g <id>`` group per building
+  brep        <name>_buildings.brep       OpenCASCADE native, one compound of all buildings
+An exporter is ``fn(buildings, path, frame, name) -> None``; add one with :func:`register_exporter`.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import re
+from typing import Callable
+
+import numpy as np
+
+from cityseam.core.io_util import atomic_open, atomic_path
+from cityseam.core.model import Building, CitySeamError, Frame
+
+__all__ = ["EXPORTERS", "FILE_NAMES", "register_exporter", "write_buildings", "building_triangles",
+           "building_solid", "frame_line"]
+
+log = logging.getLogger(__name__)
+
+Exporter = Callable[[list, str, Frame, str], None]
+EXPORTERS: dict[str, Exporter] = {}
+FILE_NAMES: dict[str, str] = {}
+STEP_TIMESTAMP = "1970-01-01T00:00:00"  # fixed, so the same buildings give the same bytes
+
+
+def register_exporter(name: str, fn: Exporter, file_name: str = "{name}_buildings.{fmt}") -> None:
+    """Make an export format available as ``name`` in [output] formats.
+
+    ``file_name`` is a pattern with {name} (the site name) and {fmt}.
+    """
+    EXPORTERS[name] = fn
+    FILE_NAMES[name] = file_name
+
+
+def frame_line(frame: Frame) -> str:
+    """One ASCII line stating the units and the local frame, e.g. for file headers."""
+    ox, oy = frame.origin
+    crs = frame.crs_name or "unknown CRS"
+    if frame.epsg:
+        crs = f"{crs} (EPSG:{frame.epsg})" if f"{frame.epsg}" not in crs else crs
+    text = f"CitySeam buildings, metres, local frame: x = X - {ox!r}, y = Y - {oy!r} in {crs}"
+    return text.encode("ascii", "replace").decode("ascii")
+
+
+def _safe_id(bid: str) -> str:
+    """A building id usable as an STL solid / OBJ group name: no whitespace, ASCII."""
+    s = re.sub(r"\s+", "_", str(bid).strip()) or "building"
+    return s.encode("ascii", "replace").decode("ascii")
+
+
+def building_triangles(b: Building) -> tuple[np.ndarray, np.ndarray]:
+    """All shells of a building as one triangle mesh: vertices (n,3) float64, triangles (m,3) int64.
+
+    Shells are concatenated in order (vertex indices offset); triangles are outward oriented, with
+    no zero-area triangles (solids.polyhedron_triangles).
+    """
+    from cityseam.union.solids import polyhedron_triangles
+
+    verts, tris, off = [], [], 0
+    for poly in b.polyhedra:
+        t = polyhedron_triangles(poly)
+        verts.append(np.asarray(poly.vertices, dtype=np.float64))
+        tris.append(t + off)
+        off += len(poly.vertices)
+    if not verts:
+        return np.zeros((0, 3), np.float64), np.zeros((0, 3), np.int64)
+    return np.concatenate(verts), np.concatenate(tris).astype(np.int64)
+
+
+def building_solid(b: Building):
+    """The building as an OCC shape: its .shape, else a Solid (or Compound) built from its polyhedra.
+
+    A shell that OpenCASCADE does not accept as a solid is exported as its faces (a Compound of
+    planar faces), with a logged warning, rather than lost from the file.
+    """
+    if b.shape is not None:
+        return b.shape
+    from cityseam.core.occ import part
+    from cityseam.union.solids import polyhedron_faces, polyhedron_to_solid
+
+    Part = part()
+    shapes = []
+    for k, p in enumerate(b.polyhedra):
+        try:
+            shapes.append(polyhedron_to_solid(p))
+        except CitySeamError as exc:
+            log.warning("building %s, shell %d: exported as faces, not a solid: %s", b.bid, k, exc)
+            shapes.append(Part.Compound(polyhedron_faces(p)))
+    if not shapes:
+        raise CitySeamError(f"building {b.bid}: no shells to export")
+    return shapes[0] if len(shapes) == 1 else Part.Compound(shapes)
+
+
+def _normals(v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    n = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+def _fmt(x: float) -> str:
+    """Shortest exact decimal of a float (round-trips; deterministic)."""
+    return repr(float(x))
+
+
+def write_stl_ascii(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
+    """ASCII STL: one ``solid <id>`` per building, exact (shortest round-trip) coordinates."""
+    with atomic_open(path, "w", encoding="ascii", newline="\n") as fh:
+        for b in buildings:
+            sid = _safe_id(b.bid)
+            v, t = building_triangles(b)
+            n = _normals(v, t)
+            lines = [f"solid {sid}"]
+            for k in range(len(t)):
+                a, bb, c = v[t[k, 0]], v[t[k, 1]], v[t[k, 2]]
+                lines.append(f"  facet normal {n[k, 0]:.9g} {n[k, 1]:.9g} {n[k, 2]:.9g}\n    outer loop\n"
+                             f"      vertex {_fmt(a[0])} {_fmt(a[1])} {_fmt(a[2])}\n"
+                             f"      vertex {_fmt(bb[0])} {_fmt(bb[1])} {_fmt(bb[2])}\n"
+                             f"      vertex {_fmt(c[0])} {_fmt(c[1])} {_fmt(c[2])}\n    endloop\n  endfacet")
+            lines.append(f"endsolid {sid}\n")
+            fh.write("\n".join(lines))
+
+
+STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+
+
+def write_stl_binary(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
+    """Binary STL (float32 little-endian) of all buildings; the 80-byte header states the frame."""
+    recs = []
+    for b in buildings:
+        v, t = building_triangles(b)
+        r = np.zeros(len(t), dtype=STL_RECORD)
+        r["normal"] = _normals(v, t)
+        r["v"] = v[t]
+        recs.append(r)
+    data = np.concatenate(recs) if recs else np.zeros(0, dtype=STL_RECORD)
+    ox, oy = frame.origin
+    crs = f"EPSG:{frame.epsg}" if frame.epsg else (frame.crs_name or "unknown CRS")
+    header = f"CitySeam m, local x=X-{ox!r} y=Y-{oy!r} {crs}".encode("ascii", "replace")
+    if len(header) > 80:
+        header = f"CitySeam m, local frame: see {name}_buildings.frame.json".encode("ascii", "replace")
+    header = header[:80].ljust(80, b" ")  # never starts with "solid"
+    with atomic_open(path, "wb") as fh:
+        fh.write(header)
+        fh.write(np.uint32(len(data)).tobytes())
+        fh.write(data.tobytes())
+
+
+def write_obj(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
+    """Wavefront OBJ: a comment header with the frame, then one ``g <id>`` group per building."""
+    with atomic_open(path, "w", encoding="ascii", newline="\n") as fh:
+        fh.write(f"# {frame_line(frame)}\n# site: {_safe_id(name)}; {len(buildings)} buildings; "
+                 f"triangles outward oriented (counter-clockwise seen from outside)\n")
+        off = 1
+        for b in buildings:
+            v, t = building_triangles(b)
+            out = [f"g {_safe_id(b.bid)}"]
+            out.extend(f"v {_fmt(p[0])} {_fmt(p[1])} {_fmt(p[2])}" for p in v)
+            tt = t + off
+            out.extend(f"f {a} {bb} {c}" for a, bb, c in tt.tolist())
+            off += len(v)
+            fh.write("\n".join(out) + "\n")
+
+
+def write_brep(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
+    """OpenCASCADE BREP: one compound of all building shapes (in building order)."""
+    from cityseam.core.occ import part
+
+    comp = part().Compound([building_solid(b) for b in buildings])
+    with atomic_path(path) as tmp:
+        comp.exportBrep(tmp)
+
+
+def _step_string(s: str) -> str:
+    """An ISO 10303-21 string body: ASCII, apostrophes doubled, backslashes doubled."""
+    s = s.encode("ascii", "replace").decode("ascii")
+    return s.replace("\\", "\\\\").replace("'", "''")
+
+
+_LENGTH_UNIT = re.compile(r"\(\s*LENGTH_UNIT\(\)\s*NAMED_UNIT\(\*\)\s*SI_UNIT\(([^,]*),\.METRE\.\)\s*\)")
+
+
+def _finish_step(text: str, frame: Frame, name: str, doc_name: str) -> str:
+    """Declare metres, fix the time stamp and occurrence ids, name the root product, state the frame."""
+    units = set(_LENGTH_UNIT.findall(text))
+    if units != {".MILLI."}:
+        raise CitySeamError(f"STEP export: expected OpenCASCADE to write millimetres (FreeCAD's default STEP unit), "
+                            f"found length units {sorted(units) or 'none'}; set FreeCAD's STEP export unit "
+                            f"(Preferences > Import-Export > STEP) to millimetre")
+    text = _LENGTH_UNIT.sub("( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT($,.METRE.) )", text)
+    # OCC numbers assembly occurrences with a per-process counter: renumber them from 1
+    counter = iter(range(1, 1 << 62))
+    text = re.sub(r"NEXT_ASSEMBLY_USAGE_OCCURRENCE\('\d+'",
+                  lambda m: f"NEXT_ASSEMBLY_USAGE_OCCURRENCE('{next(counter)}'", text)
+    root = _step_string(f"{name}_buildings")
+    text = text.replace(f"PRODUCT('{doc_name}','{doc_name}'", f"PRODUCT('{root}','{root}'", 1)
+    head, sep, body = text.partition("DATA;")
+    head = re.sub(r"FILE_DESCRIPTION\(\(.*?\),\s*'2;1'\);",
+                  lambda m: f"FILE_DESCRIPTION(('{_step_string(frame_line(frame))}'),'2;1');", head, count=1, flags=re.S)
+    head = re.sub(r"FILE_NAME\('(?:[^']|'')*',\s*'[^']*'",
+                  lambda m: f"FILE_NAME('{_step_string(name)}_buildings','{STEP_TIMESTAMP}'", head, count=1, flags=re.S)
+    return head + sep + body
+
+
+def write_step(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
+    """STEP AP214: one product per building named by its id, in metres.
+
+    Written through FreeCAD's Import module from a temporary hidden document (object labels become
+    the product names). FreeCAD's internal unit is the millimetre and the building coordinates are
+    metres, so the file OpenCASCADE writes says MILLI METRE over numbers that are metres: the
+    unit declaration is rewritten to METRE (numbers untouched), the header time stamp fixed and
+    the frame stated in FILE_DESCRIPTION.
+    """
+    from cityseam.core.occ import app, part
+
+    part()
+    App = app()
+    import Import
+
+    doc = App.newDocument("CitySeamStepExport", "CitySeamStepExport", True, True)
+    try:
+        objs = []
+        for k, b in enumerate(buildings):
+            o = doc.addObject("Part::Feature", f"B{k}")
+            o.Shape = building_solid(b)
+            o.Label = str(b.bid)
+            objs.append(o)
+        with atomic_path(path) as tmp:
+            Import.export(objs, tmp)
+            with open(tmp, "r", encoding="latin-1") as fh:
+                text = fh.read()
+            text = _finish_step(text, frame, name, doc.Name)
+            with open(tmp, "w", encoding="latin-1", newline="\n") as fh:
+                fh.write(text)
+    finally:
+        App.closeDocument(doc.Name)
+
+
+def write_frame_json(buildings: list[Building], path: str, frame: Frame, files: dict) -> None:
+    with atomic_open(path, "w", encoding="utf-8", newline="\n") as fh:
+        json.dump({"units": "m", "frame": frame.to_dict(), "crs_wkt": frame.crs_wkt,
+                   "note": "coordinates are local: x = X - origin[0], y = Y - origin[1] in the CRS; z above ground",
+                   "buildings": len(buildings), "files": files}, fh, indent=1, sort_keys=True)
+        fh.write("\n")
+
+
+register_exporter("step", write_step, "{name}_buildings.step")
+register_exporter("stl", write_stl_ascii, "{name}_buildings.stl")
+register_exporter("stl_binary", write_stl_binary, "{name}_buildings_binary.stl")
+register_exporter("obj", write_obj, "{name}_buildings.obj")
+register_exporter("brep", write_brep, "{name}_buildings.brep")
+
+
+def write_buildings(buildings: list[Building], outdir: str, formats: list[str], frame: Frame, name: str) -> list[str]:
+    """Write ``buildings`` in each of ``formats`` into ``outdir``; return the written paths.
+
+    Also writes ``<name>_buildings.frame.json`` (units, CRS, origin, file list) when any format is
+    asked for. Raises CitySeamError for an unknown format or an empty building list (before
+    writing anything).
+    """
+    unknown = [f for f in formats if f not in EXPORTERS]
+    if unknown:
+        raise CitySeamError(f"unknown building export format(s) {unknown}; available: {sorted(EXPORTERS)}")
+    if formats and not buildings:
+        raise CitySeamError(f"no buildings to export to {outdir} (every footprint was rejected or none was given)")
+    name = _safe_id(name or "site")
+    os.makedirs(outdir, exist_ok=True)
+    paths, files = [], {}
+    for fmt in dict.fromkeys(formats):  # keep the order, drop repeats
+        path = os.path.join(outdir, FILE_NAMES[fmt].format(name=name, fmt=fmt))
+        EXPORTERS[fmt](buildings, path, frame, name)
+        paths.append(path)
+        files[fmt] = os.path.basename(path)
+    if paths:
+        side = os.path.join(outdir, f"{name}_buildings.frame.json")
+        write_frame_json(buildings, side, frame, files)
+        paths.append(side)
+    return paths

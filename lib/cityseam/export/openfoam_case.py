@@ -1,0 +1,326 @@
+"""A ready-to-run OpenFOAM case (v1912 and later) for the paper's application: neutral ABL flow
+over the city with a passive tracer.
+
+Stage: volume mesh -> **OpenFOAM case**. ``write_case(vm, spec, cfg_case, outdir)`` writes
+constant/polyMesh (real patch names and types), 0/ (U p k epsilon nut s), constant/ (k-epsilon
+RAS, Newtonian air), system/ (simpleFoam, schemes for tetrahedra, a scalarTransport function
+object with a point source) and an Allrun script.
+
+Boundary conditions (Richards & Hoxey 1993 log law with kappa = 0.41, Cmu = 0.09):
+inlet ``atmBoundaryLayerInlet{Velocity,K,Epsilon}`` with U_ref at z_ref and roughness z0; outlet
+fixed pressure; terrain ``nutkAtmRoughWallFunction`` with z0, buildings with z0 = 0.01 m; sides
+and top symmetry; a round domain's ``sides`` patch is a freestream boundary (inflow or outflow
+depending on the local flux) carrying the log-law profile.
+"""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+from typing import Optional
+
+import numpy as np
+
+from cityseam.core.io_util import atomic_dir, atomic_open
+from .mesh import patch_words
+from cityseam.export.mesh.openfoam import face_topology, write_polymesh
+from cityseam.core.model import CitySeamError
+
+KAPPA, CMU = 0.41, 0.09
+BUILDING_Z0 = 0.01
+FOAM_BASHRC = ("/usr/share/openfoam/etc/bashrc", "/usr/lib/openfoam/openfoam/etc/bashrc", "/opt/openfoam/etc/bashrc")
+
+
+def foam_bashrc() -> Optional[str]:
+    """The OpenFOAM environment script, or None when OpenFOAM is not installed."""
+    env = os.environ.get("CITYSEAM_FOAM_BASHRC")
+    for p in ([env] if env else []) + list(FOAM_BASHRC):
+        if p and os.path.exists(p):
+            return p
+    return None
+
+
+def foam_run(command: str, case_dir: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run an OpenFOAM command line in ``case_dir`` inside bash with OpenFOAM's environment."""
+    rc = foam_bashrc()
+    if rc is None:
+        raise CitySeamError("OpenFOAM is not installed (no etc/bashrc found; Debian package 'openfoam')")
+    script = f"source {rc} >/dev/null 2>&1; {command}"
+    return subprocess.run(["bash", "-c", script], cwd=case_dir, capture_output=True, text=True, timeout=timeout)
+
+
+def _header(cls: str, obj: str, location: str) -> str:
+    return ("FoamFile\n{\n    version     2.0;\n    format      ascii;\n"
+            f"    class       {cls};\n    location    \"{location}\";\n    object      {obj};\n}}\n\n")
+
+
+def log_law(z_above: np.ndarray, u_ref: float, z_ref: float, z0: float):
+    """(U, k, epsilon) of the neutral log-law profile at heights above the ground (m)."""
+    ustar = KAPPA * u_ref / math.log((z_ref + z0) / z0)
+    zz = np.maximum(np.asarray(z_above, float), 0.0) + z0
+    return ustar / KAPPA * np.log(zz / z0), np.full_like(zz, ustar ** 2 / math.sqrt(CMU)), ustar ** 3 / (KAPPA * zz)
+
+
+def _nonuniform(values: np.ndarray, vector: bool) -> str:
+    if vector:
+        body = "\n".join(f"({v[0]:.6g} {v[1]:.6g} {v[2]:.6g})" for v in values)
+        return f"nonuniform List<vector>\n{len(values)}\n(\n{body}\n)"
+    body = "\n".join(f"{v:.6g}" for v in values)
+    return f"nonuniform List<scalar>\n{len(values)}\n(\n{body}\n)"
+
+
+def _source_point(vm, spec, cfg_case: dict, frame) -> np.ndarray:
+    src = list(cfg_case.get("source") or [])
+    if src:
+        p = np.array(src, float)
+        if frame is not None:
+            p[:2] -= np.asarray(frame.origin, float)
+        return p
+    w = spec.wind
+    n = np.array([-w[1], w[0]])
+    a0, a1 = spec.building_extent["along"]
+    c0, c1 = spec.building_extent["across"]
+    xy = (a0 - 0.1 * (a1 - a0) - 0.25 * spec.H) * w + 0.5 * (c0 + c1) * n
+    ti = vm.patch_names.index("terrain") if "terrain" in vm.patch_names else None
+    ids = np.unique(vm.bfaces[vm.bpatch == ti]) if ti is not None else np.arange(len(vm.points))
+    near = ids[np.argmin(np.linalg.norm(vm.points[ids, :2] - xy, axis=1))]
+    return np.array([xy[0], xy[1], vm.points[near, 2] + 2.0])
+
+
+def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
+    """Write the case folder ``outdir`` (replaced as a whole); return its path.
+
+    cfg_case: the [case] section (u_ref, z_ref, z0, source [x, y, z] in the target CRS or [],
+    iterations). ``frame`` converts the source point to the local frame (None: already local).
+    """
+    u_ref, z_ref, z0 = float(cfg_case["u_ref"]), float(cfg_case["z_ref"]), float(cfg_case["z0"])
+    iters = int(cfg_case.get("iterations", 500))
+    words = patch_words(vm.patch_names)
+    w = np.round(spec.wind, 12) + 0.0  # no 1e-17 components, no -0
+    flow = np.array([w[0], w[1], 0.0])
+    pts = np.asarray(vm.points, float)
+    z_ground = spec.z_flat if spec.z_flat is not None else float(
+        pts[np.unique(vm.bfaces[vm.bpatch == vm.patch_names.index("terrain")]), 2].min()
+        if "terrain" in vm.patch_names else pts[:, 2].min())
+    source = _source_point(vm, spec, cfg_case, frame)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    if np.any(source < lo) or np.any(source > hi):
+        raise CitySeamError(f"[case] source = {cfg_case.get('source')}: the release point "
+                            f"{source.round(2).tolist()} (local frame) is outside the domain")
+    topo = face_topology(vm)
+    abl = (f"        flowDir         ({flow[0]:.9g} {flow[1]:.9g} 0);\n        zDir            (0 0 1);\n"
+           f"        Uref            {u_ref:g};\n        Zref            {z_ref:g};\n"
+           f"        z0              uniform {z0:g};\n        zGround         uniform {z_ground:.6g};\n")
+
+    def bc(field: str, name: str, i: int) -> str:
+        ptype = vm.patch_types.get(name, "patch")
+        if ptype == "symmetry":
+            return "        type            symmetry;\n"
+        if ptype == "wall":
+            zz = z0 if name == "terrain" else BUILDING_Z0
+            return {
+                "U": "        type            noSlip;\n",
+                "p": "        type            zeroGradient;\n",
+                "k": "        type            kqRWallFunction;\n        value           uniform 0.1;\n",
+                "epsilon": "        type            epsilonWallFunction;\n        value           uniform 0.01;\n",
+                "nut": f"        type            nutkAtmRoughWallFunction;\n        z0              uniform {zz:g};\n"
+                       "        value           uniform 0;\n",
+                "s": "        type            zeroGradient;\n",
+            }[field]
+        if name == "inlet":
+            return {
+                "U": "        type            atmBoundaryLayerInletVelocity;\n" + abl + "        value           uniform (0 0 0);\n",
+                "k": "        type            atmBoundaryLayerInletK;\n" + abl + "        value           uniform 0.1;\n",
+                "epsilon": "        type            atmBoundaryLayerInletEpsilon;\n" + abl + "        value           uniform 0.01;\n",
+                "p": "        type            zeroGradient;\n",
+                "nut": "        type            calculated;\n        value           uniform 0;\n",
+                "s": "        type            fixedValue;\n        value           uniform 0;\n",
+            }[field]
+        if name == "outlet":
+            return {
+                "U": "        type            inletOutlet;\n        inletValue      uniform (0 0 0);\n        value           uniform (0 0 0);\n",
+                "p": "        type            fixedValue;\n        value           uniform 0;\n",
+                "k": "        type            inletOutlet;\n        inletValue      uniform 0.1;\n        value           uniform 0.1;\n",
+                "epsilon": "        type            inletOutlet;\n        inletValue      uniform 0.01;\n        value           uniform 0.01;\n",
+                "nut": "        type            calculated;\n        value           uniform 0;\n",
+                "s": "        type            inletOutlet;\n        inletValue      uniform 0;\n        value           uniform 0;\n",
+            }[field]
+        # a free boundary (round domain sides): freestream with the log-law profile per face
+        s0, cnt = int(topo["patch_start"][i]), int(topo["patch_count"][i])
+        cen = pts[topo["faces"][s0:s0 + cnt]].mean(axis=1)
+        U, k, eps = log_law(cen[:, 2] - z_ground, u_ref, z_ref, z0)
+        if field == "U":
+            val = _nonuniform(U[:, None] * flow[None, :], True)
+            return f"        type            freestreamVelocity;\n        freestreamValue {val};\n        value           {val};\n"
+        if field == "p":
+            return "        type            freestreamPressure;\n        freestreamValue uniform 0;\n        value           uniform 0;\n"
+        if field in ("k", "epsilon"):
+            val = _nonuniform(k if field == "k" else eps, False)
+            return f"        type            inletOutlet;\n        inletValue      {val};\n        value           {val};\n"
+        if field == "nut":
+            return "        type            calculated;\n        value           uniform 0;\n"
+        return "        type            inletOutlet;\n        inletValue      uniform 0;\n        value           uniform 0;\n"
+
+    U_i, k_i, e_i = log_law(np.array([z_ref]), u_ref, z_ref, z0)
+    fields = {
+        "U": ("volVectorField", "[0 1 -1 0 0 0 0]", f"uniform ({U_i[0] * flow[0]:.6g} {U_i[0] * flow[1]:.6g} 0)"),
+        "p": ("volScalarField", "[0 2 -2 0 0 0 0]", "uniform 0"),
+        "k": ("volScalarField", "[0 2 -2 0 0 0 0]", f"uniform {k_i[0]:.6g}"),
+        "epsilon": ("volScalarField", "[0 2 -3 0 0 0 0]", f"uniform {e_i[0]:.6g}"),
+        "nut": ("volScalarField", "[0 2 -1 0 0 0 0]", "uniform 0"),
+        "s": ("volScalarField", "[0 0 0 0 0 0 0]", "uniform 0"),
+    }
+    with atomic_dir(outdir) as tmp:
+        write_polymesh(vm, os.path.join(tmp, "constant", "polyMesh"))
+        for field, (cls, dims, internal) in fields.items():
+            patches = "".join(f"    {words[i]}\n    {{\n{bc(field, n, i)}    }}\n"
+                              for i, n in enumerate(vm.patch_names) if topo["patch_count"][i] > 0)
+            with atomic_open(os.path.join(tmp, "0", field), "w") as fh:
+                fh.write(_header(cls, field, "0"))
+                fh.write(f"dimensions      {dims};\n\ninternalField   {internal};\n\nboundaryField\n{{\n{patches}}}\n")
+        _write_dict(tmp, "constant", "transportProperties", "transportModel  Newtonian;\n\nnu              1.5e-05;\n")
+        _write_dict(tmp, "constant", "turbulenceProperties",
+                    "simulationType  RAS;\n\nRAS\n{\n    RASModel        kEpsilon;\n    turbulence      on;\n"
+                    "    printCoeffs     on;\n    kEpsilonCoeffs\n    {\n        Cmu         0.09;\n"
+                    "        C1          1.44;\n        C2          1.92;\n        sigmak      1.0;\n"
+                    "        sigmaEps    1.11;\n    }\n}\n")
+        _write_dict(tmp, "system", "controlDict", _control_dict(iters, source))
+        _write_dict(tmp, "system", "fvSchemes", FV_SCHEMES)
+        _write_dict(tmp, "system", "fvSolution", FV_SOLUTION)
+        with atomic_open(os.path.join(tmp, "Allrun"), "w") as fh:
+            fh.write(ALLRUN)
+        os.chmod(os.path.join(tmp, "Allrun"), 0o755)
+        with atomic_open(os.path.join(tmp, "case.foam"), "w") as fh:
+            fh.write("")
+    return outdir
+
+
+def _write_dict(case: str, folder: str, name: str, body: str) -> None:
+    with atomic_open(os.path.join(case, folder, name), "w") as fh:
+        fh.write(_header("dictionary", name, folder) + body)
+
+
+def _control_dict(iters: int, source: np.ndarray) -> str:
+    x, y, z = (f"{v:.6g}" for v in source)
+    return f"""libs            ("libatmosphericModels.so");
+
+application     simpleFoam;
+startFrom       latestTime;
+startTime       0;
+stopAt          endTime;
+endTime         {iters};
+deltaT          1;
+writeControl    timeStep;
+writeInterval   {iters};
+purgeWrite      0;
+writeFormat     ascii;
+writePrecision  8;
+timeFormat      general;
+runTimeModifiable true;
+
+functions
+{{
+    tracer
+    {{
+        // passive tracer s released at the source point (1 unit/s), turbulent Schmidt number 1
+        type            scalarTransport;
+        libs            ("libsolverFunctionObjects.so");
+        field           s;
+        alphaD          1;
+        alphaDt         1;
+        resetOnStartUp  false;
+        writeControl    writeTime;
+        fvOptions
+        {{
+            release
+            {{
+                type            scalarSemiImplicitSource;
+                timeStart       0;
+                duration        1e9;
+                selectionMode   points;
+                points          (({x} {y} {z}));
+                volumeMode      absolute;
+                injectionRateSuSp
+                {{
+                    s           (1 0);
+                }}
+            }}
+        }}
+    }}
+}}
+"""
+
+
+FV_SCHEMES = """ddtSchemes      { default steadyState; }
+
+gradSchemes
+{
+    default         Gauss linear;
+    grad(U)         cellLimited Gauss linear 1;
+}
+
+divSchemes
+{
+    default         none;
+    div(phi,U)      bounded Gauss linearUpwind grad(U);
+    div(phi,k)      bounded Gauss upwind;
+    div(phi,epsilon) bounded Gauss upwind;
+    div(phi,s)      bounded Gauss upwind;
+    div((nuEff*dev2(T(grad(U))))) Gauss linear;
+}
+
+laplacianSchemes { default Gauss linear limited corrected 0.5; }
+interpolationSchemes { default linear; }
+snGradSchemes   { default limited corrected 0.5; }
+wallDist        { method meshWave; }
+"""
+
+FV_SOLUTION = """solvers
+{
+    p
+    {
+        solver          GAMG;
+        smoother        GaussSeidel;
+        tolerance       1e-7;
+        relTol          0.1;
+    }
+    "(U|k|epsilon|s)"
+    {
+        solver          smoothSolver;
+        smoother        symGaussSeidel;
+        tolerance       1e-7;
+        relTol          0.1;
+    }
+}
+
+SIMPLE
+{
+    nNonOrthogonalCorrectors 1;
+    consistent      no;
+    residualControl
+    {
+        p               1e-4;
+        U               1e-5;
+        "(k|epsilon)"   1e-5;
+    }
+}
+
+relaxationFactors
+{
+    fields          { p 0.3; }
+    equations       { U 0.7; k 0.7; epsilon 0.7; s 0.9; }
+}
+"""
+
+ALLRUN = """#!/bin/bash
+# Run the CitySeam case: mesh check, then steady RANS (simpleFoam) with the passive tracer.
+cd "${0%/*}" || exit 1
+if ! command -v simpleFoam >/dev/null 2>&1 || [ -z "$WM_PROJECT_DIR" ]; then
+    for rc in /usr/share/openfoam/etc/bashrc /usr/lib/openfoam/openfoam/etc/bashrc /opt/openfoam/etc/bashrc; do
+        [ -f "$rc" ] && { source "$rc" >/dev/null 2>&1; break; }
+    done
+fi
+checkMesh > log.checkMesh 2>&1 || { echo "checkMesh failed: see log.checkMesh"; exit 1; }
+simpleFoam > log.simpleFoam 2>&1 || { echo "simpleFoam failed: see log.simpleFoam"; exit 1; }
+echo "done: open case.foam in ParaView"
+"""

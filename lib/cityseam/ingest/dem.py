@@ -1,0 +1,308 @@
+"""Ground elevation: a DEM raster read through GDAL, or flat ground.
+
+:func:`load_ground` reads any GDAL raster (ESRI ARC Grid binary folders and ASCII ``.asc``,
+GeoTIFF, EHdr, ...), picks a band, fills nodata cells by interpolation from their neighbours
+(``gdal.FillNodata``, inverse-distance weighting; counted in the report, never left as spikes),
+assigns or reads the CRS, warps to the project CRS when it differs, and clips to the extent the
+terrain needs. The result is a :class:`Ground` sampled bilinearly in the local frame.
+
+Units: metres. Arrays: xy (n,2) local coordinates (projected CRS minus ``Frame.origin``).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cityseam import native
+from cityseam.core.model import CitySeamError, Frame
+from cityseam.core.tolerances import Tolerances
+
+
+@dataclass
+class FlatGround:
+    """Ground at one elevation (m) everywhere."""
+
+    elevation: float
+    report: dict = field(default_factory=dict)
+
+    def sample(self, xy: np.ndarray) -> np.ndarray:
+        """(n,2) local xy -> (n,) heights (m)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        return np.full(len(xy), float(self.elevation))
+
+
+@dataclass
+class Ground:
+    """A regular height grid in the local frame, sampled bilinearly between cell centres.
+
+    z: (ny, nx) heights (m), row 0 at the south (smallest y); x0, y0: local coordinates of
+    the centre of cell [0, 0]; dx, dy: cell sizes (m, > 0). Outside the outermost cell centres
+    (the outer half cell) the nearest edge value is used.
+    """
+
+    z: np.ndarray
+    x0: float
+    y0: float
+    dx: float
+    dy: float
+    report: dict = field(default_factory=dict)
+
+    def sample(self, xy: np.ndarray, engine: str = "auto") -> np.ndarray:
+        """(n,2) local xy -> (n,) heights (m), bilinear. engine: "auto" (compiled for many points
+        when cityseam.native is built), "native" or "numpy": the same bits."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if engine == "native" or (engine == "auto" and len(xy) > 2000 and native.available()):
+            return native.bilinear(self.z, self.x0, self.y0, self.dx, self.dy, xy)
+        ny, nx = self.z.shape
+        fx = np.clip((xy[:, 0] - self.x0) / self.dx, 0.0, nx - 1.0)
+        fy = np.clip((xy[:, 1] - self.y0) / self.dy, 0.0, ny - 1.0)
+        i0 = np.minimum(np.floor(fx).astype(np.int64), max(nx - 2, 0))
+        j0 = np.minimum(np.floor(fy).astype(np.int64), max(ny - 2, 0))
+        tx = fx - i0
+        ty = fy - j0
+        sx, sy = 1 - tx, 1 - ty
+        # the four cells around each point, as flat indices into z (take is faster than z[j, i])
+        z = np.ascontiguousarray(self.z).ravel()
+        k = j0 * nx + i0
+        di, dj = (1 if nx > 1 else 0), (nx if ny > 1 else 0)
+        return (sx * sy * z.take(k) + tx * sy * z.take(k + di)
+                + sx * ty * z.take(k + dj) + tx * ty * z.take(k + dj + di))
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the raster cells (edges, not centres), local frame."""
+        ny, nx = self.z.shape
+        return (self.x0 - self.dx / 2, self.y0 - self.dy / 2,
+                self.x0 + (nx - 0.5) * self.dx, self.y0 + (ny - 0.5) * self.dy)
+
+
+def flat_report(elevation: float) -> dict:
+    return {"source": "flat", "crs": None, "resolution_m": None, "nodata_filled": 0,
+            "min": float(elevation), "max": float(elevation)}
+
+
+def _srs_from(text: str, where: str):
+    from osgeo import osr
+
+    srs = osr.SpatialReference()
+    srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    if srs.SetFromUserInput(text) != 0:
+        raise CitySeamError(f"{where}: cannot understand the CRS {text!r}")
+    return srs
+
+
+def _fmt_extent(e) -> str:
+    return f"[{e[0]:.1f}, {e[1]:.1f}, {e[2]:.1f}, {e[3]:.1f}]"
+
+
+def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, float, float],
+                tol: Tolerances):
+    """The ground under ``extent`` = (xmin, ymin, xmax, ymax) in the local frame.
+
+    cfg_terrain: the validated [terrain] section ("dem", "band", "crs", "flat_elevation").
+    Without a DEM: :class:`FlatGround` at flat_elevation. Raises CitySeamError naming the file
+    when it cannot be read, has no CRS (and none is configured), has no such band, or does not
+    cover ``extent`` (the message names the uncovered part in the project CRS).
+    """
+    path = cfg_terrain.get("dem") or ""
+    if not path:
+        elev = float(cfg_terrain.get("flat_elevation", 0.0))
+        return FlatGround(elev, flat_report(elev))
+
+    from osgeo import gdal, osr
+
+    gdal.UseExceptions()
+    try:
+        src = gdal.Open(path)
+    except RuntimeError as exc:
+        raise CitySeamError(f"{path}: cannot read the DEM raster: {exc}") from None
+    if src is None:
+        raise CitySeamError(f"{path}: cannot read the DEM raster")
+    band_no = int(cfg_terrain.get("band", 1))
+    if band_no < 1 or band_no > src.RasterCount:
+        raise CitySeamError(f"{path}: [terrain] band = {band_no} but the raster has {src.RasterCount} band(s)")
+
+    # --- CRS: read, or assigned by the configuration
+    src_srs = src.GetSpatialRef()
+    assigned = (cfg_terrain.get("crs") or "").strip()
+    if assigned:
+        src_srs = _srs_from(assigned, f"{path}: [terrain] crs")
+    if src_srs is None:
+        raise CitySeamError(f"{path}: the DEM has no CRS; set [terrain] crs (e.g. \"EPSG:26914\")")
+    src_srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    dst_srs = _srs_from(frame.crs_wkt, "project CRS")
+    same = bool(src_srs.IsSame(dst_srs))
+
+    gt = src.GetGeoTransform()
+    if gt[2] != 0 or gt[4] != 0:
+        same = False  # rotated rasters are resampled by the warp
+    ox, oy = frame.origin
+    # the needed window in the project CRS, padded by two cells for bilinear sampling
+    res_src = abs(gt[1])
+    need = (extent[0] + ox, extent[1] + oy, extent[2] + ox, extent[3] + oy)
+
+    band = src.GetRasterBand(band_no)
+    nodata = band.GetNoDataValue()
+
+    if same:
+        # read the window in the raster's own grid; coverage is checked against the cell edges
+        x_edge0, y_edge0 = gt[0], gt[3]
+        px, py = gt[1], gt[5]
+        cols = src.RasterXSize
+        rows = src.RasterYSize
+        rx = sorted([x_edge0, x_edge0 + cols * px])
+        ry = sorted([y_edge0, y_edge0 + rows * py])
+        _check_cover(path, need, (rx[0], ry[0], rx[1], ry[1]), ox, oy, tol)
+        c0 = int(math.floor((need[0] - x_edge0) / px)) - 2 if px > 0 else int(math.floor((need[2] - x_edge0) / px)) - 2
+        c1 = int(math.ceil((need[2] - x_edge0) / px)) + 2 if px > 0 else int(math.ceil((need[0] - x_edge0) / px)) + 2
+        r0 = int(math.floor((need[3] - y_edge0) / py)) - 2 if py < 0 else int(math.floor((need[1] - y_edge0) / py)) - 2
+        r1 = int(math.ceil((need[1] - y_edge0) / py)) + 2 if py < 0 else int(math.ceil((need[3] - y_edge0) / py)) + 2
+        c0, r0 = max(c0, 0), max(r0, 0)
+        c1, r1 = min(c1, cols), min(r1, rows)
+        arr = band.ReadAsArray(c0, r0, c1 - c0, r1 - r0).astype(np.float64)
+        win_gt = (x_edge0 + c0 * px, px, 0.0, y_edge0 + r0 * py, 0.0, py)
+        filled, n_filled = _fill_nodata(path, arr, nodata)
+        z, x0, y0, dx, dy = _to_south_up(filled, win_gt)
+        resolution = abs(px)
+        warped = False
+    else:
+        # clip generously in the source CRS, fill nodata there, then warp to the project CRS
+        ct = osr.CoordinateTransformation(dst_srs, src_srs)
+        pad = 3 * res_src
+        xs = np.linspace(need[0], need[2], 21)
+        ys = np.linspace(need[1], need[3], 21)
+        ring = np.array([(x, need[1]) for x in xs] + [(x, need[3]) for x in xs]
+                        + [(need[0], y) for y in ys] + [(need[2], y) for y in ys])
+        try:
+            pts = np.array(ct.TransformPoints(ring.tolist()))[:, :2]
+        except RuntimeError as exc:
+            raise CitySeamError(f"{path}: cannot transform the extent into the DEM's CRS: {exc}") from None
+        sx0, sy0 = pts.min(axis=0) - pad
+        sx1, sy1 = pts.max(axis=0) + pad
+        mem = gdal.Translate("", src, format="MEM", bandList=[band_no],
+                             projWin=[sx0, sy1, sx1, sy0], outputSRS=src_srs.ExportToWkt())
+        arr = mem.GetRasterBand(1).ReadAsArray().astype(np.float64)
+        filled, n_filled = _fill_nodata(path, arr, nodata)
+        mem_f = gdal.GetDriverByName("MEM").Create("", arr.shape[1], arr.shape[0], 1, gdal.GDT_Float64)
+        mem_f.SetGeoTransform(mem.GetGeoTransform())
+        mem_f.SetProjection(src_srs.ExportToWkt())
+        mem_f.GetRasterBand(1).WriteArray(filled)
+        # the source raster's footprint in the project CRS, for the coverage check
+        sgt = src.GetGeoTransform()
+        corners = [(sgt[0] + i * src.RasterXSize * sgt[1] + j * src.RasterYSize * sgt[2],
+                    sgt[3] + i * src.RasterXSize * sgt[4] + j * src.RasterYSize * sgt[5])
+                   for i in (0, 1) for j in (0, 1)]
+        back = osr.CoordinateTransformation(src_srs, dst_srs)
+        cpts = np.array(back.TransformPoints([list(c) for c in corners]))[:, :2]
+        # the inscribed box of the transformed corners (conservative)
+        xs_c = np.sort(cpts[:, 0])
+        ys_c = np.sort(cpts[:, 1])
+        _check_cover(path, need, (xs_c[1], ys_c[1], xs_c[2], ys_c[2]), ox, oy, tol)
+        resolution = _estimated_resolution(mem_f, back)
+        out_bounds = (need[0] - 2 * resolution, need[1] - 2 * resolution,
+                      need[2] + 2 * resolution, need[3] + 2 * resolution)
+        w = gdal.Warp("", mem_f, format="MEM", dstSRS=dst_srs.ExportToWkt(), outputBounds=out_bounds,
+                      xRes=resolution, yRes=resolution, resampleAlg="bilinear",
+                      srcNodata=None, dstNodata=np.nan, outputType=gdal.GDT_Float64)
+        warr = w.GetRasterBand(1).ReadAsArray().astype(np.float64)
+        if not np.all(np.isfinite(warr)):
+            # the padding ring may fall outside the source; fill it from the neighbours
+            warr, _ = _fill_nodata(path, warr, None)
+        z, x0, y0, dx, dy = _to_south_up(warr, w.GetGeoTransform())
+        warped = True
+
+    x0 -= ox
+    y0 -= oy
+    crs_name = src_srs.GetName() or "unnamed"
+    if crs_name == "unnamed":  # e.g. an old-style ESRI prj.adf: name it by its EPSG code when known
+        probe = src_srs.Clone()
+        if probe.AutoIdentifyEPSG() == 0 and probe.GetAuthorityCode(None):
+            crs_name = f"EPSG:{probe.GetAuthorityCode(None)}"
+    report = {
+        "source": path,
+        "crs": crs_name,
+        "resolution_m": float(resolution),
+        "nodata_filled": int(n_filled),
+        "min": float(np.min(z)),
+        "max": float(np.max(z)),
+        "warped": warped,
+        "grid": [int(z.shape[1]), int(z.shape[0])],
+    }
+    return Ground(z=z, x0=x0, y0=y0, dx=dx, dy=dy, report=report)
+
+
+def _check_cover(path, need, have, ox, oy, tol: Tolerances) -> None:
+    """CitySeamError when ``have`` (raster bounds, project CRS) does not contain ``need``."""
+    eps = max(tol.precision, 1e-9)
+    missing = []
+    if have[0] > need[0] + eps:
+        missing.append(f"west of x = {have[0]:.1f}")
+    if have[1] > need[1] + eps:
+        missing.append(f"south of y = {have[1]:.1f}")
+    if have[2] < need[2] - eps:
+        missing.append(f"east of x = {have[2]:.1f}")
+    if have[3] < need[3] - eps:
+        missing.append(f"north of y = {have[3]:.1f}")
+    if missing:
+        raise CitySeamError(
+            f"{path}: the DEM does not cover the terrain extent {_fmt_extent(need)} (project CRS; local "
+            f"{_fmt_extent((need[0] - ox, need[1] - oy, need[2] - ox, need[3] - oy))}); it covers "
+            f"{_fmt_extent(have)}; uncovered: {', '.join(missing)}")
+
+
+def _fill_nodata(path: str, arr: np.ndarray, nodata) -> tuple[np.ndarray, int]:
+    """Fill nodata (and NaN) cells by inverse-distance interpolation from valid neighbours.
+
+    arr: (rows, cols). Returns the filled array and the number of cells filled.
+    """
+    from osgeo import gdal
+
+    bad = ~np.isfinite(arr)
+    if nodata is not None and np.isfinite(nodata):
+        bad |= np.isclose(arr, nodata, rtol=1e-6, atol=0.0) | (arr == nodata)
+    n_bad = int(bad.sum())
+    if n_bad == 0:
+        return arr, 0
+    if n_bad == arr.size:
+        raise CitySeamError(f"{path}: every DEM cell under the terrain extent is nodata")
+    rows, cols = arr.shape
+    drv = gdal.GetDriverByName("MEM")
+    ds = drv.Create("", cols, rows, 1, gdal.GDT_Float64)
+    b = ds.GetRasterBand(1)
+    work = np.where(bad, 0.0, arr)
+    b.WriteArray(work)
+    mask = drv.Create("", cols, rows, 1, gdal.GDT_Byte)
+    mask.GetRasterBand(1).WriteArray((~bad).astype(np.uint8))
+    # work files in memory: GDAL 3.6 otherwise writes temporary GTiffs into the current folder
+    gdal.FillNodata(b, mask.GetRasterBand(1), float(max(rows, cols) + 1), 0, ["TEMP_FILE_DRIVER=MEM"])
+    out = b.ReadAsArray().astype(np.float64)
+    return out, n_bad
+
+
+def _to_south_up(arr: np.ndarray, gt) -> tuple[np.ndarray, float, float, float, float]:
+    """A north-up (or south-up) window -> (z with row 0 south, x0, y0 of cell centre [0,0], dx, dy)."""
+    px, py = gt[1], gt[5]
+    rows, cols = arr.shape
+    z = arr
+    x0 = gt[0] + 0.5 * px
+    y0 = gt[3] + 0.5 * py
+    if px < 0:
+        z = z[:, ::-1]
+        x0 = gt[0] + (cols - 0.5) * px
+    if py < 0:
+        z = z[::-1, :]
+        y0 = gt[3] + (rows - 0.5) * py
+    return np.ascontiguousarray(z), float(x0), float(y0), abs(float(px)), abs(float(py))
+
+
+def _estimated_resolution(ds, ct) -> float:
+    """The source cell size (m) measured in the project CRS at the raster centre."""
+    gt = ds.GetGeoTransform()
+    cx = gt[0] + 0.5 * ds.RasterXSize * gt[1]
+    cy = gt[3] + 0.5 * ds.RasterYSize * gt[5]
+    p = np.array(ct.TransformPoints([[cx, cy], [cx + gt[1], cy], [cx, cy + gt[5]]]))[:, :2]
+    return float(max(np.linalg.norm(p[1] - p[0]), np.linalg.norm(p[2] - p[0]), 1e-6))
+
