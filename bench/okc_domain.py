@@ -46,7 +46,7 @@ def okc_closed(near_edge=2.0, max_edge=50.0, max_size=60.0, terrain=True, engine
             info = json.loads(bytes(z["info"]).decode())
             return Surface(z["vertices"], z["faces"], z["patch"], names), info["spec"], info["seconds"]
     from cityseam import pipeline
-    from cityseam.domain.sizing import close_domain, ease_ground, size_domain
+    from cityseam.domain import close_domain, ease_ground, size_domain
     from cityseam.surface.stitch import build_surface
     from cityseam.ingest.dem import load_ground
 

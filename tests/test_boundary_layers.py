@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cityseam.core.child import run_in_child
-from cityseam.domain.sizing import close_domain, size_domain
+from cityseam.domain import close_domain, size_domain
 from cityseam.core.geometry import signed_volume, triangle_areas
 from cityseam.volume.netgen_job import boundary_of, face_groups, feature_chains
 from cityseam.volume.mesh import mesh_volume, tet_volumes

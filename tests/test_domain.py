@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from cityseam.domain.sizing import (close_domain, ease_ground, patch_areas, patch_type, size_domain, verify_closed,
-                             _hex_grid)
+from cityseam.domain import close_domain, ease_ground, patch_areas, patch_type, size_domain, verify_closed
+from cityseam.domain.close import hex_grid
 from cityseam.core.geometry import (is_consistently_oriented, is_watertight, ring_area, signed_volume)
 from cityseam.core.model import Building, CitySeamError, Polyhedron, Surface
 
@@ -47,7 +47,7 @@ def city_surface(boundary, boxes, h_terrain=10.0, h_building=2.0, ground=None):
     ground = ground or (lambda xy: np.zeros(len(xy)))
     bnd = _densify(np.asarray(boundary, float), h_terrain)
     foots = [_densify(np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]]), h_building) for b in boxes]
-    lattice = _hex_grid(np.asarray(boundary, float), h_terrain)
+    lattice = hex_grid(np.asarray(boundary, float), h_terrain)
     if boxes:
         holes = shapely.union_all([shapely.box(*b[:4]) for b in boxes])
         dist = shapely.distance(holes, shapely.points(lattice))
@@ -82,7 +82,7 @@ def city_surface(boundary, boxes, h_terrain=10.0, h_building=2.0, ground=None):
             for i in range(len(foot)):
                 j = (i + 1) % len(foot)
                 wall += [[a[i], a[j], c[j]], [a[i], c[j], c[i]]]
-        roof_in = _hex_grid(np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]]), h_building)
+        roof_in = hex_grid(np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]]), h_building)
         V.append(np.column_stack([roof_in, np.full(len(roof_in), ztop)]))
         roof_ids = np.concatenate([rows[-1], np.arange(nv, nv + len(roof_in))])
         nv += len(roof_in)

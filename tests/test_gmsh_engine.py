@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from cityseam.domain.sizing import close_domain, size_domain
+from cityseam.domain import close_domain, size_domain
 from cityseam.volume.gmsh_job import free_faces, face_keys, min_dihedral, repair_slivers
 from cityseam.export.mesh import write_mesh
 from cityseam.core.model import CitySeamError

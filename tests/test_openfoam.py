@@ -6,7 +6,7 @@ import re
 import numpy as np
 import pytest
 
-from cityseam.domain.sizing import close_domain, size_domain
+from cityseam.domain import close_domain, size_domain
 from cityseam.core.model import CitySeamError, Frame
 from cityseam.export.openfoam_case import foam_bashrc, foam_run, log_law, write_case
 from cityseam.volume.mesh import mesh_volume

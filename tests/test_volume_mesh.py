@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from cityseam.domain.sizing import close_domain, size_domain
+from cityseam.domain import close_domain, size_domain
 from cityseam.core.geometry import triangle_areas
 from cityseam.core.model import CitySeamError, Surface
 from cityseam.volume.netgen_job import orient_tets, split_prisms

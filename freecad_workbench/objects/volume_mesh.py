@@ -52,7 +52,7 @@ SMESH_ORDER = [0, 2, 1, 3]  # its own inverse
 def from_fem_mesh(fm):
     """The library VolumeMesh of a FemMesh made by :func:`to_fem_mesh` (after a document reopens);
     the nodes come back in metres to within a rounding of the x 1000 scale (~1e-13 relative)."""
-    from cityseam.domain.sizing import patch_type
+    from cityseam.domain import patch_type
     from cityseam.volume.mesh import VolumeMesh
 
     node_ids = sorted(fm.Nodes)

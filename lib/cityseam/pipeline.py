@@ -83,7 +83,7 @@ def stage_domain(cfg: Config, buildings: list):
     """Size the CFD domain from the buildings and the wind ([domain]); None when disabled."""
     if not cfg["domain"]["enabled"]:
         return None
-    from cityseam.domain.sizing import size_domain
+    from cityseam.domain import size_domain
 
     return size_domain(buildings, cfg["domain"])
 
@@ -110,7 +110,7 @@ def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, pro
     ground = load_ground(cfg["terrain"], fset.frame, (lo[0], lo[1], hi[0], hi[1]), tol)
     ground_report = dict(getattr(ground, "report", {}) or {})
     if spec is not None:
-        from cityseam.domain.sizing import ease_ground
+        from cityseam.domain import ease_ground
 
         ground = ease_ground(ground, spec)
     _check(cancel)
@@ -122,7 +122,7 @@ def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, pro
 
 def stage_close(cfg: Config, surface, spec, tol: Optional[Tolerances] = None):
     """Close the seamless surface with sides and top into the fluid domain's boundary (named patches)."""
-    from cityseam.domain.sizing import close_domain
+    from cityseam.domain import close_domain
 
     spec.set_z_top(float(np.max(surface.vertices[:, 2])))
     return close_domain(surface, spec, cfg["domain"], max_size=cfg["mesh"]["max_size"],
