@@ -11,7 +11,8 @@ from cityseam.volume.gmsh_job import free_faces, face_keys, min_dihedral, repair
 from cityseam.export.mesh import write_mesh
 from cityseam.core.model import CitySeamError
 from cityseam.export.openfoam_case import foam_bashrc, foam_run
-from cityseam.volume.mesh import TET_FACES, mesh_volume, tet_volumes
+from cityseam.core.geometry import TET_FACES
+from cityseam.volume.mesh import mesh_volume, tet_volumes
 
 from test_domain import COST, box_building, city_surface
 from test_mesh_export import FRAME, PATCHES, TYPES, needs_foam

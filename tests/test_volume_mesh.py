@@ -6,7 +6,8 @@ from cityseam.domain import close_domain, size_domain
 from cityseam.core.geometry import triangle_areas
 from cityseam.core.model import CitySeamError, Surface
 from cityseam.volume.netgen_job import orient_tets, split_prisms
-from cityseam.volume.mesh import TET_FACES, mesh_volume, tet_dihedrals, tet_quality, tet_volumes
+from cityseam.core.geometry import TET_FACES
+from cityseam.volume.mesh import mesh_volume, tet_dihedrals, tet_quality, tet_volumes
 
 from test_domain import COST, box_building, city_surface
 

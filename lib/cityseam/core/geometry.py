@@ -9,6 +9,11 @@ import math
 import numpy as np
 
 
+# the 4 faces of a positively oriented tetrahedron (a, b, c, d), each as the local indices of its
+# corners, ordered so that its normal points out; face i is the one opposite corner i
+TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+
+
 def ring_area(ring: np.ndarray) -> float:
     """Signed area (m^2) of an open 2D ring (n,2): positive when counter-clockwise."""
     x, y = ring[:, 0], ring[:, 1]

@@ -37,9 +37,7 @@ import time
 import numpy as np
 
 from cityseam.core.child import report_progress
-
-# faces of a positively oriented tet (a,b,c,d) opposite each vertex, outward
-_TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+from cityseam.core.geometry import TET_FACES
 
 
 def _volumes6(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -61,7 +59,7 @@ def face_keys(faces: np.ndarray, n_points: int) -> np.ndarray:
 
 def free_faces(tets: np.ndarray, n_points: int) -> np.ndarray:
     """Keys (see :func:`face_keys`) of the faces used by exactly one tet of tets (k,4), sorted."""
-    keys = face_keys(tets[:, _TET_FACES].reshape(-1, 3), n_points)
+    keys = face_keys(tets[:, TET_FACES].reshape(-1, 3), n_points)
     keys.sort()
     first = np.ones(len(keys), bool)
     first[1:] = keys[1:] != keys[:-1]
@@ -76,7 +74,7 @@ def _min_dihedral_xyz(p0, p1, p2, p3) -> np.ndarray:
     """Smallest dihedral angle (deg) of tets given by corner coordinates (..., 3); 0 if not positive."""
     p = (p0, p1, p2, p3)
     normals = []
-    for f in _TET_FACES:
+    for f in TET_FACES:
         nrm = np.cross(p[f[1]] - p[f[0]], p[f[2]] - p[f[0]])
         normals.append(nrm / np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-300))
     worst = np.full(p0.shape[:-1], 180.0)
@@ -122,7 +120,7 @@ class _Adjacency:
     """Face neighbours of the tets (k,4): nb[t, i] = the tet across the face opposite vertex i, or -1."""
 
     def __init__(self, tets: np.ndarray, n_points: int):
-        keys = face_keys(tets[:, _TET_FACES].reshape(-1, 3), n_points)
+        keys = face_keys(tets[:, TET_FACES].reshape(-1, 3), n_points)
         order = np.argsort(keys, kind="stable")
         ks = keys[order]
         same = ks[1:] == ks[:-1]
@@ -135,7 +133,7 @@ class _Adjacency:
 
 def _cavity_faces(tets: np.ndarray, cav: np.ndarray, n_points: int, may_lose=()):
     """Outward boundary faces (f,3) of the tets cav, or None if the cavity would lose a vertex not in may_lose."""
-    fa = tets[cav][:, _TET_FACES].reshape(-1, 3)
+    fa = tets[cav][:, TET_FACES].reshape(-1, 3)
     keys = face_keys(fa, n_points)
     _, inv, cnt = np.unique(keys, return_inverse=True, return_counts=True)
     bf = fa[cnt[inv] == 1]

@@ -6,7 +6,7 @@ Two engines behind one interface, chosen by ``[mesh] engine``: "netgen" (:mod:`c
 and "gmsh", Gmsh's HXT (:mod:`cityseam.volume.gmsh_job`). Each runs in its own child process, so that a
 mesher crash (or Netgen's OpenCASCADE, or Gmsh's global state) never reaches FreeCAD or the CLI.
 
-The closed boundary (see :func:`cityseam.domain.sizing.close_domain`) is handed to the engine unchanged:
+The closed boundary (see :func:`cityseam.domain.close_domain`) is handed to the engine unchanged:
 its triangles become the mesh's boundary faces, one Netgen face descriptor (with its bc name) or
 one Gmsh discrete surface per patch. The size field grows from the surface triangles with the
 bounded growth ``grading``, limited to ``building_size`` near buildings and ``terrain_size`` near
@@ -24,11 +24,10 @@ from typing import Optional
 import numpy as np
 
 from cityseam.core.child import run_in_child
-from cityseam.domain.sizing import patch_type, verify_closed
+from cityseam.core.geometry import TET_FACES
+from cityseam.domain import patch_type, verify_closed
 from cityseam.core.model import CancelToken, CitySeamError, Surface, no_progress
 
-# opposite vertex order of the 4 outward faces of a positively oriented tet (a,b,c,d)
-TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 _EDGE_PAIRS = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
 HIST_BINS = [0, 5, 10, 15, 20, 30, 40, 50, 60, 70.6]
 ENGINES = ("auto", "gmsh", "netgen")

@@ -10,11 +10,11 @@ import os
 
 import numpy as np
 
+from cityseam.core.geometry import TET_FACES
 from cityseam.core.io_util import atomic_dir, atomic_open
 from cityseam.core.model import CitySeamError
 from . import format_rows, patch_words, register
 
-TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])  # outward faces of a positive tet
 
 
 def _key(tri_sorted: np.ndarray, n: int) -> np.ndarray:
