@@ -34,6 +34,9 @@ Method, per call:
 
 Inputs and outputs are the arrays of :func:`cityseam.surface.stitch.mesh_domains_job`.
 Units: the domains' own (metres). Shapes: uv (P,2) float64, segments (S,2) int64.
+
+:func:`cdt` and :func:`inside` (one CDT of points and constraint edges, and its triangles of odd
+depth) are public: union/walk3d triangulates the planar faces of the union's shells with them.
 """
 from __future__ import annotations
 
@@ -104,7 +107,7 @@ def mesh_domains(uv: np.ndarray, maxh: np.ndarray, pt_off: np.ndarray, seg: np.n
             sl = slice(pt_off[d], pt_off[d + 1])
             ss = slice(seg_off[d], seg_off[d + 1])
             try:
-                _cdt(uv[sl], seg[ss].astype(np.uintc))
+                cdt(uv[sl], seg[ss].astype(np.uintc))
             except MeshError as exc:
                 failed.append([d, str(exc)[:200]])
                 good[d] = False
@@ -128,11 +131,12 @@ def mesh_domains_job(arrays: dict, params: dict) -> dict:
 
 # ----------------------------------------------------------------------------------------------
 
-def _cdt(points: np.ndarray, edges: np.ndarray):
+def cdt(points: np.ndarray, edges: np.ndarray):
     """A CDT of points (n,2) with constraint edges (s,2) uint32; raises MeshError."""
-    import pythoncdt as cdt
+    import pythoncdt
 
-    t = cdt.Triangulation(cdt.VertexInsertionOrder.AUTO, cdt.IntersectingConstraintEdges.NOT_ALLOWED, 0.0)
+    t = pythoncdt.Triangulation(pythoncdt.VertexInsertionOrder.AUTO,
+                                pythoncdt.IntersectingConstraintEdges.NOT_ALLOWED, 0.0)
     try:
         t.insert_vertices(np.ascontiguousarray(points, dtype=float))
         if len(edges):
@@ -144,8 +148,9 @@ def _cdt(points: np.ndarray, edges: np.ndarray):
     return t
 
 
-def _inside(t) -> np.ndarray:
-    """(T,3) vertex indices (input numbering) of the triangles inside the domains (odd depth)."""
+def inside(t) -> np.ndarray:
+    """(T,3) vertex indices (input numbering) of the triangles inside the domains (odd depth) of a
+    triangulation made by :func:`cdt`."""
     tri = t.triangles_array()["vertices"].astype(np.int64)
     depth = np.asarray(t.calculate_triangle_depths(), dtype=np.int64)
     tri = tri[(depth % 2) == 1] - 3  # the super triangle's 3 vertices come first
@@ -291,7 +296,7 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
     bnd = _Boundary(Pb, seg_g, seg_dom, Pb, bh, bdom, dom_maxh, grading)
     edges = seg_g.astype(np.uintc)
 
-    t = _cdt(Pb, edges)
+    t = cdt(Pb, edges)
     seeds, sdom_, sh = _seed(Pb, pt_off, good, shift, uv, dom_maxh, bnd)
     P = np.concatenate([Pb, seeds])
     dom = np.concatenate([bdom, sdom_])
@@ -305,7 +310,7 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
             raise MeshError("a seed point fell on a boundary segment")
     rounds = tail = 0
     for rounds in range(1, max_rounds + 1):
-        tri = _inside(t)
+        tri = inside(t)
         cc, R, area, qt = _geometry(P, tri)
         tdom = dom[tri[:, 0]]
         cen = P[tri].mean(axis=1)
@@ -349,7 +354,7 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
                 break
     info["rounds"] = int(rounds)
 
-    tri = _inside(t)
+    tri = inside(t)
     # drop points outside every domain (proposals that landed in a gap or a hole)
     used = np.zeros(len(P), dtype=bool)
     used[tri.ravel()] = True
@@ -364,7 +369,7 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
         if P2 is None:
             break
         try:
-            tri2 = _inside(_cdt(P2, edges))
+            tri2 = inside(cdt(P2, edges))
         except MeshError:
             break
         used = np.zeros(len(P2), dtype=bool)

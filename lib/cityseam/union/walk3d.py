@@ -81,7 +81,7 @@ def _cdt_face(vertices: np.ndarray, face) -> np.ndarray:
     """Outward triangles of one planar face by a constrained Delaunay triangulation of its loops
     (cityseam.mesh2d.tri2d's CDT) in the face's plane; an empty array when the CDT refuses the loops."""
     from cityseam.core.geometry import _plane_basis, face_normal
-    from cityseam.mesh2d.tri2d import MeshError, _cdt, _inside
+    from cityseam.mesh2d.tri2d import MeshError, cdt, inside
 
     loops = [np.asarray(lp, np.int64) for lp in face]
     idx = np.concatenate(loops)
@@ -94,12 +94,12 @@ def _cdt_face(vertices: np.ndarray, face) -> np.ndarray:
     edges = np.concatenate([np.column_stack([local[s0:s1], np.roll(local[s0:s1], -1)])
                             for s0, s1 in zip(starts[:-1], starts[1:])])
     try:
-        t = _cdt(uv, edges)
+        t = cdt(uv, edges)
     except MeshError:
         return np.zeros((0, 3), np.int64)
     if t.vertices_count() != len(idx) + 3:  # duplicate points were merged
         return np.zeros((0, 3), np.int64)
-    tri = _inside(t)
+    tri = inside(t)
     a, b, c = uv[tri[:, 0]], uv[tri[:, 1]], uv[tri[:, 2]]
     cr = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
     tri = np.where((cr < 0)[:, None], tri[:, [0, 2, 1]], tri)  # counter-clockwise about the normal
