@@ -111,7 +111,7 @@ def site_configs(boston_clip):
 def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None, write_files=True, repeat=1):
     from cityseam import config, pipeline
     from cityseam.surface import stitch
-    from cityseam.surface.quality import write_report_html
+    from cityseam.export.quality_report import write_report_html
     from cityseam.export.surface import write_surface
     from cityseam.ingest.dem import load_ground
     from cityseam.union.cluster import cluster_footprints

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from cityseam.core.model import Surface
-from cityseam.surface.quality import qt_statistics, render_surface, triangle_kinds, write_histograms, write_report_html
+from cityseam.export.quality_report import render_surface, write_histograms, write_report_html
+from cityseam.surface.quality import qt_statistics, triangle_kinds
 from cityseam.export.surface import read_stl_ascii, write_obj, write_stl, write_surface, write_vtu
 
 
@@ -119,7 +120,7 @@ def read_png(path):
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_one_triangle_covers_its_projected_area(engine):
-    from cityseam.surface.quality import draw_triangles
+    from cityseam.export.quality_report import draw_triangles
 
     # legs 80 and 60 px along the axes: 2400 px^2
     img = draw_triangles(np.array([10.0, 90, 10]), np.array([10.0, 10, 70]), np.zeros(3), [[0, 1, 2]], [[0, 0, 0]],
@@ -141,7 +142,7 @@ def test_one_triangle_covers_its_projected_area(engine):
 
 
 def test_triangles_sharing_edges_leave_no_crack_and_no_overlap():
-    from cityseam.surface.quality import draw_triangles
+    from cityseam.export.quality_report import draw_triangles
 
     # a fan of 12 triangles around (50.3, 49.7), radius 40 (no mesh lines): a regular 12-gon of area 3 r^2
     a = np.linspace(0, 2 * np.pi, 13)[:-1]
@@ -162,7 +163,7 @@ def test_triangles_sharing_edges_leave_no_crack_and_no_overlap():
 
 
 def test_mesh_lines_darken_the_edges_only():
-    from cityseam.surface.quality import EDGE_SHADE, draw_triangles
+    from cityseam.export.quality_report import EDGE_SHADE, draw_triangles
 
     sq_x, sq_y = np.array([10.0, 40, 40, 10]), np.array([10.0, 10, 40, 40])
     img = draw_triangles(sq_x, sq_y, np.zeros(4), [[0, 1, 2], [0, 2, 3]], np.full((2, 3), 0.8), 50, 50,
@@ -176,7 +177,7 @@ def test_mesh_lines_darken_the_edges_only():
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("near_first", [True, False])
 def test_the_nearer_triangle_hides_the_farther(engine, near_first):
-    from cityseam.surface.quality import draw_triangles
+    from cityseam.export.quality_report import draw_triangles
 
     # A (red, depth 1): x, y >= 10, x + y <= 70; B (blue, depth 5): x, y >= 20, x + y <= 110
     px = np.array([10.0, 60, 10, 20, 90, 20])
@@ -193,7 +194,7 @@ def test_the_nearer_triangle_hides_the_farther(engine, near_first):
 
 
 def test_crossing_triangles_are_resolved_per_sample():
-    from cityseam.surface.quality import draw_triangles
+    from cityseam.export.quality_report import draw_triangles
 
     # two squares over x, y in [10, 90]: A (red) tilted in depth from 0 at x = 10 to 10 at x = 90,
     # B (blue) at depth 5: they cross at x = 50; no order of whole triangles can draw this
@@ -222,7 +223,7 @@ def main_colour(img):
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_back_faces_are_culled_and_colours_are_shaded(engine, outdir):
-    from cityseam.surface.quality import view_projection
+    from cityseam.export.quality_report import view_projection
 
     # seen from straight above: the building triangle facing up hides the terrain; facing down it is culled
     for roof_up, expect in ((True, ROOF), (False, TERRAIN)):

@@ -145,7 +145,7 @@ def stage_export_buildings(cfg: Config, site: Site, outdir: str) -> list[str]:
 
 def stage_export_surface(cfg: Config, site: Site, outdir: str, surface_report: dict, accounting: dict) -> list[str]:
     """surface.stl/.obj/.vtu, the Qt histograms, the rendered picture and report.html."""
-    from cityseam.surface.quality import write_report_html
+    from cityseam.export.quality_report import write_report_html
     from cityseam.export.surface import write_surface
 
     paths = write_surface(site.surface, outdir, stem="surface")

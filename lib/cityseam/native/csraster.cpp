@@ -1,4 +1,4 @@
-// csraster: the z-buffer rasteriser behind cityseam.quality.render_surface (the report's picture of
+// csraster: the z-buffer rasteriser behind cityseam.export.quality_report.render_surface (the report's picture of
 // the surface), so that a picture of millions of triangles takes a fraction of a second.
 //
 // The caller projects (orthographic view), culls back faces and shades; this file only draws:
