@@ -270,8 +270,9 @@ class _Boundary:
 
 
 def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth, max_rounds, info):
-    from scipy.spatial import cKDTree
-
+    """mesh_domains' numpy engine over the good domains packed into one plane (see the module
+    docstring): CDT of the boundaries, seeds, refinement rounds, smoothing, then unpacked per domain.
+    Returns (out_uv (Q,2), out_tri (T,3) domain-local, out_pt_off (D+1,), out_tri_off (D+1,))."""
     n_dom = len(pt_off) - 1
     npts = np.diff(pt_off)
     nseg = np.diff(seg_off)
@@ -308,8 +309,21 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
             raise MeshError(str(exc)) from None
         if t.fixed_edges_count() != len(edges):
             raise MeshError("a seed point fell on a boundary segment")
+    P, dom, hp = _refine(t, P, dom, hp, edges, bnd, max_rounds, info)
+    P, dom, hp, tri = _drop_unused(P, dom, hp, inside(t), nb)
+    P, tri = _smooth(P, tri, dom, hp, nb, bnd, edges, smooth)
+    info["points"] = int(len(P))
+    return _unpack(uv, P, dom, tri, nb, good, npts, pt_off, pdom, keep_p, shift, out_pt_off, out_tri_off)
+
+
+def _refine(t, P, dom, hp, edges, bnd, max_rounds, info):
+    """Refinement rounds on the CDT t (points inserted into it): per round, the proposals of the
+    bad triangles, thinned, inserted at once. P (n,2), dom (n,), hp (n,) (the size at each point)
+    grow by the inserted points and are returned; info gets "trace" and "rounds"."""
+    from scipy.spatial import cKDTree
+
     rounds = tail = 0
-    for rounds in range(1, max_rounds + 1):
+    for rounds in range(1, max_rounds + 1):  # noqa: B007 (the count of rounds is reported below)
         tri = inside(t)
         cc, R, area, qt = _geometry(P, tri)
         tdom = dom[tri[:, 0]]
@@ -353,9 +367,12 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
             if tail > 2 or not np.any(qt[bad] < 0.3):  # ... unless slivers are left
                 break
     info["rounds"] = int(rounds)
+    return P, dom, hp
 
-    tri = inside(t)
-    # drop points outside every domain (proposals that landed in a gap or a hole)
+
+def _drop_unused(P, dom, hp, tri, nb):
+    """Drop the points outside every domain (proposals that landed in a gap or a hole); the nb
+    boundary points always stay. Returns (P, dom, hp, tri) renumbered."""
     used = np.zeros(len(P), dtype=bool)
     used[tri.ravel()] = True
     used[:nb] = True
@@ -363,7 +380,13 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
         remap = np.cumsum(used) - 1
         P, dom, hp = P[used], dom[used], hp[used]
         tri = remap[tri]
-    # smoothing: each pass moves the inner points, then re-triangulates (keeps the Delaunay property)
+    return P, dom, hp, tri
+
+
+def _smooth(P, tri, dom, hp, nb, bnd, edges, smooth):
+    """Up to ``smooth`` passes: each moves the inner points (after the nb boundary points), then
+    re-triangulates (keeps the Delaunay property); a pass that fails or lets a point leave its
+    domain is dropped and ends the smoothing. Returns (P (n,2), tri (T,3))."""
     for _ in range(smooth):
         P2 = _smooth_once(P, tri, dom, hp, nb, bnd)
         if P2 is None:
@@ -377,9 +400,14 @@ def _mesh_packed(uv, maxh, pt_off, seg, seg_off, dom_maxh, good, grading, smooth
         if not used[nb:].all():  # a point left its domain: keep the previous pass
             break
         P, tri = P2, tri2
-    info["points"] = int(len(P))
+    return P, tri
 
-    # unpack per domain: the input points first (exactly as given), then the inner points
+
+def _unpack(uv, P, dom, tri, nb, good, npts, pt_off, pdom, keep_p, shift, out_pt_off, out_tri_off):
+    """Unpack per domain: the input points first (exactly as given), then the inner points (moved
+    back from their slot); triangles in domain-local numbering, sorted by domain. Fills the offset
+    arrays out_pt_off, out_tri_off (D+1,) and returns (out_uv, out_tri, out_pt_off, out_tri_off)."""
+    n_dom = len(pt_off) - 1
     order = np.argsort(dom[nb:], kind="stable") + nb
     inner_dom = dom[order]
     n_inner = np.bincount(inner_dom, minlength=n_dom)
