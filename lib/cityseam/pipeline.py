@@ -1,7 +1,7 @@
-"""The orchestrator: read -> footprints -> union -> domain -> terrain + stitch -> close -> volume mesh -> export.
+"""The orchestrator: ingest -> footprints -> union -> domain -> surface -> close -> volume -> export.
 
-Each ``stage_*`` function takes plain data and returns plain data, so the CLI, the FreeCAD
-document objects and the macros all call the same functions. :func:`run` chains them, times
+Each ``stage_*`` function imports from the package of its stage, takes plain data and returns
+plain data, so the CLI, the FreeCAD document objects and the macros all call the same functions. :func:`run` chains them, times
 them, writes every output atomically and the run report (report.json, rejected.geojson).
 """
 from __future__ import annotations
@@ -27,12 +27,12 @@ class Site:
     cfg: Config
     tol: Tolerances
     footprints: Any = None  # footprints.FootprintSet
-    buildings: list = field(default_factory=list)  # list[model.Building]
+    buildings: list = field(default_factory=list)  # list[core.model.Building]
     spec: Any = None  # domain.DomainSpec
-    ground: Any = None  # terrain.Ground
-    surface: Any = None  # model.Surface (terrain + buildings, one open loop)
-    closed: Any = None  # model.Surface (closed domain boundary)
-    vmesh: Any = None  # volume_mesh.VolumeMesh
+    ground: Any = None  # ingest.dem.Ground (or FlatGround, domain.EasedGround)
+    surface: Any = None  # core.model.Surface (terrain + buildings, one open loop)
+    closed: Any = None  # core.model.Surface (closed domain boundary)
+    vmesh: Any = None  # volume.mesh.VolumeMesh
 
 
 @dataclass
@@ -55,7 +55,7 @@ def _check(cancel: Optional[CancelToken]) -> None:
 
 def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
     """Read, reproject, validate and repair the footprints (every feature accounted for)."""
-    from cityseam.footprints.load import load_footprints
+    from cityseam.footprints import load_footprints
 
     return load_footprints(cfg["footprints"], cfg["project"], tol, progress)
 
@@ -103,7 +103,7 @@ def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, pro
     Returns (ground, surface, report section "surface" with the ground's report under "ground").
     """
     from cityseam.surface.stitch import build_surface
-    from cityseam.ingest.dem import load_ground
+    from cityseam.ingest import load_ground
 
     boundary = terrain_boundary(cfg, fset, spec)
     lo, hi = boundary.min(axis=0), boundary.max(axis=0)
@@ -186,7 +186,7 @@ def stage_export(cfg: Config, site: Site, outdir: str, report: Report, parts=EXP
     if unknown:
         raise ValueError(f"stage_export: unknown parts {sorted(unknown)}; allowed are {list(EXPORT_PARTS)}")
     if "footprints" in parts and site.footprints is not None:
-        from cityseam.footprints.load import write_rejected_geojson
+        from cityseam.footprints import write_rejected_geojson
 
         report.section("frame", site.footprints.frame.to_dict())
         report.section("footprints", site.footprints.summary())
