@@ -15,6 +15,8 @@ Reasons are short stable strings, optionally followed by ``": detail"`` (or, for
 
 Rules, in the order they are applied:
 
+0. A shapefile record flagged deleted in its .dbf is rejected (``deleted in the .dbf``) and
+   nothing else is checked; its shape goes to rejected.geojson.
 1. Geometry type. Polygons and multipolygons are taken; a closed line (polyline whose ends meet)
    is read as a polygon (repaired); an open line is rejected (``open polychain bounds no area``);
    points, null and empty geometries are rejected; the polygons of a geometry collection are
@@ -62,16 +64,16 @@ Rules, in the order they are applied:
     taller part's tip along a wall it shares with a lower one, sharper than ``fill_wedge_angle``
     and narrower than that, is cut off) (repaired: ``snapped to a neighbour``, with the gap and the
     place); see :mod:`cityseam.footprints.gaps`.
-13. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing
-    parts touch at a point, or a slot cuts into one, or two walls facing each other cross, and leave
-    a wedge of terrain sharper than that angle, its tip is filled up to where it is
-    ``fill_wedge_width`` wide with a new triangular part of the lower neighbour's feature (repaired: ``terrain wedge filled``, with the place); see
-    :mod:`cityseam.footprints.wedges`. Before that, a wedge of a lower part's roof as sharp, outside a taller
-    part's wall it overlaps (its edge leaving that wall at the angle and crossing back into it within
-    ``fill_wedge_width``), is cut off: its outline goes onto the wall, whose outline gets the points
-    too (repaired: ``roof wedge cut``, on both); after it, a lower part's tip as sharp along a
-    taller part's wall is raised to the taller one's top, a new part of its feature (repaired:
-    ``roof tip raised``, on both).
+13. Terrain wedges (``fill_wedge_angle``, default 10 deg; 0 turns it off): where ground-standing parts
+    touch at a point, or a slot cuts into one, or two walls facing each other cross, and leave a wedge
+    of terrain sharper than that angle, its tip is filled up to where it is ``fill_wedge_width`` wide
+    with a new triangular part of the lower neighbour's feature (repaired: ``terrain wedge filled``,
+    with the place); see :mod:`cityseam.footprints.wedges`. Before that, a wedge of a lower part's roof
+    as sharp, outside a taller part's wall it overlaps (its edge leaving that wall at the angle and
+    crossing back into it within ``fill_wedge_width``), is cut off: its outline goes onto the wall,
+    whose outline gets the points too (repaired: ``roof wedge cut``, on both); after it, a lower part's
+    tip as sharp along a taller part's wall is raised to the taller one's top, a new part of its feature
+    (repaired: ``roof tip raised``, on both).
 """
 from __future__ import annotations
 
@@ -84,12 +86,30 @@ from typing import Optional
 
 import numpy as np
 
-from .gaps import R_SNAP, close_hairline_gaps
 from cityseam.core.geometry import vertex_angles_deg
-from cityseam.core.model import REJECTED, REPAIRED, USED, CitySeamError, FeatureRecord, Footprint, Frame, RawFeature, no_progress
-from cityseam.ingest.vector import NOTE_COLLECTION, NOTE_CURVES, NOTE_ORIENTATION, ReadResult, read_features, signed_area
-from .simplify import R_SIMPLIFIED, simplify_outlines
+from cityseam.core.model import (
+    REJECTED,
+    REPAIRED,
+    USED,
+    FeatureRecord,
+    Footprint,
+    Frame,
+    RawFeature,
+    no_progress,
+)
 from cityseam.core.tolerances import Tolerances
+from cityseam.ingest.vector import (
+    NOTE_COLLECTION,
+    NOTE_CURVES,
+    NOTE_DELETED,
+    NOTE_ORIENTATION,
+    ReadResult,
+    read_features,
+    signed_area,
+)
+
+from .gaps import R_SNAP, close_hairline_gaps
+from .simplify import R_SIMPLIFIED, simplify_outlines
 from .wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE, cut_roof_wedges, fill_terrain_wedges, raise_roof_tips
 
 # ---------------------------------------------------------------------------------------------
@@ -116,6 +136,7 @@ R_DEFAULT_HEIGHT = "default height used"
 R_PARTS = "represented by its building:part features"
 R_PARTS_REJECTED = "building:part features all rejected"
 
+X_DELETED = NOTE_DELETED
 X_NULL = "null geometry"
 X_EMPTY = "empty geometry"
 X_NOT_POLYGON = "not a polygon"
@@ -164,6 +185,7 @@ REASONS: dict[str, str] = {
                 "to the taller part's top (a new part of the taller feature)",
     R_ROOF_WEDGE: "a wedge of this part's roof sharper than fill_wedge_angle outside a taller part's wall was cut "
                   "off (or: the points of such a cut were added to the taller part's outline)",
+    X_DELETED: "the shapefile record is flagged deleted ('*') in the .dbf; its shape is not used",
     X_NULL: "the feature has no geometry",
     X_EMPTY: "the geometry is empty",
     X_NOT_POLYGON: "points or other non-areal geometry",
@@ -274,7 +296,7 @@ def parse_length(value, scale: float) -> Optional[float]:
         return None
     if isinstance(value, bool):
         raise _Bad(value)
-    if isinstance(value, (int, float, np.integer, np.floating)):
+    if isinstance(value, int | float | np.integer | np.floating):
         v = float(value)
         if not math.isfinite(v):
             raise _Bad(value)
@@ -555,12 +577,15 @@ class _Work:
     top: float = 0.0
     building_id: str = ""
     represented: bool = False
+    deleted: bool = False  # a shapefile record flagged deleted: rejected with X_DELETED and nothing else
 
 
 def _polygon_rings(w: _Work) -> Optional[list[list[np.ndarray]]]:
     """The polygon ring lists of a raw feature after the geometry-type rules, or None (rejected)."""
     raw, rec = w.raw, w.rec
     gt = raw.geom_type
+    if w.deleted:
+        return None
     if gt == "None":
         rec.reject(X_NULL)
         return None
@@ -705,7 +730,7 @@ def _geometries(works: list[_Work], origin: np.ndarray, tol: Tolerances) -> None
     ring_at = np.zeros(len(keys) + 1, dtype=np.int64)
     if keys:
         ring_at[1:] = np.cumsum(np.bincount(np.asarray(ring_poly), minlength=len(keys)))
-    for j, (wi, pi) in enumerate(keys):
+    for j, (wi, _pi) in enumerate(keys):
         if valid[j]:
             out.setdefault(wi, []).append(polys[j])
         else:
@@ -856,9 +881,14 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
     bid_field = cfg_fp.get("building_id_field") or ""
     for i, raw in enumerate(rr.raw):
         rec = FeatureRecord(source=rr.source, fid=raw.fid, attributes=raw.attributes)
+        w = _Work(raw=raw, rec=rec)
+        if NOTE_DELETED in rr.notes.get(raw.fid, ()):
+            rec.reject(X_DELETED)
+            w.deleted = True
+            works.append(w)
+            continue
         for note in rr.notes.get(raw.fid, []):
             rec.repair(note)
-        w = _Work(raw=raw, rec=rec)
         bid = raw.attributes.get(bid_field) if bid_field else None
         w.building_id = str(bid).strip() if bid is not None and str(bid).strip() else raw.fid
         hb = _heights(raw.attributes, cfg_fp, tol, rec)
@@ -959,9 +989,9 @@ def write_rejected_geojson(records: list[FeatureRecord], path: str) -> None:
 
 
 def _json_default(v):
-    if isinstance(v, (np.integer,)):
+    if isinstance(v, np.integer):
         return int(v)
-    if isinstance(v, (np.floating,)):
+    if isinstance(v, np.floating):
         return float(v) if math.isfinite(v) else None
     if isinstance(v, bytes):
         return v.decode("utf-8", "replace")

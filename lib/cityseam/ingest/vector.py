@@ -5,7 +5,13 @@ Readers:
 * ESRI shapefiles (``.shp``) through pyshp (``import shapefile``); the CRS comes from the ``.prj``.
   Rings are grouped into polygons by the shapefile convention (outer rings clockwise, holes
   counter-clockwise, each hole inside its outer ring); a ring that breaks it is re-oriented and
-  the feature gets the note ``ring orientation fixed``.
+  the feature gets the note ``ring orientation fixed``. Shape i belongs to record i of the
+  ``.dbf``; a record flagged deleted (``*``, as dBase tools and QGIS leave it) gives a feature
+  with the note ``deleted in the .dbf`` (rejected by the footprints module). A missing or
+  inconsistent ``.dbf`` (truncated, a record flag other than ``' '``/``'*'``, shape and record
+  counts that differ) is an error. Text is decoded as the ``.cpg`` says; without one, as UTF-8
+  when it is valid UTF-8, else as Windows-1252 with a warning. ``[footprints] layer`` must be
+  empty or the file's own name (a shapefile has one layer).
 * everything else through GDAL/OGR (GeoJSON, GeoPackage, FlatGeobuf, GML, KML, OSM PBF/XML, ...).
   RFC 7946 GeoJSON (lon/lat) defines an orientation too (outer counter-clockwise, holes clockwise)
   and is checked the same way; sources without a convention (GeoPackage, OSM, GeoJSON 2008 with a
@@ -16,6 +22,9 @@ Readers:
   ``building:min_level`` can be named as fields. Only features tagged ``building`` or
   ``building:part`` are footprints; unclosed building ways (the ``lines`` layer) are read too, so
   that they are accounted for (and rejected) rather than lost.
+
+A path that is not a regular file (a FIFO, device or socket, which would block the read) is
+refused, and so are such shapefile side files.
 
 CRS: read from the source; ``[footprints] crs`` assigns one to a source that has none (a source
 without a CRS and without an assignment is an error; a source whose CRS contradicts the
@@ -55,6 +64,7 @@ OSM_FILTER = ("(building IS NOT NULL AND building <> 'no') OR "
 NOTE_ORIENTATION = "ring orientation fixed"
 NOTE_CURVES = "curves linearized"
 NOTE_COLLECTION = "non-polygon members dropped"
+NOTE_DELETED = "deleted in the .dbf"  # a shapefile record flagged deleted: the feature is rejected
 
 FIELD_KEYS = ("height_field", "floors_field", "base_field", "base_floors_field", "building_id_field", "id_field")
 
@@ -330,70 +340,250 @@ def _unique_ids(feats: list[_Src]) -> None:
 # --------------------------------------------------------------------------------------------
 # shapefiles (pyshp)
 
+_SHP_FILE_CODE = 9994  # the .shp/.shx header's first int (big-endian)
+_DBF_DELETED, _DBF_LIVE = 0x2A, 0x20  # a .dbf record's first byte: '*' deleted (dBase, QGIS), ' ' live
+
+
+def _sidecar(base: str, ext: str) -> Optional[str]:
+    """The path of a shapefile's ``base + ext`` file in either case (``.dbf`` / ``.DBF``), or None."""
+    for e in (ext, ext.upper()):
+        if os.path.exists(base + e):
+            return base + e
+    return None
+
+
+def _check_regular(path: str) -> None:
+    """Refuse a FIFO, device or socket: opening or reading one blocks or never ends."""
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as exc:
+        raise CitySeamError(f"{path}: cannot read it: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(mode) or stat.S_ISREG(mode):
+        return
+    kind = "a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a device"
+    raise CitySeamError(f"{path}: is {kind}, not a regular file; give the path of a footprint file")
+
+
+def _check_shp_header(path: str) -> None:
+    """A .shp starts with file code 9994 (big-endian) and version 1000 (little-endian) in 100 bytes."""
+    import struct
+
+    with open(path, "rb") as fh:
+        head = fh.read(100)
+    if len(head) < 100:
+        raise CitySeamError(f"{path}: not a shapefile: {len(head)} bytes, shorter than the 100-byte .shp header")
+    code, = struct.unpack(">i", head[:4])
+    version, = struct.unpack("<i", head[28:32])
+    if code != _SHP_FILE_CODE or version != 1000:
+        raise CitySeamError(f"{path}: not a shapefile: the header has file code {code} and version {version} "
+                            f"(a .shp has {_SHP_FILE_CODE} and 1000)")
+
+
+@dataclass
+class _Dbf:
+    """The layout of a .dbf read directly (pyshp treats any flag but ' ' as deleted and cannot tell why).
+
+    n: the record count of the header. flags: (n,) uint8, each record's first byte. text: the
+    bytes of the field names and the character (``C``) fields of every record, in file order, for
+    the encoding check. trailing: bytes after the last record beyond the end-of-file marker 0x1A.
+    """
+
+    n: int
+    flags: np.ndarray
+    text: list[bytes]
+    trailing: int
+
+
+def _read_dbf(path: str) -> _Dbf:
+    """Parse the header of a .dbf and check that it is consistent with the file; raise CitySeamError if not."""
+    import struct
+
+    with open(path, "rb") as fh:
+        data = fh.read()
+    if len(data) < 33:
+        raise CitySeamError(f"{path}: not a dBase file: {len(data)} bytes, shorter than its 32-byte header")
+    n, header_len, record_len = struct.unpack("<4xLHH", data[:12])
+    fields, pos, width = [], 32, 1
+    while pos + 32 <= min(header_len, len(data)) and data[pos] != 0x0D:
+        name = data[pos:pos + 11].split(b"\x00")[0]
+        ftype, size = data[pos + 11:pos + 12], data[pos + 16]
+        fields.append((name, ftype, width, size))
+        width += size
+        pos += 32
+    bad = ""
+    if pos >= len(data) or data[pos] != 0x0D:
+        bad = "the field list lacks its terminator 0x0D"
+    elif header_len < pos + 1 or record_len != width:
+        bad = f"the header says {header_len}-byte header and {record_len}-byte records, its fields {width} bytes"
+    elif header_len + n * record_len > len(data):
+        have = max(len(data) - header_len, 0) // max(record_len, 1)
+        bad = f"the header says {n} records but the file holds only {have} (truncated?)"
+    if bad:
+        raise CitySeamError(f"{path}: not a readable dBase file: {bad}")
+    starts = header_len + record_len * np.arange(n, dtype=np.int64)
+    flags = np.frombuffer(data, dtype=np.uint8)[starts] if n else np.zeros(0, np.uint8)
+    wrong = np.flatnonzero((flags != _DBF_LIVE) & (flags != _DBF_DELETED))
+    if len(wrong):
+        k = int(wrong[0])
+        raise CitySeamError(f"{path}: corrupt: record {k} starts with byte 0x{int(flags[k]):02X}, neither ' ' (live) "
+                            f"nor '*' (deleted); {len(wrong)} of {n} records are like that")
+    text = [f[0] for f in fields]
+    for _name, ftype, offset, size in fields:
+        if ftype == b"C":
+            text.extend(data[s + offset:s + offset + size] for s in starts.tolist())
+    end = header_len + n * record_len
+    rest = data[end:]
+    trailing = len(rest) - (1 if rest[:1] == b"\x1a" else 0)
+    return _Dbf(n=n, flags=flags, text=text, trailing=trailing)
+
+
+def _decodes(chunks: list[bytes], encoding: str) -> bool:
+    """Whether every chunk decodes strictly; a multi-byte character cut at a field's end counts as decoding."""
+    try:
+        b"".join(chunks).decode(encoding)
+        return True
+    except UnicodeDecodeError:
+        pass
+    for c in chunks:
+        c = c.rstrip(b" \x00")
+        try:
+            c.decode(encoding)
+        except UnicodeDecodeError as exc:
+            if not (encoding == "utf-8" and exc.reason == "unexpected end of data"):
+                return False
+    return True
+
+
+def _dbf_encoding(path: str, base: str, dbf: _Dbf) -> tuple[str, list[str]]:
+    """The text encoding of a .dbf and the warnings about it.
+
+    The ``.cpg`` names it when present; without one, text that is valid UTF-8 is read as UTF-8,
+    anything else as Windows-1252 (Latin-1 with the Windows additions; plain Latin-1 for the five
+    bytes Windows-1252 leaves undefined), with a warning: without the fallback, undecodable bytes
+    would become U+FFFD and different names could merge into one id.
+    """
+    import codecs
+
+    cpg = _sidecar(base, ".cpg")
+    if cpg:
+        with open(cpg, encoding="ascii", errors="replace") as fh:
+            enc = fh.read().strip()
+        if enc:
+            try:
+                encoding = codecs.lookup(enc.replace("ANSI ", "cp")).name
+            except LookupError:
+                log.warning("%s: unknown code page %r in .cpg; reading attributes as UTF-8", path, enc)
+            else:
+                if _decodes(dbf.text, encoding):
+                    return encoding, []
+                return encoding, [f"{base}.dbf: text is not valid {encoding} (as {cpg} says); undecodable bytes "
+                                  f"read as U+FFFD"]
+    if _decodes(dbf.text, "utf-8"):
+        return "utf-8", []
+    fallback = "cp1252" if _decodes(dbf.text, "cp1252") else "latin-1"
+    return fallback, [f"{base}.dbf: text is not valid UTF-8 and there is no .cpg; read as {fallback} "
+                      f"(add a .cpg naming the code page to choose another)"]
+
+
+def _check_layer(path: str, cfg_fp: dict, name: str) -> None:
+    """A shapefile has one layer, named after the file: a different ``[footprints] layer`` is an error."""
+    wanted = cfg_fp.get("layer") or ""
+    if wanted and wanted != name:
+        raise CitySeamError(f"{path}: [footprints] layer = {wanted!r}: a shapefile has one layer, {name!r}; "
+                            f"remove layer (or set it to {name!r})")
+
+
+def _shape_source(fid: str, shp, attrs: dict) -> _Src:
+    """One pyshp shape with its attributes as a feature in the source CRS."""
+    st = shp.shapeType
+    if st == 0 or not shp.points:
+        return _Src(fid, [], attrs, "None" if st == 0 else "Empty")
+    pts = _arr(shp.points)
+    bounds = list(shp.parts) + [len(pts)]
+    rings = [pts[bounds[k]:bounds[k + 1]] for k in range(len(bounds) - 1)]
+    if st in _SHP_POLYGON:
+        polys, fixed = group_rings(rings, outer_cw=True)
+        gt = "Polygon" if len(polys) == 1 else "MultiPolygon"
+        return _Src(fid, polys, attrs, gt, [NOTE_ORIENTATION] if fixed else [])
+    if st in _SHP_LINE:
+        return _Src(fid, [[r] for r in rings], attrs, "LineString" if len(rings) == 1 else "MultiLineString")
+    return _Src(fid, [], attrs, _SHP_POINT.get(st, f"shape type {st}"))
+
+
 def _read_shapefile(path: str, cfg_fp: dict, progress):
+    """Read a shapefile: (features, CRS or None, driver, layers, fields, absent fields, warnings).
+
+    Shape i belongs to record i of the .dbf, deleted or not; a record flagged deleted (``*``)
+    gives a feature noted :data:`NOTE_DELETED` (no attributes, its shape kept for rejected.geojson).
+    A .shp that is not one, a missing or inconsistent .dbf, or shape and record counts that differ
+    are errors naming the file.
+    """
     import shapefile
 
     base = os.path.splitext(path)[0]
-    encoding = "utf-8"
-    for ext in (".cpg", ".CPG"):
-        if os.path.exists(base + ext):
-            with open(base + ext, encoding="ascii", errors="replace") as fh:
-                enc = fh.read().strip()
-            if enc:
-                import codecs
-
-                try:
-                    encoding = codecs.lookup(enc.replace("ANSI ", "cp")).name
-                except LookupError:
-                    log.warning("%s: unknown code page %r in .cpg; reading attributes as UTF-8", path, enc)
-            break
+    name = os.path.basename(base)
+    _check_layer(path, cfg_fp, name)
+    _check_shp_header(path)
+    dbf_path = _sidecar(base, ".dbf")
+    if dbf_path is None:
+        raise CitySeamError(f"{path}: the attribute file {name}.dbf is missing (a shapefile needs its .shp, .shx "
+                            f"and .dbf side by side)")
+    for ext in (".shx", ".prj", ".cpg"):
+        if _sidecar(base, ext):
+            _check_regular(_sidecar(base, ext))
+    _check_regular(dbf_path)
+    dbf = _read_dbf(dbf_path)
+    encoding, warnings = _dbf_encoding(path, base, dbf)
+    for w in warnings:
+        log.warning("%s", w)
+    if dbf.trailing > 0:
+        warnings.append(f"{dbf_path}: {dbf.trailing} bytes after the last of its {dbf.n} records ignored")
     try:
         reader = shapefile.Reader(path, encoding=encoding, encodingErrors="replace")
     except Exception as exc:  # pyshp raises ShapefileException, OSError, struct.error ...
         raise CitySeamError(f"{path}: cannot read the shapefile: {exc}") from None
     with reader:
         fields = [f[0] for f in reader.fields[1:]]
-        _check_fields(path, cfg_fp, fields)
-        prj = None
-        for ext in (".prj", ".PRJ"):
-            if os.path.exists(base + ext):
-                with open(base + ext, encoding="utf-8", errors="replace") as fh:
-                    prj = fh.read().strip()
-                break
-        srs = _srs_from_text(prj, f"{base}.prj") if prj else None
-        n = len(reader)
-        feats: list[_Src] = []
-        try:
-            for i, sr in enumerate(reader.iterShapeRecords()):
-                shp, rec = sr.shape, sr.record
-                attrs = rec.as_dict()
-                fid = _feature_id(cfg_fp, attrs, str(i))
-                st = shp.shapeType
-                notes: list[str] = []
-                if st == 0 or not shp.points:
-                    feats.append(_Src(fid, [], attrs, "None" if st == 0 else "Empty"))
-                    continue
-                pts = _arr(shp.points)
-                bounds = list(shp.parts) + [len(pts)]
-                rings = [pts[bounds[k]:bounds[k + 1]] for k in range(len(bounds) - 1)]
-                if st in _SHP_POLYGON:
-                    polys, fixed = group_rings(rings, outer_cw=True)
-                    if fixed:
-                        notes.append(NOTE_ORIENTATION)
-                    gt = "Polygon" if len(polys) == 1 else "MultiPolygon"
-                    feats.append(_Src(fid, polys, attrs, gt, notes))
-                elif st in _SHP_LINE:
-                    feats.append(_Src(fid, [[r] for r in rings], attrs,
-                                      "LineString" if len(rings) == 1 else "MultiLineString"))
-                else:
-                    feats.append(_Src(fid, [], attrs, _SHP_POINT.get(st, f"shape type {st}")))
-                if i % 2000 == 0:
-                    progress("reading footprints", i / max(n, 1))
-        except CitySeamError:
-            raise
-        except Exception as exc:
-            raise CitySeamError(f"{path}: cannot read record {len(feats)}: {exc}") from None
-    return feats, srs, "ESRI Shapefile", [os.path.basename(base)], fields, []
+        if dbf.n:
+            _check_fields(path, cfg_fp, fields)
+        prj = _sidecar(base, ".prj")
+        text = ""
+        if prj:
+            with open(prj, encoding="utf-8", errors="replace") as fh:
+                text = fh.read().strip()
+        srs = _srs_from_text(text, f"{base}.prj") if text else None
+        feats = _shape_records(path, reader, dbf, cfg_fp, progress)
+    return feats, srs, "ESRI Shapefile", [name], fields, [], warnings
+
+
+def _shape_records(path: str, reader, dbf: _Dbf, cfg_fp: dict, progress) -> list[_Src]:
+    """Pair shape i with record i; pyshp's record iterator skips deleted records, so it advances on live ones."""
+    n = dbf.n
+    feats: list[_Src] = []
+    records = reader.iterRecords()
+    try:
+        for i, shp in enumerate(reader.iterShapes()):
+            if i >= n:
+                raise CitySeamError(f"{path}: more shapes than the {n} records of its .dbf; shapes and records "
+                                    f"are paired by position, so the file is inconsistent")
+            if dbf.flags[i] == _DBF_DELETED:
+                feats.append(_shape_source(str(i), shp, {}))
+                feats[-1].notes.insert(0, NOTE_DELETED)
+                continue
+            attrs = next(records).as_dict()
+            feats.append(_shape_source(_feature_id(cfg_fp, attrs, str(i)), shp, attrs))
+            if i % 2000 == 0:
+                progress("reading footprints", i / max(n, 1))
+    except CitySeamError:
+        raise
+    except Exception as exc:
+        raise CitySeamError(f"{path}: cannot read record {len(feats)}: {exc}") from None
+    if len(feats) != n:
+        raise CitySeamError(f"{path}: {len(feats)} shapes but {n} records in its .dbf; shapes and records are "
+                            f"paired by position, so the file is inconsistent")
+    return feats
 
 
 # --------------------------------------------------------------------------------------------
@@ -576,9 +766,9 @@ def _read_ogr(path: str, cfg_fp: dict, progress):
                 name = defn.GetFieldDefn(i).GetName()
                 if name not in columns and not (osm and name == "other_tags"):
                     columns.append(name)
-        if not osm:
-            _check_fields(path, cfg_fp, columns)
         total = 0 if osm else max(layers[0].GetFeatureCount(), 0)
+        if not osm and (total or layers[0].GetFeatureCount() < 0):  # an empty layer: "no features", below
+            _check_fields(path, cfg_fp, columns)
         feats: list[_Src] = []
         for lyr in layers:
             feats.extend(_read_layer(lyr, cfg_fp, osm, geojson, progress, total, len(feats)))
@@ -621,10 +811,10 @@ def read_features(cfg_fp: dict, project: dict, tol: Tolerances, progress=no_prog
         raise CitySeamError(f"{path}: footprint file not found")
     if os.path.isdir(path) and not path.lower().endswith(".gdb"):
         raise CitySeamError(f"{path}: is a folder, not a footprint file")
+    _check_regular(path)
     progress("reading footprints", 0.0)
-    warnings: list[str] = []
     if path.lower().endswith(".shp"):
-        feats, srs, driver, layers, fields, absent = _read_shapefile(path, cfg_fp, progress)
+        feats, srs, driver, layers, fields, absent, warnings = _read_shapefile(path, cfg_fp, progress)
     else:
         feats, srs, driver, layers, fields, absent, warnings = _read_ogr(path, cfg_fp, progress)
     if not feats:
@@ -735,6 +925,8 @@ def source_fields(path: str, layer: str = "") -> list[str]:
     For GUIs and `cityseam check` hints; raises CitySeamError like :func:`read_features`.
     """
     cfg = {"path": path, "layer": layer}
+    if os.path.exists(path):
+        _check_regular(path)
     if path.lower().endswith(".shp"):
         return _read_shapefile(path, cfg, no_progress)[4]
     return _read_ogr(path, cfg, no_progress)[4]
