@@ -270,7 +270,7 @@ def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
         if site.spec is not None:
             site.closed = stage("close", stage_close, cfg, site.surface, site.spec, tol)
             report.section("domain", site.spec.report())
-            with tempfile.TemporaryDirectory(prefix="cityseam-netgen-") as work:
+            with tempfile.TemporaryDirectory(prefix=f"cityseam-netgen-{os.getpid()}-") as work:  # child.temp_prefix
                 site.vmesh = stage("volume_mesh", stage_volume_mesh, cfg, site.closed, work, progress, cancel)
             outputs += stage("export_mesh", stage_export, cfg, site, outdir, report, ("mesh",))
         report.add_outputs(outputs)
