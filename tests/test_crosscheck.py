@@ -101,6 +101,7 @@ def boston_clusters():
     import os
 
     from conftest import DATA
+
     from cityseam import config
     from cityseam.footprints.load import load_footprints
     from cityseam.union.cluster import cluster_footprints

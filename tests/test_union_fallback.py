@@ -4,7 +4,7 @@ import pytest
 
 from cityseam.core.model import Footprint
 from cityseam.core.tolerances import Tolerances
-from cityseam.union import ENGINES, UnionFailed, get_engine
+from cityseam.union import UNION_ENGINES, UnionFailed
 from cityseam.union.cluster import cluster_footprints
 from cityseam.union.runner import unite
 
@@ -28,11 +28,10 @@ def overlapping():
     return cluster_footprints([square("a", 0, 0), square("b", 5, 0)], tol), tol
 
 
-def test_walk_failure_falls_back_to_occ(monkeypatch, overlapping):
+def test_walk_failure_falls_back_to_occ(overlapping):
     clusters, tol = overlapping
-    get_engine("occ")  # load the built-in engines before replacing one
-    monkeypatch.setitem(ENGINES, "walk", Broken)
-    buildings, rep = unite(clusters, "walk", tol, {"non_manifold": "separate"})
+    with UNION_ENGINES.replaced("walk", Broken):
+        buildings, rep = unite(clusters, "walk", tol, {"non_manifold": "separate"})
     assert len(buildings) == 1 and buildings[0].engine == "occ"
     assert abs(buildings[0].volume - 1500.0) < 1e-6
     assert rep["failed_clusters"] == []
@@ -40,12 +39,10 @@ def test_walk_failure_falls_back_to_occ(monkeypatch, overlapping):
     assert "united by the occ engine" in buildings[0].notes[-1]
 
 
-def test_both_failing_keeps_separate_solids(monkeypatch, overlapping):
+def test_both_failing_keeps_separate_solids(overlapping):
     clusters, tol = overlapping
-    get_engine("occ")
-    monkeypatch.setitem(ENGINES, "walk", Broken)
-    monkeypatch.setitem(ENGINES, "occ", Broken)
-    buildings, rep = unite(clusters, "walk", tol, {"non_manifold": "separate"})
+    with UNION_ENGINES.replaced("walk", Broken), UNION_ENGINES.replaced("occ", Broken):
+        buildings, rep = unite(clusters, "walk", tol, {"non_manifold": "separate"})
     assert len(buildings) == 2  # kept as separate prisms, reported
     assert rep["failed_clusters"] == [clusters[0].cid]
     assert rep["failures"][0]["reason"] == "step bound reached"

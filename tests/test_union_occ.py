@@ -50,7 +50,8 @@ def test_cluster_gap_beyond_precision_and_courtyard():
 
 
 def test_cluster_building_id_keeps_parts_together_and_is_deterministic():
-    fps = [fp("p1", rect(0, 0, 1, 1), building="B"), fp("x", rect(5, 0, 6, 1)), fp("p2", rect(50, 0, 51, 1), building="B")]
+    fps = [fp("p1", rect(0, 0, 1, 1), building="B"), fp("x", rect(5, 0, 6, 1)),
+           fp("p2", rect(50, 0, 51, 1), building="B")]
     a = cluster_footprints(fps, TOL)
     b = cluster_footprints(list(fps), TOL)
     assert [[f.fid for f in c.footprints] for c in a] == [["p1", "p2"], ["x"]]
@@ -61,8 +62,7 @@ def test_cluster_building_id_keeps_parts_together_and_is_deterministic():
 # ---- the OCC engine on hand cases -------------------------------------------------------------
 
 from cityseam.core.geometry import is_consistently_oriented, is_watertight, ring_area, signed_volume  # noqa: E402
-from cityseam.core.model import Cluster  # noqa: E402
-from cityseam.union import ENGINES, UnionFailed, get_engine  # noqa: E402
+from cityseam.union import UNION_ENGINES, UnionFailed, get_engine  # noqa: E402
 from cityseam.union.runner import unite  # noqa: E402
 from cityseam.union.solids import prism_volume  # noqa: E402
 
@@ -175,7 +175,7 @@ class _FailsOnPairs:
         return self.occ.unite_cluster(cluster, tol, options)
 
 
-def test_unite_report_and_failure_containment(Part, monkeypatch):
+def test_unite_report_and_failure_containment(Part):
     fps = HAND["overlap"][0] + [fp("lone", rect(100, 0, 110, 10), 0, 4)] + [fp("x", rect(200, 0, 210, 10))]
     clusters = cluster_footprints(fps, TOL)
     messages = []
@@ -185,8 +185,8 @@ def test_unite_report_and_failure_containment(Part, monkeypatch):
     assert rep["area_m2"] == pytest.approx(950.0 + (200 + 160) + 600.0)
     assert messages[-1][1] == 1.0
 
-    monkeypatch.setitem(ENGINES, "failing", _FailsOnPairs)
-    buildings, rep = unite(clusters, "failing", TOL, {})
+    with UNION_ENGINES.replaced("failing", _FailsOnPairs):
+        buildings, rep = unite(clusters, "failing", TOL, {})
     assert rep["failed_clusters"] == ["c00000"] and "refused" in rep["failures"][0]["reason"]
     assert [b.bid for b in buildings] == ["c00000.0", "c00000.1", "c00001", "c00002"]
     assert buildings[0].engine == "separate" and "could not be united" in buildings[0].notes[0]
@@ -195,7 +195,7 @@ def test_unite_report_and_failure_containment(Part, monkeypatch):
 
 
 def test_unite_cancel(Part):
-    from cityseam.core.model import CancelToken, Cancelled
+    from cityseam.core.model import Cancelled, CancelToken
     token = CancelToken()
     token.cancel()
     with pytest.raises(Cancelled):
@@ -210,6 +210,7 @@ OKC_PRISM_VOLUME = 6_275_793.0  # about (issue 2); the exact sum depends on the 
 def okc_footprints():
     """The OKC footprints in the local frame and the frame, through the ingest (samples/okc/okc.toml)."""
     from conftest import OKC_TOML
+
     from cityseam import config
     from cityseam.footprints.load import load_footprints
     cfg = config.load(OKC_TOML)
@@ -264,11 +265,13 @@ def test_unite_reports_notes_and_solids(Part):
 def _boston_cluster(name):
     import json
     import os
+
     from conftest import DATA
     with open(os.path.join(DATA, "union_occ", "boston_clusters.json")) as fh:
         entry = json.load(fh)[name]
     fps = [Footprint(fid=d["key"], building_id=d["key"], shell=np.array(d["shell"]),
-                     holes=[np.array(h) for h in d["holes"]], base=d["base"], top=d["top"]) for d in entry["footprints"]]
+                     holes=[np.array(h) for h in d["holes"]], base=d["base"], top=d["top"])
+           for d in entry["footprints"]]
     return cluster_footprints(fps, TOL)
 
 

@@ -1,40 +1,44 @@
 """Building union: clustering of touching footprints and the engines that unite them.
 
-Engines: "occ" (OpenCASCADE multiFuse), "walk" (the method's external-boundary walk),
-"crosscheck" (both, compared per cluster). Register new ones with :func:`register_engine`.
+Engines ([buildings] engine), in :data:`UNION_ENGINES`: "walk" (the method's external-boundary
+walk), "occ" (OpenCASCADE multiFuse; needs FreeCAD's Part module), "crosscheck" (both, compared
+per cluster; needs Part too). Add one with ``UNION_ENGINES.register(name, factory)``, ``factory()``
+giving a :class:`~cityseam.union.base.UnionEngine`.
 """
 from __future__ import annotations
 
-from typing import Callable
+from typing import Optional
+
+from cityseam.core.registry import Registry
 
 from .base import UnionEngine
-
-ENGINES: dict[str, Callable[[], UnionEngine]] = {}
 
 
 class UnionFailed(Exception):
     """An engine could not unite one cluster (the run goes on: fallback or separate solids)."""
 
 
-def register_engine(name: str, factory: Callable[[], UnionEngine]) -> None:
-    """Make an engine available under ``name`` ([buildings] engine = name)."""
-    ENGINES[name] = factory
+def _part_check() -> Optional[str]:
+    """None when FreeCAD's Part module (OpenCASCADE) can be imported, else why not (imports it: the engine will)."""
+    from cityseam.core.model import CitySeamError
+    from cityseam.core.occ import part
+
+    try:
+        part()
+    except CitySeamError as exc:
+        return f"FreeCAD's Part module cannot be imported ({exc})"
+    return None
+
+
+UNION_ENGINES = Registry("union engine")
+UNION_ENGINES.register("walk", "cityseam.union.walk:WalkEngine")
+UNION_ENGINES.register("occ", "cityseam.union.occ:OccEngine", available=_part_check)
+UNION_ENGINES.register("crosscheck", "cityseam.union.crosscheck:CrosscheckEngine", available=_part_check)
 
 
 def get_engine(name: str) -> UnionEngine:
-    """Instantiate a registered engine by name (importing the built-in ones first)."""
-    _load_builtin()
-    if name not in ENGINES:
-        raise KeyError(f"unknown union engine {name!r}; available: {sorted(ENGINES)}")
-    return ENGINES[name]()
+    """A new instance of the engine registered as ``name``.
 
-
-def _load_builtin() -> None:
-    import importlib
-
-    for mod in ("occ", "walk", "crosscheck"):
-        try:
-            importlib.import_module(f"{__name__}.{mod}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{mod}":
-                raise
+    Raises RegistryError (a CitySeamError) for an unknown name or an engine this machine cannot run.
+    """
+    return UNION_ENGINES.lookup(name)()

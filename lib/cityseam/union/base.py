@@ -1,6 +1,6 @@
 """The union-engine interface: one cluster of footprints in, one Building out.
 
-Engines register themselves by name (see :func:`cityseam.union.register_engine`); the walk
+Engines are registered by name (see :data:`cityseam.union.UNION_ENGINES`); the walk
 and OpenCASCADE are two engines behind one interface and one test suite.
 """
 from __future__ import annotations

@@ -21,7 +21,8 @@ import numpy as np
 
 from cityseam.core.model import Building, Cluster
 from cityseam.core.tolerances import Tolerances
-from . import UnionFailed, register_engine
+
+from . import UnionFailed
 
 __all__ = ["CrosscheckEngine", "compare_buildings", "snap_bounds", "crosscheck_report", "REL_TOL", "SYMDIFF_TOL"]
 
@@ -186,6 +187,3 @@ def crosscheck_report(results: list[dict]) -> dict:
         "details": [{"cluster": r["cluster"], "problems": r.get("problems", []) + [
             p for p in (r.get("walk_failed"), r.get("occ_failed")) if p]} for r in bad],
     }
-
-
-register_engine("crosscheck", CrosscheckEngine)

@@ -14,14 +14,21 @@ as the walk engine does.
 """
 from __future__ import annotations
 
-import numpy as np
-
 from cityseam.core.geometry import is_watertight, signed_volume
 from cityseam.core.model import Building, CitySeamError, Cluster
-from .solids import (ground_outlines, polyhedron_triangles, prism, prism_area, prism_ground_outlines, prism_solid,
-                      prism_volume, shape_to_polyhedra)
 from cityseam.core.tolerances import Tolerances
-from . import UnionFailed, register_engine
+
+from . import UnionFailed
+from .solids import (
+    ground_outlines,
+    polyhedron_triangles,
+    prism,
+    prism_area,
+    prism_ground_outlines,
+    prism_solid,
+    prism_volume,
+    shape_to_polyhedra,
+)
 
 __all__ = ["OccEngine", "GROUND_Z"]
 
@@ -114,6 +121,3 @@ class OccEngine:
         if voids:
             notes.append(f"{voids} enclosed void(s) filled (only the outer boundary is kept)")
         return out[0] if len(out) == 1 else Part.Compound(out)
-
-
-register_engine("occ", OccEngine)

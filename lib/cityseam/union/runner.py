@@ -9,8 +9,9 @@ from __future__ import annotations
 from typing import Optional
 
 from cityseam.core.model import Building, Cancelled, CancelToken, CitySeamError, Cluster, no_progress
-from .solids import prism, prism_area, prism_ground_outlines, prism_volume
 from cityseam.core.tolerances import Tolerances
+
+from .solids import prism, prism_area, prism_ground_outlines, prism_volume
 
 __all__ = ["unite", "separate_buildings"]
 
@@ -49,7 +50,8 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
     "clusters", "failed_clusters" (cluster ids), "failures" ([{"cluster", "members", "reason"}]),
     "volume_m3", "area_m2" (boundary surface area), "notes" ([{"building", "note"}]: separate solids,
     filled voids, fallbacks), "solids" (closed solids in all buildings)}.
-    Raises KeyError for an unknown engine name and Cancelled when ``cancel`` is set.
+    Raises RegistryError (a CitySeamError and KeyError) for an unknown or unavailable engine name and
+    Cancelled when ``cancel`` is set.
     """
     from . import UnionFailed, get_engine
 
@@ -68,7 +70,7 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
                 buildings.append(got)
                 continue
             # an engine bug must not lose the whole city: report it per cluster
-            why = str(got) if isinstance(got, (UnionFailed, CitySeamError)) else f"{type(got).__name__}: {got}"
+            why = str(got) if isinstance(got, UnionFailed | CitySeamError) else f"{type(got).__name__}: {got}"
             rescued = _fallback(engine, cluster, tol, options, why)
             if rescued is not None:
                 fallbacks.append({"cluster": cluster.cid, "engine": rescued.engine, "reason": why})

@@ -21,7 +21,8 @@ import numpy as np
 
 from cityseam.core.model import Building, CitySeamError, Cluster
 from cityseam.core.tolerances import Tolerances
-from . import UnionFailed, register_engine
+
+from . import UnionFailed
 from .walk2d import WalkError
 from .walk3d import GridPrism, PrismUnion, grid_prisms, unite_prisms
 from .walk3d_general import as_grid_prism, unite_polyhedra_detail
@@ -185,6 +186,3 @@ class WalkEngine:
             return self.unite_cluster(cl, tol, options)
         except UnionFailed as exc:
             return exc
-
-
-register_engine("walk", WalkEngine)
