@@ -250,6 +250,32 @@ def test_a_layer_that_is_not_the_shapefiles_own_is_an_error(tmp_path):
     assert len(load(shp, height_field="H", layer="site").footprints) == 4  # its own name is fine
 
 
+# ---------------------------------------------------------------- FAULTS 16: NaN / inf vertices
+
+@pytest.mark.parametrize("bad", ["NaN", "Infinity", "-Infinity"])
+def test_a_non_finite_vertex_is_rejected_and_rejected_geojson_stays_valid_json(tmp_path, bad):
+    ring = [[X0, Y0], [X0 + 10, Y0], [X0 + 10, Y0 + 10], [X0, Y0 + 10], [X0, Y0]]
+    feats = [{"type": "Feature", "properties": {"H": 5, "name": "good"},
+              "geometry": {"type": "Polygon", "coordinates": [ring]}},
+             {"type": "Feature", "properties": {"H": 5, "name": "bad"},
+              "geometry": {"type": "Polygon", "coordinates": [[[X0 + 50, Y0], [X0 + 60, Y0], "@", [X0 + 50, Y0 + 10],
+                                                              [X0 + 50, Y0]]]}}]
+    text = json.dumps({"type": "FeatureCollection", "features": feats,
+                       "crs": {"type": "name", "properties": {"name": "EPSG:32633"}}})
+    path = tmp_path / "nan.geojson"
+    path.write_text(text.replace('"@"', f"[{X0 + 60}, {bad}]"))
+    fs = load(path, height_field="H")
+    assert [r.status for r in fs.records] == ["used", REJECTED]
+    assert fs.records[1].reasons == ["non-finite coordinates"]
+    out = tmp_path / "rejected.geojson"
+    write_rejected_geojson(fs.records, str(out))
+    text = out.read_text()
+    doc = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in rejected.geojson"))
+    (feat,) = doc["features"]
+    assert feat["properties"]["name"] == "bad" and feat["properties"]["cityseam_reasons"] == "non-finite coordinates"
+    assert feat["geometry"] is None
+
+
 def test_read_features_reports_the_deleted_record_as_a_note(tmp_path):
     shp = make_shp(tmp_path)
     _, n, header_len, record_len = dbf_layout(shp[:-4] + ".dbf")

@@ -21,7 +21,8 @@ Rules, in the order they are applied:
    is read as a polygon (repaired); an open line is rejected (``open polychain bounds no area``);
    points, null and empty geometries are rejected; the polygons of a geometry collection are
    taken and its other members dropped (repaired).
-2. Coordinates must be finite (a failed reprojection gives non-finite ones).
+2. Coordinates must be finite (a failed reprojection gives non-finite ones); a feature with a
+   NaN/infinite source coordinate goes to rejected.geojson without geometry (JSON has no NaN).
 3. Each ring, after the local shift and snapping to ``tol.precision``: an unclosed ring is
    closed; repeated vertices are removed; edges shorter than ``tol.min_edge`` are collapsed;
    spikes (interior angle below ``tol.spike_angle_deg``) are removed; rings left with fewer than
@@ -859,15 +860,24 @@ def _duplicates(works: list[_Work]) -> None:
 
 
 def _jsonable_geometry(geom: Optional[dict]) -> Optional[dict]:
+    """The geometry with lists for arrays, or None when it has a NaN or infinite coordinate.
+
+    JSON (RFC 8259) has no NaN or Infinity, so such a feature goes to rejected.geojson without
+    geometry; its reason (``non-finite coordinates``) says why.
+    """
     if geom is None:
         return None
+    finite = True
 
     def conv(c):
+        nonlocal finite
         if isinstance(c, np.ndarray):
+            finite = finite and bool(np.isfinite(c).all())
             return c.tolist()
         return [conv(x) for x in c]
 
-    return {"type": geom["type"], "coordinates": conv(geom["coordinates"])}
+    coordinates = conv(geom["coordinates"])
+    return {"type": geom["type"], "coordinates": coordinates} if finite else None
 
 
 # ---------------------------------------------------------------------------------------------
