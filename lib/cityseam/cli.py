@@ -1,6 +1,7 @@
 """The command line: ``cityseam run CONFIG.toml [--out DIR]`` and ``cityseam check CONFIG.toml``.
 
-Exit codes: 0 success, 1 bad input or configuration (with the messages), 2 internal error.
+Exit codes: 0 success, 1 bad input or configuration (with the messages; argparse usage errors too),
+2 internal error.
 """
 from __future__ import annotations
 
@@ -9,10 +10,19 @@ import os
 import sys
 import traceback
 
-from . import __version__
 from cityseam.core.model import Cancelled, CitySeamError
 
+from . import __version__
+
 EXIT_OK, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors as bad input (exit 1): exit 2 means an internal error here."""
+
+    def error(self, message: str):
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
 
 
 class ProgressPrinter:
@@ -86,7 +96,7 @@ def _print_run_summary(result, out) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="cityseam", description=(
+    parser = _Parser(prog="cityseam", description=(
         "Seamless, watertight terrain-and-building surfaces and CFD volume meshes from GIS footprints and DEMs."))
     parser.add_argument("--version", action="version", version=f"cityseam {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -1,8 +1,9 @@
 """The orchestrator: ingest -> footprints -> union -> domain -> surface -> close -> volume -> export.
 
 Each ``stage_*`` function imports from the package of its stage, takes plain data and returns
-plain data, so the CLI, the FreeCAD document objects and the macros all call the same functions. :func:`run` chains them, times
-them, writes every output atomically and the run report (report.json, rejected.geojson).
+plain data, so the CLI, the FreeCAD document objects and the macros all call the same functions.
+:func:`run` chains them, times them, writes every output atomically and the run report
+(report.json, rejected.geojson).
 """
 from __future__ import annotations
 
@@ -14,10 +15,11 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .config import Config
 from cityseam.core.model import CancelToken, CitySeamError, no_progress
 from cityseam.core.report import Report
 from cityseam.core.tolerances import Tolerances
+
+from .config import Config
 
 
 @dataclass
@@ -62,8 +64,8 @@ def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
 
 def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, cancel=None):
     """Cluster touching footprints and unite each cluster with the configured engine."""
-    from cityseam.union.runner import unite
     from cityseam.union.cluster import cluster_footprints
+    from cityseam.union.runner import unite
 
     clusters = cluster_footprints(fset.footprints, tol)
     _check(cancel)
@@ -102,8 +104,8 @@ def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, pro
 
     Returns (ground, surface, report section "surface" with the ground's report under "ground").
     """
-    from cityseam.surface.stitch import build_surface
     from cityseam.ingest import load_ground
+    from cityseam.surface.stitch import build_surface
 
     boundary = terrain_boundary(cfg, fset, spec)
     lo, hi = boundary.min(axis=0), boundary.max(axis=0)
@@ -237,50 +239,84 @@ def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
         cancel: Optional[CancelToken] = None) -> RunResult:
     """Run the configured pipeline; write outputs and report.json into ``outdir``.
 
-    On failure report.json is still written (status "failed" with the error) and the
-    exception propagates; no output file is ever left half-written.
+    One run at a time per folder: the outputs are written into a staging folder and moved into
+    ``outdir`` at the end, report.json last (:mod:`cityseam.core.outdir`: what is replaced, moved
+    aside or removed, and why). On failure report.json is still written (status "failed" with the
+    error, the outputs staged so far, the previous run's other outputs under "previous_outputs") and
+    the exception propagates; no output file is ever left half-written.
     """
+    from cityseam.core.outdir import OutputDir
+
     outdir = os.path.abspath(outdir or cfg["output"]["dir"])
-    os.makedirs(outdir, exist_ok=True)
     report = Report(cfg.source, cfg.to_dict())
     tol = tolerances(cfg)
     site = Site(cfg=cfg, tol=tol)
-    stage = _Stages(report, progress)
-    outputs: list[str] = []
     t_start = time.perf_counter()
-    try:
-        site.footprints = stage("footprints", stage_footprints, cfg, tol, progress)
-        outputs += stage_export(cfg, site, outdir, report, ("footprints",))
-        _check(cancel)
+    with OutputDir(outdir) as out:
+        outputs: list[str] = []
+        try:
+            _run_stages(cfg, site, out.staging, report, outputs, progress, cancel)
+            report.finish("ok")
+        except BaseException as exc:
+            report.finish("cancelled" if type(exc).__name__ == "Cancelled" else "failed",
+                          f"{type(exc).__name__}: {exc}")
+            _commit(out, report, outputs, finished=False)
+            raise
+        report.data["timings_s"]["wall"] = round(time.perf_counter() - t_start, 4)
+        finals = _commit(out, report, outputs, finished=True)
+    return RunResult(report=report.data, outputs=finals, site=site, outdir=outdir)
 
-        site.buildings, brep = stage("buildings", stage_buildings, cfg, site.footprints, tol, progress, cancel)
-        report.section("buildings", brep)
-        _check(cancel)
 
-        outputs += stage("export_buildings", stage_export, cfg, site, outdir, report, ("buildings",))
-        _check(cancel)
+def _run_stages(cfg: Config, site: Site, outdir: str, report: Report, outputs: list, progress, cancel) -> None:
+    """The stages in order, each stage's outputs written into ``outdir`` (the staging folder) at once."""
+    tol = site.tol
+    stage = _Stages(report, progress)
+    site.footprints = stage("footprints", stage_footprints, cfg, tol, progress)
+    outputs += stage_export(cfg, site, outdir, report, ("footprints",))
+    _check(cancel)
 
-        site.spec = stage("domain", stage_domain, cfg, site.buildings)
-        site.ground, site.surface, srep = stage("surface", stage_surface, cfg, site.footprints, site.buildings,
-                                                site.spec, tol, progress, cancel)
-        report.section("surface", srep)
-        outputs += stage("export_surface", stage_export, cfg, site, outdir, report, ("surface",))
-        _check(cancel)
+    site.buildings, brep = stage("buildings", stage_buildings, cfg, site.footprints, tol, progress, cancel)
+    report.section("buildings", brep)
+    _check(cancel)
 
-        if site.spec is not None:
-            site.closed = stage("close", stage_close, cfg, site.surface, site.spec, tol)
-            report.section("domain", site.spec.report())
-            with tempfile.TemporaryDirectory(prefix=f"cityseam-netgen-{os.getpid()}-") as work:  # child.temp_prefix
-                site.vmesh = stage("volume_mesh", stage_volume_mesh, cfg, site.closed, work, progress, cancel)
-            outputs += stage("export_mesh", stage_export, cfg, site, outdir, report, ("mesh",))
-        report.add_outputs(outputs)
-        report.finish("ok")
-    except BaseException as exc:
-        report.add_outputs(outputs)
-        report.finish("cancelled" if type(exc).__name__ == "Cancelled" else "failed", f"{type(exc).__name__}: {exc}")
-        report.write(os.path.join(outdir, "report.json"))
-        raise
-    report.data["timings_s"]["wall"] = round(time.perf_counter() - t_start, 4)
-    report_path = report.write(os.path.join(outdir, "report.json"))
-    outputs.append(report_path)
-    return RunResult(report=report.data, outputs=outputs, site=site, outdir=outdir)
+    outputs += stage("export_buildings", stage_export, cfg, site, outdir, report, ("buildings",))
+    _check(cancel)
+
+    site.spec = stage("domain", stage_domain, cfg, site.buildings)
+    site.ground, site.surface, srep = stage("surface", stage_surface, cfg, site.footprints, site.buildings,
+                                            site.spec, tol, progress, cancel)
+    report.section("surface", srep)
+    outputs += stage("export_surface", stage_export, cfg, site, outdir, report, ("surface",))
+    _check(cancel)
+
+    if site.spec is not None:
+        site.closed = stage("close", stage_close, cfg, site.surface, site.spec, tol)
+        report.section("domain", site.spec.report())
+        with tempfile.TemporaryDirectory(prefix=f"cityseam-netgen-{os.getpid()}-") as work:  # child.temp_prefix
+            site.vmesh = stage("volume_mesh", stage_volume_mesh, cfg, site.closed, work, progress, cancel)
+        outputs += stage("export_mesh", stage_export, cfg, site, outdir, report, ("mesh",))
+
+
+def _commit(out, report: Report, outputs: list, finished: bool) -> list[str]:
+    """Move the staged outputs into the output folder and write report.json (see core.outdir)."""
+    named = []
+    for p in outputs:
+        final = out.final_path(p)
+        if final not in named:
+            named.append(final)
+
+    def write_report(path: str, finals: list, previous: list) -> None:
+        listed = named + [f for f in finals if f not in named and f not in
+                          {os.path.dirname(n) for n in named if os.path.dirname(n) != out.path}]
+        report.data["outputs"] = []
+        report.add_outputs(listed)
+        if previous:
+            report.data["previous_outputs"] = list(previous)
+        if out.moved_aside:
+            report.data["moved_aside"] = list(out.moved_aside)
+        if out.stale:
+            report.data["stale_outputs"] = list(out.stale)
+        report.write(path)
+
+    finals = out.commit(write_report, finished=finished)
+    return report.data["outputs"] + [finals[-1]]
