@@ -264,7 +264,7 @@ class VolumeMesh(_Command):
         _open_panel(vm)
 
 
-FEM_WARN_TETS = 100_000  # above it, ask first: a FemMesh of 580k tets blocks the GUI for ~14 s
+FEM_WARN_TETS = 100_000  # above it, ask first: making a FemMesh blocks the GUI for seconds per 100k tets
 
 
 class MakeFemMesh(_Command):

@@ -4,8 +4,8 @@ The object is a Mesh feature: it shows the mesh's boundary triangles coloured by
 outlet, sides, top, terrain, buildings), like the surfaces. The tetrahedra are kept exactly in
 VolumeData (an .npz file saved inside the .FCStd), so a reopened document exports again without
 remeshing. A FreeCAD Fem mesh (tetrahedra plus one face group per patch) is made on request
-(CitySeam > Make FEM mesh, :func:`make_fem_mesh`): putting a 580k-tet FemMesh into a document
-blocks the GUI for ~14 s, so it is never done behind the user's back.
+(CitySeam > Make FEM mesh, :func:`make_fem_mesh`): putting hundreds of thousands of tets into a
+FemMesh blocks the GUI for seconds, so it is never done behind the user's back.
 """
 import json
 import os
@@ -229,7 +229,7 @@ def make_volume_mesh(doc, closed, seed=None, name: str = "VolumeMesh"):
 def make_fem_mesh(doc, vm_obj, name: str = "FemMesh"):
     """A Fem::FemMeshObject of ``vm_obj``'s tetrahedra with one face group per patch.
 
-    For the Fem workbench's tools; blocks for a while on large meshes (~14 s for 580k tets)."""
+    For the Fem workbench's tools; blocks the GUI for a while on large meshes (seconds per 100k tets)."""
     proxy = vm_obj.Proxy
     vmesh = proxy.result() or proxy.restore(vm_obj)
     fm, groups = to_fem_mesh(vmesh)

@@ -274,7 +274,7 @@ def triangle_quality(vertices: np.ndarray, faces: np.ndarray, corners=None) -> n
 def low_percentile(x: np.ndarray, pct: float) -> float:
     """np.percentile(x, pct) (linear interpolation), the same bits, for a low pct of a large x
     without partitioning a copy of all of it: the order statistics it interpolates are those of the
-    values up to a threshold from a sample (Boston's 19M Qt: 0.22 -> 0.04 s)."""
+    values up to a threshold from a sample. x: any shape, flattened; pct: percent (0-100)."""
     x = np.asarray(x, dtype=float).reshape(-1)
     n = len(x)
     vi = (n - 1) * (pct / 100.0)  # numpy's virtual index; pct / 100 is its np.true_divide(pct, 100)

@@ -2,12 +2,12 @@
 
 glibc serves every allocation above its mmap threshold (at most 32 MiB) with a fresh mmap and
 unmaps it when freed, so each large numpy array or mesher buffer of a stage that makes thousands
-of them starts on pages the kernel has to fault in and zero again. On Boston's surface (18.9 million
-triangles, arrays of 100-450 MB made and dropped over and over) that zeroing was about a tenth of
-the CPU time. Inside :func:`retained_heap` malloc takes no mmaps and keeps freed memory (up to
+of them starts on pages the kernel has to fault in and zero again. On a city-sized surface (arrays
+of hundreds of MB made and dropped over and over) that zeroing is a real share of the CPU time
+(bench/README.md). Inside :func:`retained_heap` malloc takes no mmaps and keeps freed memory (up to
 512 MB free at the heap's top), so a freed array's pages serve the next one; on leaving, the
 defaults come back and the free memory is given back to the system (``malloc_trim``). The cost
-is a somewhat higher peak (Boston: 5.3 -> 5.6 GB).
+is a somewhat higher peak memory.
 """
 from __future__ import annotations
 
@@ -54,8 +54,8 @@ def retained_heap():
     thresholds back, and the free memory returned to the system, when the outermost of nested (or
     concurrent) uses ends. (Any mallopt call turns glibc's dynamic mmap threshold off for the rest
     of the process: afterwards it stays at the 128 KiB default instead of growing with the freed
-    blocks. A later stage measured no slower: Cape Town's surface files written 3.5-4.2 s after it,
-    3.4-5.5 s without it.)"""
+    blocks. The stage after the surface, which writes its files, was measured no slower for it:
+    bench/README.md.)"""
     global _depth
     lib = _glibc()
     if lib is None:

@@ -187,9 +187,9 @@ def no_progress(message: str, fraction: float) -> None:
 def paused_gc():
     """Python's cyclic garbage collector paused, and restored as it was. For stages that make
     hundreds of thousands of lists, tuples and small objects and no reference cycles: each
-    collection they trigger scans every live object, the caller's too (the walk: 6 % of OKC 8x8;
-    Boston's surface: its 515k curve objects took 1.2 s to make with the collector on, 0.12 s
-    with it paused)."""
+    collection they trigger scans every live object, the caller's too, so with the collector on the
+    time to make those objects grows with everything else alive (the walk and the surface stage use
+    it; bench/README.md has the figures)."""
     was = gc.isenabled()
     gc.disable()
     try:

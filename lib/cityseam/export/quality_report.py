@@ -181,7 +181,7 @@ def render_surface(surface: Surface, path: str, azimuth: float = 225.0, elevatio
     px, py = _fit(sx, sy, width, height, margin=int(round(0.02 * max(width, height))))
     img = draw_triangles(px, py, depth, F, col, width, height, engine=engine, dpi=dpi)
     with atomic_path(path) as tmp:
-        mpimg.imsave(tmp, img, format="png", pil_kwargs={"compress_level": 3})  # 6 (default): 2x the time, -13 %
+        mpimg.imsave(tmp, img, format="png", pil_kwargs={"compress_level": 3})  # 6 (the default): smaller, slower
     return path
 
 

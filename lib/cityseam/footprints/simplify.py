@@ -1,10 +1,10 @@
 """Outline simplification: vertices that move an outline by less than a tolerance are dropped.
 
-Municipal footprints digitise round and bent facades with vertices 0.1-0.5 m apart (Boston: 218k
-vertices). Every footprint edge becomes a wall panel, and a wall panel w wide and H high can only be
-meshed with good triangles about w in size: a 0.2 m panel of a 20 m facade takes ~200 triangles,
-and the CFD cells next to it are as small. On the whole of Boston that is 19M of the surface's 27M
-triangles, most of them on walls with edges under 0.5 m.
+Municipal footprints digitise round and bent facades with vertices 0.1-0.5 m apart. Every footprint
+edge becomes a wall panel, and a wall panel w wide and H high can only be meshed with good triangles
+about w in size: a 0.2 m panel of a 20 m facade takes ~200 triangles, and the CFD cells next to it are
+as small. On a city of such outlines most of the surface's triangles end up on those walls (what it
+saves on Boston is in bench/README.md).
 
 So, with ``[footprints] simplify`` = d (m, default 0.1; 0 turns it off), each ring (outer ring and
 holes) is simplified by Douglas-Peucker with tolerance d (GEOS): every dropped vertex lies within d

@@ -1,9 +1,9 @@
-// cscheck: the surface checks of cityseam.stitch that look at pairs of triangles, and the ground's
-// bilinear sampler (cityseam.terrain.Ground.sample), compiled.
+// cscheck: the surface checks of cityseam.surface that look at pairs of triangles, and the ground's
+// bilinear sampler (cityseam.ingest.dem.Ground.sample), compiled.
 //
 // csm_self_intersections counts the pairs of triangles of different patches that cross each other
 // and share no vertex, with the same rules and the same arithmetic as
-// cityseam.stitch._self_intersections (the numpy version, kept as the fallback and as the
+// cityseam.surface's _self_intersections (the numpy version, kept as the fallback and as the
 // reference the tests compare with), so the same count:
 //  - when there is terrain (patch 0) and there are buildings, a building triangle is checked only
 //    where it reaches down to the highest terrain point around it (a 2D grid of cells 4 x cell,
@@ -15,14 +15,14 @@
 //    inside: 1e-7 in the barycentric coordinates and along the segment) hits.
 // The grid and the box tests take the kept triangles' boxes in floats, rounded outwards (each
 // holds the exact box, and rounding is monotonic: every pair whose exact boxes overlap is still a
-// candidate, in one cell; a few more are tested). Boston (19M triangles, 6M kept): 0.9 GB of boxes
-// in doubles for all -> 0.14 GB, 2.7 -> 1.9 s.
+// candidate, in one cell; a few more are tested). Only the kept triangles get a box, in 24 bytes
+// instead of 48: far less memory to fault in than double boxes of every triangle.
 //
-// csm_edge_table counts the triangles on every undirected edge (cityseam.stitch._edge_table),
+// csm_edge_table counts the triangles on every undirected edge (cityseam.surface's _edge_table),
 // csm_measures gives each triangle's area, Qt and |n_z| with the arithmetic of
-// cityseam.geometry.triangle_measures (the same bits), csm_orient finds the triangles to turn
-// (cityseam.stitch._orient) and csm_terrain_dev the terrain's deviations from the ground
-// (cityseam.stitch.terrain_fit, the same bits).
+// cityseam.core.geometry.triangle_measures (the same bits), csm_orient finds the triangles to turn
+// (cityseam.surface's _orient) and csm_terrain_dev the terrain's deviations from the ground
+// (cityseam.surface's terrain_fit, the same bits).
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -99,8 +99,8 @@ public:
     Checker(const double* V, int64_t nf, const int64_t* F, const int64_t* patch)
         : V_(V), F_(F), patch_(patch), nf_(nf) {}
 
-    // the triangles to check (stitch._near_terrain), from their exact boxes (computed on the fly:
-    // Boston's 19M boxes in doubles would take 0.9 GB), with the float boxes of those kept (for
+    // the triangles to check (the surface's _near_terrain), from their exact boxes (computed on the
+    // fly: double boxes of every triangle would take 48 bytes each), with the float boxes of those kept (for
     // count); in contiguous chunks on up to threads threads, joined in chunk order
     std::vector<uint32_t> kept(double cell, double eps, int threads) {
         const int nth = parts_of(nf_, threads);
@@ -179,7 +179,7 @@ public:
             for (Part& pt : parts) std::vector<double>().swap(pt.zmax);
         }
         // which to keep (a byte each), then their boxes straight into place: no growing vectors,
-        // whose fresh pages cost more than the boxes (Boston: 0.7 -> 0.2 s)
+        // whose fresh pages cost more than the boxes
         std::vector<uint8_t> keep(size_t(nf_), 0);
         each_part([&](Part& pt, int64_t t0, int64_t t1) {
             int64_t c[4];

@@ -1,4 +1,4 @@
-// csmesh: the compiled core of cityseam.tri2d -- graded quality meshing of many 2D domains whose
+// csmesh: the compiled core of cityseam.mesh2d.tri2d -- graded quality meshing of many 2D domains whose
 // boundary points and segments are kept exactly.
 //
 // Per domain (domains run on a few threads, each on its own):
@@ -8,8 +8,8 @@
 //     are exactly cocircular); the triangles of odd depth (even-odd rule over the loops) are the
 //     domain. A small domain (at most kOwnPoints points and seeds: every building face) is first
 //     triangulated without the library, by Bowyer-Watson insertion (initial_own); when all its
-//     segments are edges of that Delaunay triangulation it is the constrained one (Boston: all but
-//     8 of 185,000 faces; their mesher time 6-9 % less);
+//     segments are edges of that Delaunay triangulation it is the constrained one (nearly every
+//     building face; the library's per-domain set-up costs more than such a small triangulation);
 //  2. incremental Delaunay refinement (Bowyer-Watson, the cavity never crosses a boundary segment):
 //     the worst-sized triangle first; a triangle is bad when its circumradius R > 0.85 h, or its
 //     quality Qt < 0.6 while R > 0.35 h (h: the mean size at its corners). It proposes its
@@ -28,11 +28,11 @@
 // A large domain (> kParallelPoints inner points) finds its seeds, smooths and flips in two halves
 // on two threads; its output does not depend on the number of threads. Its inner points and
 // triangles are renumbered along a Hilbert curve before and after the refinement, so the later
-// passes over them stay in the cache (Boston's terrain: smoothing 8.5 -> 3.3 s).
+// passes over them stay in the cache (the refinement appends its points in queue order, scattered).
 // The size field is h(p) = min(domain max, min_i(h_i + grading |p - p_i|)) over the domain's
 // boundary points p_i with sizes h_i, evaluated exactly with a branch-and-bound k-d tree.
 //
-// C interface (ctypes, see cityseam/tri2d.py): csm_mesh -> handle, csm_count, csm_fetch, csm_free.
+// C interface (ctypes, see cityseam/native/__init__.py): csm_mesh -> handle, csm_count, csm_fetch, csm_free.
 #include "cdt/CDT.h"
 
 #include <algorithm>
@@ -57,13 +57,13 @@ constexpr double kQRefine = 0.6;       // quality below which a triangle is refi
 constexpr double kEncroachCos = 0.17;  // a point sees a segment under more than ~80 degrees
 constexpr double kThin = 0.45;         // no point closer than kThin * h to an existing one
 // a quadtree cell of side s splits while h < kSeedCell * s at its centre: the seeds (one per leaf)
-// are 0.67-1.33 h apart, the inner edges 0.92 h long on average after smoothing (Boston's faces;
-// 0.87 h at 0.85, with 9 % more triangles and the same quality)
+// are 0.67-1.33 h apart, and the inner edges come out close to h long after smoothing (a larger
+// factor makes them shorter than the boundary's pieces, with more triangles and no better quality)
 constexpr double kSeedCell = 0.75;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 // from the third smoothing pass on, a point whose triangles were all of Qt >= kSkipQ when the pass
-// before visited it stays (Boston: 70 % of the third pass's points; the terrain's mean Qt 0.0019
-// below three full passes, the faces' 0.0006; two passes: 0.0036 and 0.0020)
+// before visited it stays (most points do; the mean Qt stays within a few thousandths of three
+// full passes', closer than with two passes: bench/README.md)
 constexpr double kSkipQ = 0.8;
 constexpr size_t kParallelPoints = 20000;  // a domain with more inner points smooths its two halves in parallel
 constexpr size_t kOwnPoints = 4096;  // a domain with at most this many points + seeds is triangulated without the CDT library
@@ -809,8 +809,8 @@ private:
         mark.assign(1, 0);
         // the boundary points coarse to fine along their loops (every top-th, then the odd
         // multiples of top/2, ...), then the seeds: points that follow each other along a straight
-        // side cut through far fewer triangles' circumcircles than in loop order (Boston's faces:
-        // 61 % fewer triangles in the boundary points' cavities, 21 % longer walks)
+        // side cut through far fewer triangles' circumcircles than in loop order (smaller cavities,
+        // for somewhat longer point-location walks)
         std::vector<int>& order = own_order_;
         order.clear();
         int top = 1;
@@ -1617,8 +1617,8 @@ void csm_fetch(void* handle, double* out_uv, int64_t* out_pt_off, int64_t* out_t
             ++f;
         }
     }
-    // the copies in contiguous runs of domains on a few threads (Boston's faces: 13M triangles;
-    // each output row's place is fixed by the offsets, so the result is the same on any number)
+    // the copies in contiguous runs of domains on a few threads (a city's faces give millions of
+    // rows; each output row's place is fixed by the offsets, so the result is the same on any number)
     auto copy = [&](size_t d0, size_t d1) {
         for (size_t d = d0; d < d1; ++d) {
             const DomainOut& o = r->dom[d];

@@ -99,7 +99,7 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
 
 BATCH_PARTS = 2000
 """Footprints per joint call of an engine that unites many clusters at once (unite_clusters: the
-walk does a whole batch in one arrangement: OKC 8x8 1.9 s instead of 31 s, Boston 3.8 s instead of 38 s);
+walk does a whole batch in one arrangement, far faster than one walk per cluster: bench/README.md);
 batches keep progress and Cancel responsive. Engines without unite_clusters go one cluster at a time."""
 
 

@@ -110,8 +110,8 @@ def prism_solid(fp: Footprint, z0: float = 0.0, check: bool = False):
     ``top - base``. Such an extrusion is valid whenever its face is, and the face is valid when the
     footprint is (a GEOS-valid polygon on the snap grid, as the ingest guarantees), so by default
     only a cheap check runs: the face area must equal the polygon's (holes subtracted). OCC's full
-    checks cost about 1.3 ms a prism, more than building it; ``check=True`` runs them (the face's
-    and the solid's ``isValid()`` and the solid's volume).
+    checks cost more than building the prism; ``check=True`` runs them (the face's and the solid's
+    ``isValid()`` and the solid's volume).
     Raises CitySeamError when OpenCASCADE does not accept the footprint.
     """
     from cityseam.core.occ import part

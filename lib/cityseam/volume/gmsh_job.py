@@ -23,7 +23,7 @@ The size field: Gmsh's HXT sizes grow from the boundary triangles (MeshSizeExten
 bounded by ``max_size``, and a background field limits them near the walls: for each patch with a
 size h (buildings, terrain) a Threshold on the distance d to that patch gives h + grading * d up to
 ``max_size`` (the growth rule Netgen's grading follows). HXT's edges come out longer than
-Netgen's for the same sizes (about 1.4x next to the walls on the hand cases, half the tets on OKC).
+Netgen's for the same sizes, so it makes fewer tets (bench/README.md compares the two on OKC).
 
 Quality: HXT optimises the tets below ``optimize_threshold`` (Gmsh's quality measure), Relocate3D
 moves interior nodes, and :func:`repair_slivers` removes what is left below ``repair_below`` where
