@@ -8,9 +8,11 @@ from __future__ import annotations
 import copy
 import math
 import os
-import tomllib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Optional
+from typing import Any, Optional
+
+import tomllib
 
 from cityseam.core.model import CitySeamError
 
@@ -32,7 +34,7 @@ class Key:
     kind: str  # "str" | "float" | "int" | "bool" | "path" | "list[str]" | "bbox" | "float?" | "point"
     default: Any
     doc: str
-    choices: Optional[tuple] = None
+    choices: Optional[Sequence] = None  # a tuple, or RegistryNames (read when validating)
     check: Optional[Callable[[Any], Optional[str]]] = None  # returns a message if invalid
 
 
@@ -52,8 +54,39 @@ def _angle(v):
     return None if 0 <= v <= 360 else "must be between 0 and 360 degrees"
 
 
-FORMATS_BUILDINGS = ("step", "stl", "stl_binary", "obj", "brep")
-FORMATS_MESH = ("openfoam", "fluent", "gmsh", "vtu", "stl", "step", "vol")
+class RegistryNames(Sequence):
+    """The names in a registry (:mod:`cityseam.core.registry`), read when asked for, not at import.
+
+    ``RegistryNames("cityseam.union", "UNION_ENGINES")`` gives a key's choices without importing the
+    engines or writers with the configuration module; ``first`` are names the key allows before the
+    registry's (e.g. "auto"). A Sequence: ``in``, ``list()``, ``len()`` and indexing.
+    """
+
+    def __init__(self, module: str, registry: str, first: tuple = ()):
+        self.module, self.registry, self.first = module, registry, tuple(first)
+
+    def _names(self) -> tuple:
+        import importlib
+
+        return self.first + getattr(importlib.import_module(self.module), self.registry).names()
+
+    def __getitem__(self, i):
+        return self._names()[i]
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    def __contains__(self, name) -> bool:
+        return name in self._names()
+
+    def __repr__(self) -> str:
+        return f"RegistryNames({self.module}.{self.registry}: {list(self)})"
+
+
+UNION_ENGINES = RegistryNames("cityseam.union", "UNION_ENGINES")
+MESH_ENGINES = RegistryNames("cityseam.volume.mesh", "MESH_ENGINES", first=("auto",))
+FORMATS_BUILDINGS = RegistryNames("cityseam.export.buildings", "BUILDING_FORMATS")
+FORMATS_MESH = RegistryNames("cityseam.export.mesh", "MESH_FORMATS")
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "project": {
@@ -89,7 +122,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "fill_wedge_width": Key("float", 0.5, "a filled wedge tip ends where the wedge is this wide (m)", check=_positive),
     },
     "buildings": {
-        "engine": Key("str", "walk", "union engine", choices=("walk", "occ", "crosscheck")),
+        "engine": Key("str", "walk", "union engine", choices=UNION_ENGINES),
         "non_manifold": Key("str", "separate", "where parts meet only along an edge or at a vertex", choices=("separate", "bridge")),
     },
     "terrain": {
@@ -119,7 +152,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "mesh": {
         "engine": Key("str", "auto", "volume mesher: auto (Gmsh's HXT, or Netgen when boundary_layers > 0), "
-                      "gmsh, or netgen", choices=("auto", "gmsh", "netgen")),
+                      "gmsh, or netgen", choices=MESH_ENGINES),
         "building_size": Key("float", 2.0, "cell size (m) on buildings", check=_positive),
         "terrain_size": Key("float", 5.0, "cell size (m) on the terrain", check=_positive),
         "max_size": Key("float", 60.0, "largest cell size (m)", check=_positive),
@@ -129,8 +162,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "optimize_steps": Key("int", 3, "Netgen volume optimisation steps", check=_non_negative),
         "threads": Key("int", 1, "mesher threads (Netgen: 2 gave no speed-up here and crashed once; Gmsh: 2 were "
                            "slower on 2 cores; see bench/README.md)", check=_positive),
-        "formats": Key("list[str]", ["openfoam", "vtu"], "mesh export formats (default: the OpenFOAM polyMesh and "
-                       "VTU for ParaView; fluent, gmsh, stl, step and vol on request)", choices=FORMATS_MESH),
+        "formats": Key("list[str]", list(FORMATS_MESH), "mesh export formats", choices=FORMATS_MESH),
     },
     "case": {
         "enabled": Key("bool", True, "write a ready-to-run OpenFOAM case"),
