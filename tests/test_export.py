@@ -5,14 +5,14 @@ import struct
 
 import numpy as np
 import pytest
+from test_union_occ import HAND, TOL, fp, okc_footprints, rect
 
-from cityseam.export.buildings import EXPORTERS, building_triangles, write_buildings
 from cityseam.core.geometry import is_consistently_oriented, is_watertight, signed_volume
 from cityseam.core.model import Building, CitySeamError, Frame, Polyhedron
-from cityseam.union.solids import polyhedron_area, prism, prism_volume
+from cityseam.export.buildings import BUILDING_FORMATS, building_triangles, write_buildings
 from cityseam.union.cluster import cluster_footprints
 from cityseam.union.runner import unite
-from test_union_occ import HAND, TOL, fp, okc_footprints, rect
+from cityseam.union.solids import polyhedron_area, prism, prism_volume
 
 FRAME = Frame(crs_wkt="", crs_name="NAD83 / UTM zone 14N", origin=(634173.0, 3925360.0), epsg=26914)
 ALL = ["step", "stl", "stl_binary", "obj", "brep"]
@@ -188,9 +188,9 @@ def test_failed_export_leaves_nothing(outdir):
     assert os.listdir(outdir) == []
 
 
-def test_registry_has_the_config_formats():
-    from cityseam.config import FORMATS_BUILDINGS
-    assert set(FORMATS_BUILDINGS) <= set(EXPORTERS)
+def test_every_building_format_writes_its_own_file_name():
+    files = [BUILDING_FORMATS.meta(f)["file_name"].format(name="demo", fmt=f) for f in BUILDING_FORMATS.names()]
+    assert len(set(files)) == len(files) == 5 and "demo_buildings.frame.json" not in files
 
 
 def test_okc_exports(Part, outdir):

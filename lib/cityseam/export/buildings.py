@@ -14,7 +14,8 @@ Files (``name`` is the site name):
   stl_binary  <name>_buildings_binary.stl binary (float32), all buildings
   obj         <name>_buildings.obj        one ``g <id>`` group per building
   brep        <name>_buildings.brep       OpenCASCADE native, one compound of all buildings
-An exporter is ``fn(buildings, path, frame, name) -> None``; add one with :func:`register_exporter`.
+An exporter is ``fn(buildings, path, frame, name) -> None``; add one with
+``BUILDING_FORMATS.register(fmt, fn, file_name="{name}_buildings.{fmt}")``.
 """
 from __future__ import annotations
 
@@ -22,31 +23,23 @@ import json
 import logging
 import os
 import re
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
 from cityseam.core.io_util import atomic_open, atomic_path
 from cityseam.core.model import Building, CitySeamError, Frame
+from cityseam.core.registry import Registry
 
-__all__ = ["EXPORTERS", "FILE_NAMES", "register_exporter", "write_buildings", "building_triangles",
+__all__ = ["BUILDING_FORMATS", "write_buildings", "building_triangles",
            "building_solid", "frame_line"]
 
 log = logging.getLogger(__name__)
 
 Exporter = Callable[[list, str, Frame, str], None]
-EXPORTERS: dict[str, Exporter] = {}
-FILE_NAMES: dict[str, str] = {}
+BUILDING_FORMATS = Registry("building export format")
+"""[output] formats: name -> exporter, with meta ``file_name`` (a pattern with {name}, the site name, and {fmt})."""
 STEP_TIMESTAMP = "1970-01-01T00:00:00"  # fixed, so the same buildings give the same bytes
-
-
-def register_exporter(name: str, fn: Exporter, file_name: str = "{name}_buildings.{fmt}") -> None:
-    """Make an export format available as ``name`` in [output] formats.
-
-    ``file_name`` is a pattern with {name} (the site name) and {fmt}.
-    """
-    EXPORTERS[name] = fn
-    FILE_NAMES[name] = file_name
 
 
 def frame_line(frame: Frame) -> str:
@@ -212,7 +205,8 @@ def _finish_step(text: str, frame: Frame, name: str, doc_name: str) -> str:
     text = text.replace(f"PRODUCT('{doc_name}','{doc_name}'", f"PRODUCT('{root}','{root}'", 1)
     head, sep, body = text.partition("DATA;")
     head = re.sub(r"FILE_DESCRIPTION\(\(.*?\),\s*'2;1'\);",
-                  lambda m: f"FILE_DESCRIPTION(('{_step_string(frame_line(frame))}'),'2;1');", head, count=1, flags=re.S)
+                  lambda m: f"FILE_DESCRIPTION(('{_step_string(frame_line(frame))}'),'2;1');", head, count=1,
+                  flags=re.S)
     head = re.sub(r"FILE_NAME\('(?:[^']|'')*',\s*'[^']*'",
                   lambda m: f"FILE_NAME('{_step_string(name)}_buildings','{STEP_TIMESTAMP}'", head, count=1, flags=re.S)
     return head + sep + body
@@ -243,7 +237,7 @@ def write_step(buildings: list[Building], path: str, frame: Frame, name: str) ->
             objs.append(o)
         with atomic_path(path) as tmp:
             Import.export(objs, tmp)
-            with open(tmp, "r", encoding="latin-1") as fh:
+            with open(tmp, encoding="latin-1") as fh:
                 text = fh.read()
             text = _finish_step(text, frame, name, doc.Name)
             with open(tmp, "w", encoding="latin-1", newline="\n") as fh:
@@ -260,11 +254,11 @@ def write_frame_json(buildings: list[Building], path: str, frame: Frame, files: 
         fh.write("\n")
 
 
-register_exporter("step", write_step, "{name}_buildings.step")
-register_exporter("stl", write_stl_ascii, "{name}_buildings.stl")
-register_exporter("stl_binary", write_stl_binary, "{name}_buildings_binary.stl")
-register_exporter("obj", write_obj, "{name}_buildings.obj")
-register_exporter("brep", write_brep, "{name}_buildings.brep")
+BUILDING_FORMATS.register("step", write_step, file_name="{name}_buildings.step")
+BUILDING_FORMATS.register("stl", write_stl_ascii, file_name="{name}_buildings.stl")
+BUILDING_FORMATS.register("stl_binary", write_stl_binary, file_name="{name}_buildings_binary.stl")
+BUILDING_FORMATS.register("obj", write_obj, file_name="{name}_buildings.obj")
+BUILDING_FORMATS.register("brep", write_brep, file_name="{name}_buildings.brep")
 
 
 def write_buildings(buildings: list[Building], outdir: str, formats: list[str], frame: Frame, name: str) -> list[str]:
@@ -274,17 +268,20 @@ def write_buildings(buildings: list[Building], outdir: str, formats: list[str], 
     asked for. Raises CitySeamError for an unknown format or an empty building list (before
     writing anything).
     """
-    unknown = [f for f in formats if f not in EXPORTERS]
+    unknown = [f for f in formats if f not in BUILDING_FORMATS]
     if unknown:
-        raise CitySeamError(f"unknown building export format(s) {unknown}; available: {sorted(EXPORTERS)}")
+        raise CitySeamError(f"unknown building export format(s) {unknown}; "
+                            f"available: {sorted(BUILDING_FORMATS.names())}")
+    writers = {fmt: BUILDING_FORMATS.lookup(fmt) for fmt in formats}
     if formats and not buildings:
         raise CitySeamError(f"no buildings to export to {outdir} (every footprint was rejected or none was given)")
     name = _safe_id(name or "site")
     os.makedirs(outdir, exist_ok=True)
     paths, files = [], {}
     for fmt in dict.fromkeys(formats):  # keep the order, drop repeats
-        path = os.path.join(outdir, FILE_NAMES[fmt].format(name=name, fmt=fmt))
-        EXPORTERS[fmt](buildings, path, frame, name)
+        path = os.path.join(outdir, BUILDING_FORMATS.meta(fmt).get("file_name", "{name}_buildings.{fmt}")
+                            .format(name=name, fmt=fmt))
+        writers[fmt](buildings, path, frame, name)
         paths.append(path)
         files[fmt] = os.path.basename(path)
     if paths:

@@ -11,20 +11,18 @@ caller wants projected CRS coordinates.
 from __future__ import annotations
 
 import os
-from typing import Callable, Optional
+from collections.abc import Callable
+from typing import Optional
 
 import numpy as np
 
 from cityseam.core.io_util import atomic_open, atomic_path
 from cityseam.core.model import Surface
+from cityseam.core.registry import Registry
 
 Writer = Callable[..., str]
-_WRITERS: dict[str, Writer] = {}
-
-
-def register_writer(name: str, func: Writer) -> None:
-    """Add a surface format (``func(surface, path, **options) -> path``)."""
-    _WRITERS[name] = func
+SURFACE_FORMATS = Registry("surface format")
+"""Surface formats: name (also the file extension) -> ``func(surface, path, offset=None) -> path``."""
 
 
 def _points(surface: Surface, offset) -> np.ndarray:
@@ -104,20 +102,19 @@ def write_vtu(surface: Surface, path: str, offset=None) -> str:
     return path
 
 
-register_writer("stl", write_stl)
-register_writer("obj", write_obj)
-register_writer("vtu", write_vtu)
+SURFACE_FORMATS.register("stl", write_stl)
+SURFACE_FORMATS.register("obj", write_obj)
+SURFACE_FORMATS.register("vtu", write_vtu)
 
 
 def write_surface(surface: Surface, outdir: str, formats=("stl", "obj", "vtu"), stem: str = "surface",
                   offset: Optional[np.ndarray] = None) -> list[str]:
-    """Write DIR/<stem>.<fmt> for every format; returns the paths written."""
-    paths = []
-    for fmt in formats:
-        if fmt not in _WRITERS:
-            raise KeyError(f"unknown surface format {fmt!r}; known: {sorted(_WRITERS)}")
-        paths.append(_WRITERS[fmt](surface, os.path.join(outdir, f"{stem}.{fmt}"), offset=offset))
-    return paths
+    """Write DIR/<stem>.<fmt> for every format; returns the paths written.
+
+    Raises RegistryError (a CitySeamError and KeyError) for an unknown format, before writing anything.
+    """
+    writers = [(fmt, SURFACE_FORMATS.lookup(fmt)) for fmt in formats]
+    return [write(surface, os.path.join(outdir, f"{stem}.{fmt}"), offset=offset) for fmt, write in writers]
 
 
 def read_stl_ascii(path: str) -> dict[str, np.ndarray]:

@@ -12,7 +12,8 @@ import os
 import numpy as np
 
 from cityseam.core.io_util import atomic_open
-from . import patch_words, register, rows_text
+
+from . import patch_words, rows_text
 from .openfoam import face_topology
 
 # zone name -> (bc type code in the face header, zone type in section 45)
@@ -39,7 +40,6 @@ def _faces_block(nodes: np.ndarray, c0: np.ndarray, c1: np.ndarray) -> str:
     return rows_text(np.column_stack([nodes + 1, c0, c1]), "%x")
 
 
-@register("fluent")
 def write_fluent(vm, outdir: str, frame, name: str) -> list[str]:
     path = os.path.join(outdir, f"{name}.msh")
     topo = face_topology(vm)

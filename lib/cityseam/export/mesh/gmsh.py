@@ -6,10 +6,10 @@ import os
 import numpy as np
 
 from cityseam.core.io_util import atomic_open
-from . import patch_words, register, rows_text
+
+from . import patch_words, rows_text
 
 
-@register("gmsh")
 def write_gmsh(vm, outdir: str, frame, name: str) -> list[str]:
     path = os.path.join(outdir, f"{name}_gmsh22.msh")
     words = patch_words(vm.patch_names)

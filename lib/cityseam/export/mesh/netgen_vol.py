@@ -7,10 +7,8 @@ import numpy as np
 
 from cityseam.core.child import run_in_child
 from cityseam.core.model import CitySeamError
-from . import register
 
 
-@register("vol")
 def write_vol(vm, outdir: str, frame, name: str) -> list[str]:
     from cityseam.core.io_util import atomic_path
 

@@ -13,8 +13,8 @@ import numpy as np
 from cityseam.core.geometry import TET_FACES
 from cityseam.core.io_util import atomic_dir, atomic_open
 from cityseam.core.model import CitySeamError
-from . import format_rows, patch_words, register
 
+from . import format_rows, patch_words
 
 
 def _key(tri_sorted: np.ndarray, n: int) -> np.ndarray:
@@ -109,7 +109,8 @@ def write_polymesh(vm, polymesh_dir: str) -> list[str]:
     note = (f"nPoints:{len(vm.points)}  nCells:{nc}  nFaces:{len(topo['faces'])}  "
             f"nInternalFaces:{len(topo['neighbour'])}")
     with atomic_dir(polymesh_dir) as tmp:
-        _write_list(os.path.join(tmp, "points"), "vectorField", "points", np.asarray(vm.points, float), "(%.10g %.10g %.10g)")
+        _write_list(os.path.join(tmp, "points"), "vectorField", "points", np.asarray(vm.points, float),
+                    "(%.10g %.10g %.10g)")
         _write_list(os.path.join(tmp, "faces"), "faceList", "faces", topo["faces"], "3(%d %d %d)")
         _write_list(os.path.join(tmp, "owner"), "labelList", "owner", topo["owner"][:, None], "%d", note)
         _write_list(os.path.join(tmp, "neighbour"), "labelList", "neighbour", topo["neighbour"][:, None], "%d", note)
@@ -159,7 +160,6 @@ def write_minimal_system(case_dir: str) -> list[str]:
     return out
 
 
-@register("openfoam")
 def write_openfoam(vm, outdir: str, frame, name: str) -> list[str]:
     """``outdir/<name>_openfoam/``: constant/polyMesh plus a minimal system/ (checkMesh runs there)."""
     case = os.path.join(outdir, f"{name}_openfoam")

@@ -12,7 +12,6 @@ import numpy as np
 
 from cityseam.core.child import report_progress, run_in_child
 from cityseam.core.model import CitySeamError
-from . import register
 
 
 def step_job(arrays: dict, params: dict) -> dict:
@@ -44,7 +43,6 @@ def step_job(arrays: dict, params: dict) -> dict:
     return {"info": {"volume": float(solid.Volume), "faces": len(solid.Faces), "valid": bool(solid.isValid())}}
 
 
-@register("step")
 def write_step(vm, outdir: str, frame, name: str) -> list[str]:
     from cityseam.core.io_util import atomic_path
 

@@ -7,7 +7,8 @@ import os
 import numpy as np
 
 from cityseam.core.io_util import atomic_open
-from . import patch_words, register, rows_text
+
+from . import patch_words, rows_text
 
 
 def _normals(p, f):
@@ -15,7 +16,6 @@ def _normals(p, f):
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
-@register("stl")
 def write_stl(vm, outdir: str, frame, name: str) -> list[str]:
     p = np.asarray(vm.points, float)
     f = np.asarray(vm.bfaces, np.int64)

@@ -7,10 +7,10 @@ import os
 import numpy as np
 
 from cityseam.core.io_util import atomic_path
-from . import patch_words, register
+
+from . import patch_words
 
 
-@register("vtu")
 def write_vtu(vm, outdir: str, frame, name: str) -> list[str]:
     import meshio
 
