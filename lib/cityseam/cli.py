@@ -1,13 +1,18 @@
 """The command line: ``cityseam run CONFIG.toml [--out DIR]`` and ``cityseam check CONFIG.toml``.
 
 Exit codes: 0 success, 1 bad input or configuration (with the messages; argparse usage errors too),
-2 internal error.
+2 internal error, 130 interrupted by Ctrl-C (SIGINT), 143 stopped by SIGTERM, 141 standard output
+closed early (``cityseam run ... | head -1``: the reader went away, as a process killed by SIGPIPE
+reports it; nothing more is printed). SIGTERM takes the Ctrl-C path: the child job is killed, the
+temporary folders are removed and report.json is written (status "failed", error "Terminated: ...").
 """
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import traceback
 
 from cityseam.core.model import Cancelled, CitySeamError
@@ -15,6 +20,17 @@ from cityseam.core.model import Cancelled, CitySeamError
 from . import __version__
 
 EXIT_OK, EXIT_INPUT, EXIT_INTERNAL = 0, 1, 2
+EXIT_SIGINT, EXIT_SIGPIPE, EXIT_SIGTERM = 128 + signal.SIGINT, 128 + signal.SIGPIPE, 128 + signal.SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM turned into an exception in the main thread, so that it unwinds like Ctrl-C does."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    # one clean stop: a second SIGTERM must not cut the cleanup short (SIGKILL still ends the process)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise Terminated("stopped by SIGTERM")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -23,6 +39,18 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
         self.print_usage(sys.stderr)
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _quiet_streams() -> None:
+    """After a BrokenPipeError: point stdout and stderr at /dev/null so that nothing more (not even
+    the interpreter's flush at exit) writes into the closed pipe (the recipe of Python's signal docs)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            os.dup2(devnull, stream.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+    os.close(devnull)
 
 
 class ProgressPrinter:
@@ -96,6 +124,23 @@ def _print_run_summary(result, out) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``cityseam`` command; returns the exit code (see the module doc)."""
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
+    try:
+        try:
+            return _main(argv)
+        finally:
+            sys.stdout.flush()  # --help and --version too: a closed pipe shows here, not at interpreter exit
+    except BrokenPipeError:
+        _quiet_streams()
+        return EXIT_SIGPIPE
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = _Parser(prog="cityseam", description=(
         "Seamless, watertight terrain-and-building surfaces and CFD volume meshes from GIS footprints and DEMs."))
     parser.add_argument("--version", action="version", version=f"cityseam {__version__}")
@@ -108,22 +153,27 @@ def main(argv: list[str] | None = None) -> int:
     p_check.add_argument("config", help="the site configuration (TOML)")
     args = parser.parse_args(argv)
 
-    from . import config as config_mod
-    from . import pipeline
-
     progress = ProgressPrinter()
     try:
+        from . import config as config_mod
+        from . import pipeline
+
         cfg = config_mod.load(args.config)
         if args.command == "check":
             summary = pipeline.check(cfg, progress=progress)
             progress.close()
             _print_accounting(summary, sys.stdout)
             print(f"config OK: {args.config}")
+            sys.stdout.flush()
             return EXIT_OK
         result = pipeline.run(cfg, args.out, progress=(lambda m, f: None) if args.quiet else progress)
         progress.close()
         _print_run_summary(result, sys.stdout)
+        sys.stdout.flush()
         return EXIT_OK
+    except BrokenPipeError:
+        _quiet_streams()
+        return EXIT_SIGPIPE
     except CitySeamError as exc:
         progress.close()
         print(f"cityseam: error: {exc}", file=sys.stderr)
@@ -132,10 +182,14 @@ def main(argv: list[str] | None = None) -> int:
         progress.close()
         print(f"cityseam: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except Terminated:
+        progress.close()
+        print("cityseam: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_SIGTERM
     except KeyboardInterrupt:
         progress.close()
         print("cityseam: interrupted", file=sys.stderr)
-        return EXIT_INTERNAL
+        return EXIT_SIGINT
     except Exception:
         progress.close()
         print("cityseam: internal error (please report it with this trace):", file=sys.stderr)
