@@ -1,4 +1,6 @@
 """The one Registry behind engines and formats, and the registries built on it."""
+import subprocess
+import sys
 
 import pytest
 
@@ -106,3 +108,65 @@ def test_module_check_finds_a_module_without_importing_it():
                       "pip install it")
     with pytest.raises(ValueError, match="top-level"):
         module_check("netgen.meshing")
+
+
+def test_the_mesh_engine_checks_never_import_netgen_or_gmsh():
+    code = ("import sys; from cityseam.volume.mesh import MESH_ENGINES; MESH_ENGINES.available(); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('netgen', 'gmsh', 'pyngcore')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_every_registry_knows_its_built_in_names_in_the_configs_order():
+    from cityseam.export.buildings import BUILDING_FORMATS
+    from cityseam.export.mesh import MESH_FORMATS
+    from cityseam.export.surface import SURFACE_FORMATS
+    from cityseam.union import UNION_ENGINES
+    from cityseam.volume.mesh import MESH_ENGINES
+
+    assert UNION_ENGINES.names() == ("walk", "occ", "crosscheck")
+    assert BUILDING_FORMATS.names() == ("step", "stl", "stl_binary", "obj", "brep")
+    assert SURFACE_FORMATS.names() == ("stl", "obj", "vtu")
+    assert MESH_FORMATS.names() == ("openfoam", "fluent", "gmsh", "vtu", "stl", "step", "vol")
+    assert MESH_ENGINES.names() == ("gmsh", "netgen")
+
+
+def test_every_built_in_entry_resolves_to_a_callable():
+    from cityseam.export.buildings import BUILDING_FORMATS
+    from cityseam.export.mesh import MESH_FORMATS
+    from cityseam.export.surface import SURFACE_FORMATS
+    from cityseam.union import UNION_ENGINES
+    from cityseam.volume.mesh import MESH_ENGINES
+
+    for reg in (UNION_ENGINES, BUILDING_FORMATS, SURFACE_FORMATS, MESH_FORMATS, MESH_ENGINES):
+        for name, reason in reg.available().items():
+            if reason is None:
+                assert callable(reg.lookup(name)), f"{reg.kind} {name}"
+    assert UNION_ENGINES.lookup("walk")().name == "walk"
+
+
+def test_the_config_reads_its_engine_and_format_names_from_the_registries():
+    from cityseam import config
+    from cityseam.export.buildings import BUILDING_FORMATS
+    from cityseam.export.mesh import MESH_FORMATS
+    from cityseam.union import UNION_ENGINES
+    from cityseam.volume.mesh import MESH_ENGINES
+
+    s = config.SCHEMA
+    assert list(s["buildings"]["engine"].choices) == list(UNION_ENGINES.names())
+    assert list(s["output"]["formats"].choices) == list(BUILDING_FORMATS.names())
+    assert list(s["mesh"]["formats"].choices) == list(MESH_FORMATS.names())
+    assert list(s["mesh"]["engine"].choices) == ["auto", *MESH_ENGINES.names()]
+    for section, key in (("mesh", "formats"), ("output", "formats")):
+        default = s[section][key].default
+        assert default and set(default) <= set(s[section][key].choices), f"[{section}] {key}"
+    with UNION_ENGINES.replaced("mine", "cityseam.union.walk:WalkEngine"):
+        assert "mine" in s["buildings"]["engine"].choices
+
+
+def test_importing_the_config_imports_no_engine_or_writer_module():
+    code = ("import sys, cityseam.config; "
+            "print(sorted(m for m in sys.modules if m.startswith(('cityseam.union', 'cityseam.export', "
+            "'cityseam.volume'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

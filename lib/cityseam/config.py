@@ -162,7 +162,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "optimize_steps": Key("int", 3, "Netgen volume optimisation steps", check=_non_negative),
         "threads": Key("int", 1, "mesher threads (Netgen: 2 gave no speed-up here and crashed once; Gmsh: 2 were "
                            "slower on 2 cores; see bench/README.md)", check=_positive),
-        "formats": Key("list[str]", list(FORMATS_MESH), "mesh export formats", choices=FORMATS_MESH),
+        "formats": Key("list[str]", ["openfoam", "vtu"], "mesh export formats (default: the OpenFOAM polyMesh and "
+                       "VTU for ParaView; fluent, gmsh, stl, step and vol on request)", choices=FORMATS_MESH),
     },
     "case": {
         "enabled": Key("bool", True, "write a ready-to-run OpenFOAM case"),

@@ -25,12 +25,20 @@ import numpy as np
 
 from cityseam.core.child import run_in_child
 from cityseam.core.geometry import TET_FACES
-from cityseam.domain import patch_type, verify_closed
 from cityseam.core.model import CancelToken, CitySeamError, Surface, no_progress
+from cityseam.core.registry import Registry, module_check
+from cityseam.domain import patch_type, verify_closed
 
 _EDGE_PAIRS = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
 HIST_BINS = [0, 5, 10, 15, 20, 30, 40, 50, 60, 70.6]
-ENGINES = ("auto", "gmsh", "netgen")
+MESH_ENGINES = Registry("volume-mesh engine")
+"""[mesh] engine (besides "auto", see :func:`resolve_engine`): name ->
+``fn(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source) -> VolumeMesh``. Each runs its
+mesher in a child process; an engine is available when its module can be found (it is never imported here)."""
+MESH_ENGINES.register("gmsh", "cityseam.volume.mesh:_mesh_gmsh", available=module_check("gmsh", "pip install gmsh"))
+MESH_ENGINES.register("netgen", "cityseam.volume.mesh:_mesh_netgen",
+                      available=module_check("netgen", "pip install netgen-mesher"))
+ENGINES = ("auto", *MESH_ENGINES.names())
 AUTO_WHY = {"gmsh": "engine auto: Gmsh HXT (on the OKC benchmark 4-6x faster than Netgen and min dihedral >= 10 deg; "
                     "bench/README.md)",
             "netgen": "engine auto: Netgen (boundary_layers > 0: only Netgen makes prism layers)"}
@@ -150,19 +158,16 @@ def mesh_volume(closed: Surface, cfg_mesh: dict, workdir: Optional[str] = None, 
                 source: str = "[mesh]") -> VolumeMesh:
     """Tetrahedralise the fluid inside a closed, outward-oriented boundary (cfg_mesh = the [mesh] section).
 
-    Runs the ``engine`` ("auto": see :func:`resolve_engine`; "gmsh"; "netgen") in a child process (``workdir`` holds its exchange
-    files; a temporary folder if None). Raises CitySeamError when the boundary is not closed or the
-    mesher fails, Cancelled on cancel.
+    Runs the ``engine`` ("auto": see :func:`resolve_engine`; "gmsh"; "netgen": :data:`MESH_ENGINES`) in a child
+    process (``workdir`` holds its exchange files; a temporary folder if None). Raises CitySeamError when the
+    boundary is not closed, the engine's module is not installed or the mesher fails, Cancelled on cancel.
     """
     asked = cfg_mesh.get("engine", "auto")
     if asked not in ENGINES:
         raise CitySeamError(f"{source} engine = {asked!r}: allowed are {sorted(ENGINES)}")
     engine = resolve_engine(cfg_mesh)
     domain_volume = verify_closed(closed, source)
-    if engine == "gmsh":
-        vm = _mesh_gmsh(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source)
-    else:
-        vm = _mesh_netgen(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source)
+    vm = MESH_ENGINES.lookup(engine)(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source)
     if asked == "auto":
         vm.info["notes"].insert(0, AUTO_WHY[engine])
     return vm

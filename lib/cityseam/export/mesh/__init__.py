@@ -34,7 +34,7 @@ MESH_FORMATS.register("vol", "cityseam.export.mesh.netgen_vol:write_vol")
 def format_rows(rows, fmt, chunk: int = 65536):
     """The text of ``rows`` (k, c) as np.savetxt writes it (fmt: one printf format for every column,
     or one per column; fields joined by a space, one line per row), yielded in chunks. One
-    %-formatting per chunk instead of one per row: 3-4x faster than np.savetxt, the same text."""
+    %-formatting per chunk instead of one per row: the same text as np.savetxt, several times faster."""
     import numpy as np
 
     rows = np.asarray(rows)
