@@ -46,7 +46,7 @@ def test_sigterm_stops_the_run_like_ctrl_c_and_exits_143(tmp_path, reaper):
     assert _gone_within(child, 3.0)
     assert not os.path.exists(workdir)
     assert not [n for n in os.listdir(tmp_path) if n.startswith("cityseam-")]
-    assert report["status"] == "failed" and report["error"] == "Terminated: stopped by SIGTERM"
+    assert report["status"] == "cancelled" and report["error"] == "Terminated: stopped by SIGTERM"
 
 
 def test_ctrl_c_in_a_terminal_is_handled_once_by_the_cli_and_exits_130(tmp_path, reaper):
@@ -58,7 +58,7 @@ def test_ctrl_c_in_a_terminal_is_handled_once_by_the_cli_and_exits_130(tmp_path,
     assert _gone_within(child, 3.0)
     assert not os.path.exists(workdir)
     assert not [n for n in os.listdir(tmp_path) if n.startswith("cityseam-")]
-    assert report["status"] == "failed" and report["error"].startswith("KeyboardInterrupt")
+    assert report["status"] == "cancelled" and report["error"].startswith("KeyboardInterrupt")
 
 
 def _run_into_closed_pipe(args):

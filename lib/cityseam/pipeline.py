@@ -105,7 +105,7 @@ def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, pro
     Returns (ground, surface, report section "surface" with the ground's report under "ground").
     """
     from cityseam.ingest import load_ground
-    from cityseam.surface.stitch import build_surface
+    from cityseam.surface import build_surface
 
     boundary = terrain_boundary(cfg, fset, spec)
     lo, hi = boundary.min(axis=0), boundary.max(axis=0)
@@ -258,8 +258,8 @@ def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
             _run_stages(cfg, site, out.staging, report, outputs, progress, cancel)
             report.finish("ok")
         except BaseException as exc:
-            report.finish("cancelled" if type(exc).__name__ == "Cancelled" else "failed",
-                          f"{type(exc).__name__}: {exc}")
+            stopped = isinstance(exc, KeyboardInterrupt) or type(exc).__name__ == "Cancelled"
+            report.finish("cancelled" if stopped else "failed", f"{type(exc).__name__}: {exc}")
             _commit(out, report, outputs, finished=False)
             raise
         report.data["timings_s"]["wall"] = round(time.perf_counter() - t_start, 4)
