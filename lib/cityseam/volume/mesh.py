@@ -23,7 +23,7 @@ from typing import Optional
 
 import numpy as np
 
-from cityseam.core.child import run_in_child
+from cityseam.core.child import run_in_child, temp_prefix
 from cityseam.core.geometry import TET_FACES
 from cityseam.core.model import CancelToken, CitySeamError, Surface, no_progress
 from cityseam.core.registry import Registry, module_check
@@ -167,10 +167,49 @@ def mesh_volume(closed: Surface, cfg_mesh: dict, workdir: Optional[str] = None, 
         raise CitySeamError(f"{source} engine = {asked!r}: allowed are {sorted(ENGINES)}")
     engine = resolve_engine(cfg_mesh)
     domain_volume = verify_closed(closed, source)
-    vm = MESH_ENGINES.lookup(engine)(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout, source)
+    try:
+        vm = MESH_ENGINES.lookup(engine)(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout,
+                                         source)
+    except CitySeamError as exc:
+        other = _fallback_engine(asked, engine, cfg_mesh)
+        if other is None:
+            raise
+        # auto: the other engine once, on the same closed boundary (what failed is reported)
+        first = str(exc).splitlines()[0]
+        progress(f"volume mesh: {engine} failed, trying {other}", 0.0)
+        try:
+            vm = MESH_ENGINES.lookup(other)(closed, cfg_mesh, domain_volume, workdir, progress, cancel, timeout,
+                                            source)
+        except CitySeamError as exc2:
+            raise CitySeamError(f"{first}\n{str(exc2).splitlines()[0]}") from None
+        vm.info["notes"].insert(0, f"engine auto: {engine} failed ({first}); meshed with {other} instead")
+        return vm
     if asked == "auto":
         vm.info["notes"].insert(0, AUTO_WHY[engine])
     return vm
+
+
+def _fallback_engine(asked: str, engine: str, cfg_mesh: dict) -> Optional[str]:
+    """The engine to try once when ``engine`` failed: only for engine = "auto", and only where the other
+    engine can make the same mesh (Gmsh makes no boundary layers)."""
+    if asked != "auto":
+        return None
+    if engine == "gmsh":
+        return "netgen" if MESH_ENGINES.available().get("netgen") is None else None
+    if engine == "netgen" and int(cfg_mesh.get("boundary_layers", 0)) == 0:
+        return "gmsh" if MESH_ENGINES.available().get("gmsh") is None else None
+    return None
+
+
+def child_failure(label: str, exc: Exception) -> str:
+    """What a mesher said when its child failed, without the Python traceback around it: the child's
+    last lines that are not traceback frames (at most 6), for a message that names the engine."""
+    lines = str(exc).splitlines()
+    said = [ln.strip() for ln in lines[1:] if ln.strip() and not ln.startswith(("Traceback", "  File", "    "))]
+    head = lines[0] if lines else ""
+    head = head.split(":", 1)[-1].strip().rstrip(":")
+    return f"{label} volume meshing failed ({head or 'no output'})" + (
+        ": " + " | ".join(said[-6:]) if said else "")
 
 
 def _mesh_netgen(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir, progress, cancel, timeout,
@@ -195,7 +234,7 @@ def _mesh_netgen(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir,
     progress("volume mesh: starting Netgen", 0.0)
     t0 = time.perf_counter()
     own = workdir is None
-    wd = workdir or tempfile.mkdtemp(prefix="cityseam-netgen-")
+    wd = workdir or tempfile.mkdtemp(prefix=temp_prefix("netgen"))
     os.makedirs(wd, exist_ok=True)
     notes = []
     try:
@@ -214,7 +253,7 @@ def _mesh_netgen(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir,
             out, info = run_in_child("cityseam.volume.netgen_job:mesh_job", arrays, params, progress=progress,
                                      cancel=cancel, timeout=timeout, workdir=wd)
     except CitySeamError as exc:
-        raise CitySeamError(f"{source}: Netgen volume meshing failed: {exc}") from None
+        raise CitySeamError(f"{source}: {child_failure('Netgen', exc)}") from None
     finally:
         if own:
             import shutil
@@ -269,13 +308,13 @@ def _mesh_gmsh(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir, p
     progress("volume mesh: starting Gmsh (HXT)", 0.0)
     t0 = time.perf_counter()
     own = workdir is None
-    wd = workdir or tempfile.mkdtemp(prefix="cityseam-gmsh-")
+    wd = workdir or tempfile.mkdtemp(prefix=temp_prefix("gmsh"))
     os.makedirs(wd, exist_ok=True)
     try:
         out, info = run_in_child("cityseam.volume.gmsh_job:mesh_job", arrays, params, progress=progress,
                                  cancel=cancel, timeout=timeout, workdir=wd)
     except CitySeamError as exc:
-        raise CitySeamError(f"{source}: Gmsh volume meshing failed: {exc}") from None
+        raise CitySeamError(f"{source}: {child_failure('Gmsh', exc)}") from None
     finally:
         if own:
             import shutil
