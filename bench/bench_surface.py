@@ -9,7 +9,7 @@ the CPU times are the stable numbers), and this process's peak resident memory d
 kernel's peak-RSS counter is reset before each stage through /proc/self/clear_refs), plus the
 largest child process (the Netgen jobs run in children) seen so far.
 Stages: footprints (read + validate), buildings (cluster + union), ground (DEM read, fill, clip),
-surface (cityseam.surface.stitch.build_surface: placement, curve discretisation, 2D meshing of the terrain
+surface (cityseam.surface.build_surface: placement, curve discretisation, 2D meshing of the terrain
 and every building face, assembly, checks), write (STL + OBJ + VTU + report.html; --no-write skips it).
 Targets (issue 4): surface of OKC < 1 s, Cape Town < 5 s, Boston < 30 s. The surface stage runs
 --repeat times per site (default OKC 5, Cape Town 3, Boston 3) and its best run counts, as in
@@ -17,7 +17,7 @@ bench_walk.py: on this shared 2-core machine the same run varies by up to 1.5x; 
 printed. The peer numbers from the issue (City4CFD, same machine class): OKC 0.7 s with a 10 m
 terrain grid; ~9,900 buildings 41 s.
 
-Triangulator choice (recorded here and in cityseam.surface.stitch), measured with --triangulator: the default
+Triangulator choice (recorded here and in cityseam.surface.build), measured with --triangulator: the default
 "cdt" (cityseam.mesh2d.tri2d: a constrained Delaunay triangulation per domain from the CDT library, MPL-2.0,
 then Delaunay refinement and ODT smoothing; compiled in cityseam.native since session 5, which meshes
 OKC's 217k triangles in ~0.3 s on 2 cores, against ~2.5 s for the numpy rounds it replaces) against
@@ -110,7 +110,7 @@ def site_configs(boston_clip):
 
 def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None, write_files=True, repeat=1):
     from cityseam import config, pipeline
-    from cityseam.surface import stitch
+    from cityseam.surface import build_surface
     from cityseam.export.quality_report import write_report_html
     from cityseam.export.surface import write_surface
     from cityseam.ingest.dem import load_ground
@@ -139,7 +139,7 @@ def run_site(name, raw, base, engine, margin, rows, optsteps, triangulator=None,
     for _ in range(max(1, repeat)):
         trial = []
         surface = None  # the previous run's surface is not part of this run's peak memory
-        surface, rep = measure(trial, name, "surface", stitch.build_surface, bs, ground, box, tcfg,
+        surface, rep = measure(trial, name, "surface", build_surface, bs, ground, box, tcfg,
                                cfg["footprints"], tol)
         walls.append(trial[0][2])
         if best is None or trial[0][2] < best[0][2]:

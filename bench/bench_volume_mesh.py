@@ -1,7 +1,7 @@
 """Volume-mesh benchmark on the OKC domain, per engine (Netgen, Gmsh HXT): time and peak memory against tets.
 
 The real OKC pipeline (155 JU2003 footprints, OCC union, the constructed 10 m terrain eased into
-the flat ring, stitch.build_surface, close_domain; COST 732 domain for wind from the south) at a
+the flat ring, surface.build_surface, close_domain; COST 732 domain for wind from the south) at a
 few surface resolutions, each meshed through ``volume_mesh.mesh_volume`` (the engine in its child
 process). Every case runs in a fresh Python process of this script, so that the peak memory is
 that case's mesher child alone (RUSAGE_CHILDREN of that process) and the CPU time is its own.

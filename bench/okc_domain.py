@@ -1,7 +1,7 @@
 """Build (and cache) the closed OKC CFD domain for the volume-mesh benchmark.
 
 footprints -> buildings (walk engine) -> size_domain (COST 732, wind from the south) -> the
-constructed OKC terrain eased into a flat ring -> stitch.build_surface -> close_domain.
+constructed OKC terrain eased into a flat ring -> surface.build_surface -> close_domain.
 The closed surface is cached as an .npz beside the results (bench/results/), keyed by the settings.
 """
 import hashlib
@@ -47,7 +47,7 @@ def okc_closed(near_edge=2.0, max_edge=50.0, max_size=60.0, terrain=True, engine
             return Surface(z["vertices"], z["faces"], z["patch"], names), info["spec"], info["seconds"]
     from cityseam import pipeline
     from cityseam.domain import close_domain, ease_ground, size_domain
-    from cityseam.surface.stitch import build_surface
+    from cityseam.surface import build_surface
     from cityseam.ingest.dem import load_ground
 
     cfg = config_mod.from_dict(raw, source="okc-bench", base_dir=OKC)

@@ -254,7 +254,7 @@ def small_city():
     """A real surface: build_surface with two prism buildings on a slope."""
     from cityseam.core.model import Building, Footprint
     from cityseam.union.solids import prism, prism_volume
-    from cityseam.surface.stitch import build_surface
+    from cityseam.surface import build_surface
     from cityseam.core.tolerances import Tolerances
 
     class Slope:

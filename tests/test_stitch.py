@@ -7,14 +7,14 @@ import os
 
 import numpy as np
 import pytest
-
 from conftest import OKC_SHP, SAMPLES
+
 from cityseam.core.geometry import edge_use, is_consistently_oriented, ring_area, signed_volume, triangle_quality
 from cityseam.core.model import Building, Footprint
-from cityseam.union.solids import prism, prism_volume
-from cityseam.surface.stitch import build_surface, ground_references, patch_word
-from cityseam.ingest.dem import FlatGround
 from cityseam.core.tolerances import Tolerances
+from cityseam.ingest.dem import FlatGround
+from cityseam.surface import build_surface, ground_references, patch_word
+from cityseam.union.solids import prism, prism_volume
 
 TOL = Tolerances()
 TCFG = {"near_edge": 2.0, "max_edge": 50.0, "grading": 0.3}
@@ -78,7 +78,8 @@ def test_flat_watertight_one_boundary_loop_along_the_boundary(flat):
     # the open edges are exactly the terrain's outer edge, and its corners are kept
     be = edges[counts == 1]
     p = S.vertices[np.unique(be)][:, :2]
-    on_edge = (np.isclose(p[:, 0], -100) | np.isclose(p[:, 0], 200) | np.isclose(p[:, 1], -100) | np.isclose(p[:, 1], 150))
+    on_edge = (np.isclose(p[:, 0], -100) | np.isclose(p[:, 0], 200) |
+               np.isclose(p[:, 1], -100) | np.isclose(p[:, 1], 150))
     assert on_edge.all()
     for corner in BOX:
         assert np.min(np.linalg.norm(p - corner, axis=1)) < 1e-9
@@ -237,9 +238,10 @@ def okc_buildings():
 
 @pytest.mark.slow
 def test_okc_on_the_constructed_terrain_meets_the_quality_targets():
+    from osgeo import osr
+
     from cityseam.core.model import Frame
     from cityseam.ingest.dem import load_ground
-    from osgeo import osr
 
     bs, origin = okc_buildings()
     assert len(bs) == 155
@@ -264,7 +266,7 @@ def test_broken_edges_are_located():
     them run it the same way, (0 -> 1): one inconsistent directed edge there too. A clean pair of
     triangles has none."""
     from cityseam.core.model import Surface
-    from cityseam.surface.stitch import broken_edges
+    from cityseam.surface.checks import broken_edges
 
     V = np.array([[0, 0, 0], [2, 0, 0], [1, 1, 0], [1, -1, 0], [1, 0, 1]], dtype=float)
     F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
@@ -278,7 +280,7 @@ def test_broken_edges_are_located():
 
 @pytest.mark.parametrize("engine", ["python", "native"])
 def test_self_intersection_check_finds_a_crossing_and_ignores_clear_triangles(engine):
-    from cityseam.surface.stitch import self_intersections
+    from cityseam.surface.checks import self_intersections
 
     V = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0],      # terrain: two triangles
                   [3, 6, -1], [4, 6, 3], [3, 7, 3],                     # a building triangle piercing one
@@ -428,7 +430,8 @@ def test_a_corner_poking_a_few_mm_into_a_wall_does_not_pinch_the_outline():
 def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     """The grid search finds exactly the crossing pairs a test of all pairs finds (no terrain:
     every triangle is checked), and the edge counts agree with a plain count."""
-    from cityseam.surface.stitch import _crossing_pairs, _edge_table, edge_use as fast_edge_use, self_intersections
+    from cityseam.surface.checks import crossing_pairs, edge_table, self_intersections
+    from cityseam.surface.checks import edge_use as fast_edge_use
 
     rng = np.random.default_rng(7)
     V = rng.uniform(0, 20, size=(120, 3))
@@ -436,7 +439,7 @@ def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     patch = rng.integers(1, 4, size=len(F))
     a, b = np.triu_indices(len(F), 1)
     a, b = a[patch[a] != patch[b]], b[patch[a] != patch[b]]
-    expected = _crossing_pairs(V, F, a, b, 1e-9)
+    expected = crossing_pairs(V, F, a, b, 1e-9)
     assert expected > 0
     for cell in (0.5, 3.0, 50.0):
         assert self_intersections(V, F, patch, cell, engine="python") == expected
@@ -452,7 +455,7 @@ def test_self_intersections_count_every_crossing_pair_of_a_random_soup():
     _, dcnt = np.unique(d[:, 0] * 1000 + d[:, 1], return_counts=True)
     assert np.sum(cnt0 == 1) > 0 and np.sum(cnt0 > 2) > 0 and np.sum(dcnt > 1) > 0  # the soup has all three
     for engine in ("python", "native"):
-        once, many, inconsistent = _edge_table(F, engine=engine)
+        once, many, inconsistent = edge_table(F, engine=engine)
         assert np.array_equal(once, e0[cnt0 == 1]) and many == int(np.sum(cnt0 > 2))
         assert inconsistent == int(np.sum(dcnt > 1))
     assert all(np.array_equal(x, y) for x, y in zip(fast_edge_use(F), (e0, cnt0)))
@@ -463,7 +466,7 @@ def test_self_intersections_of_a_large_soup_are_the_same_on_one_or_two_threads_a
     compiled check to sort its entries in two halves on two threads and merge them): the same count
     on 1 and 2 threads as in numpy, and some pairs do cross."""
     from cityseam import native
-    from cityseam.surface.stitch import self_intersections
+    from cityseam.surface.checks import self_intersections
 
     rng = np.random.default_rng(9)
     c = rng.uniform(0, 60, size=(20000, 1, 3))
@@ -480,7 +483,7 @@ def test_the_compiled_checks_split_in_parts_give_the_numpy_counts():
     threads (the near-terrain filter and its float boxes, the edge table's vertex ranges). The
     self-intersection count and the edge table are the same on 1, 2 and 3 threads as in numpy."""
     from cityseam import native
-    from cityseam.surface.stitch import _edge_table, self_intersections
+    from cityseam.surface.checks import edge_table, self_intersections
 
     if not native.available():
         pytest.skip("the compiled library is not built")
@@ -497,7 +500,7 @@ def test_the_compiled_checks_split_in_parts_give_the_numpy_counts():
     patch = np.concatenate([np.zeros(len(Ft), dtype=np.int64), rng.integers(1, 6, size=20000)])
     counts = [native.self_intersections(V, F, patch, 1.0, 1e-9, threads=t) for t in (1, 2, 3)]
     assert counts[0] == counts[1] == counts[2] == self_intersections(V, F, patch, 1.0, engine="python") > 1000
-    once, many, inconsistent = _edge_table(F, engine="python")
+    once, many, inconsistent = edge_table(F, engine="python")
     assert len(once) == 4 * n + 3 * 20000 and many == 0 and inconsistent == 0
     for t in (1, 2, 3):
         o, _, m, inc = native.edge_table(F, len(V), threads=t)
@@ -542,24 +545,25 @@ def test_a_tall_tower_s_narrow_panels_and_small_roof_are_sized_by_their_widths_n
     # a low building of the same footprint gets no such term: the same triangles as without them
     low, _ = building("low", shell, 6.0)
     S2, rep2 = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
-    monkeypatch.setattr("cityseam.surface.stitch.WIDE_SPACING", 1e9)  # wmax <= near_edge: no wide terms at all
+    monkeypatch.setattr("cityseam.surface.sizing.WIDE_SPACING", 1e9)  # wmax <= near_edge: no wide terms at all
     S3, _ = build_surface([low], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
     assert np.array_equal(S2.vertices, S3.vertices) and np.array_equal(S2.faces, S3.faces)
 
 
 def test_the_compiled_orientation_turns_the_triangles_numpy_turns():
-    """_orient: terrain triangles end up facing up, face triangles along their face's normal, and the
+    """orient: terrain triangles end up facing up, face triangles along their face's normal, and the
     compiled pass turns exactly the triangles the numpy one turns (random triangles, both ways)."""
-    from cityseam.surface.stitch import _Domain, _orient
+    from cityseam.surface.assembling import orient
+    from cityseam.surface.meshing import Domain
 
     rng = np.random.default_rng(11)
     V = rng.uniform(-50, 50, size=(400, 3))
     normals = rng.normal(size=(6, 3))
-    domains = [_Domain(kind="terrain", patch=0, loops=[])] + [
-        _Domain(kind="face", patch=k, loops=[], normal=n / np.linalg.norm(n)) for k, n in enumerate(normals, 1)]
+    domains = [Domain(kind="terrain", patch=0, loops=[])] + [
+        Domain(kind="face", patch=k, loops=[], normal=n / np.linalg.norm(n)) for k, n in enumerate(normals, 1)]
     counts = [300] + [100] * 6
     F = np.array([rng.choice(400, 3, replace=False) for _ in range(sum(counts))])
-    out = {engine: _orient(V, F, domains, counts, engine=engine) for engine in ("python", "native")}
+    out = {engine: orient(V, F, domains, counts, engine=engine) for engine in ("python", "native")}
     assert np.array_equal(out["python"], out["native"])
     G = out["native"]
     assert not np.array_equal(G, F) and np.array_equal(np.sort(G, axis=1), np.sort(F, axis=1))
@@ -570,30 +574,31 @@ def test_the_compiled_orientation_turns_the_triangles_numpy_turns():
 
 
 def test_lift_puts_face_points_on_their_planes_and_terrain_points_on_the_ground_the_same_compiled_or_not():
-    """_lift: a face point (a, b) becomes origin + a u + b v (hand case: the face x = 5 with u = y,
+    """lift: a face point (a, b) becomes origin + a u + b v (hand case: the face x = 5 with u = y,
     v = z takes (2, 3) to (5, 2, 3)); a terrain point gets the ground's height. Random faces: the
     compiled and numpy engines give the same bits."""
-    from cityseam.surface.stitch import _Domain, _lift
+    from cityseam.surface.assembling import lift
+    from cityseam.surface.meshing import Domain
 
     ground = FlatGround(1.5)
-    wall = _Domain(kind="face", patch=1, loops=[], origin=np.array([5.0, 0, 0]), u=np.array([0.0, 1, 0]),
+    wall = Domain(kind="face", patch=1, loops=[], origin=np.array([5.0, 0, 0]), u=np.array([0.0, 1, 0]),
                    v=np.array([0.0, 0, 1]))
-    domains = [_Domain(kind="terrain", patch=0, loops=[]), wall]
+    domains = [Domain(kind="terrain", patch=0, loops=[]), wall]
     for engine in ("python", "native"):
-        out = _lift(domains, np.array([1, 0]), np.array([[2.0, 3.0], [7.0, 8.0]]), ground, engine=engine)
+        out = lift(domains, np.array([1, 0]), np.array([[2.0, 3.0], [7.0, 8.0]]), ground, engine=engine)
         assert out.tolist() == [[5.0, 2.0, 3.0], [7.0, 8.0, 1.5]]
     rng = np.random.default_rng(3)
-    domains = [_Domain(kind="terrain", patch=0, loops=[])] + [
-        _Domain(kind="face", patch=k, loops=[], origin=rng.normal(size=3) * 100, u=rng.normal(size=3),
+    domains = [Domain(kind="terrain", patch=0, loops=[])] + [
+        Domain(kind="face", patch=k, loops=[], origin=rng.normal(size=3) * 100, u=rng.normal(size=3),
                 v=rng.normal(size=3)) for k in range(1, 30)]
     d = rng.integers(0, 30, size=5000)
     uv = rng.normal(size=(5000, 2)) * 40
-    a, b = (_lift(domains, d, uv, ground, engine=e) for e in ("python", "native"))
+    a, b = (lift(domains, d, uv, ground, engine=e) for e in ("python", "native"))
     assert np.array_equal(a, b) and np.all(a[d == 0, 2] == 1.5)
 
 
 def test_global_faces_maps_local_indices_and_encoded_curve_points():
-    """native.global_faces (the compiled step of _assemble): domain 0 has points with global ids
+    """native.global_faces (the compiled step of assemble): domain 0 has points with global ids
     [10, 11, 12] and one triangle (0, 1, 2); domain 1 has [20, 21] and a triangle (1, 0, -8), whose
     -8 is the inserted curve point 7: F = [[10, 11, 12], [21, 20, 7]]. An index past its domain's
     points is an error. Random domains: the numpy expression gives the same array."""
@@ -615,24 +620,26 @@ def test_global_faces_maps_local_indices_and_encoded_curve_points():
 
 
 def test_lacking_curve_points_skips_only_exact_meshes_of_unchanged_curves():
-    """_lacking_curve_points with the changed curves gives the full check's answer: two domains share
+    """lacking_curve_points with the changed curves gives the full check's answer: two domains share
     curve 0, which got a point (id 9) after both were meshed; the one whose mesh holds it lacks
     nothing, the other lacks it; an exact mesh of an unchanged curve lacks nothing; a mesh that is
     not exact (matched by position) is checked even when its curves did not change."""
-    from cityseam.surface.stitch import _Curves, _Domain, _lacking_curve_points
+    from cityseam.surface.assembling import lacking_curve_points
+    from cityseam.surface.curves import Curves
+    from cityseam.surface.meshing import Domain
 
-    curves = _Curves([0, 1, 2], [1, 2, 3], [False] * 3)
+    curves = Curves([0, 1, 2], [1, 2, 3], [False] * 3)
     curves[0].t, curves[0].ids = np.array([0.5]), np.array([9])
     curves[2].t, curves[2].ids = np.array([0.5]), np.array([8])
     doms = []
     for loops, gid, exact in (([[(0, 1)]], [0, 1, 9], True), ([[(0, 0)]], [0, 1], True),
                               ([[(1, 1)]], [1, 2], True), ([[(2, 1)]], [2, 3], False)):
-        dom = _Domain(kind="face", patch=1, loops=loops, exact=exact)
+        dom = Domain(kind="face", patch=1, loops=loops, exact=exact)
         dom.result = (np.zeros((len(gid), 2)), np.zeros((0, 3), dtype=np.int64), np.array(gid))
         doms.append(dom)
     want = [False, True, False, True]
-    assert _lacking_curve_points(doms, curves, 10).tolist() == want
-    assert _lacking_curve_points(doms, curves, 10, changed={0}).tolist() == want
+    assert lacking_curve_points(doms, curves, 10).tolist() == want
+    assert lacking_curve_points(doms, curves, 10, changed={0}).tolist() == want
 
 
 def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_or_not():
@@ -640,8 +647,8 @@ def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_
     z = 0, the ground is 1 at its centroid (2,2), 0.25 at the midpoint (2.5,2.5) and 0 at the other
     two midpoints: max 1, mean 0.3125. A random terrain on a random grid: both engines agree."""
     from cityseam.core.model import Surface
-    from cityseam.surface.stitch import terrain_fit
     from cityseam.ingest.dem import Ground
+    from cityseam.surface.checks import terrain_fit
 
     z = np.zeros((5, 5))
     z[2, 2] = 1.0
@@ -665,13 +672,13 @@ def test_terrain_fit_measures_the_ground_between_the_vertices_the_same_compiled_
 
 
 def test_the_assembly_is_told_every_curve_any_meshing_round_gave_points(monkeypatch):
-    """The curves that got points in every meshing round reach _assemble (its T-junction pass skips
+    """The curves that got points in every meshing round reach assemble (its T-junction pass skips
     the exact domains none of whose curves changed). The rounds are driven by hand: each harvest
     also reports a curve of the first wall (so that wall is re-meshed, up to the third round) and a
     made-up curve index of its own, and every face counts as missing points."""
-    from cityseam.surface import stitch
+    from cityseam.surface import build
 
-    harvest, assemble, rounds, seen = stitch._harvest, stitch._assemble, [], {}
+    harvest, assemble, rounds, seen = build.harvest, build.assemble, [], {}
 
     def fake_harvest(domains, *args, **kw):
         out = dict(harvest(domains, *args, **kw))
@@ -685,9 +692,9 @@ def test_the_assembly_is_told_every_curve_any_meshing_round_gave_points(monkeypa
         seen["changed"] = set(changed)
         return assemble(domains, curves, X, ground, stats, {c for c in changed if c < len(curves)}, *rest)
 
-    monkeypatch.setattr(stitch, "_harvest", fake_harvest)
-    monkeypatch.setattr(stitch, "_misses", lambda dom, curves: True)
-    monkeypatch.setattr(stitch, "_assemble", record)
+    monkeypatch.setattr(build, "harvest", fake_harvest)
+    monkeypatch.setattr(build, "misses", lambda dom, curves: True)
+    monkeypatch.setattr(build, "assemble", record)
     a, _ = building("a", [[0, 0], [20, 0], [20, 10], [0, 10]], 10.0)
     S, rep = build_surface([a], FlatGround(0.0), BOX, TCFG, {"ground_reference": "min"}, TOL)
     assert rounds == [0, 1, 2]
@@ -696,7 +703,7 @@ def test_the_assembly_is_told_every_curve_any_meshing_round_gave_points(monkeypa
 
 
 class _Cones:
-    """A size field by hand: h(p) = min(hmax, min_i(w_i + grading |p - p_i|)), what _SizeField is."""
+    """A size field by hand: h(p) = min(hmax, min_i(w_i + grading |p - p_i|)), what SizeField is."""
 
     def __init__(self, pts, w, grading=0.3, hmax=1e9):
         self.p, self.w = np.asarray(pts, float).reshape(-1, 3), np.asarray(w, float)
@@ -708,11 +715,11 @@ class _Cones:
 
 
 def _discretised(size, X):
-    from cityseam.surface.stitch import _Curves, _discretise, _Points
-    P = _Points()
+    from cityseam.surface.curves import Curves, Points, discretise
+    P = Points()
     P.add(X)
-    curves = _Curves([0], [1], [False])
-    h_end, h_new = _discretise(curves, X, P, FlatGround(0.0), size)
+    curves = Curves([0], [1], [False])
+    h_end, h_new = discretise(curves, X, P, FlatGround(0.0), size)
     assert np.array_equal(h_end, size(X)) and len(h_new) == len(curves[0].ids)
     return curves[0], P.array(), h_new
 
@@ -721,7 +728,7 @@ def test_a_curve_along_a_linear_size_gets_the_exact_integral_of_its_pieces():
     """Along a 100 m curve from the field's only weighted point (w = 1, grading 0.3), h(s) = 1 + 0.3 s:
     the pieces number round(ln(31) / 0.3) = round(11.45) = 11, and the i-th point is where the
     integral of 1/h reaches i/11 of it: s_i = (31^(i/11) - 1) / 0.3."""
-    from cityseam.surface.stitch import _curve_samples
+    from cityseam.surface.curves import curve_samples
     X = np.array([[0.0, 0, 0], [100.0, 0, 0]])
     size = _Cones([[0, 0, 0]], [1.0])
     curve, pts, h_new = _discretised(size, X)
@@ -732,7 +739,7 @@ def test_a_curve_along_a_linear_size_gets_the_exact_integral_of_its_pieces():
     assert np.allclose(h_new, 1 + 0.3 * expect, rtol=1e-9)  # the new points' sizes come along
     # the samples: far fewer than one per metre, each interval within `fine` x h at its smaller end
     for fine in (1.0, 2.0):
-        s, h, off, cid = _curve_samples(np.array([100.0]), np.array([1.0]), np.array([31.0]), X[:1], X[1:], size,
+        s, h, off, cid = curve_samples(np.array([100.0]), np.array([1.0]), np.array([31.0]), X[:1], X[1:], size,
                                         fine=fine)
         assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) > 0) and off.tolist() == [0, len(s)]
         assert np.allclose(h, 1 + 30 * s)
@@ -745,10 +752,10 @@ def test_a_size_dip_between_coarse_curve_ends_is_sampled_and_counted():
     dip to 2 there: the samples must find the dip (every interval within `fine` (2) x the true
     minimum of h on it, from a dense evaluation) and the pieces match the integral of 1/h (dense
     trapezoids)."""
-    from cityseam.surface.stitch import _curve_samples
+    from cityseam.surface.curves import curve_samples
     X = np.array([[0.0, 0, 0], [100.0, 0, 0]])
     size = _Cones([[50, 5, 0]], [0.5], hmax=10.0)
-    s, h, off, cid = _curve_samples(np.array([100.0]), np.array([10.0]), np.array([10.0]), X[:1], X[1:], size)
+    s, h, off, cid = curve_samples(np.array([100.0]), np.array([10.0]), np.array([10.0]), X[:1], X[1:], size)
     dense = np.linspace(0, 1, 200001)
     hd = size(np.c_[100 * dense, np.zeros((len(dense), 2))])
     lo = np.minimum.reduceat(hd, np.searchsorted(dense, s[:-1]))  # the true minimum on each interval
@@ -767,7 +774,7 @@ def test_flat_ground_lifts_only_low_parts_and_gives_what_the_sampled_ground_give
     """On flat ground only a building with a vertex off the ground lower than the clearance (0.5 m
     here: max(0.25 near_edge, 10 min_edge)) is lifted: a 0.3 m high box by 0.2 m, a canopy 0.2 m up
     by 0.3 m, a 10 m block not at all. The shortcut gives the bits of the general sampling."""
-    from cityseam.surface.stitch import _needed_lifts, _prepare
+    from cityseam.surface.placing import needed_lifts, prepare
 
     class Level:  # flat, but not a FlatGround: the general path
         report = {"resolution_m": 5.0}
@@ -778,60 +785,60 @@ def test_flat_ground_lifts_only_low_parts_and_gives_what_the_sampled_ground_give
     blds = [building("box", [[0, 0], [10, 0], [10, 10], [0, 10]], 0.3)[0],
             building("canopy", [[20, 0], [30, 0], [30, 10], [20, 10]], 3.0, base=0.2)[0],
             building("block", [[40, 0], [50, 0], [50, 10], [40, 10]], 10.0)[0]]
-    per = [p[0] for p in _prepare(blds, TOL)]
+    per = [p[0] for p in prepare(blds, TOL)]
     z0 = [0.0, 0.0, 0.0]
-    fast = _needed_lifts(per, z0, FlatGround(0.0), 5.0, 0.5, TOL)
-    slow = _needed_lifts(per, z0, Level(), 5.0, 0.5, TOL)
+    fast = needed_lifts(per, z0, FlatGround(0.0), 5.0, 0.5, TOL)
+    slow = needed_lifts(per, z0, Level(), 5.0, 0.5, TOL)
     assert np.array_equal(fast, slow)
     assert fast == pytest.approx([0.2, 0.3, 0.0], abs=1e-12)
 
 
 def test_the_curve_tables_give_what_the_curves_hold_before_and_after_points_are_set():
-    """_Curves: three curves, two given points by set_points (ids from 10 up, consecutive): the
-    tables and the lazily made _Curve objects agree; a curve whose points are then set (as
-    _harvest sets them), or one never given any, is read from its own arrays (dirty)."""
-    from cityseam.surface.stitch import _Curves, _curve_ends, _inner_ids
+    """Curves: three curves, two given points by set_points (ids from 10 up, consecutive): the
+    tables and the lazily made Curve objects agree; a curve whose points are then set (as
+    harvest sets them), or one never given any, is read from its own arrays (dirty)."""
+    from cityseam.surface.curves import Curves, curve_ends, inner_ids
 
-    cs = _Curves([0, 1, 2], [1, 2, 0], [True, False, False])
+    cs = Curves([0, 1, 2], [1, 2, 0], [True, False, False])
     cs.set_points(np.array([0, 2]), np.array([2, 1]), np.array([0.25, 0.5, 0.75]), 10)
-    n, ids = _inner_ids(cs, np.arange(3))
+    n, ids = inner_ids(cs, np.arange(3))
     assert n.tolist() == [2, 0, 1] and ids.tolist() == [10, 11, 12]
-    assert [a.tolist() for a in _curve_ends(cs, [2, 0])] == [[2, 0], [0, 1]]
+    assert [a.tolist() for a in curve_ends(cs, [2, 0])] == [[2, 0], [0, 1]]
     assert cs[0] is cs[0] and cs[0].on_ground is True and cs[1].on_ground is False
     assert cs[0].ids.tolist() == [10, 11] and cs[0].t.tolist() == [0.25, 0.5] and cs.dirty[0]
     assert cs[2].t.tolist() == [0.75] and cs[2].ids.tolist() == [12]
     cs[2].t, cs[2].ids = np.array([0.5, 0.75]), np.array([40, 12])
     cs[1].ids, cs[1].t = np.array([7]), np.array([0.5])
-    n, ids = _inner_ids(cs, np.array([2, 1, 0]))
+    n, ids = inner_ids(cs, np.array([2, 1, 0]))
     assert n.tolist() == [2, 1, 2] and ids.tolist() == [40, 12, 7, 10, 11]
     with pytest.raises(IndexError):
         cs[3]
 
 
 def test_the_compiled_projection_gives_numpys_plane_coordinates():
-    """_project: a wall with origin (1, 2, 3), u = x, v = z takes (4, 5, 9) to (3, 6); the terrain
+    """project: a wall with origin (1, 2, 3), u = x, v = z takes (4, 5, 9) to (3, 6); the terrain
     keeps x, y; on random faces the compiled pass and numpy's agree (to rounding: BLAS' dot may
     fuse its multiply-adds on another CPU)."""
     from cityseam.core.geometry import plane_bases
-    from cityseam.surface.stitch import _Domain, _project
+    from cityseam.surface.meshing import Domain, project
 
     X = np.array([[4.0, 5.0, 9.0], [7.0, -1.0, 2.0]])
-    doms = [_Domain(kind="terrain", patch=0, loops=[]),
-            _Domain(kind="face", patch=1, loops=[], origin=np.array([1.0, 2.0, 3.0]), u=np.array([1.0, 0, 0]),
+    doms = [Domain(kind="terrain", patch=0, loops=[]),
+            Domain(kind="face", patch=1, loops=[], origin=np.array([1.0, 2.0, 3.0]), u=np.array([1.0, 0, 0]),
                     v=np.array([0, 0, 1.0]))]
     for engine in ("python", "native"):
-        out = _project(doms, np.array([1, 0, 1]), np.array([0, 1, 3]), X, engine=engine)
+        out = project(doms, np.array([1, 0, 1]), np.array([0, 1, 3]), X, engine=engine)
         assert out.tolist() == [[7.0, -1.0], [3.0, 6.0], [6.0, -1.0]]
     rng = np.random.default_rng(4)
     n = rng.normal(size=(300, 3))
     us, vs = plane_bases(n / np.linalg.norm(n, axis=1)[:, None])
-    doms = [_Domain(kind="terrain", patch=0, loops=[])] + [
-        _Domain(kind="face", patch=1, loops=[], origin=o, u=u, v=v)
+    doms = [Domain(kind="terrain", patch=0, loops=[])] + [
+        Domain(kind="face", patch=1, loops=[], origin=o, u=u, v=v)
         for o, u, v in zip(rng.uniform(-900, 900, size=(300, 3)), us, vs)]
     X = rng.uniform(-1000, 1000, size=(5000, 3))
     pt_off = np.concatenate([[0], np.cumsum(rng.integers(3, 30, size=len(doms)))])
     gids = rng.integers(0, len(X), size=int(pt_off[-1]))
-    a, b = (_project(doms, gids, pt_off, X, engine=e) for e in ("python", "native"))
+    a, b = (project(doms, gids, pt_off, X, engine=e) for e in ("python", "native"))
     assert np.allclose(a, b, rtol=0, atol=1e-9) and np.array_equal(a[:pt_off[1]], X[gids[:pt_off[1]], :2])
 
 

@@ -125,8 +125,8 @@ def test_a_floating_part_makes_no_wedge():
 def stitched_on_flat(fs, xmax, near=1.0):
     """The walk union of fs's footprints stitched into flat ground over [-30, xmax] x [-30, 40]
     (near_edge 1 m unless given): (buildings, surface report), checked closed, manifold, free of crossings."""
-    from cityseam.surface.stitch import build_surface
     from cityseam.ingest.dem import FlatGround
+    from cityseam.surface import build_surface
     from cityseam.union.cluster import cluster_footprints
     from cityseam.union.runner import unite
 
@@ -239,8 +239,8 @@ def test_capetown_whole_site_meets_the_quality_targets():
     houses at (519.461, 1081.043) is filled, the two buildings 1.4 mm apart are snapped together, and
     the surface holds every building and meets issue 4's Qt targets."""
     from cityseam import pipeline
-    from cityseam.surface.stitch import build_surface
     from cityseam.ingest.dem import load_ground
+    from cityseam.surface import build_surface
     from cityseam.union.cluster import cluster_footprints
     from cityseam.union.runner import unite
 
