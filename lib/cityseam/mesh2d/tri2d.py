@@ -36,7 +36,8 @@ Inputs and outputs are the arrays of :func:`cityseam.surface.stitch.mesh_domains
 Units: the domains' own (metres). Shapes: uv (P,2) float64, segments (S,2) int64.
 
 :func:`cdt` and :func:`inside` (one CDT of points and constraint edges, and its triangles of odd
-depth) are public: union/walk3d triangulates the planar faces of the union's shells with them.
+depth) are public: the union walks triangulate their shells' planar faces with them
+(cityseam.union.walk_faces).
 """
 from __future__ import annotations
 

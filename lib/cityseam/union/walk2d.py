@@ -578,7 +578,7 @@ def _trace(arr: Arrangement) -> None:
     arr.component = comp
 
 
-def _expand(starts: np.ndarray, ends: np.ndarray):
+def expand(starts: np.ndarray, ends: np.ndarray):
     """For ranges starts[i]:ends[i]: (range index, position) of every element, in order."""
     cnt = ends - starts
     owner = np.repeat(np.arange(len(starts)), cnt)
@@ -661,7 +661,7 @@ def _windings(arr: Arrangement) -> None:
             c1 = int(np.searchsorted(ends, (ends[c0 - 1] if c0 else 0) + (1 << 21), side="right"))
             c1 = max(c1, c0 + 1)
             Xc, Yc = X[c0:c1], Y[c0:c1]
-            own, ppos = _expand(bounds[Yc], bounds[Yc + 1])
+            own, ppos = expand(bounds[Yc], bounds[Yc + 1])
             pieces = po[ppos]
             pt = pts[rv[Xc[own]]]
             a = pts[arr.piece_u[pieces]]
@@ -672,7 +672,7 @@ def _windings(arr: Arrangement) -> None:
             down = (b[:, 1] <= py) & (a[:, 1] > py) & (o < 0)
             sgn = up.astype(np.int64) - down.astype(np.int64)  # winding of the piece as u -> v
             hit = np.flatnonzero(sgn)
-            cw, cpos = _expand(cstart[pieces[hit]], cstart[pieces[hit] + 1])
+            cw, cpos = expand(cstart[pieces[hit]], cstart[pieces[hit] + 1])
             ow_c.append(Xc[own[hit]][cw])
             ow_l.append(arr.contrib_label[cpos])
             ow_w.append(arr.contrib_delta[cpos] * sgn[hit][cw])
@@ -717,11 +717,11 @@ def _windings(arr: Arrangement) -> None:
         # parents' pairs (cur_* sorted by cycle)
         s0 = np.searchsorted(cur_c, p, side="left")
         s1 = np.searchsorted(cur_c, p, side="right")
-        ow, pos = _expand(s0, s1)
+        ow, pos = expand(s0, s1)
         h = h_tree[ch]
         t = h ^ 1
         sgn = np.where(t % 2 == 0, 1, -1)
-        cw, cpos = _expand(cstart[h >> 1], cstart[(h >> 1) + 1])
+        cw, cpos = expand(cstart[h >> 1], cstart[(h >> 1) + 1])
         key = np.concatenate([ch[ow] * nl + cur_l[pos], ch[cw] * nl + arr.contrib_label[cpos]])
         val = np.concatenate([cur_w[pos], sgn[cw] * arr.contrib_delta[cpos]])
         k2, w2 = _sum_pairs(key, val)
@@ -822,7 +822,7 @@ def loop_area2(points: np.ndarray) -> int:
     return int(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
-def _contains_doubled(loop: np.ndarray, px2: int, py2: int) -> int:
+def contains_doubled(loop: np.ndarray, px2: int, py2: int) -> int:
     """Winding number of the point (px2/2, py2/2) in the integer loop (n,2); point not on the loop."""
     a = loop * 2
     b = np.roll(a, -1, axis=0)
@@ -884,7 +884,7 @@ def assemble_indices(loops: list[np.ndarray]) -> list[tuple[int, list[int]]]:
         best, best_area = -1, None
         for i in cand.tolist():
             k, a2 = outers[i]
-            if (best_area is None or a2 < best_area) and _contains_doubled(loops[k], px2, py2) != 0:
+            if (best_area is None or a2 < best_area) and contains_doubled(loops[k], px2, py2) != 0:
                 best, best_area = i, a2
         if best < 0:
             raise WalkError("a hole loop lies in no outer loop")
