@@ -14,7 +14,7 @@ import shapefile
 from cityseam import config
 from cityseam.core.model import REJECTED, CitySeamError
 from cityseam.core.tolerances import Tolerances
-from cityseam.footprints.load import load_footprints, write_rejected_geojson
+from cityseam.footprints.load import load_footprints, reason_code, write_rejected_geojson
 from cityseam.ingest.vector import read_features, source_fields
 
 TOL = Tolerances.from_precision(0.001)
@@ -274,6 +274,46 @@ def test_a_non_finite_vertex_is_rejected_and_rejected_geojson_stays_valid_json(t
     (feat,) = doc["features"]
     assert feat["properties"]["name"] == "bad" and feat["properties"]["cityseam_reasons"] == "non-finite coordinates"
     assert feat["geometry"] is None
+
+
+# ---------------------------------------------------------------- FAULTS 8: used but absent
+
+def thin_geojson(tmp_path, rows):
+    """rows: (name, width m, length m, height m); one rectangle each, 100 m apart, UTM 33N."""
+    feats = []
+    for k, (name, w, length, h) in enumerate(rows):
+        x = X0 + 100.0 * k
+        ring = [[x, Y0], [x + length, Y0], [x + length, Y0 + w], [x, Y0 + w], [x, Y0]]
+        feats.append({"type": "Feature", "properties": {"name": name, "H": h},
+                      "geometry": {"type": "Polygon", "coordinates": [ring]}})
+    path = tmp_path / "thin.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": feats,
+                                "crs": {"type": "name", "properties": {"name": "EPSG:32633"}}}))
+    return path
+
+
+def test_buildings_too_narrow_or_too_low_for_the_surface_are_rejected_naming_the_limit(tmp_path):
+    rows = [("ok", 5.0, 20.0, 10.0), ("sliver", 0.02, 50.0, 10.0), ("strip", 0.04, 20.0, 10.0),
+            ("flat", 5.0, 20.0, 0.0004), ("low", 5.0, 20.0, 0.005), ("narrow_ok", 0.06, 20.0, 10.0)]
+    fs = load(thin_geojson(tmp_path, rows), height_field="H", id_field="name")
+    recs = by_id(fs)
+    assert set(tops(fs)) == {"ok", "narrow_ok"}
+    for name in ("sliver", "strip"):
+        assert recs[name].status == REJECTED
+        assert reason_code(recs[name].reasons[-1]) == "narrower than min_width", recs[name].reasons
+    for name in ("flat", "low"):
+        assert recs[name].status == REJECTED
+        assert reason_code(recs[name].reasons[-1]) == "height below min_height", recs[name].reasons
+    # every footprint that is used can be built: wide and tall enough
+    s = fs.summary()
+    assert s["used"] + s["repaired"] == 2 and s["rejected"] == 4
+
+
+def test_a_tiny_height_scale_rejects_every_building_by_height(tmp_path):
+    fs = load(thin_geojson(tmp_path, [("a", 5.0, 20.0, 10.0), ("b", 5.0, 20.0, 30.0)]), height_field="H",
+              height_scale=1e-9)
+    assert not fs.footprints
+    assert all(reason_code(r.reasons[-1]) == "height below min_height" for r in fs.records)
 
 
 def test_read_features_reports_the_deleted_record_as_a_note(tmp_path):

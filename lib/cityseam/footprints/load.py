@@ -43,10 +43,13 @@ Rules, in the order they are applied:
    absurd (> ``tol.max_height``) value rejects the feature. Strings with units are understood
    (``"12 m"``, ``"40 ft"``, ``"12,5"``); a value with an explicit unit ignores ``height_scale``.
    Base: ``base_field`` x ``height_scale``, else ``base_floors_field`` x ``floor_height``, else 0;
-   base >= top is rejected.
+   base >= top is rejected, and so is top - base below :func:`min_height` (``tol.min_edge``):
+   ``height below min_height`` (e.g. a 0.4 mm height, or height_scale = 1e-9).
 8. Clip (``[footprints] clip``, target CRS): a feature entirely outside is rejected
    (``outside clip``); one that straddles the box is clipped to it (repaired: ``clipped to clip
-   box``), so the model ends exactly at the box.
+   box``), so the model ends exactly at the box. Then a feature every part of which is narrower
+   than :func:`min_width` (5 ``tol.min_edge``: the diameter of the largest circle inside) is rejected
+   (``narrower than min_width``): it could not appear in the surface.
 9. OSM convention (Simple 3D Buildings): a ``building`` outline that contains ``building:part``
    features is not extruded itself; it is ``used`` with the reason ``represented by its
    building:part features`` and its id becomes the parts' ``building_id``. (When all its parts are
@@ -152,6 +155,8 @@ X_HEIGHT_ABSURD = "absurd height"
 X_BASE_NAN = "base not numeric"
 X_BASE_NEG = "negative base"
 X_BASE_TOP = "base at or above top"
+X_LOW = "height below min_height"
+X_NARROW = "narrower than min_width"
 X_DUPLICATE = "duplicate of"
 X_CLIP = "outside clip"
 
@@ -201,6 +206,9 @@ REASONS: dict[str, str] = {
     X_BASE_NAN: "the base (min height / min level) is not a number",
     X_BASE_NEG: "the base is negative",
     X_BASE_TOP: "the base is at or above the top",
+    X_LOW: "top - base is below min_height (= min_edge): the walls would be shorter than an edge the repair keeps",
+    X_NARROW: "every part is narrower than min_width (= 5 min_edge; no circle that wide fits inside): too thin "
+              "to appear in the surface",
     X_DUPLICATE: "same geometry and heights as an earlier feature",
     X_CLIP: "entirely outside the clip box",
 }
@@ -409,11 +417,60 @@ def _heights(attrs: dict, cfg: dict, tol: Tolerances, rec: FeatureRecord) -> Opt
         break
     if top is not None and not reasons and base >= top:
         reasons.append(f"{X_BASE_TOP}: base {base:g} m, top {top:g} m")
+    elif top is not None and not reasons and top - base < min_height(tol):
+        reasons.append(f"{X_LOW}: top - base = {top - base:.3g} m < {min_height(tol):g} m")
     if reasons or top is None:
         for r in reasons:
             rec.reject(r)
         return None
     return base, top
+
+
+def min_height(tol: Tolerances) -> float:
+    """The least top - base (m) of a building: ``tol.min_edge``, the shortest edge the ring repair keeps.
+
+    A lower building would have walls shorter than any footprint edge CitySeam keeps (at or below
+    the grid: zero-height solids), so it could not appear in the surface.
+    """
+    return tol.min_edge
+
+
+def min_width(tol: Tolerances) -> float:
+    """The least width (m) of a building: 5 ``tol.min_edge`` (0.05 m for the default 1 mm grid).
+
+    Width is the diameter of the largest circle inside a polygon part. A feature all of whose
+    parts are narrower is rejected: such slivers vanish from the surface or fill it with tiny
+    triangles. (A narrow part of a feature with a wider one is kept: it usually joins a neighbour.)
+    """
+    return 5.0 * tol.min_edge
+
+
+def _reject_narrow(works: list[_Work], tol: Tolerances) -> None:
+    """Reject the features every part of which is narrower than :func:`min_width`.
+
+    A part is narrower when its inward buffer by min_width / 2 is empty (no circle of that
+    diameter fits inside). Only parts with 2 area / perimeter below 2 min_width are buffered (a
+    thin part has it about its width, a compact one about half its width).
+    """
+    import shapely
+
+    limit = min_width(tol)
+    live = [w for w in works if w.rec.status != REJECTED and w.polys]
+    if not live:
+        return
+    polys = np.asarray([p for w in live for p in w.polys], dtype=object)
+    owner = np.repeat(np.arange(len(live)), [len(w.polys) for w in live])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = 2.0 * shapely.area(polys) / shapely.length(polys)
+    narrow = np.zeros(len(polys), bool)
+    cand = np.flatnonzero(ratio < 2.0 * limit)
+    if len(cand):
+        narrow[cand] = shapely.is_empty(shapely.buffer(polys[cand], -limit / 2.0, quad_segs=2))
+    wide = np.bincount(owner, weights=~narrow, minlength=len(live))
+    for w, n in zip(live, wide):
+        if n == 0:
+            w.rec.reject(f"{X_NARROW}: no circle of {limit:g} m diameter fits inside")
+            w.polys = []
 
 
 # ---------------------------------------------------------------------------------------------
@@ -915,6 +972,7 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
     clip = cfg_fp.get("clip") or []
     if clip:
         _clip(works, (clip[0] - origin[0], clip[1] - origin[1], clip[2] - origin[0], clip[3] - origin[1]), tol)
+    _reject_narrow(works, tol)
     _osm_parts(works, origin, assign_ids=not bid_field)
     _duplicates(works)
     footprints: list[Footprint] = []
