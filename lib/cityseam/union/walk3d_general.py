@@ -46,7 +46,7 @@ How (the wavefront of propagation sites of the paper):
   shell gets its own vertices (one per fan of faces around a point). Faces of two facets with
   the same point cycles (slivers where nearly coplanar facets cross within eps) count once, or
   not at all where they lie back to back (noted). The shells are
-  :class:`~cityseam.union.walk3d.WalkPolyhedron` (triangles that always use every face vertex).
+  :class:`~cityseam.union.walk_faces.WalkPolyhedron` (triangles that always use every face vertex).
 
 ``non_manifold = "bridge"`` closes each contact with a small box one grid step wide where it is
 axis-aligned (vertex contacts and edges along x, y or z) and walks again; a sloped contact edge
@@ -55,187 +55,45 @@ raises UnionFailed (a bridge across it would not lie on the grid).
 Limits: a polyhedron lying in an enclosed void of the others comes out as its own shell (the
 void is not filled around it); an outer boundary that touches itself only at a vertex, with
 interiors joined elsewhere, may lose the part beyond the vertex (never met in city data).
+
+Modules: this one holds the walk (the facets, their arrangements, the wavefront) and the entry
+points; :mod:`.walk3d_planes` the points registry and the plane geometry both use;
+:mod:`.walk3d_general_shells` the post-processing into shells (:class:`GeneralUnion`).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
 
 from cityseam.core.model import Polyhedron
 from cityseam.core.tolerances import Tolerances
+
 from . import UnionFailed
-from .walk3d import WalkPolyhedron
+from .walk3d_general_shells import GeneralUnion, finish
+from .walk3d_planes import ANG, TWO_PI, Arrangement, Facet, Points, area2, basis, cross3, inside2, inside_py, newell
 
 __all__ = ["unite_polyhedra", "unite_polyhedra_detail", "GeneralUnion", "as_grid_prism", "NON_MANIFOLD"]
 
 NON_MANIFOLD = ("separate", "bridge")
 _SMALL = 24  # facets with at most this many edges are tested in plain Python
-_ANG = 1e-9  # angles (rad) closer than this are one direction (coplanar facets)
-_TWO_PI = 2.0 * math.pi
 _RAYS = (np.array([0.5773502691896258, 0.3332443217, 0.7453559924999299]),
          np.array([-0.2672612419124244, 0.8017837257372732, 0.5345224838248488]),
          np.array([0.8164965809277261, -0.4082482904638631, 0.4082482904638630]))
 
 
-@dataclass
-class GeneralUnion:
-    """The union's boundary (metres).
+class Walker:
+    """The wavefront walk over the facets of the input polyhedra (see the module docstring): the
+    facets with their planes and boxes, each facet's arrangement (built when the walk first needs
+    it) and the walk from site to site."""
 
-    polyhedra: closed outward 2-manifold shells. shell_labels: per shell, the input polyhedra with
-    a face on it. volume (m^3, enclosed voids counted as solid), area (m^2). bottom_outlines:
-    loops (n,3) of downward faces at z = 0, outer counter-clockwise and holes clockwise seen from
-    above. places: non-manifold contacts, ("edge", p, q) or ("vertex", p) in metres.
-    """
-
-    polyhedra: list[Polyhedron]
-    shell_labels: list[list[int]]
-    volume: float
-    area: float
-    bottom_outlines: list[np.ndarray]
-    notes: list[str] = field(default_factory=list)
-    places: list[tuple] = field(default_factory=list)
-    shell_volumes: list[float] = field(default_factory=list)
-    shell_areas: list[float] = field(default_factory=list)
-    steps: int = 0
-
-
-# ---- points ------------------------------------------------------------------------------------
-
-class _Points:
-    """The one registry of points: a point closer than eps to a known one is that one."""
-
-    def __init__(self, eps: float) -> None:
-        self.eps2 = eps * eps
-        self.cell = 4.0 * eps
-        self.xyz: list[tuple] = []
-        self.grid: dict = {}
-
-    def add(self, p) -> int:
-        x, y, z = float(p[0]), float(p[1]), float(p[2])
-        c = self.cell
-        i, j, k = math.floor(x / c), math.floor(y / c), math.floor(z / c)
-        xyz, grid, e2 = self.xyz, self.grid, self.eps2
-        for di in (0, -1, 1):
-            for dj in (0, -1, 1):
-                for dk in (0, -1, 1):
-                    lst = grid.get((i + di, j + dj, k + dk))
-                    if lst:
-                        for q in lst:
-                            a = xyz[q]
-                            if (a[0] - x) ** 2 + (a[1] - y) ** 2 + (a[2] - z) ** 2 <= e2:
-                                return q
-        q = len(xyz)
-        xyz.append((x, y, z))
-        grid.setdefault((i, j, k), []).append(q)
-        return q
-
-    def get(self, i: int) -> np.ndarray:
-        return np.array(self.xyz[i])
-
-    def many(self, ids) -> np.ndarray:
-        return np.array([self.xyz[i] for i in ids], np.float64).reshape(-1, 3)
-
-
-def _basis(n: np.ndarray):
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(a, n)
-    u /= np.linalg.norm(u)
-    return u, np.cross(n, u)
-
-
-def _cross(a, b) -> np.ndarray:
-    """Cross product of two 3-vectors (np.cross is slow on single vectors)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def _newell(p: np.ndarray) -> np.ndarray:
-    q = np.roll(p, -1, axis=0)
-    return 0.5 * np.cross(p, q).sum(axis=0)
-
-
-def _inside2(q, A: np.ndarray, B: np.ndarray, eps: float) -> int:
-    """1 inside, 0 on the boundary (within eps), -1 outside: point q (2,) and polygon edges A->B (m,2)."""
-    d = B - A
-    L2 = np.einsum("ij,ij->i", d, d)
-    t = np.clip(np.einsum("ij,ij->i", q - A, d) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
-    c = A + t[:, None] * d - q
-    if np.einsum("ij,ij->i", c, c).min() <= eps * eps:
-        return 0
-    ay, by = A[:, 1], B[:, 1]
-    s = (ay > q[1]) != (by > q[1])
-    if not s.any():
-        return -1
-    xs = A[s, 0] + (q[1] - ay[s]) * d[s, 0] / d[s, 1]
-    return 1 if int(np.count_nonzero(q[0] < xs)) % 2 else -1
-
-
-def _inside_py(qx: float, qy: float, E: list, eps: float) -> int:
-    """_inside2 in plain Python for small polygons: E = [(ax, ay, bx, by)]."""
-    e2 = eps * eps
-    ins = False
-    for ax, ay, bx, by in E:
-        dx, dy = bx - ax, by - ay
-        L2 = dx * dx + dy * dy
-        t = ((qx - ax) * dx + (qy - ay) * dy) / L2 if L2 > 0 else 0.0
-        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-        cx, cy = ax + t * dx - qx, ay + t * dy - qy
-        if cx * cx + cy * cy <= e2:
-            return 0
-        if (ay > qy) != (by > qy) and qx < ax + (qy - ay) * dx / dy:
-            ins = not ins
-    return 1 if ins else -1
-
-
-def _area2(p) -> float:
-    """Signed area of a 2D loop (n,2) (array or list of pairs)."""
-    if isinstance(p, np.ndarray):
-        x, y = p[:, 0], p[:, 1]
-        return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1]) + x[-1] * y[0] - x[0] * y[-1])
-    s = 0.0
-    x0, y0 = p[-1]
-    for x1, y1 in p:
-        s += x0 * y1 - x1 * y0
-        x0, y0 = x1, y1
-    return 0.5 * s
-
-
-# ---- input -------------------------------------------------------------------------------------
-
-@dataclass
-class _Facet:
-    poly: int
-    loops: list  # lists of point ids: outer counter-clockwise seen from outside, holes clockwise
-    n: np.ndarray
-    c: float
-    u: np.ndarray
-    v: np.ndarray
-    A2: np.ndarray  # (m,2) edge starts in (u, v)
-    B2: np.ndarray
-    E: Optional[list] = None  # [(ax, ay, bx, by)] for small facets (plain-Python tests)
-    ids: Optional[list] = None  # the loops' point ids laid end to end
-    P: Optional[np.ndarray] = None  # (k,3) their coordinates
-    nxt: Optional[np.ndarray] = None  # (k,) index of each corner's successor in its loop
-
-
-class _Arrangement:
-    __slots__ = ("faces", "he_face", "spurs")
-
-    def __init__(self):
-        self.faces: list[list[list[int]]] = []  # per face: cycles (outer first), point ids
-        self.he_face: dict = {}  # (a, b) -> face index
-        self.spurs: set = set()
-
-
-class _Walker:
     def __init__(self, polys: list[Polyhedron], tol: Tolerances, eps_factor: float = 1e-3) -> None:
         self.tol = tol
         self.eps = eps = max(tol.precision * eps_factor, 1e-9)
-        self.pts = _Points(eps)
+        self.pts = Points(eps)
         self.notes: list[str] = []
-        self.facets: list[_Facet] = []
+        self.facets: list[Facet] = []
         self.poly_facets: list[list[int]] = []
         for k, poly in enumerate(polys):
             self._add_poly(k, poly)
@@ -272,6 +130,10 @@ class _Walker:
         self._arr: dict = {}
         self._raw: list = []
         self._refine: Optional[dict] = None
+
+    def face_cycles(self, h: int, fi: int) -> list:
+        """Cycles (outer first; lists of point ids) of face fi of facet h's arrangement."""
+        return self._arr[h].faces[fi]
 
     # -- input polyhedra to facets
     def _add_poly(self, k: int, poly: Polyhedron) -> None:
@@ -320,9 +182,9 @@ class _Walker:
         mine = []
         for fi, face in enumerate(faces):
             P = [self.pts.many(lp) for lp in face]
-            nv = _newell(P[0])
+            nv = newell(P[0])
             for h in P[1:]:
-                nv = nv + _newell(h)
+                nv = nv + newell(h)
             ln = float(np.linalg.norm(nv))
             if ln <= eps * eps:
                 raise UnionFailed(f"polyhedron {k}, face {fi} has no area on the {tol.precision} m grid")
@@ -349,9 +211,9 @@ class _Walker:
         import mapbox_earcut as earcut
 
         P = [self.pts.many(lp) for lp in face]
-        nv = _newell(P[0])
+        nv = newell(P[0])
         n = nv / np.linalg.norm(nv)
-        u, v = _basis(n)
+        u, v = basis(n)
         allp = np.concatenate(P)
         idx = [i for lp in face for i in lp]
         uv = np.stack([allp @ u, allp @ v], axis=1)
@@ -365,8 +227,8 @@ class _Walker:
             out.append([idx[int(i)] for i in t])
         return out
 
-    def _facet(self, k, loops, n) -> _Facet:
-        u, v = _basis(n)
+    def _facet(self, k, loops, n) -> Facet:
+        u, v = basis(n)
         P = self.pts.many([i for lp in loops for i in lp])
         c = float(np.mean(P @ n))
         A, B = [], []
@@ -383,7 +245,7 @@ class _Walker:
             m = len(lp)
             nxt += [s0 + (j + 1) % m for j in range(m)]
             s0 += m
-        return _Facet(k, [list(lp) for lp in loops], n, c, u, v, A, B, E, ids, P, np.asarray(nxt, np.int64))
+        return Facet(k, [list(lp) for lp in loops], n, c, u, v, A, B, E, ids, P, np.asarray(nxt, np.int64))
 
     # -- geometric queries
     def inside(self, k: int, p) -> int:
@@ -392,8 +254,8 @@ class _Walker:
         qx = p[0] * u[0] + p[1] * u[1] + p[2] * u[2]
         qy = p[0] * v[0] + p[1] * v[1] + p[2] * v[2]
         if f.E is not None:
-            return _inside_py(float(qx), float(qy), f.E, self.eps)
-        return _inside2(np.array([qx, qy]), f.A2, f.B2, self.eps)
+            return inside_py(float(qx), float(qy), f.E, self.eps)
+        return inside2(np.array([qx, qy]), f.A2, f.B2, self.eps)
 
     def cand(self, h: int) -> np.ndarray:
         """Facets (any polyhedron, h excluded) whose bounding boxes overlap h's, ascending."""
@@ -408,7 +270,7 @@ class _Walker:
         return r
 
     def coplanar(self, h: int, g: int) -> bool:
-        if float(np.linalg.norm(_cross(self.N[h], self.N[g]))) > 1e-9:
+        if float(np.linalg.norm(cross3(self.N[h], self.N[g]))) > 1e-9:
             return False
         f = self.facets[g]
         p = self.pts.many([i for lp in f.loops for i in lp])
@@ -467,7 +329,7 @@ class _Walker:
             return [i0, i1]
         cuts.sort(key=lambda c: c[0])
         out = [i0]
-        for t, p in cuts:
+        for _t, p in cuts:
             q = self.pts.add(p)
             if q != out[-1] and q != i1:
                 out.append(q)
@@ -519,7 +381,7 @@ class _Walker:
             dd = self.facets[a].P @ self.N[b] - self.C[b]
             if dd.min() > eps or dd.max() < -eps:
                 return []
-        d = _cross(self.N[h], self.N[g])
+        d = cross3(self.N[h], self.N[g])
         ln = math.sqrt(float(d @ d))
         if ln <= 1e-12:
             return []
@@ -563,7 +425,7 @@ class _Walker:
         return out
 
     # -- arrangements
-    def arrangement(self, h: int) -> _Arrangement:
+    def arrangement(self, h: int) -> Arrangement:
         """The faces of facet h's arrangement (built on first use, from the refined segments)."""
         arr = self._arr.get(h)
         if arr is not None:
@@ -665,8 +527,8 @@ class _Walker:
                             segs[(min(x, y), max(x, y))] = None
         return list(segs), inside_dir
 
-    def _faces(self, f: _Facet, segs, inside_dir) -> _Arrangement:
-        arr = _Arrangement()
+    def _faces(self, f: Facet, segs, inside_dir) -> Arrangement:
+        arr = Arrangement()
         vid = sorted({i for s in segs for i in s})
         P = self.pts.many(vid)
         xy = {i: (float(p @ f.u), float(p @ f.v)) for i, p in zip(vid, P)}
@@ -700,7 +562,7 @@ class _Walker:
             if len(cyc) < 3:
                 continue
             q = [xy[i] for i in cyc]
-            ar = _area2(q)
+            ar = area2(q)
             n = len(cyc)
             outside = any((cyc[(j + 1) % n], cyc[j]) in inside_dir and (cyc[j], cyc[(j + 1) % n]) not in inside_dir
                           for j in range(n))
@@ -722,7 +584,7 @@ class _Walker:
                     continue
                 if pt[0] < fq[:, 0].min() or pt[0] > fq[:, 0].max() or pt[1] < fq[:, 1].min() or pt[1] > fq[:, 1].max():
                     continue
-                if _inside2(pt, fq, np.roll(fq, -1, axis=0), 0.1 * eps) == 1:
+                if inside2(pt, fq, np.roll(fq, -1, axis=0), 0.1 * eps) == 1:
                     best, best_ar = k, ar
             if best is not None:
                 face_loops[best].append(cyc)
@@ -861,7 +723,7 @@ class _Walker:
             dv = Pb - Pa
             dn = dv / np.linalg.norm(dv)
             nh = self.N[h]
-            wF = _cross(nh, dn)
+            wF = cross3(nh, dn)
             ks = np.concatenate([[h], self.cand(h)])
             on = (np.abs(self.N[ks] @ Pa - self.C[ks]) <= eps) & (np.abs(self.N[ks] @ Pb - self.C[ks]) <= eps)
             mid = 0.5 * (Pa + Pb)
@@ -878,14 +740,14 @@ class _Walker:
                 fi = arr.he_face.get((b, a))
                 if fi is None:
                     continue
-                w = _cross(nk, -dn)
+                w = cross3(nk, -dn)
                 th = math.atan2(float(w @ nh), float(w @ wF))
                 if th < 0:
-                    th += _TWO_PI
-                if th < _ANG or th > _TWO_PI - _ANG:
-                    th = _TWO_PI
+                    th += TWO_PI
+                if th < ANG or th > TWO_PI - ANG:
+                    th = TWO_PI
                 seen_c.append((th, k, fi))
-                if best is None or th < best[0] - _ANG or (abs(th - best[0]) <= _ANG and k < best[1]):
+                if best is None or th < best[0] - ANG or (abs(th - best[0]) <= ANG and k < best[1]):
                     best = (th, k, fi)
             if best is None:
                 self.debug = (h, a, b, [])
@@ -915,348 +777,7 @@ def _drop_spurs(cyc: list, spurs: set) -> list:
     return cyc
 
 
-# ---- post-processing ---------------------------------------------------------------------------
-
-class _UF:
-    def __init__(self, n):
-        self.p = list(range(n))
-
-    def find(self, x):
-        p = self.p
-        while p[x] != x:
-            p[x] = p[p[x]]
-            x = p[x]
-        return x
-
-    def union(self, a, b):
-        a, b = self.find(a), self.find(b)
-        if a != b:
-            if a < b:
-                self.p[b] = a
-            else:
-                self.p[a] = b
-
-
-def _pair_uses(faces, normals, X):
-    """Pair the directed edge uses of the faces through the solid.
-
-    faces: list of lists of loops (point ids); normals: (nf,3). Returns (uses, partner, places):
-    uses a list of (face, loop, position, a, b), partner[i] the use paired with use i, places the
-    undirected edges used by more than two faces.
-    """
-    uses = []
-    by_edge: dict = {}
-    for fi, face in enumerate(faces):
-        for li, lp in enumerate(face):
-            n = len(lp)
-            for j in range(n):
-                a, b = lp[j], lp[(j + 1) % n]
-                by_edge.setdefault((min(a, b), max(a, b)), []).append(len(uses))
-                uses.append((fi, li, j, a, b))
-    partner = [-1] * len(uses)
-    places = []
-    for (lo, hi), us in by_edge.items():
-        if len(us) == 2:
-            u1, u2 = us
-            if uses[u1][3] == uses[u2][3]:
-                raise UnionFailed("two faces of the walk run along an edge the same way (internal error)")
-            partner[u1], partner[u2] = u2, u1
-            continue
-        if len(us) % 2:
-            p = X[lo]
-            raise UnionFailed(f"an edge of the walk's boundary at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m is used "
-                              f"by {len(us)} faces (not closed)")
-        d = X[hi] - X[lo]
-        d = d / np.linalg.norm(d)
-        ws = []
-        for u in us:
-            sgn = 1.0 if uses[u][3] == lo else -1.0
-            ws.append(_cross(normals[uses[u][0]], sgn * d))
-        for i, u in enumerate(us):
-            e1, e2 = ws[i], -normals[uses[u][0]]
-            best, bj = None, None
-            for j, v in enumerate(us):
-                if j == i or uses[v][3] == uses[u][3]:
-                    continue
-                th = math.atan2(float(ws[j] @ e2), float(ws[j] @ e1))
-                if th < 0:
-                    th += _TWO_PI
-                if th < _ANG:
-                    th = _TWO_PI
-                if best is None or th < best - _ANG:
-                    best, bj = th, v
-            partner[u] = bj
-        for u in us:
-            if partner[u] is None or partner[partner[u]] != u:
-                raise UnionFailed("faces around a non-manifold edge do not pair up (internal error)")
-        places.append((lo, hi))
-    return uses, partner, places
-
-
-def _chain_loops(edges, xy):
-    """Directed edges (a, b) of one planar face group -> loops, split at pinch vertices.
-
-    xy: id -> (2,) in the face plane; interior on the left of every edge.
-    """
-    out: dict = {}
-    for a, b in edges:
-        out.setdefault(a, []).append(b)
-    used: set = set()
-    loops = []
-    for a0, b0 in edges:
-        if (a0, b0) in used:
-            continue
-        lp = [a0]
-        used.add((a0, b0))
-        prev, cur = a0, b0
-        guard = 0
-        while cur != a0 or len(lp) == 0:
-            lp.append(cur)
-            cand = [t for t in out.get(cur, []) if (cur, t) not in used]
-            if not cand:
-                raise UnionFailed("a merged face does not close (internal error)")
-            if len(cand) > 1:
-                r = xy[prev] - xy[cur]
-                ar = math.atan2(r[1], r[0])
-
-                def cw(t):
-                    q = xy[t] - xy[cur]
-                    x = (ar - math.atan2(q[1], q[0])) % _TWO_PI
-                    return x if x > 1e-12 else _TWO_PI
-                cand.sort(key=cw)
-            nxt = cand[0]
-            used.add((cur, nxt))
-            prev, cur = cur, nxt
-            guard += 1
-            if guard > len(edges) + 1:
-                raise UnionFailed("a merged face loop does not close (internal error)")
-        loops.append(lp)
-    return loops
-
-
-def _finish(W: _Walker, emitted, tol: Tolerances):
-    """Shells from the walked faces (see the module docstring). Returns a GeneralUnion."""
-    eps = W.eps
-    X = np.array(W.pts.xyz, np.float64).reshape(-1, 3)
-    emitted = _dedupe(W, emitted)
-    faces = [[list(c) for c in W._arr[h].faces[fi]] for h, fi in emitted]
-    fac = [h for h, _ in emitted]
-    normals = W.N[fac] if fac else np.zeros((0, 3))
-    if not faces:
-        return GeneralUnion([], [], 0.0, 0.0, [], list(W.notes))
-    uses, partner, nm_edges = _pair_uses(faces, normals, X)
-    nf = len(faces)
-    groups = _UF(nf)
-    for u, p in enumerate(partner):
-        fa, fb = uses[u][0], uses[p][0]
-        ha, hb = fac[fa], fac[fb]
-        if fa != fb and (ha == hb or (float(W.N[ha] @ W.N[hb]) > 1 - 1e-12 and abs(W.C[ha] - W.C[hb]) <= eps)):
-            groups.union(fa, fb)
-    # merge coplanar groups: keep the edges whose partner lies in another group
-    members: dict = {}
-    for fi in range(nf):
-        members.setdefault(groups.find(fi), []).append(fi)
-    merged, mnorm, mfac = [], [], []
-    face_uses: dict = {}
-    for u, (fi, li, j, a, b) in enumerate(uses):
-        face_uses.setdefault(fi, []).append(u)
-    for g in sorted(members):
-        fis = members[g]
-        h0 = fac[fis[0]]
-        if len(fis) == 1:
-            merged.append(faces[fis[0]])
-        else:
-            gid = groups.find(fis[0])
-            edges = [(uses[u][3], uses[u][4]) for fi in fis for u in face_uses[fi]
-                     if groups.find(uses[partner[u]][0]) != gid]
-            f = W.facets[h0]
-            ids = {i for e in edges for i in e}
-            xy = {i: np.array([X[i] @ f.u, X[i] @ f.v]) for i in ids}
-            loops = _chain_loops(edges, xy)
-            outs, hls = [], []
-            for lp in loops:
-                ar = _area2(np.array([xy[i] for i in lp]))
-                (outs if ar > 0 else hls).append((ar, lp))
-            if not outs:
-                raise UnionFailed("a merged face has no outer loop (internal error)")
-            if len(outs) == 1:
-                merged.append([outs[0][1]] + [lp for _, lp in hls])
-            else:
-                fl = [[lp] for _, lp in outs]
-                for _, hl in hls:
-                    pt = xy[hl[0]]
-                    best = None
-                    for k, (ar, lp) in enumerate(outs):
-                        q = np.array([xy[i] for i in lp])
-                        if _inside2(pt, q, np.roll(q, -1, axis=0), 0.1 * eps) == 1 and (best is None or ar < outs[best][0]):
-                            best = k
-                    fl[best if best is not None else 0].append(hl)
-                for x in fl:
-                    merged.append(x)
-                    mnorm.append(W.N[h0])
-                    mfac.append(fis[0])
-                continue
-        mnorm.append(W.N[h0])
-        mfac.append(fis[0])
-    # vertices where the surface goes straight on
-    merged = _drop_straight(merged, X, eps)
-    mnorm = np.array(mnorm).reshape(-1, 3)
-    uses, partner, _ = _pair_uses(merged, mnorm, X)
-    nm = len(merged)
-    sh = _UF(nm)
-    for u, p in enumerate(partner):
-        sh.union(uses[u][0], uses[p][0])
-    # corners: the corner starting use u shares its point with the corner after u's partner
-    lstart: dict = {}
-    for u, (fi, li, j, a, b) in enumerate(uses):
-        if j == 0:
-            lstart[(fi, li)] = u
-    nxt = [0] * len(uses)
-    for u, (fi, li, j, a, b) in enumerate(uses):
-        s = lstart[(fi, li)]
-        n = len(merged[fi][li])
-        nxt[u] = s + (j + 1) % n
-    corners = _UF(len(uses))
-    for u in range(len(uses)):
-        corners.union(u, nxt[partner[u]])
-    by_shell: dict = {}
-    for fi in range(nm):
-        by_shell.setdefault(sh.find(fi), []).append(fi)
-    # non-manifold places
-    fans: dict = {}
-    for u, (fi, li, j, a, b) in enumerate(uses):
-        fans.setdefault(a, set()).add(corners.find(u))
-    nm_pts = {i for e in nm_edges for i in e}
-    places = [("edge", X[a].tolist(), X[b].tolist()) for a, b in sorted(nm_edges)]
-    places += [("vertex", X[v].tolist()) for v in sorted(fans) if len(fans[v]) > 1 and v not in nm_pts]
-    labels_of_face = [W.facets[fac[mfac[fi]]].poly for fi in range(nm)]
-    polyhedra, labels, vols, areas, outlines, voids = [], [], [], [], [], []
-    use_at: dict = {(fi, li, j): u for u, (fi, li, j, a, b) in enumerate(uses)}
-    for s in sorted(by_shell, key=lambda s: by_shell[s][0]):
-        fis = by_shell[s]
-        newid: dict = {}
-        verts = []
-        sfaces = []
-        for fi in fis:
-            fl = []
-            for li, lp in enumerate(merged[fi]):
-                q = []
-                for j, a in enumerate(lp):
-                    c = corners.find(use_at[(fi, li, j)])
-                    k = newid.get(c)
-                    if k is None:
-                        k = newid[c] = len(verts)
-                        verts.append(X[a])
-                    q.append(k)
-                fl.append(np.asarray(q, np.int64))
-            sfaces.append(fl)
-        V = np.array(verts, np.float64).reshape(-1, 3)
-        vol, area = 0.0, 0.0
-        for fl in sfaces:
-            nv = np.zeros(3)
-            for lp in fl:
-                p = V[lp]
-                cr = np.cross(p, np.roll(p, -1, axis=0))
-                vol += float(np.einsum("j,ij->", p[0], cr)) / 6.0
-                nv += cr.sum(axis=0)
-            area += 0.5 * float(np.linalg.norm(nv))
-        if vol <= 0:
-            voids.append(-vol)
-            continue
-        polyhedra.append(WalkPolyhedron(vertices=V, faces=sfaces))
-        labels.append(sorted({labels_of_face[fi] for fi in fis}))
-        vols.append(vol)
-        areas.append(area)
-        for fi, fl in zip(fis, sfaces):
-            n = mnorm[fi]
-            if n[2] < -1 + 1e-12 and np.all(np.abs(V[np.concatenate(fl), 2]) <= eps):
-                outlines += [V[lp[::-1]] for lp in fl]
-    notes = list(W.notes)
-    for v in voids:
-        notes.append(f"a shell of volume {-v:.6g} m^3 was left out (inside out: internal error or void)")
-    for pl in places:
-        if pl[0] == "edge":
-            notes.append("non-manifold edge (parts touch along an edge) from ({:.3f}, {:.3f}, {:.3f}) to "
-                         "({:.3f}, {:.3f}, {:.3f}) m: kept as separate shells".format(*pl[1], *pl[2]))
-        else:
-            notes.append("non-manifold vertex (parts touch at a point) at ({:.3f}, {:.3f}, {:.3f}) m: "
-                         "kept as separate shells".format(*pl[1]))
-    return GeneralUnion(polyhedra, labels, float(sum(vols)), float(sum(areas)), outlines, notes, places,
-                        vols, areas)
-
-
-def _cycle_key(cyc) -> tuple:
-    j = cyc.index(min(cyc))
-    return tuple(cyc[j:] + cyc[:j])
-
-
-def _dedupe(W: _Walker, emitted):
-    """Faces of different facets with the same point cycles (nearly coplanar facets crossing
-    within eps make such slivers): one kept where they run the same way, both dropped where
-    they run opposite ways (back to back, bounding nothing)."""
-    seen: dict = {}
-    drop: set = set()
-    for i, (h, fi) in enumerate(emitted):
-        loops = W._arr[h].faces[fi]
-        key = tuple(sorted(_cycle_key(c) for c in loops))
-        rkey = tuple(sorted(_cycle_key(c[::-1]) for c in loops))
-        if key in seen:
-            drop.add(i)
-        elif rkey in seen:
-            drop.add(i)
-            drop.add(seen.pop(rkey))
-        else:
-            seen[key] = i
-    if drop:
-        W.notes.append(f"{len(drop)} sliver face(s) where nearly coplanar facets cross within "
-                       f"{W.eps:g} m were merged or dropped")
-    return [e for i, e in enumerate(emitted) if i not in drop]
-
-
-def _drop_straight(faces, X, eps):
-    """Remove points with exactly two neighbours in line with them (the surface goes straight on).
-
-    In line within eps (the distance from the line through the neighbours), as points on a segment
-    are cut into it within eps: where nearly coplanar facets (merged as coplanar) meet a third, the
-    edge between them bends by less than eps at the point where their common edge crosses it, and
-    the two faces on either side would each get a sliver triangle on the same three points (the
-    chord of the bend in four triangles). A point is kept where it would leave a loop with fewer
-    than three points.
-    """
-    nb: dict = {}
-    for face in faces:
-        for lp in face:
-            n = len(lp)
-            for j in range(n):
-                a, b = lp[j], lp[(j + 1) % n]
-                nb.setdefault(a, set()).add(b)
-                nb.setdefault(b, set()).add(a)
-    drop = set()
-    for v, s in nb.items():
-        if len(s) != 2:
-            continue
-        p, q = sorted(s)
-        u, w = X[v] - X[p], X[q] - X[v]
-        L = float(np.linalg.norm(X[q] - X[p]))
-        # |u x w| = distance of v from the line pq x L
-        if float(u @ w) > 0 and float(np.linalg.norm(_cross(u, w))) <= eps * L:
-            drop.add(v)
-    changed = bool(drop)
-    while changed:
-        changed = False
-        for face in faces:
-            for lp in face:
-                if sum(1 for i in lp if i not in drop) < 3:
-                    keep = drop.intersection(lp)
-                    if keep:
-                        drop -= keep
-                        changed = True
-    if not drop:
-        return faces
-    return [[[i for i in lp if i not in drop] for lp in face] for face in faces]
-
-
-# ---- bridges -----------------------------------------------------------------------------------
+# ---- bridges -------------------------------------------------------------------------------------
 
 def _box(lo, hi) -> Polyhedron:
     x0, y0, z0 = lo
@@ -1284,7 +805,7 @@ def _bridges(places, step: float) -> list[Polyhedron]:
     return out
 
 
-# ---- API ---------------------------------------------------------------------------------------
+# ---- API -----------------------------------------------------------------------------------------
 
 def unite_polyhedra_detail(polys: list[Polyhedron], tol: Tolerances, non_manifold: str = "separate",
                            max_steps: Optional[int] = None) -> GeneralUnion:
@@ -1312,12 +833,12 @@ def unite_polyhedra_detail(polys: list[Polyhedron], tol: Tolerances, non_manifol
 
 
 def _unite(polys, tol, max_steps) -> GeneralUnion:
-    W = _Walker(list(polys), tol)
+    W = Walker(list(polys), tol)
     if max_steps is None:
         n_edges = sum(len(lp) for f in W.facets for lp in f.loops)
         max_steps = 200 * n_edges + 10000
     emitted, steps = W.walk(max_steps)
-    res = _finish(W, emitted, tol)
+    res = finish(W, emitted, tol)
     res.steps = steps
     return res
 
