@@ -30,7 +30,7 @@ polychains (reported and left out: they bound no area).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -265,7 +265,7 @@ class Segments:
     weight: np.ndarray
 
     @classmethod
-    def from_rings(cls, rings: list[np.ndarray], labels: list[int]) -> "Segments":
+    def from_rings(cls, rings: list[np.ndarray], labels: list[int]) -> Segments:
         """Rings: open (n,2) int64 loops (last vertex joins the first); one label per ring."""
         keep = [k for k, r in enumerate(rings) if len(r) >= 2]
         if not keep:
@@ -291,7 +291,6 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
     Returns (rows, the label of one segment of each crossing that was snap-rounded (k,) int64,
     dirty mask of the rows)."""
     a, b = seg.a, seg.b
-    n = len(a)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     i, j = box_pairs(lo, hi, dirty)
     rx_all, ry_all = [], []
@@ -311,7 +310,7 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
             t1 = np.einsum("ij,ij->i", pt - s1, -v)
             return (d == 0) & (t0 > 0) & (t1 > 0)
 
-        for pt, owner_pts, s0, s1, d, target in (
+        for pt, _owner_pts, s0, s1, d, target in (
             (q1, j, p1, p2, d3, i), (q2, j, p1, p2, d4, i),
             (p1, i, q1, q2, d1, j), (p2, i, q1, q2, d2, j),
         ):
@@ -322,58 +321,75 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
                 ev_y.append(pt[m, 1])
         proper = (d1 * d2 < 0) & (d3 * d4 < 0)
         if proper.any():
-            # exact rational crossing, snap-rounded: int64 where every product provably fits,
-            # Python integers for the rest
-            pi = np.flatnonzero(proper)
-            A, B, C, E = p1[pi], p2[pi], q1[pi], q2[pi]
-            dE, dA, dB, dAB = E - C, A - C, B - C, B - A
-            small = np.maximum.reduce([np.abs(dE).max(axis=1), np.abs(dA).max(axis=1), np.abs(dB).max(axis=1),
-                                       np.abs(dAB).max(axis=1)]) < (1 << 29)
-            o1 = dE[:, 0] * dA[:, 1] - dE[:, 1] * dA[:, 0]
-            o2 = dE[:, 0] * dB[:, 1] - dE[:, 1] * dB[:, 0]
-            o1 = np.where(small, o1, 0)
-            o2 = np.where(small, o2, 1)
-            den = o1 - o2
-            fast = small & (np.abs(o1).astype(float) * np.abs(dAB).max(axis=1) < 2.0 ** 59) & (
-                np.abs(den) < (1 << 59))
-            sg = np.where(den < 0, -1, 1)
-            den = np.where(fast, den * sg, 1)
-            Nx = np.where(fast, dAB[:, 0] * o1 * sg, 0)
-            Ny = np.where(fast, dAB[:, 1] * o1 * sg, 0)
-            qx = np.floor_divide(2 * Nx + den, 2 * den)
-            qy = np.floor_divide(2 * Ny + den, 2 * den)
-            px_ = A[:, 0] + qx
-            py_ = A[:, 1] + qy
-            rnd = fast & ((qx * den != Nx) | (qy * den != Ny))
-            inexact.extend(i[pi][rnd].tolist())
-            rx_all.extend(px_[rnd].tolist())
-            ry_all.extend(py_[rnd].tolist())
-            for k in np.flatnonzero(~fast).tolist():
-                ax_, ay_ = int(A[k, 0]), int(A[k, 1])
-                bx_, by_ = int(B[k, 0]), int(B[k, 1])
-                cx_, cy_ = int(C[k, 0]), int(C[k, 1])
-                ex_, ey_ = int(E[k, 0]), int(E[k, 1])
-                o1_ = (ex_ - cx_) * (ay_ - cy_) - (ey_ - cy_) * (ax_ - cx_)
-                o2_ = (ex_ - cx_) * (by_ - cy_) - (ey_ - cy_) * (bx_ - cx_)
-                den_ = o1_ - o2_
-                numx = ax_ * den_ + (bx_ - ax_) * o1_
-                numy = ay_ * den_ + (by_ - ay_) * o1_
-                if den_ < 0:
-                    den_, numx, numy = -den_, -numx, -numy
-                rx, ry = _round_div(numx, den_), _round_div(numy, den_)
-                if rx * den_ != numx or ry * den_ != numy:
-                    inexact.append(int(i[pi][k]))
-                    rx_all.append(rx)
-                    ry_all.append(ry)
-                px_[k] = rx
-                py_[k] = ry
-            px_ = np.asarray(px_, np.int64)
-            py_ = np.asarray(py_, np.int64)
-            for target in (i[pi], j[pi]):
-                ev_seg.append(target)
-                ev_x.append(px_)
-                ev_y.append(py_)
-    # assemble: endpoints + events, sorted along each segment
+            _crossings(i, j, p1, p2, q1, q2, proper, ev_seg, ev_x, ev_y, inexact, rx_all, ry_all)
+    rows, ax, ay, bx, by = _pieces(seg, ev_seg, ev_x, ev_y)
+    new_dirty = _rounded_ends(rx_all, ry_all, ax, ay, bx, by)
+    return rows, seg.label[np.asarray(inexact, np.int64)], new_dirty
+
+
+def _crossings(i, j, p1, p2, q1, q2, proper, ev_seg, ev_x, ev_y, inexact, rx_all, ry_all) -> None:
+    """The proper crossings of segment pairs (i, j) (ends p1 p2 and q1 q2, (k,2) int64): the exact
+    rational crossing point, snap-rounded to the grid (int64 where every product provably fits,
+    Python integers for the rest). Appends the crossing as an event of both segments to ev_seg,
+    ev_x, ev_y, and, where rounding moved it, the first segment to inexact and the point to
+    rx_all, ry_all."""
+    pi = np.flatnonzero(proper)
+    A, B, C, E = p1[pi], p2[pi], q1[pi], q2[pi]
+    dE, dA, dB, dAB = E - C, A - C, B - C, B - A
+    small = np.maximum.reduce([np.abs(dE).max(axis=1), np.abs(dA).max(axis=1), np.abs(dB).max(axis=1),
+                               np.abs(dAB).max(axis=1)]) < (1 << 29)
+    o1 = dE[:, 0] * dA[:, 1] - dE[:, 1] * dA[:, 0]
+    o2 = dE[:, 0] * dB[:, 1] - dE[:, 1] * dB[:, 0]
+    o1 = np.where(small, o1, 0)
+    o2 = np.where(small, o2, 1)
+    den = o1 - o2
+    fast = small & (np.abs(o1).astype(float) * np.abs(dAB).max(axis=1) < 2.0 ** 59) & (
+        np.abs(den) < (1 << 59))
+    sg = np.where(den < 0, -1, 1)
+    den = np.where(fast, den * sg, 1)
+    Nx = np.where(fast, dAB[:, 0] * o1 * sg, 0)
+    Ny = np.where(fast, dAB[:, 1] * o1 * sg, 0)
+    qx = np.floor_divide(2 * Nx + den, 2 * den)
+    qy = np.floor_divide(2 * Ny + den, 2 * den)
+    px_ = A[:, 0] + qx
+    py_ = A[:, 1] + qy
+    rnd = fast & ((qx * den != Nx) | (qy * den != Ny))
+    inexact.extend(i[pi][rnd].tolist())
+    rx_all.extend(px_[rnd].tolist())
+    ry_all.extend(py_[rnd].tolist())
+    for k in np.flatnonzero(~fast).tolist():
+        ax_, ay_ = int(A[k, 0]), int(A[k, 1])
+        bx_, by_ = int(B[k, 0]), int(B[k, 1])
+        cx_, cy_ = int(C[k, 0]), int(C[k, 1])
+        ex_, ey_ = int(E[k, 0]), int(E[k, 1])
+        o1_ = (ex_ - cx_) * (ay_ - cy_) - (ey_ - cy_) * (ax_ - cx_)
+        o2_ = (ex_ - cx_) * (by_ - cy_) - (ey_ - cy_) * (bx_ - cx_)
+        den_ = o1_ - o2_
+        numx = ax_ * den_ + (bx_ - ax_) * o1_
+        numy = ay_ * den_ + (by_ - ay_) * o1_
+        if den_ < 0:
+            den_, numx, numy = -den_, -numx, -numy
+        rx, ry = _round_div(numx, den_), _round_div(numy, den_)
+        if rx * den_ != numx or ry * den_ != numy:
+            inexact.append(int(i[pi][k]))
+            rx_all.append(rx)
+            ry_all.append(ry)
+        px_[k] = rx
+        py_[k] = ry
+    px_ = np.asarray(px_, np.int64)
+    py_ = np.asarray(py_, np.int64)
+    for target in (i[pi], j[pi]):
+        ev_seg.append(target)
+        ev_x.append(px_)
+        ev_y.append(py_)
+
+
+def _pieces(seg: Segments, ev_seg, ev_x, ev_y):
+    """Cut the segments at their events (lists of (k,) segment ids, x, y): endpoints and events
+    sorted along each segment, consecutive distinct points joined. Returns (the pieces as Segments,
+    their ends' coordinates ax, ay, bx, by (m,) int64)."""
+    a, b = seg.a, seg.b
+    n = len(a)
     sid = np.concatenate([np.arange(n), np.arange(n)] + ev_seg).astype(np.int64)
     xs = np.concatenate([a[:, 0], b[:, 0]] + ev_x).astype(np.int64)
     ys = np.concatenate([a[:, 1], b[:, 1]] + ev_y).astype(np.int64)
@@ -390,7 +406,12 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
     keep = (ax != bx) | (ay != by)
     ax, ay, bx, by, owner = ax[keep], ay[keep], bx[keep], by[keep], owner[keep]
     rows = Segments(np.stack([ax, ay], 1), np.stack([bx, by], 1), seg.label[owner], seg.weight[owner])
-    # pieces with an end at a snap-rounded point left their segment's line: test them again
+    return rows, ax, ay, bx, by
+
+
+def _rounded_ends(rx_all, ry_all, ax, ay, bx, by) -> np.ndarray:
+    """(m,) bool: the pieces with an end at a snap-rounded point (rx_all, ry_all): they left their
+    segment's line, so the next round tests them again."""
     if rx_all:
         rx_a, ry_a = np.asarray(rx_all, np.int64), np.asarray(ry_all, np.int64)
         x0 = min(int(ax.min()), int(bx.min()), int(rx_a.min()))
@@ -407,7 +428,7 @@ def _split_round(seg: Segments, dirty: Optional[np.ndarray] = None):
         new_dirty = _member_sorted(rp, pack(ax, ay)) | _member_sorted(rp, pack(bx, by))
     else:
         new_dirty = np.zeros(len(ax), bool)
-    return rows, seg.label[np.asarray(inexact, np.int64)], new_dirty
+    return new_dirty
 
 
 def _member_sorted(keys: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -612,6 +633,51 @@ def _windings(arr: Arrangement) -> None:
     pts = arr.points
     comp_v = arr.component
     n_comp = int(comp_v.max()) + 1
+    rv, outer_cycle = _outer_cycles(arr, origin, n_comp)
+    cstart = np.searchsorted(arr.contrib_piece, np.arange(ne + 1))
+    # windings of outer cycles: point-in-polygon of r against the other components that hold it
+    ow_c, ow_l, ow_w = _outer_windings(arr, pts, comp_v, n_comp, rv, cstart)
+    nl = int(max(arr.contrib_label.max(), 0)) + 1
+    # per component outer winding, keyed root cycle * nl + label
+    oc, ol, owv = np.concatenate(ow_c), np.concatenate(ow_l), np.concatenate(ow_w)
+    rk, rw = _sum_pairs(outer_cycle[oc] * nl + ol, owv)
+    bfs, pred, h_tree, level_bounds = _cycle_tree(arr, n_comp, outer_cycle)
+    out_c, out_l, out_w = [], [], []
+    cur_c = rk // nl
+    cur_l = rk % nl
+    cur_w = rw
+    out_c.append(cur_c), out_l.append(cur_l), out_w.append(cur_w)
+    for L in range(2, len(level_bounds)):
+        ch = bfs[level_bounds[L - 1]:level_bounds[L]]
+        p = pred[ch]
+        # parents' pairs (cur_* sorted by cycle)
+        s0 = np.searchsorted(cur_c, p, side="left")
+        s1 = np.searchsorted(cur_c, p, side="right")
+        ow, pos = expand(s0, s1)
+        h = h_tree[ch]
+        t = h ^ 1
+        sgn = np.where(t % 2 == 0, 1, -1)
+        cw, cpos = expand(cstart[h >> 1], cstart[(h >> 1) + 1])
+        key = np.concatenate([ch[ow] * nl + cur_l[pos], ch[cw] * nl + arr.contrib_label[cpos]])
+        val = np.concatenate([cur_w[pos], sgn[cw] * arr.contrib_delta[cpos]])
+        k2, w2 = _sum_pairs(key, val)
+        cur_c, cur_l, cur_w = k2 // nl, k2 % nl, w2
+        out_c.append(cur_c), out_l.append(cur_l), out_w.append(cur_w)
+    allk = np.concatenate(out_c) * nl + np.concatenate(out_l)
+    allw = np.concatenate(out_w)
+    srt = np.argsort(allk, kind="stable")
+    allk, allw = allk[srt], allw[srt]
+    arr.cl_label = allk % nl
+    arr.cl_wind = allw
+    arr.cl_start = np.searchsorted(allk // nl, np.arange(nc + 1))
+
+
+def _outer_cycles(arr: Arrangement, origin: np.ndarray, n_comp: int):
+    """Per component: its rightmost (max x, then max y) vertex r (n_comp,) and its outer cycle
+    (n_comp,): the cycle of the outgoing half-edge at r whose left sector contains +x."""
+    ne = arr.n_pieces
+    pts = arr.points
+    comp_v = arr.component
     # rightmost (max x, then max y) vertex of each component
     order = np.lexsort((pts[:, 1], pts[:, 0], comp_v))
     last = np.searchsorted(comp_v[order], np.arange(n_comp), side="right") - 1
@@ -633,8 +699,14 @@ def _windings(arr: Arrangement) -> None:
     last_neg = np.searchsorted(cneg, cneg[end], side="left") - 1
     pick = np.where(has_neg, last_neg, end - 1)
     outer_cycle = arr.cycle[hs_by_rank[pick]]
-    cstart = np.searchsorted(arr.contrib_piece, np.arange(ne + 1))
-    # windings of outer cycles: point-in-polygon of r against the other components that hold it
+    return rv, outer_cycle
+
+
+def _outer_windings(arr: Arrangement, pts, comp_v, n_comp: int, rv, cstart):
+    """The windings of the components' outer cycles: point-in-polygon of each component's r
+    against the pieces of every other component whose box holds it (all pairs at once, in chunks).
+    Returns lists of (cycle's component, label, winding) arrays to concatenate."""
+    z = np.zeros(0, np.int64)
     comp_piece = comp_v[arr.piece_u]
     lo = np.full((n_comp, 2), np.iinfo(np.int64).max)
     hi = np.full((n_comp, 2), np.iinfo(np.int64).min)
@@ -677,11 +749,14 @@ def _windings(arr: Arrangement) -> None:
             ow_l.append(arr.contrib_label[cpos])
             ow_w.append(arr.contrib_delta[cpos] * sgn[hit][cw])
             c0 = c1
-    nl = int(max(arr.contrib_label.max(), 0)) + 1
-    # per component outer winding, keyed root cycle * nl + label
-    oc, ol, owv = np.concatenate(ow_c), np.concatenate(ow_l), np.concatenate(ow_w)
-    rk, rw = _sum_pairs(outer_cycle[oc] * nl + ol, owv)
-    # BFS tree over cycles (node nc: a super root joined to every outer cycle)
+    return ow_c, ow_l, ow_w
+
+
+def _cycle_tree(arr: Arrangement, n_comp: int, outer_cycle: np.ndarray):
+    """The BFS tree over the cycles (node nc: a super root joined to every outer cycle, then
+    across pieces). Returns (bfs order without the root (nc,), predecessors (nc+1,), per cycle the
+    half-edge from its parent (nc,), bounds of the levels in the BFS order)."""
+    ne, nc = arr.n_pieces, arr.n_cycles
     cyc = arr.cycle
     h_all = np.arange(2 * ne)
     rows = np.concatenate([cyc, np.full(n_comp, nc, np.int64)])
@@ -706,34 +781,7 @@ def _windings(arr: Arrangement) -> None:
     level_bounds = [0, int(np.searchsorted(posp, 0, side="left"))]
     while level_bounds[-1] < len(bfs):
         level_bounds.append(int(np.searchsorted(posp, level_bounds[-1], side="left")))
-    out_c, out_l, out_w = [], [], []
-    cur_c = rk // nl
-    cur_l = rk % nl
-    cur_w = rw
-    out_c.append(cur_c), out_l.append(cur_l), out_w.append(cur_w)
-    for L in range(2, len(level_bounds)):
-        ch = bfs[level_bounds[L - 1]:level_bounds[L]]
-        p = pred[ch]
-        # parents' pairs (cur_* sorted by cycle)
-        s0 = np.searchsorted(cur_c, p, side="left")
-        s1 = np.searchsorted(cur_c, p, side="right")
-        ow, pos = expand(s0, s1)
-        h = h_tree[ch]
-        t = h ^ 1
-        sgn = np.where(t % 2 == 0, 1, -1)
-        cw, cpos = expand(cstart[h >> 1], cstart[(h >> 1) + 1])
-        key = np.concatenate([ch[ow] * nl + cur_l[pos], ch[cw] * nl + arr.contrib_label[cpos]])
-        val = np.concatenate([cur_w[pos], sgn[cw] * arr.contrib_delta[cpos]])
-        k2, w2 = _sum_pairs(key, val)
-        cur_c, cur_l, cur_w = k2 // nl, k2 % nl, w2
-        out_c.append(cur_c), out_l.append(cur_l), out_w.append(cur_w)
-    allk = np.concatenate(out_c) * nl + np.concatenate(out_l)
-    allw = np.concatenate(out_w)
-    srt = np.argsort(allk, kind="stable")
-    allk, allw = allk[srt], allw[srt]
-    arr.cl_label = allk % nl
-    arr.cl_wind = allw
-    arr.cl_start = np.searchsorted(allk // nl, np.arange(nc + 1))
+    return bfs, pred, h_tree, level_bounds
 
 
 # ------------------------------------------------------------------------------------------------
