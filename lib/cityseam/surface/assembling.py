@@ -14,10 +14,7 @@ from itertools import chain
 import numpy as np
 
 from cityseam import native
-from cityseam.core.geometry import (
-    triangle_corners,
-    triangle_cross,
-)
+from cityseam.core.geometry import triangle_corners, triangle_cross
 from cityseam.core.tolerances import Tolerances
 from cityseam.surface.checks import edge_table, edge_use
 from cityseam.surface.curves import Points, curves_xyz, inner_ids, runs

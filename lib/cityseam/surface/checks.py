@@ -11,11 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from cityseam import native
-from cityseam.core.geometry import (
-    triangle_areas,
-    triangle_corners,
-    triangle_quality,
-)
+from cityseam.core.geometry import triangle_areas, triangle_corners, triangle_quality
 from cityseam.core.model import Surface
 from cityseam.core.tolerances import Tolerances
 
@@ -350,3 +346,16 @@ def grid_cell(area: np.ndarray) -> float:
     if not len(area):
         return 1.0
     return max(4.0 * float(np.sqrt(np.median(area[::max(1, len(area) // 1_000_000)]))), 1.0)
+
+
+def poor_triangles(surface: Surface, q: np.ndarray, limit: int = 20) -> list[dict]:
+    """Where the worst triangles are (users fix those places in their data): up to ``limit`` of
+    those with Qt q (m,) below 0.1, worst first, each with its patch and centroid (local frame, m);
+    typically a terrain triangle between boundary points at a corner sharper than ~6 degrees in an
+    outline."""
+    bad = np.flatnonzero(q < 0.1)
+    bad = bad[np.argsort(q[bad])][:limit]
+    c = surface.vertices[surface.faces[bad]].mean(axis=1)
+    return [{"patch": surface.patch_names[int(surface.patch[i])], "qt": round(float(q[i]), 4),
+             "at_local_xy": [round(float(x), 3), round(float(y), 3)]}
+            for i, (x, y) in zip(bad.tolist(), c[:, :2].tolist())]

@@ -219,6 +219,17 @@ class Edges:
         return Curves(lo[first[order]], hi[first[order]], ground)
 
 
+def make_curves(edges: Edges, n_points: int, domains: list, face_edges: list) -> tuple[Curves, list, tuple]:
+    """The curves of the placement's edges (over n_points points; the domains' loops become lists of
+    (curve, forward)), the seam curves (the terrain's inner loops, domains[0].loops[1]) and each face
+    domain's curves in loop order (its edges face_edges[k] = (first, end) are consecutive): one flat
+    array and the counts."""
+    curves = edges.to_curves(n_points, domains)
+    seam_curves = [c for c, _ in domains[0].loops[1]]
+    e0, e1 = np.array(face_edges, dtype=np.int64).reshape(-1, 2).T
+    return curves, seam_curves, (edges.curve_of[runs(e0, e1 - e0)], e1 - e0)
+
+
 def curves_xyz(cs: list[Curve], X: np.ndarray, ts: list[np.ndarray], ground) -> np.ndarray:
     """(k,3) points at parameters ts[i] on curves cs[i], concatenated (on ground curves: xy
     interpolated, z from the ground, sampled once for all of them)."""

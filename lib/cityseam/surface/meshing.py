@@ -16,9 +16,7 @@ from itertools import chain, repeat
 import numpy as np
 
 from cityseam import native
-from cityseam.core.geometry import (
-    row_dots,
-)
+from cityseam.core.geometry import row_dots
 from cityseam.core.model import Cancelled, CitySeamError
 from cityseam.surface.curves import curve_ends, inner_ids, runs
 
@@ -231,40 +229,83 @@ def _domain_inputs(domains, todo, curves):
     return gids, dom_start, segs, seg_start, owner
 
 
+def choose_triangulator(cfg_terrain: dict, notes: list) -> str:
+    """[terrain] triangulator: "cdt" (the default; "netgen" when the pythoncdt package is missing)
+    or "netgen", with a note when a slower mesher runs; CitySeamError for any other value."""
+    triangulator = str(cfg_terrain.get("triangulator", "cdt"))
+    if triangulator == "cdt":
+        from cityseam.mesh2d import tri2d
+        if not tri2d.available():
+            notes.append("the pythoncdt package is missing: Netgen meshes the surface (slower)")
+            triangulator = "netgen"
+        elif not tri2d.native.available():
+            notes.append("the compiled mesher is not built (make native): the numpy mesher ran (slower)")
+    if triangulator not in ("cdt", "netgen"):
+        raise CitySeamError(f"[terrain] triangulator = {triangulator!r}: allowed are 'cdt' and 'netgen'")
+    return triangulator
+
+
 def mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
-          triangulator="cdt", before_faces=None, points=None, tables=None):
+                 triangulator="cdt", before_faces=None, points=None, tables=None):
     """Mesh the domains ``todo``: all at once with cityseam.mesh2d.tri2d ("cdt", in this process), or with
     Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen. h_known:
     the size field at X's first points (only the points added since are sized here).
     before_faces: called once the terrain's mesh has started (cdt) and before the faces' inputs
     are prepared (it may add points to ``points``, the Points X came from: the faces' curves, and
     returns their sizes). tables: the domains' frames ("origin", "u", "v": (D,3) each, a row per
-    domain), when the caller has them."""
-    known = h_known[:len(X)]
-    h_all = np.concatenate([known, size(X[len(known):])])
-    inputs = {}
+    domain), when the caller has them. Sets each domain's result (see :class:`Domain`)."""
+    inputs = _MesherInputs(domains, curves, X, size, h_known, triangulator, before_faces, points, tables)
+    results = []  # (group, out arrays, {local index: failure message})
+    given = []  # the mesher's input arrays of each CDT part
+    netgen_todo = list(todo)
+    if triangulator == "cdt" and todo:
+        results, given, netgen_todo = _mesh_cdt(inputs, todo, grading, progress, cancel, notes)
+    n_cdt = len(results)
+    if triangulator != "cdt":
+        inputs.faces_ready()
+        if todo:
+            inputs.prepare(todo)
+    results += _mesh_netgen(inputs, netgen_todo, grading, optsteps, progress, cancel)
+    redo = set(netgen_todo) if triangulator == "cdt" else set()
+    _keep_results(inputs, results, given, n_cdt, redo, stats, notes)
 
-    def faces_ready():
-        nonlocal X, h_all, before_faces
-        if before_faces is None:
+
+class _MesherInputs:
+    """The domains' mesher inputs, made group by group (each domain's the same whichever domains
+    are prepared with it) and kept for the results: the points X and their sizes h_all, extended
+    by before_faces (see :func:`mesh_domains`) when the faces are prepared."""
+
+    def __init__(self, domains, curves, X, size, h_known, triangulator, before_faces, points, tables):
+        self.domains, self.curves, self.size, self.triangulator = domains, curves, size, triangulator
+        self.before_faces, self.points, self.tables = before_faces, points, tables
+        known = h_known[:len(X)]
+        self.X = X
+        self.h_all = np.concatenate([known, size(X[len(known):])])
+        self.inputs = {}
+
+    def faces_ready(self) -> None:
+        """Call before_faces (once) and size the points it added."""
+        if self.before_faces is None:
             return
-        h_new = before_faces()
-        before_faces = None
-        X = points.array()
-        h_all = np.concatenate([h_all, h_new])
-        h_all = np.concatenate([h_all, size(X[len(h_all):])])  # nothing left, unless added elsewhere
+        h_new = self.before_faces()
+        self.before_faces = None
+        self.X = self.points.array()
+        self.h_all = np.concatenate([self.h_all, h_new])
+        # nothing left, unless added elsewhere
+        self.h_all = np.concatenate([self.h_all, self.size(self.X[len(self.h_all):])])
 
-    def prepare(group):
+    def prepare(self, group) -> dict:
         """Each domain's mesher input (the same whichever domains are prepared with it), kept in
         ``inputs``; returns the mesher's arrays of the group (arrays_of(group), without copies)."""
-        gids, pt_off, segs, seg_off, owner = _domain_inputs(domains, group, curves)
+        domains, size, X, h_all = self.domains, self.size, self.X, self.h_all
+        gids, pt_off, segs, seg_off, owner = _domain_inputs(domains, group, self.curves)
         doms = [domains[d] for d in group]
-        frames = None if tables is None else tuple(tables[a][group] for a in ("origin", "u", "v"))
+        frames = None if self.tables is None else tuple(self.tables[a][group] for a in ("origin", "u", "v"))
         uv = project(doms, gids, pt_off, X, frames)
         # local size: the size field (and for Netgen never below 1.25 x the adjacent boundary pieces)
         at = pt_off[:-1]
         h = h_all[gids]
-        if triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
+        if self.triangulator == "netgen":  # Netgen splits boundary pieces longer than its local size
             seg_dom = np.repeat(np.arange(len(group)), np.diff(seg_off))
             a, b = segs[:, 0] + at[seg_dom], segs[:, 1] + at[seg_dom]
             seglen = np.linalg.norm(uv[a] - uv[b], axis=1)
@@ -280,17 +321,19 @@ def mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, gro
         # each domain's rows are sliced from the group's arrays when needed (input_of): np.split
         # into 185,000 pieces per array (Boston) cost more than the slicing of the results loop
         part = (gids, segs, owner, uv, h, dmax, pt_off.tolist(), seg_off.tolist())
-        inputs.update(zip(group, zip(repeat(part), range(len(group)))))
+        self.inputs.update(zip(group, zip(repeat(part), range(len(group)))))
         return {"uv": uv, "maxh": h, "pt_off": pt_off.astype(np.int64), "seg": segs,
                 "seg_off": seg_off.astype(np.int64), "dom_maxh": dmax}
 
-    def input_of(d):  # (global ids, segments, owners, uv, sizes, largest size) of domain d
-        (gids, segs, owner, uv, h, dmax, po, so), k = inputs[d]
+    def input_of(self, d) -> tuple:
+        """(global ids, segments, owners, uv, sizes, largest size) of domain d."""
+        (gids, segs, owner, uv, h, dmax, po, so), k = self.inputs[d]
         a, b, sa, sb = po[k], po[k + 1], so[k], so[k + 1]
         return gids[a:b], segs[sa:sb], owner[sa:sb], uv[a:b], h[a:b], float(dmax[k])
 
-    def arrays_of(group):  # of domains prepared (in any groups)
-        rows = [input_of(d) for d in group]
+    def arrays_of(self, group) -> dict:
+        """The mesher's arrays of domains prepared (in any groups)."""
+        rows = [self.input_of(d) for d in group]
         return {"uv": np.concatenate([r[3] for r in rows]),
                 "maxh": np.concatenate([r[4] for r in rows]),
                 "pt_off": np.cumsum([0] + [len(r[3]) for r in rows]).astype(np.int64),
@@ -298,43 +341,46 @@ def mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, gro
                 "seg_off": np.cumsum([0] + [len(r[1]) for r in rows]).astype(np.int64),
                 "dom_maxh": np.array([r[5] for r in rows], dtype=float)}
 
-    results = []  # (group, out arrays, {local index: failure message})
-    netgen_todo = list(todo)
-    n_cdt = 0
-    if triangulator == "cdt" and todo:
-        from cityseam.mesh2d import tri2d
 
-        progress(f"meshing {len(todo)} domains (CDT)", 0.0)
-        # the terrain and the faces in two threads (the compiled mesher, the CDT and numpy release
-        # the GIL): the terrain is meshed while the faces' inputs are prepared
-        parts = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
-        parts = [g for g in parts if g]
-        given = []  # the mesher's input arrays of each part
-        with ThreadPoolExecutor(max_workers=len(parts)) as ex:
-            jobs = []
-            for g in parts:
-                if domains[g[0]].kind == "face":
-                    faces_ready()
-                given.append(prepare(g))
-                jobs.append(ex.submit(tri2d.mesh_domains_job, given[-1], {"grading": grading}))
-            outs = [j.result() for j in jobs]
-        netgen_todo = []
-        for group, out in zip(parts, outs):
-            info = out.pop("info")
-            rejected = {int(k): msg for k, msg in info.get("failed", [])}
-            results.append((group, out, {}))
-            netgen_todo += [group[k] for k in sorted(rejected)]
-            for k in sorted(rejected):
-                notes.append(f"domain of patch {domains[group[k]].patch}: the CDT rejected it ({rejected[k]}); "
-                             f"meshed with Netgen instead")
-        n_cdt = len(results)
-        if cancel is not None and cancel.cancelled:
-            raise Cancelled("cancelled by the user")
+def _mesh_cdt(inputs: _MesherInputs, todo, grading, progress, cancel, notes) -> tuple[list, list, list]:
+    """The domains todo meshed with cityseam.mesh2d.tri2d: (results (group, out arrays, {}) per
+    part, the mesher's input arrays per part, the domains it rejected, for Netgen)."""
+    from cityseam.mesh2d import tri2d
 
-    if triangulator != "cdt":
-        faces_ready()
-        if todo:
-            prepare(todo)
+    domains = inputs.domains
+    results = []
+    progress(f"meshing {len(todo)} domains (CDT)", 0.0)
+    # the terrain and the faces in two threads (the compiled mesher, the CDT and numpy release
+    # the GIL): the terrain is meshed while the faces' inputs are prepared
+    parts = [[d for d in todo if domains[d].kind == "terrain"], [d for d in todo if domains[d].kind == "face"]]
+    parts = [g for g in parts if g]
+    given = []  # the mesher's input arrays of each part
+    with ThreadPoolExecutor(max_workers=len(parts)) as ex:
+        jobs = []
+        for g in parts:
+            if domains[g[0]].kind == "face":
+                inputs.faces_ready()
+            given.append(inputs.prepare(g))
+            jobs.append(ex.submit(tri2d.mesh_domains_job, given[-1], {"grading": grading}))
+        outs = [j.result() for j in jobs]
+    netgen_todo = []
+    for group, out in zip(parts, outs):
+        info = out.pop("info")
+        rejected = {int(k): msg for k, msg in info.get("failed", [])}
+        results.append((group, out, {}))
+        netgen_todo += [group[k] for k in sorted(rejected)]
+        for k in sorted(rejected):
+            notes.append(f"domain of patch {domains[group[k]].patch}: the CDT rejected it ({rejected[k]}); "
+                         f"meshed with Netgen instead")
+    if cancel is not None and cancel.cancelled:
+        raise Cancelled("cancelled by the user")
+    return results, given, netgen_todo
+
+
+def _mesh_netgen(inputs: _MesherInputs, netgen_todo, grading, optsteps, progress, cancel) -> list:
+    """The domains netgen_todo (prepared) meshed by Netgen in two child processes, terrain | faces:
+    [(group, out arrays, {local index: failure message})]."""
+    domains = inputs.domains
     groups = [[d for d in netgen_todo if domains[d].kind == "terrain"],
               [d for d in netgen_todo if domains[d].kind == "face"]]
     groups = [g for g in groups if g]
@@ -343,15 +389,24 @@ def mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, gro
         from cityseam.core.child import run_in_child
 
         frac_name = "terrain" if domains[group[0]].kind == "terrain" else f"{len(group)} building faces"
-        out, info = run_in_child("cityseam.surface.meshing:mesh_domains_job", arrays_of(group),
+        out, info = run_in_child("cityseam.surface.meshing:mesh_domains_job", inputs.arrays_of(group),
                                  {"grading": grading, "optsteps": optsteps},
                                  progress=lambda m, f: progress(f"meshing {frac_name}", f), cancel=cancel)
         return group, out, {int(d): msg for d, msg in info.get("failed", [])}
 
-    if groups:
-        with ThreadPoolExecutor(max_workers=len(groups)) as ex:
-            results += list(ex.map(run, groups))
-    redo = set(netgen_todo) if triangulator == "cdt" else set()
+    if not groups:
+        return []
+    with ThreadPoolExecutor(max_workers=len(groups)) as ex:
+        return list(ex.map(run, groups))
+
+
+def _keep_results(inputs: _MesherInputs, results, given, n_cdt, redo, stats, notes) -> None:
+    """Each meshed domain's result: the CDT's exact meshes (the first n_cdt results, their input
+    points first, unchanged) kept in a :class:`Pack`, the others as (uv, tri, exact, gids, segs,
+    owner, uv_in) for :func:`cityseam.surface.assembling.harvest`; Netgen's failures (ear clipping for
+    a face, CitySeamError for the terrain). redo: the domains the CDT rejected (Netgen's result
+    follows)."""
+    domains = inputs.domains
     for r, (group, out, failed) in enumerate(results):
         # (the offsets as lists, the arrays in locals: this loop runs once per domain, 185,000 on Boston)
         same = _same_first_points(out, given[r]).tolist() if r < n_cdt else None
@@ -360,7 +415,7 @@ def mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, gro
         skip = redo if r < n_cdt else ()
         pack = None
         if r < n_cdt:  # the CDT's exact meshes stay in its arrays (the group's inputs: one part)
-            part = inputs[group[0]][0]
+            part = inputs.inputs[group[0]][0]
             pack = Pack(group, out_uv, out_tri, out["out_pt_off"], out["out_tri_off"], part[0], part[6])
         for k, d in enumerate(group):
             if d in skip:
@@ -372,7 +427,7 @@ def mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, gro
                 dom.result, dom.pack = None, (pack, k)
                 continue
             dom.pack = None
-            gids, segs, owner, uv_in, _, _ = input_of(d)
+            gids, segs, owner, uv_in, _, _ = inputs.input_of(d)
             uv = out_uv[p_off[k]:p_off[k + 1]]
             tri = out_tri[t_off[k]:t_off[k + 1]]
             if failed and k in failed:

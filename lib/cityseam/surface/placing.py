@@ -10,25 +10,249 @@ Shapes: xy (n,2), points (n,3) float64 in the local frame (m); faces (m,3) int64
 from __future__ import annotations
 
 import re
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from itertools import chain
 
 import numpy as np
 
-from cityseam.core.geometry import (
-    face_normal,
-    face_normals,
-    plane_bases,
-    ring_table,
-)
-from cityseam.core.model import Building, Polyhedron
+from cityseam.core.geometry import face_normal, face_normals, plane_bases, ring_table
+from cityseam.core.model import Building, CitySeamError, Polyhedron
 from cityseam.core.tolerances import Tolerances
-from cityseam.surface.curves import runs
+from cityseam.surface.curves import Edges, Points, runs
+from cityseam.surface.meshing import Domain
 
 
 def patch_word(bid: str) -> str:
     """'building_<bid>' as an OpenFOAM word (letters, digits, underscores)."""
     w = re.sub(r"[^A-Za-z0-9_]", "_", str(bid))
     return f"building_{w}"
+
+
+def ccw_boundary(boundary: np.ndarray) -> np.ndarray:
+    """The terrain's outer edge as a (k,2) float polygon, counter-clockwise (reversed if it was
+    not); CitySeamError with fewer than 3 vertices."""
+    boundary = np.asarray(boundary, dtype=float).reshape(-1, 2)
+    if len(boundary) < 3:
+        raise CitySeamError("terrain boundary: needs at least 3 vertices")
+    from cityseam.core.geometry import ring_area
+    if ring_area(boundary) <= 0:
+        boundary = boundary[::-1]
+    return boundary
+
+
+def exclusions(buildings: list[Building], prepared: list, tol: Tolerances, near: float) -> tuple[dict, list, float]:
+    """The buildings that cannot be stitched, {building id: reason} (touching footprints, fins and
+    slots in an outline, gaps narrower than ``hair``), the hairline gaps between the others' footprints
+    (each with how it was treated), and hair = max(min_edge, 0.02 near_edge) (m). prepared: of
+    :func:`prepare`."""
+    # the three searches at once (shapely's array calls release the GIL), each over all buildings:
+    # slivers are within one building and gaps between two, so those of buildings left out by an
+    # earlier search are dropped afterwards (the same results as searching only the others)
+    with ThreadPoolExecutor(max_workers=3) as ex:
+        jobs = [ex.submit(touching, buildings, prepared, tol),
+                ex.submit(slivers, buildings, prepared, {}, tol.min_edge),
+                ex.submit(hairline_gaps, buildings, prepared, {}, max(tol.min_edge, 0.05 * near))]
+        excluded = jobs[0].result()
+        excluded.update({k: v for k, v in jobs[1].result().items() if k not in excluded})
+        gaps = [g for g in jobs[2].result() if not any(bid in excluded for bid in g["buildings"])]
+    # the narrowest gaps are treated as touching: a terrain strip a few mm wide between two
+    # near-parallel walls can only be meshed with slivers (Cape Town: 1.35 mm between two OSM
+    # outlines gave 8 triangles below Qt 0.1 and 4 degenerate ones); wider gaps get sizes graded
+    # down to their width (SizeField)
+    hair = max(tol.min_edge, 0.02 * near)
+    area_of = {b.bid: p[2].area for b, p in zip(buildings, prepared)}
+    for g in gaps:
+        g["treated_as"] = "gap (sizes graded down to its width)"
+        if g["gap_m"] < hair:
+            small = min(g["buildings"], key=lambda bid: area_of[bid])
+            other = [x for x in g["buildings"] if x != small][0]
+            g["treated_as"] = f"touching (narrower than {hair:g} m): building {small} left out"
+            excluded.setdefault(small, f"its footprint is {g['gap_m']} m from building {other}, narrower than "
+                                       f"{hair:g} m (max(min_edge, 0.02 near_edge)): treated as touching, and "
+                                       f"touching separate buildings cannot be stitched (unite them, or snap "
+                                       f"them together in the footprints); left out of the seamless surface")
+    return excluded, gaps, hair
+
+
+@dataclass
+class Placement:
+    """The buildings placed on the ground and the terrain around them.
+
+    points: the global vertex table so far (bottom vertices on the ground, the others at z0, then
+    the terrain boundary's); edges: every loop's edges, which become the curves; domains: the
+    terrain (first; its loops: the boundary, then the seams) and every building face, whose loops
+    are lists of edge ranges until :meth:`Edges.to_curves`; patch_names: "terrain", then one per
+    building; lifted: [{"building", "lift_m"}]; building_info: [{"building", "patch", "z0"}];
+    face_edges: each face domain's edges (first, end), in the domains' order; tables: the domains'
+    frames "origin", "u", "v", "normal", (D,3) each (zeros for the terrain)."""
+
+    points: Points
+    edges: Edges
+    domains: list
+    patch_names: list
+    lifted: list
+    building_info: list
+    face_edges: list
+    tables: dict
+
+
+def place_buildings(buildings: list[Building], prepared: list, excluded: dict, ground, boundary: np.ndarray,
+                    how: str, res: float, near: float, hmax: float, tol: Tolerances, notes: list,
+                    check_cancel) -> Placement:
+    """Place every building not ``excluded`` on the ground (z0 = its ground reference ``how``,
+    sampled about every max(res / 2, near) m, raised by :func:`needed_lifts`) and make the domains:
+    one per side face of each, then the terrain inside ``boundary`` (the (k,2) CCW outer edge). Notes
+    on skipped faces and on bottom loops other than the given outlines go to ``notes``. Raises
+    CitySeamError when a footprint is not inside the boundary."""
+    import shapely
+
+    bpoly = shapely.Polygon(boundary)
+    P = Points()
+    edges = Edges()  # every loop's edges; they become the curves when the placement is done
+    ground_vid: dict[tuple[int, int], int] = {}  # snapped (x, y) of bottom vertices -> global id
+    domains: list[Domain] = []
+    patch_names = ["terrain"]
+    used_names = {"terrain"}
+    lifted = []
+    building_info = []
+    on_ground = []  # the bottom vertices' (k,3) rows in P, whose z the ground gives
+    placed = [k for k, b in enumerate(buildings) if b.bid not in excluded]
+    z0 = ground_references([prepared[k][2] for k in placed], ground, how, max(res / 2.0, near)) if placed else []
+    lift = needed_lifts([prepared[k][0] for k in placed], z0, ground, res, max(0.25 * near, 10 * tol.min_edge), tol)
+    z0s, lifts = dict(zip(placed, np.asarray(z0).tolist())), dict(zip(placed, lift.tolist()))
+    frames = _face_frames([prepared[k][0] for k in placed])
+    shapely.prepare(bpoly)
+    inside = dict(zip(placed, shapely.contains(bpoly, [prepared[k][2] for k in placed]).tolist()))
+    later = []  # per polyhedron: (its seam edges (a, b), (gid, faces, patch, normals, us, vs, origins) or None)
+    for kb, (b, (per_poly, bottoms, fp_geom, _)) in enumerate(zip(buildings, prepared)):
+        check_cancel()
+        if b.bid in excluded:
+            continue
+        name = patch_word(b.bid)
+        k = 1
+        while name in used_names:
+            k += 1
+            name = f"{patch_word(b.bid)}_{k}"
+        used_names.add(name)
+        patch_id = len(patch_names)
+        patch_names.append(name)
+        if not inside[kb]:
+            raise CitySeamError(f"building {b.bid}: its footprint is not inside the terrain boundary "
+                                f"(bounds {tuple(round(v, 1) for v in fp_geom.bounds)})")
+        z0, lift = z0s[kb], lifts[kb]
+        if lift > 0:
+            z0 += lift
+            lifted.append({"building": b.bid, "lift_m": round(float(lift), 3)})
+        building_info.append({"building": b.bid, "patch": name, "z0": float(z0)})
+        for poly, V, is_bottom, normals in per_poly:
+            seam_ab, rest, skipped = _place_polyhedron(poly, V, is_bottom, normals, z0, patch_id, P, ground_vid,
+                                                       on_ground, frames, tol)
+            notes += [f"building {b.bid}: a face without area was skipped"] * skipped
+            later.append((seam_ab, rest))
+        n_given = len(b.bottom_outlines)
+        n_found = sum(len(lp) for lp in bottoms)
+        if n_given and n_given != n_found:
+            notes.append(f"building {b.bid}: {n_found} bottom loop(s) in the polyhedra, "
+                         f"{n_given} bottom outline loop(s) given")
+    seams, face_edges, tables = _face_domains(later, edges, domains, hmax)
+    del later
+    if on_ground:  # the bottom vertices' heights, in one call (P holds these arrays)
+        z = ground.sample(np.concatenate([xyz[:, :2] for xyz in on_ground]))
+        for xyz, zk in zip(on_ground, np.split(z, np.cumsum([len(xyz) for xyz in on_ground])[:-1])):
+            xyz[:, 2] = zk
+    # terrain boundary: vertices kept, curves on the ground
+    bids = P.add(np.c_[boundary, ground.sample(boundary)])
+    bids = bids.tolist()
+    terrain_loop = [edges.add(bids, bids[1:] + bids[:1], True)]
+    domains.insert(0, Domain(kind="terrain", patch=0, loops=[terrain_loop, seams], maxh=hmax))
+    return Placement(P, edges, domains, patch_names, lifted, building_info, face_edges, tables)
+
+
+def _place_polyhedron(poly, V, is_bottom, normals, z0, patch_id, P: Points, ground_vid: dict, on_ground: list, frames,
+                      tol: Tolerances) -> tuple:
+    """One polyhedron of :func:`prepare` (poly, its vertices V (n,3), is_bottom per face, the
+    faces' normals (f,3)) at height z0: its vertices get global ids in P (bottom vertices merged by
+    snapped xy through ground_vid, shared with the terrain, their (k,3) rows added to on_ground for
+    their heights from the ground; the others at V + z0). Returns (its seam edges (a, b): the
+    bottom faces' outer edges, the terrain on their left, (gid, faces, patch_id, normals, us, vs,
+    origins) of its side faces with an area or None, the number of side faces without one); frames:
+    :func:`_face_frames`, advanced by one."""
+    q = tol.precision
+    bottom_v = np.abs(V[:, 2]) <= tol.precision
+    gid = np.full(len(V), -1, dtype=np.int64)
+    # bottom vertices: merged by snapped xy (shared with the terrain), height from the ground
+    bi = np.nonzero(bottom_v)[0]
+    if len(bi):
+        keys = list(map(tuple, np.round(V[bi, :2] / q).astype(np.int64).tolist()))
+        fresh = {}
+        for j, kk in zip(bi, keys):
+            if kk not in ground_vid and kk not in fresh:
+                fresh[kk] = j
+        if fresh:
+            js = np.array(list(fresh.values()))
+            fresh_xyz = np.zeros((len(js), 3))  # z from the ground after the loop
+            fresh_xyz[:, :2] = V[js, :2]
+            ids = P.add(fresh_xyz)
+            on_ground.append(fresh_xyz)
+            for kk, g in zip(fresh, ids.tolist()):
+                ground_vid[kk] = g
+        gid[bi] = [ground_vid[kk] for kk in keys]
+    oi = np.nonzero(~bottom_v)[0]
+    if len(oi):
+        gid[oi] = P.add(V[oi] + np.array([0.0, 0.0, z0]))
+    # seam curves: directed edges of the bottom faces not shared by two bottom faces
+    directed = {}
+    for face, bot in zip(poly.faces, is_bottom):
+        if not bot:
+            continue
+        for loop in face:
+            loop = gid[np.asarray(loop)].tolist()
+            for a_, b_ in zip(loop, loop[1:] + loop[:1]):
+                if a_ == b_:
+                    continue
+                if (b_, a_) in directed:
+                    del directed[(b_, a_)]
+                else:
+                    directed[(a_, b_)] = True
+    # the bottom face is seen from below: the terrain lies to the left seen from above
+    seam_ab = ([a_ for a_, _ in directed], [b_ for _, b_ in directed])
+    faces, skipped, us, vs = next(frames)
+    if not faces:
+        return seam_ab, None, skipped
+    origins = V[[poly.faces[f][0][0] for f in faces]] + np.array([0, 0, z0])
+    return seam_ab, (gid, [poly.faces[f] for f in faces], patch_id, normals[faces], us, vs, origins), skipped
+
+
+def _face_domains(later: list, edges: Edges, domains: list, hmax: float) -> tuple[list, list, dict]:
+    """Every polyhedron's seam edges, then its faces' loops and domains (appended to ``domains``),
+    in the placement's order (which numbers the curves); later: per polyhedron (seam edges (a, b),
+    its faces of :func:`_place_polyhedron` or None). Returns (the seams: the terrain's inner loops,
+    each face domain's edges (first, end), the frames' tables of :class:`Placement`)."""
+    seams: list[range] = []  # terrain loops: edges with the terrain on the left
+    # the faces' loops of all polyhedra in one call
+    loops_of = iter(_face_loops([rest[:2] for _, rest in later if rest is not None]))
+    frame_rows = [np.zeros((1, 4, 3))]  # each domain's (origin, u, v, normal), the terrain's zeros
+    face_edges = []  # each face domain's edges: (first, end), in the domains' order
+    for seam_ab, rest in later:
+        seams.append(edges.add(*seam_ab, True))
+        if rest is None:
+            continue
+        _, _, patch_id, normals, us, vs, origins = rest
+        kept = []
+        for f, (loops, n, u, v, origin) in enumerate(zip(next(loops_of), normals, us, vs, origins)):
+            e0 = len(edges.a)
+            loops = edges.add_loops(loops)
+            if loops:
+                face_edges.append((e0, len(edges.a)))
+                domains.append(Domain(kind="face", patch=patch_id, loops=loops, origin=origin, u=u, v=v,
+                                      normal=n, maxh=hmax))
+                kept.append(f)
+        if kept:
+            frame_rows.append(np.stack([origins, us, vs, normals], axis=1)[kept])
+    frames = np.concatenate(frame_rows, dtype=float)
+    tables = {a: np.ascontiguousarray(frames[:, k]) for k, a in enumerate(("origin", "u", "v", "normal"))}
+    return seams, face_edges, tables
 
 
 def _footprint_polygons(buildings: list[Building], bottoms: list[list[list[np.ndarray]]]) -> list:
@@ -525,7 +749,7 @@ def needed_lifts(per_polys, z0s, ground, res, clear, tol: Tolerances) -> np.ndar
     return lift
 
 
-def face_frames(per_polys) -> iter:
+def _face_frames(per_polys) -> iter:
     """Per polyhedron of per_polys (lists of :func:`prepare`'s per-polyhedron tuples), in order:
     (its side faces with an area, the number of side faces without one, their plane bases u (f,3)
     and v (f,3)); the bases of all faces from one :func:`plane_bases` call (the same bits)."""
@@ -544,7 +768,7 @@ def face_frames(per_polys) -> iter:
     return ((f.tolist(), k, us[e - len(f):e], vs[e - len(f):e]) for f, k, e in zip(sel, skipped, ends.tolist()))
 
 
-def face_loops(items) -> list:
+def _face_loops(items) -> list:
     """Per (gid, faces) of items (a polyhedron's global ids of its vertices and the faces taken):
     each face's loops as lists of global ids gid[loop], without repeats of a point (a collapsed
     edge), only loops of 3 or more points left: [[[ids, ...], ...] per face] per item, all items'

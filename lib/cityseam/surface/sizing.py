@@ -16,10 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from cityseam import native
-from cityseam.core.geometry import (
-    row_dots,
-    stacked_matvec,
-)
+from cityseam.core.geometry import row_dots, stacked_matvec
 from cityseam.surface.curves import curve_ends
 
 GAP_SPACING = 1.0  # boundary spacing along a narrow gap or face, in gap widths
