@@ -130,3 +130,34 @@ def test_boston_multi_part_clusters_agree(Part, boston_clusters):
     assert rep["walk_failed"] == []
     assert bad == [], bad[:5]
     assert rep["agreed"] >= 0.9 * rep["checked"]
+
+
+# ---- real data: an OSM cluster whose roof has a hole touching its outline (tests/data/regressions) --
+
+def test_osm_tower_touching_its_podium_outline_agrees_with_occ(Part):
+    """okc_osm_c00416: a 45 m tower inside a 6 m building, touching its outline at one vertex, so the
+    6 m roof has a hole touching its outer loop there. The walk's shell must become a valid OCC solid
+    and agree with OCC's fuse on every cluster: volume, area and the symmetric difference."""
+    import os
+
+    from conftest import DATA
+
+    from cityseam import config
+    from cityseam.footprints.load import load_footprints
+    from cityseam.union.cluster import cluster_footprints
+
+    base = os.path.join(DATA, "regressions")
+    cfg = config.from_dict({"footprints": {"path": "okc_osm_c00416.geojson", "height_field": "height_m",
+                                           "default_height": 6.0}}, source="test", base_dir=base)
+    fps = load_footprints(cfg["footprints"], cfg["project"], TOL).footprints
+    clusters = cluster_footprints(fps, TOL)
+    assert sorted(len(c.footprints) for c in clusters) == [1, 3]
+    eng = CrosscheckEngine()
+    for cl in clusters:
+        b = eng.unite_cluster(cl, TOL, {})
+        res = eng.results[-1]
+        assert b.engine == "walk" and res["agree"], (cl.cid, res["problems"])
+        assert res["volume_rel"] <= 1e-9 and res["area_rel"] <= 1e-9
+        assert res["symdiff_rel"] is not None and res["symdiff_rel"] <= 1e-6
+    rep = eng.report()
+    assert rep["checked"] == rep["agreed"] == 2 and rep["disagreed"] == []

@@ -2,10 +2,17 @@
 import numpy as np
 import pytest
 
-from cityseam.core.geometry import is_consistently_oriented, is_watertight, signed_volume
+from cityseam.core.geometry import is_consistently_oriented, is_watertight, polygon_area, signed_volume
 from cityseam.core.model import CitySeamError, Footprint, Polyhedron
-from cityseam.union.solids import (polyhedron_area, polyhedron_to_solid, polyhedron_volume, prism, prism_solid,
-                             prism_volume, shape_to_polyhedra)
+from cityseam.union.solids import (
+    polyhedron_area,
+    polyhedron_to_solid,
+    polyhedron_volume,
+    prism,
+    prism_solid,
+    prism_volume,
+    shape_to_polyhedra,
+)
 
 
 def square(x0, y0, s):
@@ -13,8 +20,8 @@ def square(x0, y0, s):
 
 
 def fp(shell, base=0.0, top=10.0, holes=(), fid="a"):
-    return Footprint(fid=fid, building_id=fid, shell=np.asarray(shell, float), holes=[np.asarray(h, float) for h in holes],
-                     base=base, top=top)
+    return Footprint(fid=fid, building_id=fid, shell=np.asarray(shell, float),
+                     holes=[np.asarray(h, float) for h in holes], base=base, top=top)
 
 
 COURTYARD = fp(square(0, 0, 10), 0.0, 5.0, holes=[square(3, 3, 4)[::-1]])  # 100 - 16 = 84 m^2
@@ -176,3 +183,90 @@ def test_polyhedron_triangles_quads():
     for f in (L_SHAPE, COURTYARD):
         tt = polyhedron_triangles(prism(f))
         assert is_watertight(tt) and signed_volume(prism(f).vertices, tt) == pytest.approx(prism_volume(f))
+
+
+# ---- faces meeting themselves at a point: a hole touching the outer loop at one vertex ----------
+
+def _low_and_tall(low, tall, form):
+    """The union of a low prism (0..1 m) and a tall one (1..2 m) standing on its roof, as a Polyhedron
+    whose roof face at 1 m has the tall footprint as a hole touching the roof's outer loop at one point.
+
+    form "two vertices": the roof's outer loop and hole each have their own vertex at that point (as
+    the walk writes it); "one vertex": both loops use one index; "one loop": the hole is written into
+    the outer loop, which passes the point twice.
+    """
+    a, b = prism(fp(low, 0.0, 1.0)), prism(fp(tall, 1.0, 2.0))
+    na = len(a.vertices)
+    V = np.concatenate([a.vertices, b.vertices])
+    hole = b.faces[0][0] + na  # the tall prism's bottom loop: clockwise seen from above
+    roof = a.faces[1][0]
+    faces = [a.faces[0]] + [f for f in a.faces[2:]] + [[lp + na for lp in f] for f in b.faces[1:]]
+    i = next(k for k, v in enumerate(roof.tolist()) if any(np.array_equal(V[v], V[h]) for h in hole))
+    j = next(k for k, h in enumerate(hole.tolist()) if np.array_equal(V[h], V[roof[i]]))
+    if form == "two vertices":
+        faces.append([roof, hole])
+        return Polyhedron(V, faces)
+    same = int(hole[j])
+    faces = [[np.where(lp == same, roof[i], lp) for lp in f] for f in faces]
+    hole = np.where(hole == same, roof[i], hole)
+    if form == "one vertex":
+        faces.append([roof, hole])
+    else:
+        h = np.roll(hole, -j)  # starts at the shared vertex
+        faces.append([np.concatenate([roof[:i + 1], h[1:], roof[i:i + 1], roof[i + 1:]])])
+    return Polyhedron(V, faces)
+
+
+L_LOW = [[0, 0], [4, 0], [4, 2], [2, 2], [2, 4], [0, 4]]   # 12 m^2, reflex corner (2, 2)
+BOX_IN_CORNER = square(1, 1, 1)                           # 1 m^2, its corner (2, 2) on L_LOW's corner
+SQUARE_LOW = [[0, 0], [2, 0], [4, 0], [4, 4], [0, 4]]      # 16 m^2, (2, 0) on its bottom edge
+DIAMOND = [[2, 0], [3, 1], [2, 2], [1, 1]]                 # 2 m^2, apex (2, 0) on SQUARE_LOW's edge
+
+
+@pytest.mark.parametrize("form", ["two vertices", "one vertex", "one loop"])
+@pytest.mark.parametrize("low, tall, volume, area, nverts", [
+    # 12 x 1 + 1 x 1; bottom 12 + roof 11 + top 1 + L walls 16 x 1 + box walls 4 x 1
+    (L_LOW, BOX_IN_CORNER, 13.0, 44.0, 19),
+    # 16 x 1 + 2 x 1; bottom 16 + roof 14 + top 2 + square walls 16 x 1 + diamond walls 4 sqrt(2) x 1
+    (SQUARE_LOW, DIAMOND, 18.0, 48.0 + 4.0 * np.sqrt(2.0), 17),
+])
+def test_a_roof_whose_hole_touches_its_outline_at_a_vertex_gives_a_valid_solid(Part, form, low, tall, volume, area,
+                                                                                 nverts):
+    p = _low_and_tall(low, tall, form)
+    assert polyhedron_volume(p) == pytest.approx(volume, rel=1e-12)
+    assert polyhedron_area(p) == pytest.approx(area, rel=1e-12)
+    s = polyhedron_to_solid(p)
+    assert s.isValid() and s.Shells[0].isClosed()
+    assert s.Volume == pytest.approx(volume, rel=1e-12)
+    assert s.Area == pytest.approx(area, rel=1e-12)
+    assert len(s.Vertexes) == nverts  # the touching point is one OCC vertex
+    assert len(s.Faces) == len(p.faces)
+    low_area, tall_area = polygon_area(np.asarray(low, float)), polygon_area(np.asarray(tall, float))
+    roofs = [f for f in s.Faces if len(f.Wires) == 2]
+    assert len(roofs) == 1 and roofs[0].Area == pytest.approx(low_area - tall_area, rel=1e-12)
+
+
+def test_vertices_are_merged_only_within_one_face():
+    from cityseam.union.solids import coincident_face_vertices
+    p = _low_and_tall(L_LOW, BOX_IN_CORNER, "two vertices")
+    canon = coincident_face_vertices(p)
+    moved = np.flatnonzero(canon != np.arange(len(p.vertices)))
+    assert len(moved) == 1 and np.array_equal(p.vertices[moved[0]], p.vertices[canon[moved[0]]])
+    # two cubes touching at a corner (no face holds both copies of (1, 1, 1)): nothing is merged
+    a, b = prism(fp(square(0, 0, 1), 0.0, 1.0)), prism(fp(square(1, 1, 1), 1.0, 2.0))
+    two = Polyhedron(np.concatenate([a.vertices, b.vertices]),
+                     a.faces + [[lp + len(a.vertices) for lp in f] for f in b.faces])
+    assert np.array_equal(coincident_face_vertices(two), np.arange(16))
+
+
+def test_a_loop_through_a_point_twice_is_cut_into_simple_loops():
+    from cityseam.union.solids import simple_face_loops
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 1, 0], [2, 2, 0], [1, 2, 0]], float)
+    n = np.array([0.0, 0.0, 1.0])
+    # two unit squares meeting at (1, 1): two lobes, two faces
+    lobes = simple_face_loops(V, [np.array([0, 1, 2, 4, 5, 6, 2, 3])], n)
+    assert sorted(sorted(g[0].tolist()) for g in lobes) == [[0, 1, 2, 3], [2, 4, 5, 6]]
+    assert all(len(g) == 1 for g in lobes)
+    # simple loops are returned as they are
+    loops = [np.array([0, 1, 2, 3])]
+    assert simple_face_loops(V, loops, n) == [loops]

@@ -149,13 +149,141 @@ def prism_solid(fp: Footprint, z0: float = 0.0, check: bool = False):
     return solid
 
 
+#: distance (m) below which OpenCASCADE takes two points for one (Precision::Confusion)
+OCC_CONFUSION = 1e-7
+
+
+def _find(parent: np.ndarray, i: int) -> int:
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = int(parent[i])
+    return i
+
+
+def coincident_face_vertices(poly: Polyhedron, eps: float = OCC_CONFUSION) -> np.ndarray:
+    """(n,) int64: per vertex the index it is one with, for vertices that coincide within one face.
+
+    A face may meet itself at a point: a hole touching its outer loop (or another hole) at a
+    vertex, e.g. the roof of a low part around a tower whose footprint touches the part's outline
+    at one corner. The walk keeps one vertex per loop there (two indices, same point), which is a
+    proper closed 2-manifold boundary. OpenCASCADE needs one vertex: two wires of a face passing
+    through the same point by different vertices intersect (BRepCheck), and then ShapeFix rebuilds
+    the face with new edges that no neighbour shares, so the shell is no longer closed. Vertices of
+    one face closer than ``eps`` (m) are therefore mapped to the smallest index among them (union
+    over all faces, so the neighbouring faces use the merged vertex too); every other vertex maps
+    to itself.
+    """
+    V = np.asarray(poly.vertices, dtype=np.float64)
+    parent = np.arange(len(V), dtype=np.int64)
+    merged = False
+    for face in poly.faces:
+        idx = np.unique(np.concatenate([np.asarray(loop, dtype=np.int64) for loop in face]))
+        if len(idx) < 4:
+            continue
+        P = V[idx]
+        order = np.argsort(P[:, 0], kind="stable")
+        xs = P[order, 0]
+        hi = np.searchsorted(xs, xs + eps, side="right")
+        for a in np.nonzero(hi - np.arange(len(xs)) > 1)[0]:
+            for b in range(a + 1, int(hi[a])):
+                i, j = int(idx[order[a]]), int(idx[order[b]])
+                if np.linalg.norm(V[i] - V[j]) <= eps:
+                    ri, rj = _find(parent, i), _find(parent, j)
+                    if ri != rj:
+                        parent[max(ri, rj)] = min(ri, rj)
+                        merged = True
+    if merged:
+        for i in range(len(V)):
+            parent[i] = _find(parent, i)
+    return parent
+
+
+def _split_at_repeats(loop: np.ndarray) -> list[np.ndarray]:
+    """A closed loop of vertex indices cut into simple loops where it passes a vertex again.
+
+    E.g. [0, 1, 2, 3, 1, 4] (vertex 1 twice) -> [1, 2, 3] and [0, 1, 4]. Pieces with fewer than 3
+    vertices (an edge walked there and back, a zero-length edge) bound no area and are dropped.
+    """
+    path: list[int] = []
+    at: dict[int, int] = {}
+    pieces = []
+    for v in loop.tolist() + [int(loop[0])]:
+        k = at.get(v)
+        if k is None:
+            at[v] = len(path)
+            path.append(v)
+            continue
+        piece = path[k:]
+        for w in piece[1:]:
+            del at[w]
+        del path[k + 1:]
+        if len(piece) >= 3:
+            pieces.append(np.asarray(piece, dtype=np.int64))
+    return pieces
+
+
+def _loop_area(V: np.ndarray, loop: np.ndarray, n: np.ndarray) -> float:
+    """Signed area (m^2) of a planar loop, positive when counter-clockwise seen along -n (from the n side)."""
+    p = V[loop] - V[loop[0]]
+    return 0.5 * float(np.dot(np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0), n))
+
+
+def _inside(V: np.ndarray, outer: np.ndarray, hole: np.ndarray, n: np.ndarray) -> bool:
+    """Whether ``hole`` lies in the loop ``outer`` (same plane, normal n): even-odd test of the first
+    hole vertex (or hole edge midpoint) that is not on ``outer``, in the plane's dominant projection."""
+    drop = int(np.argmax(np.abs(n)))
+    keep = [i for i in range(3) if i != drop]
+    ring = V[outer][:, keep]
+    shared = set(outer.tolist())
+    pts = [V[i][keep] for i in hole.tolist() if i not in shared]
+    if not pts:
+        pts = [0.5 * (V[a][keep] + V[b][keep]) for a, b in zip(hole.tolist(), np.roll(hole, -1).tolist())]
+    x, y = pts[0]
+    x0, y0 = ring[:, 0], ring[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    cross = (y0 > y) != (y1 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+    return bool(np.count_nonzero(cross & (xs > x)) % 2)
+
+
+def simple_face_loops(V: np.ndarray, loops: list[np.ndarray], n: np.ndarray) -> list[list[np.ndarray]]:
+    """One planar face's loops (index arrays into V (n,3), outer first) as faces OCC accepts.
+
+    OpenCASCADE wants each wire simple (no vertex twice) and a hole wire may share vertices with the
+    outer wire but not cross it. A loop passing a vertex twice (the outer loop and a hole touching
+    at a point written as one loop, or two lobes meeting at a point) is cut there into simple loops;
+    each piece counter-clockwise about the unit normal ``n`` (the face's outward normal) is an outer
+    loop, each clockwise one a hole, given to the smallest outer loop holding it. Returns one list of
+    loops (outer first, then its holes) per resulting face: ``[loops]`` itself when every loop is
+    simple (the usual case).
+    """
+    if all(len(np.unique(lp)) == len(lp) for lp in loops):
+        return [loops]
+    pieces = [q for lp in loops for q in _split_at_repeats(lp)]
+    areas = [_loop_area(V, q, n) for q in pieces]
+    outers = [k for k, a in enumerate(areas) if a > 0]
+    holes = [k for k, a in enumerate(areas) if a < 0]
+    if not outers:
+        raise CitySeamError(f"a face's loops have no counter-clockwise piece (areas {areas} m^2)")
+    groups = {k: [pieces[k]] for k in outers}
+    for h in holes:
+        around = [k for k in outers if _inside(V, pieces[k], pieces[h], n)] if len(outers) > 1 else outers
+        if not around:
+            raise CitySeamError(f"a hole loop of a face (area {-areas[h]:.6g} m^2) lies in none of its outer loops")
+        groups[min(around, key=lambda k: areas[k])].append(pieces[h])
+    return [groups[k] for k in outers]
+
+
 def _occ_faces(poly: Polyhedron):
     """Part.Face per polyhedron face, sharing one OCC vertex/edge per polyhedron vertex/edge,
-    each oriented by its outer loop (counter-clockwise seen from outside)."""
+    each oriented by its outer loop (counter-clockwise seen from outside). Vertices of one face
+    at the same point are one OCC vertex (:func:`coincident_face_vertices`)."""
     from cityseam.core.occ import part
 
     Part = part()
     V = np.asarray(poly.vertices, dtype=np.float64)
+    canon = coincident_face_vertices(poly)
     occ_vertices: dict[int, object] = {}
     occ_edges: dict[tuple[int, int], object] = {}
 
@@ -174,25 +302,26 @@ def _occ_faces(poly: Polyhedron):
 
     faces = []
     for face in poly.faces:
-        wires = []
-        for loop in face:
-            loop = [int(i) for i in loop]
-            wires.append(Part.Wire([edge(loop[k], loop[(k + 1) % len(loop)]) for k in range(len(loop))]))
-        f = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
-        if len(wires) > 1 and not f.isValid():
-            # Part.Face(wires) may take a hole wire of shared edges the wrong way round (the face
-            # area becomes outer + hole): turn the holes around, else let ShapeFix_Face do it
-            g = Part.Face([wires[0]] + [w.reversed() for w in wires[1:]])
-            if g.isValid():
-                f = g
-            else:
-                f.fix(1e-7, 1e-7, 1e-7)
         n = face_normal(V[np.asarray(face[0], dtype=np.int64)])
-        u0, _, v0, _ = f.ParameterRange
-        fn = f.normalAt(u0, v0)
-        if fn.x * n[0] + fn.y * n[1] + fn.z * n[2] < 0:
-            f.reverse()
-        faces.append(f)
+        for group in simple_face_loops(V, [canon[np.asarray(loop, dtype=np.int64)] for loop in face], n):
+            wires = []
+            for loop in group:
+                loop = loop.tolist()
+                wires.append(Part.Wire([edge(loop[k], loop[(k + 1) % len(loop)]) for k in range(len(loop))]))
+            f = Part.Face(wires) if len(wires) > 1 else Part.Face(wires[0])
+            if len(wires) > 1 and not f.isValid():
+                # Part.Face(wires) may take a hole wire of shared edges the wrong way round (the face
+                # area becomes outer + hole): turn the holes around, else let ShapeFix_Face do it
+                g = Part.Face([wires[0]] + [w.reversed() for w in wires[1:]])
+                if g.isValid():
+                    f = g
+                else:
+                    f.fix(1e-7, 1e-7, 1e-7)
+            u0, _, v0, _ = f.ParameterRange
+            fn = f.normalAt(u0, v0)
+            if fn.x * n[0] + fn.y * n[1] + fn.z * n[2] < 0:
+                f.reverse()
+            faces.append(f)
     return faces
 
 
@@ -201,7 +330,8 @@ def polyhedron_faces(poly: Polyhedron) -> list:
     try:
         return _occ_faces(poly)
     except Exception as exc:
-        raise CitySeamError(f"polyhedron with {len(poly.faces)} faces: OpenCASCADE cannot build its faces: {exc}") from exc
+        raise CitySeamError(f"polyhedron with {len(poly.faces)} faces: OpenCASCADE cannot build its faces: "
+                            f"{exc}") from exc
 
 
 def polyhedron_to_solid(poly: Polyhedron):
@@ -219,7 +349,8 @@ def polyhedron_to_solid(poly: Polyhedron):
     try:
         solid = Part.Solid(Part.Shell(faces))
     except Exception as exc:
-        raise CitySeamError(f"polyhedron with {len(poly.faces)} faces: OpenCASCADE cannot build a solid: {exc}") from exc
+        raise CitySeamError(f"polyhedron with {len(poly.faces)} faces: OpenCASCADE cannot build a solid: "
+                            f"{exc}") from exc
     if solid.Volume < 0:
         solid.reverse()
     if not solid.isValid() or solid.Volume <= 0:
