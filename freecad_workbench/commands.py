@@ -215,7 +215,8 @@ class Surface(_Command):
 class Domain(_Command):
     NAME, ICON = "CitySeam_Domain", "CitySeam_Domain"
     MENU = "CFD domain"
-    TIP = "Size the CFD domain for the wind direction (COST 732 / AIJ) and close the surface with inlet, outlet, sides and top"
+    TIP = ("Size the CFD domain for the wind direction (COST 732 / AIJ) and close the surface with inlet, outlet, "
+           "sides and top")
     NEEDS = "buildings"
 
     def Activated(self):

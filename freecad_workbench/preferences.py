@@ -74,7 +74,7 @@ class PreferencePage:
         self.form.setWindowTitle("CitySeam")
         layout = QtGui.QFormLayout(self.form)
         self.widgets = {}
-        for name, (kind, default, label, tip, rng) in PREFERENCES.items():
+        for name, (kind, _default, label, tip, rng) in PREFERENCES.items():
             if kind == "float":
                 w = QtGui.QDoubleSpinBox()
                 w.setRange(rng[0], rng[1])

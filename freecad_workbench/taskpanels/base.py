@@ -10,9 +10,8 @@ import FreeCAD
 import FreeCADGui
 from PySide import QtCore, QtGui
 
-from cityseam import config as cs_config
-
 import freecad_workbench
+from cityseam import config as cs_config
 from freecad_workbench import worker
 from freecad_workbench.objects import base
 

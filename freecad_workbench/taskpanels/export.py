@@ -7,6 +7,7 @@ class TaskPanel(_Base):
 
     def add_extras(self, settings):
         from PySide import QtGui
+
         from freecad_workbench.objects import base
         site = base.find_site(self.obj)
         where = site.OutputDir if site is not None else "(no site)"

@@ -4,7 +4,6 @@ import os
 from .base import TaskPanel as _Base
 
 
-
 def attribute_names(path: str, layer: str = "") -> list:
     """Attribute names a footprint source offers (OSM: every tag seen); [] when it cannot be read
     (the stage itself reports the real read error)."""

@@ -5,4 +5,4 @@ The pipeline (see :mod:`cityseam.pipeline`): read -> footprints -> union -> terr
 """
 __version__ = "0.1.0"
 
-from cityseam.core.model import CitySeamError, Cancelled, CancelToken  # noqa: F401
+from cityseam.core.model import Cancelled, CancelToken, CitySeamError  # noqa: F401

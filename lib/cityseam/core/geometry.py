@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 
-
 # the 4 faces of a positively oriented tetrahedron (a, b, c, d), each as the local indices of its
 # corners, ordered so that its normal points out; face i is the one opposite corner i
 TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
@@ -78,7 +77,8 @@ def face_normals(vertices: np.ndarray, loops) -> np.ndarray:
         flat, size = np.asarray(loops[0], dtype=np.int64), np.asarray(loops[1], dtype=np.int64)
     else:
         size = np.array([len(loop) for loop in loops], dtype=np.int64)
-        flat = np.concatenate([np.asarray(loop, dtype=np.int64).reshape(-1) for loop in loops] + [np.zeros(0, dtype=np.int64)])
+        flat = np.concatenate([np.asarray(loop, dtype=np.int64).reshape(-1) for loop in loops]
+                              + [np.zeros(0, dtype=np.int64)])
     start = np.cumsum(size) - size
     out = np.zeros((len(size), 3))
     for k in np.unique(size).tolist():

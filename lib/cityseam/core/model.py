@@ -10,9 +10,10 @@ Conventions: coordinates are metres in the *local frame* (projected CRS shifted 
 from __future__ import annotations
 
 import gc
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 import numpy as np
 

@@ -9,6 +9,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from cityseam import __version__
+
 from .io_util import atomic_open
 
 

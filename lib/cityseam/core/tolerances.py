@@ -29,7 +29,7 @@ class Tolerances:
     fuzzy: float = 0.0001
 
     @classmethod
-    def from_precision(cls, precision: float) -> "Tolerances":
+    def from_precision(cls, precision: float) -> Tolerances:
         """Tolerances scaled to a snap grid: min_edge = 10 grid steps, min_area = (10 steps)^2."""
         return cls(
             precision=precision,

@@ -22,9 +22,10 @@ from typing import Optional
 import numpy as np
 
 from cityseam.core.io_util import atomic_dir, atomic_open
-from .mesh import patch_words
-from cityseam.export.mesh.openfoam import face_topology, write_polymesh
 from cityseam.core.model import CitySeamError
+from cityseam.export.mesh.openfoam import face_topology, write_polymesh
+
+from .mesh import patch_words
 
 KAPPA, CMU = 0.41, 0.09
 BUILDING_Z0 = 0.01

@@ -202,7 +202,8 @@ def _extract(mesh, names):
     kinds = {int(n): int(c) for n, c in zip(*np.unique(npv, return_counts=True))}
     unknown = set(kinds) - {4, 6}
     if unknown:
-        raise RuntimeError(f"Netgen produced elements with {sorted(unknown)} nodes (only tets and prisms are supported)")
+        raise RuntimeError(f"Netgen produced elements with {sorted(unknown)} nodes "
+                           "(only tets and prisms are supported)")
     tets = nodes[npv == 4][:, :4]
     # Netgen's tets are negatively oriented in our convention: swap two nodes of all of them (one
     # rule for all, so that an inverted element stays visible as a negative volume)
