@@ -1,4 +1,5 @@
 """STEP B-rep from planar regions with shared edges: the fluid domain and surface.step re-import in FreeCAD."""
+import re
 from types import SimpleNamespace
 
 import numpy as np
@@ -6,9 +7,9 @@ import pytest
 from test_volume_mesh import BOXES, two_box_domain
 
 from cityseam.core.geometry import signed_volume
-from cityseam.core.model import CitySeamError, Frame
+from cityseam.core.model import CitySeamError, Frame, Surface
 from cityseam.export.mesh.step import write_step
-from cityseam.export.step_brep import planar_regions, region_loops
+from cityseam.export.step_brep import planar_regions, region_loops, write_surface_step_in_child
 
 FRAME = Frame(crs_wkt="", crs_name="EPSG:26914", origin=(634000.0, 3925000.0), epsg=26914)
 
@@ -65,3 +66,40 @@ def test_an_open_surface_fails_naming_the_file(domain, tmp_path):
                             patch_names=closed.patch_names)
     with pytest.raises(CitySeamError, match=r"(?s)city_fluid\.step.*not closed"):
         write_step(as_mesh(holed, volume), str(tmp_path), FRAME, "city")
+
+
+@pytest.fixture(scope="module")
+def surface_step(tmp_path_factory):
+    from test_domain import city_surface
+
+    surf, _ = city_surface(np.array([[-30.0, -30.0], [40.0, -30.0], [40.0, 40.0], [-30.0, 40.0]]), BOXES,
+                           h_terrain=8.0, h_building=2.0)
+    path = str(tmp_path_factory.mktemp("surface") / "city_surface.step")
+    write_surface_step_in_child(surf, path, FRAME, "city")
+    return surf, path
+
+
+def test_surface_step_names_a_terrain_shell_and_one_solid_per_building(surface_step, Part):
+    _, path = surface_step
+    text = open(path, encoding="latin-1").read()
+    assert re.findall(r"PRODUCT\('([^']*)'", text) == ["city_surface", "terrain", "b0", "b1"]
+    assert "SI_UNIT($,.METRE.)" in text and "SI_UNIT(.MILLI.,.METRE.)" not in text
+    assert "FILE_NAME('city_surface'" in text
+    shape = Part.read(path)  # FreeCAD converts metres to its millimetres
+    assert shape.isValid()
+    assert len(shape.Solids) == 2
+    assert sorted(s.Volume / 1e9 for s in shape.Solids) == pytest.approx(
+        sorted((b[2] - b[0]) * (b[3] - b[1]) * b[4] for b in BOXES), rel=1e-9)
+    # every building: 4 walls + roof + bottom; the terrain: flat, one face with two holes
+    assert [len(s.Faces) for s in shape.Solids] == [6, 6]
+    free = [sh for sh in shape.Shells if not sh.isClosed()]
+    assert len(free) == 1 and len(free[0].Faces) == 1
+    assert len(free[0].Faces[0].Wires) == 3
+
+
+def test_surface_step_without_terrain_or_buildings_fails_and_writes_nothing(tmp_path):
+    surf = Surface(np.eye(3), np.array([[0, 1, 2]]), np.array([0]), ["top"])
+    path = str(tmp_path / "x.step")
+    with pytest.raises(CitySeamError, match=r"(?s)x\.step.*neither"):
+        write_surface_step_in_child(surf, path, FRAME, "x")
+    assert list(tmp_path.iterdir()) == []

@@ -244,3 +244,150 @@ def closed_solid(Part, points: np.ndarray, faces: np.ndarray, patch: np.ndarray,
     if solid.Volume < 0:
         solid.reverse()
     return solid, len(fl)
+
+
+def open_edges(faces: np.ndarray) -> np.ndarray:
+    """Directed half-edges (k,2) of the triangles ``faces`` (m,3) whose reverse is not among them."""
+    f = np.asarray(faces, np.int64)
+    he = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    nv = int(f.max()) + 1 if len(f) else 1
+    fwd = he[:, 0] * nv + he[:, 1]
+    rev = he[:, 1] * nv + he[:, 0]
+    return he[~np.isin(fwd, rev)]
+
+
+def bottom_cap(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Triangles (k,3) closing a building's open walls-and-roof surface along its bottom loops.
+
+    points (n,3) m, faces (m,3) the building's triangles (its patch of the seamless surface, open
+    where it stands on the terrain). The bottom loops (outer footprint and courtyards) are
+    triangulated in plan (constrained Delaunay, loop vertices only) and oriented so that every loop
+    edge is walked once each way: the cap faces out of the building. Raises CitySeamError when the
+    loops cannot be triangulated in plan (overlapping in x, y).
+    """
+    from cityseam.mesh2d.tri2d import cdt, inside
+
+    he = open_edges(faces)
+    if not len(he):
+        return np.zeros((0, 3), np.int64)
+    ids, local = np.unique(he, return_inverse=True)
+    local = local.reshape(-1, 2)
+    try:
+        t = cdt(np.asarray(points, float)[ids, :2], local.astype(np.uintc))
+        tri = inside(t)
+    except Exception as exc:
+        raise CitySeamError(f"the bottom loops of {len(he)} edges cannot be triangulated in plan: {exc}") from None
+    cap = ids[tri]
+    open_set = {(int(a), int(b)) for a, b in he}
+    ce = cap[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 3, 2)
+    same = any((int(a), int(b)) in open_set for a, b in ce.reshape(-1, 2))
+    return cap[:, ::-1] if same else cap
+
+
+def surface_bodies(Part, surface) -> tuple[object, list[tuple[str, object]]]:
+    """(terrain shell or None, [(building id, solid)]) of a seamless surface (model.Surface).
+
+    Patch "terrain" becomes one open shell of planar (faceted) faces; every patch "building_<id>"
+    becomes a solid closed by :func:`bottom_cap`, with positive volume. Other patches are left out.
+    Raises CitySeamError naming the building whose solid is not valid.
+    """
+    v = np.asarray(surface.vertices, float)
+    f = np.asarray(surface.faces, np.int64)
+    pa = np.asarray(surface.patch, np.int64)
+    terrain = None
+    if "terrain" in surface.patch_names:
+        sel = pa == surface.patch_names.index("terrain")
+        if np.any(sel):
+            fl, _ = BrepBuilder(Part, v).faces(f[sel], pa[sel])
+            terrain = Part.Shell(fl)
+    solids = []
+    for k, pname in enumerate(surface.patch_names):
+        if not pname.startswith("building_") or not np.any(pa == k):
+            continue
+        bid = pname[len("building_"):]
+        bf = f[pa == k]
+        try:
+            cap = bottom_cap(v, bf)
+        except CitySeamError as exc:
+            raise CitySeamError(f"building {bid}: {exc}") from None
+        allf = np.vstack([bf, cap])
+        tag = np.concatenate([np.zeros(len(bf), np.int64), np.ones(len(cap), np.int64)])
+        try:
+            solid, _ = closed_solid(Part, v, allf, tag)
+        except CitySeamError as exc:
+            raise CitySeamError(f"building {bid}: {exc}") from None
+        if not solid.isValid():
+            raise CitySeamError(f"building {bid}: its solid is not valid")
+        solids.append((bid, solid))
+    return terrain, solids
+
+
+def write_surface_step(surface, path: str, frame, name: str) -> None:
+    """STEP AP214 of the seamless surface: the terrain as a shell "terrain", each building a solid.
+
+    surface: model.Surface with per-building patches "building_<id>" (before close_domain merges
+    them). Products are named by the building ids and the root "<name>_surface"; metres, frame and
+    time stamp as in cityseam.export.buildings (same post-processing). Needs FreeCAD's Part: call it
+    in a process without Netgen (or use :func:`write_surface_step_in_child`). Raises CitySeamError when the
+    surface has neither terrain nor buildings; writes nothing then.
+    """
+    from cityseam.core.io_util import atomic_path
+    from cityseam.core.occ import app, part
+    from cityseam.export.buildings import _finish_step, _step_string
+
+    Part = part()
+    App = app()
+    import Import
+
+    terrain, solids = surface_bodies(Part, surface)
+    if terrain is None and not solids:
+        raise CitySeamError(f"{path}: the surface has neither a terrain patch nor building_<id> patches")
+    doc = App.newDocument("CitySeamSurfaceStep", "CitySeamSurfaceStep", True, True)
+    try:
+        objs = []
+        bodies = ([("terrain", terrain)] if terrain is not None else []) + solids
+        for k, (label, shape) in enumerate(bodies):
+            o = doc.addObject("Part::Feature", f"S{k}")
+            o.Shape = shape
+            o.Label = str(label)
+            objs.append(o)
+        with atomic_path(path) as tmp:
+            Import.export(objs, tmp)
+            with open(tmp, encoding="latin-1") as fh:
+                text = fh.read()
+            text = _finish_step(text, frame, name, doc.Name)
+            old, new = _step_string(f"{name}_buildings"), _step_string(f"{name}_surface")
+            text = text.replace(f"PRODUCT('{old}','{old}'", f"PRODUCT('{new}','{new}'", 1)
+            text = text.replace(f"FILE_NAME('{_step_string(name)}_buildings'", f"FILE_NAME('{new}'", 1)
+            with open(tmp, "w", encoding="latin-1", newline="\n") as fh:
+                fh.write(text)
+    finally:
+        App.closeDocument(doc.Name)
+
+
+def surface_step_job(arrays: dict, params: dict) -> dict:
+    """Child side of :func:`write_surface_step` (cityseam.core.child.run_in_child target).
+
+    arrays: vertices (n,3), faces (m,3), patch (m,); params: path, name, patch_names, frame
+    (crs_wkt, crs_name, origin, epsg).
+    """
+    from cityseam.core.model import Frame, Surface
+
+    fr = params["frame"]
+    frame = Frame(crs_wkt=fr["crs_wkt"], crs_name=fr["crs_name"], origin=tuple(fr["origin"]), epsg=fr["epsg"])
+    surface = Surface(np.asarray(arrays["vertices"], float), np.asarray(arrays["faces"], np.int64),
+                      np.asarray(arrays["patch"], np.int64), list(params["patch_names"]))
+    write_surface_step(surface, params["path"], frame, params["name"])
+    return {"info": {"path": params["path"]}}
+
+
+def write_surface_step_in_child(surface, path: str, frame, name: str) -> None:
+    """:func:`write_surface_step` in a child process, so FreeCAD's OpenCASCADE never meets Netgen's."""
+    from cityseam.core.child import run_in_child
+
+    run_in_child("cityseam.export.step_brep:surface_step_job",
+                 {"vertices": np.asarray(surface.vertices, float), "faces": np.asarray(surface.faces, np.int64),
+                  "patch": np.asarray(surface.patch, np.int64)},
+                 {"path": path, "name": name, "patch_names": list(surface.patch_names),
+                  "frame": {"crs_wkt": frame.crs_wkt, "crs_name": frame.crs_name, "origin": list(frame.origin),
+                            "epsg": frame.epsg}})
