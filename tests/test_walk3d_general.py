@@ -15,9 +15,9 @@ from shapely.geometry import Polygon
 
 from cityseam.core.geometry import is_consistently_oriented, is_watertight, signed_volume
 from cityseam.core.model import Cluster, Footprint, Polyhedron
-from cityseam.union.solids import polyhedron_to_solid, polyhedron_volume, prism
 from cityseam.core.tolerances import Tolerances
 from cityseam.union import UnionFailed
+from cityseam.union.solids import polyhedron_to_solid, polyhedron_volume, prism
 from cityseam.union.walk import WalkEngine, walk_solid
 from cityseam.union.walk3d import triangulate_checked, unite_prisms
 from cityseam.union.walk3d_general import as_grid_prism, unite_polyhedra, unite_polyhedra_detail
@@ -511,7 +511,7 @@ def test_crossing_courtyard_prisms(case, Part):
     boundary along two lines (a star's courtyard edge on the other star's courtyard wall), where
     the pairing through the solid joined both into one shell, merged the wall's pieces across the
     line and left the edge to the other star's faces too (4 triangles on it; volume short by the void).
-    Fixed in _Walker.walk: a walk enclosing no positive volume is taken back (see the hand cases
+    Fixed in Walker.walk: a walk enclosing no positive volume is taken back (see the hand cases
     test_capped_courtyard_start_on_the_void and test_void_touching_the_outside_along_a_line).
     """
     polys = CROSSING_COURTYARDS[case]
