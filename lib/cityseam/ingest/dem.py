@@ -112,7 +112,38 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
         elev = float(cfg_terrain.get("flat_elevation", 0.0))
         return FlatGround(elev, flat_report(elev))
 
-    from osgeo import gdal, osr
+    src, band_no = _open_dem(path, cfg_terrain)
+    src_srs = _dem_srs(path, src, cfg_terrain)
+    dst_srs = _srs_from(frame.crs_wkt, "project CRS")
+    same = bool(src_srs.IsSame(dst_srs))
+    gt = src.GetGeoTransform()
+    if gt[2] != 0 or gt[4] != 0:
+        same = False  # rotated rasters are resampled by the warp
+    ox, oy = frame.origin
+    need = (extent[0] + ox, extent[1] + oy, extent[2] + ox, extent[3] + oy)
+    nodata = src.GetRasterBand(band_no).GetNoDataValue()
+    if same:
+        z, x0, y0, dx, dy, resolution, n_filled = _read_own_grid(path, src, band_no, nodata, need, (ox, oy), tol)
+    else:
+        z, x0, y0, dx, dy, resolution, n_filled = _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need,
+                                                               (ox, oy), tol)
+    report = {
+        "source": path,
+        "crs": _crs_name(src_srs),
+        "resolution_m": float(resolution),
+        "nodata_filled": int(n_filled),
+        "min": float(np.min(z)),
+        "max": float(np.max(z)),
+        "warped": not same,
+        "grid": [int(z.shape[1]), int(z.shape[0])],
+    }
+    return Ground(z=z, x0=x0 - ox, y0=y0 - oy, dx=dx, dy=dy, report=report)
+
+
+def _open_dem(path: str, cfg_terrain: dict):
+    """(the opened GDAL dataset, the [terrain] band number); CitySeamError naming the file when
+    it cannot be opened or has no such band."""
+    from osgeo import gdal
 
     gdal.UseExceptions()
     try:
@@ -124,8 +155,13 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
     band_no = int(cfg_terrain.get("band", 1))
     if band_no < 1 or band_no > src.RasterCount:
         raise CitySeamError(f"{path}: [terrain] band = {band_no} but the raster has {src.RasterCount} band(s)")
+    return src, band_no
 
-    # --- CRS: read, or assigned by the configuration
+
+def _dem_srs(path: str, src, cfg_terrain: dict):
+    """The DEM's CRS: [terrain] crs when set, else the raster's own; CitySeamError when neither."""
+    from osgeo import osr
+
     src_srs = src.GetSpatialRef()
     assigned = (cfg_terrain.get("crs") or "").strip()
     if assigned:
@@ -133,105 +169,97 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
     if src_srs is None:
         raise CitySeamError(f"{path}: the DEM has no CRS; set [terrain] crs (e.g. \"EPSG:26914\")")
     src_srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
-    dst_srs = _srs_from(frame.crs_wkt, "project CRS")
-    same = bool(src_srs.IsSame(dst_srs))
+    return src_srs
+
+
+def _crs_name(srs) -> str:
+    """The CRS's name for the report; an unnamed one (e.g. an old-style ESRI prj.adf) by its EPSG code when known."""
+    name = srs.GetName() or "unnamed"
+    if name == "unnamed":
+        probe = srs.Clone()
+        if probe.AutoIdentifyEPSG() == 0 and probe.GetAuthorityCode(None):
+            name = f"EPSG:{probe.GetAuthorityCode(None)}"
+    return name
+
+
+def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances):
+    """The window of the raster's own grid around ``need`` (project CRS = the raster's CRS), padded
+    by two cells for bilinear sampling, nodata filled; coverage is checked against the cell edges.
+
+    Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled).
+    """
+    gt = src.GetGeoTransform()
+    x_edge0, y_edge0 = gt[0], gt[3]
+    px, py = gt[1], gt[5]
+    cols = src.RasterXSize
+    rows = src.RasterYSize
+    rx = sorted([x_edge0, x_edge0 + cols * px])
+    ry = sorted([y_edge0, y_edge0 + rows * py])
+    _check_cover(path, need, (rx[0], ry[0], rx[1], ry[1]), origin[0], origin[1], tol)
+    c0 = int(math.floor((need[0] - x_edge0) / px)) - 2 if px > 0 else int(math.floor((need[2] - x_edge0) / px)) - 2
+    c1 = int(math.ceil((need[2] - x_edge0) / px)) + 2 if px > 0 else int(math.ceil((need[0] - x_edge0) / px)) + 2
+    r0 = int(math.floor((need[3] - y_edge0) / py)) - 2 if py < 0 else int(math.floor((need[1] - y_edge0) / py)) - 2
+    r1 = int(math.ceil((need[1] - y_edge0) / py)) + 2 if py < 0 else int(math.ceil((need[3] - y_edge0) / py)) + 2
+    c0, r0 = max(c0, 0), max(r0, 0)
+    c1, r1 = min(c1, cols), min(r1, rows)
+    arr = src.GetRasterBand(band_no).ReadAsArray(c0, r0, c1 - c0, r1 - r0).astype(np.float64)
+    win_gt = (x_edge0 + c0 * px, px, 0.0, y_edge0 + r0 * py, 0.0, py)
+    filled, n_filled = _fill_nodata(path, arr, nodata)
+    z, x0, y0, dx, dy = _to_south_up(filled, win_gt)
+    return z, x0, y0, dx, dy, abs(px), n_filled
+
+
+def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol: Tolerances):
+    """The raster around ``need`` warped to the project CRS: clipped generously in the source CRS,
+    nodata filled there, then resampled bilinearly at the source resolution measured in the project CRS.
+
+    Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled).
+    """
+    from osgeo import gdal, osr
 
     gt = src.GetGeoTransform()
-    if gt[2] != 0 or gt[4] != 0:
-        same = False  # rotated rasters are resampled by the warp
-    ox, oy = frame.origin
-    # the needed window in the project CRS, padded by two cells for bilinear sampling
-    res_src = abs(gt[1])
-    need = (extent[0] + ox, extent[1] + oy, extent[2] + ox, extent[3] + oy)
-
-    band = src.GetRasterBand(band_no)
-    nodata = band.GetNoDataValue()
-
-    if same:
-        # read the window in the raster's own grid; coverage is checked against the cell edges
-        x_edge0, y_edge0 = gt[0], gt[3]
-        px, py = gt[1], gt[5]
-        cols = src.RasterXSize
-        rows = src.RasterYSize
-        rx = sorted([x_edge0, x_edge0 + cols * px])
-        ry = sorted([y_edge0, y_edge0 + rows * py])
-        _check_cover(path, need, (rx[0], ry[0], rx[1], ry[1]), ox, oy, tol)
-        c0 = int(math.floor((need[0] - x_edge0) / px)) - 2 if px > 0 else int(math.floor((need[2] - x_edge0) / px)) - 2
-        c1 = int(math.ceil((need[2] - x_edge0) / px)) + 2 if px > 0 else int(math.ceil((need[0] - x_edge0) / px)) + 2
-        r0 = int(math.floor((need[3] - y_edge0) / py)) - 2 if py < 0 else int(math.floor((need[1] - y_edge0) / py)) - 2
-        r1 = int(math.ceil((need[1] - y_edge0) / py)) + 2 if py < 0 else int(math.ceil((need[3] - y_edge0) / py)) + 2
-        c0, r0 = max(c0, 0), max(r0, 0)
-        c1, r1 = min(c1, cols), min(r1, rows)
-        arr = band.ReadAsArray(c0, r0, c1 - c0, r1 - r0).astype(np.float64)
-        win_gt = (x_edge0 + c0 * px, px, 0.0, y_edge0 + r0 * py, 0.0, py)
-        filled, n_filled = _fill_nodata(path, arr, nodata)
-        z, x0, y0, dx, dy = _to_south_up(filled, win_gt)
-        resolution = abs(px)
-        warped = False
-    else:
-        # clip generously in the source CRS, fill nodata there, then warp to the project CRS
-        ct = osr.CoordinateTransformation(dst_srs, src_srs)
-        pad = 3 * res_src
-        xs = np.linspace(need[0], need[2], 21)
-        ys = np.linspace(need[1], need[3], 21)
-        ring = np.array([(x, need[1]) for x in xs] + [(x, need[3]) for x in xs]
-                        + [(need[0], y) for y in ys] + [(need[2], y) for y in ys])
-        try:
-            pts = np.array(ct.TransformPoints(ring.tolist()))[:, :2]
-        except RuntimeError as exc:
-            raise CitySeamError(f"{path}: cannot transform the extent into the DEM's CRS: {exc}") from None
-        sx0, sy0 = pts.min(axis=0) - pad
-        sx1, sy1 = pts.max(axis=0) + pad
-        mem = gdal.Translate("", src, format="MEM", bandList=[band_no],
-                             projWin=[sx0, sy1, sx1, sy0], outputSRS=src_srs.ExportToWkt())
-        arr = mem.GetRasterBand(1).ReadAsArray().astype(np.float64)
-        filled, n_filled = _fill_nodata(path, arr, nodata)
-        mem_f = gdal.GetDriverByName("MEM").Create("", arr.shape[1], arr.shape[0], 1, gdal.GDT_Float64)
-        mem_f.SetGeoTransform(mem.GetGeoTransform())
-        mem_f.SetProjection(src_srs.ExportToWkt())
-        mem_f.GetRasterBand(1).WriteArray(filled)
-        # the source raster's footprint in the project CRS, for the coverage check
-        sgt = src.GetGeoTransform()
-        corners = [(sgt[0] + i * src.RasterXSize * sgt[1] + j * src.RasterYSize * sgt[2],
-                    sgt[3] + i * src.RasterXSize * sgt[4] + j * src.RasterYSize * sgt[5])
-                   for i in (0, 1) for j in (0, 1)]
-        back = osr.CoordinateTransformation(src_srs, dst_srs)
-        cpts = np.array(back.TransformPoints([list(c) for c in corners]))[:, :2]
-        # the inscribed box of the transformed corners (conservative)
-        xs_c = np.sort(cpts[:, 0])
-        ys_c = np.sort(cpts[:, 1])
-        _check_cover(path, need, (xs_c[1], ys_c[1], xs_c[2], ys_c[2]), ox, oy, tol)
-        resolution = _estimated_resolution(mem_f, back)
-        out_bounds = (need[0] - 2 * resolution, need[1] - 2 * resolution,
-                      need[2] + 2 * resolution, need[3] + 2 * resolution)
-        w = gdal.Warp("", mem_f, format="MEM", dstSRS=dst_srs.ExportToWkt(), outputBounds=out_bounds,
-                      xRes=resolution, yRes=resolution, resampleAlg="bilinear",
-                      srcNodata=None, dstNodata=np.nan, outputType=gdal.GDT_Float64)
-        warr = w.GetRasterBand(1).ReadAsArray().astype(np.float64)
-        if not np.all(np.isfinite(warr)):
-            # the padding ring may fall outside the source; fill it from the neighbours
-            warr, _ = _fill_nodata(path, warr, None)
-        z, x0, y0, dx, dy = _to_south_up(warr, w.GetGeoTransform())
-        warped = True
-
-    x0 -= ox
-    y0 -= oy
-    crs_name = src_srs.GetName() or "unnamed"
-    if crs_name == "unnamed":  # e.g. an old-style ESRI prj.adf: name it by its EPSG code when known
-        probe = src_srs.Clone()
-        if probe.AutoIdentifyEPSG() == 0 and probe.GetAuthorityCode(None):
-            crs_name = f"EPSG:{probe.GetAuthorityCode(None)}"
-    report = {
-        "source": path,
-        "crs": crs_name,
-        "resolution_m": float(resolution),
-        "nodata_filled": int(n_filled),
-        "min": float(np.min(z)),
-        "max": float(np.max(z)),
-        "warped": warped,
-        "grid": [int(z.shape[1]), int(z.shape[0])],
-    }
-    return Ground(z=z, x0=x0, y0=y0, dx=dx, dy=dy, report=report)
+    ct = osr.CoordinateTransformation(dst_srs, src_srs)
+    pad = 3 * abs(gt[1])
+    xs = np.linspace(need[0], need[2], 21)
+    ys = np.linspace(need[1], need[3], 21)
+    ring = np.array([(x, need[1]) for x in xs] + [(x, need[3]) for x in xs]
+                    + [(need[0], y) for y in ys] + [(need[2], y) for y in ys])
+    try:
+        pts = np.array(ct.TransformPoints(ring.tolist()))[:, :2]
+    except RuntimeError as exc:
+        raise CitySeamError(f"{path}: cannot transform the extent into the DEM's CRS: {exc}") from None
+    sx0, sy0 = pts.min(axis=0) - pad
+    sx1, sy1 = pts.max(axis=0) + pad
+    mem = gdal.Translate("", src, format="MEM", bandList=[band_no],
+                         projWin=[sx0, sy1, sx1, sy0], outputSRS=src_srs.ExportToWkt())
+    arr = mem.GetRasterBand(1).ReadAsArray().astype(np.float64)
+    filled, n_filled = _fill_nodata(path, arr, nodata)
+    mem_f = gdal.GetDriverByName("MEM").Create("", arr.shape[1], arr.shape[0], 1, gdal.GDT_Float64)
+    mem_f.SetGeoTransform(mem.GetGeoTransform())
+    mem_f.SetProjection(src_srs.ExportToWkt())
+    mem_f.GetRasterBand(1).WriteArray(filled)
+    # the source raster's footprint in the project CRS, for the coverage check
+    corners = [(gt[0] + i * src.RasterXSize * gt[1] + j * src.RasterYSize * gt[2],
+                gt[3] + i * src.RasterXSize * gt[4] + j * src.RasterYSize * gt[5])
+               for i in (0, 1) for j in (0, 1)]
+    back = osr.CoordinateTransformation(src_srs, dst_srs)
+    cpts = np.array(back.TransformPoints([list(c) for c in corners]))[:, :2]
+    # the inscribed box of the transformed corners (conservative)
+    xs_c = np.sort(cpts[:, 0])
+    ys_c = np.sort(cpts[:, 1])
+    _check_cover(path, need, (xs_c[1], ys_c[1], xs_c[2], ys_c[2]), origin[0], origin[1], tol)
+    resolution = _estimated_resolution(mem_f, back)
+    out_bounds = (need[0] - 2 * resolution, need[1] - 2 * resolution,
+                  need[2] + 2 * resolution, need[3] + 2 * resolution)
+    w = gdal.Warp("", mem_f, format="MEM", dstSRS=dst_srs.ExportToWkt(), outputBounds=out_bounds,
+                  xRes=resolution, yRes=resolution, resampleAlg="bilinear",
+                  srcNodata=None, dstNodata=np.nan, outputType=gdal.GDT_Float64)
+    warr = w.GetRasterBand(1).ReadAsArray().astype(np.float64)
+    if not np.all(np.isfinite(warr)):
+        # the padding ring may fall outside the source; fill it from the neighbours
+        warr, _ = _fill_nodata(path, warr, None)
+    z, x0, y0, dx, dy = _to_south_up(warr, w.GetGeoTransform())
+    return z, x0, y0, dx, dy, resolution, n_filled
 
 
 def _check_cover(path, need, have, ox, oy, tol: Tolerances) -> None:
