@@ -20,6 +20,17 @@ from cityseam import native
 from cityseam.core.model import CitySeamError, Frame
 from cityseam.core.tolerances import Tolerances
 
+MAX_CELLS = 100_000_000
+"""The most DEM cells read into memory at once (800 MB as float64 (rows, cols) arrays, several of
+which exist while filling and warping). A window, a warp or a text grid (read whole) of more cells
+is refused before anything is allocated: such a grid comes from a wrong header or a terrain extent
+far larger than meant, and a coarser DEM (``gdalwarp -tr``) is the way to a larger site."""
+
+TEXT_GRIDS = ("AAIGrid", "GRASSASCIIGrid")
+"""GDAL drivers of text grids. They are read whole (a short file is found wherever rows are
+missing, and GDAL 3.6 spins when a window starts beyond the rows a short file holds) after a size
+check: a text grid holds at least 2 bytes a cell (a digit and a separator)."""
+
 
 @dataclass
 class FlatGround:
@@ -112,18 +123,16 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
         elev = float(cfg_terrain.get("flat_elevation", 0.0))
         return FlatGround(elev, flat_report(elev))
 
-    src, band_no = _open_dem(path, cfg_terrain)
+    src, band_no, whole = _open_dem(path, cfg_terrain)
     src_srs = _dem_srs(path, src, cfg_terrain)
     dst_srs = _srs_from(frame.crs_wkt, "project CRS")
     same = bool(src_srs.IsSame(dst_srs))
-    gt = src.GetGeoTransform()
-    if gt[2] != 0 or gt[4] != 0:
-        same = False  # rotated rasters are resampled by the warp
     ox, oy = frame.origin
     need = (extent[0] + ox, extent[1] + oy, extent[2] + ox, extent[3] + oy)
     nodata = src.GetRasterBand(band_no).GetNoDataValue()
     if same:
-        z, x0, y0, dx, dy, resolution, n_filled = _read_own_grid(path, src, band_no, nodata, need, (ox, oy), tol)
+        z, x0, y0, dx, dy, resolution, n_filled = _read_own_grid(path, src, band_no, nodata, need, (ox, oy), tol,
+                                                                 whole)
     else:
         z, x0, y0, dx, dy, resolution, n_filled = _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need,
                                                                (ox, oy), tol)
@@ -141,8 +150,10 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
 
 
 def _open_dem(path: str, cfg_terrain: dict):
-    """(the opened GDAL dataset, the [terrain] band number); CitySeamError naming the file when
-    it cannot be opened or has no such band."""
+    """(the opened GDAL dataset, the [terrain] band number, the whole band (rows, cols) float32 for a
+    text grid, else None). CitySeamError naming the file when it cannot be opened, has no such band,
+    a rotated geotransform, more than MAX_CELLS cells of text, or fewer rows or bytes than its header
+    says (a text grid is read whole to find that)."""
     from osgeo import gdal
 
     gdal.UseExceptions()
@@ -155,7 +166,44 @@ def _open_dem(path: str, cfg_terrain: dict):
     band_no = int(cfg_terrain.get("band", 1))
     if band_no < 1 or band_no > src.RasterCount:
         raise CitySeamError(f"{path}: [terrain] band = {band_no} but the raster has {src.RasterCount} band(s)")
-    return src, band_no
+    gt = src.GetGeoTransform()
+    if gt[2] != 0 or gt[4] != 0:
+        raise CitySeamError(f"{path}: the DEM's geotransform is rotated (terms {gt[2]:g}, {gt[4]:g}); only north-up "
+                            f"grids are read: resample it first, e.g. `gdalwarp {path} north_up.tif`")
+    if gt[1] == 0 or gt[5] == 0:
+        raise CitySeamError(f"{path}: the DEM's cell size is 0 (geotransform {tuple(gt)})")
+    cols, rows = src.RasterXSize, src.RasterYSize
+    whole = None
+    if src.GetDriver().ShortName in TEXT_GRIDS:
+        cells = cols * rows
+        size = os.path.getsize(path) if os.path.isfile(path) else None
+        if size is not None and size < 2 * cells:
+            raise CitySeamError(f"{path}: the header says {cols} x {rows} = {cells} cells but the file has only "
+                                f"{size} bytes (a text grid needs at least 2 a cell): cut short, or a wrong header")
+        whole = _read_band(path, src.GetRasterBand(band_no), 0, 0, cols, rows)
+    return src, band_no, whole
+
+
+def _read_band(path: str, band, c0: int, r0: int, w: int, h: int) -> np.ndarray:
+    """band.ReadAsArray of the window (c0, r0, w cols, h rows); CitySeamError naming the file when it
+    has more than MAX_CELLS cells (refused before reading) or GDAL cannot read it."""
+    if w * h > MAX_CELLS:
+        raise CitySeamError(f"{path}: reading {w} x {h} = {w * h} DEM cells is refused (more than {MAX_CELLS}); "
+                            "use a coarser DEM (gdalwarp -tr) or a smaller terrain extent")
+    try:
+        arr = band.ReadAsArray(c0, r0, w, h)
+    except RuntimeError as exc:
+        raise CitySeamError(f"{path}: cannot read the DEM raster (cut short or damaged?): {exc}") from None
+    if arr is None:
+        raise CitySeamError(f"{path}: cannot read the DEM raster (cut short or damaged?)")
+    return arr
+
+
+def _refuse_large(path: str, what: str, nx: float, ny: float) -> None:
+    """CitySeamError when a grid of nx x ny cells (what: which one) has more than MAX_CELLS, before it is made."""
+    if not (nx * ny <= MAX_CELLS):  # also NaN
+        raise CitySeamError(f"{path}: {what} would have {nx:.0f} x {ny:.0f} = {nx * ny:.3g} cells, more than "
+                            f"{MAX_CELLS}; use a coarser DEM (gdalwarp -tr) or a smaller terrain extent")
 
 
 def _dem_srs(path: str, src, cfg_terrain: dict):
@@ -182,9 +230,10 @@ def _crs_name(srs) -> str:
     return name
 
 
-def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances):
+def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances, whole=None):
     """The window of the raster's own grid around ``need`` (project CRS = the raster's CRS), padded
     by two cells for bilinear sampling, nodata filled; coverage is checked against the cell edges.
+    whole: the band already read whole (rows, cols) (a text grid), else None (the window is read).
 
     Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled).
     """
@@ -202,7 +251,10 @@ def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances):
     r1 = int(math.ceil((need[1] - y_edge0) / py)) + 2 if py < 0 else int(math.ceil((need[3] - y_edge0) / py)) + 2
     c0, r0 = max(c0, 0), max(r0, 0)
     c1, r1 = min(c1, cols), min(r1, rows)
-    arr = src.GetRasterBand(band_no).ReadAsArray(c0, r0, c1 - c0, r1 - r0).astype(np.float64)
+    if whole is not None:
+        arr = whole[r0:r1, c0:c1].astype(np.float64)
+    else:
+        arr = _read_band(path, src.GetRasterBand(band_no), c0, r0, c1 - c0, r1 - r0).astype(np.float64)
     win_gt = (x_edge0 + c0 * px, px, 0.0, y_edge0 + r0 * py, 0.0, py)
     filled, n_filled = _fill_nodata(path, arr, nodata)
     z, x0, y0, dx, dy = _to_south_up(filled, win_gt)
@@ -230,9 +282,13 @@ def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol
         raise CitySeamError(f"{path}: cannot transform the extent into the DEM's CRS: {exc}") from None
     sx0, sy0 = pts.min(axis=0) - pad
     sx1, sy1 = pts.max(axis=0) + pad
-    mem = gdal.Translate("", src, format="MEM", bandList=[band_no],
-                         projWin=[sx0, sy1, sx1, sy0], outputSRS=src_srs.ExportToWkt())
-    arr = mem.GetRasterBand(1).ReadAsArray().astype(np.float64)
+    _refuse_large(path, "the DEM window under the terrain extent", (sx1 - sx0) / abs(gt[1]), (sy1 - sy0) / abs(gt[5]))
+    try:
+        mem = gdal.Translate("", src, format="MEM", bandList=[band_no],
+                             projWin=[sx0, sy1, sx1, sy0], outputSRS=src_srs.ExportToWkt())
+        arr = mem.GetRasterBand(1).ReadAsArray().astype(np.float64)
+    except RuntimeError as exc:
+        raise CitySeamError(f"{path}: cannot read the DEM raster (cut short or damaged?): {exc}") from None
     filled, n_filled = _fill_nodata(path, arr, nodata)
     mem_f = gdal.GetDriverByName("MEM").Create("", arr.shape[1], arr.shape[0], 1, gdal.GDT_Float64)
     mem_f.SetGeoTransform(mem.GetGeoTransform())
@@ -251,6 +307,8 @@ def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol
     resolution = _estimated_resolution(mem_f, back)
     out_bounds = (need[0] - 2 * resolution, need[1] - 2 * resolution,
                   need[2] + 2 * resolution, need[3] + 2 * resolution)
+    _refuse_large(path, f"the DEM warped to the project CRS at {resolution:.3g} m",
+                  (out_bounds[2] - out_bounds[0]) / resolution, (out_bounds[3] - out_bounds[1]) / resolution)
     w = gdal.Warp("", mem_f, format="MEM", dstSRS=dst_srs.ExportToWkt(), outputBounds=out_bounds,
                   xRes=resolution, yRes=resolution, resampleAlg="bilinear",
                   srcNodata=None, dstNodata=np.nan, outputType=gdal.GDT_Float64)

@@ -1,0 +1,126 @@
+"""DEMs as users have them: cut short, damaged, rotated, with wrong headers or undeclared nodata.
+
+Each test writes its own tiny grid (40 x 40 cells of 5 m, EPSG:26914, lower-left corner X0, Y0)
+and asserts a clear CitySeamError naming the file and the problem, or a correct ground. Reads
+that used to hang inside GDAL run in a child process with a timeout.
+"""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import LIB
+from osgeo import gdal, osr
+
+from cityseam.core.model import CitySeamError, Frame
+from cityseam.core.tolerances import Tolerances
+from cityseam.ingest import dem
+from cityseam.ingest.dem import load_ground
+
+gdal.UseExceptions()
+X0, Y0, CELL, N = 634000.0, 3925000.0, 5.0, 40
+TOL = Tolerances()
+EXTENT = (20.0, 20.0, 150.0, 150.0)  # local frame (origin X0, Y0): inside the grid, away from its edges
+
+
+def utm():
+    s = osr.SpatialReference()
+    s.ImportFromEPSG(26914)
+    return s
+
+
+def frame():
+    return Frame(crs_wkt=utm().ExportToWkt(), crs_name="NAD83 / UTM zone 14N", origin=(X0, Y0), epsg=26914)
+
+
+def plane_grid():
+    """(N, N) float32 heights, row 0 north: 100 m + a gentle slope."""
+    return (100 + np.arange(N)[None, :] * 0.5 + np.arange(N)[::-1, None] * 0.25).astype(np.float32)
+
+
+def write(path, arr=None, driver="GTiff", gt=(X0, CELL, 0.0, Y0 + N * CELL, 0.0, -CELL), nodata=None):
+    arr = plane_grid() if arr is None else arr
+    m = gdal.GetDriverByName("MEM").Create("", arr.shape[1], arr.shape[0], 1, gdal.GDT_Float32)
+    m.SetGeoTransform(gt)
+    m.SetProjection(utm().ExportToWkt())
+    if nodata is not None:
+        m.GetRasterBand(1).SetNoDataValue(nodata)
+    m.GetRasterBand(1).WriteArray(arr)
+    gdal.GetDriverByName(driver).CreateCopy(str(path), m)
+    return str(path)
+
+
+def ground(path, extent=EXTENT):
+    return load_ground({"dem": str(path), "band": 1, "crs": ""}, frame(), extent, TOL)
+
+
+def load_in_child(path, extent=EXTENT, timeout=60):
+    """load_ground in a child process: (exit code, the message or the report); a hang fails the test."""
+    code = (f"import sys; sys.path[:0] = [{LIB!r}, {os.path.dirname(__file__)!r}]\n"
+            "from test_bad_dems import ground\n"
+            "from cityseam.core.model import CitySeamError\n"
+            f"try:\n    print(ground({str(path)!r}, {extent!r}).report)\n"
+            "except CitySeamError as exc:\n    print(exc); sys.exit(1)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+    return r.returncode, r.stdout + r.stderr
+
+
+def test_an_intact_tiny_grid_loads_in_both_formats(tmp_path):
+    for name, driver in (("g.tif", "GTiff"), ("g.asc", "AAIGrid")):
+        g = ground(write(tmp_path / name, driver=driver))
+        assert g.report["warped"] is False and g.report["nodata_filled"] == 0
+        assert 100.0 <= g.report["min"] < g.report["max"] <= 130.0
+
+
+def test_an_ascii_grid_cut_short_is_refused_at_load_without_hanging(tmp_path):
+    """The first lines of a grid (the window asked for starts beyond them: GDAL used to spin)."""
+    lines = open(write(tmp_path / "g.asc", driver="AAIGrid")).read().splitlines(True)
+    cut = tmp_path / "cut.asc"
+    cut.write_text("".join(lines[:14]))
+    os.replace(tmp_path / "g.prj", tmp_path / "cut.prj")
+    rc, out = load_in_child(cut)
+    assert rc == 1, out
+    assert "cut.asc" in out and "40 x 40 = 1600 cells" in out and "cut short" in out
+
+
+def test_an_ascii_grid_missing_rows_in_the_middle_is_refused(tmp_path):
+    """Three rows left out: the size is plausible, the full read finds the file short."""
+    lines = open(write(tmp_path / "g.asc", driver="AAIGrid")).read().splitlines(True)
+    miss = tmp_path / "miss.asc"
+    miss.write_text("".join(lines[:20] + lines[23:]))
+    rc, out = load_in_child(miss)
+    assert rc == 1, out
+    assert "miss.asc" in out and "cannot read the DEM raster" in out and "File short" in out
+
+
+def test_a_header_claiming_ten_billion_cells_is_refused_before_allocating(tmp_path):
+    lines = open(write(tmp_path / "g.asc", driver="AAIGrid")).read().splitlines(True)
+    huge = tmp_path / "huge.asc"
+    huge.write_text("ncols 100000\nnrows 100000\n" + "".join(lines[2:]))
+    rc, out = load_in_child(huge)
+    assert rc == 1, out
+    assert "huge.asc" in out and "100000 x 100000 = 10000000000 cells" in out
+
+
+def test_a_window_of_more_than_the_cell_limit_is_refused(tmp_path, monkeypatch):
+    """The limit applies to the window read (the extent asked for), whatever the raster's size."""
+    path = write(tmp_path / "g.tif")
+    monkeypatch.setattr(dem, "MAX_CELLS", 100)
+    with pytest.raises(CitySeamError, match=r"(?s)g\.tif: reading \d+ x \d+ = \d+ DEM cells is refused"):
+        ground(path)
+    assert ground(path, (20.0, 20.0, 30.0, 30.0)).z.size <= 100  # a small window still loads
+
+
+def test_a_geotiff_cut_in_half_names_the_file(tmp_path):
+    data = open(write(tmp_path / "g.tif"), "rb").read()
+    half = tmp_path / "half.tif"
+    half.write_bytes(data[:len(data) // 2])
+    with pytest.raises(CitySeamError, match="half.tif: cannot read the DEM raster"):
+        ground(half)
+
+
+def test_a_rotated_geotransform_is_an_error_naming_the_rotation(tmp_path):
+    path = write(tmp_path / "rot.tif", gt=(X0, CELL, 0.5, Y0 + N * CELL, 0.5, -CELL))
+    with pytest.raises(CitySeamError, match=r"rot.tif: the DEM's geotransform is rotated \(terms 0.5, 0.5\)"):
+        ground(path)
