@@ -68,6 +68,41 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     """One round, changing ``out`` and ``polys`` in place. active: ground indices whose vertices
     (and whose neighbours' vertices) are looked at, None for all. Returns the footprints that
     moved with their partners (ground indices)."""
+    found = _close_vertices(out, ground, polys, active, snap, tol)
+    if found is None:
+        return set()
+    near, within, tops = found
+    # how far beyond the neighbour's boundary a vertex goes: half the snap distance, so that the
+    # neighbour's wall is crossed at two points well apart (3 grid steps gave crossings a few mm
+    # apart, which the stitch could only merge into a pinch or leave out as a slot); 3 grid steps
+    # where the neighbour is too thin for that
+    deep, push = max(3.0 * tol.precision, 0.5 * snap), 3.0 * tol.precision
+    changed: set = set()
+    inserts: list = []  # (o, point, fid of k): points to add to o's outline (k's moved vertices)
+    for k, others in sorted(_movers(near, within, tops).items()):
+        f = out[ground[k]]
+        rings, moved, drop, tips, shared = _vertex_moves(out, ground, polys, k, others, near, within, tops, snap,
+                                                         deep, push, tol, tip_angle)
+        if not moved:
+            continue
+        if not _commit_moves(out, ground, polys, k, rings, drop, snap, deep, tol):
+            continue
+        changed |= {k, *others}
+        inserts += [(o, pt, f.fid) for o, pt in shared]
+        if f.fid in records:
+            _record_moves(records[f.fid], moved, tips)
+    _insert_shared(out, ground, polys, inserts, records, tol)
+    return changed
+
+
+def _close_vertices(out: list[Footprint], ground: list[int], polys: np.ndarray, active, snap: float,
+                    tol: Tolerances):
+    """The vertices within ``snap`` of another ground footprint, per ordered pair (k, o) of ground indices.
+
+    Returns None when there are none, else (near, within, tops): near[(k, o)] lists k's vertices
+    (ring, index, gap m) within snap of o, outside it; within[(k, o)] those inside a lower o within
+    snap of its outline; tops (G,) the ground footprints' tops (m).
+    """
     import shapely
 
     if active is not None:  # the movers and the footprints within snap of them
@@ -93,7 +128,7 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     other = o_idx != vk[p_idx]
     p_idx, o_idx = p_idx[other], o_idx[other]
     if not len(p_idx):
-        return set()
+        return None
     dist = shapely.distance(points[p_idx], polys[o_idx])
     tops = np.array([out[i].top for i in ground])
     # a vertex inside a lower neighbour, within snap of its outline: the strip of the neighbour's roof
@@ -102,21 +137,22 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     dist[inside] = shapely.distance(points[p_idx[inside]], shapely.boundary(polys[o_idx[inside]]))
     close = (dist > 0) & (dist < snap)
     p_idx, o_idx, dist, inside = p_idx[close], o_idx[close], dist[close], inside[close]
-    # how far beyond the neighbour's boundary a vertex goes: half the snap distance, so that the
-    # neighbour's wall is crossed at two points well apart (3 grid steps gave crossings a few mm
-    # apart, which the stitch could only merge into a pinch or leave out as a slot); 3 grid steps
-    # where the neighbour is too thin for that
-    deep, push = max(3.0 * tol.precision, 0.5 * snap), 3.0 * tol.precision
-    changed: set = set()
     # per ordered pair (k, o): k's vertices within snap of o (not touching it), outside it, and
     # those inside it (k taller)
     near: dict = {}
     within: dict = {}
     for p, o, g, ins in zip(p_idx.tolist(), o_idx.tolist(), dist.tolist(), inside.tolist()):
         (within if ins else near).setdefault((int(vk[p]), o), []).append((int(vr[p]), int(vi[p]), g))
-    # one side moves per pair: the lower one (its moved corners end under the taller one's roof),
-    # unless only the other has corners that close; ties go to the first. A vertex inside a lower
-    # neighbour always moves (out onto the neighbour's outline)
+    return near, within, tops
+
+
+def _movers(near: dict, within: dict, tops: np.ndarray) -> dict:
+    """{k: [o, ...]}: the footprints whose vertices move, towards which neighbours.
+
+    One side moves per pair: the lower one (its moved corners end under the taller one's roof),
+    unless only the other has corners that close; ties go to the first. A vertex inside a lower
+    neighbour always moves (out onto the neighbour's outline).
+    """
     movers: dict = {}
     for (k, o) in near:
         if (o, k) in near and (tops[o], o) < (tops[k], k):
@@ -125,98 +161,118 @@ def _snap_round(out: list[Footprint], ground: list[int], polys: np.ndarray, acti
     for (k, o) in within:
         if o not in movers.get(k, []):
             movers.setdefault(k, []).append(o)
-    inserts: list = []  # (o, point, fid of k): points to add to o's outline (k's moved vertices)
-    for k, others in sorted(movers.items()):
-        f = out[ground[k]]
-        rings = [f.shell.copy(), *[h.copy() for h in f.holes]]
-        moved = []  # (other fid, gap, x, y)
-        drop: set = set()  # (ring, index) of sharp tips cut off
-        tips = []  # (other fid, angle deg, x, y) of those tips
-        shared = []  # (o, point) of this footprint's vertices put on o's outline
-        orig = [f.shell, *f.holes]
-        for o in others:
-            for r, v, g in near.get((k, o), []) + within.get((k, o), []):
-                p = rings[r][v].copy()
-                ring = orig[r]
-                # along o's outline: an edge from this vertex ends within snap of it too (else it is a
-                # corner poking into o or towards it, which overlaps o instead of touching it at a point)
-                along = min(shapely.distance(shapely.points(ring[[v - 1, (v + 1) % len(ring)]]),
-                                             polys[o].boundary)) < snap
-                if (k, o) in within and (r, v, g) in within[(k, o)] and not along:
-                    continue  # a corner a few mm inside o: left to the union (it overlaps)
-                line = shapely.shortest_line(shapely.Point(p), polys[o].boundary)
-                q = np.asarray(shapely.get_coordinates(line)[1])
-                step = q - p
-                L = float(np.hypot(*step))
-                if L <= 0:
+    return movers
+
+
+def _vertex_moves(out: list[Footprint], ground: list[int], polys: np.ndarray, k: int, others: list, near: dict,
+                  within: dict, tops: np.ndarray, snap: float, deep: float, push: float, tol: Tolerances,
+                  tip_angle: float):
+    """Where footprint k's close vertices go: (rings, moved, drop, tips, shared).
+
+    rings: k's rings (copies) with the vertices moved; moved: (other fid, gap, x, y) per moved
+    vertex; drop: (ring, index) of sharp tips cut off; tips: (other fid, angle deg, x, y) of those
+    tips; shared: (o, point) of k's vertices put on o's outline exactly.
+    """
+    import shapely
+
+    f = out[ground[k]]
+    rings = [f.shell.copy(), *[h.copy() for h in f.holes]]
+    moved = []  # (other fid, gap, x, y)
+    drop: set = set()  # (ring, index) of sharp tips cut off
+    tips = []  # (other fid, angle deg, x, y) of those tips
+    shared = []  # (o, point) of this footprint's vertices put on o's outline
+    orig = [f.shell, *f.holes]
+    for o in others:
+        for r, v, g in near.get((k, o), []) + within.get((k, o), []):
+            p = rings[r][v].copy()
+            ring = orig[r]
+            # along o's outline: an edge from this vertex ends within snap of it too (else it is a
+            # corner poking into o or towards it, which overlaps o instead of touching it at a point)
+            along = min(shapely.distance(shapely.points(ring[[v - 1, (v + 1) % len(ring)]]),
+                                         polys[o].boundary)) < snap
+            if (k, o) in within and (r, v, g) in within[(k, o)] and not along:
+                continue  # a corner a few mm inside o: left to the union (it overlaps)
+            line = shapely.shortest_line(shapely.Point(p), polys[o].boundary)
+            q = np.asarray(shapely.get_coordinates(line)[1])
+            step = q - p
+            L = float(np.hypot(*step))
+            if L <= 0:
+                continue
+            tip = _own_tip(ring, v, q, polys[o], tol)
+            if tip is not None and polys[k].contains(shapely.Point(0.5 * (p + q))):
+                # o is nearest at a point of this footprint's own outline, on the edge beyond
+                # this vertex's neighbour (a tip along a wall the two share), and the way there
+                # runs through this footprint, not across terrain: no gap here
+                # (Boston 269: a corner 47 mm from its wall shared with 10218, across its own 20 deg
+                # tip; put onto that wall, the tip became a spike under a grid step wide, which
+                # gave a degenerate roof triangle). But a tip sharper than tip_angle (Boston 253
+                # along 2897: 1.06 deg, 24 mm wide at this vertex, 1.3 m long) is a roof needle
+                # whatever the mesher does: it is cut off, this vertex going onto o's outline
+                # (shared) and the tip's vertex dropped
+                if tops[k] <= tops[o] + tol.precision or tip_angle <= 0 or tip_at(ring, tip)[0] >= tip_angle:
                     continue
-                tip = _own_tip(ring, v, q, polys[o], tol)
-                if tip is not None and polys[k].contains(shapely.Point(0.5 * (p + q))):
-                    # o is nearest at a point of this footprint's own outline, on the edge beyond
-                    # this vertex's neighbour (a tip along a wall the two share), and the way there
-                    # runs through this footprint, not across terrain: no gap here
-                    # (Boston 269: a corner 47 mm from its wall shared with 10218, across its own 20 deg
-                    # tip; put onto that wall, the tip became a spike under a grid step wide, which
-                    # gave a degenerate roof triangle). But a tip sharper than tip_angle (Boston 253
-                    # along 2897: 1.06 deg, 24 mm wide at this vertex, 1.3 m long) is a roof needle
-                    # whatever the mesher does: it is cut off, this vertex going onto o's outline
-                    # (shared) and the tip's vertex dropped
-                    if tops[k] <= tops[o] + tol.precision or tip_angle <= 0 or tip_at(ring, tip)[0] >= tip_angle:
-                        continue
-                    to = tol.snap(q)
-                    shared.append((o, to))
-                    drop.add((r, tip))
-                    tips.append((out[ground[o]].fid, *tip_at(ring, tip)))
-                    rings[r][v] = to
-                    moved.append((out[ground[o]].fid, g, float(p[0]), float(p[1])))
-                    continue
-                if tops[k] > tops[o] + tol.precision and along:
-                    # the taller one's vertex goes onto the lower one's outline, exactly (the point is
-                    # added to that outline too): pushed into the lower one it would stand on its roof,
-                    # with step walls a few cm wide to the two crossings of its edges with the lower
-                    # one's wall (Boston: 25 mm wide and 14 m high, Qt 0.02), and with its edges along
-                    # the lower one's wall, a needle of roof between them (Boston c01192, Qt 0.0000)
-                    to = tol.snap(q)
-                    shared.append((o, to))
-                else:
-                    to = tol.snap(q + step / L * deep)
-                    if not polys[o].covers(shapely.Point(to)):
-                        to = tol.snap(q + step / L * push)
+                to = tol.snap(q)
+                shared.append((o, to))
+                drop.add((r, tip))
+                tips.append((out[ground[o]].fid, *tip_at(ring, tip)))
                 rings[r][v] = to
                 moved.append((out[ground[o]].fid, g, float(p[0]), float(p[1])))
-        if not moved:
-            continue
-        for r in {r for r, _ in drop}:
-            rings[r] = np.delete(rings[r], sorted(i for rr, i in drop if rr == r), axis=0)
-        if any(len(ring) < 3 for ring in rings):
-            continue
-        new = shapely.Polygon(rings[0], rings[1:])
-        old = polys[k]
-        # the move may only add the sliver between the two (at most snap + deep wide along the moved
-        # edges) and must keep the polygon valid and its rings' orientation (CCW shell, CW holes)
-        limit = (snap + 2 * deep) * float(old.length)
-        if not new.is_valid or abs(new.area - old.area) > limit or new.area <= tol.min_area:
-            continue
-        if ring_area(rings[0]) <= 0 or any(ring_area(h) >= 0 for h in rings[1:]):
-            continue
-        changed |= {k, *others}
-        inserts += [(o, pt, f.fid) for o, pt in shared]
-        polys[k] = new
-        out[ground[k]] = Footprint(fid=f.fid, building_id=f.building_id, shell=rings[0], holes=rings[1:],
-                                   base=f.base, top=f.top, part=f.part)
-        if f.fid in records:
-            byo: dict = {}
-            for ofid, g, x, y in moved:
-                byo.setdefault(ofid, []).append((g, x, y))
-            for ofid, items in byo.items():
-                g, x, y = min(items)
-                records[f.fid].repair(f"{R_SNAP}: {len(items)} vertex(es) moved onto feature {ofid}, which was "
-                                      f"{g * 1000:.1f} mm away at ({x:.3f}, {y:.3f}) (local frame)")
-            for ofid, deg, x, y in tips:
-                records[f.fid].repair(f"{R_SNAP}: its {deg:.2f} deg tip along feature {ofid}'s outline at "
-                                      f"({x:.3f}, {y:.3f}) (local frame) cut off (a roof needle)")
-    _insert_shared(out, ground, polys, inserts, records, tol)
-    return changed
+                continue
+            if tops[k] > tops[o] + tol.precision and along:
+                # the taller one's vertex goes onto the lower one's outline, exactly (the point is
+                # added to that outline too): pushed into the lower one it would stand on its roof,
+                # with step walls a few cm wide to the two crossings of its edges with the lower
+                # one's wall (Boston: 25 mm wide and 14 m high, Qt 0.02), and with its edges along
+                # the lower one's wall, a needle of roof between them (Boston c01192, Qt 0.0000)
+                to = tol.snap(q)
+                shared.append((o, to))
+            else:
+                to = tol.snap(q + step / L * deep)
+                if not polys[o].covers(shapely.Point(to)):
+                    to = tol.snap(q + step / L * push)
+            rings[r][v] = to
+            moved.append((out[ground[o]].fid, g, float(p[0]), float(p[1])))
+    return rings, moved, drop, tips, shared
+
+
+def _commit_moves(out: list[Footprint], ground: list[int], polys: np.ndarray, k: int, rings: list, drop: set,
+                  snap: float, deep: float, tol: Tolerances) -> bool:
+    """Put footprint k's moved rings in ``out`` and ``polys`` (the sharp tips in ``drop`` removed) if the
+    move is acceptable; returns whether it was."""
+    import shapely
+
+    f = out[ground[k]]
+    for r in {r for r, _ in drop}:
+        rings[r] = np.delete(rings[r], sorted(i for rr, i in drop if rr == r), axis=0)
+    if any(len(ring) < 3 for ring in rings):
+        return False
+    new = shapely.Polygon(rings[0], rings[1:])
+    old = polys[k]
+    # the move may only add the sliver between the two (at most snap + deep wide along the moved
+    # edges) and must keep the polygon valid and its rings' orientation (CCW shell, CW holes)
+    limit = (snap + 2 * deep) * float(old.length)
+    if not new.is_valid or abs(new.area - old.area) > limit or new.area <= tol.min_area:
+        return False
+    if ring_area(rings[0]) <= 0 or any(ring_area(h) >= 0 for h in rings[1:]):
+        return False
+    polys[k] = new
+    out[ground[k]] = Footprint(fid=f.fid, building_id=f.building_id, shell=rings[0], holes=rings[1:],
+                               base=f.base, top=f.top, part=f.part)
+    return True
+
+
+def _record_moves(rec, moved: list, tips: list) -> None:
+    """The repair reasons of a moved footprint: per neighbour, the vertices moved and the nearest gap; the tips cut."""
+    byo: dict = {}
+    for ofid, g, x, y in moved:
+        byo.setdefault(ofid, []).append((g, x, y))
+    for ofid, items in byo.items():
+        g, x, y = min(items)
+        rec.repair(f"{R_SNAP}: {len(items)} vertex(es) moved onto feature {ofid}, which was "
+                   f"{g * 1000:.1f} mm away at ({x:.3f}, {y:.3f}) (local frame)")
+    for ofid, deg, x, y in tips:
+        rec.repair(f"{R_SNAP}: its {deg:.2f} deg tip along feature {ofid}'s outline at "
+                   f"({x:.3f}, {y:.3f}) (local frame) cut off (a roof needle)")
 
 
 def tip_at(ring: np.ndarray, u: int) -> tuple:
