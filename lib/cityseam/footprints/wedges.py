@@ -36,6 +36,7 @@ Units: metres, local frame; angles in degrees.
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import numpy as np
 
@@ -117,6 +118,55 @@ def fill_terrain_wedges(footprints: list[Footprint], records: dict, angle_deg: f
     if not ground:
         return list(footprints)
     polys = [shapely.Polygon(footprints[i].shell, footprints[i].holes) for i in ground]
+    items, area_tree = _wedge_candidates(footprints, ground, polys, theta, near, prec)
+    if not items:
+        return list(footprints)
+    seen: set = set()
+    fills: list[Footprint] = []
+    next_part = _last_parts(footprints)
+    for v, local, crossing in items:
+        key = (round(v[0] / prec), round(v[1] / prec))
+        if key in seen:
+            continue
+        seen.add(key)
+        union = shapely.unary_union([polys[k] for k in local], grid_size=prec)
+        for alpha, vert, d1, l1, d2, l2 in _sectors(union, v, near):
+            if alpha >= theta:
+                continue
+            got = _wedge_shell(v, vert, crossing, alpha, d1, l1, d2, l2, width, polys, area_tree, tol)
+            if got is None:
+                continue
+            shell, L, wedge, ends, tri, near_polys = got
+            tops = _fill_tops(footprints, ground, polys, near_polys, ends)
+            if tops is None:
+                continue
+            top, kown = min(tops[:2])
+            host = footprints[ground[kown]]
+            other = footprints[ground[max(tops[:2])[1]]]
+            next_part[host.fid] += 1
+            fills.append(Footprint(fid=host.fid, building_id=host.building_id, shell=shell, holes=[], base=0.0,
+                                   top=float(top), part=next_part[host.fid]))
+            between = "a slot of its own outline" if other.fid == host.fid else f"it and feature {other.fid}"
+            deg = math.degrees(alpha)
+            msg = (f"{R_WEDGE}: {deg:.1f}" if deg >= 0.1 else f"{R_WEDGE}: {deg:.2g}") + (
+                f" deg of terrain between {between} at ({vert[0]:.3f}, {vert[1]:.3f}) (local frame), "
+                + ("where their edges cross, " if crossing is not None else "") +
+                f"filled {L:.2f} m deep ({tri.area:.2f} m2, top {top:g} m)")
+            if host.fid in records:
+                records[host.fid].repair(msg)
+    return list(footprints) + fills
+
+
+def _wedge_candidates(footprints: list[Footprint], ground: list[int], polys: list, theta: float, near: float,
+                      prec: float):
+    """The places where a terrain wedge sharper than theta may lie: (items, area_tree).
+
+    items: (point (2,), [ground indices of the footprints there], crossing segments or None) per
+    vertex or edge crossing to look at; area_tree: an STRtree of ``polys``, the ground footprints'
+    polygons. theta rad; near, prec m.
+    """
+    import shapely
+
     # every ring vertex, its in-ray (towards the previous vertex) and out-ray (towards the next)
     rings, owner = [], []
     for k, i in enumerate(ground):
@@ -177,66 +227,60 @@ def fill_terrain_wedges(footprints: list[Footprint], records: dict, angle_deg: f
     # vertex's, at the union's vertex there
     items = [(P[c], sorted(by_point.get(c, set()) | {int(own[c])}), None) for c in cand.tolist()]
     items += _crossings(P, nxt, own, segs, theta, near)
-    if not items:
-        return list(footprints)
-    seen: set = set()
-    fills: list[Footprint] = []
-    next_part = _last_parts(footprints)
-    for v, local, crossing in items:
-        key = (round(v[0] / prec), round(v[1] / prec))
-        if key in seen:
-            continue
-        seen.add(key)
-        union = shapely.unary_union([polys[k] for k in local], grid_size=prec)
-        for alpha, vert, d1, l1, d2, l2 in _sectors(union, v, near):
-            if alpha >= theta:
-                continue
-            if crossing is None:
-                L = min(width / (2.0 * math.sin(0.5 * max(alpha, 1e-9))), 0.9 * l1, 0.9 * l2)
-                delta = 5.0 * prec
-                n1 = np.array([d1[1], -d1[0]])  # clockwise of d1: the building side
-                n2 = np.array([-d2[1], d2[0]])  # counter-clockwise of d2: the building side
-                p1 = tol.snap(vert + L * d1 + delta * n1)
-                p2 = tol.snap(vert + L * d2 + delta * n2)
-                shell = np.array([vert, p1, p2])
-                wedge = 0.5 * L * L * math.sin(alpha)
-                ends = (p1, p2)
-            else:
-                got = _crossing_fill(v, vert, crossing, alpha, d1, l1, d2, l2, width, polys, area_tree, tol)
-                if got is None:
-                    continue
-                shell, L, wedge, ends = got
-            tri = shapely.Polygon(shell)
-            if not tri.is_valid or tri.area <= tol.min_area or ring_area(shell) <= 0:
-                continue
-            near_polys = area_tree.query(tri)
-            cover = shapely.unary_union([polys[k] for k in near_polys.tolist()])
-            if tri.difference(cover).area > 1.01 * wedge + L * prec:
-                continue  # the fill would cover more than the wedge
-            tops = []
-            for p in ends:  # the far corners first: the fill's top is the lower of the two there
-                inside = [k for k in near_polys.tolist() if polys[k].contains(shapely.Point(p))]
-                if not inside:
-                    break
-                kt = max(inside, key=lambda k: footprints[ground[k]].top)
-                tops.append((footprints[ground[kt]].top, kt))
-            if len(tops) < len(ends):
-                continue
-            top, kown = min(tops[:2])
-            host = footprints[ground[kown]]
-            other = footprints[ground[max(tops[:2])[1]]]
-            next_part[host.fid] += 1
-            fills.append(Footprint(fid=host.fid, building_id=host.building_id, shell=shell, holes=[], base=0.0,
-                                   top=float(top), part=next_part[host.fid]))
-            between = "a slot of its own outline" if other.fid == host.fid else f"it and feature {other.fid}"
-            deg = math.degrees(alpha)
-            msg = (f"{R_WEDGE}: {deg:.1f}" if deg >= 0.1 else f"{R_WEDGE}: {deg:.2g}") + (
-                f" deg of terrain between {between} at ({vert[0]:.3f}, {vert[1]:.3f}) (local frame), "
-                + ("where their edges cross, " if crossing is not None else "") +
-                f"filled {L:.2f} m deep ({tri.area:.2f} m2, top {top:g} m)")
-            if host.fid in records:
-                records[host.fid].repair(msg)
-    return list(footprints) + fills
+    return items, area_tree
+
+
+def _wedge_shell(v: np.ndarray, vert: np.ndarray, crossing, alpha: float, d1, l1: float, d2, l2: float,
+                 width: float, polys: list, area_tree, tol: Tolerances):
+    """The triangle that fills the tip of one sharp sector, or None when it would not fit.
+
+    v: the place looked at; (alpha, vert, d1, l1, d2, l2): a sector of :func:`_sectors` there
+    (rad, point, unit directions and lengths m of its sides); crossing: the crossing's segments
+    (:func:`_crossings`) or None at a vertex. Returns (shell (3,2), depth L m, wedge area m2, the
+    far corners, the triangle (shapely), indices of the polygons near it).
+    """
+    import shapely
+
+    prec = tol.precision
+    if crossing is None:
+        L = min(width / (2.0 * math.sin(0.5 * max(alpha, 1e-9))), 0.9 * l1, 0.9 * l2)
+        delta = 5.0 * prec
+        n1 = np.array([d1[1], -d1[0]])  # clockwise of d1: the building side
+        n2 = np.array([-d2[1], d2[0]])  # counter-clockwise of d2: the building side
+        p1 = tol.snap(vert + L * d1 + delta * n1)
+        p2 = tol.snap(vert + L * d2 + delta * n2)
+        shell = np.array([vert, p1, p2])
+        wedge = 0.5 * L * L * math.sin(alpha)
+        ends = (p1, p2)
+    else:
+        got = _crossing_fill(v, vert, crossing, alpha, d1, l1, d2, l2, width, polys, area_tree, tol)
+        if got is None:
+            return None
+        shell, L, wedge, ends = got
+    tri = shapely.Polygon(shell)
+    if not tri.is_valid or tri.area <= tol.min_area or ring_area(shell) <= 0:
+        return None
+    near_polys = area_tree.query(tri)
+    cover = shapely.unary_union([polys[k] for k in near_polys.tolist()])
+    if tri.difference(cover).area > 1.01 * wedge + L * prec:
+        return None  # the fill would cover more than the wedge
+    return shell, L, wedge, ends, tri, near_polys
+
+
+def _fill_tops(footprints: list[Footprint], ground: list[int], polys: list, near_polys, ends) -> Optional[list]:
+    """[(top m, ground index)] of the tallest footprint at each far corner of a fill; None when a corner is in none."""
+    import shapely
+
+    tops = []
+    for p in ends:  # the far corners first: the fill's top is the lower of the two there
+        inside = [k for k in near_polys.tolist() if polys[k].contains(shapely.Point(p))]
+        if not inside:
+            break
+        kt = max(inside, key=lambda k: footprints[ground[k]].top)
+        tops.append((footprints[ground[kt]].top, kt))
+    if len(tops) < len(ends):
+        return None
+    return tops
 
 
 def _crossings(P: np.ndarray, nxt: np.ndarray, own: np.ndarray, segs: np.ndarray, theta: float,
@@ -279,17 +323,16 @@ def _crossings(P: np.ndarray, nxt: np.ndarray, own: np.ndarray, segs: np.ndarray
 
 def _crossing_fill(x: np.ndarray, vert0: np.ndarray, segs: np.ndarray, alpha: float, d1, l1: float, d2, l2: float,
                    width: float, polys: list, area_tree, tol: Tolerances):
-    """The fill of a wedge whose tip is a crossing at x (the exact point; the union's vertex there is
-    rounded to the grid, which at a fraction of a degree moves the tip by dm along the walls, so the
-    fill cannot start at it; vert0 is that vertex, d1, l1, d2, l2 the union's sides from it). Along
-    the wedge's bisector from behind the crossing (in the overlap of the two, where both walls still
-    run) to where the wedge is ``width`` wide or, if it ends first, to the shorter side's end; wider than the wedge there by a margin, so that its sides
-    run inside the two parts and only its far end crosses their walls, at about 90 deg. A rectangle
-    (its near end crosses the walls inside the parts, at about 90 deg too), or where the walls do
-    not run far enough behind the crossing for its near corners, a triangle with its tip in the
-    overlap. Either must add to the parts nothing but the wedge. segs: the crossing segments' ends
-    (4,2). Returns (shell (k,2) ccw, depth, wedge area up to the depth, a point in either part beside
-    the wedge) or None."""
+    """The fill of a wedge whose tip is a crossing at x (the exact point; the union's vertex there is rounded to the
+    grid, which at a fraction of a degree moves the tip by dm along the walls, so the fill cannot start at it; vert0
+    is that vertex, d1, l1, d2, l2 the union's sides from it). Along the wedge's bisector from behind the crossing
+    (in the overlap of the two, where both walls still run) to where the wedge is ``width`` wide or, if it ends
+    first, to the shorter side's end; wider than the wedge there by a margin, so that its sides run inside the two
+    parts and only its far end crosses their walls, at about 90 deg. A rectangle (its near end crosses the walls
+    inside the parts, at about 90 deg too), or where the walls do not run far enough behind the crossing for its
+    near corners, a triangle with its tip in the overlap. Either must add to the parts nothing but the wedge. segs:
+    the crossing segments' ends (4,2). Returns (shell (k,2) ccw, depth, wedge area up to the depth, a point in
+    either part beside the wedge) or None."""
     import shapely
 
     prec = tol.precision
@@ -436,7 +479,8 @@ def cut_roof_wedges(footprints: list[Footprint], records: dict, angle_deg: float
         old = shapely.Polygon(fb.shell, fb.holes)
         if not nb.is_valid or not na.is_valid or ring_area(rb) <= 0 or ring_area(ra) <= 0:
             continue
-        if abs(old.area - nb.area - wedge) > 0.05 * wedge + wedge_move + 2.0 * prec * float(np.hypot(*(pts[1] - pts[0]))):
+        slack = 0.05 * wedge + wedge_move + 2.0 * prec * float(np.hypot(*(pts[1] - pts[0])))
+        if abs(old.area - nb.area - wedge) > slack:
             continue
         out[ground[kb]] = Footprint(fid=fb.fid, building_id=fb.building_id, shell=rb, holes=fb.holes, base=fb.base,
                                     top=fb.top, part=fb.part)
