@@ -124,3 +124,66 @@ def test_a_rotated_geotransform_is_an_error_naming_the_rotation(tmp_path):
     path = write(tmp_path / "rot.tif", gt=(X0, CELL, 0.5, Y0 + N * CELL, 0.5, -CELL))
     with pytest.raises(CitySeamError, match=r"rot.tif: the DEM's geotransform is rotated \(terms 0.5, 0.5\)"):
         ground(path)
+
+
+@pytest.mark.parametrize("value", [np.finfo(np.float32).min, 1e30, 1e20, -1e25])
+def test_an_undeclared_extreme_value_is_filled_as_nodata_and_reported(tmp_path, value):
+    """-3.4e38 (float32 lowest, written without a NoData tag), 1e30, 1e20: nodata, not ground."""
+    a = plane_grid()
+    a[15, 12] = value
+    g = ground(write(tmp_path / "x.tif", a))
+    ref = ground(write(tmp_path / "ref.tif"))
+    assert g.report["nodata_undeclared"] == 1 and g.report["nodata_filled"] == 1
+    assert "1 cell(s)" in g.report["warnings"][0] and "x.tif" in g.report["warnings"][0]
+    assert np.all(np.isfinite(g.z)) and g.report["max"] <= ref.report["max"] and g.report["min"] >= ref.report["min"]
+    assert np.count_nonzero(g.z != ref.z) == 1  # only that cell changed, filled between its neighbours
+
+
+def test_a_declared_float32_lowest_nodata_is_not_counted_as_undeclared(tmp_path):
+    low = float(np.finfo(np.float32).min)
+    a = plane_grid()
+    a[15, 12] = low
+    g = ground(write(tmp_path / "x.tif", a, nodata=low))
+    assert g.report["nodata_filled"] == 1 and g.report["nodata_undeclared"] == 0 and "warnings" not in g.report
+
+
+@pytest.mark.parametrize("value", [1e6, 9001.0, -12001.0, 5e19])
+def test_an_implausible_elevation_is_an_error_naming_the_cell(tmp_path, value):
+    """A 1e6 m cell used to lift the surface to z = 257,504 m with status ok."""
+    a = plane_grid()
+    a[15, 12] = value  # row 15 from the north, col 12: centre x = X0 + 62.5, y = Y0 + 200 - 77.5
+    with pytest.raises(CitySeamError) as e:
+        ground(write(tmp_path / "x.tif", a))
+    msg = str(e.value)
+    assert "x.tif: cell row 15, col 12" in msg and f"x = {X0 + 62.5:.2f}, y = {Y0 + 122.5:.2f}" in msg
+    assert f"holds {np.float32(value):g} m" in msg and "-12000 .. 9000 m" in msg
+
+
+def test_an_implausible_cell_outside_the_extent_read_is_not_an_error(tmp_path):
+    """Only the window under the terrain extent is screened (a far-away bad cell is not used)."""
+    a = plane_grid()
+    a[0, 0] = 1e6
+    assert ground(write(tmp_path / "x.tif", a)).report["max"] < 200.0
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -1e30, 2e9])
+def test_the_native_binding_refuses_non_finite_or_absurd_coordinates(bad):
+    from cityseam import native
+
+    if not native.available():
+        pytest.skip("libcsmesh.so is not built (make native)")
+    z = np.zeros((3, 3))
+    xy = np.array([[0.5, 0.5], [1.0, bad]])
+    with pytest.raises(CitySeamError, match=r"native.bilinear: xy\[1\] holds"):
+        native.bilinear(z, 0.0, 0.0, 1.0, 1.0, xy)
+    zb = z.copy()
+    zb[2, 1] = bad
+    with pytest.raises(CitySeamError, match=r"native.bilinear: z\[2\] holds"):
+        native.bilinear(zb, 0.0, 0.0, 1.0, 1.0, xy[:1])
+    uv = np.array([[0.0, 0.0], [1.0, 0.0], [bad, 1.0]])
+    with pytest.raises(CitySeamError, match=r"native.mesh_domains: uv\[2\] holds"):
+        native.mesh_domains(uv, np.ones(3), np.array([0, 3]), np.array([[0, 1], [1, 2], [2, 0]]), np.array([0, 3]),
+                            np.array([1.0]), 0.3)
+    with pytest.raises(CitySeamError, match="native.SizeField: points"):
+        native.SizeField(np.array([[0.0, 0.0, bad]]), np.array([1.0]))
+    assert native.bilinear(z, 0.0, 0.0, 1.0, 1.0, xy[:1]).tolist() == [0.0]  # finite input still goes through

@@ -10,6 +10,7 @@ Units: metres. Arrays: xy (n,2) local coordinates (projected CRS minus ``Frame.o
 """
 from __future__ import annotations
 
+import logging
 import math
 import os
 from dataclasses import dataclass, field
@@ -19,6 +20,18 @@ import numpy as np
 from cityseam import native
 from cityseam.core.model import CitySeamError, Frame
 from cityseam.core.tolerances import Tolerances
+
+log = logging.getLogger(__name__)
+
+UNDECLARED_NODATA = 1e20
+"""|z| >= this (m) is nodata whether or not the raster declares it: the float32 lowest
+(-3.4028235e38, the usual nodata written without a NoData tag), 1e30 and the like. Such cells are
+filled like declared nodata and counted in the ground report ("nodata_undeclared", a warning)."""
+
+ELEVATION_RANGE = (-12_000.0, 9_000.0)
+"""Plausible elevations on Earth (m): below the deepest ocean trench (-10,935 m) and above the
+highest summit (8,849 m). Any other value (after nodata) is an error naming the cell: a wrong unit,
+scale or an undeclared nodata value, which would otherwise reach the surface as a spike."""
 
 MAX_CELLS = 100_000_000
 """The most DEM cells read into memory at once (800 MB as float64 (rows, cols) arrays, several of
@@ -91,7 +104,7 @@ class Ground:
 
 
 def flat_report(elevation: float) -> dict:
-    return {"source": "flat", "crs": None, "resolution_m": None, "nodata_filled": 0,
+    return {"source": "flat", "crs": None, "resolution_m": None, "nodata_filled": 0, "nodata_undeclared": 0,
             "min": float(elevation), "max": float(elevation)}
 
 
@@ -131,21 +144,27 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
     need = (extent[0] + ox, extent[1] + oy, extent[2] + ox, extent[3] + oy)
     nodata = src.GetRasterBand(band_no).GetNoDataValue()
     if same:
-        z, x0, y0, dx, dy, resolution, n_filled = _read_own_grid(path, src, band_no, nodata, need, (ox, oy), tol,
-                                                                 whole)
+        z, x0, y0, dx, dy, resolution, n_filled, n_undeclared = _read_own_grid(path, src, band_no, nodata, need,
+                                                                               (ox, oy), tol, whole)
     else:
-        z, x0, y0, dx, dy, resolution, n_filled = _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need,
-                                                               (ox, oy), tol)
+        z, x0, y0, dx, dy, resolution, n_filled, n_undeclared = _read_warped(path, src, band_no, nodata, src_srs,
+                                                                             dst_srs, need, (ox, oy), tol)
     report = {
         "source": path,
         "crs": _crs_name(src_srs),
         "resolution_m": float(resolution),
         "nodata_filled": int(n_filled),
+        "nodata_undeclared": int(n_undeclared),
         "min": float(np.min(z)),
         "max": float(np.max(z)),
         "warped": not same,
         "grid": [int(z.shape[1]), int(z.shape[0])],
     }
+    if n_undeclared:
+        msg = (f"{path}: {n_undeclared} cell(s) with |z| >= {UNDECLARED_NODATA:g} m (nodata the raster does not "
+               f"declare) filled from their neighbours like nodata")
+        log.warning("%s", msg)
+        report["warnings"] = [msg]
     return Ground(z=z, x0=x0 - ox, y0=y0 - oy, dx=dx, dy=dy, report=report)
 
 
@@ -235,7 +254,8 @@ def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances, wh
     by two cells for bilinear sampling, nodata filled; coverage is checked against the cell edges.
     whole: the band already read whole (rows, cols) (a text grid), else None (the window is read).
 
-    Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled).
+    Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled,
+    of which undeclared nodata).
     """
     gt = src.GetGeoTransform()
     x_edge0, y_edge0 = gt[0], gt[3]
@@ -256,16 +276,18 @@ def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances, wh
     else:
         arr = _read_band(path, src.GetRasterBand(band_no), c0, r0, c1 - c0, r1 - r0).astype(np.float64)
     win_gt = (x_edge0 + c0 * px, px, 0.0, y_edge0 + r0 * py, 0.0, py)
+    n_undeclared = _screen_values(path, arr, nodata, win_gt, gt)
     filled, n_filled = _fill_nodata(path, arr, nodata)
     z, x0, y0, dx, dy = _to_south_up(filled, win_gt)
-    return z, x0, y0, dx, dy, abs(px), n_filled
+    return z, x0, y0, dx, dy, abs(px), n_filled, n_undeclared
 
 
 def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol: Tolerances):
     """The raster around ``need`` warped to the project CRS: clipped generously in the source CRS,
     nodata filled there, then resampled bilinearly at the source resolution measured in the project CRS.
 
-    Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled).
+    Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled,
+    of which undeclared nodata).
     """
     from osgeo import gdal, osr
 
@@ -289,6 +311,7 @@ def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol
         arr = mem.GetRasterBand(1).ReadAsArray().astype(np.float64)
     except RuntimeError as exc:
         raise CitySeamError(f"{path}: cannot read the DEM raster (cut short or damaged?): {exc}") from None
+    n_undeclared = _screen_values(path, arr, nodata, mem.GetGeoTransform(), gt)
     filled, n_filled = _fill_nodata(path, arr, nodata)
     mem_f = gdal.GetDriverByName("MEM").Create("", arr.shape[1], arr.shape[0], 1, gdal.GDT_Float64)
     mem_f.SetGeoTransform(mem.GetGeoTransform())
@@ -317,7 +340,7 @@ def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol
         # the padding ring may fall outside the source; fill it from the neighbours
         warr, _ = _fill_nodata(path, warr, None)
     z, x0, y0, dx, dy = _to_south_up(warr, w.GetGeoTransform())
-    return z, x0, y0, dx, dy, resolution, n_filled
+    return z, x0, y0, dx, dy, resolution, n_filled, n_undeclared
 
 
 def _check_cover(path, need, have, ox, oy, tol: Tolerances) -> None:
@@ -339,16 +362,52 @@ def _check_cover(path, need, have, ox, oy, tol: Tolerances) -> None:
             f"{_fmt_extent(have)}; uncovered: {', '.join(missing)}")
 
 
+def _declared_mask(arr: np.ndarray, nodata) -> np.ndarray:
+    """(rows, cols) bool: the cells of arr that are NaN, +-inf or the declared nodata value."""
+    bad = ~np.isfinite(arr)
+    if nodata is not None and np.isfinite(nodata):
+        bad |= np.isclose(arr, nodata, rtol=1e-6, atol=0.0) | (arr == nodata)
+    return bad
+
+
+def _nodata_mask(arr: np.ndarray, nodata) -> np.ndarray:
+    """(rows, cols) bool: the cells of arr that are nodata, declared or not (|z| >= UNDECLARED_NODATA)."""
+    with np.errstate(invalid="ignore"):
+        return _declared_mask(arr, nodata) | (np.abs(arr) >= UNDECLARED_NODATA)
+
+
+def _screen_values(path: str, arr: np.ndarray, nodata, win_gt, src_gt) -> int:
+    """The number of undeclared nodata cells in arr (rows, cols), a window with geotransform win_gt of
+    the raster with geotransform src_gt (both north-up). CitySeamError naming the file, the first
+    cell (row, col of the raster; x, y of its centre in the raster's CRS) and its value when a value
+    that is not nodata lies outside ELEVATION_RANGE."""
+    declared = _declared_mask(arr, nodata)
+    with np.errstate(invalid="ignore"):
+        undeclared = ~declared & (np.abs(arr) >= UNDECLARED_NODATA)
+        lo, hi = ELEVATION_RANGE
+        odd = ~declared & ~undeclared & ((arr < lo) | (arr > hi))
+    if odd.any():
+        i, j = (int(k[0]) for k in np.nonzero(odd))
+        x = win_gt[0] + (j + 0.5) * win_gt[1]
+        y = win_gt[3] + (i + 0.5) * win_gt[5]
+        col = int(math.floor((x - src_gt[0]) / src_gt[1]))
+        row = int(math.floor((y - src_gt[3]) / src_gt[5]))
+        raise CitySeamError(
+            f"{path}: cell row {row}, col {col} (x = {x:.2f}, y = {y:.2f} in the DEM's CRS) holds {arr[i, j]:g} m, "
+            f"outside the plausible elevations {lo:g} .. {hi:g} m ({int(odd.sum())} such cell(s) under the terrain "
+            f"extent); if it marks missing data, declare it as nodata (gdal_edit.py -a_nodata VALUE), else check "
+            f"the DEM's unit and scale")
+    return int(undeclared.sum())
+
+
 def _fill_nodata(path: str, arr: np.ndarray, nodata) -> tuple[np.ndarray, int]:
-    """Fill nodata (and NaN) cells by inverse-distance interpolation from valid neighbours.
+    """Fill nodata cells (:func:`_nodata_mask`) by inverse-distance interpolation from valid neighbours.
 
     arr: (rows, cols). Returns the filled array and the number of cells filled.
     """
     from osgeo import gdal
 
-    bad = ~np.isfinite(arr)
-    if nodata is not None and np.isfinite(nodata):
-        bad |= np.isclose(arr, nodata, rtol=1e-6, atol=0.0) | (arr == nodata)
+    bad = _nodata_mask(arr, nodata)
     n_bad = int(bad.sum())
     if n_bad == 0:
         return arr, 0

@@ -22,10 +22,17 @@ import os
 
 import numpy as np
 
+from cityseam.core.model import CitySeamError
+
 LIBRARY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "libcsmesh.so")
 SOURCES = [os.path.join(os.path.dirname(LIBRARY), name) for name in ("csmesh.cpp", "cscheck.cpp", "csraster.cpp")]
 _MSG_LEN = 256
 _lib = None
+
+COORD_LIMIT = 1e9
+"""The largest |coordinate| (m, local frame) passed to the compiled code: 25 times the Earth's
+circumference. NaN, +-inf or larger values (a DEM's undeclared nodata, a broken vertex) made the
+mesher crash (SIGSEGV, std::length_error) or allocate without end; the wrappers refuse them first."""
 
 
 def _load():
@@ -70,8 +77,8 @@ def _load():
         lib.csm_orient.restype = None
         lib.csm_orient.argtypes = [i64, ptr, ptr, ptr, ptr, ptr, ptr, ctypes.c_int]
         lib.csm_raster.restype = i64
-        lib.csm_raster.argtypes = [i64, ptr, i64, ptr, ptr, ctypes.c_int, ctypes.c_int, ctypes.c_int, d, d, ctypes.c_int,
-                                   ptr]
+        lib.csm_raster.argtypes = [i64, ptr, i64, ptr, ptr, ctypes.c_int, ctypes.c_int, ctypes.c_int, d, d,
+                                   ctypes.c_int, ptr]
         _lib = lib
     return _lib
 
@@ -87,6 +94,26 @@ def available() -> bool:
     except (OSError, AttributeError):  # not loadable, or an old build without a function
         return False
     return True
+
+
+def _coords(func: str, name: str, a: np.ndarray) -> np.ndarray:
+    """a, unchanged, when every entry is finite and within +-COORD_LIMIT; else CitySeamError naming the
+    function, the array and the first bad value (which never reaches C++)."""
+    if a.size and not (a.min() >= -COORD_LIMIT and a.max() <= COORD_LIMIT):  # NaN fails both
+        flat = a.reshape(-1)
+        k = int(np.flatnonzero(~(np.abs(flat) <= COORD_LIMIT))[0])
+        row = k // a.shape[-1] if a.ndim > 1 else k
+        raise CitySeamError(f"native.{func}: {name}[{row}] holds "
+                            f"{flat[k]!r}: not a finite coordinate within +-{COORD_LIMIT:g} m (refused before "
+                            "the compiled code; it comes from a non-finite or absurd input value)")
+    return a
+
+
+def _not_nan(func: str, name: str, a: np.ndarray) -> np.ndarray:
+    """a, unchanged, when no entry is NaN (sizes and weights may be +inf); else CitySeamError."""
+    if a.size and np.isnan(a).any():
+        raise CitySeamError(f"native.{func}: {name} holds NaN (refused before the compiled code)")
+    return a
 
 
 def _ptr(a: np.ndarray) -> int:
@@ -116,6 +143,9 @@ def mesh_domains(uv, maxh, pt_off, seg, seg_off, dom_maxh, grading: float, smoot
     seg = np.ascontiguousarray(seg, dtype=np.int64).reshape(-1, 2)
     seg_off = np.ascontiguousarray(seg_off, dtype=np.int64)
     dom_maxh = np.ascontiguousarray(dom_maxh, dtype=np.float64)
+    _coords("mesh_domains", "uv", uv)
+    _not_nan("mesh_domains", "maxh", maxh)
+    _not_nan("mesh_domains", "dom_maxh", dom_maxh)
     n_dom = len(pt_off) - 1
     if len(uv) != len(maxh) or pt_off[-1] != len(uv) or seg_off[-1] != len(seg) or len(dom_maxh) != n_dom:
         raise ValueError("inconsistent domain arrays")
@@ -153,7 +183,7 @@ def self_intersections(V: np.ndarray, F: np.ndarray, patch: np.ndarray, cell: fl
     """:func:`cityseam.surface.stitch.self_intersections` compiled (cscheck.cpp): the same rules and
     arithmetic, so the same count; raises OSError when the library is not built."""
     lib = _load()
-    V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
+    V = _coords("self_intersections", "V", np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3))
     F = _triangles(F, len(V))
     patch = np.ascontiguousarray(patch, dtype=np.int64).reshape(-1)
     if len(patch) != len(F):
@@ -219,11 +249,12 @@ def terrain_dev(V: np.ndarray, F: np.ndarray, z: np.ndarray, x0: float, y0: floa
     the same bits): |ground - plane| at each triangle's centroid, then at its three edge midpoints
     (4 m,), the ground being the grid z as in :func:`bilinear`. Raises OSError when not built."""
     lib = _load()
-    V = np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3)
+    V = _coords("terrain_dev", "V", np.ascontiguousarray(V, dtype=np.float64).reshape(-1, 3))
     F = _triangles(F, len(V))
-    z = np.ascontiguousarray(z, dtype=np.float64)
+    z = _coords("terrain_dev", "z", np.ascontiguousarray(z, dtype=np.float64))
     if z.ndim != 2 or z.size == 0:
         raise ValueError("z must be a non-empty 2D grid")
+    _coords("terrain_dev", "the grid's origin and cell sizes", np.array([x0, y0, dx, dy], dtype=np.float64))
     dev = np.empty(4 * len(F))
     if len(F):
         lib.csm_terrain_dev(len(F), _ptr(V), _ptr(F), z.shape[0], z.shape[1], _ptr(z), float(x0), float(y0),
@@ -318,10 +349,11 @@ def bilinear(z: np.ndarray, x0: float, y0: float, dx: float, dy: float, xy: np.n
     """:meth:`cityseam.ingest.dem.Ground.sample` compiled (the same clamping and arithmetic, so the
     same bits): the grid z (ny, nx) at the points xy (n,2). Raises OSError when not built."""
     lib = _load()
-    z = np.ascontiguousarray(z, dtype=np.float64)
-    xy = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+    z = _coords("bilinear", "z", np.ascontiguousarray(z, dtype=np.float64))
+    xy = _coords("bilinear", "xy", np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2))
     if z.ndim != 2 or z.size == 0:
         raise ValueError("z must be a non-empty 2D grid")
+    _coords("bilinear", "the grid's origin and cell sizes", np.array([x0, y0, dx, dy], dtype=np.float64))
     out = np.empty(len(xy))
     lib.csm_bilinear(z.shape[0], z.shape[1], _ptr(z), float(x0), float(y0), float(dx), float(dy), len(xy), _ptr(xy),
                      _ptr(out))
@@ -363,8 +395,8 @@ class SizeField:
 
     def __init__(self, points: np.ndarray, weights: np.ndarray, threads: int | None = None):
         self._lib = _load()
-        self._p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        self._w = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
+        self._p = _coords("SizeField", "points", np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3))
+        self._w = _not_nan("SizeField", "weights", np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
         if len(self._p) != len(self._w):
             raise ValueError("one weight per point")
         self._handle = self._lib.csm_size_new(len(self._p), _ptr(self._p), _ptr(self._w), _threads(threads))
@@ -372,14 +404,14 @@ class SizeField:
     def add(self, points: np.ndarray, weights: np.ndarray, threads: int | None = None) -> None:
         """More weighted points (replacing those of an earlier add): the field is then the minimum
         over all of them, the same values as one field of all the points."""
-        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        w = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
+        p = _coords("SizeField.add", "points", np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3))
+        w = _not_nan("SizeField.add", "weights", np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
         if len(p) != len(w):
             raise ValueError("one weight per point")
         self._lib.csm_size_add(self._handle, len(p), _ptr(p), _ptr(w), _threads(threads))
 
     def __call__(self, q: np.ndarray, grading: float, hmax: float, threads: int | None = None) -> np.ndarray:
-        q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 3)
+        q = _coords("SizeField", "q", np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 3))
         out = np.empty(len(q))
         if len(q):
             self._lib.csm_size_query(self._handle, len(q), _ptr(q), float(grading), float(hmax), _ptr(out),
