@@ -187,3 +187,86 @@ def test_the_native_binding_refuses_non_finite_or_absurd_coordinates(bad):
     with pytest.raises(CitySeamError, match="native.SizeField: points"):
         native.SizeField(np.array([[0.0, 0.0, bad]]), np.array([1.0]))
     assert native.bilinear(z, 0.0, 0.0, 1.0, 1.0, xy[:1]).tolist() == [0.0]  # finite input still goes through
+
+
+def footprint_shp(folder):
+    """one.shp in folder: one 20 m x 20 m building of 10 m (field H) at local (60..80, 60..80)."""
+    from osgeo import ogr
+
+    shp = str(folder / "one.shp")
+    ds = ogr.GetDriverByName("ESRI Shapefile").CreateDataSource(shp)
+    lyr = ds.CreateLayer("one", utm(), ogr.wkbPolygon)
+    lyr.CreateField(ogr.FieldDefn("H", ogr.OFTReal))
+    f = ogr.Feature(lyr.GetLayerDefn())
+    x, y = X0 + 60, Y0 + 60
+    f.SetGeometry(ogr.CreateGeometryFromWkt(f"POLYGON (({x} {y}, {x + 20} {y}, {x + 20} {y + 20}, {x} {y + 20}, "
+                                            f"{x} {y}))"))
+    f.SetField("H", 10.0)
+    lyr.CreateFeature(f)
+    ds = None
+    return shp
+
+
+def site(tmp_path, dem_path, **terrain):
+    """A config: the building of :func:`footprint_shp` on dem_path ([terrain] margin 30 m)."""
+    from cityseam import config
+
+    shp = footprint_shp(tmp_path)
+    t = {"dem": str(dem_path), "margin": 30.0}
+    t.update(terrain)
+    return config.from_dict({"footprints": {"path": shp, "height_field": "H"}, "terrain": t},
+                            source=str(tmp_path / "site.toml"), base_dir=str(tmp_path))
+
+
+def test_check_reads_a_good_dem_and_reports_the_ground(tmp_path):
+    from cityseam import pipeline
+
+    summary = pipeline.check(site(tmp_path, write(tmp_path / "g.tif")))
+    assert summary["used"] == 1
+    g = summary["ground"]
+    assert g["source"].endswith("g.tif") and g["warped"] is False and g["resolution_m"] == 5.0
+    assert 100.0 <= g["min"] < g["max"] <= 130.0
+
+
+def _bad_dem(tmp_path, kind):
+    if kind == "folder":
+        (tmp_path / "dem_dir").mkdir()
+        return tmp_path / "dem_dir"
+    if kind == "random bytes":
+        p = tmp_path / "random.tif"
+        p.write_bytes(np.random.default_rng(5).integers(0, 256, 4000, dtype=np.uint8).tobytes())
+        return p
+    if kind == "shapefile":
+        (tmp_path / "vec").mkdir()
+        return footprint_shp(tmp_path / "vec")
+    if kind == "no CRS":
+        p = write(tmp_path / "nocrs.asc", driver="AAIGrid")
+        os.remove(tmp_path / "nocrs.prj")
+        return p
+    if kind == "too small":  # covers the building but not the 30 m margin west of it
+        return write(tmp_path / "small.tif", plane_grid()[:, 10:], gt=(X0 + 50.0, CELL, 0.0, Y0 + N * CELL, 0.0, -CELL))
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind,expect", [
+    ("folder", "cannot read the DEM raster"), ("random bytes", "cannot read the DEM raster"),
+    ("shapefile", "cannot read the DEM raster"), ("no CRS", "has no CRS"), ("too small", "does not cover")])
+def test_check_refuses_a_dem_that_run_would_refuse(tmp_path, kind, expect):
+    """FAULTS 22: check said "config OK" for all of these; run failed after writing the building exports."""
+    from cityseam import pipeline
+
+    work = tmp_path / "w"
+    work.mkdir()
+    dem_path = _bad_dem(work, kind)
+    cfg = site(work, dem_path)
+    with pytest.raises(CitySeamError) as e:
+        pipeline.check(cfg)
+    assert expect in str(e.value) and os.path.basename(str(dem_path)) in str(e.value)
+
+
+def test_check_refuses_a_band_the_dem_lacks(tmp_path):
+    from cityseam import pipeline
+
+    with pytest.raises(CitySeamError, match=r"g.tif: \[terrain\] band = 2 but the raster has 1 band"):
+        pipeline.check(site(tmp_path, write(tmp_path / "g.tif"), band=2))
+

@@ -227,11 +227,23 @@ class _Stages:
 
 
 def check(cfg: Config, progress=no_progress) -> dict:
-    """Validate the inputs and return the footprint accounting, without building geometry."""
+    """Validate the inputs without building geometry; return the footprint accounting with "frame" and "ground".
+
+    The DEM is opened and read as :func:`run` reads it (CRS, band, size, values, nodata) under the
+    footprints' box plus [terrain] margin, which it must cover. With [domain] enabled, run reads the
+    larger domain instead, which is sized from the united buildings: its coverage is checked by run.
+    """
+    from cityseam.ingest.dem import load_ground
+
     tol = tolerances(cfg)
     fset = stage_footprints(cfg, tol, progress)
     summary = fset.summary()
     summary["frame"] = fset.frame.to_dict()
+    if fset.footprints:  # else run stops at "no usable footprints"
+        progress("check: terrain", 0.9)
+        boundary = terrain_boundary(cfg, fset, None)
+        lo, hi = boundary.min(axis=0), boundary.max(axis=0)
+        summary["ground"] = load_ground(cfg["terrain"], fset.frame, (lo[0], lo[1], hi[0], hi[1]), tol).report
     return summary
 
 
