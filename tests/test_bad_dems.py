@@ -270,3 +270,12 @@ def test_check_refuses_a_band_the_dem_lacks(tmp_path):
     with pytest.raises(CitySeamError, match=r"g.tif: \[terrain\] band = 2 but the raster has 1 band"):
         pipeline.check(site(tmp_path, write(tmp_path / "g.tif"), band=2))
 
+
+def test_a_terrain_extent_needing_too_many_triangles_is_refused_before_meshing(tmp_path):
+    """FAULTS 18: margin = 1e9 ran out of memory after 14 s; flat ground, so no DEM coverage stops it."""
+    from cityseam import pipeline
+
+    cfg = site(tmp_path, "", margin=1e9)
+    with pytest.raises(CitySeamError, match=r"would need at least 3.7e\+15 triangles at \[terrain\] max_edge = 50 m"):
+        pipeline.check(cfg)
+    assert pipeline.check(site(tmp_path, "", margin=1e3))["ground"]["source"] == "flat"

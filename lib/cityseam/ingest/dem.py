@@ -39,6 +39,12 @@ which exist while filling and warping). A window, a warp or a text grid (read wh
 is refused before anything is allocated: such a grid comes from a wrong header or a terrain extent
 far larger than meant, and a coarser DEM (``gdalwarp -tr``) is the way to a larger site."""
 
+MAX_TERRAIN_TRIANGLES = 50_000_000
+"""The most terrain triangles a terrain extent may need at [terrain] max_edge (the fewest it can
+have: equilateral triangles of that edge, 2.31 extent area / max_edge^2, however coarse the rest).
+A larger extent (e.g. [terrain] margin = 1e9) is refused up front instead of failing for memory
+after minutes."""
+
 TEXT_GRIDS = ("AAIGrid", "GRASSASCIIGrid")
 """GDAL drivers of text grids. They are read whole (a short file is found wherever rows are
 missing, and GDAL 3.6 spins when a window starts beyond the rows a short file holds) after a size
@@ -129,8 +135,10 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
     cfg_terrain: the validated [terrain] section ("dem", "band", "crs", "flat_elevation").
     Without a DEM: :class:`FlatGround` at flat_elevation. Raises CitySeamError naming the file
     when it cannot be read, has no CRS (and none is configured), has no such band, or does not
-    cover ``extent`` (the message names the uncovered part in the project CRS).
+    cover ``extent`` (the message names the uncovered part in the project CRS), and (with or
+    without a DEM) when the extent needs more than MAX_TERRAIN_TRIANGLES at [terrain] max_edge.
     """
+    _check_extent_size(extent, cfg_terrain.get("max_edge"))
     path = cfg_terrain.get("dem") or ""
     if not path:
         elev = float(cfg_terrain.get("flat_elevation", 0.0))
@@ -166,6 +174,22 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
         log.warning("%s", msg)
         report["warnings"] = [msg]
     return Ground(z=z, x0=x0 - ox, y0=y0 - oy, dx=dx, dy=dy, report=report)
+
+
+def _check_extent_size(extent, max_edge) -> None:
+    """CitySeamError naming the keys when the terrain extent (local, m) is not finite or needs more than
+    MAX_TERRAIN_TRIANGLES triangles of edge max_edge (m; None: not checked)."""
+    w, h = extent[2] - extent[0], extent[3] - extent[1]
+    if not (math.isfinite(w) and math.isfinite(h)):
+        raise CitySeamError(f"the terrain extent {_fmt_extent(extent)} is not finite")
+    if not max_edge:
+        return
+    n = 2.31 * w * h / (max_edge * max_edge)
+    if n > MAX_TERRAIN_TRIANGLES:
+        raise CitySeamError(
+            f"the terrain extent {w:.6g} x {h:.6g} m would need at least {n:.3g} triangles at [terrain] max_edge = "
+            f"{max_edge:g} m, more than {MAX_TERRAIN_TRIANGLES:.3g}: raise max_edge or make the extent smaller "
+            "([terrain] margin without a domain, the [domain] distances with one, or [footprints] clip)")
 
 
 def _open_dem(path: str, cfg_terrain: dict):
