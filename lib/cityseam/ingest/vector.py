@@ -385,15 +385,26 @@ def _check_shp_header(path: str) -> None:
 class _Dbf:
     """The layout of a .dbf read directly (pyshp treats any flag but ' ' as deleted and cannot tell why).
 
-    n: the record count of the header. flags: (n,) uint8, each record's first byte. text: the
-    bytes of the field names and the character (``C``) fields of every record, in file order, for
-    the encoding check. trailing: bytes after the last record beyond the end-of-file marker 0x1A.
+    n: the record count of the header. flags: (n,) uint8, each record's first byte. block: the
+    field names and all records as one byte string (the fast encoding check); fields: (name, type,
+    offset in the record, size) per field; starts: (n,) each record's offset in ``data``.
+    trailing: bytes after the last record beyond the end-of-file marker 0x1A.
     """
 
     n: int
     flags: np.ndarray
-    text: list[bytes]
+    block: bytes
+    data: bytes
+    fields: list
+    starts: np.ndarray
     trailing: int
+
+    def text(self):
+        """The field names and each record's character (``C``) fields, as byte strings in file order."""
+        yield from (f[0] for f in self.fields)
+        for _name, ftype, offset, size in self.fields:
+            if ftype == b"C":
+                yield from (self.data[s + offset:s + offset + size] for s in self.starts.tolist())
 
 
 def _read_dbf(path: str) -> _Dbf:
@@ -429,24 +440,22 @@ def _read_dbf(path: str) -> _Dbf:
         k = int(wrong[0])
         raise CitySeamError(f"{path}: corrupt: record {k} starts with byte 0x{int(flags[k]):02X}, neither ' ' (live) "
                             f"nor '*' (deleted); {len(wrong)} of {n} records are like that")
-    text = [f[0] for f in fields]
-    for _name, ftype, offset, size in fields:
-        if ftype == b"C":
-            text.extend(data[s + offset:s + offset + size] for s in starts.tolist())
     end = header_len + n * record_len
     rest = data[end:]
     trailing = len(rest) - (1 if rest[:1] == b"\x1a" else 0)
-    return _Dbf(n=n, flags=flags, text=text, trailing=trailing)
+    block = b"".join(f[0] for f in fields) + data[header_len:end]
+    return _Dbf(n=n, flags=flags, block=block, data=data, fields=fields, starts=starts, trailing=trailing)
 
 
-def _decodes(chunks: list[bytes], encoding: str) -> bool:
-    """Whether every chunk decodes strictly; a multi-byte character cut at a field's end counts as decoding."""
+def _decodes(dbf: _Dbf, encoding: str) -> bool:
+    """Whether the names and text fields of a .dbf decode strictly; a multi-byte character cut at a
+    field's end (a writer that truncated UTF-8 to the field width) counts as decoding."""
     try:
-        b"".join(chunks).decode(encoding)
+        dbf.block.decode(encoding)  # most files: all of it at once
         return True
     except UnicodeDecodeError:
         pass
-    for c in chunks:
+    for c in dbf.text():
         c = c.rstrip(b" \x00")
         try:
             c.decode(encoding)
@@ -476,13 +485,13 @@ def _dbf_encoding(path: str, base: str, dbf: _Dbf) -> tuple[str, list[str]]:
             except LookupError:
                 log.warning("%s: unknown code page %r in .cpg; reading attributes as UTF-8", path, enc)
             else:
-                if _decodes(dbf.text, encoding):
+                if _decodes(dbf, encoding):
                     return encoding, []
                 return encoding, [f"{base}.dbf: text is not valid {encoding} (as {cpg} says); undecodable bytes "
                                   f"read as U+FFFD"]
-    if _decodes(dbf.text, "utf-8"):
+    if _decodes(dbf, "utf-8"):
         return "utf-8", []
-    fallback = "cp1252" if _decodes(dbf.text, "cp1252") else "latin-1"
+    fallback = "cp1252" if _decodes(dbf, "cp1252") else "latin-1"
     return fallback, [f"{base}.dbf: text is not valid UTF-8 and there is no .cpg; read as {fallback} "
                       f"(add a .cpg naming the code page to choose another)"]
 
