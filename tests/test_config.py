@@ -2,9 +2,9 @@
 import os
 
 import pytest
+from conftest import OKC_SHP, OKC_TOML
 
 from cityseam import config
-from conftest import OKC_SHP, OKC_TOML
 
 
 def test_okc_sample_config_is_valid():
@@ -108,3 +108,24 @@ def test_terrain_triangulator_choices(tmp_path):
     raw["terrain"] = {"triangulator": "triangle"}
     with pytest.raises(config.ConfigError, match="triangulator"):
         config.from_dict(raw, base_dir=str(tmp_path))
+
+
+def test_a_toml_file_that_is_not_utf8_names_the_byte_and_its_place(tmp_path):
+    p = tmp_path / "latin1.toml"
+    p.write_bytes('[project]\nname = "Bâtiment"\n'.encode("latin-1"))
+    with pytest.raises(config.ConfigError) as err:
+        config.load(str(p))
+    assert err.value.problems == ["not UTF-8 text: byte 0xe2 at line 2, column 10; TOML files are UTF-8 "
+                                  "(save it as UTF-8)"]
+    assert str(err.value).startswith(str(p))
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + f'[footprints]\npath = "{OKC_SHP}"\nheight_field = "AVGHT_M"\n'.encode())
+    assert config.load(str(p))["footprints"]["height_field"] == "AVGHT_M"
+
+
+def test_a_folder_as_the_config_is_an_error_not_a_traceback(tmp_path):
+    with pytest.raises(config.ConfigError, match="cannot read the file"):
+        config.load(str(tmp_path))

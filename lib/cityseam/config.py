@@ -314,9 +314,22 @@ def load(path: str) -> Config:
     """Read and validate a TOML configuration file; raises ConfigError listing every problem."""
     try:
         with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
+            data = fh.read()
     except FileNotFoundError:
         raise ConfigError(path, ["file not found"]) from None
+    except OSError as exc:
+        raise ConfigError(path, [f"cannot read the file: {exc.strerror or exc}"]) from None
+    if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark (Windows editors write one): not TOML, dropped
+        data = data[3:]
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        col = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise ConfigError(path, [f"not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line}, column {col}; "
+                                 "TOML files are UTF-8 (save it as UTF-8)"]) from None
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, [f"not valid TOML: {exc}"]) from None
     return from_dict(raw, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
