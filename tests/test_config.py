@@ -110,6 +110,13 @@ def test_terrain_triangulator_choices(tmp_path):
         config.from_dict(raw, base_dir=str(tmp_path))
 
 
+def _site(**sections):
+    raw = {"footprints": {"path": OKC_SHP, "height_field": "AVGHT_M"}}
+    for name, values in sections.items():
+        raw.setdefault(name, {}).update(values)
+    return raw
+
+
 def test_a_toml_file_that_is_not_utf8_names_the_byte_and_its_place(tmp_path):
     p = tmp_path / "latin1.toml"
     p.write_bytes('[project]\nname = "Bâtiment"\n'.encode("latin-1"))
@@ -129,3 +136,17 @@ def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
 def test_a_folder_as_the_config_is_an_error_not_a_traceback(tmp_path):
     with pytest.raises(config.ConfigError, match="cannot read the file"):
         config.load(str(tmp_path))
+
+
+def test_non_finite_numbers_are_refused_everywhere_a_number_is_expected(tmp_path):
+    inf, nan = float("inf"), float("nan")
+    raw = _site(footprints={"clip": [-inf, -inf, inf, inf]}, terrain={"margin": inf, "max_edge": nan},
+                case={"source": [0.0, nan, 10.0]})
+    with pytest.raises(config.ConfigError) as err:
+        config.from_dict(raw, base_dir=str(tmp_path))
+    text = "\n".join(err.value.problems)
+    assert "[footprints] clip = [-inf, -inf, inf, inf]: must be [] or a list of 4 finite numbers" in text
+    assert "[terrain] margin = inf: must be a finite number" in text
+    assert "[terrain] max_edge = nan: must be a finite number" in text
+    assert "[case] source = [0.0, nan, 10.0]: must be [] or a list of 3 finite numbers" in text
+    assert len(err.value.problems) == 4

@@ -212,8 +212,11 @@ def _check_value(section: str, name: str, key: Key, value: Any, base_dir: str, p
         if kind == "path" and value:
             value = os.path.normpath(os.path.join(base_dir, os.path.expanduser(value)))
     elif kind == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
             problems.append(f"{where}: must be a number")
+            return None
+        if not math.isfinite(value):
+            problems.append(f"{where}: must be a finite number")
             return None
         value = float(value)
     elif kind == "int":
@@ -238,6 +241,9 @@ def _check_value(section: str, name: str, key: Key, value: Any, base_dir: str, p
         if not isinstance(value, list) or (value and (len(value) != n or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))):
             problems.append(f"{where}: must be [] or a list of {n} numbers")
+            return None
+        if not all(math.isfinite(v) for v in value):
+            problems.append(f"{where}: must be [] or a list of {n} finite numbers")
             return None
         value = [float(v) for v in value]
         if kind == "bbox" and value and not (value[0] < value[2] and value[1] < value[3]):
