@@ -150,3 +150,52 @@ def test_non_finite_numbers_are_refused_everywhere_a_number_is_expected(tmp_path
     assert "[terrain] max_edge = nan: must be a finite number" in text
     assert "[case] source = [0.0, nan, 10.0]: must be [] or a list of 3 finite numbers" in text
     assert len(err.value.problems) == 4
+
+
+@pytest.mark.parametrize("name,why", [
+    ("../../x/evil", "without / or \\"), ("/tmp/evil", "without / or \\"), ("a\\b", "without / or \\"),
+    (".", "not '.' or '..'"), ("..", "not '.' or '..'"), ("site\0x", "NUL"), ("tab\there", "printable"),
+    ("x" * 201, "at most 200 bytes")])
+def test_project_name_must_be_a_file_name_stem(tmp_path, name, why):
+    """FAULTS 5: "../../x/evil" or an absolute path wrote files outside --out; a NUL passed check."""
+    with pytest.raises(config.ConfigError) as err:
+        config.from_dict(_site(project={"name": name}), base_dir=str(tmp_path))
+    assert len(err.value.problems) == 1
+    assert err.value.problems[0].startswith(f"[project] name = {name!r}: must") and why in err.value.problems[0]
+
+
+def test_a_non_ascii_site_name_is_kept_as_it_is(tmp_path):
+    """FAULTS 25: "ü config" became "?_config_*"."""
+    assert config.from_dict(_site(project={"name": "Zürich Nord"}), base_dir=str(tmp_path)).name == "Zürich Nord"
+    p = tmp_path / "ü config.toml"
+    p.write_text(f'[footprints]\npath = "{OKC_SHP}"\nheight_field = "AVGHT_M"\n', encoding="utf-8")
+    assert config.load(str(p)).name == "ü config"
+
+
+def test_a_nul_in_any_string_or_path_is_refused(tmp_path):
+    raw = _site(footprints={"path": OKC_SHP + "\0x", "layer": "a\0"})
+    with pytest.raises(config.ConfigError) as err:
+        config.from_dict(raw, base_dir=str(tmp_path))
+    text = "\n".join(err.value.problems)
+    assert "[footprints] layer = 'a\\x00': must not contain a NUL character" in text
+    assert "[footprints] path = " in text and text.count("must not contain a NUL character") == 2
+
+
+def test_the_building_files_keep_a_non_ascii_site_name(tmp_path):
+    """The file names use the name as given ("?_config_*" before); inside the files it stays ASCII."""
+    import numpy as np
+
+    from cityseam.core.model import Building, Footprint, Frame
+    from cityseam.export.buildings import write_buildings
+    from cityseam.union.solids import polyhedron_area, prism, prism_volume
+
+    f = Footprint(fid="a", building_id="a", shell=np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0]]),
+                  holes=[], base=0.0, top=5.0)
+    p = prism(f)
+    b = Building(bid="a", members=["a"], polyhedra=[p], volume=prism_volume(f), area=polyhedron_area(p), engine="walk")
+    frame = Frame(crs_wkt="", crs_name="NAD83 / UTM zone 14N", origin=(0.0, 0.0), epsg=26914)
+    paths = write_buildings([b], str(tmp_path), ["stl", "obj"], frame, "ü config")
+    assert sorted(os.path.basename(q) for q in paths) == [
+        "ü config_buildings.frame.json", "ü config_buildings.obj", "ü config_buildings.stl"]
+    assert sorted(os.listdir(tmp_path)) == sorted(os.path.basename(q) for q in paths)
+    (tmp_path / "ü config_buildings.stl").read_text(encoding="ascii")  # ASCII inside

@@ -54,6 +54,19 @@ def _angle(v):
     return None if 0 <= v <= 360 else "must be between 0 and 360 degrees"
 
 
+def _file_stem(v):
+    """[project] name: the stem of every output file name, inside the output folder."""
+    if v in (".", ".."):
+        return "must be a file-name stem, not '.' or '..'"
+    if "/" in v or "\\" in v:
+        return "must be a file-name stem without / or \\ (the outputs are written into the output folder)"
+    if not v.isprintable():
+        return "must be printable (no control characters)"
+    if len(v.encode("utf-8")) > 200:
+        return "must be at most 200 bytes long in UTF-8 (file names add suffixes to it)"
+    return None
+
+
 class RegistryNames(Sequence):
     """The names in a registry (:mod:`cityseam.core.registry`), read when asked for, not at import.
 
@@ -90,7 +103,8 @@ FORMATS_MESH = RegistryNames("cityseam.export.mesh", "MESH_FORMATS")
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "project": {
-        "name": Key("str", "", "a name for the site (defaults to the config file's stem)"),
+        "name": Key("str", "", "a name for the site, the stem of the output file names (defaults to the config "
+                    "file's stem); non-ASCII letters are kept", check=_file_stem),
         "crs": Key("str", "", "target projected CRS, e.g. EPSG:26914; default: the source CRS if projected, else the local UTM zone"),
         "precision": Key("float", 0.001, "snap grid (m) for all geometry", check=_positive),
     },
@@ -208,6 +222,9 @@ def _check_value(section: str, name: str, key: Key, value: Any, base_dir: str, p
     if kind in ("str", "path"):
         if not isinstance(value, str):
             problems.append(f"{where}: must be a string")
+            return None
+        if "\0" in value:
+            problems.append(f"{where}: must not contain a NUL character")
             return None
         if kind == "path" and value:
             value = os.path.normpath(os.path.join(base_dir, os.path.expanduser(value)))

@@ -275,17 +275,18 @@ def write_buildings(buildings: list[Building], outdir: str, formats: list[str], 
     writers = {fmt: BUILDING_FORMATS.lookup(fmt) for fmt in formats}
     if formats and not buildings:
         raise CitySeamError(f"no buildings to export to {outdir} (every footprint was rejected or none was given)")
-    name = _safe_id(name or "site")
+    stem = name or "site"  # the file names keep it as it is ([project] name is checked to be a file-name stem)
+    name = _safe_id(stem)  # inside the files: ASCII, no whitespace
     os.makedirs(outdir, exist_ok=True)
     paths, files = [], {}
     for fmt in dict.fromkeys(formats):  # keep the order, drop repeats
         path = os.path.join(outdir, BUILDING_FORMATS.meta(fmt).get("file_name", "{name}_buildings.{fmt}")
-                            .format(name=name, fmt=fmt))
+                            .format(name=stem, fmt=fmt))
         writers[fmt](buildings, path, frame, name)
         paths.append(path)
         files[fmt] = os.path.basename(path)
     if paths:
-        side = os.path.join(outdir, f"{name}_buildings.frame.json")
+        side = os.path.join(outdir, f"{stem}_buildings.frame.json")
         write_frame_json(buildings, side, frame, files)
         paths.append(side)
     return paths
