@@ -181,6 +181,30 @@ def test_a_nul_in_any_string_or_path_is_refused(tmp_path):
     assert "[footprints] path = " in text and text.count("must not contain a NUL character") == 2
 
 
+def test_sizes_below_ten_snap_cells_are_refused_with_the_bound(tmp_path):
+    """FAULTS 18: near_edge = 1e-9 asked for a 1.16 TiB allocation."""
+    raw = _site(terrain={"near_edge": 1e-9}, mesh={"building_size": 0.005})
+    with pytest.raises(config.ConfigError) as err:
+        config.from_dict(raw, base_dir=str(tmp_path))
+    text = "\n".join(err.value.problems)
+    assert "[terrain] near_edge = 1e-09: must be at least 10 x [project] precision = 0.01 m" in text
+    assert "[mesh] building_size = 0.005: must be at least 10 x [project] precision = 0.01 m" in text
+    raw["project"] = {"precision": 1e-5}  # a finer snap grid allows them ...
+    raw["terrain"] = {"near_edge": 1e-4}
+    assert config.from_dict(raw, base_dir=str(tmp_path))["terrain"]["near_edge"] == 1e-4
+    raw["project"] = {"precision": 1e-9}  # ... down to a micrometre
+    with pytest.raises(config.ConfigError, match=r"\[project\] precision = 1e-09: must be >= 1e-6"):
+        config.from_dict(raw, base_dir=str(tmp_path))
+
+
+def test_flat_elevation_must_be_plausible_on_earth(tmp_path):
+    """FAULTS 10: flat_elevation = 1e12 flattened the buildings in the 9-digit ASCII STL."""
+    with pytest.raises(config.ConfigError, match=r"flat_elevation = 1000000000000.0: must be a plausible elevation"):
+        config.from_dict(_site(terrain={"flat_elevation": 1e12}), base_dir=str(tmp_path))
+    assert config.from_dict(_site(terrain={"flat_elevation": -420.0}), base_dir=str(tmp_path))["terrain"][
+        "flat_elevation"] == -420.0
+
+
 def test_the_building_files_keep_a_non_ascii_site_name(tmp_path):
     """The file names use the name as given ("?_config_*" before); inside the files it stays ASCII."""
     import numpy as np

@@ -54,6 +54,18 @@ def _angle(v):
     return None if 0 <= v <= 360 else "must be between 0 and 360 degrees"
 
 
+def _precision(v):
+    return _positive(v) or (None if v >= 1e-6 else "must be >= 1e-6 (m)")
+
+
+ELEVATIONS = (-12_000.0, 9_000.0)  # plausible on Earth (m); cityseam.ingest.dem.ELEVATION_RANGE for DEMs
+
+
+def _elevation(v):
+    lo, hi = ELEVATIONS
+    return None if lo <= v <= hi else f"must be a plausible elevation on Earth, {lo:g} .. {hi:g} m"
+
+
 def _file_stem(v):
     """[project] name: the stem of every output file name, inside the output folder."""
     if v in (".", ".."):
@@ -65,6 +77,13 @@ def _file_stem(v):
     if len(v.encode("utf-8")) > 200:
         return "must be at most 200 bytes long in UTF-8 (file names add suffixes to it)"
     return None
+
+
+SIZE_KEYS = (("terrain", "near_edge"), ("terrain", "max_edge"), ("mesh", "building_size"), ("mesh", "terrain_size"),
+             ("mesh", "max_size"))
+"""Sizes (m) that must be at least MIN_SIZE_PRECISIONS x [project] precision: a shorter edge spans
+too few cells of the snap grid to keep its shape (near_edge = 1e-9 asked for a 1.16 TiB allocation)."""
+MIN_SIZE_PRECISIONS = 10
 
 
 class RegistryNames(Sequence):
@@ -106,7 +125,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "name": Key("str", "", "a name for the site, the stem of the output file names (defaults to the config "
                     "file's stem); non-ASCII letters are kept", check=_file_stem),
         "crs": Key("str", "", "target projected CRS, e.g. EPSG:26914; default: the source CRS if projected, else the local UTM zone"),
-        "precision": Key("float", 0.001, "snap grid (m) for all geometry", check=_positive),
+        "precision": Key("float", 0.001, "snap grid (m) for all geometry", check=_precision),
     },
     "footprints": {
         "path": Key("path", None, "footprint file (shapefile, GeoPackage, GeoJSON, OSM PBF, any OGR source)"),
@@ -143,7 +162,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "dem": Key("path", "", "DEM raster (ESRI ARC Grid, ASCII grid, GeoTIFF, any GDAL raster); omit for flat ground"),
         "band": Key("int", 1, "raster band", check=_positive),
         "crs": Key("str", "", "CRS to assign when the raster has none"),
-        "flat_elevation": Key("float", 0.0, "ground elevation (m) when no DEM is given"),
+        "flat_elevation": Key("float", 0.0, "ground elevation (m) when no DEM is given", check=_elevation),
         "near_edge": Key("float", 2.0, "target edge length (m) along building outlines", check=_positive),
         "max_edge": Key("float", 50.0, "largest terrain edge (m), far from buildings", check=_positive),
         "grading": Key("float", 0.3, "how fast sizes grow away from buildings", check=_fraction),
@@ -319,6 +338,12 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
     dem = data["terrain"]["dem"]
     if dem and not os.path.exists(dem):
         problems.append(f"[terrain] dem = {raw.get('terrain', {}).get('dem')!r}: file not found ({dem})")
+    floor = MIN_SIZE_PRECISIONS * data["project"]["precision"]
+    for section, name in SIZE_KEYS:
+        if data[section][name] < floor:
+            problems.append(f"[{section}] {name} = {data[section][name]!r}: must be at least {MIN_SIZE_PRECISIONS} x "
+                            f"[project] precision = {floor:g} m (a shorter edge cannot keep its shape on the snap "
+                            "grid)")
     t = data["terrain"]
     if t["near_edge"] > t["max_edge"]:
         problems.append(f"[terrain] near_edge = {t['near_edge']} must not exceed max_edge = {t['max_edge']}")
