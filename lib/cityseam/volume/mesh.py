@@ -38,6 +38,9 @@ mesher in a child process; an engine is available when its module can be found (
 MESH_ENGINES.register("gmsh", "cityseam.volume.mesh:_mesh_gmsh", available=module_check("gmsh", "pip install gmsh"))
 MESH_ENGINES.register("netgen", "cityseam.volume.mesh:_mesh_netgen",
                       available=module_check("netgen", "pip install netgen-mesher"))
+# hex-dominant meshes by OpenFOAM's snappyHexMesh (MPI with [mesh] processors > 1); returns a FoamMesh
+MESH_ENGINES.register("snappy", "cityseam.volume.snappy:mesh_snappy",
+                      available=lambda: __import__("cityseam.volume.snappy", fromlist=["x"]).foam_available())
 ENGINES = ("auto", *MESH_ENGINES.names())
 AUTO_WHY = {"gmsh": "engine auto: Gmsh HXT (on the OKC benchmark 4-6x faster than Netgen and min dihedral >= 10 deg; "
                     "bench/README.md)",

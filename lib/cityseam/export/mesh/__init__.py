@@ -78,6 +78,13 @@ def patch_words(names: list[str]) -> list[str]:
 
 def write_mesh(vm, outdir: str, formats: list[str], frame, name: str) -> list[str]:
     """Write ``vm`` in every format of ``formats`` into ``outdir``; return the paths written."""
+    if getattr(vm, "polymesh_dir", None):  # a snappy FoamMesh: its own writers (OpenFOAM's converters)
+        from cityseam.volume.snappy import write_formats
+
+        paths = write_formats(vm, outdir, formats, name)
+        if frame is not None and paths:
+            paths.append(write_frame_json(vm, os.path.join(outdir, f"{name}_mesh.frame.json"), frame, paths))
+        return paths
     unknown = [f for f in formats if f not in MESH_FORMATS]
     if unknown:
         raise CitySeamError(f"[mesh] formats: unknown {unknown}; allowed: {sorted(MESH_FORMATS.names())}")
