@@ -185,13 +185,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "mesh": {
         "engine": Key("str", "auto", "volume mesher: auto (Gmsh's HXT, or Netgen when boundary_layers > 0), "
-                      "gmsh, or netgen", choices=MESH_ENGINES),
+                      "gmsh, netgen, or snappy (hex-dominant, OpenFOAM's snappyHexMesh)", choices=MESH_ENGINES),
         "building_size": Key("float", 2.0, "cell size (m) on buildings", check=_positive),
         "terrain_size": Key("float", 5.0, "cell size (m) on the terrain", check=_positive),
         "max_size": Key("float", 60.0, "largest cell size (m)", check=_positive),
         "grading": Key("float", 0.3, "growth rate of cell sizes", check=_fraction),
         "boundary_layers": Key("int", 0, "prism layers on terrain and buildings", check=_non_negative),
         "first_layer": Key("float", 0.2, "first boundary-layer height (m)", check=_positive),
+        "processors": Key("int", 1, "MPI ranks of snappyHexMesh (engine = \"snappy\"): decomposePar with scotch, "
+                          "mpirun -np N, reconstructParMesh; 1 runs it serially", check=_positive),
         "optimize_steps": Key("int", 3, "Netgen volume optimisation steps", check=_non_negative),
         "threads": Key("int", 1, "mesher threads (Netgen: 2 gave no speed-up here and crashed once; Gmsh: 2 were "
                            "slower on 2 cores; see bench/README.md)", check=_positive),

@@ -108,7 +108,7 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
     if np.any(source < lo) or np.any(source > hi):
         raise CitySeamError(f"[case] source = {cfg_case.get('source')}: the release point "
                             f"{source.round(2).tolist()} (local frame) is outside the domain")
-    topo = face_topology(vm)
+    topo = vm.face_topology() if getattr(vm, "polymesh_dir", None) else face_topology(vm)
     abl = (f"        flowDir         ({flow[0]:.9g} {flow[1]:.9g} 0);\n        zDir            (0 0 1);\n"
            f"        Uref            {u_ref:g};\n        Zref            {z_ref:g};\n"
            f"        z0              uniform {z0:g};\n        zGround         uniform {z_ground:.6g};\n")
@@ -148,7 +148,7 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
             }[field]
         # a free boundary (round domain sides): freestream with the log-law profile per face
         s0, cnt = int(topo["patch_start"][i]), int(topo["patch_count"][i])
-        cen = pts[topo["faces"][s0:s0 + cnt]].mean(axis=1)
+        cen = topo["centres"][s0:s0 + cnt] if "centres" in topo else pts[topo["faces"][s0:s0 + cnt]].mean(axis=1)
         U, k, eps = log_law(cen[:, 2] - z_ground, u_ref, z_ref, z0)
         if field == "U":
             val = _nonuniform(U[:, None] * flow[None, :], True)
@@ -172,7 +172,11 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
         "s": ("volScalarField", "[0 0 0 0 0 0 0]", "uniform 0"),
     }
     with atomic_dir(outdir) as tmp:
-        write_polymesh(vm, os.path.join(tmp, "constant", "polyMesh"))
+        if getattr(vm, "polymesh_dir", None):  # a snappy FoamMesh: its polyMesh as snappyHexMesh wrote it
+            import shutil
+            shutil.copytree(vm.polymesh_dir, os.path.join(tmp, "constant", "polyMesh"))
+        else:
+            write_polymesh(vm, os.path.join(tmp, "constant", "polyMesh"))
         for field, (cls, dims, internal) in fields.items():
             patches = "".join(f"    {words[i]}\n    {{\n{bc(field, n, i)}    }}\n"
                               for i, n in enumerate(vm.patch_names) if topo["patch_count"][i] > 0)
