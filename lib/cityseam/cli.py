@@ -1,4 +1,5 @@
-"""The command line: ``cityseam run CONFIG.toml [--out DIR]`` and ``cityseam check CONFIG.toml``.
+"""The command line: ``cityseam run CONFIG.toml [--out DIR]``, ``cityseam check CONFIG.toml``, and for a
+wind study ``cityseam solve DIR [--jobs K]`` and ``cityseam comfort DIR`` (:mod:`cityseam.study`).
 
 Exit codes: 0 success, 1 bad input or configuration (with the messages; argparse usage errors too),
 2 internal error, 130 interrupted by Ctrl-C (SIGINT), 143 stopped by SIGTERM, 141 standard output
@@ -151,10 +152,22 @@ def _main(argv: list[str] | None) -> int:
     p_run.add_argument("--quiet", action="store_true", help="no progress output")
     p_check = sub.add_parser("check", help="validate the config and the inputs; print the accounting")
     p_check.add_argument("config", help="the site configuration (TOML)")
+    p_solve = sub.add_parser("solve", help="run the wind study's OpenFOAM cases in DIR/study (then the comfort "
+                             "maps when [study] climate is set)")
+    p_solve.add_argument("dir", help="the output folder of `cityseam run` with a [study] section")
+    p_solve.add_argument("--jobs", type=int, default=None,
+                         help="cases at a time (default: cores // [case] processors)")
+    p_comfort = sub.add_parser("comfort", help="write the pedestrian wind-comfort maps of a solved study into "
+                               "DIR/comfort")
+    p_comfort.add_argument("dir", help="the output folder of `cityseam run` with a solved study")
     args = parser.parse_args(argv)
 
     progress = ProgressPrinter()
     try:
+        if args.command in ("solve", "comfort"):
+            from .study.cli import run_study_command
+
+            return run_study_command(args)
         from . import config as config_mod
         from . import pipeline
 

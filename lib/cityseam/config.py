@@ -31,7 +31,7 @@ class ConfigError(CitySeamError):
 class Key:
     """One configuration key: its type, default and constraint."""
 
-    kind: str  # "str" | "float" | "int" | "bool" | "path" | "list[str]" | "bbox" | "float?" | "point"
+    kind: str  # "str" | "float" | "int" | "bool" | "path" | "list[str]" | "list[float]" | "bbox" | "float?" | "point"
     default: Any
     doc: str
     choices: Optional[Sequence] = None  # a tuple, or RegistryNames (read when validating)
@@ -84,6 +84,11 @@ SIZE_KEYS = (("terrain", "near_edge"), ("terrain", "max_edge"), ("mesh", "buildi
 """Sizes (m) that must be at least MIN_SIZE_PRECISIONS x [project] precision: a shorter edge spans
 too few cells of the snap grid to keep its shape (near_edge = 1e-9 asked for a 1.16 TiB allocation)."""
 MIN_SIZE_PRECISIONS = 10
+
+
+def _angles(v):
+    return None if all(0 <= a < 360 for a in v) and len(set(v)) == len(v) else \
+        "must be distinct angles in [0, 360) degrees"
 
 
 class RegistryNames(Sequence):
@@ -207,6 +212,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "z0": Key("float", 0.1, "aerodynamic roughness length (m)", check=_positive),
         "source": Key("point", [], "tracer release point [x, y, z] in the target CRS; default: upwind of the centre"),
         "iterations": Key("int", 500, "simpleFoam iterations in the case", check=_positive),
+        "processors": Key("int", 1, "MPI ranks per case: > 1 writes system/decomposeParDict (scotch) and a parallel "
+                          "Allrun (decomposePar, mpirun -np N simpleFoam -parallel, reconstructPar)", check=_positive),
+    },
+    "study": {
+        "directions": Key("list[float]", [], "wind directions (degrees clockwise from north, where the wind comes "
+                          "from) of a wind-rose study: one OpenFOAM case each in DIR/study/dir_NNN", check=_angles),
+        "sectors": Key("int", 0, "instead of directions: N equal sectors starting at 0 (12 gives 0, 30, ..., 330); "
+                       "0 = no study", check=_non_negative),
+        "height": Key("float", 1.5, "pedestrian height (m) above the terrain of the comfort maps", check=_positive),
+        "resolution": Key("float", 2.0, "grid spacing (m) of the comfort maps", check=_positive),
+        "climate": Key("path", "", "wind climate CSV (direction, frequency, c, k per sector; see cityseam.study."
+                       "climate); with it `cityseam solve` ends with the comfort maps"),
     },
     "output": {
         "dir": Key("path", "out", "output folder"),
@@ -274,6 +291,12 @@ def _check_value(section: str, name: str, key: Key, value: Any, base_dir: str, p
             problems.append(f"{where}: unknown {bad}; allowed: {list(key.choices)}")
             return None
         return list(value)
+    elif kind == "list[float]":
+        if not isinstance(value, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
+            problems.append(f"{where}: must be a list of numbers")
+            return None
+        value = [float(v) for v in value]
     elif kind in ("bbox", "point"):
         n = 4 if kind == "bbox" else 3
         if not isinstance(value, list) or (value and (len(value) != n or not all(
@@ -355,6 +378,14 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
     if m["boundary_layers"] > 0 and m["engine"] == "gmsh":
         problems.append(f"[mesh] boundary_layers = {m['boundary_layers']}: prism layers are made by the netgen engine "
                         f"only, not by engine = {m['engine']!r} (use \"netgen\" or \"auto\")")
+    st = data["study"]
+    if st["directions"] and st["sectors"]:
+        problems.append(f"[study]: give directions or sectors, not both (directions = {st['directions']}, "
+                        f"sectors = {st['sectors']})")
+    if (st["directions"] or st["sectors"]) and not (data["domain"]["enabled"] and data["case"]["enabled"]):
+        problems.append("[study]: a wind study needs [domain] enabled = true and [case] enabled = true")
+    if st["climate"] and not os.path.exists(st["climate"]):
+        problems.append(f"[study] climate = {raw.get('study', {}).get('climate')!r}: file not found ({st['climate']})")
     if problems:
         raise ConfigError(source, problems)
     return Config(data, source, base_dir)

@@ -307,6 +307,13 @@ def _run_stages(cfg: Config, site: Site, outdir: str, report: Report, outputs: l
         with tempfile.TemporaryDirectory(prefix=f"cityseam-netgen-{os.getpid()}-") as work:  # child.temp_prefix
             site.vmesh = stage("volume_mesh", stage_volume_mesh, cfg, site.closed, work, progress, cancel)
         outputs += stage("export_mesh", stage_export, cfg, site, outdir, report, ("mesh",))
+        study = cfg.data.get("study") or {}
+        if site.vmesh is not None and (study.get("directions") or study.get("sectors")):
+            from cityseam.study import write_study
+
+            path, srep = stage("study", write_study, cfg, site, outdir, progress, cancel)
+            report.section("study", srep)
+            outputs.append(path)
 
 
 def _commit(out, report: Report, outputs: list, finished: bool) -> list[str]:

@@ -92,7 +92,25 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
     """Write the case folder ``outdir`` (replaced as a whole); return its path.
 
     cfg_case: the [case] section (u_ref, z_ref, z0, source [x, y, z] in the target CRS or [],
-    iterations). ``frame`` converts the source point to the local frame (None: already local).
+    iterations, processors). ``frame`` converts the source point to the local frame (None: already local).
+    """
+    with atomic_dir(outdir) as tmp:
+        if getattr(vm, "polymesh_dir", None):  # a snappy FoamMesh: its polyMesh as snappyHexMesh wrote it
+            import shutil
+            shutil.copytree(vm.polymesh_dir, os.path.join(tmp, "constant", "polyMesh"))
+        else:
+            write_polymesh(vm, os.path.join(tmp, "constant", "polyMesh"))
+        write_case_setup(vm, spec, cfg_case, tmp, frame)
+    return outdir
+
+
+def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> None:
+    """Write everything of a case but constant/polyMesh into the folder ``case_dir``, for the wind of ``spec``.
+
+    0/ (U p k epsilon nut s: the log-law inlet or, on a round domain's ``sides``, the freestream
+    profile along ``spec.wind``), constant/ (transport, turbulence), system/ (controlDict with the
+    tracer, fvSchemes, fvSolution with residualControl, decomposeParDict when [case] processors > 1),
+    Allrun and an empty case.foam. A wind study calls it once per direction on one mesh.
     """
     u_ref, z_ref, z0 = float(cfg_case["u_ref"]), float(cfg_case["z_ref"]), float(cfg_case["z0"])
     iters = int(cfg_case.get("iterations", 500))
@@ -171,33 +189,34 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
         "nut": ("volScalarField", "[0 2 -1 0 0 0 0]", "uniform 0"),
         "s": ("volScalarField", "[0 0 0 0 0 0 0]", "uniform 0"),
     }
-    with atomic_dir(outdir) as tmp:
-        if getattr(vm, "polymesh_dir", None):  # a snappy FoamMesh: its polyMesh as snappyHexMesh wrote it
-            import shutil
-            shutil.copytree(vm.polymesh_dir, os.path.join(tmp, "constant", "polyMesh"))
-        else:
-            write_polymesh(vm, os.path.join(tmp, "constant", "polyMesh"))
-        for field, (cls, dims, internal) in fields.items():
-            patches = "".join(f"    {words[i]}\n    {{\n{bc(field, n, i)}    }}\n"
-                              for i, n in enumerate(vm.patch_names) if topo["patch_count"][i] > 0)
-            with atomic_open(os.path.join(tmp, "0", field), "w") as fh:
-                fh.write(_header(cls, field, "0"))
-                fh.write(f"dimensions      {dims};\n\ninternalField   {internal};\n\nboundaryField\n{{\n{patches}}}\n")
-        _write_dict(tmp, "constant", "transportProperties", "transportModel  Newtonian;\n\nnu              1.5e-05;\n")
-        _write_dict(tmp, "constant", "turbulenceProperties",
-                    "simulationType  RAS;\n\nRAS\n{\n    RASModel        kEpsilon;\n    turbulence      on;\n"
-                    "    printCoeffs     on;\n    kEpsilonCoeffs\n    {\n        Cmu         0.09;\n"
-                    "        C1          1.44;\n        C2          1.92;\n        sigmak      1.0;\n"
-                    "        sigmaEps    1.11;\n    }\n}\n")
-        _write_dict(tmp, "system", "controlDict", _control_dict(iters, source))
-        _write_dict(tmp, "system", "fvSchemes", FV_SCHEMES)
-        _write_dict(tmp, "system", "fvSolution", FV_SOLUTION)
-        with atomic_open(os.path.join(tmp, "Allrun"), "w") as fh:
-            fh.write(ALLRUN)
-        os.chmod(os.path.join(tmp, "Allrun"), 0o755)
-        with atomic_open(os.path.join(tmp, "case.foam"), "w") as fh:
-            fh.write("")
-    return outdir
+    tmp = case_dir
+    for field, (cls, dims, internal) in fields.items():
+        patches = "".join(f"    {words[i]}\n    {{\n{bc(field, n, i)}    }}\n"
+                          for i, n in enumerate(vm.patch_names) if topo["patch_count"][i] > 0)
+        with atomic_open(os.path.join(tmp, "0", field), "w") as fh:
+            fh.write(_header(cls, field, "0"))
+            fh.write(f"dimensions      {dims};\n\ninternalField   {internal};\n\nboundaryField\n{{\n{patches}}}\n")
+    _write_dict(tmp, "constant", "transportProperties", "transportModel  Newtonian;\n\nnu              1.5e-05;\n")
+    _write_dict(tmp, "constant", "turbulenceProperties",
+                "simulationType  RAS;\n\nRAS\n{\n    RASModel        kEpsilon;\n    turbulence      on;\n"
+                "    printCoeffs     on;\n    kEpsilonCoeffs\n    {\n        Cmu         0.09;\n"
+                "        C1          1.44;\n        C2          1.92;\n        sigmak      1.0;\n"
+                "        sigmaEps    1.11;\n    }\n}\n")
+    _write_dict(tmp, "system", "controlDict", _control_dict(iters, source))
+    _write_dict(tmp, "system", "fvSchemes", FV_SCHEMES)
+    _write_dict(tmp, "system", "fvSolution", FV_SOLUTION)
+    nproc = int(cfg_case.get("processors", 1))
+    if nproc > 1:
+        _write_dict(tmp, "system", "decomposeParDict",
+                    f"numberOfSubdomains {nproc};\n\nmethod          scotch;\n\n"
+                    "// used by Allrun when this OpenFOAM build has no scotch (Debian's ships a stub)\n"
+                    f"hierarchicalCoeffs\n{{\n    n               ({nproc} 1 1);\n    delta           0.001;\n"
+                    "    order           xyz;\n}\n")
+    with atomic_open(os.path.join(tmp, "Allrun"), "w") as fh:
+        fh.write(allrun(nproc))
+    os.chmod(os.path.join(tmp, "Allrun"), 0o755)
+    with atomic_open(os.path.join(tmp, "case.foam"), "w") as fh:
+        fh.write("")
 
 
 def _write_dict(case: str, folder: str, name: str, body: str) -> None:
@@ -329,3 +348,33 @@ checkMesh > log.checkMesh 2>&1 || { echo "checkMesh failed: see log.checkMesh"; 
 simpleFoam > log.simpleFoam 2>&1 || { echo "simpleFoam failed: see log.simpleFoam"; exit 1; }
 echo "done: open case.foam in ParaView"
 """
+
+ALLRUN_PARALLEL = """#!/bin/bash
+# Run the CitySeam case on NPROC MPI ranks: mesh check, decomposePar (scotch), simpleFoam -parallel,
+# reconstructPar of the last time. On a cluster set MPIRUN (e.g. "srun" or "mpirun --hostfile hosts").
+cd "${0%/*}" || exit 1
+if ! command -v simpleFoam >/dev/null 2>&1 || [ -z "$WM_PROJECT_DIR" ]; then
+    for rc in /usr/share/openfoam/etc/bashrc /usr/lib/openfoam/openfoam/etc/bashrc /opt/openfoam/etc/bashrc; do
+        [ -f "$rc" ] && { source "$rc" >/dev/null 2>&1; break; }
+    done
+fi
+# Open MPI refuses to start as root unless told to (containers, CI)
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+checkMesh > log.checkMesh 2>&1 || { echo "checkMesh failed: see log.checkMesh"; exit 1; }
+rm -rf processor*
+if ! decomposePar -force > log.decomposePar 2>&1; then
+    grep -q "without the scotchDecomp library" log.decomposePar || { echo "decomposePar failed: see log.decomposePar"; exit 1; }
+    echo "scotch is not in this OpenFOAM build: decomposing with the hierarchical method"
+    foamDictionary -entry method -set hierarchical system/decomposeParDict > /dev/null
+    decomposePar -force > log.decomposePar 2>&1 || { echo "decomposePar failed: see log.decomposePar"; exit 1; }
+fi
+${MPIRUN:-mpirun -np NPROC} simpleFoam -parallel > log.simpleFoam 2>&1 || { echo "simpleFoam failed: see log.simpleFoam"; exit 1; }
+reconstructPar -latestTime > log.reconstructPar 2>&1 || { echo "reconstructPar failed: see log.reconstructPar"; exit 1; }
+rm -rf processor*
+echo "done: open case.foam in ParaView"
+"""
+
+
+def allrun(processors: int = 1) -> str:
+    """The Allrun script: serial for 1 processor, else decomposePar / mpirun -np N / reconstructPar."""
+    return ALLRUN if processors <= 1 else ALLRUN_PARALLEL.replace("NPROC", str(int(processors)))
