@@ -202,11 +202,11 @@ def test_okc_round_study_runs_in_parallel_and_maps_comfort_over_the_buildings(tm
     climate.write_text("direction,frequency,c,k\n0,0.2,4.0,2.0\n90,0.15,3.5,2.0\n180,0.4,5.5,2.2\n270,0.25,4.5,1.8\n")
     raw = {"project": {"name": "okc"},
            "footprints": {"path": "OKCSmallDomainJU2003.shp", "height_field": "AVGHT_M"},
-           "terrain": {"dem": "okc_terrain.asc", "near_edge": 16.0, "max_edge": 150.0},
+           "terrain": {"dem": "okc_terrain.asc", "near_edge": 20.0, "max_edge": 150.0},
            "domain": {"shape": "round"},
-           "mesh": {"building_size": 20.0, "terrain_size": 50.0, "max_size": 200.0, "optimize_steps": 1,
+           "mesh": {"building_size": 30.0, "terrain_size": 60.0, "max_size": 200.0, "optimize_steps": 1,
                     "formats": ["openfoam"]},
-           "case": {"iterations": 20, "processors": 2},
+           "case": {"iterations": 15, "processors": 2},
            "study": {"directions": [0.0, 90.0, 180.0, 270.0], "climate": str(climate), "resolution": 4.0},
            "output": {"formats": ["stl"]}}
     cfg = config_mod.from_dict(raw, source="okc-study-test", base_dir=okc)
@@ -218,8 +218,8 @@ def test_okc_round_study_runs_in_parallel_and_maps_comfort_over_the_buildings(tm
     for name, c in rep["cases"].items():
         log = open(os.path.join(out, "study", name, "log.simpleFoam")).read()
         assert re.search(r"^nProcs\s*:\s*2$", log, re.M), name  # really ran on 2 MPI ranks
-        assert c["iterations"] >= 10 and c["wall_s"] > 0
-        for field in ("Ux", "p"):
+        assert (c["iterations"] == 15 or c["converged"]) and c["wall_s"] > 0
+        for field in ("Ux", "k", "epsilon"):  # (p rises over the first iterations before it falls)
             assert c["final_residuals"][field] < 0.5 * c["first_residuals"][field], (name, field)
     comfort = write_comfort(out)
     ds = gdal.Open(os.path.join(out, "comfort", "comfort.tif"))

@@ -120,6 +120,9 @@ def write_study(cfg, site, outdir: str, progress=no_progress, cancel=None) -> tu
     directions = study_directions(cfg["study"])
     if not directions:
         raise CitySeamError("[study]: no directions (give directions = [...] or sectors = N)")
+    if getattr(site.vmesh, "points", None) is None:
+        raise CitySeamError(f"[study]: the wind study needs a tetrahedral mesh ([mesh] engine = netgen, gmsh or "
+                            f"auto), not {type(site.vmesh).__name__}")
     main_case = os.path.join(outdir, "openfoam")
     final = os.path.join(outdir, "study")
     shape = site.spec.shape

@@ -355,7 +355,7 @@ def _map_axes(grid: Grid, frame: dict, roofs: np.ndarray, mask: np.ndarray, titl
     fig, ax = plt.subplots(figsize=(9, 9 * grid.ny / max(grid.nx, 1) * 0.9 + 1.0), dpi=110)
     ax.imshow(np.where(mask, 1.0, np.nan), extent=ext, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest",
               zorder=3)
-    ax.contour(np.where(mask, 1.0, 0.0), levels=[0.5], extent=[ext[0], ext[1], ext[3], ext[2]], colors="k",
+    ax.contour(np.where(mask, 1.0, 0.0), levels=[0.5], extent=ext, colors="k",
                linewidths=0.5, zorder=4, origin="upper")
     ax.set_xlim(ext[0], ext[1])
     ax.set_ylim(ext[2], ext[3])
@@ -407,7 +407,7 @@ def write_class_png(path: str, cls: np.ndarray, unsafe: np.ndarray, grid: Grid, 
                      f"{c.name} ({c.threshold:g} m/s < {100 * c.limit:g} %)") for c in classes]
     safety = criteria.get("safety")
     if safety is not None and unsafe.any():
-        ax.contourf(np.where(unsafe, 1.0, 0.0), levels=[0.5, 1.5], extent=[ext[0], ext[1], ext[3], ext[2]],
+        ax.contourf(np.where(unsafe, 1.0, 0.0), levels=[0.5, 1.5], extent=ext,
                     colors="none", hatches=["xxx"], zorder=2, origin="upper")
     if safety is not None:
         handles.append(Patch(facecolor="white", edgecolor="k", hatch="xxx",
