@@ -3,6 +3,7 @@ folder removed, report.json written) with exit 143 / 130; a closed stdout ends q
 bad input (exit 1)."""
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -76,7 +77,8 @@ def _run_into_closed_pipe(args):
 def test_a_closed_stdout_ends_quietly_with_141(args):
     r = _run_into_closed_pipe(args)
     assert "Traceback" not in r.stderr and "Error" not in r.stderr and "Exception" not in r.stderr
-    assert r.stderr.count("\n") == r.stderr.count("%\n")  # progress lines only
+    # progress lines only: "[stage] NN%" and an optional message
+    assert all(re.fullmatch(r"\[[^\]]+\] +\d+%( .*)?", line) for line in r.stderr.splitlines()), r.stderr
     assert r.returncode == 141
 
 
