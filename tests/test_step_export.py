@@ -103,3 +103,12 @@ def test_surface_step_without_terrain_or_buildings_fails_and_writes_nothing(tmp_
     with pytest.raises(CitySeamError, match=r"(?s)x\.step.*neither"):
         write_surface_step_in_child(surf, path, FRAME, "x")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_triangles_off_plane_by_more_than_a_tenth_of_occ_confusion_stay_separate_faces():
+    def pair(dz):
+        p = np.array([[1000.0, 1000.0, 0.0], [1005.0, 1000.0, 0.0], [1005.0, 1005.0, 0.0], [1000.0, 1005.0, dz]])
+        return planar_regions(p, np.array([[0, 1, 2], [0, 2, 3]]), np.zeros(2, np.int64))
+
+    assert pair(0.0).tolist() == [0, 0]
+    assert pair(5e-8).tolist() == [0, 1]  # a gently sloped terrain seen by OCC's 1e-7 checker

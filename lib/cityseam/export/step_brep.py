@@ -18,15 +18,22 @@ from scipy.sparse.csgraph import connected_components
 
 from cityseam.core.model import CitySeamError
 
-PLANE_TOL = 1e-10
-"""Coplanarity tolerance relative to the coordinates' scale (largest bounding-box extent, >= 1 m)."""
+PLANE_TOL = 1e-11
+"""Coplanarity tolerance relative to the coordinates' scale (largest coordinate or extent, >= 1 m):
+well above the rounding of coordinates that are coplanar by construction (walls, roofs, sides)."""
+OCC_CONFUSION = 1e-7
+"""OpenCASCADE's Precision::Confusion (model units): a face's vertices must lie on its plane within it."""
 
 
 def plane_tolerance(points: np.ndarray) -> float:
-    """Distance (m) within which two triangles count as coplanar, from the points' (n,3) scale."""
+    """Distance (m) within which two triangles count as coplanar, from the points' (n,3) scale.
+
+    Capped at a tenth of OpenCASCADE's confusion distance, so that a merged face's vertices lie on
+    its plane as OpenCASCADE's checker sees it (a gently sloped terrain must stay faceted).
+    """
     p = np.asarray(points, float)
     scale = max(float(np.ptp(p, axis=0).max()) if len(p) else 1.0, float(np.abs(p).max()) if len(p) else 1.0, 1.0)
-    return PLANE_TOL * scale
+    return min(PLANE_TOL * scale, 0.1 * OCC_CONFUSION)
 
 
 def _unit_normals(points, faces):
