@@ -315,13 +315,35 @@ def _top(V, new_pts, add, tl, poly, z_top, h, scale, source):
     return ttri, allV
 
 
-def verify_closed(closed: Surface, source: str = "[domain]") -> float:
-    """Check that a closed boundary is watertight and outward oriented; return its volume (m^3)."""
-    if not is_watertight(closed.faces):
-        bad = boundary_edges(closed.faces)
+def verify_closed(closed: Surface, source: str = "[domain]", tol: Optional[Tolerances] = None) -> float:
+    """Check that a closed boundary is watertight and outward oriented; return its volume (m^3).
+
+    Checked geometrically: vertices that coincide on the snap grid (tol, default Tolerances())
+    are merged first (cityseam.surface.checks.merge_coincident), so two buildings touching only
+    along an edge or at a corner (two copies of the same points) fail here, with the places and
+    the patches there, before any mesher is given a boundary it cannot fill."""
+    from cityseam.surface.checks import merge_coincident, pinched_points
+
+    F = closed.faces
+    merged = merge_coincident(closed.vertices, F, (tol or Tolerances()).precision)
+    if merged is not None:
+        M, _, dup, keep = merged
+        n, places = pinched_points(closed.vertices, M, dup, np.asarray(closed.patch)[keep], closed.patch_names, 5)
+        if n:
+            where = "; ".join("({}) (patches {})".format(", ".join(f"{x:.3f}" for x in p["at_local_xyz"]),
+                                                       ", ".join(p["patches"])) for p in places)
+            raise CitySeamError(f"{source}: the closed domain boundary is pinched at {n} point(s) where surfaces "
+                                f"meet only at the point or along an edge (no mesher can fill that), e.g. at {where} "
+                                "(local frame, m); [buildings] non_manifold = \"bridge\" joins buildings that touch "
+                                "that way")
+        F = M
+    if not is_watertight(F):
+        bad = boundary_edges(F)
+        detail = f", e.g. at {closed.vertices[bad[0, 0]].round(3).tolist()}" if len(bad) else \
+            " (an edge used by more than two triangles)"
         raise CitySeamError(f"{source}: the closed domain boundary is not watertight "
-                            f"({len(bad)} open edges, e.g. at {closed.vertices[bad[0, 0]].round(3).tolist()})")
-    if not is_consistently_oriented(closed.faces):
+                            f"({len(bad)} open edges{detail})")
+    if not is_consistently_oriented(F):
         raise CitySeamError(f"{source}: the closed domain boundary is not consistently oriented")
     vol = signed_volume(closed.vertices, closed.faces)
     if vol <= 0:

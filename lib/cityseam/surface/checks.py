@@ -56,12 +56,117 @@ def _edge_matrix(faces: np.ndarray):
     return m, counts, int(np.sum(counts - backward > 1) + np.sum(backward > 1))
 
 
-def broken_edges(surface: Surface, limit: int = 20) -> list[dict]:
+def merge_coincident(V: np.ndarray, F: np.ndarray, precision: float):
+    """The triangles with coincident vertices merged: vertices (n,3) m that round to the same point
+    of the snap grid (``precision``, m) become one, so that two copies of a point (two sheets of
+    the surface meeting only there) are seen as what they are geometrically.
+
+    Returns (faces (m',3) int64 on the merged vertex ids (the triangles that collapse under the
+    merge left out), rep (n,) int64: each vertex's merged id, the smallest original vertex id of
+    its point, dup (d,) int64: the merged ids of the points held by more than one vertex, kept
+    (m,) bool: the triangles in faces), or None when no two vertices coincide (the usual case:
+    nothing to recount)."""
+    V = np.asarray(V, np.float64).reshape(-1, 3)
+    F = np.asarray(F, np.int64).reshape(-1, 3)
+    if len(V) < 2:
+        return None
+    g = np.round(V / precision)
+    if not np.all(np.isfinite(g)):
+        return None
+    g = g.astype(np.int64)
+    g -= g.min(axis=0)
+    span = g.max(axis=0) + 1
+    if float(span[0]) * float(span[1]) * float(span[2]) < 2.0 ** 62:  # one int64 key per point
+        key = (g[:, 0] * span[1] + g[:, 1]) * span[2] + g[:, 2]
+        order = np.argsort(key, kind="stable")
+        ks = key[order]
+        new = np.concatenate([[True], ks[1:] != ks[:-1]])
+    else:
+        order = np.lexsort((g[:, 2], g[:, 1], g[:, 0]))
+        gs = g[order]
+        new = np.concatenate([[True], np.any(gs[1:] != gs[:-1], axis=1)])
+    if new.all():
+        return None
+    group = np.cumsum(new) - 1
+    first = np.full(int(group[-1]) + 1, len(V), np.int64)
+    np.minimum.at(first, group, order)
+    rep = np.empty(len(V), np.int64)
+    rep[order] = first[group]
+    counts = np.bincount(group)
+    dup = np.sort(first[counts > 1])
+    M = rep[F]
+    keep = (M[:, 0] != M[:, 1]) & (M[:, 1] != M[:, 2]) & (M[:, 2] != M[:, 0])
+    return M[keep], rep, dup, keep
+
+
+def pinched_points(V: np.ndarray, M: np.ndarray, dup: np.ndarray, patch: np.ndarray = None,
+                   patch_names: list = None, limit: int = 20):
+    """Pinches: the points held by several vertices (dup, merged ids, from :func:`merge_coincident`;
+    M the merged triangles (m,3)) around which the triangles form more than one fan, i.e. sheets
+    of the surface (two buildings, two parts) meet only there. Fans are the groups of triangles
+    around the point joined across its edges that exactly two triangles use; two copies of a
+    point within one sheet (a face's hole touching its outer loop) form one fan and are no pinch.
+
+    Returns (the number of pinched points, up to ``limit`` places: {"at_local_xyz": [x, y, z] m,
+    "fans": k, "patches": the patch names of the triangles there (building_<id> before
+    close_domain)} when patch (m,) and patch_names are given)."""
+    if not len(dup) or not len(M):
+        return 0, []
+    on = np.flatnonzero(np.isin(M, dup).any(axis=1))
+    a, b = M.ravel(), M[:, [1, 2, 0]].ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    ek, ecnt = np.unique(lo * (int(M.max()) + 1) + hi, return_counts=True)
+    n = int(M.max()) + 1
+    dset = set(dup.tolist())
+    around: dict = {}
+    for t in on.tolist():
+        for v in M[t].tolist():
+            if v in dset:
+                around.setdefault(v, []).append(t)
+    count, places = 0, []
+    for v in sorted(around):
+        tris = around[v]
+        parent = list(range(len(tris)))
+        by_edge: dict = {}
+        for i, t in enumerate(tris):
+            for w in M[t].tolist():
+                if w != v:
+                    by_edge.setdefault(w, []).append(i)
+        for w, ts in by_edge.items():
+            k = np.searchsorted(ek, min(v, w) * n + max(v, w))
+            if len(ts) == 2 and ecnt[k] == 2:
+                parent[_find(parent, ts[0])] = _find(parent, ts[1])
+        fans = len({_find(parent, i) for i in range(len(tris))})
+        if fans < 2:
+            continue
+        count += 1
+        if len(places) < limit:
+            pl = {"at_local_xyz": [round(float(x), 3) for x in V[v]], "fans": fans}
+            if patch is not None and patch_names is not None:
+                pl["patches"] = sorted({patch_names[int(patch[t])] for t in tris})
+            places.append(pl)
+    return count, places
+
+
+def _find(parent: list, i: int) -> int:
+    """The root of i in the union-find forest parent (halving the path)."""
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+def broken_edges(surface: Surface, limit: int = 20, tol: Tolerances = None) -> list[dict]:
     """Where the surface is not a manifold (users and developers look there): up to ``limit`` edges
     shared by more than two triangles, then up to ``limit`` directed edges two triangles run the
     same way (inconsistent orientation), each with its midpoint (local frame) and the patches of
-    the triangles on it."""
+    the triangles on it. Coincident vertices are merged first (:func:`merge_coincident`, on the
+    grid of tol, default Tolerances()), so that a pinched edge (two copies of it) is listed."""
     V, F, patch = surface.vertices, np.asarray(surface.faces, np.int64), np.asarray(surface.patch)
+    merged = merge_coincident(V, F, (tol or Tolerances()).precision)
+    if merged is not None:
+        F, _, _, keep = merged
+        patch = patch[keep]
     a, b = F.ravel(), F[:, [1, 2, 0]].ravel()
     tri = np.repeat(np.arange(len(F)), 3)
     n = len(V)
@@ -320,9 +425,23 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
     """The every-run checks: counts for the report (see module docstring). q: the triangles' Qt
     (geometry.triangle_quality), edges: edge_table(surface.faces), area: their areas, when the
     caller has them already; crossings: a Future of their self_intersections (with any grid cell:
-    the count is the same) when the caller started it already."""
+    the count is the same) when the caller started it already.
+
+    The edge counts (boundary_loops, boundary_edges, non_manifold_edges, inconsistent_edges) are
+    taken after merging the vertices that coincide on the snap grid (:func:`merge_coincident`):
+    two sheets of the surface that share only points (buildings touching along an edge or at a
+    corner, kept as separate shells) are one geometric surface that no mesher accepts, and the
+    counts say so. pinched_vertices: the points where sheets meet only at the point
+    (:func:`pinched_points`); "pinched_at" lists up to 20 of them when there are any."""
     V, F = surface.vertices, surface.faces
-    once, many, inconsistent = edge_table(F) if edges is None else edges
+    merged = merge_coincident(V, F, tol.precision)
+    if merged is None:
+        once, many, inconsistent = edge_table(F) if edges is None else edges
+        pinched, pinched_at = 0, []
+    else:  # the edges counted on the merged vertices: a pinch is a non-manifold edge or vertex
+        once, many, inconsistent = edge_table(merged[0])
+        pinched, pinched_at = pinched_points(V, merged[0], merged[2], np.asarray(surface.patch)[merged[3]],
+                                             surface.patch_names)
     q = triangle_quality(V, F) if q is None else q
     area = triangle_areas(V, F) if area is None else area
     degenerate = int(np.sum((q < 1e-3) | (area <= tol.precision ** 2)))
@@ -333,7 +452,10 @@ def check_surface(surface: Surface, tol: Tolerances, q: np.ndarray = None, edges
         "boundary_edges": int(len(once)),
         "non_manifold_edges": int(many),
         "inconsistent_edges": inconsistent,
+        "pinched_vertices": int(pinched),
     }
+    if pinched_at:
+        report["pinched_at"] = pinched_at
     report["self_intersections"] = (crossings.result() if crossings is not None else
                                     self_intersections(V, F, surface.patch, grid_cell(area)))
     report["degenerate"] = degenerate
