@@ -128,7 +128,7 @@ def test_every_registry_knows_its_built_in_names_in_the_configs_order():
     assert BUILDING_FORMATS.names() == ("step", "stl", "stl_binary", "obj", "brep")
     assert SURFACE_FORMATS.names() == ("stl", "obj", "vtu")
     assert MESH_FORMATS.names() == ("openfoam", "fluent", "gmsh", "vtu", "stl", "step", "vol")
-    assert MESH_ENGINES.names() == ("gmsh", "netgen")
+    assert MESH_ENGINES.names() == ("gmsh", "netgen", "snappy")
 
 
 def test_every_built_in_entry_resolves_to_a_callable():
