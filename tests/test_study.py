@@ -226,13 +226,15 @@ def test_okc_round_study_runs_in_parallel_and_maps_comfort_over_the_buildings(tm
     assert ds.GetSpatialRef().GetAuthorityCode(None) == "26914"
     gt = ds.GetGeoTransform()
     x0, x1, y1, y0 = gt[0], gt[0] + gt[1] * ds.RasterXSize, gt[3], gt[3] + gt[5] * ds.RasterYSize
-    fp = ogr.Open(os.path.join(okc, "OKCSmallDomainJU2003.shp")).GetLayer().GetExtent()  # (xmin, xmax, ymin, ymax)
+    shp = ogr.Open(os.path.join(okc, "OKCSmallDomainJU2003.shp"))  # kept: its layer dies with it
+    fp = shp.GetLayer().GetExtent()  # (xmin, xmax, ymin, ymax)
     assert x0 < fp[0] and fp[1] < x1 and y0 < fp[2] and fp[3] < y1
     cls = ds.GetRasterBand(1).ReadAsArray()
     assert ds.GetRasterBand(1).GetColorTable() is not None
     assert 0.05 < (cls == 0).mean() < 0.6  # the buildings are masked, the streets are not
     assert set(np.unique(cls)) - {0} <= {1, 2, 3, 4, 5} and (cls > 0).any()
     assert sum(comfort["classes"].values()) == pytest.approx(1.0, abs=1e-3)
-    assert ogr.Open(os.path.join(out, "comfort", "comfort.geojson")).GetLayer().GetFeatureCount() > 0
+    polys = ogr.Open(os.path.join(out, "comfort", "comfort.geojson"))
+    assert polys.GetLayer().GetFeatureCount() > 0
     for name in ("comfort.png", "speed_ratio_dir_090.png", "speed_ratio_dir_090.tif"):
         assert os.path.getsize(os.path.join(out, "comfort", name)) > 1000
