@@ -63,7 +63,7 @@ def test_hand_cases(name, Part):
     parts, n_shells, n_faces, volume, area, n_outlines, n_nm = CASES[name]
     for k, f in enumerate(parts):
         f.fid = f"{name}:{k}"
-    b = WalkEngine().unite_cluster(Cluster(name, parts), TOL, {})
+    b = WalkEngine().unite_cluster(Cluster(name, parts), TOL, {"non_manifold": "separate"})  # the exact union
     assert b.engine == "walk" and b.bid == name and len(b.members) == len(parts)
     assert len(b.polyhedra) == n_shells
     assert sorted(len(p.faces) for p in b.polyhedra) == sorted(n_faces)
@@ -94,14 +94,22 @@ def test_void_is_noted():
     assert any("enclosed void of 9.000 m^3" in n for n in b.notes)
 
 
-@pytest.mark.parametrize("name", ["corner touch (vertical edge)", "cubes along an edge", "cubes at a vertex"])
+W = 0.02  # the least bridge width: 20 grid steps
+BRIDGED = {  # the volume a bridge W wide adds (the column, bar or cube less its overlap with the two cubes)
+    "corner touch (vertical edge)": W * W / 2,
+    "cubes along an edge": W * W * (1 + W) - 2 * (W / 2) ** 2,
+    "cubes at a vertex": W ** 3 - 2 * (W / 2) ** 3,
+}
+
+
+@pytest.mark.parametrize("name", list(BRIDGED))
 def test_bridge_option_closes_contacts(name):
     parts = CASES[name][0]
-    b = WalkEngine().unite_cluster(Cluster("b", parts), TOL, {"non_manifold": "bridge"})
+    b = WalkEngine().unite_cluster(Cluster("b", parts), TOL, {})  # "bridge" is the default
     assert len(b.polyhedra) == 1
     _check_shells(b)
-    assert 2.0 < b.volume < 2.0 + 1e-4  # the bridge is one grid step wide
-    assert any("bridged non-manifold" in n for n in b.notes)
+    assert b.volume == pytest.approx(2.0 + BRIDGED[name], rel=1e-9)
+    assert any("bridged non-manifold" in n and f"bridge {W:.3f} m wide" in n for n in b.notes)
 
 
 def test_bad_option_and_empty_cluster():
@@ -122,7 +130,8 @@ def test_deterministic_bytes():
     a = unite_prisms(grid_prisms(parts, TOL), TOL)
     b = unite_prisms(grid_prisms(parts, TOL), TOL)
     assert a.polyhedra[0].vertices.tobytes() == b.polyhedra[0].vertices.tobytes()
-    assert [lp.tobytes() for f in a.polyhedra[0].faces for lp in f] == [lp.tobytes() for f in b.polyhedra[0].faces for lp in f]
+    assert ([lp.tobytes() for f in a.polyhedra[0].faces for lp in f]
+            == [lp.tobytes() for f in b.polyhedra[0].faces for lp in f])
 
 
 def arena(n=38):
@@ -135,10 +144,12 @@ def arena(n=38):
         pts = np.array([[r0, -w], [r1, -w], [r1, w], [r0, w]])
         rot = np.round(pts @ np.array([[c, s], [-s, c]]), 3)
         parts.append(Footprint(f"stand{k}", "arena", rot, [], 0.0, 12.0 + 4.0 * (k % 3)))
-    ring = np.round(np.array([[60 * np.cos(t), 60 * np.sin(t)] for t in np.linspace(0, 2 * np.pi, 24, endpoint=False)]), 3)
-    hole = np.round(np.array([[38 * np.cos(t), 38 * np.sin(t)] for t in np.linspace(0, 2 * np.pi, 24, endpoint=False)]), 3)[::-1]
+    ts = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    ring = np.round(np.array([[60 * np.cos(t), 60 * np.sin(t)] for t in ts]), 3)
+    hole = np.round(np.array([[38 * np.cos(t), 38 * np.sin(t)] for t in ts]), 3)[::-1]
     parts.append(Footprint("roof", "arena", ring, [hole], 16.0, 20.0))  # a canopy over the stands
-    parts.append(Footprint("pitch", "arena", np.array([[-20, -12], [20, -12], [20, 12], [-20, 12]], float), [], 0.0, 0.5))
+    pitch = np.array([[-20, -12], [20, -12], [20, 12], [-20, 12]], float)
+    parts.append(Footprint("pitch", "arena", pitch, [], 0.0, 0.5))
     return parts
 
 
@@ -170,7 +181,8 @@ def test_arena_38_parts_against_occ_and_manifold3d(Part):
 
 
 def test_unite_clusters_matches_per_cluster():
-    clusters = [Cluster(f"c{i}", [box(10 * i, 0, 10 * i + 2, 2, fid=f"a{i}"), box(10 * i + 1, 1, 10 * i + 3, 3, 0, 2, fid=f"b{i}")])
+    clusters = [Cluster(f"c{i}", [box(10 * i, 0, 10 * i + 2, 2, fid=f"a{i}"),
+                                  box(10 * i + 1, 1, 10 * i + 3, 3, 0, 2, fid=f"b{i}")])
                 for i in range(5)]
     eng = WalkEngine()
     joint = eng.unite_clusters(clusters, TOL, {})
@@ -217,6 +229,7 @@ def test_runner_joint_batches_equal_one_cluster_at_a_time(monkeypatch):
 @pytest.fixture(scope="module")
 def okc():
     from conftest import OKC_TOML
+
     from cityseam import config
     from cityseam.footprints.load import load_footprints
     from cityseam.union.cluster import cluster_footprints
@@ -227,8 +240,8 @@ def okc():
 
 
 def test_okc_walk_volume_equals_prism_sum(okc):
-    from cityseam.union.solids import prism_volume
     from cityseam.union.runner import unite
+    from cityseam.union.solids import prism_volume
 
     fps, clusters = okc
     buildings, rep = unite(clusters, "walk", TOL, {})

@@ -229,8 +229,10 @@ def test_touching_cubes_stay_separate_and_bridge(second, n_place, Part):
     assert sum("non-manifold" in n for n in res.notes) == 1
     br = unite_polyhedra_detail([a, b], TOL, non_manifold="bridge")
     check(br)
-    assert len(br.polyhedra) == 1 and 2.0 < br.volume < 2.0 + 1e-5  # the bridge is one grid step wide
-    assert any("bridged non-manifold" in n for n in br.notes)
+    w = 0.02  # the least bridge width (20 grid steps), as walk3d's: a bar or cube less its overlaps
+    added = w * w * (1 + w) - 2 * (w / 2) ** 2 if n_place == "edge" else w ** 3 - 2 * (w / 2) ** 3
+    assert len(br.polyhedra) == 1 and br.volume == pytest.approx(2.0 + added, rel=1e-9)
+    assert any("bridged non-manifold" in n and "bridge 0.020 m wide" in n for n in br.notes)
 
 
 def test_tetrahedron_lying_on_a_box_face_along_part_of_an_edge(Part):
@@ -448,7 +450,8 @@ def tilted_star_prism(draw):
     if not Polygon(ring).exterior.is_ccw:
         ring = ring[::-1].copy()
     holes = []
-    if draw(st.booleans()) and Polygon(ring).contains(Polygon([[-0.25, -0.25], [0.25, -0.25], [0.25, 0.25], [-0.25, 0.25]])):
+    square = Polygon([[-0.25, -0.25], [0.25, -0.25], [0.25, 0.25], [-0.25, 0.25]])
+    if draw(st.booleans()) and Polygon(ring).contains(square):
         holes = [np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, 0.25], [0.25, -0.25]])]
     height = draw(st.sampled_from([0.5, 1.0, 1.5]))
     poly = prism(Footprint("s", "b", ring, holes, 0.0, height), z0=-height / 2)

@@ -161,7 +161,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "buildings": {
         "engine": Key("str", "walk", "union engine", choices=UNION_ENGINES),
-        "non_manifold": Key("str", "separate", "where parts meet only along an edge or at a vertex", choices=("separate", "bridge")),
+        "non_manifold": Key("str", "bridge", "where parts or buildings meet only along an edge or at a point: bridge "
+                            "(joined by a bridge bridge_width wide: a surface every mesher accepts) or separate (kept "
+                            "apart: exact, but the volume meshers fail there)", choices=("separate", "bridge")),
+        "bridge_width": Key("float", 0.0, "width (m) of those bridges; 0 = 0.5 x [terrain] near_edge (the outline's "
+                            "edge length: the bridge's walls then take triangles of about the size around them; "
+                            "a width of a few grid steps forces tiny ones); at least 20 x [project] precision",
+                            check=_non_negative),
     },
     "terrain": {
         "dem": Key("path", "", "DEM raster (ESRI ARC Grid, ASCII grid, GeoTIFF, any GDAL raster); omit for flat ground"),

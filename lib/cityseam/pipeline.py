@@ -69,7 +69,8 @@ def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, ca
 
     clusters = cluster_footprints(fset.footprints, tol)
     _check(cancel)
-    options = {"non_manifold": cfg["buildings"]["non_manifold"]}
+    options = {"non_manifold": cfg["buildings"]["non_manifold"],
+               "bridge_width": cfg["buildings"]["bridge_width"] or 0.5 * cfg["terrain"]["near_edge"]}
     return unite(clusters, cfg["buildings"]["engine"], tol, options, progress, cancel)
 
 

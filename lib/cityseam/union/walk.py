@@ -6,8 +6,10 @@ with coplanar faces merged), the exact volume, the boundary area, ground outline
 :meth:`WalkEngine.unite_clusters` does many clusters in one walk (one arrangement for all: the
 fast path for whole cities) and gives the same Buildings.
 
-Options: ``non_manifold`` = "separate" (default: parts touching only along an edge or at a vertex
-stay separate shells) or "bridge" (each such contact closed by a prism one grid step wide).
+Options: ``non_manifold`` = "bridge" (default: each place where parts touch only along an edge or
+at a vertex is closed by a bridge prism ``bridge_width`` m wide, at least 20 grid steps, noted with
+the parts it joins) or "separate" (such parts stay separate shells: an exact union, but a surface
+that shares only points there, which no volume mesher accepts).
 ``shape`` = True also builds an OpenCASCADE Part.Solid / Part.Compound (Building.shape).
 A cluster the walk cannot do raises :class:`~cityseam.union.UnionFailed` (the runner falls back).
 
@@ -33,10 +35,16 @@ NON_MANIFOLD = ("separate", "bridge")
 
 
 def _check_options(options: dict) -> str:
-    nm = (options or {}).get("non_manifold", "separate")
+    nm = (options or {}).get("non_manifold", "bridge")
     if nm not in NON_MANIFOLD:
         raise UnionFailed(f"non_manifold = {nm!r}: allowed {NON_MANIFOLD}")
     return nm
+
+
+def _width(options: dict):
+    """options["bridge_width"] (m) or None (the least width, see walk3d.bridge_steps)."""
+    w = (options or {}).get("bridge_width")
+    return None if w is None else float(w)
 
 
 def walk_solid(poly):
@@ -94,7 +102,8 @@ class WalkEngine:
         if not cluster.footprints:
             raise UnionFailed(f"cluster {cluster.cid} is empty")
         try:
-            res = unite_prisms(grid_prisms(cluster.footprints, tol), tol, non_manifold=nm)
+            res = unite_prisms(grid_prisms(cluster.footprints, tol), tol, non_manifold=nm,
+                               bridge_width=_width(options), names=[fp.key for fp in cluster.footprints])
         except WalkError as exc:
             raise UnionFailed(f"cluster {cluster.cid}: walk failed: {exc}") from exc
         return _building(cluster.cid, cluster, res, options, tol), res
@@ -109,6 +118,7 @@ class WalkEngine:
         nm = _check_options(options)
         prisms: list[GridPrism] = []
         owner: list[int] = []
+        names: list = []
         for ci, cl in enumerate(clusters):
             try:
                 gp = grid_prisms(cl.footprints, tol)
@@ -116,8 +126,9 @@ class WalkEngine:
                 gp = []
             prisms += gp
             owner += [ci] * len(gp)
+            names += [fp.key for fp in cl.footprints][:len(gp)]
         try:
-            res = unite_prisms(prisms, tol, non_manifold=nm)
+            res = unite_prisms(prisms, tol, non_manifold=nm, bridge_width=_width(options), names=names)
         except WalkError:
             out = []
             for cl in clusters:
@@ -172,9 +183,9 @@ class WalkEngine:
         prisms = [as_grid_prism(p, tol) for p in polys]
         try:
             if all(pr is not None for pr in prisms):
-                res = unite_prisms(prisms, tol, non_manifold=nm)
+                res = unite_prisms(prisms, tol, non_manifold=nm, bridge_width=_width(options), names=members)
             else:
-                res = unite_polyhedra_detail(polys, tol, nm, options.get("max_steps"))
+                res = unite_polyhedra_detail(polys, tol, nm, options.get("max_steps"), _width(options))
         except WalkError as exc:
             raise UnionFailed(f"cluster {cid}: walk failed: {exc}") from exc
         except UnionFailed as exc:

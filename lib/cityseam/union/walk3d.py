@@ -128,55 +128,117 @@ def grid_prisms(footprints: list[Footprint], tol: Tolerances) -> list[GridPrism]
     return out
 
 
+MIN_BRIDGE_STEPS = 20
+"""A bridge is at least this many grid steps wide: narrower, it forces triangles of that size."""
+
+
+def bridge_steps(width: float, precision: float) -> int:
+    """Half a bridge's width in grid steps: ``width`` (m, None for the least) rounded up to an even
+    number of steps, at least MIN_BRIDGE_STEPS. The bridge is 2 x this x precision wide."""
+    w = max(float(width or 0.0), MIN_BRIDGE_STEPS * precision)
+    return max(1, int(np.ceil(w / (2.0 * precision) - 1e-9)))
+
+
 def unite_prisms(prisms: list[GridPrism], tol: Tolerances, non_manifold: str = "separate",
-                 check: bool = True) -> PrismUnion:
-    """Boundary of the union of grid prisms (see the module docstring). Raises WalkError."""
+                 check: bool = True, bridge_width: float = None, names: list = None) -> PrismUnion:
+    """Boundary of the union of grid prisms (see the module docstring). Raises WalkError.
+
+    bridge_width: the width (m) of the bridges of non_manifold = "bridge" (see :func:`bridge_steps`);
+    names: per prism, a name for the notes (default its index)."""
     with paused_gc():
-        return _unite_prisms(prisms, tol, non_manifold, check)
+        return _unite_prisms(prisms, tol, non_manifold, check, bridge_width, names)
 
 
-def _unite_prisms(prisms, tol, non_manifold, check):
+def _unite_prisms(prisms, tol, non_manifold, check, bridge_width=None, names=None):
     res = _unite(prisms, tol, check)
     if non_manifold == "bridge" and res.nonmanifold:
-        bridges = _bridges(res.nonmanifold, tol.precision)
+        hs = bridge_steps(bridge_width, tol.precision)
+        width = 2 * hs * tol.precision
+        bridges = _bridges(res.nonmanifold, tol.precision, hs)
         res2 = _unite(list(prisms) + bridges, tol, check)
         n_in = len(prisms)
         res2.shell_labels = [[k for k in lab if k < n_in] for lab in res2.shell_labels]
-        res2.notes = [n.replace("non-manifold", "bridged non-manifold") for n in res.notes] + [
-            n for n in res2.notes if "non-manifold" in n and "bridged" not in n]
-        res2.notes += [n for n in res.notes if "non-manifold" not in n]
+        bridged = []
+        for place, note in zip(res.nonmanifold, [n for n in res.notes if "non-manifold" in n]):
+            parts = _parts_at(prisms, place, tol)
+            who = ", ".join(str(names[k]) if names is not None else str(k) for k in parts)
+            bridged.append((np.asarray(place[1][:2], float) * tol.precision, float(place[1][2]),
+                            "bridged " + note.replace("kept as separate shells",
+                                                      f"closed by a bridge {width:.3f} m wide")
+                            + (f" between parts {who}" if who else "")))
+        res2.notes = [b[2] for b in bridged] + [n for n in res2.notes if "non-manifold" in n] + [
+            n for n in res.notes if "non-manifold" not in n]
+        _attribute(res2, bridged)
         return res2
     return res
 
 
-def _bridges(places, step: float) -> list[GridPrism]:
-    """Bridge prisms one grid step wide over each non-manifold edge / vertex (places: xy grid, z metres)."""
+def _parts_at(prisms, place, tol) -> list[int]:
+    """The prisms touching a non-manifold place (grid xy, z m): those with a ring corner at its
+    first point's xy (or, for a horizontal edge, an edge through it) and its z in [base, top]."""
+    p = np.asarray(place[1][:2], np.int64)
+    z = float(place[1][2])
     out = []
+    for k, pr in enumerate(prisms):
+        if not pr.base <= z <= pr.top:
+            continue
+        for r in pr.rings:
+            r = np.asarray(r, np.int64)
+            q = np.roll(r, -1, axis=0)
+            cross = (q[:, 0] - r[:, 0]) * (p[1] - r[:, 1]) - (q[:, 1] - r[:, 1]) * (p[0] - r[:, 0])
+            on = (cross == 0) & (np.minimum(r[:, 0], q[:, 0]) <= p[0]) & (p[0] <= np.maximum(r[:, 0], q[:, 0])) \
+                & (np.minimum(r[:, 1], q[:, 1]) <= p[1]) & (p[1] <= np.maximum(r[:, 1], q[:, 1]))
+            if on.any():
+                out.append(k)
+                break
+    return out
+
+
+def _attribute(res: PrismUnion, bridged) -> None:
+    """Adds each bridge note (xy m, z m, note) to the notes of the first shell of res whose box
+    holds the place (the bridge joined the shells there into it)."""
+    boxes = [(p.vertices.min(axis=0), p.vertices.max(axis=0)) for p in res.polyhedra]
+    for xy, z, note in bridged:
+        q = np.array([xy[0], xy[1], z])
+        for k, (lo, hi) in enumerate(boxes):
+            if np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9):
+                res.shell_notes[k].append(note)
+                break
+
+
+def _bridges(places, step: float, hs: int = 1) -> list[GridPrism]:
+    """Bridge prisms 2 x hs grid steps wide over each non-manifold edge / vertex (places: xy grid,
+    z metres): a square column centred on a vertical edge, along its length; a bar along a
+    horizontal edge (hs steps past its ends) and a cube centred on a vertex, both reaching hs
+    steps (``step``, m, each) above and below it, never below z = 0."""
+    out = []
+    half = hs * step
     for place in places:
         if place[0] == "edge":
             a, b = np.asarray(place[1]), np.asarray(place[2])
             if a[0] == b[0] and a[1] == b[1]:  # vertical edge
                 x, y = int(a[0]), int(a[1])
-                sq = np.array([[x - 1, y - 1], [x + 1, y - 1], [x + 1, y + 1], [x - 1, y + 1]], np.int64)
+                sq = np.array([[x - hs, y - hs], [x + hs, y - hs], [x + hs, y + hs], [x - hs, y + hs]], np.int64)
                 out.append(GridPrism([sq], float(min(a[2], b[2])), float(max(a[2], b[2]))))
             else:  # horizontal edge at z
                 d = (b - a)[:2].astype(float)
-                n = np.array([-d[1], d[0]]) / np.hypot(*d)
-                o = np.round(n).astype(np.int64)
+                u = d / np.hypot(*d)
+                n = np.array([-u[1], u[0]])
+                o = np.round(n * hs).astype(np.int64)
                 if not o.any():
                     o = np.sign(np.round(n * 2)).astype(np.int64)
-                e = np.round(d / np.hypot(*d)).astype(np.int64)
-                p0, p1 = a[:2] - e, b[:2] + e
+                e = np.round(u * hs).astype(np.int64)
+                p0, p1 = a[:2].astype(np.int64) - e, b[:2].astype(np.int64) + e
                 ring = np.array([p0 - o, p1 - o, p1 + o, p0 + o], np.int64)
                 if loop_area2(ring) < 0:
                     ring = ring[::-1].copy()
                 z = float(a[2])
-                out.append(GridPrism([ring], max(0.0, z - step), z + step))
+                out.append(GridPrism([ring], max(0.0, z - half), z + half))
         else:
             p = np.asarray(place[1])
             x, y, z = int(p[0]), int(p[1]), float(p[2])
-            sq = np.array([[x - 1, y - 1], [x + 1, y - 1], [x + 1, y + 1], [x - 1, y + 1]], np.int64)
-            out.append(GridPrism([sq], max(0.0, z - step), z + step))
+            sq = np.array([[x - hs, y - hs], [x + hs, y - hs], [x + hs, y + hs], [x - hs, y + hs]], np.int64)
+            out.append(GridPrism([sq], max(0.0, z - half), z + half))
     return out
 
 
@@ -226,7 +288,7 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     fv, lens, vv = drop_straight(fv, lens, vv)
     # ---- shells: walk facet to facet, smallest dihedral angle through the solid at shared edges
     sh = split_shells(fv, lens, loop_face, nf, normals, vv)
-    places = sh.places
+    places = _between_shells(sh)
     Vm, override, vols, areas = _shell_measures_m(sh, tol, zl, check)
     bottom_by_shell = _ground_outlines(sh, Vm, bottom, override)
     kept = _kept_shells(sh, Vm, vols, areas, override, bottom_by_shell, face_lab_f, face_lab_k, n_prisms)
@@ -237,6 +299,20 @@ def _unite(prisms: list[GridPrism], tol: Tolerances, check: bool) -> PrismUnion:
     bottom_outlines = [lp for so in shell_out for lp in so]
     return PrismUnion(polyhedra, shell_labels, float(volume), float(sum(shell_area)), bottom_outlines, notes,
                       places, shell_vol, shell_area, shell_out, shell_notes, arr.rounded, arr.rounded_labels)
+
+
+def _between_shells(sh: Shells) -> list:
+    """The shells' non-manifold places but the vertices whose copies all belong to one shell (a
+    face's hole touching its outer loop at a point, e.g. a tower on a roof touching the roof's
+    outline at a corner: the union goes on there, nothing to note or bridge)."""
+    out = []
+    for pl in sh.places:
+        if pl[0] == "vertex":
+            at = np.flatnonzero(np.all(sh.V == np.asarray(pl[1], np.int64), axis=1))
+            if len(np.unique(np.searchsorted(sh.v_start, at, side="right"))) < 2:
+                continue
+        out.append(pl)
+    return out
 
 
 def _volume2(pts, origin, target, cyc, nc, zl, iv_c, iv_a, iv_b, iv_start):

@@ -788,12 +788,17 @@ def _box(lo, hi) -> Polyhedron:
     return Polyhedron(V, [[np.array(f, np.int64)] for f in F])
 
 
-def _bridges(places, step: float) -> list[Polyhedron]:
+def _bridges(places, step: float, half: float = None) -> list[Polyhedron]:
+    """Bridge boxes over each axis-aligned contact (places in metres): a cube centred on a vertex,
+    a bar along an edge, both reaching ``half`` (m, default one grid ``step``) past the contact on
+    every side (the same rule and width as walk3d's bridges: cityseam.union.walk3d.bridge_steps).
+    Raises UnionFailed for a sloped edge (a bar along it would not lie on the grid)."""
+    half = step if half is None else half
     out = []
     for pl in places:
         if pl[0] == "vertex":
             p = np.asarray(pl[1])
-            out.append(_box(p - step, p + step))
+            out.append(_box(p - half, p + half))
             continue
         a, b = np.asarray(pl[1]), np.asarray(pl[2])
         d = np.abs(b - a)
@@ -801,31 +806,36 @@ def _bridges(places, step: float) -> list[Polyhedron]:
             raise UnionFailed("non_manifold = 'bridge': the parts touch along a sloped edge from "
                               "({:.3f}, {:.3f}, {:.3f}) to ({:.3f}, {:.3f}, {:.3f}) m; a bridge across it would not "
                               "lie on the grid (use 'separate')".format(*a, *b))
-        out.append(_box(np.minimum(a, b) - step, np.maximum(a, b) + step))
+        out.append(_box(np.minimum(a, b) - half, np.maximum(a, b) + half))
     return out
 
 
 # ---- API -----------------------------------------------------------------------------------------
 
 def unite_polyhedra_detail(polys: list[Polyhedron], tol: Tolerances, non_manifold: str = "separate",
-                           max_steps: Optional[int] = None) -> GeneralUnion:
+                           max_steps: Optional[int] = None, bridge_width: Optional[float] = None) -> GeneralUnion:
     """The boundary of the union of closed planar-faced polyhedra, with volume, area, notes, places.
 
     polys: closed outward polyhedra (vertices (n,3) metres, faces as loops; see Polyhedron).
+    bridge_width (m): the width of the bridges of non_manifold = "bridge", as walk3d's
+    (cityseam.union.walk3d.bridge_steps: at least 20 grid steps).
     Raises UnionFailed (bad input named by index, an endless walk, an inconsistency).
     """
     if non_manifold not in NON_MANIFOLD:
         raise UnionFailed(f"non_manifold = {non_manifold!r}: allowed {NON_MANIFOLD}")
     res = _unite(polys, tol, max_steps)
     if non_manifold == "bridge" and res.places:
-        extra = _bridges(res.places, tol.precision)
+        from .walk3d import bridge_steps
+
+        half = bridge_steps(bridge_width, tol.precision) * tol.precision
+        extra = _bridges(res.places, tol.precision, half)
         res2 = _unite(list(polys) + extra, tol, max_steps)
         if res2.places:
             raise UnionFailed(f"non_manifold = 'bridge': {len(res2.places)} contact(s) remain after bridging")
         n_in = len(polys)
         res2.shell_labels = [[k for k in lab if k < n_in] for lab in res2.shell_labels]
         res2.notes = [n.replace("non-manifold", "bridged non-manifold").replace(
-            "kept as separate shells", f"closed by a bridge {tol.precision} m wide") for n in res.notes
+            "kept as separate shells", f"closed by a bridge {2 * half:.3f} m wide") for n in res.notes
             if "non-manifold" in n] + [n for n in res2.notes if "polyhedron " not in n or int(
                 n.split()[1].rstrip(",")) < n_in]
         return res2
@@ -844,16 +854,17 @@ def _unite(polys, tol, max_steps) -> GeneralUnion:
 
 
 def unite_polyhedra(polys: list[Polyhedron], tol: Tolerances, non_manifold: str = "separate",
-                    max_steps: Optional[int] = None) -> list[Polyhedron]:
+                    max_steps: Optional[int] = None, bridge_width: Optional[float] = None) -> list[Polyhedron]:
     """Closed, outward, 2-manifold shells of the external boundary of the union of ``polys``.
 
     Coplanar adjacent faces are merged into one planar face (with holes where needed); enclosed
     voids are left out. non_manifold: "separate" (parts touching only along an edge or at a
-    vertex stay separate shells) or "bridge" (each axis-aligned contact closed by a box one grid
-    step wide). max_steps bounds the walk (default 200 x the input edges + 10,000). Raises
-    UnionFailed. See :func:`unite_polyhedra_detail` for volume, area and the notes.
+    vertex stay separate shells) or "bridge" (each axis-aligned contact closed by a box reaching
+    bridge_width / 2 past it, see :func:`unite_polyhedra_detail`). max_steps bounds the walk
+    (default 200 x the input edges + 10,000). Raises UnionFailed. See :func:`unite_polyhedra_detail`
+    for volume, area and the notes.
     """
-    return unite_polyhedra_detail(polys, tol, non_manifold, max_steps).polyhedra
+    return unite_polyhedra_detail(polys, tol, non_manifold, max_steps, bridge_width).polyhedra
 
 
 def as_grid_prism(poly: Polyhedron, tol: Tolerances):

@@ -194,11 +194,16 @@ def finish(W: Walker, emitted, tol: Tolerances) -> GeneralUnion:
         by_shell.setdefault(sh.find(fi), []).append(fi)
     # non-manifold places
     fans: dict = {}
-    for u, (_fi, _li, _j, a, _b) in enumerate(uses):
+    fan_shells: dict = {}
+    for u, (fi, _li, _j, a, _b) in enumerate(uses):
         fans.setdefault(a, set()).add(corners.find(u))
+        fan_shells.setdefault(a, set()).add(sh.find(fi))
     nm_pts = {i for e in nm_edges for i in e}
     places = [("edge", X[a].tolist(), X[b].tolist()) for a, b in sorted(nm_edges)]
-    places += [("vertex", X[v].tolist()) for v in sorted(fans) if len(fans[v]) > 1 and v not in nm_pts]
+    # a point with several fans within one shell (a face's hole touching its outer loop there) is
+    # no contact between parts: no note, nothing to bridge
+    places += [("vertex", X[v].tolist()) for v in sorted(fans)
+               if len(fans[v]) > 1 and v not in nm_pts and len(fan_shells[v]) > 1]
     labels_of_face = [W.facets[fac[mfac[fi]]].poly for fi in range(nm)]
     polyhedra, labels, vols, areas, outlines, voids = _shell_polyhedra(merged, mnorm, uses, corners, by_shell,
                                                                        labels_of_face, X, eps)
