@@ -7,6 +7,7 @@ plain data, so the CLI, the FreeCAD document objects and the macros all call the
 """
 from __future__ import annotations
 
+import logging
 import os
 import tempfile
 import time
@@ -20,6 +21,8 @@ from cityseam.core.report import Report
 from cityseam.core.tolerances import Tolerances
 
 from .config import Config
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -260,7 +263,10 @@ def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
     """
     from cityseam.core.outdir import OutputDir
 
+    if outdir is not None and not str(outdir).strip():
+        raise CitySeamError("--out: an empty path; give a folder, or omit --out to use [output] dir")
     outdir = os.path.abspath(outdir or cfg["output"]["dir"])
+    _check_output_names(cfg)
     report = Report(cfg.source, cfg.to_dict())
     tol = tolerances(cfg)
     site = Site(cfg=cfg, tol=tol)
@@ -268,16 +274,68 @@ def run(cfg: Config, outdir: Optional[str] = None, progress=no_progress,
     with OutputDir(outdir) as out:
         outputs: list[str] = []
         try:
-            _run_stages(cfg, site, out.staging, report, outputs, progress, cancel)
+            try:
+                _run_stages(cfg, site, out.staging, report, outputs, progress, cancel)
+            except OSError as exc:  # disk full, read-only or vanished folder: the user's to fix, not a bug
+                raise CitySeamError(f"--out {outdir}: cannot write the outputs: {exc.strerror or exc}"
+                                    + (f" ({exc.filename})" if exc.filename else "")) from None
             report.finish("ok")
         except BaseException as exc:
             stopped = isinstance(exc, KeyboardInterrupt) or type(exc).__name__ == "Cancelled"
             report.finish("cancelled" if stopped else "failed", f"{type(exc).__name__}: {exc}")
-            _commit(out, report, outputs, finished=False)
+            try:
+                _commit(out, report, outputs, finished=False)
+            except OSError as exc2:  # the failed report cannot be written either: the first error is the news
+                log.warning("%s: the failed run's report could not be written: %s", outdir, exc2)
             raise
         report.data["timings_s"]["wall"] = round(time.perf_counter() - t_start, 4)
-        finals = _commit(out, report, outputs, finished=True)
+        try:
+            finals = _commit(out, report, outputs, finished=True)
+        except OSError as exc:
+            raise CitySeamError(f"--out {outdir}: cannot move the outputs into place: {exc.strerror or exc}"
+                                + (f" ({exc.filename})" if exc.filename else "")) from None
     return RunResult(report=report.data, outputs=finals, site=site, outdir=outdir)
+
+
+# output names that every run writes; a site name that makes a mesh file of the same name would overwrite it
+RESERVED_STEMS = {"surface": "surface.vtu and surface.stl (the seamless surface)",
+                  "report": "report.json and report.html"}
+
+
+def _check_output_names(cfg: Config) -> None:
+    """Refuse a site name whose files would overwrite the outputs every run writes."""
+    if cfg.name in RESERVED_STEMS:
+        how = "[project] name" if cfg["project"]["name"] else f"the config file's name ({os.path.basename(cfg.source)})"
+        raise CitySeamError(f"{cfg.source}: {how} gives the site name {cfg.name!r}, whose mesh files would overwrite "
+                            f"{RESERVED_STEMS[cfg.name]}; set [project] name to another name")
+
+
+def _added(outputs: list, new: list) -> list:
+    """outputs + new, refusing a path written twice (one writer would have overwritten another's file)."""
+    seen = set(outputs)
+    for p in new:
+        if p in seen:
+            raise CitySeamError(f"{p}: two outputs of this run have the same name; set [project] name to "
+                                "another name")
+        seen.add(p)
+    return outputs + list(new)
+
+
+def _check_case_source(cfg: Config, site: Site) -> None:
+    """[case] source must lie in the domain: checked when the domain is sized, before any meshing."""
+    src = list(cfg["case"].get("source") or [])
+    if not src or site.spec is None or not cfg["case"]["enabled"]:
+        return
+    from shapely import Point, Polygon
+
+    xy = np.asarray(src[:2], float) - np.asarray(site.footprints.frame.origin, float)[:2]
+    if not Polygon(site.spec.boundary).contains(Point(*xy)):
+        raise CitySeamError(f"{cfg.source}: [case] source = {src}: outside the CFD domain (the domain spans "
+                            f"x {site.spec.boundary[:, 0].min() + site.footprints.frame.origin[0]:.1f} .. "
+                            f"{site.spec.boundary[:, 0].max() + site.footprints.frame.origin[0]:.1f}, "
+                            f"y {site.spec.boundary[:, 1].min() + site.footprints.frame.origin[1]:.1f} .. "
+                            f"{site.spec.boundary[:, 1].max() + site.footprints.frame.origin[1]:.1f} "
+                            "in the target CRS)")
 
 
 def _run_stages(cfg: Config, site: Site, outdir: str, report: Report, outputs: list, progress, cancel) -> None:
@@ -285,21 +343,22 @@ def _run_stages(cfg: Config, site: Site, outdir: str, report: Report, outputs: l
     tol = site.tol
     stage = _Stages(report, progress)
     site.footprints = stage("footprints", stage_footprints, cfg, tol, progress)
-    outputs += stage_export(cfg, site, outdir, report, ("footprints",))
+    outputs[:] = _added(outputs, stage_export(cfg, site, outdir, report, ("footprints",)))
     _check(cancel)
 
     site.buildings, brep = stage("buildings", stage_buildings, cfg, site.footprints, tol, progress, cancel)
     report.section("buildings", brep)
     _check(cancel)
 
-    outputs += stage("export_buildings", stage_export, cfg, site, outdir, report, ("buildings",))
+    outputs[:] = _added(outputs, stage("export_buildings", stage_export, cfg, site, outdir, report, ("buildings",)))
     _check(cancel)
 
     site.spec = stage("domain", stage_domain, cfg, site.buildings)
+    _check_case_source(cfg, site)
     site.ground, site.surface, srep = stage("surface", stage_surface, cfg, site.footprints, site.buildings,
                                             site.spec, tol, progress, cancel)
     report.section("surface", srep)
-    outputs += stage("export_surface", stage_export, cfg, site, outdir, report, ("surface",))
+    outputs[:] = _added(outputs, stage("export_surface", stage_export, cfg, site, outdir, report, ("surface",)))
     _check(cancel)
 
     if site.spec is not None:
@@ -307,7 +366,7 @@ def _run_stages(cfg: Config, site: Site, outdir: str, report: Report, outputs: l
         report.section("domain", site.spec.report())
         with tempfile.TemporaryDirectory(prefix=f"cityseam-netgen-{os.getpid()}-") as work:  # child.temp_prefix
             site.vmesh = stage("volume_mesh", stage_volume_mesh, cfg, site.closed, work, progress, cancel)
-        outputs += stage("export_mesh", stage_export, cfg, site, outdir, report, ("mesh",))
+        outputs[:] = _added(outputs, stage("export_mesh", stage_export, cfg, site, outdir, report, ("mesh",)))
         study = cfg.data.get("study") or {}
         if site.vmesh is not None and (study.get("directions") or study.get("sectors")):
             from cityseam.study import write_study
