@@ -162,6 +162,13 @@ def test_blockage_above_the_limit_enlarges_the_domain():
     assert 600 / (width * (30 + spec.top_clearance)) == pytest.approx(0.03, rel=1e-6)
 
 
+def test_manual_distances_of_zero_name_the_distances_not_the_flat_margin():
+    b = [box_building("a", 0, 0, 10, 20, 30)]
+    with pytest.raises(CitySeamError) as err:
+        size_domain(b, dict(COST, guideline="manual", inlet=0.0, outlet=0.0, lateral=5.0, top=5.0))
+    assert "inlet = 0.0, outlet = 0.0" in str(err.value) and "flat_margin" not in str(err.value)
+
+
 def test_round_domain_keeps_the_largest_distance_in_every_direction():
     b = [box_building("a", 0, 0, 10, 20, 30)]
     spec = size_domain(b, dict(COST, shape="round"))

@@ -224,6 +224,11 @@ def size_domain(buildings: list[Building], cfg_domain: dict, source: str = "[dom
         edge_patch = ["sides"] * ROUND_SIDES
         center = (float(ctr[0]), float(ctr[1]))
         edge_dist = radius - r_b
+    if edge_dist <= 0:
+        zero = [k for k in ("inlet", "outlet", "lateral") if dist.get(k, 1.0) <= 0] if shape == "rectangle" else []
+        keys = ", ".join(f"{k} = {cfg_domain.get(k)}" for k in zero) or f"the {guideline} distances"
+        raise CitySeamError(f"{source} {keys}: the domain edge must lie beyond the buildings (a distance of 0 "
+                            "puts the inflow or outflow boundary on a building); use at least a few multiples of H")
     flat_margin = float(cfg_domain.get("flat_margin", 0.0)) or 0.25 * edge_dist
     if 2 * flat_margin >= edge_dist:
         raise CitySeamError(f"{source} flat_margin = {flat_margin}: the flat ring and its blend zone "
