@@ -13,14 +13,14 @@ import os
 import numpy as np
 import pytest
 import shapely
-
 from conftest import ROOT
+
 from cityseam import config
-from cityseam.footprints.load import REASONS, reason_code, validate
 from cityseam.core.model import REPAIRED, USED, Frame, RawFeature
-from cityseam.ingest.vector import ReadResult
 from cityseam.core.tolerances import Tolerances
+from cityseam.footprints.load import REASONS, reason_code, validate
 from cityseam.footprints.wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE
+from cityseam.ingest.vector import ReadResult
 
 TOL = Tolerances()
 FRAME = Frame("", "EPSG:32633", (0.0, 0.0), 32633)
@@ -131,7 +131,7 @@ def stitched_on_flat(fs, xmax, near=1.0):
     from cityseam.union.runner import unite
 
     box = np.array([[-30.0, -30.0], [xmax, -30.0], [xmax, 40.0], [-30.0, 40.0]])
-    bs, urep = unite(cluster_footprints(fs.footprints, TOL), "walk", TOL, {"non_manifold": "separate"})
+    bs, urep = unite(cluster_footprints(fs.footprints, TOL), "walk", TOL, {"bridge_width": 0.5 * near})
     assert not urep["failed_clusters"]
     _, rep = build_surface(bs, FlatGround(0.0), box, {"near_edge": near, "max_edge": 10.0, "grading": 0.3},
                            {"ground_reference": "min"}, TOL)
@@ -250,7 +250,8 @@ def test_capetown_whole_site_meets_the_quality_targets():
     fs = pipeline.stage_footprints(cfg, tol)
     wedges = [x for r in fs.records for x in r.reasons if reason_code(x) == R_WEDGE]
     assert len(wedges) == 1 and "(519.461, 1081.043)" in wedges[0] and "2.0 deg" in wedges[0]
-    bs, urep = unite(cluster_footprints(fs.footprints, tol), "walk", tol, {"non_manifold": "separate"})
+    bs, urep = unite(cluster_footprints(fs.footprints, tol), "walk", tol,
+                     {"bridge_width": 0.5 * cfg["terrain"]["near_edge"]})  # as the pipeline asks
     ext = pipeline.footprint_extent(fs)
     ext = (ext[0] - 100, ext[1] - 100, ext[2] + 100, ext[3] + 100)
     g = load_ground(cfg["terrain"], fs.frame, ext, tol)

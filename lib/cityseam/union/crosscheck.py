@@ -129,8 +129,8 @@ class CrosscheckEngine:
         walk = occ = None
         wf = of = None
         rounded = 0
-        try:
-            walk, detail = self._walk.unite_cluster_detail(cluster, tol, options)
+        try:  # compared as OCC unites: contacts kept separate (OCC does not bridge); bridged when agreed
+            walk, detail = self._walk.unite_cluster_detail(cluster, tol, dict(options, non_manifold="separate"))
             rounded = detail.rounded
         except UnionFailed as exc:
             wf = str(exc)
@@ -154,6 +154,10 @@ class CrosscheckEngine:
                                      bounds=snap_bounds(cluster, rounded, tol)))
         self.results.append(res)
         if res["agree"]:
+            if detail.nonmanifold and options.get("non_manifold", "bridge") == "bridge":
+                walk = self._walk.unite_cluster(cluster, tol, options)
+                walk.notes.append("crosscheck: walk and occ agree (compared before bridging)")
+                return walk
             walk.shape = occ.shape if options.get("shape") else walk.shape
             walk.notes.append("crosscheck: walk and occ agree")
             return walk
