@@ -2,15 +2,22 @@
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
-APT_PACKAGES := freecad-python3 freecad python3-gdal gdal-bin python3-pyshp python3-venv python3-pip \
+# Supported systems: Debian 12 (bookworm: FreeCAD 0.20, Python 3.11) and Debian 13 (trixie: FreeCAD 1.0,
+# Python 3.13). The release is read from /etc/os-release; `make setup CODENAME=trixie` overrides it.
+CODENAME ?= $(shell . /etc/os-release 2>/dev/null && echo $$VERSION_CODENAME)
+APT_PACKAGES_COMMON := freecad-python3 freecad python3-gdal gdal-bin python3-pyshp python3-venv python3-pip \
 	xvfb xauth openfoam gmsh g++
+APT_PACKAGES_bookworm := $(APT_PACKAGES_COMMON)
+# Python 3.13's venv has no setuptools of its own: `pip install -e .` (no build isolation) uses Debian's
+APT_PACKAGES_trixie := $(APT_PACKAGES_COMMON) python3-setuptools
+APT_PACKAGES := $(or $(APT_PACKAGES_$(CODENAME)),$(APT_PACKAGES_bookworm))
 STAMP := $(VENV)/.cityseam-setup
 FREECAD_MOD := $(HOME)/.local/share/FreeCAD/Mod
 # the compiled 2D mesher (cityseam.native); without it cityseam.mesh2d.tri2d meshes in numpy, slower
 NATIVE := lib/cityseam/native/libcsmesh.so
 NATIVE_SRC := lib/cityseam/native/csmesh.cpp lib/cityseam/native/cscheck.cpp lib/cityseam/native/csraster.cpp $(wildcard lib/cityseam/native/cdt/*.h lib/cityseam/native/cdt/*.hpp)
 
-.PHONY: setup apt native link demo test test-fast bench clean
+.PHONY: setup apt apt-list native link demo test test-fast test-debian13 bench clean
 
 setup: apt $(STAMP) native link
 
@@ -20,6 +27,8 @@ $(NATIVE): $(NATIVE_SRC)
 	g++ -O3 -ffp-contract=off -std=c++17 -fPIC -shared -pthread -o $@.tmp $(filter %.cpp,$^) && mv $@.tmp $@
 
 apt:
+	@case "$(CODENAME)" in bookworm|trixie) ;; *) echo "Note: $(CODENAME) is not Debian 12 (bookworm) or 13 (trixie);" \
+	  "installing the Debian 12 package names"; esac
 	@missing=""; for p in $(APT_PACKAGES); do \
 	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
 	done; \
@@ -35,6 +44,10 @@ $(STAMP): requirements.txt requirements-test.txt pyproject.toml
 	$(PY) -m pip install -q -r requirements-test.txt
 	$(PY) -m pip install -q --no-build-isolation --no-deps -e .
 	@touch $(STAMP)
+
+# the Debian packages `make apt` installs on $(CODENAME), one line (ci/debian13 caches them in its system)
+apt-list:
+	@echo $(APT_PACKAGES)
 
 link:
 	@mkdir -p $(FREECAD_MOD)
@@ -52,6 +65,10 @@ test: setup
 
 test-fast: setup
 	$(PY) -m pytest -q -m "not slow" tests
+
+# the FreeCAD-facing tests and the OKC demo on Debian 13 (FreeCAD 1.0), in a cached debootstrap'd system
+test-debian13:
+	ci/debian13 run
 
 bench: setup
 	$(PY) bench/run_all.py

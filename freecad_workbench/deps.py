@@ -19,7 +19,8 @@ def module_dir() -> str:
 
 
 def requirements(path: str = "") -> list[str]:
-    """The pip names in requirements.txt (versions, comments and options stripped)."""
+    """The pip names in requirements.txt, each once (versions, environment markers, comments and options
+    stripped: a package pinned per Python version has one line per version)."""
     path = path or os.path.join(module_dir(), "requirements.txt")
     names = []
     with open(path, encoding="utf-8") as fh:
@@ -31,7 +32,8 @@ def requirements(path: str = "") -> list[str]:
                 if c in " <>=~!;[":
                     line = line[:i]
                     break
-            names.append(line.strip())
+            if line.strip() not in names:
+                names.append(line.strip())
     return names
 
 
