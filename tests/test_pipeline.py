@@ -98,7 +98,18 @@ def test_okc_end_to_end(tmp_path):
         assert os.path.exists(p), p
     names = {os.path.basename(p) for p in rep["outputs"]}
     assert {"okc_buildings.step", "surface.stl", "report.html", "rejected.geojson"} <= names
-    assert os.path.isdir(out / "openfoam" / "constant" / "polyMesh") or any("openfoam" in p for p in rep["outputs"])
+    # the case and the mesh formats asked for, each read back in its own way
+    for f in ("points", "faces", "owner", "neighbour", "boundary"):
+        assert os.path.getsize(out / "openfoam" / "constant" / "polyMesh" / f) > 0, f
+    boundary = (out / "openfoam" / "constant" / "polyMesh" / "boundary").read_text()
+    for patch in ("terrain", "buildings", "inlet", "outlet", "side_left", "side_right", "top"):
+        assert f"\n    {patch}\n" in boundary, patch
+    assert (out / "okc_gmsh22.msh").read_text().startswith("$MeshFormat\n2.2")
+    assert b"<VTKFile" in (out / "okc.vtu").read_bytes()[:200]
+    # every output in the folder is listed, and everything listed is there
+    listed = {os.path.relpath(p, out).split(os.sep)[0] for p in rep["outputs"]}
+    present = {n for n in os.listdir(out) if not n.startswith(".")} - {"report.json"}
+    assert listed == present
     # no temporary (half-written) file is left behind
     leftovers = [f for _, _, files in os.walk(out) for f in files if ".part" in f]
     assert leftovers == []
