@@ -88,3 +88,22 @@ def test_an_out_that_cannot_be_created_is_a_clear_error(tmp_path):
     for out in ("/proc/cityseam-test-out", str(blocker / "sub"), os.devnull):
         with pytest.raises(CitySeamError, match="--out"):
             pipeline.run(_cfg(tmp_path), out)
+
+
+def test_surface_step_is_written_on_request_with_the_named_buildings(tmp_path):
+    cfg = _cfg(tmp_path)
+    cfg.data["output"]["surface_formats"] = ["stl", "step"]
+    res = pipeline.run(cfg, str(tmp_path / "out"))
+    step = tmp_path / "out" / "surface.step"
+    assert str(step) in res.outputs and not (tmp_path / "out" / "surface.obj").exists()
+    text = step.read_text(errors="replace")
+    assert text.startswith("ISO-10303-21;") and "'terrain'" in text
+    ids = [b.bid for b in res.site.buildings]
+    assert ids and all(f"'{bid}'" in text for bid in ids)
+
+
+def test_an_unknown_surface_format_is_a_config_error(tmp_path):
+    p = tmp_path / "t.toml"
+    p.write_text(f'[footprints]\npath = "{OKC_SHP}"\nheight_field = "AVGHT_M"\n[output]\nsurface_formats = ["dxf"]\n')
+    with pytest.raises(CitySeamError, match=r"surface_formats.*dxf"):
+        config.load(str(p))

@@ -124,6 +124,7 @@ UNION_ENGINES = RegistryNames("cityseam.union", "UNION_ENGINES")
 MESH_ENGINES = RegistryNames("cityseam.volume.mesh", "MESH_ENGINES", first=("auto",))
 FORMATS_BUILDINGS = RegistryNames("cityseam.export.buildings", "BUILDING_FORMATS")
 FORMATS_MESH = RegistryNames("cityseam.export.mesh", "MESH_FORMATS")
+FORMATS_SURFACE = RegistryNames("cityseam.export.surface", "SURFACE_FORMATS")
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "project": {
@@ -234,6 +235,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "output": {
         "dir": Key("path", "out", "output folder"),
         "formats": Key("list[str]", ["step", "stl", "obj"], "building export formats", choices=FORMATS_BUILDINGS),
+        "surface_formats": Key("list[str]", ["stl", "obj", "vtu"], "seamless-surface formats (surface.<fmt>); "
+                               "step on request: the terrain as a shell and the buildings as named solids, "
+                               "for Fluent, CFX and STAR-CCM+", choices=FORMATS_SURFACE),
     },
 }
 

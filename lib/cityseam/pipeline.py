@@ -154,7 +154,8 @@ def stage_export_surface(cfg: Config, site: Site, outdir: str, surface_report: d
     from cityseam.export.quality_report import write_report_html
     from cityseam.export.surface import write_surface
 
-    paths = write_surface(site.surface, outdir, stem="surface")
+    paths = write_surface(site.surface, outdir, formats=cfg["output"]["surface_formats"], stem="surface",
+                          frame=site.footprints.frame, name=cfg.name)
     html = write_report_html(outdir, site.surface, surface_report, accounting, title=f"CitySeam: {cfg.name}")
     pngs = sorted(os.path.join(outdir, f) for f in os.listdir(outdir) if f.endswith(".png"))
     return paths + pngs + [html]

@@ -102,19 +102,37 @@ def write_vtu(surface: Surface, path: str, offset=None) -> str:
     return path
 
 
+def write_step(surface: Surface, path: str, offset=None, frame=None, name: str = "site") -> str:
+    """surface.step: the terrain as a shell "terrain" and each building a named solid (the form
+    Fluent, CFX and STAR-CCM+ users import to build their own enclosure), in the local frame (the
+    frame is recorded in the file; ``offset`` is not applied: STEP keeps the local metres). Written by
+    FreeCAD's OpenCASCADE in a child process (:func:`cityseam.export.step_brep.write_surface_step`)."""
+    from cityseam.core.model import Frame
+    from cityseam.export.step_brep import write_surface_step_in_child
+
+    write_surface_step_in_child(surface, path, frame if frame is not None else Frame("", "local", (0.0, 0.0)), name)
+    return path
+
+
 SURFACE_FORMATS.register("stl", write_stl)
 SURFACE_FORMATS.register("obj", write_obj)
 SURFACE_FORMATS.register("vtu", write_vtu)
+SURFACE_FORMATS.register("step", write_step, frame=True)  # on request: OpenCASCADE in a child process
 
 
 def write_surface(surface: Surface, outdir: str, formats=("stl", "obj", "vtu"), stem: str = "surface",
-                  offset: Optional[np.ndarray] = None) -> list[str]:
+                  offset: Optional[np.ndarray] = None, frame=None, name: str = "site") -> list[str]:
     """Write DIR/<stem>.<fmt> for every format; returns the paths written.
 
+    frame (core.model.Frame) and name: recorded by the writers that keep them (step).
     Raises RegistryError (a CitySeamError and KeyError) for an unknown format, before writing anything.
     """
     writers = [(fmt, SURFACE_FORMATS.lookup(fmt)) for fmt in formats]
-    return [write(surface, os.path.join(outdir, f"{stem}.{fmt}"), offset=offset) for fmt, write in writers]
+    paths = []
+    for fmt, write in writers:
+        extra = {"frame": frame, "name": name} if SURFACE_FORMATS.meta(fmt).get("frame") else {}
+        paths.append(write(surface, os.path.join(outdir, f"{stem}.{fmt}"), offset=offset, **extra))
+    return paths
 
 
 def read_stl_ascii(path: str) -> dict[str, np.ndarray]:
