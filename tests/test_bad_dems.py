@@ -258,7 +258,7 @@ def test_check_refuses_a_dem_that_run_would_refuse(tmp_path, kind, expect):
     work = tmp_path / "w"
     work.mkdir()
     dem_path = _bad_dem(work, kind)
-    cfg = site(work, dem_path)
+    cfg = site(work, dem_path, **({"outside": "error"} if kind == "too small" else {}))  # "extend" continues it
     with pytest.raises(CitySeamError) as e:
         pipeline.check(cfg)
     assert expect in str(e.value) and os.path.basename(str(dem_path)) in str(e.value)

@@ -7,11 +7,11 @@ import os
 
 import numpy as np
 import pytest
-
 from conftest import DATA, SAMPLES
+
 from cityseam.core.model import CitySeamError, Frame
-from cityseam.ingest.dem import FlatGround, Ground, load_ground
 from cityseam.core.tolerances import Tolerances
+from cityseam.ingest.dem import FlatGround, Ground, load_ground
 
 T = os.path.join(DATA, "terrain")
 X0, Y0 = 634000.0, 3925000.0
@@ -92,8 +92,9 @@ def test_clipped_to_the_extent():
 
 
 def test_uncovered_extent_is_an_error_naming_file_and_extent():
+    """With [terrain] outside = "error"; the default "extend" is tested in test_dem_extend.py."""
     with pytest.raises(CitySeamError) as e:
-        load_ground(cfg("plane.asc"), utm_frame(), (-100.0, 0.0, 40.0, 30.0), TOL)
+        load_ground(cfg("plane.asc", outside="error"), utm_frame(), (-100.0, 0.0, 40.0, 30.0), TOL)
     msg = str(e.value)
     assert "plane.asc" in msg and "does not cover" in msg and "west of x = 634000.0" in msg
 

@@ -181,6 +181,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "triangulator": Key("str", "cdt", "2D mesher of the terrain and building faces: cdt (constrained Delaunay, "
                             "refined and smoothed; fast) or netgen (Netgen 2D)", choices=("cdt", "netgen")),
         "margin": Key("float", 50.0, "terrain extent beyond the buildings (m) when no domain is set", check=_non_negative),
+        "outside": Key("str", "extend", "where the DEM does not cover the terrain extent: extend (the ground continues "
+                       "from the DEM's edge values and eases into the domain's flat ring; the report gives the "
+                       "covered fractions and warns of buildings on extended ground) or error",
+                       choices=("extend", "error")),
     },
     "domain": {
         "enabled": Key("bool", True, "close the domain and build the volume mesh"),

@@ -106,15 +106,23 @@ def terrain_boundary(cfg: Config, fset, spec) -> np.ndarray:
 def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, progress=no_progress, cancel=None):
     """Load the ground under the terrain boundary and stitch the buildings into one seamless surface.
 
-    Returns (ground, surface, report section "surface" with the ground's report under "ground").
+    Returns (ground, surface, report section "surface" with the ground's report under "ground", which
+    also gives the share of the buildings' footprint area the DEM covers and warns of buildings on
+    ground continued beyond it).
     """
     from cityseam.ingest import load_ground
+    from cityseam.ingest.dem import building_coverage
     from cityseam.surface import build_surface
 
     boundary = terrain_boundary(cfg, fset, spec)
     lo, hi = boundary.min(axis=0), boundary.max(axis=0)
     ground = load_ground(cfg["terrain"], fset.frame, (lo[0], lo[1], hi[0], hi[1]), tol)
     ground_report = dict(getattr(ground, "report", {}) or {})
+    coverage = building_coverage(ground, fset.footprints, tol)
+    warnings = list(ground_report.get("warnings", [])) + coverage.pop("warnings", [])
+    ground_report.update(coverage)
+    if warnings:
+        ground_report["warnings"] = warnings
     if spec is not None:
         from cityseam.domain import ease_ground
 

@@ -12,6 +12,11 @@ class EasedGround:
     Within ``flat_margin`` of the edge the height is ``z_flat`` (the mean ground height along the
     inner edge of the blend zone); over the next ``flat_margin`` it blends smoothly (C1) into the
     original ground. ``sample(xy (n,2)) -> z (n,)``.
+
+    ``ground`` may be a DEM smaller than the domain ([terrain] outside = "extend": beyond its cells
+    it continues with its nearest edge value): ``z_flat`` is then sampled from that extended
+    ground, and as the ground is continuous and the blend weight is C1 in the distance to the edge,
+    the DEM, its extension, the blend zone and the flat ring meet without a step.
     """
 
     def __init__(self, ground, spec: DomainSpec):

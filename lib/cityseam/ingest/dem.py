@@ -6,6 +6,20 @@ GeoTIFF, EHdr, ...), picks a band, fills nodata cells by interpolation from thei
 assigns or reads the CRS, warps to the project CRS when it differs, and clips to the extent the
 terrain needs. The result is a :class:`Ground` sampled bilinearly in the local frame.
 
+A DEM smaller than the terrain extent (``[terrain] outside = "extend"``, the default; "error" refuses
+it): the grid holds only the DEM's cells under the extent, at the DEM's resolution (so never more
+cells than a covering DEM would give), and beyond its outermost cells the ground continues with the
+value of the nearest edge cell (:meth:`Ground.sample` clamps). Nearest-edge continuation was chosen
+over a harmonic or diffusion fill because it needs no cells and no solve for the extended area
+(which can be many times the DEM: COST 732 asks for a 15 H outlet), and because it has no cliffs
+(the nearest point of the rectangular grid moves continuously with the sampled point, so the height
+does too) and no overshoot (every extended height is a height of the edge). Its one kink, the slope
+normal to the DEM edge dropping to zero there, is smoothed away by the domain's flat ring
+(:class:`cityseam.domain.EasedGround`), whose height is sampled from this extended ground. The
+report gives the fraction of the extent the DEM's valid cells cover ("covered_extent_fraction") and,
+from :func:`building_coverage`, of the buildings' footprint area, with a warning naming the buildings
+that stand on extended (or nodata-filled) ground.
+
 Units: metres. Arrays: xy (n,2) local coordinates (projected CRS minus ``Frame.origin``).
 """
 from __future__ import annotations
@@ -39,6 +53,13 @@ which exist while filling and warping). A window, a warp or a text grid (read wh
 is refused before anything is allocated: such a grid comes from a wrong header or a terrain extent
 far larger than meant, and a coarser DEM (``gdalwarp -tr``) is the way to a larger site."""
 
+OUTSIDE = ("extend", "error")
+"""[terrain] outside: what a DEM that does not cover the terrain extent gives: "extend" (the ground
+continues from the DEM's edge values) or "error" (a CitySeamError naming the uncovered part)."""
+
+MAX_WARNED_BUILDINGS = 20
+"""The most building ids the warning about buildings on extended ground lists."""
+
 MAX_TERRAIN_TRIANGLES = 50_000_000
 """The most terrain triangles a terrain extent may need at [terrain] max_edge (the fewest it can
 have: equilateral triangles of that edge, 2.31 extent area / max_edge^2, however coarse the rest).
@@ -70,7 +91,9 @@ class Ground:
 
     z: (ny, nx) heights (m), row 0 at the south (smallest y); x0, y0: local coordinates of
     the centre of cell [0, 0]; dx, dy: cell sizes (m, > 0). Outside the outermost cell centres
-    (the outer half cell) the nearest edge value is used.
+    (the outer half cell, and beyond the grid: a DEM smaller than the terrain extent) the value of
+    the nearest edge cell is used. valid: (ny, nx) bool, the cells the DEM measured (False where
+    nodata was filled), or None when all are.
     """
 
     z: np.ndarray
@@ -79,6 +102,7 @@ class Ground:
     dx: float
     dy: float
     report: dict = field(default_factory=dict)
+    valid: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def sample(self, xy: np.ndarray, engine: str = "auto") -> np.ndarray:
         """(n,2) local xy -> (n,) heights (m), bilinear. engine: "auto" (compiled for many points
@@ -108,6 +132,42 @@ class Ground:
         return (self.x0 - self.dx / 2, self.y0 - self.dy / 2,
                 self.x0 + (nx - 0.5) * self.dx, self.y0 + (ny - 0.5) * self.dy)
 
+    def covered_fraction(self, box: tuple[float, float, float, float]) -> float:
+        """The fraction (0..1) of ``box`` = (xmin, ymin, xmax, ymax) (local, m) covered by valid cells:
+        exact, from each cell's overlap with the box; 1.0 for a box of no area inside the grid."""
+        ny, nx = self.z.shape
+        xe = self.x0 - self.dx / 2 + self.dx * np.arange(nx + 1)
+        ye = self.y0 - self.dy / 2 + self.dy * np.arange(ny + 1)
+        fx = np.clip(np.minimum(xe[1:], box[2]) - np.maximum(xe[:-1], box[0]), 0.0, None)  # (nx,) m
+        fy = np.clip(np.minimum(ye[1:], box[3]) - np.maximum(ye[:-1], box[1]), 0.0, None)  # (ny,) m
+        area = (box[2] - box[0]) * (box[3] - box[1])
+        if self.valid is None:
+            covered = float(fy.sum() * fx.sum())
+        else:  # in bands of rows: a float copy of a whole large mask would need 8 bytes a cell
+            step = max(1, (1 << 22) // max(nx, 1))
+            covered = float(sum(fy[r:r + step] @ (self.valid[r:r + step].astype(float) @ fx)
+                                for r in range(0, ny, step)))
+        if area <= 0:
+            return 1.0 if covered > 0 or (fx.any() and fy.any()) else 0.0
+        return min(covered / area, 1.0)
+
+    def covered_region(self):
+        """The ground the DEM measured, as a shapely (Multi)Polygon in the local frame: the union of
+        the valid cells (the whole grid when all are). Computed once."""
+        cached = getattr(self, "_covered", None)
+        if cached is not None:
+            return cached
+        import shapely
+
+        if self.valid is None or self.valid.all():
+            region = shapely.box(*self.extent)
+        elif not self.valid.any():
+            region = shapely.Polygon()
+        else:
+            region = _polygonize(self.valid, self.extent[0], self.extent[3], self.dx, self.dy)
+        self._covered = region
+        return region
+
 
 def flat_report(elevation: float) -> dict:
     return {"source": "flat", "crs": None, "resolution_m": None, "nodata_filled": 0, "nodata_undeclared": 0,
@@ -128,17 +188,95 @@ def _fmt_extent(e) -> str:
     return f"[{e[0]:.1f}, {e[1]:.1f}, {e[2]:.1f}, {e[3]:.1f}]"
 
 
+def _fraction(f: float) -> float:
+    """A covered fraction for the report: 10 significant digits (1 - 1e-15 from summed cell areas is 1)."""
+    return float(f"{min(max(f, 0.0), 1.0):.10g}")
+
+
+def _polygonize(valid: np.ndarray, west: float, north: float, dx: float, dy: float):
+    """The union of the True cells of valid (ny, nx) bool, row 0 south, as a shapely geometry whose
+    grid's west and north edges are at ``west``, ``north`` (m) with cells dx x dy (m)."""
+    import shapely
+    from osgeo import gdal, ogr
+
+    ny, nx = valid.shape
+    ds = gdal.GetDriverByName("MEM").Create("", nx, ny, 1, gdal.GDT_Byte)
+    ds.SetGeoTransform((west, dx, 0.0, north, 0.0, -dy))
+    band = ds.GetRasterBand(1)
+    band.WriteArray(np.ascontiguousarray(valid[::-1]).astype(np.uint8))
+    out = ogr.GetDriverByName("Memory").CreateDataSource("")
+    layer = out.CreateLayer("covered", geom_type=ogr.wkbPolygon)
+    layer.CreateField(ogr.FieldDefn("v", ogr.OFTInteger))
+    gdal.Polygonize(band, band, layer, 0, [])  # the band as its own mask: only the valid cells
+    parts = [shapely.from_wkb(bytes(f.GetGeometryRef().ExportToWkb())) for f in layer]
+    return shapely.union_all(parts)
+
+
+def building_coverage(ground, footprints, tol: Tolerances) -> dict:
+    """The share of the buildings' footprint area that stands on ground the DEM measured.
+
+    ground: what :func:`load_ground` returned (a :class:`FlatGround` gives {}: no DEM, nothing
+    extended); footprints: the used core.model.Footprint (local frame). Returns the report keys
+    "covered_buildings_fraction" (0..1, of the union of the footprints' area),
+    "buildings_on_extended_ground" (how many buildings, by building_id, have more than
+    precision x perimeter of their area on extended or nodata-filled ground) and
+    "buildings_on_extended_ground_ids" (the first MAX_WARNED_BUILDINGS of them), and, when there are
+    any, "warnings" (also logged) naming them.
+    """
+    if not isinstance(ground, Ground) or not footprints:
+        return {}
+    import shapely
+
+    region = ground.covered_region()
+    polys = [shapely.Polygon(fp.shell, fp.holes) for fp in footprints]
+    every = shapely.union_all(polys)
+    out = {"covered_buildings_fraction": 1.0, "buildings_on_extended_ground": 0,
+           "buildings_on_extended_ground_ids": []}
+    if region.contains(shapely.box(*every.bounds)):
+        return out
+    total = every.area
+    out["covered_buildings_fraction"] = _fraction(every.intersection(region).area / total) if total > 0 else 1.0
+    eps = max(tol.precision, 1e-9)
+    by_building: dict[str, list] = {}
+    for fp, poly in zip(footprints, polys):
+        by_building.setdefault(fp.building_id or fp.fid, []).append(poly)
+    off = []
+    for bid, parts in by_building.items():
+        shape = shapely.union_all(parts)
+        if shape.difference(region).area > eps * shape.length:
+            off.append(bid)
+    out["buildings_on_extended_ground"] = len(off)
+    out["buildings_on_extended_ground_ids"] = off[:MAX_WARNED_BUILDINGS]
+    if off:
+        src = ground.report.get("source", "the DEM")
+        more = f" and {len(off) - MAX_WARNED_BUILDINGS} more" if len(off) > MAX_WARNED_BUILDINGS else ""
+        msg = (f"{src}: {len(off)} building(s) stand partly or wholly where the DEM has no data, on ground "
+               f"continued from its edge ({out['covered_buildings_fraction']:.1%} of the footprint area is "
+               f"covered): {', '.join(off[:MAX_WARNED_BUILDINGS])}{more}; a DEM covering them gives their true "
+               "ground")
+        log.warning("%s", msg)
+        out["warnings"] = [msg]
+    return out
+
+
 def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, float, float],
                 tol: Tolerances):
     """The ground under ``extent`` = (xmin, ymin, xmax, ymax) in the local frame.
 
-    cfg_terrain: the validated [terrain] section ("dem", "band", "crs", "flat_elevation").
-    Without a DEM: :class:`FlatGround` at flat_elevation. Raises CitySeamError naming the file
-    when it cannot be read, has no CRS (and none is configured), has no such band, or does not
-    cover ``extent`` (the message names the uncovered part in the project CRS), and (with or
-    without a DEM) when the extent needs more than MAX_TERRAIN_TRIANGLES at [terrain] max_edge.
+    cfg_terrain: the validated [terrain] section ("dem", "band", "crs", "flat_elevation", "outside";
+    a missing "outside" is "extend"). Without a DEM: :class:`FlatGround` at flat_elevation. With
+    outside = "extend", a DEM that covers only part of ``extent`` gives the ground continued from its
+    edge values beyond it (see the module's docstring); with "error" it raises. Raises CitySeamError
+    naming the file when it cannot be read, has no CRS (and none is configured), has no such band,
+    does not overlap ``extent`` at all, or ("error") does not cover it (the message names the
+    uncovered part in the project CRS), and (with or without a DEM) when the extent needs more than
+    MAX_TERRAIN_TRIANGLES at [terrain] max_edge.
     """
     _check_extent_size(extent, cfg_terrain.get("max_edge"))
+    outside = cfg_terrain.get("outside") or "extend"
+    if outside not in OUTSIDE:
+        raise CitySeamError(f"[terrain] outside = {outside!r}: must be one of {', '.join(OUTSIDE)}")
+    extend = outside == "extend"
     path = cfg_terrain.get("dem") or ""
     if not path:
         elev = float(cfg_terrain.get("flat_elevation", 0.0))
@@ -152,11 +290,13 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
     need = (extent[0] + ox, extent[1] + oy, extent[2] + ox, extent[3] + oy)
     nodata = src.GetRasterBand(band_no).GetNoDataValue()
     if same:
-        z, x0, y0, dx, dy, resolution, n_filled, n_undeclared = _read_own_grid(path, src, band_no, nodata, need,
-                                                                               (ox, oy), tol, whole)
+        z, x0, y0, dx, dy, resolution, n_filled, n_undeclared, valid = _read_own_grid(
+            path, src, band_no, nodata, need, (ox, oy), tol, whole, extend)
     else:
-        z, x0, y0, dx, dy, resolution, n_filled, n_undeclared = _read_warped(path, src, band_no, nodata, src_srs,
-                                                                             dst_srs, need, (ox, oy), tol)
+        z, x0, y0, dx, dy, resolution, n_filled, n_undeclared, valid = _read_warped(
+            path, src, band_no, nodata, src_srs, dst_srs, need, (ox, oy), tol, extend)
+    ground = Ground(z=z, x0=x0 - ox, y0=y0 - oy, dx=dx, dy=dy, valid=None if valid.all() else valid)
+    covered = _fraction(ground.covered_fraction(extent))
     report = {
         "source": path,
         "crs": _crs_name(src_srs),
@@ -167,13 +307,19 @@ def load_ground(cfg_terrain: dict, frame: Frame, extent: tuple[float, float, flo
         "max": float(np.max(z)),
         "warped": not same,
         "grid": [int(z.shape[1]), int(z.shape[0])],
+        "outside": outside,
+        "covered_extent_fraction": covered,
     }
     if n_undeclared:
         msg = (f"{path}: {n_undeclared} cell(s) with |z| >= {UNDECLARED_NODATA:g} m (nodata the raster does not "
                f"declare) filled from their neighbours like nodata")
         log.warning("%s", msg)
         report["warnings"] = [msg]
-    return Ground(z=z, x0=x0 - ox, y0=y0 - oy, dx=dx, dy=dy, report=report)
+    if covered < 1.0:
+        log.info("%s: the DEM's data covers %.1f%% of the terrain extent %s (local); the ground continues from "
+                 "its edge values beyond it", path, 100 * covered, _fmt_extent(extent))
+    ground.report = report
+    return ground
 
 
 def _check_extent_size(extent, max_edge) -> None:
@@ -273,13 +419,14 @@ def _crs_name(srs) -> str:
     return name
 
 
-def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances, whole=None):
+def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances, whole=None, extend=False):
     """The window of the raster's own grid around ``need`` (project CRS = the raster's CRS), padded
-    by two cells for bilinear sampling, nodata filled; coverage is checked against the cell edges.
+    by two cells for bilinear sampling, nodata filled; coverage is checked against the cell edges
+    (extend: only that the raster overlaps ``need``; the window is then the raster's part of it).
     whole: the band already read whole (rows, cols) (a text grid), else None (the window is read).
 
     Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled,
-    of which undeclared nodata).
+    of which undeclared nodata, valid (ny, nx) bool: the cells that were not nodata).
     """
     gt = src.GetGeoTransform()
     x_edge0, y_edge0 = gt[0], gt[3]
@@ -288,7 +435,7 @@ def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances, wh
     rows = src.RasterYSize
     rx = sorted([x_edge0, x_edge0 + cols * px])
     ry = sorted([y_edge0, y_edge0 + rows * py])
-    _check_cover(path, need, (rx[0], ry[0], rx[1], ry[1]), origin[0], origin[1], tol)
+    _check_cover(path, need, (rx[0], ry[0], rx[1], ry[1]), origin[0], origin[1], tol, extend)
     c0 = int(math.floor((need[0] - x_edge0) / px)) - 2 if px > 0 else int(math.floor((need[2] - x_edge0) / px)) - 2
     c1 = int(math.ceil((need[2] - x_edge0) / px)) + 2 if px > 0 else int(math.ceil((need[0] - x_edge0) / px)) + 2
     r0 = int(math.floor((need[3] - y_edge0) / py)) - 2 if py < 0 else int(math.floor((need[1] - y_edge0) / py)) - 2
@@ -301,17 +448,20 @@ def _read_own_grid(path, src, band_no, nodata, need, origin, tol: Tolerances, wh
         arr = _read_band(path, src.GetRasterBand(band_no), c0, r0, c1 - c0, r1 - r0).astype(np.float64)
     win_gt = (x_edge0 + c0 * px, px, 0.0, y_edge0 + r0 * py, 0.0, py)
     n_undeclared = _screen_values(path, arr, nodata, win_gt, gt)
+    valid = _to_south_up(~_nodata_mask(arr, nodata), win_gt)[0]
     filled, n_filled = _fill_nodata(path, arr, nodata)
     z, x0, y0, dx, dy = _to_south_up(filled, win_gt)
-    return z, x0, y0, dx, dy, abs(px), n_filled, n_undeclared
+    return z, x0, y0, dx, dy, abs(px), n_filled, n_undeclared, valid
 
 
-def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol: Tolerances):
+def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol: Tolerances, extend=False):
     """The raster around ``need`` warped to the project CRS: clipped generously in the source CRS,
     nodata filled there, then resampled bilinearly at the source resolution measured in the project CRS.
+    extend: the raster may cover only part of ``need``; the window and the warped grid are then
+    clipped to the raster's footprint (its box in each CRS, plus the padding).
 
     Returns (z (ny, nx) row 0 south, x0, y0 of cell [0, 0] (project CRS), dx, dy, resolution, cells filled,
-    of which undeclared nodata).
+    of which undeclared nodata, valid (ny, nx) bool: the cells inside the raster and not nodata).
     """
     from osgeo import gdal, osr
 
@@ -328,6 +478,12 @@ def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol
         raise CitySeamError(f"{path}: cannot transform the extent into the DEM's CRS: {exc}") from None
     sx0, sy0 = pts.min(axis=0) - pad
     sx1, sy1 = pts.max(axis=0) + pad
+    if extend:  # the window's part on the raster (a projWin beyond it would read zeros there)
+        bx = sorted([gt[0], gt[0] + src.RasterXSize * gt[1]])
+        by = sorted([gt[3], gt[3] + src.RasterYSize * gt[5]])
+        sx0, sy0, sx1, sy1 = max(sx0, bx[0]), max(sy0, by[0]), min(sx1, bx[1]), min(sy1, by[1])
+        if not (sx0 < sx1 and sy0 < sy1):
+            _no_overlap(path, need, _footprint_box(src, src_srs, dst_srs, gt), origin[0], origin[1])
     _refuse_large(path, "the DEM window under the terrain extent", (sx1 - sx0) / abs(gt[1]), (sy1 - sy0) / abs(gt[5]))
     try:
         mem = gdal.Translate("", src, format="MEM", bandList=[band_no],
@@ -350,26 +506,56 @@ def _read_warped(path, src, band_no, nodata, src_srs, dst_srs, need, origin, tol
     # the inscribed box of the transformed corners (conservative)
     xs_c = np.sort(cpts[:, 0])
     ys_c = np.sort(cpts[:, 1])
-    _check_cover(path, need, (xs_c[1], ys_c[1], xs_c[2], ys_c[2]), origin[0], origin[1], tol)
+    if extend:  # the part of need under the raster's outer box (= need when the raster covers it)
+        _check_cover(path, need, (xs_c[0], ys_c[0], xs_c[3], ys_c[3]), origin[0], origin[1], tol, True)
+        have = (max(need[0], xs_c[0]), max(need[1], ys_c[0]), min(need[2], xs_c[3]), min(need[3], ys_c[3]))
+    else:
+        _check_cover(path, need, (xs_c[1], ys_c[1], xs_c[2], ys_c[2]), origin[0], origin[1], tol)
+        have = need
     resolution = _estimated_resolution(mem_f, back)
-    out_bounds = (need[0] - 2 * resolution, need[1] - 2 * resolution,
-                  need[2] + 2 * resolution, need[3] + 2 * resolution)
+    out_bounds = (have[0] - 2 * resolution, have[1] - 2 * resolution,
+                  have[2] + 2 * resolution, have[3] + 2 * resolution)
     _refuse_large(path, f"the DEM warped to the project CRS at {resolution:.3g} m",
                   (out_bounds[2] - out_bounds[0]) / resolution, (out_bounds[3] - out_bounds[1]) / resolution)
     w = gdal.Warp("", mem_f, format="MEM", dstSRS=dst_srs.ExportToWkt(), outputBounds=out_bounds,
                   xRes=resolution, yRes=resolution, resampleAlg="bilinear",
                   srcNodata=None, dstNodata=np.nan, outputType=gdal.GDT_Float64)
     warr = w.GetRasterBand(1).ReadAsArray().astype(np.float64)
+    valid = np.isfinite(warr)
+    if n_filled:  # the source's nodata cells, warped like the heights: measured where mostly measured
+        mem_f.GetRasterBand(1).WriteArray((~_nodata_mask(arr, nodata)).astype(np.float64))
+        wm = gdal.Warp("", mem_f, format="MEM", dstSRS=dst_srs.ExportToWkt(), outputBounds=out_bounds,
+                       xRes=resolution, yRes=resolution, resampleAlg="bilinear",
+                       srcNodata=None, dstNodata=np.nan, outputType=gdal.GDT_Float64)
+        with np.errstate(invalid="ignore"):
+            valid &= wm.GetRasterBand(1).ReadAsArray() >= 0.5
     if not np.all(np.isfinite(warr)):
         # the padding ring may fall outside the source; fill it from the neighbours
         warr, _ = _fill_nodata(path, warr, None)
     z, x0, y0, dx, dy = _to_south_up(warr, w.GetGeoTransform())
-    return z, x0, y0, dx, dy, resolution, n_filled, n_undeclared
+    valid = _to_south_up(valid, w.GetGeoTransform())[0]
+    return z, x0, y0, dx, dy, resolution, n_filled, n_undeclared, valid
 
 
-def _check_cover(path, need, have, ox, oy, tol: Tolerances) -> None:
-    """CitySeamError when ``have`` (raster bounds, project CRS) does not contain ``need``."""
+def _footprint_box(src, src_srs, dst_srs, gt) -> tuple[float, float, float, float]:
+    """The outer box (project CRS) of the raster's corners, for messages."""
+    from osgeo import osr
+
+    corners = [[gt[0] + i * src.RasterXSize * gt[1], gt[3] + j * src.RasterYSize * gt[5]] for i in (0, 1)
+               for j in (0, 1)]
+    p = np.array(osr.CoordinateTransformation(src_srs, dst_srs).TransformPoints(corners))[:, :2]
+    return (float(p[:, 0].min()), float(p[:, 1].min()), float(p[:, 0].max()), float(p[:, 1].max()))
+
+
+def _check_cover(path, need, have, ox, oy, tol: Tolerances, extend=False) -> None:
+    """CitySeamError when ``have`` (raster bounds, project CRS) does not contain ``need`` ([terrain]
+    outside = "error"), or (extend) does not overlap it."""
     eps = max(tol.precision, 1e-9)
+    if extend:
+        if not (have[0] < need[2] - eps and have[2] > need[0] + eps
+                and have[1] < need[3] - eps and have[3] > need[1] + eps):
+            _no_overlap(path, need, have, ox, oy)
+        return
     missing = []
     if have[0] > need[0] + eps:
         missing.append(f"west of x = {have[0]:.1f}")
@@ -384,6 +570,15 @@ def _check_cover(path, need, have, ox, oy, tol: Tolerances) -> None:
             f"{path}: the DEM does not cover the terrain extent {_fmt_extent(need)} (project CRS; local "
             f"{_fmt_extent((need[0] - ox, need[1] - oy, need[2] - ox, need[3] - oy))}); it covers "
             f"{_fmt_extent(have)}; uncovered: {', '.join(missing)}")
+
+
+def _no_overlap(path, need, have, ox, oy) -> None:
+    """The CitySeamError of a DEM (bounds ``have``, project CRS) that does not overlap ``need`` at all."""
+    raise CitySeamError(
+        f"{path}: the DEM does not overlap the terrain extent {_fmt_extent(need)} (project CRS; local "
+        f"{_fmt_extent((need[0] - ox, need[1] - oy, need[2] - ox, need[3] - oy))}) at all, so there are no "
+        f"edge values to continue the ground from; it covers {_fmt_extent(have)}: check the DEM's CRS "
+        "([terrain] crs) or give a DEM of this site")
 
 
 def _declared_mask(arr: np.ndarray, nodata) -> np.ndarray:
