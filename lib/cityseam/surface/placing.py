@@ -445,14 +445,17 @@ def _merge_columns(n: int, pairs: list, blocked: np.ndarray) -> tuple[np.ndarray
 
 
 def _collapsed_faces(poly: Polyhedron, uniq: np.ndarray, inv: np.ndarray) -> tuple[list, set]:
-    """poly's faces renumbered by inv (vertex -> merged vertex): loops lose repeats and
-    back-and-forth spikes (a, b, a), faces whose outer loop collapses vanish, faces squeezed onto
-    each other cancel out. Returns (faces, ends of edges that more than two faces share: pinches)."""
+    """poly's faces renumbered by inv (vertex -> merged vertex): loops get the merged vertices that
+    now lie inside their edges (see :func:`_vertices_on_edges`), lose repeats and back-and-forth
+    spikes (a, b, a), faces whose outer loop collapses vanish, faces squeezed onto each other cancel
+    out. Returns (faces, ends of edges that more than two faces share: pinches)."""
     faces, pinched = [], set()
-    for face in poly.faces:
+    renumbered = [[inv[np.asarray(loop)] for loop in face] for face in poly.faces]
+    on_edge = _vertices_on_edges(renumbered, uniq)
+    for face in renumbered:
         loops = []
         for k, loop in enumerate(face):
-            g = list(inv[np.asarray(loop)])
+            g = _with_edge_vertices(loop, on_edge)
             changed = True
             while changed and len(g) >= 3:  # drop repeats and back-and-forth spikes (a, b, a)
                 changed = False
@@ -494,6 +497,60 @@ def _collapsed_faces(poly: Polyhedron, uniq: np.ndarray, inv: np.ndarray) -> tup
         over = key[cnt > 2]
         pinched = set((over // len(uniq)).tolist()) | set((over % len(uniq)).tolist())
     return faces, pinched
+
+
+def _vertices_on_edges(faces: list, uniq: np.ndarray, eps: float = 1e-6) -> dict:
+    """The merged vertices (of any loop) that lie inside an edge of the loops (within eps m of it,
+    not at its ends): {(a, b): [vertices, in order from a to b]}, for both directions of the edge.
+
+    A merge moves vertices by up to thr: a z level merged down puts the top of a 1 cm step on the
+    roof edge beside it, and the step's wall then runs out along that edge and back (a, b, c with c
+    between a and b, not a repeat that the spike removal sees); the face beyond the edge is left
+    with one long edge where the other side now has two. Splitting every edge at the vertices on it
+    turns such a fold into a spike (a, b, a) and keeps the faces on both sides of an edge meeting
+    vertex for vertex (the CDT rejects a loop that runs back over itself)."""
+    from scipy.spatial import cKDTree
+
+    loops = [loop for face in faces for loop in face if len(loop) >= 2]
+    if not loops:
+        return {}
+    a = np.concatenate(loops)
+    b = np.concatenate([np.roll(loop, -1) for loop in loops])
+    keep = a != b
+    a, b = a[keep], b[keep]
+    used = np.unique(a)
+    P = uniq[used]
+    tree = cKDTree(P)
+    A, B = uniq[a], uniq[b]
+    mid, half = 0.5 * (A + B), 0.5 * np.linalg.norm(B - A, axis=1)
+    out = {}
+    for e, near in enumerate(tree.query_ball_point(mid, half + eps)):
+        if len(near) <= 2:
+            continue  # only its own ends
+        d = B[e] - A[e]
+        L2 = float(d @ d)
+        c = used[np.asarray(near)]
+        c = c[(c != a[e]) & (c != b[e])]
+        t = (uniq[c] - A[e]) @ d / L2
+        off = np.linalg.norm(uniq[c] - (A[e] + t[:, None] * d), axis=1)
+        inside = (off <= eps) & (t * np.sqrt(L2) > eps) & ((1 - t) * np.sqrt(L2) > eps)
+        if inside.any():
+            order = np.argsort(t[inside])
+            out[(int(a[e]), int(b[e]))] = c[inside][order].tolist()
+            out[(int(b[e]), int(a[e]))] = c[inside][order[::-1]].tolist()
+    return out
+
+
+def _with_edge_vertices(loop: np.ndarray, on_edge: dict) -> list:
+    """The loop (vertex ids) as a list, with the vertices on_edge holds for its edges inserted."""
+    g = loop.tolist()
+    if not on_edge:
+        return g
+    out = []
+    for i, v in enumerate(g):
+        out.append(v)
+        out.extend(on_edge.get((v, g[(i + 1) % len(g)]), ()))
+    return out
 
 
 def _may_collapse(polys: list[Polyhedron], thr: float) -> np.ndarray:
