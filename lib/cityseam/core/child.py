@@ -158,6 +158,11 @@ def run_in_child(target: str, arrays: dict, params: dict, progress=no_progress,
                                 text=True, env=env, cwd=workdir)
         tail: list[str] = []
         start = time.monotonic()
+        # the timeout also holds while the child prints nothing (a mesher stuck in one call)
+        timer = threading.Timer(timeout, proc.kill) if timeout else None
+        if timer is not None:
+            timer.daemon = True
+            timer.start()
         assert proc.stdout is not None
         for line in proc.stdout:
             if line.startswith("PROGRESS "):
@@ -172,6 +177,10 @@ def run_in_child(target: str, arrays: dict, params: dict, progress=no_progress,
                 proc.kill()
                 raise CitySeamError(f"{target}: no result after {timeout:.0f} s (killed)")
         rc = proc.wait()
+        if timer is not None:
+            timer.cancel()
+            if time.monotonic() - start > timeout:
+                raise CitySeamError(f"{target}: no result after {timeout:.0f} s (killed)")
         if rc != 0 or not os.path.exists(out):
             raise CitySeamError(f"{target} failed in its child process (exit code {rc}):\n" + "\n".join(tail))
         with np.load(out, allow_pickle=False) as z:

@@ -61,7 +61,7 @@ import numpy as np
 
 from cityseam.core.geometry import triangle_areas, triangle_measures
 from cityseam.core.heap import retained_heap
-from cityseam.core.model import Building, Cancelled, Surface, no_progress, paused_gc
+from cityseam.core.model import Building, Cancelled, CitySeamError, Surface, no_progress, paused_gc
 from cityseam.core.tolerances import Tolerances
 from cityseam.surface.assembling import assemble, compact, harvest, misses, orient, repair_t_junctions
 from cityseam.surface.checks import (
@@ -153,8 +153,45 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     report["poor_triangles"] = poor_triangles(surface, q)
     if report["non_manifold_edges"] or report["inconsistent_edges"]:
         report["broken_edges"] = broken_edges(surface)
+    if report["degenerate"]:
+        raise CitySeamError(degenerate_message(surface, q, tol, buildings, report["degenerate"]))
     progress("surface done", 1.0)
     return surface, report
+
+
+def degenerate_message(surface: Surface, q: np.ndarray, tol: Tolerances, buildings: list[Building], count: int,
+                       limit: int = 5) -> str:
+    """The error for a surface with ``count`` degenerate triangles (Qt q (m,) below 1e-3 or area at
+    most precision^2, as :func:`cityseam.surface.checks.check_surface` counts them): where the
+    worst ``limit`` are (patch, centroid in the local frame, m), the buildings nearest to them (id
+    and member footprints), and how far each rises over its width (a cliff or an absurd DEM value
+    under a terrain triangle: ground steeper than the mesh's sizes can follow). No volume mesher
+    gets such a surface (Gmsh's HXT does not finish on it)."""
+    from scipy.spatial import cKDTree
+
+    V, F = surface.vertices, surface.faces
+    area = triangle_areas(V, F)
+    bad = np.flatnonzero((q < 1e-3) | (area <= tol.precision ** 2))
+    bad = bad[np.argsort(q[bad], kind="stable")][:limit]
+    outline = [(k, np.asarray(o, float)[:, :2]) for k, b in enumerate(buildings) for o in b.bottom_outlines]
+    tree = cKDTree(np.concatenate([o for _, o in outline])) if outline else None
+    owner = np.concatenate([np.full(len(o), k) for k, o in outline]) if outline else None
+    places, near = [], []
+    for i in bad.tolist():
+        T = V[F[i]]
+        c = T.mean(axis=0)
+        rise = float(np.ptp(T[:, 2]))
+        width = float(np.max(np.ptp(T[:, :2], axis=0)))
+        places.append(f"{surface.patch_names[int(surface.patch[i])]} at local ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) "
+                      f"(Qt {q[i]:.1e}; it rises {rise:.1f} m over {width:.2f} m)")
+        if tree is not None:
+            b = buildings[int(owner[tree.query(c[:2])[1]])]
+            near.append(f"{b.bid} ({', '.join(map(str, b.members[:3]))}{', ...' if len(b.members) > 3 else ''})")
+    where = "; ".join(places)
+    nearest = f"; nearest buildings: {', '.join(dict.fromkeys(near))}" if near else ""
+    return (f"the surface has {count} degenerate triangles (Qt below 0.001 or no area), not handed to a volume "
+            f"mesher; worst: {where}{nearest}. On the terrain this is ground steeper than the mesh can follow "
+            f"(a cliff or a wrong DEM value there): fix the DEM or leave those buildings out")
 
 
 class _LaterCurves:
@@ -200,7 +237,7 @@ def _mesh_rounds(site, curves, size, h_known, later_curves, grading, optsteps, g
         X = P.array()
         mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats,
                      notes, triangulator, before_faces=later_curves if later_curves.pending else None, points=P,
-                     tables=site.tables)
+                     tables=site.tables, patch_names=site.patch_names)
         inserted = harvest(domains, todo, curves, P, ground, tol)
         changed.update(inserted)
         stats["inserted_boundary_points"] += sum(inserted.values())

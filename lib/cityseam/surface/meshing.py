@@ -246,20 +246,21 @@ def choose_triangulator(cfg_terrain: dict, notes: list) -> str:
 
 
 def mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, ground, progress, cancel, stats, notes,
-                 triangulator="cdt", before_faces=None, points=None, tables=None):
+                 triangulator="cdt", before_faces=None, points=None, tables=None, patch_names=None):
     """Mesh the domains ``todo``: all at once with cityseam.mesh2d.tri2d ("cdt", in this process), or with
     Netgen in two child processes (terrain | faces); domains the CDT rejects go to Netgen. h_known:
     the size field at X's first points (only the points added since are sized here).
     before_faces: called once the terrain's mesh has started (cdt) and before the faces' inputs
     are prepared (it may add points to ``points``, the Points X came from: the faces' curves, and
     returns their sizes). tables: the domains' frames ("origin", "u", "v": (D,3) each, a row per
-    domain), when the caller has them. Sets each domain's result (see :class:`Domain`)."""
+    domain), when the caller has them. patch_names: the patches' names (the notes name the building
+    of a face). Sets each domain's result (see :class:`Domain`)."""
     inputs = _MesherInputs(domains, curves, X, size, h_known, triangulator, before_faces, points, tables)
     results = []  # (group, out arrays, {local index: failure message})
     given = []  # the mesher's input arrays of each CDT part
     netgen_todo = list(todo)
     if triangulator == "cdt" and todo:
-        results, given, netgen_todo = _mesh_cdt(inputs, todo, grading, progress, cancel, notes)
+        results, given, netgen_todo = _mesh_cdt(inputs, todo, grading, progress, cancel, notes, patch_names)
     n_cdt = len(results)
     if triangulator != "cdt":
         inputs.faces_ready()
@@ -267,7 +268,7 @@ def mesh_domains(domains, todo, curves, X, size, h_known, grading, optsteps, gro
             inputs.prepare(todo)
     results += _mesh_netgen(inputs, netgen_todo, grading, optsteps, progress, cancel)
     redo = set(netgen_todo) if triangulator == "cdt" else set()
-    _keep_results(inputs, results, given, n_cdt, redo, stats, notes)
+    _keep_results(inputs, results, given, n_cdt, redo, stats, notes, patch_names)
 
 
 class _MesherInputs:
@@ -342,7 +343,8 @@ class _MesherInputs:
                 "dom_maxh": np.array([r[5] for r in rows], dtype=float)}
 
 
-def _mesh_cdt(inputs: _MesherInputs, todo, grading, progress, cancel, notes) -> tuple[list, list, list]:
+def _mesh_cdt(inputs: _MesherInputs, todo, grading, progress, cancel, notes, patch_names=None
+              ) -> tuple[list, list, list]:
     """The domains todo meshed with cityseam.mesh2d.tri2d: (results (group, out arrays, {}) per
     part, the mesher's input arrays per part, the domains it rejected, for Netgen)."""
     from cityseam.mesh2d import tri2d
@@ -370,16 +372,43 @@ def _mesh_cdt(inputs: _MesherInputs, todo, grading, progress, cancel, notes) -> 
         results.append((group, out, {}))
         netgen_todo += [group[k] for k in sorted(rejected)]
         for k in sorted(rejected):
-            notes.append(f"domain of patch {domains[group[k]].patch}: the CDT rejected it ({rejected[k]}); "
+            notes.append(f"{domain_name(domains[group[k]], patch_names)}: the CDT rejected it ({rejected[k]}); "
                          f"meshed with Netgen instead")
     if cancel is not None and cancel.cancelled:
         raise Cancelled("cancelled by the user")
     return results, given, netgen_todo
 
 
+NETGEN_JOB = "cityseam.surface.meshing:mesh_domains_job"
+# the Netgen child's time limit: a base plus a time per expected triangle (Netgen makes thousands of
+# triangles a second; a loop that runs back over itself can keep it busy without end)
+NETGEN_BASE_S = 30.0
+NETGEN_S_PER_TRIANGLE = 1e-3
+
+
+def netgen_timeout(arrays: dict) -> float:
+    """The time limit (s) of one Netgen child meshing the domains of ``arrays`` (the mesher's input
+    arrays, see :func:`mesh_domains_job`): NETGEN_BASE_S plus NETGEN_S_PER_TRIANGLE per triangle
+    expected, each domain's area (m^2, from its boundary segments) over the square of its mean local
+    size, and per boundary point."""
+    uv, seg, pt_off, seg_off, maxh = arrays["uv"], arrays["seg"], arrays["pt_off"], arrays["seg_off"], arrays["maxh"]
+    n_dom = len(pt_off) - 1
+    if n_dom <= 0 or not len(seg):
+        return NETGEN_BASE_S
+    seg_dom = np.repeat(np.arange(n_dom), np.diff(seg_off))
+    a, b = uv[seg[:, 0] + pt_off[seg_dom]], uv[seg[:, 1] + pt_off[seg_dom]]
+    area = np.abs(np.bincount(seg_dom, a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], minlength=n_dom)) / 2
+    n_pt = np.diff(pt_off)
+    h = np.bincount(np.repeat(np.arange(n_dom), n_pt), maxh, minlength=n_dom) / np.maximum(n_pt, 1)
+    expected = float(np.sum(2.5 * area / np.maximum(h, 1e-6) ** 2) + len(uv))
+    return NETGEN_BASE_S + NETGEN_S_PER_TRIANGLE * expected
+
+
 def _mesh_netgen(inputs: _MesherInputs, netgen_todo, grading, optsteps, progress, cancel) -> list:
     """The domains netgen_todo (prepared) meshed by Netgen in two child processes, terrain | faces:
-    [(group, out arrays, {local index: failure message})]."""
+    [(group, out arrays, {local index: failure message})]. Each child has a time limit
+    (:func:`netgen_timeout`); when it runs out or the child fails, every face of its group is a
+    failure (ear clipping follows, :func:`_keep_results`) and the terrain a CitySeamError."""
     domains = inputs.domains
     groups = [[d for d in netgen_todo if domains[d].kind == "terrain"],
               [d for d in netgen_todo if domains[d].kind == "face"]]
@@ -388,10 +417,22 @@ def _mesh_netgen(inputs: _MesherInputs, netgen_todo, grading, optsteps, progress
     def run(group):
         from cityseam.core.child import run_in_child
 
-        frac_name = "terrain" if domains[group[0]].kind == "terrain" else f"{len(group)} building faces"
-        out, info = run_in_child("cityseam.surface.meshing:mesh_domains_job", inputs.arrays_of(group),
-                                 {"grading": grading, "optsteps": optsteps},
-                                 progress=lambda m, f: progress(f"meshing {frac_name}", f), cancel=cancel)
+        terrain = domains[group[0]].kind == "terrain"
+        frac_name = "terrain" if terrain else f"{len(group)} building faces"
+        arrays = inputs.arrays_of(group)
+        timeout = netgen_timeout(arrays)
+        try:
+            out, info = run_in_child(NETGEN_JOB, arrays, {"grading": grading, "optsteps": optsteps},
+                                     progress=lambda m, f: progress(f"meshing {frac_name}", f), cancel=cancel,
+                                     timeout=timeout)
+        except CitySeamError as exc:
+            first = str(exc).splitlines()[0][:200]
+            if terrain:
+                raise CitySeamError(f"terrain meshing failed (Netgen): {first}") from None
+            n = len(group)
+            empty = {"out_uv": np.zeros((0, 2)), "out_pt_off": np.zeros(n + 1, dtype=np.int64),
+                     "out_tri": np.zeros((0, 3), dtype=np.int64), "out_tri_off": np.zeros(n + 1, dtype=np.int64)}
+            return group, empty, {k: first for k in range(n)}
         return group, out, {int(d): msg for d, msg in info.get("failed", [])}
 
     if not groups:
@@ -400,7 +441,7 @@ def _mesh_netgen(inputs: _MesherInputs, netgen_todo, grading, optsteps, progress
         return list(ex.map(run, groups))
 
 
-def _keep_results(inputs: _MesherInputs, results, given, n_cdt, redo, stats, notes) -> None:
+def _keep_results(inputs: _MesherInputs, results, given, n_cdt, redo, stats, notes, patch_names=None) -> None:
     """Each meshed domain's result: the CDT's exact meshes (the first n_cdt results, their input
     points first, unchanged) kept in a :class:`Pack`, the others as (uv, tri, exact, gids, segs,
     owner, uv_in) for :func:`cityseam.surface.assembling.harvest`; Netgen's failures (ear clipping for
@@ -436,11 +477,22 @@ def _keep_results(inputs: _MesherInputs, results, given, n_cdt, redo, stats, not
                 # fallback: ear clipping of the boundary points (watertight, lower quality)
                 uv, tri = _earcut(uv_in, segs, dom)
                 stats["fallback_faces"] += 1
-                notes.append(f"face of patch {dom.patch}: Netgen failed ({failed[k]}); ear clipping used")
+                notes.append(f"{domain_name(dom, patch_names)}: Netgen failed ({failed[k]}); ear clipping used")
                 exact = len(uv) >= len(uv_in) and np.array_equal(uv[:len(uv_in)], uv_in)
             else:
                 exact = False  # matched by position (harvest)
             dom.result = (uv, tri, exact, gids, segs, owner, uv_in)
+
+
+def domain_name(dom: Domain, patch_names=None) -> str:
+    """A domain as the notes name it: "the terrain", or "face of <building patch> at (x, y, z)
+    normal (nx, ny, nz)" (its plane's origin, local frame, m)."""
+    if dom.kind == "terrain":
+        return "the terrain"
+    name = patch_names[dom.patch] if patch_names is not None and dom.patch < len(patch_names) else f"patch {dom.patch}"
+    o = ", ".join(f"{c:.3f}" for c in np.asarray(dom.origin, float))
+    n = ", ".join(f"{c:.2f}" for c in np.asarray(dom.normal, float)) if dom.normal is not None else "?"
+    return f"face of {name} at ({o}) normal ({n})"
 
 
 def _same_first_points(out: dict, given: dict) -> np.ndarray:
