@@ -86,7 +86,7 @@ def temp_prefix(kind: str = "child") -> str:
     return f"cityseam-{kind}-{os.getpid()}-"
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
     """Whether a process ``pid`` exists (a zombie or another user's process counts as alive)."""
     if pid <= 0:
         return True
@@ -125,7 +125,7 @@ def remove_stale_temp_dirs(tmpdir: str | None = None, older_than: float = STALE_
         except OSError:
             continue
         if (not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or now - st.st_mtime < older_than
-                or _pid_alive(int(m.group(1)))):
+                or pid_alive(int(m.group(1)))):
             continue
         shutil.rmtree(path, ignore_errors=True)
         if not os.path.lexists(path):
@@ -239,7 +239,7 @@ def _die_with_parent() -> None:
     # the parent may have died between fork and prctl: then this process was re-parented already.
     # (A wrapper such as CITYSEAM_PYTHON=a shell script that does not exec is the parent instead;
     # that is fine as long as the expected parent lives.)
-    if os.getppid() != parent and not _pid_alive(parent):
+    if os.getppid() != parent and not pid_alive(parent):
         os._exit(EXIT_ORPHANED)
     # watch a private copy of the stdin pipe; jobs get /dev/null as stdin
     watch = os.dup(0)

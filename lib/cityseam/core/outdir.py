@@ -32,22 +32,13 @@ import os
 import shutil
 import time
 
+from .child import pid_alive
 from .io_util import MANIFEST, replace_path
 from .model import CitySeamError
 
 LOCK_NAME = ".cityseam.lock"
 STAGING_PREFIX = ".cityseam-staging-"
 REPORT = "report.json"
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class OutputDir:
@@ -125,7 +116,7 @@ class OutputDir:
             if not name.startswith(STAGING_PREFIX):
                 continue
             pid = name[len(STAGING_PREFIX):]
-            if pid.isdigit() and (int(pid) == os.getpid() or not _pid_alive(int(pid))):
+            if pid.isdigit() and (int(pid) == os.getpid() or not pid_alive(int(pid))):
                 shutil.rmtree(os.path.join(self.path, name), ignore_errors=True)
 
     # -- what the previous run wrote
