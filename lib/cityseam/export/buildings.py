@@ -189,8 +189,9 @@ def _step_string(s: str) -> str:
 _LENGTH_UNIT = re.compile(r"\(\s*LENGTH_UNIT\(\)\s*NAMED_UNIT\(\*\)\s*SI_UNIT\(([^,]*),\.METRE\.\)\s*\)")
 
 
-def _finish_step(text: str, frame: Frame, name: str, doc_name: str) -> str:
-    """Declare metres, fix the time stamp and occurrence ids, name the root product, state the frame."""
+def _finish_step(text: str, frame: Frame, name: str, doc_name: str, root: str = "buildings") -> str:
+    """Declare metres, fix the time stamp and occurrence ids, name the root product
+    ``<name>_<root>``, state the frame."""
     units = set(_LENGTH_UNIT.findall(text))
     if units != {".MILLI."}:
         raise CitySeamError(f"STEP export: expected OpenCASCADE to write millimetres (FreeCAD's default STEP unit), "
@@ -201,14 +202,14 @@ def _finish_step(text: str, frame: Frame, name: str, doc_name: str) -> str:
     counter = iter(range(1, 1 << 62))
     text = re.sub(r"NEXT_ASSEMBLY_USAGE_OCCURRENCE\('\d+'",
                   lambda m: f"NEXT_ASSEMBLY_USAGE_OCCURRENCE('{next(counter)}'", text)
-    root = _step_string(f"{name}_buildings")
+    root = _step_string(f"{name}_{root}")
     text = text.replace(f"PRODUCT('{doc_name}','{doc_name}'", f"PRODUCT('{root}','{root}'", 1)
     head, sep, body = text.partition("DATA;")
     head = re.sub(r"FILE_DESCRIPTION\(\(.*?\),\s*'2;1'\);",
                   lambda m: f"FILE_DESCRIPTION(('{_step_string(frame_line(frame))}'),'2;1');", head, count=1,
                   flags=re.S)
     head = re.sub(r"FILE_NAME\('(?:[^']|'')*',\s*'[^']*'",
-                  lambda m: f"FILE_NAME('{_step_string(name)}_buildings','{STEP_TIMESTAMP}'", head, count=1, flags=re.S)
+                  lambda m: f"FILE_NAME('{root}','{STEP_TIMESTAMP}'", head, count=1, flags=re.S)
     return head + sep + body
 
 
@@ -221,25 +222,33 @@ def write_step(buildings: list[Building], path: str, frame: Frame, name: str) ->
     unit declaration is rewritten to METRE (numbers untouched), the header time stamp fixed and
     the frame stated in FILE_DESCRIPTION.
     """
-    from cityseam.core.occ import app, part
+    from cityseam.core.occ import part
 
     part()
+    write_named_step([(str(b.bid), building_solid(b)) for b in buildings], path, frame, name, "buildings")
+
+
+def write_named_step(bodies: list, path: str, frame: Frame, name: str, root: str) -> None:
+    """STEP AP214 of named OpenCASCADE shapes: ``bodies`` [(label, shape)], one product per body named
+    by its label under the root product ``<name>_<root>``, in metres (see :func:`write_step`)."""
+    from cityseam.core.occ import app
+
     App = app()
     import Import
 
     doc = App.newDocument("CitySeamStepExport", "CitySeamStepExport", True, True)
     try:
         objs = []
-        for k, b in enumerate(buildings):
+        for k, (label, shape) in enumerate(bodies):
             o = doc.addObject("Part::Feature", f"B{k}")
-            o.Shape = building_solid(b)
-            o.Label = str(b.bid)
+            o.Shape = shape
+            o.Label = str(label)
             objs.append(o)
         with atomic_path(path) as tmp:
             Import.export(objs, tmp)
             with open(tmp, encoding="latin-1") as fh:
                 text = fh.read()
-            text = _finish_step(text, frame, name, doc.Name)
+            text = _finish_step(text, frame, name, doc.Name, root)
             with open(tmp, "w", encoding="latin-1", newline="\n") as fh:
                 fh.write(text)
     finally:

@@ -338,38 +338,15 @@ def write_surface_step(surface, path: str, frame, name: str) -> None:
     in a process without Netgen (or use :func:`write_surface_step_in_child`). Raises CitySeamError when the
     surface has neither terrain nor buildings; writes nothing then.
     """
-    from cityseam.core.io_util import atomic_path
-    from cityseam.core.occ import app, part
-    from cityseam.export.buildings import _finish_step, _step_string
+    from cityseam.core.occ import part
+    from cityseam.export.buildings import write_named_step
 
     Part = part()
-    App = app()
-    import Import
-
     terrain, solids = surface_bodies(Part, surface)
     if terrain is None and not solids:
         raise CitySeamError(f"{path}: the surface has neither a terrain patch nor building_<id> patches")
-    doc = App.newDocument("CitySeamSurfaceStep", "CitySeamSurfaceStep", True, True)
-    try:
-        objs = []
-        bodies = ([("terrain", terrain)] if terrain is not None else []) + solids
-        for k, (label, shape) in enumerate(bodies):
-            o = doc.addObject("Part::Feature", f"S{k}")
-            o.Shape = shape
-            o.Label = str(label)
-            objs.append(o)
-        with atomic_path(path) as tmp:
-            Import.export(objs, tmp)
-            with open(tmp, encoding="latin-1") as fh:
-                text = fh.read()
-            text = _finish_step(text, frame, name, doc.Name)
-            old, new = _step_string(f"{name}_buildings"), _step_string(f"{name}_surface")
-            text = text.replace(f"PRODUCT('{old}','{old}'", f"PRODUCT('{new}','{new}'", 1)
-            text = text.replace(f"FILE_NAME('{_step_string(name)}_buildings'", f"FILE_NAME('{new}'", 1)
-            with open(tmp, "w", encoding="latin-1", newline="\n") as fh:
-                fh.write(text)
-    finally:
-        App.closeDocument(doc.Name)
+    bodies = ([("terrain", terrain)] if terrain is not None else []) + solids
+    write_named_step(bodies, path, frame, name, "surface")
 
 
 def surface_step_job(arrays: dict, params: dict) -> dict:
