@@ -1,5 +1,6 @@
 """The command line: ``cityseam run CONFIG.toml [--out DIR]``, ``cityseam check CONFIG.toml``, and for a
-wind study ``cityseam solve DIR [--jobs K]`` and ``cityseam comfort DIR`` (:mod:`cityseam.study`).
+wind study ``cityseam solve DIR [--jobs K]`` and ``cityseam comfort DIR`` (:mod:`cityseam.study`);
+``cityseam validate aij --case A`` scores a case against the AIJ wind-tunnel benchmark (:mod:`cityseam.validate`).
 
 Exit codes: 0 success, 1 bad input or configuration (with the messages; argparse usage errors too),
 2 internal error, 130 interrupted by Ctrl-C (SIGINT), 143 stopped by SIGTERM, 141 standard output
@@ -160,6 +161,19 @@ def _main(argv: list[str] | None) -> int:
     p_comfort = sub.add_parser("comfort", help="write the pedestrian wind-comfort maps of a solved study into "
                                "DIR/comfort")
     p_comfort.add_argument("dir", help="the output folder of `cityseam run` with a solved study")
+    p_val = sub.add_parser("validate", help="score CitySeam against a wind-tunnel benchmark (cityseam.validate)")
+    p_val.add_argument("benchmark", choices=["aij"], help="the benchmark: aij (AIJ urban wind environment)")
+    p_val.add_argument("--case", default="A", help="the case folder's id (default A)")
+    p_val.add_argument("--out", help="output folder (default: validation_aij_<case>)")
+    p_val.add_argument("--data", help="the cleaned-format data folder (default: samples/aij)")
+    p_val.add_argument("--engine", default="gmsh", help="volume mesher (default gmsh)")
+    p_val.add_argument("--cells-per-side", type=int, default=12, help="cells along a building side (default 12)")
+    p_val.add_argument("--iterations", type=int, default=400, help="simpleFoam iterations (default 400)")
+    p_val.add_argument("--rescore", action="store_true", help="re-sample and re-score the solution in --out")
+    p_val.add_argument("--table", action="store_true", help="print the Markdown table of --out's validation.json "
+                       "(runs the validation first when there is none)")
+    p_val.add_argument("--into", action="append", metavar="FILE", help="also put the table between the "
+                       "cityseam-validate-aij markers of FILE (repeatable: README.md, bench/validation.md)")
     args = parser.parse_args(argv)
 
     progress = ProgressPrinter()
@@ -168,6 +182,10 @@ def _main(argv: list[str] | None) -> int:
             from .study.cli import run_study_command
 
             return run_study_command(args)
+        if args.command == "validate":
+            from .validate.run import run_validate_command
+
+            return run_validate_command(args)
         from . import config as config_mod
         from . import pipeline
 
