@@ -17,6 +17,28 @@ ICON_DIR = os.path.join(MOD_DIR, "freecad_workbench", "icons")
 MACRO_DIR = os.path.join(MOD_DIR, "macros")
 
 
+def exit_headless(code: int) -> None:
+    """End a headless (freecadcmd) macro now with exit status ``code``, output flushed first.
+
+    The macros end with os._exit (FreeCADCmd would otherwise go on to its interactive prompt or lose
+    the status). os._exit skips flushing: FreeCAD 1.0 writes Console messages through C stdio, which
+    is block-buffered when stdout is a file or pipe, so without fflush they were lost.
+    """
+    import ctypes
+    import sys
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+    try:
+        ctypes.CDLL(None).fflush(None)  # fflush(NULL): every C stdio stream
+    except (OSError, AttributeError):
+        pass
+    os._exit(code)
+
+
 def icon(name: str) -> str:
     """Absolute path of icons/<name>.svg (falls back to the workbench icon)."""
     path = os.path.join(ICON_DIR, name + ".svg")

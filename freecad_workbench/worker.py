@@ -72,7 +72,10 @@ class WorkerWidget(QtGui.QWidget):
         lay.addWidget(self.log)
 
     def append(self, text):
-        self.log.appendPlainText(text)
+        try:
+            self.log.appendPlainText(text)
+        except RuntimeError:  # the panel was closed: Qt deleted the widget (FreeCAD 1.0 does at once)
+            pass
 
 
 class JobRunner(QtCore.QObject):
@@ -139,7 +142,7 @@ class JobRunner(QtCore.QObject):
         return True
 
     def cancel(self):
-        if self.token is not None:
+        if self.running and self.token is not None:  # a finished run (its panel maybe closed) has nothing to stop
             self.token.cancel()
             self._log("Cancelling at the next checkpoint...")
             self.widget.cancel_button.setEnabled(False)

@@ -285,7 +285,13 @@ def test_boston_collinear_walls_give_a_watertight_boundary(Part, occ):
     assert is_watertight(t) and is_consistently_oriented(t)
     assert not _degenerate(b.polyhedra[0].vertices, t, 1e-9).any()
     assert signed_volume(b.polyhedra[0].vertices, t) == pytest.approx(b.volume, rel=1e-6)
-    assert b.volume < sum(prism_volume(f) for f in clusters[0].footprints)  # they overlap
+    # the two touch along their collinear walls without overlapping, so the union keeps all of both:
+    # its volume is the prisms' sum to rounding (prism_volume's shoelace on 4 km coordinates is only
+    # good to ~1e-10 relative, and differs by that much between numpy 1.26 and Debian 13's numpy 2.2)
+    import shapely
+    a, c = (shapely.Polygon(f.shell, f.holes) for f in clusters[0].footprints)
+    assert a.intersects(c) and a.intersection(c).area == 0.0
+    assert b.volume == pytest.approx(sum(prism_volume(f) for f in clusters[0].footprints), rel=1e-9)
 
 
 def test_boston_nonmanifold_cluster_is_kept_separate(Part, occ):
