@@ -17,7 +17,7 @@
   <depend type="python">shapefile</depend>
   <depend type="python">shapely</depend>
   <depend type="python">netgen</depend>
-  <freecadmin>0.20.0</freecadmin>
+  <freecadmin>0.20.2</freecadmin>
   <content>
     <workbench>
       <name>CitySeam</name>
