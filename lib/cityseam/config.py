@@ -31,7 +31,8 @@ class ConfigError(CitySeamError):
 class Key:
     """One configuration key: its type, default and constraint."""
 
-    kind: str  # "str" | "float" | "int" | "bool" | "path" | "list[str]" | "list[float]" | "bbox" | "float?" | "point"
+    kind: str  # "str" | "float" | "int" | "bool" | "path" | "list[str]" | "list[float]" | "list[int]" | "list[path]"
+    #            | "bbox" | "float?" | "point"
     default: Any
     doc: str
     choices: Optional[Sequence] = None  # a tuple, or RegistryNames (read when validating)
@@ -84,6 +85,18 @@ SIZE_KEYS = (("terrain", "near_edge"), ("terrain", "max_edge"), ("mesh", "buildi
 """Sizes (m) that must be at least MIN_SIZE_PRECISIONS x [project] precision: a shorter edge spans
 too few cells of the snap grid to keep its shape (near_edge = 1e-9 asked for a 1.16 TiB allocation)."""
 MIN_SIZE_PRECISIONS = 10
+
+
+def _percentile(v):
+    return None if 0 <= v <= 100 else "must be a percentile, 0 .. 100"
+
+
+def _classes(v):
+    return None if all(0 <= c <= 255 for c in v) else "must be ASPRS classification codes, 0 .. 255"
+
+
+def _classes_nonempty(v):
+    return _classes(v) or (None if v else "must name at least one class")
 
 
 def _angles(v):
@@ -159,6 +172,31 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                 "are filled at their tip (no mesher can fill them with good triangles); 0 = off",
                                 check=_non_negative),
         "fill_wedge_width": Key("float", 0.5, "a filled wedge tip ends where the wedge is this wide (m)", check=_positive),
+        "heights": Key("str", "field", "where building heights come from: field (the height attributes above), lidar "
+                       "(measured from the [lidar] point clouds) or raster (from the [raster] DSM/DTM pair); a "
+                       "footprint that cannot be measured falls back to the attributes or default_height",
+                       choices=("field", "lidar", "raster")),
+    },
+    "lidar": {
+        "path": Key("list[path]", [], "LAS/LAZ point clouds ([footprints] heights = \"lidar\")"),
+        "crs": Key("str", "", "CRS to assign to files whose header declares none (AHN: EPSG:28992)"),
+        "percentile": Key("float", 70.0, "roof height = this percentile (0-100) of the roof points' z inside a "
+                          "footprint (70: 3DBAG's LoD1.2)", check=_percentile),
+        "classes": Key("list[int]", [6], "ASPRS classes of roof points (6 = building); [] = every point that is "
+                       "not ground (ground_classes) or noise (7, 18)", check=_classes),
+        "ground_classes": Key("list[int]", [2, 9], "ASPRS classes of ground points (2 ground, 9 water), whose median "
+                              "1-3 m around a footprint is its ground", check=_classes_nonempty),
+        "min_points": Key("int", 10, "fewest roof points inside a footprint; fewer fall back to the height "
+                          "attributes or default_height", check=_positive),
+    },
+    "raster": {
+        "dsm": Key("path", "", "surface model raster (any GDAL raster, [footprints] heights = \"raster\")"),
+        "dtm": Key("path", "", "terrain model raster (any GDAL raster)"),
+        "crs": Key("str", "", "CRS to assign to rasters that declare none"),
+        "percentile": Key("float", 70.0, "roof height = this percentile (0-100) of the DSM cells inside a footprint",
+                          check=_percentile),
+        "min_cells": Key("int", 10, "fewest DSM cell centres inside a footprint; fewer fall back to the height "
+                         "attributes or default_height", check=_positive),
     },
     "buildings": {
         "engine": Key("str", "walk", "union engine", choices=UNION_ENGINES),
@@ -305,6 +343,15 @@ def _check_value(section: str, name: str, key: Key, value: Any, base_dir: str, p
             problems.append(f"{where}: unknown {bad}; allowed: {list(key.choices)}")
             return None
         return list(value)
+    elif kind in ("list[int]", "list[path]"):
+        ok = (lambda v: isinstance(v, int) and not isinstance(v, bool)) if kind == "list[int]" else \
+            (lambda v: isinstance(v, str) and v and "\0" not in v)
+        if not isinstance(value, list) or not all(ok(v) for v in value):
+            what = "whole numbers" if kind == "list[int]" else "file paths"
+            problems.append(f"{where}: must be a list of {what}")
+            return None
+        if kind == "list[path]":
+            value = [os.path.normpath(os.path.join(base_dir, os.path.expanduser(v))) for v in value]
     elif kind == "list[float]":
         if not isinstance(value, list) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
@@ -371,9 +418,22 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
         problems.append("[footprints] path: required (the footprint file)")
     elif not os.path.exists(fp["path"]):
         problems.append(f"[footprints] path = {raw.get('footprints', {}).get('path')!r}: file not found ({fp['path']})")
-    if not (fp["height_field"] or fp["floors_field"] or fp["default_height"] > 0):
+    if fp["heights"] == "field" and not (fp["height_field"] or fp["floors_field"] or fp["default_height"] > 0):
         problems.append("[footprints]: give height_field, floors_field or a default_height > 0, "
                         "otherwise no building has a height")
+    if fp["heights"] == "lidar":
+        if not data["lidar"]["path"]:
+            problems.append("[footprints] heights = \"lidar\": give [lidar] path (LAS/LAZ files)")
+        for given, p in zip(raw.get("lidar", {}).get("path", []) or [], data["lidar"]["path"]):
+            if not os.path.exists(p):
+                problems.append(f"[lidar] path: {given!r}: file not found ({p})")
+    if fp["heights"] == "raster":
+        for name in ("dsm", "dtm"):
+            p = data["raster"][name]
+            if not p:
+                problems.append(f"[footprints] heights = \"raster\": give [raster] {name}")
+            elif not os.path.exists(p):
+                problems.append(f"[raster] {name} = {raw.get('raster', {}).get(name)!r}: file not found ({p})")
     dem = data["terrain"]["dem"]
     if dem and not os.path.exists(dem):
         problems.append(f"[terrain] dem = {raw.get('terrain', {}).get('dem')!r}: file not found ({dem})")

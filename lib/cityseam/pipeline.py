@@ -62,7 +62,7 @@ def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
     """Read, reproject, validate and repair the footprints (every feature accounted for)."""
     from cityseam.footprints import load_footprints
 
-    return load_footprints(cfg["footprints"], cfg["project"], tol, progress)
+    return load_footprints(cfg["footprints"], cfg["project"], tol, progress, lidar=cfg["lidar"], raster=cfg["raster"])
 
 
 def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, cancel=None):

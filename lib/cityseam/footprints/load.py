@@ -45,6 +45,9 @@ Rules, in the order they are applied:
    Base: ``base_field`` x ``height_scale``, else ``base_floors_field`` x ``floor_height``, else 0;
    base >= top is rejected, and so is top - base below :func:`min_height` (``tol.min_edge``):
    ``height below min_height`` (e.g. a 0.4 mm height, or height_scale = 1e-9).
+   With ``heights = "lidar"`` or ``"raster"`` a measured height (:mod:`cityseam.footprints.heights`)
+   comes first (used: ``height from LiDAR``); a footprint it cannot measure falls back to the sources
+   above (repaired: ``too few LiDAR points: height_field used``, and the like).
 8. Clip (``[footprints] clip``, target CRS): a feature entirely outside is rejected
    (``outside clip``); one that straddles the box is clipped to it (repaired: ``clipped to clip
    box``), so the model ends exactly at the box. Then a feature every part of which is narrower
@@ -113,6 +116,7 @@ from cityseam.ingest.vector import (
 )
 
 from .gaps import R_SNAP, close_hairline_gaps
+from .heights import HEIGHT_REASONS, measure_features
 from .simplify import R_SIMPLIFIED, simplify_outlines
 from .wedges import R_ROOF_TIP, R_ROOF_WEDGE, R_WEDGE, cut_roof_wedges, fill_terrain_wedges, raise_roof_tips
 
@@ -211,6 +215,7 @@ REASONS: dict[str, str] = {
               "to appear in the surface",
     X_DUPLICATE: "same geometry and heights as an earlier feature",
     X_CLIP: "entirely outside the clip box",
+    **HEIGHT_REASONS,
 }
 
 _CODES_LONGEST_FIRST = sorted(REASONS, key=len, reverse=True)
@@ -358,15 +363,25 @@ def _with_relative_heights(attrs: dict, cfg: dict, reasons: list) -> dict:
     return out
 
 
-def _heights(attrs: dict, cfg: dict, tol: Tolerances, rec: FeatureRecord) -> Optional[tuple[float, float]]:
-    """(base, top) in metres, or None after recording the rejection reasons on ``rec``."""
+def _heights(attrs: dict, cfg: dict, tol: Tolerances, rec: FeatureRecord,
+             measured=None) -> Optional[tuple[float, float]]:
+    """(base, top) in metres, or None after recording the rejection reasons on ``rec``.
+
+    measured: a :class:`cityseam.footprints.heights.Measured` (heights = "lidar" / "raster"), whose
+    height, when it has one, is the top; else its reason is recorded with the fallback source used.
+    """
     top = None
     reasons = []
     unknown = []
     attrs = _with_relative_heights(attrs, cfg, reasons)
-    for key, scale in ((cfg.get("height_field"), cfg.get("height_scale", 1.0)),
-                       (cfg.get("floors_field"), cfg.get("floor_height", 3.0)),
-                       (_TOP_REL if cfg.get("top_absolute_field") else "", 1.0)):
+    sources = ((cfg.get("height_field"), cfg.get("height_scale", 1.0)),
+               (cfg.get("floors_field"), cfg.get("floor_height", 3.0)),
+               (_TOP_REL if cfg.get("top_absolute_field") else "", 1.0))
+    used = "default_height"
+    if measured is not None and measured.height is not None:
+        top, sources = measured.height, ()
+        rec.reasons.append(measured.reason)  # informational: the feature stays "used"
+    for key, scale in sources:
         if not key:
             continue
         raw = attrs.get(key)
@@ -384,9 +399,13 @@ def _heights(attrs: dict, cfg: dict, tol: Tolerances, rec: FeatureRecord) -> Opt
             reasons.append(f"{X_HEIGHT_ABSURD}: {key} = {raw!r} gives {v:g} m > max_height {tol.max_height:g} m")
         else:
             top = v
+            used = key if key == _TOP_REL else ("height_field " if key == cfg.get("height_field") else
+                                               "floors_field ") + repr(key)
         break
     else:
-        if cfg.get("default_height", 0.0) > 0:
+        if top is not None:
+            pass  # measured
+        elif cfg.get("default_height", 0.0) > 0:
             top = float(cfg["default_height"])
             if top > tol.max_height:
                 reasons.append(f"{X_HEIGHT_ABSURD}: default_height {top:g} m > max_height {tol.max_height:g} m")
@@ -419,6 +438,8 @@ def _heights(attrs: dict, cfg: dict, tol: Tolerances, rec: FeatureRecord) -> Opt
         reasons.append(f"{X_BASE_TOP}: base {base:g} m, top {top:g} m")
     elif top is not None and not reasons and top - base < min_height(tol):
         reasons.append(f"{X_LOW}: top - base = {top - base:.3g} m < {min_height(tol):g} m")
+    if measured is not None and measured.height is None:
+        rec.repair(f"{measured.reason}; {used} used" if top is not None and not reasons else measured.reason)
     if reasons or top is None:
         for r in reasons:
             rec.reject(r)
@@ -940,9 +961,18 @@ def _jsonable_geometry(geom: Optional[dict]) -> Optional[dict]:
 # ---------------------------------------------------------------------------------------------
 # the public entry points
 
-def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress) -> FootprintSet:
-    """Validate and repair the raw features of a :class:`ReadResult` (see the module doc for the rules)."""
+def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress, lidar: Optional[dict] = None,
+             raster: Optional[dict] = None) -> FootprintSet:
+    """Validate and repair the raw features of a :class:`ReadResult` (see the module doc for the rules).
+
+    lidar, raster: the ``[lidar]`` / ``[raster]`` sections, read when ``cfg_fp["heights"]`` asks for them.
+    """
     origin = np.asarray(rr.frame.origin, dtype=float)
+    mode = cfg_fp.get("heights", "field") or "field"
+    measured = [None] * len(rr.raw)
+    if mode != "field":
+        progress("measuring heights", 0.0)
+        measured = measure_features(rr.raw, mode, lidar, raster, rr.frame.crs_wkt, min_height(tol), tol.max_height)
     works: list[_Work] = []
     n = len(rr.raw)
     bid_field = cfg_fp.get("building_id_field") or ""
@@ -958,7 +988,7 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
             rec.repair(note)
         bid = raw.attributes.get(bid_field) if bid_field else None
         w.building_id = str(bid).strip() if bid is not None and str(bid).strip() else raw.fid
-        hb = _heights(raw.attributes, cfg_fp, tol, rec)
+        hb = _heights(raw.attributes, cfg_fp, tol, rec, measured[i])
         if hb is not None:
             w.base, w.top = hb
         works.append(w)
@@ -1011,15 +1041,18 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
                         warnings=list(rr.warnings), absent_fields=list(rr.absent_fields))
 
 
-def load_footprints(cfg_fp: dict, project: dict, tol: Tolerances, progress=no_progress) -> FootprintSet:
+def load_footprints(cfg_fp: dict, project: dict, tol: Tolerances, progress=no_progress, lidar: Optional[dict] = None,
+                    raster: Optional[dict] = None) -> FootprintSet:
     """Read, validate and repair the configured footprints (``[footprints]`` and ``[project]`` dicts).
+
+    lidar, raster: the ``[lidar]`` / ``[raster]`` sections for ``[footprints] heights = "lidar"`` / "raster".
 
     Returns a :class:`FootprintSet`: valid polygons in the local frame (shell CCW, holes CW, open,
     snapped to ``tol.precision``; base/top in metres above ground) and one record per input feature.
     Raises CitySeamError for unreadable sources, unknown fields or a missing CRS.
     """
     rr = read_features(cfg_fp, project, tol, progress)
-    return validate(rr, cfg_fp, tol, progress)
+    return validate(rr, cfg_fp, tol, progress, lidar=lidar, raster=raster)
 
 
 def write_rejected_geojson(records: list[FeatureRecord], path: str) -> None:
