@@ -199,6 +199,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                          "attributes or default_height", check=_positive),
     },
     "buildings": {
+        "source": Key("str", "footprints", "where the buildings come from: footprints (the [footprints] file, extruded) "
+                      "or model (the [model] 3D city model: CityJSON or CityGML, LoD2 roofs kept)",
+                      choices=("footprints", "model")),
         "engine": Key("str", "walk", "union engine", choices=UNION_ENGINES),
         "non_manifold": Key("str", "bridge", "where parts or buildings meet only along an edge or at a point: bridge "
                             "(joined by a bridge bridge_width wide: a surface every mesher accepts) or separate (kept "
@@ -207,6 +210,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             "edge length: the bridge's walls then take triangles of about the size around them; "
                             "a width of a few grid steps forces tiny ones); at least 20 x [project] precision",
                             check=_non_negative),
+    },
+    "model": {
+        "path": Key("path", "", "3D city model ([buildings] source = \"model\"): CityJSON (.json, 1.x, 2.0; 0.8 and "
+                    "0.9 upgraded on read) or CityGML 1.0/2.0 (.gml, .xml)"),
+        "lod": Key("str", "", "level of detail to use, e.g. \"2.2\" or \"2\" (which also takes 2.x); default: the "
+                   "highest each building has"),
+        "crs": Key("str", "", "CRS to assign when the model declares none (Den Haag's CityJSON 0.8: EPSG:7415)"),
     },
     "terrain": {
         "dem": Key("path", "", "DEM raster (ESRI ARC Grid, ASCII grid, GeoTIFF, any GDAL raster); omit for flat ground"),
@@ -414,11 +424,18 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
             if key.kind == "path" and data[section][name] and name not in raw.get(section, {}):
                 data[section][name] = os.path.normpath(os.path.join(base_dir, data[section][name]))
     fp = data["footprints"]
+    if data["buildings"]["source"] == "model":
+        mp = data["model"]["path"]
+        if not mp:
+            problems.append("[buildings] source = \"model\": give [model] path (a CityJSON or CityGML file)")
+        elif not os.path.exists(mp):
+            problems.append(f"[model] path = {raw.get('model', {}).get('path')!r}: file not found ({mp})")
     if not fp["path"]:
-        problems.append("[footprints] path: required (the footprint file)")
+        if data["buildings"]["source"] != "model":
+            problems.append("[footprints] path: required (the footprint file)")
     elif not os.path.exists(fp["path"]):
         problems.append(f"[footprints] path = {raw.get('footprints', {}).get('path')!r}: file not found ({fp['path']})")
-    if fp["heights"] == "field" and not (fp["height_field"] or fp["floors_field"] or fp["default_height"] > 0):
+    if fp["path"] and fp["heights"] == "field" and not (fp["height_field"] or fp["floors_field"] or fp["default_height"] > 0):
         problems.append("[footprints]: give height_field, floors_field or a default_height > 0, "
                         "otherwise no building has a height")
     if fp["heights"] == "lidar":
