@@ -62,7 +62,9 @@ def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
     """Read, reproject, validate and repair the footprints (every feature accounted for)."""
     from cityseam.footprints import load_footprints
 
-    return load_footprints(cfg["footprints"], cfg["project"], tol, progress, lidar=cfg["lidar"], raster=cfg["raster"])
+    bridge = cfg["buildings"]["bridge_width"] or 0.5 * cfg["terrain"]["near_edge"]
+    cfg_fp = dict(cfg["footprints"], bridge_width=bridge if cfg["buildings"]["non_manifold"] == "bridge" else 0.0)
+    return load_footprints(cfg_fp, cfg["project"], tol, progress, lidar=cfg["lidar"], raster=cfg["raster"])
 
 
 def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, cancel=None):

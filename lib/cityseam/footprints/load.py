@@ -81,6 +81,13 @@ Rules, in the order they are applied:
     whose outline gets the points too (repaired: ``roof wedge cut``, on both); after it, a lower part's
     tip as sharp along a taller part's wall is raised to the taller one's top, a new part of its feature
     (repaired: ``roof tip raised``, on both).
+14. Pinching courtyards: a hole of the ground-standing parts' union that touches its outline (or another
+    hole) at a point is bridged there, ``bridge_width`` wide (repaired: ``hole touching at a point
+    bridged``), and one narrower than ``snap_gap`` is filled (repaired: ``narrow courtyard filled``), each
+    with a new part of the lowest neighbour's feature; see :mod:`cityseam.footprints.courtyards`.
+    ``bridge_width`` is no [footprints] key: the pipeline adds [buildings] bridge_width (0 = 0.5 x
+    [terrain] near_edge; 0 with [buildings] non_manifold = "separate": no bridges) to the dict it
+    passes; without it, 1 m.
 """
 from __future__ import annotations
 
@@ -115,6 +122,7 @@ from cityseam.ingest.vector import (
     signed_area,
 )
 
+from .courtyards import R_BRIDGED, R_NARROW_HOLE, fill_pinching_courtyards
 from .gaps import R_SNAP, close_hairline_gaps
 from .heights import HEIGHT_REASONS, measure_features
 from .simplify import R_SIMPLIFIED, simplify_outlines
@@ -195,6 +203,9 @@ REASONS: dict[str, str] = {
                 "to the taller part's top (a new part of the taller feature)",
     R_ROOF_WEDGE: "a wedge of this part's roof sharper than fill_wedge_angle outside a taller part's wall was cut "
                   "off (or: the points of such a cut were added to the taller part's outline)",
+    R_BRIDGED: "a courtyard (hole of the ground-standing parts' union) touching the outline or another courtyard at "
+               "a point was filled bridge_width wide there with a new part of this feature",
+    R_NARROW_HOLE: "a courtyard narrower than snap_gap was filled whole with a new part of this feature",
     X_DELETED: "the shapefile record is flagged deleted ('*') in the .dbf; its shape is not used",
     X_NULL: "the feature has no geometry",
     X_EMPTY: "the geometry is empty",
@@ -1035,6 +1046,7 @@ def validate(rr: ReadResult, cfg_fp: dict, tol: Tolerances, progress=no_progress
         footprints = cut_roof_wedges(footprints, records, angle, width, tol)
         footprints = fill_terrain_wedges(footprints, records, angle, width, tol)
         footprints = raise_roof_tips(footprints, records, angle, width, tol)
+    footprints = fill_pinching_courtyards(footprints, records, float(cfg_fp.get("bridge_width", 1.0) or 0.0), snap, tol)
     progress("validating footprints", 1.0)
     return FootprintSet(frame=rr.frame, footprints=footprints, records=[w.rec for w in works], source=rr.source,
                         source_crs=rr.source_crs, source_crs_wkt=rr.source_crs_wkt, driver=rr.driver,
