@@ -246,6 +246,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_blockage": Key("float", 0.03, "largest allowed blockage ratio", check=_fraction),
         "flat_margin": Key("float", 0.0, "width (m) of the flat ring at the edge; 0 = automatic", check=_non_negative),
         "patch_per_building": Key("bool", False, "one patch per building instead of one 'buildings' patch"),
+        "terrain_height": Key("float", 0.0, "terrain-only sites (no [footprints]): the height scale H (m) that the "
+                              "guideline distances are multiples of, measured from the DEM's extent; 0 = the "
+                              "terrain's relief (the DEM's highest minus its lowest value)", check=_non_negative),
     },
     "mesh": {
         "engine": Key("str", "auto", "volume mesher: auto (Gmsh's HXT, or Netgen when boundary_layers > 0), "
@@ -311,6 +314,10 @@ class Config:
 
     def has_terrain(self) -> bool:
         return bool(self.data["terrain"]["dem"])
+
+    def terrain_only(self) -> bool:
+        """A terrain-only site: a [terrain] dem and no buildings (no [footprints] path, no [model])."""
+        return not self.data["footprints"]["path"] and self.data["buildings"].get("source", "footprints") != "model"
 
     def to_dict(self) -> dict:
         return copy.deepcopy(self.data)
@@ -431,11 +438,13 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
         elif not os.path.exists(mp):
             problems.append(f"[model] path = {raw.get('model', {}).get('path')!r}: file not found ({mp})")
     if not fp["path"]:
-        if data["buildings"]["source"] != "model":
-            problems.append("[footprints] path: required (the footprint file)")
+        if not data["terrain"]["dem"] and data["buildings"]["source"] != "model":
+            problems.append("[footprints] path: required (the footprint file), unless [terrain] dem is given "
+                            "(a terrain-only site)")
     elif not os.path.exists(fp["path"]):
         problems.append(f"[footprints] path = {raw.get('footprints', {}).get('path')!r}: file not found ({fp['path']})")
-    if fp["path"] and fp["heights"] == "field" and not (fp["height_field"] or fp["floors_field"] or fp["default_height"] > 0):
+    if fp["path"] and fp["heights"] == "field" and not (fp["height_field"] or fp["floors_field"]
+                                                         or fp["default_height"] > 0):
         problems.append("[footprints]: give height_field, floors_field or a default_height > 0, "
                         "otherwise no building has a height")
     if fp["heights"] == "lidar":

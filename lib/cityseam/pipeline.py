@@ -59,9 +59,12 @@ def _check(cancel: Optional[CancelToken]) -> None:
 
 
 def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
-    """Read, reproject, validate and repair the footprints (every feature accounted for)."""
+    """Read, reproject, validate and repair the footprints (every feature accounted for); a terrain-only
+    site (no [footprints] path) gets :func:`terrain_only_footprints`."""
     from cityseam.footprints import load_footprints
 
+    if cfg.terrain_only():
+        return terrain_only_footprints(cfg)
     bridge = cfg["buildings"]["bridge_width"] or 0.5 * cfg["terrain"]["near_edge"]
     cfg_fp = dict(cfg["footprints"], bridge_width=bridge if cfg["buildings"]["non_manifold"] == "bridge" else 0.0)
     return load_footprints(cfg_fp, cfg["project"], tol, progress, lidar=cfg["lidar"], raster=cfg["raster"])
@@ -79,21 +82,73 @@ def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, ca
     return unite(clusters, cfg["buildings"]["engine"], tol, options, progress, cancel)
 
 
+def terrain_only_footprints(cfg: Config):
+    """The empty FootprintSet of a terrain-only site, framed by its DEM: the target CRS is [project]
+    crs or else the DEM's own (either must be projected in metres), the local origin the DEM's
+    lower-left corner rounded down to 100 m (as the footprints' is); its ``site`` attribute is
+    {"extent": the DEM's (xmin, ymin, xmax, ymax) in the local frame (m), "relief": the DEM's highest
+    minus its lowest value (m)}, which size the domain (:func:`cityseam.domain.sizing.size_domain`)."""
+    import math
+
+    from osgeo import osr
+
+    from cityseam.core.model import Frame
+    from cityseam.footprints import FootprintSet
+    from cityseam.ingest import dem as dem_io
+    from cityseam.ingest import vector
+
+    t = cfg["terrain"]
+    path = t["dem"]
+    src, band_no, _ = dem_io._open_dem(path, t)
+    src_srs = dem_io._dem_srs(path, src, t)
+    wanted = cfg["project"]["crs"]
+    target = vector._srs_from_text(wanted, f"[project] crs = {wanted!r}") if wanted else src_srs
+    if not vector._is_metric_projected(target):
+        raise CitySeamError(f"{path}: a terrain-only site needs a projected CRS in metres; "
+                            f"{vector.crs_label(target)} is not: set [project] crs (e.g. a UTM zone)")
+    target.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    gt, nx, ny = src.GetGeoTransform(), src.RasterXSize, src.RasterYSize
+    corners = np.array([[gt[0] + i * nx * gt[1], gt[3] + j * ny * gt[5]] for i in (0, 1) for j in (0, 1)])
+    if not src_srs.IsSame(target):
+        ct = osr.CoordinateTransformation(src_srs, target)
+        corners = np.asarray(ct.TransformPoints(corners), float)[:, :2]
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    step = vector.ORIGIN_STEP
+    origin = (float(math.floor(lo[0] / step) * step), float(math.floor(lo[1] / step) * step))
+    try:
+        zmin, zmax = src.GetRasterBand(band_no).ComputeRasterMinMax(False)
+    except RuntimeError as exc:
+        raise CitySeamError(f"{path}: cannot read the DEM's values: {exc}") from None
+    frame = Frame(crs_wkt=target.ExportToWkt(), crs_name=vector.crs_label(target), origin=origin,
+                  epsg=vector._epsg(target))
+    fset = FootprintSet(frame=frame, footprints=[], records=[], source="", source_crs=frame.crs_name,
+                        warnings=["terrain-only site: no [footprints], the domain is sized from the DEM"])
+    fset.site = {"extent": (float(lo[0] - origin[0]), float(lo[1] - origin[1]), float(hi[0] - origin[0]),
+                            float(hi[1] - origin[1])), "relief": float(zmax - zmin)}
+    return fset
+
+
 def footprint_extent(fset) -> tuple[float, float, float, float]:
-    """(xmin, ymin, xmax, ymax) of all used footprints in the local frame."""
+    """(xmin, ymin, xmax, ymax) of all used footprints in the local frame; of a terrain-only site's DEM
+    (:func:`terrain_only_footprints`) when it has no footprints."""
+    site = getattr(fset, "site", None)
+    if not fset.footprints and site is not None:
+        return tuple(site["extent"])
     if not fset.footprints:
         raise CitySeamError(f"{fset.source}: no usable footprints (see the report for why each was rejected)")
     pts = np.concatenate([fp.shell for fp in fset.footprints])
     return (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()), float(pts[:, 1].max()))
 
 
-def stage_domain(cfg: Config, buildings: list):
-    """Size the CFD domain from the buildings and the wind ([domain]); None when disabled."""
+def stage_domain(cfg: Config, buildings: list, fset=None):
+    """Size the CFD domain from the buildings and the wind ([domain]), or from the DEM of a
+    terrain-only site (``fset`` of :func:`terrain_only_footprints`); None when disabled."""
     if not cfg["domain"]["enabled"]:
         return None
     from cityseam.domain import size_domain
 
-    return size_domain(buildings, cfg["domain"])
+    site = getattr(fset, "site", None) if not buildings else None
+    return size_domain(buildings, cfg["domain"], site=site)
 
 
 def terrain_boundary(cfg: Config, fset, spec) -> np.ndarray:
@@ -254,7 +309,7 @@ def check(cfg: Config, progress=no_progress) -> dict:
     fset = stage_footprints(cfg, tol, progress)
     summary = fset.summary()
     summary["frame"] = fset.frame.to_dict()
-    if fset.footprints:  # else run stops at "no usable footprints"
+    if fset.footprints or getattr(fset, "site", None):  # else run stops at "no usable footprints"
         progress("check: terrain", 0.9)
         boundary = terrain_boundary(cfg, fset, None)
         lo, hi = boundary.min(axis=0), boundary.max(axis=0)
@@ -364,7 +419,7 @@ def _run_stages(cfg: Config, site: Site, outdir: str, report: Report, outputs: l
     outputs[:] = _added(outputs, stage("export_buildings", stage_export, cfg, site, outdir, report, ("buildings",)))
     _check(cancel)
 
-    site.spec = stage("domain", stage_domain, cfg, site.buildings)
+    site.spec = stage("domain", stage_domain, cfg, site.buildings, site.footprints)
     _check_case_source(cfg, site)
     site.ground, site.surface, srep = stage("surface", stage_surface, cfg, site.footprints, site.buildings,
                                             site.spec, tol, progress, cancel)

@@ -151,19 +151,39 @@ def _frontal_area(buildings: list[Building], n: np.ndarray) -> float:
     return float(make_valid(union_all(shapes, grid_size=1e-6)).area)
 
 
-def size_domain(buildings: list[Building], cfg_domain: dict, source: str = "[domain]") -> DomainSpec:
+def terrain_scale(site: dict, cfg_domain: dict, source: str = "[domain]") -> float:
+    """The height scale H (m) of a terrain-only site (no buildings): [domain] terrain_height when set,
+    else the terrain's relief site["relief"] (the DEM's highest minus its lowest value, m), the
+    height a hill or ridge puts in the wind's way as the tallest building does in a city. Raises
+    CitySeamError when both are 0 (flat ground gives no scale)."""
+    H = float(cfg_domain.get("terrain_height", 0.0) or 0.0) or float(site.get("relief", 0.0))
+    if not H > 0:
+        raise CitySeamError(f"{source}: a terrain-only site whose DEM is flat has no height scale for the domain's "
+                            "distances; set [domain] terrain_height (m)")
+    return H
+
+
+def size_domain(buildings: list[Building], cfg_domain: dict, source: str = "[domain]",
+                site: Optional[dict] = None) -> DomainSpec:
     """Size the domain from the buildings (local frame) and the [domain] configuration.
 
     H is the height of the tallest building (its highest minus its lowest vertex, m). Distances are
     measured from the bounding box of all buildings in the wind-aligned frame (rectangle) or from
     their bounding circle (round: radius + the largest of the inlet, outlet and lateral distances, so
-    every wind direction meets its guideline). Raises CitySeamError when there is no building.
+    every wind direction meets its guideline). A terrain-only site (no buildings) gives ``site``:
+    {"extent": (xmin, ymin, xmax, ymax) of the DEM (local, m), "relief": m}; its distances are
+    multiples of :func:`terrain_scale`'s H measured from that extent, and its blockage (no building
+    frontal area) is 0. Raises CitySeamError when there is no building and no site.
     """
     pts = _building_points(buildings)
-    if not pts:
+    if not pts and site is not None:
+        H = terrain_scale(site, cfg_domain, source)
+        x0, y0, x1, y1 = (float(v) for v in site["extent"])
+        pts = [np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])]
+    elif not pts:
         raise CitySeamError(f"{source}: no building to size the CFD domain from")
-    heights = [float(p[:, 2].max() - p[:, 2].min()) for p in pts]
-    H = max(heights)
+    else:
+        H = max(float(p[:, 2].max() - p[:, 2].min()) for p in pts)
     if H <= 0:
         raise CitySeamError(f"{source}: the tallest building has no height")
     guideline = cfg_domain.get("guideline", "cost732")
