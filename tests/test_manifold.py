@@ -10,7 +10,6 @@ from cityseam.core.model import CitySeamError, Cluster, Footprint, Surface
 from cityseam.core.tolerances import Tolerances
 from cityseam.domain import verify_closed
 from cityseam.surface.checks import broken_edges, check_surface
-from cityseam.surface.placing import patch_word
 from cityseam.union.walk import WalkEngine
 from cityseam.volume.mesh import tet_volumes
 
@@ -149,15 +148,17 @@ def village(tmp_path, non_manifold, engine):
     return cfg, tol, buildings, spec, surface, rep
 
 
-def test_separate_corner_touching_houses_fail_the_closed_domain_check_naming_the_place(tmp_path):
-    cfg, tol, buildings, spec, surface, rep = village(tmp_path, "separate", "gmsh")
+def test_separate_corner_touching_houses_stop_the_surface_stage_naming_the_place(tmp_path):
+    # the houses touch along their shared corner's vertical edge (local frame: the footprints' first
+    # corner is the origin): kept apart, that edge is non-manifold, and the surface stage stops there
+    with pytest.raises(CitySeamError, match=r"non-manifold edges.*non-manifold edge of building_c00000 at local "
+                                            r"\(12\.000, 10\.000, ") as err:
+        village(tmp_path, "separate", "gmsh")
+    rep, surface = err.value.report, err.value.surface
     assert rep["non_manifold_edges"] >= 1 and rep["pinched_vertices"] >= 1
-    # at the houses' shared corner (local frame: the footprints' first corner is the origin), on both
     assert all(p["at_local_xyz"][:2] == [12.0, 10.0] for p in rep["pinched_at"])
-    assert {n for p in rep["pinched_at"] for n in p["patches"]} == {patch_word(b.bid) for b in buildings
-                                                                     if "h0" in b.members}
-    with pytest.raises(CitySeamError, match=r"pinched at \d+ point\(s\).*\(12\.000, 10\.000, .*patches buildings"):
-        pipeline.stage_close(cfg, surface, spec, tol)
+    assert {n for p in rep["pinched_at"] for n in p["patches"]} == {"building_c00000"}  # the two houses, one cluster
+    assert {int(v) for v in np.unique(surface.patch)} == set(range(len(surface.patch_names)))
 
 
 @pytest.fixture(scope="module")

@@ -326,12 +326,14 @@ def test_capetown_window_on_the_real_dem():
     g = load_ground(cfg["terrain"], fs.frame, ext, tol)
     assert g.report["max"] - g.report["min"] > 10  # real relief
     box = np.array([[ext[0], ext[1]], [ext[2], ext[1]], [ext[2], ext[3]], [ext[0], ext[3]]])
+    # cluster c00503 of the sample has a courtyard (feature 1055338209's) touching its outline at a point:
+    # OCC, which does not bridge, kept its walls there as a vertical edge used by 4 walls (non-manifold),
+    # which stops the surface stage; the footprint stage now bridges that courtyard, 1 m wide
+    bridged = [x for r in fs.records for x in r.reasons if x.startswith("hole touching at a point bridged")]
+    assert len(bridged) == 1 and "(157.148, 313.883)" in bridged[0]
     S, rep = build_surface(bs, g, box, cfg["terrain"], cfg["footprints"], tol)
-    # OCC keeps the two parts touching along a vertical edge (cluster c00503 of the sample) as separate
-    # solids: once coincident vertices are merged, that edge (2 segments) is non-manifold, and each
-    # of its 4 directed segments is run by both solids' walls (inconsistent)
-    assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 2 and rep["inconsistent_edges"] == 4
-    assert rep["pinched_vertices"] >= 1 and len({tuple(p["at_local_xyz"][:2]) for p in rep["pinched_at"]}) == 1
+    assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["inconsistent_edges"] == 0
+    assert rep["pinched_vertices"] == 0
     assert rep["self_intersections"] == 0
     assert rep["qt"]["mean"] >= 0.85 and rep["qt"]["buildings"]["mean"] >= 0.80
     # triangles below 0.1 only where two buildings are a hair apart (the terrain strip between them)

@@ -85,8 +85,11 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     buildings: united buildings at base 0 (polyhedra + bottom outlines); ground: anything with
     ``sample((n,2)) -> (n,)``; boundary: (k,2) CCW polygon (local frame), the terrain's outer
     edge, whose vertices are kept; cfg_terrain: near_edge, max_edge, grading; cfg_fp:
-    ground_reference. Raises CitySeamError when a building lies outside the boundary or the
-    result fails its checks badly (the report still lists every count).
+    ground_reference. Raises CitySeamError when a building lies outside the boundary, or when the
+    result fails its checks: non-manifold or inconsistently oriented edges, more than one boundary
+    loop (the error names the buildings and places, and carries ``surface`` and ``report``: every
+    count), or degenerate triangles. Vertices that coincide on the snap grid are merged in a surface
+    that passes (the checks counted on them merged).
     """
     # it makes a million small objects and no cycles, and large arrays by the thousand
     with paused_gc(), retained_heap():
@@ -153,8 +156,13 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     report["poor_triangles"] = poor_triangles(surface, q)
     if report["non_manifold_edges"] or report["inconsistent_edges"]:
         report["broken_edges"] = broken_edges(surface)
+    if report["non_manifold_edges"] or report["inconsistent_edges"] or report["boundary_loops"] != 1:
+        err = CitySeamError(broken_message(surface, report, tol))
+        err.surface, err.report = surface, report  # for a caller that looks at the place (tests, the workbench)
+        raise err
     if report["degenerate"]:
         raise CitySeamError(degenerate_message(surface, q, tol, buildings, report["degenerate"]))
+    surface = _welded(surface, report, tol)
     progress("surface done", 1.0)
     return surface, report
 
@@ -192,6 +200,75 @@ def degenerate_message(surface: Surface, q: np.ndarray, tol: Tolerances, buildin
     return (f"the surface has {count} degenerate triangles (Qt below 0.001 or no area), not handed to a volume "
             f"mesher; worst: {where}{nearest}. On the terrain this is ground steeper than the mesh can follow "
             f"(a cliff or a wrong DEM value there): fix the DEM or leave those buildings out")
+
+
+def broken_message(surface: Surface, report: dict, tol: Tolerances, limit: int = 5) -> str:
+    """The error for a surface that fails its edge checks (report: :func:`check_surface`'s counts,
+    with "broken_edges" when there are non-manifold or inconsistent edges): the counts, and where
+    (patch = building_<id> or terrain, local frame m) up to ``limit`` of the broken edges and of the
+    boundary loops besides the outer one are. No later stage can close or mesh such a surface (the
+    domain's closing wants one boundary loop, the volume meshers a 2-manifold)."""
+    places = [f"{e['kind']} edge of {'/'.join(e['patches'])} at local "
+              f"({', '.join(f'{x:.3f}' for x in e['at_local_xyz'])})" for e in report.get("broken_edges", [])[:limit]]
+    if report["boundary_loops"] != 1:
+        places += [f"a boundary loop of {n} edges by {name} at local ({x:.3f}, {y:.3f}, {z:.3f})"
+                   for n, name, (x, y, z) in _inner_loops(surface, tol)[:limit]]
+    places = list(dict.fromkeys(places))
+    return (f"the surface fails its checks ({report['non_manifold_edges']} non-manifold edges, "
+            f"{report['inconsistent_edges']} inconsistently oriented edges, {report['boundary_loops']} boundary "
+            f"loops where the terrain's outer edge is the only one), not handed on: {'; '.join(places)}. "
+            f"Look at the footprints there (report.json \"footprints\" says what was repaired)")
+
+
+def _inner_loops(surface: Surface, tol: Tolerances) -> list:
+    """The boundary loops other than the longest (the terrain's outer edge), on the vertices merged
+    on the snap grid: [(edges, patch names of the triangles along it, its first point (3,))], the
+    longest first."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from cityseam.surface.checks import edge_table, merge_coincident
+
+    V, F, patch = surface.vertices, np.asarray(surface.faces, np.int64), np.asarray(surface.patch)
+    merged = merge_coincident(V, F, tol.precision)
+    if merged is not None:
+        F, patch = merged[0], patch[merged[3]]
+    once = edge_table(F)[0]
+    if not len(once):
+        return []
+    nodes, inv = np.unique(once, return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    _, lab = connected_components(coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])),
+                                             shape=(len(nodes), len(nodes))), directed=False)
+    sizes = np.bincount(lab[inv[:, 0]])
+    out = []
+    for c in np.argsort(-sizes, kind="stable")[1:].tolist():
+        e = once[lab[inv[:, 0]] == c]
+        tri = np.flatnonzero(np.isin(F, e.ravel()).sum(axis=1) >= 2)
+        names = sorted({surface.patch_names[int(p)] for p in patch[tri]}) or ["?"]
+        out.append((int(sizes[c]), "/".join(names), V[int(e[0, 0])]))
+    return out
+
+
+def _welded(surface: Surface, report: dict, tol: Tolerances) -> Surface:
+    """The surface with the vertices that coincide on the snap grid merged, when the checks (taken on
+    the merged vertices) found it a manifold with no pinch there: two copies of one point come from a
+    face whose loops touch at a point (a courtyard touching a taller part's corner at roof level),
+    which the union keeps as two vertices; left apart, the domain's closing and the volume meshers
+    would see edges used once along them. Otherwise (or with nothing to merge) the surface as it is."""
+    from cityseam.surface.assembling import compact
+    from cityseam.surface.checks import merge_coincident
+
+    if report.get("pinched_vertices"):
+        return surface
+    merged = merge_coincident(surface.vertices, surface.faces, tol.precision)
+    if merged is None:
+        return surface
+    F, _, _, keep = merged
+    V, F = compact(surface.vertices, F)
+    report["vertices"], report["triangles"] = int(len(V)), int(len(F))
+    report["welded_vertices"] = int(len(surface.vertices) - len(V))
+    return Surface(vertices=V, faces=F, patch=np.asarray(surface.patch)[keep], patch_names=surface.patch_names)
 
 
 class _LaterCurves:
