@@ -7,8 +7,8 @@ import pytest
 
 from cityseam.core.model import Surface
 from cityseam.export.quality_report import render_surface, write_histograms, write_report_html
-from cityseam.surface.quality import qt_statistics, triangle_kinds
 from cityseam.export.surface import read_stl_ascii, write_obj, write_stl, write_surface, write_vtu
+from cityseam.surface.quality import qt_statistics, triangle_kinds
 
 
 def tiny_surface():
@@ -50,7 +50,8 @@ def test_histograms_picture_and_report_html(outdir):
     pic = render_surface(s, os.path.join(outdir, "surface.png"))
     assert mpimg.imread(pic).std() > 0  # not a blank image
     rep = {"triangles": 4, "boundary_loops": 1, "self_intersections": 0, "degenerate": 0, "qt": qt_statistics(s)}
-    html_path = write_report_html(outdir, s, rep, {"features": 7, "used": 5, "rejected": 2, "reasons": {"no height": 2}})
+    html_path = write_report_html(outdir, s, rep,
+                                  {"features": 7, "used": 5, "rejected": 2, "reasons": {"no height": 2}})
     text = open(html_path, encoding="utf-8").read()
     for needle in ("qt_histogram.png", "qt_histogram_groups.png", "surface.png", "Footprint accounting",
                    "reasons.no height", "boundary_loops"):
@@ -78,8 +79,8 @@ def test_obj_groups_and_vtu_cell_data(outdir):
     s = tiny_surface()
     p = write_obj(s, os.path.join(outdir, "s.obj"))
     lines = open(p).read().splitlines()
-    assert sum(l.startswith("v ") for l in lines) == 12
-    assert [l for l in lines if l.startswith("g ")] == ["g terrain", "g building_x"]
+    assert sum(line.startswith("v ") for line in lines) == 12
+    assert [line for line in lines if line.startswith("g ")] == ["g terrain", "g building_x"]
     assert lines[-1] == "f 10 11 12"
     p = write_vtu(s, os.path.join(outdir, "s.vtu"))
     m = meshio.read(p)
@@ -91,12 +92,91 @@ def test_obj_groups_and_vtu_cell_data(outdir):
 
 def test_write_surface_all_formats_with_offset(outdir):
     s = tiny_surface()
-    paths = write_surface(s, outdir, offset=np.array([1000.0, 2000.0, 0.0]))
+    paths = write_surface(s, outdir, formats=["stl", "obj", "vtu"], offset=np.array([1000.0, 2000.0, 0.0]))
     assert [os.path.basename(p) for p in paths] == ["surface.stl", "surface.obj", "surface.vtu"]
     solids = read_stl_ascii(paths[0])
     assert solids["terrain"][0][0] == pytest.approx([1000.0, 2000.0, 0.0])
     with pytest.raises(KeyError):
         write_surface(s, outdir, formats=["ply"])
+
+
+def test_the_default_surface_formats_are_binary_stl_and_vtu_with_progress_sizes(outdir):
+    s = tiny_surface()
+    calls = []
+    paths = write_surface(s, outdir, progress=lambda m, f: calls.append((m, f)))
+    assert [os.path.basename(p) for p in paths] == ["surface_binary.stl", "surface.vtu"]
+    assert os.path.getsize(paths[0]) == 84 + 50 * 4
+    assert [f for _, f in calls] == [0.0, 0.5, 0.5, 1.0]
+    assert calls[1][0].startswith("export: surface_binary.stl 0.0 MB in ") and "MB/s" in calls[1][0]
+
+
+def many_patch_surface(k=7):
+    """A strip of 2k triangles over 2k + 2 vertices, patch i on triangles i and k + i (each patch in
+    two separate runs), and a patch with no triangles: the grouping writers' hard case."""
+    x = np.arange(k + 1, dtype=float) * 1.25
+    V = np.concatenate([np.stack([x, np.zeros_like(x), x * 0.5], 1), np.stack([x, np.ones_like(x), x * 0.5 + 0.1], 1)])
+    F = np.array([[i, i + 1, k + 1 + i] for i in range(k)] + [[i + 1, k + 2 + i, k + 1 + i] for i in range(k)])
+    patch = np.concatenate([np.arange(k), np.arange(k)])
+    names = ["terrain"] + [f"b{i}" for i in range(1, k)] + ["empty"]
+    return Surface(vertices=V, faces=F, patch=patch, patch_names=names)
+
+
+def test_binary_stl_holds_every_triangle_in_order_as_float32_with_its_kind(outdir):
+    from cityseam.core.model import Frame
+    from cityseam.export.surface import read_stl_binary, write_stl_binary
+
+    s = many_patch_surface()
+    off = np.array([100.0, 200.0, 3.0])
+    p = write_stl_binary(s, os.path.join(outdir, "b.stl"), offset=off, frame=Frame("x", "EPSG:32619", (5.0, 6.0)),
+                         chunk=3)
+    header, rec = read_stl_binary(p)
+    assert os.path.getsize(p) == 84 + 50 * len(s.faces) and len(rec) == len(s.faces)
+    assert header.startswith(b"CitySeam surface m, local x=X-5.0 y=Y-6.0") and len(header) == 80
+    assert np.array_equal(rec["v"], (s.vertices[s.faces] + off).astype(np.float32))
+    assert list(rec["attr"]) == [int(p != 0) for p in s.patch]
+    a, b, c = (s.vertices[s.faces[:, i]] for i in range(3))
+    n = np.cross(b - a, c - a)
+    assert np.allclose(rec["normal"], n / np.linalg.norm(n, axis=1)[:, None], atol=1e-7)
+
+
+def test_obj_writes_one_group_per_patch_with_its_triangles_in_surface_order(outdir):
+    s = many_patch_surface()
+    p = write_obj(s, os.path.join(outdir, "m.obj"), chunk=2)
+    groups, cur, verts = {}, None, []
+    for line in open(p).read().splitlines():
+        w = line.split()
+        if w[0] == "v":
+            verts.append([float(x) for x in w[1:]])
+        elif w[0] == "g":
+            cur = groups.setdefault(w[1], [])
+        elif w[0] == "f":
+            cur.append([int(x) - 1 for x in w[1:]])
+    assert np.array_equal(np.array(verts), s.vertices)
+    assert list(groups) == [n for n in s.patch_names if n != "empty"]
+    for i, name in enumerate(s.patch_names[:-1]):
+        assert groups[name] == s.faces[s.patch == i].tolist()
+
+
+def test_ascii_stl_by_patch_groups_every_patch_however_the_chunks_fall(outdir):
+    s = many_patch_surface()
+    solids = read_stl_ascii(write_stl(s, os.path.join(outdir, "m.stl"), groups="patch", chunk=2))
+    assert list(solids) == [n for n in s.patch_names if n != "empty"]
+    for i, name in enumerate(s.patch_names[:-1]):
+        assert np.allclose(solids[name], s.vertices[s.faces[s.patch == i]], rtol=1e-9, atol=0)
+
+
+def test_vtu_reads_back_in_meshio_with_exact_points_cells_and_cell_data(outdir):
+    import meshio
+
+    from cityseam.core.geometry import triangle_quality
+
+    s = many_patch_surface()
+    off = np.array([0.5, -1.0, 2.0])
+    m = meshio.read(write_vtu(s, os.path.join(outdir, "m.vtu"), offset=off, chunk=4))
+    assert np.array_equal(m.points, s.vertices + off)
+    assert np.array_equal(m.cells_dict["triangle"], s.faces)
+    assert np.array_equal(m.cell_data["patch"][0], s.patch) and m.cell_data["patch"][0].dtype == np.int32
+    assert np.array_equal(m.cell_data["qt"][0], triangle_quality(s.vertices, s.faces))
 
 
 # ---- the picture of the surface (render_surface): both engines, hand cases whose answer is known
@@ -253,9 +333,9 @@ def test_back_faces_are_culled_and_colours_are_shaded(engine, outdir):
 def small_city():
     """A real surface: build_surface with two prism buildings on a slope."""
     from cityseam.core.model import Building, Footprint
-    from cityseam.union.solids import prism, prism_volume
-    from cityseam.surface import build_surface
     from cityseam.core.tolerances import Tolerances
+    from cityseam.surface import build_surface
+    from cityseam.union.solids import prism, prism_volume
 
     class Slope:
         report = {"resolution_m": 5.0}

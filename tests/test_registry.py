@@ -126,7 +126,7 @@ def test_every_registry_knows_its_built_in_names_in_the_configs_order():
 
     assert UNION_ENGINES.names() == ("walk", "occ", "crosscheck")
     assert BUILDING_FORMATS.names() == ("step", "stl", "stl_binary", "obj", "brep")
-    assert SURFACE_FORMATS.names() == ("stl", "obj", "vtu")
+    assert SURFACE_FORMATS.names() == ("stl", "stl_binary", "obj", "vtu", "step")
     assert MESH_FORMATS.names() == ("openfoam", "fluent", "gmsh", "vtu", "stl", "step", "vol")
     assert MESH_ENGINES.names() == ("gmsh", "netgen", "snappy")
 

@@ -19,16 +19,18 @@ An exporter is ``fn(buildings, path, frame, name) -> None``; add one with
 """
 from __future__ import annotations
 
+import contextvars
 import json
 import logging
 import os
 import re
+import time
 from collections.abc import Callable
 
 import numpy as np
 
 from cityseam.core.io_util import atomic_open, atomic_path
-from cityseam.core.model import Building, CitySeamError, Frame
+from cityseam.core.model import Building, CitySeamError, Frame, no_progress
 from cityseam.core.registry import Registry
 
 __all__ = ["BUILDING_FORMATS", "write_buildings", "building_triangles",
@@ -58,12 +60,29 @@ def _safe_id(bid: str) -> str:
     return s.encode("ascii", "replace").decode("ascii")
 
 
+# set by write_buildings while it runs: {id(building): (building, vertices, triangles)}, so that the
+# formats of one call triangulate each building once (the triangulation costs more than the writing)
+_MEMO: contextvars.ContextVar = contextvars.ContextVar("cityseam_building_triangles", default=None)
+
+
 def building_triangles(b: Building) -> tuple[np.ndarray, np.ndarray]:
     """All shells of a building as one triangle mesh: vertices (n,3) float64, triangles (m,3) int64.
 
     Shells are concatenated in order (vertex indices offset); triangles are outward oriented, with
     no zero-area triangles (solids.polyhedron_triangles).
     """
+    memo = _MEMO.get()
+    if memo is not None:
+        hit = memo.get(id(b))
+        if hit is not None and hit[0] is b:
+            return hit[1], hit[2]
+        v, t = _building_triangles(b)
+        memo[id(b)] = (b, v, t)
+        return v, t
+    return _building_triangles(b)
+
+
+def _building_triangles(b: Building) -> tuple[np.ndarray, np.ndarray]:
     from cityseam.union.solids import polyhedron_triangles
 
     verts, tris, off = [], [], 0
@@ -112,47 +131,65 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
+STL_FACET = ("  facet normal %.9g %.9g %.9g\n    outer loop\n      vertex %r %r %r\n      vertex %r %r %r\n"
+             "      vertex %r %r %r\n    endloop\n  endfacet\n")  # %r of a float: its shortest round-trip repr
+
+
+def _batches(buildings: list[Building], triangles: int = 1 << 16):
+    """The buildings in runs of about ``triangles`` triangles: [(building, vertices, triangles)] each,
+    so that a writer formats many small buildings with one %-operation (linear, bounded memory)."""
+    batch, count = [], 0
+    for b in buildings:
+        v, t = building_triangles(b)
+        batch.append((b, v, t))
+        count += len(t)
+        if count >= triangles:
+            yield batch
+            batch, count = [], 0
+    if batch:
+        yield batch
+
+
 def write_stl_ascii(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
     """ASCII STL: one ``solid <id>`` per building, exact (shortest round-trip) coordinates."""
     with atomic_open(path, "w", encoding="ascii", newline="\n") as fh:
-        for b in buildings:
-            sid = _safe_id(b.bid)
-            v, t = building_triangles(b)
-            n = _normals(v, t)
-            lines = [f"solid {sid}"]
-            for k in range(len(t)):
-                a, bb, c = v[t[k, 0]], v[t[k, 1]], v[t[k, 2]]
-                lines.append(f"  facet normal {n[k, 0]:.9g} {n[k, 1]:.9g} {n[k, 2]:.9g}\n    outer loop\n"
-                             f"      vertex {_fmt(a[0])} {_fmt(a[1])} {_fmt(a[2])}\n"
-                             f"      vertex {_fmt(bb[0])} {_fmt(bb[1])} {_fmt(bb[2])}\n"
-                             f"      vertex {_fmt(c[0])} {_fmt(c[1])} {_fmt(c[2])}\n    endloop\n  endfacet")
-            lines.append(f"endsolid {sid}\n")
-            fh.write("\n".join(lines))
+        for batch in _batches(buildings):
+            fmt, values = [], []
+            for b, v, t in batch:
+                sid = _safe_id(b.bid).replace("%", "%%")
+                fmt.append(f"solid {sid}\n" + STL_FACET * len(t) + f"endsolid {sid}\n")
+                values.append(np.concatenate([_normals(v, t), v[t].reshape(-1, 9)], axis=1).ravel())
+            fh.write("".join(fmt) % tuple(np.concatenate(values).tolist()))
 
 
 STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 
 
 def write_stl_binary(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
-    """Binary STL (float32 little-endian) of all buildings; the 80-byte header states the frame."""
-    recs = []
-    for b in buildings:
-        v, t = building_triangles(b)
-        r = np.zeros(len(t), dtype=STL_RECORD)
-        r["normal"] = _normals(v, t)
-        r["v"] = v[t]
-        recs.append(r)
-    data = np.concatenate(recs) if recs else np.zeros(0, dtype=STL_RECORD)
+    """Binary STL (float32 little-endian) of all buildings; the 80-byte header states the frame.
+
+    Streamed a batch of buildings at a time; the triangle count in the header is written last."""
     ox, oy = frame.origin
     crs = f"EPSG:{frame.epsg}" if frame.epsg else (frame.crs_name or "unknown CRS")
     header = f"CitySeam m, local x=X-{ox!r} y=Y-{oy!r} {crs}".encode("ascii", "replace")
     if len(header) > 80:
         header = f"CitySeam m, local frame: see {name}_buildings.frame.json".encode("ascii", "replace")
     header = header[:80].ljust(80, b" ")  # never starts with "solid"
+    count = 0
     with atomic_open(path, "wb") as fh:
         fh.write(header)
-        fh.write(np.uint32(len(data)).tobytes())
-        fh.write(data.tobytes())
+        fh.write(np.uint32(0).tobytes())
+        for batch in _batches(buildings):
+            v = np.concatenate([v[t] for _, v, t in batch])
+            r = np.zeros(len(v), dtype=STL_RECORD)
+            r["normal"] = np.concatenate([_normals(v, t) for _, v, t in batch])
+            r["v"] = v
+            fh.write(r.tobytes())
+            count += len(r)
+        if count >= 2 ** 32:
+            raise CitySeamError(f"{path}: {count} triangles, more than binary STL's 32-bit count can hold")
+        fh.seek(80)
+        fh.write(np.uint32(count).tobytes())
 
 
 def write_obj(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
@@ -161,14 +198,15 @@ def write_obj(buildings: list[Building], path: str, frame: Frame, name: str) -> 
         fh.write(f"# {frame_line(frame)}\n# site: {_safe_id(name)}; {len(buildings)} buildings; "
                  f"triangles outward oriented (counter-clockwise seen from outside)\n")
         off = 1
-        for b in buildings:
-            v, t = building_triangles(b)
-            out = [f"g {_safe_id(b.bid)}"]
-            out.extend(f"v {_fmt(p[0])} {_fmt(p[1])} {_fmt(p[2])}" for p in v)
-            tt = t + off
-            out.extend(f"f {a} {bb} {c}" for a, bb, c in tt.tolist())
-            off += len(v)
-            fh.write("\n".join(out) + "\n")
+        for batch in _batches(buildings):
+            fmt, values = [], []
+            for b, v, t in batch:
+                fmt.append(f"g {_safe_id(b.bid)}\n".replace("%", "%%") + "v %r %r %r\n" * len(v)
+                           + "f %d %d %d\n" * len(t))
+                values += v.ravel().tolist()
+                values += (t + off).ravel().tolist()
+                off += len(v)
+            fh.write("".join(fmt) % tuple(values))
 
 
 def write_brep(buildings: list[Building], path: str, frame: Frame, name: str) -> None:
@@ -270,8 +308,12 @@ BUILDING_FORMATS.register("obj", write_obj, file_name="{name}_buildings.obj")
 BUILDING_FORMATS.register("brep", write_brep, file_name="{name}_buildings.brep")
 
 
-def write_buildings(buildings: list[Building], outdir: str, formats: list[str], frame: Frame, name: str) -> list[str]:
+def write_buildings(buildings: list[Building], outdir: str, formats: list[str], frame: Frame, name: str,
+                    progress=no_progress) -> list[str]:
     """Write ``buildings`` in each of ``formats`` into ``outdir``; return the written paths.
+
+    progress(message, fraction): called before and after each file, with its size. Each building is
+    triangulated once for all the formats of the call.
 
     Also writes ``<name>_buildings.frame.json`` (units, CRS, origin, file list) when any format is
     asked for. Raises CitySeamError for an unknown format or an empty building list (before
@@ -288,12 +330,22 @@ def write_buildings(buildings: list[Building], outdir: str, formats: list[str], 
     name = _safe_id(stem)  # inside the files: ASCII, no whitespace
     os.makedirs(outdir, exist_ok=True)
     paths, files = [], {}
-    for fmt in dict.fromkeys(formats):  # keep the order, drop repeats
-        path = os.path.join(outdir, BUILDING_FORMATS.meta(fmt).get("file_name", "{name}_buildings.{fmt}")
-                            .format(name=stem, fmt=fmt))
-        writers[fmt](buildings, path, frame, name)
-        paths.append(path)
-        files[fmt] = os.path.basename(path)
+    unique = list(dict.fromkeys(formats))  # keep the order, drop repeats
+    token = _MEMO.set({})
+    try:
+        for k, fmt in enumerate(unique):
+            path = os.path.join(outdir, BUILDING_FORMATS.meta(fmt).get("file_name", "{name}_buildings.{fmt}")
+                                .format(name=stem, fmt=fmt))
+            progress(f"export: {os.path.basename(path)} ({len(buildings):,} buildings)", k / len(unique))
+            t0 = time.perf_counter()
+            writers[fmt](buildings, path, frame, name)
+            dt = time.perf_counter() - t0
+            size = os.path.getsize(path) / 1e6
+            progress(f"export: {os.path.basename(path)} {size:,.1f} MB in {dt:.1f} s", (k + 1) / len(unique))
+            paths.append(path)
+            files[fmt] = os.path.basename(path)
+    finally:
+        _MEMO.reset(token)
     if paths:
         side = os.path.join(outdir, f"{stem}_buildings.frame.json")
         write_frame_json(buildings, side, frame, files)

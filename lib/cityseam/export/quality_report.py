@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from cityseam.core.geometry import norm3, triangle_cross, triangle_quality
+from cityseam.core.geometry import norm3, triangle_cross, triangle_measures
 from cityseam.core.io_util import atomic_open, atomic_path
 from cityseam.core.model import Surface
 from cityseam.surface.quality import COLORS, GROUPS, qt_statistics, triangle_kinds
@@ -32,8 +32,9 @@ def write_histograms(surface: Surface, outdir: str, title: str = "") -> list[str
     """qt_histogram.png (all triangles, by group, stacked) and qt_histogram_groups.png (one
     panel per group, share of triangles per 0.05 bin, as in the paper's Figs. 7-8)."""
     plt = _plt()
-    q = triangle_quality(surface.vertices, surface.faces)
-    kind = triangle_kinds(surface)
+    _, q, nz = triangle_measures(surface.vertices, surface.faces)  # one gather of the corners (compiled when built)
+    kind = triangle_kinds(surface, nz)
+    del nz
     bins = np.linspace(0, 1, 21)
     paths = []
 
