@@ -1,12 +1,11 @@
 """End to end: the CLI on the OKC sample, the check command, and bad input with exit code 1."""
 import json
 import os
+import re
 import subprocess
 import sys
 
-import numpy as np
 import pytest
-
 from conftest import OKC_SHP, ROOT, SAMPLES
 
 CLI = [sys.executable, "-m", "cityseam"]
@@ -97,7 +96,8 @@ def test_okc_end_to_end(tmp_path):
     for p in rep["outputs"]:
         assert os.path.exists(p), p
     names = {os.path.basename(p) for p in rep["outputs"]}
-    assert {"okc_buildings.step", "surface.stl", "report.html", "rejected.geojson"} <= names
+    assert {"okc_buildings.step", "surface_binary.stl", "surface.vtu", "report.html", "rejected.geojson"} <= names
+    assert not {"surface.stl", "surface.obj"} & names  # ASCII STL and OBJ only on request
     # the case and the mesh formats asked for, each read back in its own way
     for f in ("points", "faces", "owner", "neighbour", "boundary"):
         assert os.path.getsize(out / "openfoam" / "constant" / "polyMesh" / f) > 0, f
@@ -114,6 +114,8 @@ def test_okc_end_to_end(tmp_path):
     leftovers = [f for _, _, files in os.walk(out) for f in files if ".part" in f]
     assert leftovers == []
     assert "Outputs in" in r.stdout
+    size = os.path.getsize(out / "surface_binary.stl")
+    assert re.search(rf"\n  surface_binary\.stl +{size / 1e6:,.1f} MB\n", r.stdout), r.stdout  # each output's size
 
 
 def test_stage_export_writes_only_the_parts_asked_for(tmp_path):

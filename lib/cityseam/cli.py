@@ -121,8 +121,24 @@ def _print_run_summary(result, out) -> None:
     t = rep.get("timings_s", {})
     print("timings:    " + ", ".join(f"{k} {v:.2f}s" for k, v in t.items() if k not in ("total",)), file=out)
     print(f"\nOutputs in {result.outdir}:", file=out)
-    for p in result.outputs:
-        print(f"  {os.path.relpath(p, result.outdir)}", file=out)
+    names = [os.path.relpath(p, result.outdir) for p in result.outputs]
+    width = max((len(n) for n in names), default=0)
+    for p, name in zip(result.outputs, names):
+        print(f"  {name:{width}s}  {_size_text(p)}".rstrip(), file=out)
+
+
+def _size_text(path: str) -> str:
+    """A file's (or a folder's files') size as "12.3 MB" ("" when it is gone)."""
+    if os.path.isdir(path):
+        size = sum(os.path.getsize(os.path.join(d, f)) for d, _, files in os.walk(path) for f in files)
+    elif os.path.isfile(path):
+        size = os.path.getsize(path)
+    else:
+        return ""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if size >= scale:
+            return f"{size / scale:,.1f} {unit}"
+    return f"{size} B"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -290,9 +290,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "output": {
         "dir": Key("path", "out", "output folder"),
         "formats": Key("list[str]", ["step", "stl", "obj"], "building export formats", choices=FORMATS_BUILDINGS),
-        "surface_formats": Key("list[str]", ["stl", "obj", "vtu"], "seamless-surface formats (surface.<fmt>); "
-                               "step on request: the terrain as a shell and the buildings as named solids, "
-                               "for Fluent, CFX and STAR-CCM+", choices=FORMATS_SURFACE),
+        "surface_formats": Key("list[str]", ["stl_binary", "vtu"], "seamless-surface formats: stl_binary "
+                               "(surface_binary.stl, float32, 50 bytes a triangle), vtu (surface.vtu, with Qt and "
+                               "patch ids); on request stl (surface.stl, ASCII, about 4x the binary's size), obj "
+                               "(surface.obj, a group per patch) and step (the terrain as a shell and the buildings "
+                               "as named solids, for Fluent, CFX and STAR-CCM+)", choices=FORMATS_SURFACE),
     },
 }
 
