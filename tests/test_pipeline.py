@@ -93,6 +93,8 @@ def test_okc_end_to_end(tmp_path):
     assert {"terrain", "buildings", "inlet", "outlet", "side_left", "side_right", "top"} <= set(m["patches"])
     for key in ("footprints", "buildings", "surface", "close", "volume_mesh", "export_mesh"):
         assert key in rep["timings_s"]
+        assert 50 < rep["peak_memory_mib_after"][key] <= rep["peak_memory_mib"]  # the process's peak, monotone
+    assert f"memory:     peak {rep['peak_memory_mib']:,.0f} MiB" in r.stdout
     for p in rep["outputs"]:
         assert os.path.exists(p), p
     names = {os.path.basename(p) for p in rep["outputs"]}

@@ -120,6 +120,8 @@ def _print_run_summary(result, out) -> None:
         print(f"mesh:       {m.get('tetrahedra')} tetrahedra, patches {', '.join(m.get('patches', {}))}", file=out)
     t = rep.get("timings_s", {})
     print("timings:    " + ", ".join(f"{k} {v:.2f}s" for k, v in t.items() if k not in ("total",)), file=out)
+    if rep.get("peak_memory_mib") is not None:
+        print(f"memory:     peak {rep['peak_memory_mib']:,.0f} MiB", file=out)
     print(f"\nOutputs in {result.outdir}:", file=out)
     names = [os.path.relpath(p, result.outdir) for p in result.outputs]
     width = max((len(n) for n in names), default=0)
