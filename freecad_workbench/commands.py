@@ -367,8 +367,13 @@ def run_all():
     return run_in_worker(ex, f"CitySeam: run all ({site.Label if site else ''})")
 
 
+# the wind study and validation commands live beside their panels
+from freecad_workbench.taskpanels import study as _study  # noqa: E402
+from freecad_workbench.taskpanels import validate as _validate  # noqa: E402
+
 COMMANDS = [NewSite, ImportFootprints, ImportTerrain, Buildings, Surface, Domain, VolumeMesh,
-            QualityReport, Export, RunAll, MakeFemMesh]
+            QualityReport, Export, RunAll, MakeFemMesh, _study.StudyCommand, _study.SolveCommand,
+            _validate.ValidateCommand]
 TOOLBAR = [c.NAME for c in COMMANDS if c is not MakeFemMesh]
 MENU = [c.NAME for c in COMMANDS]
 CONTEXT = ["CitySeam_QualityReport", "CitySeam_Export", "CitySeam_RunAll"]

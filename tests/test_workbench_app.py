@@ -20,7 +20,7 @@ def test_property_names_are_unique_per_object():
     if ROOT not in sys.path:
         sys.path.insert(0, ROOT)
     base = importlib.import_module("freecad_workbench.objects.base")
-    nouns = ("site", "footprints", "buildings", "domain", "surface", "closure", "volume_mesh", "export")
+    nouns = ("site", "footprints", "buildings", "domain", "surface", "closure", "volume_mesh", "export", "study")
     proxies = [c for n in nouns for c in vars(importlib.import_module(f"freecad_workbench.objects.{n}")).values()
                if isinstance(c, type) and issubclass(c, base.StageProxy) and c is not base.StageProxy]
     assert len({p.NOUN for p in proxies}) == len(nouns)
@@ -157,3 +157,115 @@ def test_import_footprints_macro(tmp_path):
     text = proc.stdout + proc.stderr
     assert "155 features read" in text and "0 rejected" in text  # AVGHT_M guessed as the height field
     assert (out / "footprints.FCStd").stat().st_size > 0
+
+
+# ---------------------------------------------------------------- the wind study
+
+LAWSON_HEX = {"#1a9641", "#a6d96a", "#ffffbf", "#fdae61", "#d7191c", "#7b3294"}
+
+
+def study_toml(tmp, directions=(0.0, 180.0), iterations=10, climate_c=(3.0, 3.5)) -> str:
+    """A round-domain study on the 160 m OKC clip (4 buildings, coarse cells) with a two-sector climate."""
+    okc = os.path.join(ROOT, "samples", "okc")
+    climate = os.path.join(str(tmp), "climate.csv")
+    with open(climate, "w") as fh:
+        fh.write(f"direction,frequency,c,k\n0,0.4,{climate_c[0]},2.0\n180,0.6,{climate_c[1]},2.0\n")
+    path = os.path.join(str(tmp), "study.toml")
+    with open(path, "w") as fh:
+        fh.write(f"""[project]
+name = "okc_study"
+[footprints]
+path = "{okc}/OKCSmallDomainJU2003.shp"
+height_field = "AVGHT_M"
+clip = [634173.26, 3925510.47, 634333.26, 3925670.47]
+[terrain]
+dem = "{okc}/okc_terrain.asc"
+near_edge = 4.0
+max_edge = 40.0
+[domain]
+shape = "round"
+[mesh]
+building_size = 5.0
+terrain_size = 10.0
+max_size = 40.0
+threads = 1
+formats = ["openfoam"]
+[case]
+iterations = {iterations}
+[study]
+directions = {list(directions)}
+resolution = 2.0
+climate = "{climate}"
+[output]
+dir = "{tmp}/out"
+formats = ["stl"]
+""")
+    return path
+
+
+@pytest.fixture(scope="module")
+def study_run(tmp_path_factory):
+    if "stage_volume_mesh" not in library_stages() or not (have("simpleFoam") or os.path.exists(
+            "/usr/share/openfoam/etc/bashrc")):
+        pytest.skip("needs the volume mesh stage and OpenFOAM")
+    tmp = tmp_path_factory.mktemp("study")
+    proc, res = run_freecad(tmp, os.path.join(SCRIPTS, "app_study.py"), {
+        "CITYSEAM_CONFIG": study_toml(tmp), "CITYSEAM_APP_OUT": str(tmp)}, timeout=600)
+    assert res is not None, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert res["ok"], "\n".join(res["errors"])
+    return res
+
+
+def test_the_study_object_carries_the_study_keys_as_typed_properties(study_run):
+    from cityseam import config
+    props, tips = study_run["properties"], study_run["tooltips"]
+    assert props["Directions"] == "App::PropertyFloatList" and props["Sectors"] == "App::PropertyInteger"
+    assert props["Climate"] == "App::PropertyFile" and props["Height"] == "App::PropertyFloat"
+    assert props["Map"] == "App::PropertyEnumeration" and props["Jobs"] == "App::PropertyInteger"
+    for key in ("directions", "sectors", "height", "resolution", "climate"):
+        assert config.SCHEMA["study"][key].doc in tips[key.capitalize()], key
+    v = study_run["values"]
+    assert v["Directions"] == [0.0, 180.0] and v["Sectors"] == 0 and v["Resolution"] == 2.0
+    assert v["Height"] == config.SCHEMA["study"]["height"].default and v["Climate"].endswith("climate.csv")
+    assert v["Processors"] == 1  # [case] processors stays on the Export
+    assert study_run["site_members"][-1] == "Study"  # shown under the site
+
+
+def test_recomputing_the_study_writes_one_case_per_direction(study_run):
+    assert set(study_run["status"].values()) == {"ok"}, study_run["status"]
+    assert study_run["cases"] == ["dir_000", "dir_180"] and all(study_run["allruns"])
+    assert study_run["map_before_solve"]["facets"] == 0 and study_run["map_before_solve"]["maps"] == ["none"]
+
+
+def test_solving_the_study_shows_the_comfort_map_over_the_site(study_run):
+    assert study_run["solve_status"] == "ok"
+    assert [s.split(":")[0] for s in study_run["case_summary"]] == ["dir_000", "dir_180"]
+    assert all(": ok, 10 iterations" in s for s in study_run["case_summary"])
+    fractions = [f for _m, f in study_run["progress"]]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0  # the bar only moves forward
+    c = study_run["comfort"]
+    # two triangles and two colours per grid cell; 2 m cells over the buildings and a 20 m margin
+    assert c["facets"] == 2 * c["cells"] == c["colors"] > 1000
+    x0, y0, z0, x1, y1, z1 = c["bbox_m"]
+    bx0, by0, bx1, by1 = study_run["buildings_bbox_m"]
+    assert x0 < bx0 and y0 < by0 and bx1 < x1 and by1 < y1
+    assert x0 == pytest.approx(bx0 - 20.0, abs=2.0) and y1 == pytest.approx(by1 + 20.0, abs=2.0)
+    tz0, tz1 = study_run["terrain_z_m"]
+    assert tz0 + 1.5 - 1e-6 <= z0 and z1 <= tz1 + 1.5 + 1e-6  # at pedestrian height over the terrain
+    # coloured by the Lawson classes, the legend's shares sum to the map
+    hexes = {"#" + "".join(f"{round(255 * v):02x}" for v in col) for col in c["distinct_colors"]}
+    assert hexes <= LAWSON_HEX and len(hexes) >= 2
+    legend = [line.split("\t") for line in c["legend"]]
+    assert {h for h, _n, _a in legend} == LAWSON_HEX
+    assert sum(float(a.rstrip(" %")) for _h, name, a in legend if not name.startswith("unsafe")) \
+        == pytest.approx(100.0, abs=0.3)
+    assert c["maps"] == ["comfort class", "speed ratio dir_000", "speed ratio dir_180"]
+
+
+def test_the_speed_ratio_map_and_a_reopened_document_keep_the_grid(study_run):
+    r, c = study_run["ratio"], study_run["comfort"]
+    assert r["cells"] == c["cells"] and r["map"] == "speed ratio dir_000"
+    assert len(r["distinct_colors"]) > 20  # a colour ramp, not a few classes
+    assert study_run["reopened"]["directions"] == [0.0, 180.0]
+    assert study_run["reopened"]["facets"] == c["facets"] == study_run["reopened"]["colors"]  # saved with the file
+    assert study_run["reloaded"]["cells"] == c["cells"] and study_run["reloaded"]["legend"] == c["legend"]

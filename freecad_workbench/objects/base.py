@@ -39,6 +39,7 @@ _KIND_TYPES = {
     "int": "App::PropertyInteger",
     "bool": "App::PropertyBool",
     "list[str]": "App::PropertyStringList",
+    "list[float]": "App::PropertyFloatList",
     "bbox": "App::PropertyFloatList",
     "point": "App::PropertyFloatList",
     "float?": "App::PropertyString",
@@ -106,7 +107,7 @@ def set_key(obj, section: str, key: str, value) -> None:
     name = prop_name(section, key)
     if spec.kind == "str" and spec.choices:
         setattr(obj, name, str(value))
-    elif spec.kind in ("bbox", "point"):
+    elif spec.kind in ("bbox", "point", "list[float]"):
         setattr(obj, name, [float(v) for v in (value or [])])
     elif spec.kind == "list[str]":
         setattr(obj, name, [str(v) for v in (value or [])])
@@ -120,7 +121,7 @@ def get_key(obj, section: str, key: str):
     """The config value of [section] key from the object's property."""
     spec = cs_config.SCHEMA[section][key]
     value = getattr(obj, prop_name(section, key))
-    if spec.kind in ("bbox", "point", "list[str]"):
+    if spec.kind in ("bbox", "point", "list[str]", "list[float]"):
         return list(value)
     if spec.kind == "float?":
         return float(value) if str(value).strip() else None

@@ -82,7 +82,7 @@ class Field:
         else:
             self.editor = QtGui.QLineEdit(self._text(value))
             self.editor.textChanged.connect(on_change)
-            if kind in ("bbox", "point"):
+            if kind in ("bbox", "point", "list[float]"):
                 self.editor.setPlaceholderText("empty, or numbers separated by commas")
         self.widget = self.editor
         if kind == "path":
@@ -132,7 +132,7 @@ class Field:
                 return float(text)
             except ValueError:
                 raise ValueError(f"{text!r} is not a number") from None
-        if kind in ("bbox", "point"):
+        if kind in ("bbox", "point", "list[float]"):
             if not text:
                 return []
             try:

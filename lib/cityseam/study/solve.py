@@ -131,12 +131,13 @@ class _Case:
 
 
 def solve_study(outdir: str, jobs: Optional[int] = None, progress: Optional[Callable] = None,
-                poll: float = 1.0, cores: Optional[int] = None) -> dict:
+                poll: float = 1.0, cores: Optional[int] = None, cancel=None) -> dict:
     """Run every case of the study in ``outdir``; write and return ``outdir/study/report.json``'s content.
 
     jobs: cases at a time (default: cores // processors, at least 1); jobs x processors must not
     exceed ``cores`` (default: the machine's). progress(name, iteration, end_time, residuals) is
     called when a case advances (default: a printed line per tenth of its iterations).
+    cancel: a CancelToken checked every ``poll`` seconds; cancelling stops the running cases as Ctrl-C does.
     """
     from cityseam.export.openfoam_case import foam_bashrc
 
@@ -169,6 +170,8 @@ def solve_study(outdir: str, jobs: Optional[int] = None, progress: Optional[Call
                 c.start()
                 running.append(c)
             time.sleep(poll)
+            if cancel is not None:
+                cancel.check()
             for c in list(running):
                 state = parse_log(_read(os.path.join(c.path, "log.simpleFoam")))
                 step = max(1, c.total // 10)
