@@ -117,7 +117,7 @@ def _fills(out: list[Footprint], half: float, snap: float, tol: Tolerances, done
             target = _areal(shapely.intersection(shapely.unary_union([holes[j - 1] for j in touching]), box,
                                                  grid_size=prec))
             others = [holes[j - 1] for j in range(1, len(rings)) if j not in touching]
-            got = _fill(target, outer, others, polys, tree, ground, out, prec)
+            got = _fill(target, shapely.intersection(outer, box), others, polys, tree, ground, out, prec)
             if got is not None:
                 shell, k, area = got
                 fills.append((shell, k, f"{R_BRIDGED}: a courtyard touching {what} at ({p[0]:.3f}, {p[1]:.3f}) "
@@ -158,7 +158,8 @@ def _areal(g):
 
 def _fill(target, outer, others: list, polys: list, tree, ground: list, out: list, prec: float):
     """The shell of a fill covering ``target`` (a part of the union's holes), grown 2 grid steps into
-    the footprints around it but kept inside ``outer`` and out of the ``others`` holes, and the
+    the footprints around it (so that the union absorbs it whatever the rounding of its corners) but
+    kept inside ``outer`` (the outline, and for a bridge its square) and out of the ``others`` holes, and the
     host (the lowest ground footprint it overlaps): (shell (n,2) CCW, index into out, area m2 of the
     target), or None when there is nothing to fill or no single polygon results."""
     import shapely
