@@ -63,6 +63,10 @@ def stage_footprints(cfg: Config, tol: Tolerances, progress=no_progress):
     site (no [footprints] path) gets :func:`terrain_only_footprints`."""
     from cityseam.footprints import load_footprints
 
+    if cfg["buildings"]["source"] == "model":  # a 3D city model: checked, repaired, one record per building
+        from cityseam.models import load_model
+
+        return load_model(cfg["model"], cfg["project"], tol, progress)
     if cfg.terrain_only():
         return terrain_only_footprints(cfg)
     bridge = cfg["buildings"]["bridge_width"] or 0.5 * cfg["terrain"]["near_edge"]
@@ -75,6 +79,12 @@ def stage_buildings(cfg: Config, fset, tol: Tolerances, progress=no_progress, ca
     from cityseam.union.cluster import cluster_footprints
     from cityseam.union.runner import unite
 
+    if cfg["buildings"]["source"] == "model":  # parts and touching buildings united by the general walk
+        from cityseam.models import unite_model
+
+        return unite_model(fset, tol, {"non_manifold": cfg["buildings"]["non_manifold"], "bridge_width":
+                                       cfg["buildings"]["bridge_width"] or 0.5 * cfg["terrain"]["near_edge"]},
+                           progress, cancel)
     clusters = cluster_footprints(fset.footprints, tol)
     _check(cancel)
     options = {"non_manifold": cfg["buildings"]["non_manifold"],
