@@ -264,6 +264,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "optimize_steps": Key("int", 3, "Netgen volume optimisation steps", check=_non_negative),
         "threads": Key("int", 1, "mesher threads (Netgen: 2 gave no speed-up here and crashed once; Gmsh: 2 were "
                            "slower on 2 cores; see bench/README.md)", check=_positive),
+        "cells": Key("str", "tet", "cell shape of the OpenFOAM outputs: tet (the mesher's tetrahedra) or poly (their "
+                     "polyhedral dual made by OpenFOAM's polyDualMesh: fewer cells; the openfoam format and the case "
+                     "only, the other formats keep the tetrahedra)", choices=("tet", "poly")),
         "formats": Key("list[str]", ["openfoam", "vtu"], "mesh export formats (default: the OpenFOAM polyMesh and "
                        "VTU for ParaView; fluent, gmsh, stl, step and vol on request)", choices=FORMATS_MESH),
     },
@@ -480,6 +483,12 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
     if m["boundary_layers"] > 0 and m["engine"] == "gmsh":
         problems.append(f"[mesh] boundary_layers = {m['boundary_layers']}: prism layers are made by the netgen engine "
                         f"only, not by engine = {m['engine']!r} (use \"netgen\" or \"auto\")")
+    if m["cells"] == "poly" and "openfoam" not in m["formats"] and not data["case"]["enabled"]:
+        problems.append("[mesh] cells = \"poly\": the polyhedra are written only in the openfoam format and the "
+                        "OpenFOAM case; add \"openfoam\" to [mesh] formats or set [case] enabled = true")
+    if m["cells"] == "poly" and m["engine"] == "snappy":
+        problems.append("[mesh] cells = \"poly\": the polyhedral dual is made from tetrahedra, not from "
+                        "engine = \"snappy\"'s hex-dominant mesh (use engine = \"auto\", \"gmsh\" or \"netgen\")")
     st = data["study"]
     if st["directions"] and st["sectors"]:
         problems.append(f"[study]: give directions or sectors, not both (directions = {st['directions']}, "

@@ -211,10 +211,15 @@ def stage_close(cfg: Config, surface, spec, tol: Optional[Tolerances] = None):
 
 
 def stage_volume_mesh(cfg: Config, closed, workdir: Optional[str] = None, progress=no_progress, cancel=None):
-    """Tetrahedralise the closed domain with Netgen (in a child process)."""
+    """Mesh the closed domain with the [mesh] engine; with [mesh] cells = "poly" attach the polyhedral dual."""
     from cityseam.volume.mesh import mesh_volume
 
-    return mesh_volume(closed, cfg["mesh"], workdir, progress, cancel)
+    vm = mesh_volume(closed, cfg["mesh"], workdir, progress, cancel)
+    if cfg["mesh"].get("cells", "tet") == "poly":
+        from cityseam.export.polydual import attach_dual
+
+        attach_dual(vm, cfg["mesh"], progress)
+    return vm
 
 
 def stage_export_buildings(cfg: Config, site: Site, outdir: str) -> list[str]:
@@ -286,6 +291,8 @@ def stage_export(cfg: Config, site: Site, outdir: str, report: Report, parts=EXP
         if site.spec is not None:
             report.section("domain", site.spec.report())
         report.section("mesh", site.vmesh.report())
+        if getattr(site.vmesh, "poly", None) is not None:  # [mesh] cells = "poly"
+            report.section("mesh", {"poly": site.vmesh.poly.report()})
         progress("export: volume mesh", 0.6)
         paths += stage_export_mesh(cfg, site, outdir)
     return paths

@@ -93,7 +93,10 @@ def write_case(vm, spec, cfg_case: dict, outdir: str, frame=None) -> str:
 
     cfg_case: the [case] section (u_ref, z_ref, z0, source [x, y, z] in the target CRS or [],
     iterations, processors). ``frame`` converts the source point to the local frame (None: already local).
+    With [mesh] cells = "poly" (``vm.poly``, :mod:`cityseam.export.polydual`) the case gets the polyhedral dual.
     """
+    if getattr(vm, "poly", None) is not None:
+        vm = vm.poly
     with atomic_dir(outdir) as tmp:
         if getattr(vm, "polymesh_dir", None):  # a snappy FoamMesh: its polyMesh as snappyHexMesh wrote it
             import shutil
@@ -110,8 +113,11 @@ def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> Non
     0/ (U p k epsilon nut s: the log-law inlet or, on a round domain's ``sides``, the freestream
     profile along ``spec.wind``), constant/ (transport, turbulence), system/ (controlDict with the
     tracer, fvSchemes, fvSolution with residualControl, decomposeParDict when [case] processors > 1),
-    Allrun and an empty case.foam. A wind study calls it once per direction on one mesh.
+    Allrun and an empty case.foam. A wind study calls it once per direction on one mesh. With
+    ``vm.poly`` ([mesh] cells = "poly") the boundary conditions are those of the polyhedral dual's faces.
     """
+    if getattr(vm, "poly", None) is not None:
+        vm = vm.poly
     u_ref, z_ref, z0 = float(cfg_case["u_ref"]), float(cfg_case["z_ref"]), float(cfg_case["z0"])
     iters = int(cfg_case.get("iterations", 500))
     words = patch_words(vm.patch_names)

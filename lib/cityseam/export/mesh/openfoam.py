@@ -161,7 +161,13 @@ def write_minimal_system(case_dir: str) -> list[str]:
 
 
 def write_openfoam(vm, outdir: str, frame, name: str) -> list[str]:
-    """``outdir/<name>_openfoam/``: constant/polyMesh plus a minimal system/ (checkMesh runs there)."""
+    """``outdir/<name>_openfoam/``: constant/polyMesh plus a minimal system/ (checkMesh runs there).
+
+    With [mesh] cells = "poly" (``vm.poly``, :mod:`cityseam.export.polydual`) the polyhedral dual instead."""
+    if getattr(vm, "poly", None) is not None:
+        from cityseam.export.polydual import write_openfoam_poly
+
+        return write_openfoam_poly(vm.poly, outdir, name)
     case = os.path.join(outdir, f"{name}_openfoam")
     paths = write_polymesh(vm, os.path.join(case, "constant", "polyMesh"))
     paths += write_minimal_system(case)
