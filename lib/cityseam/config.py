@@ -32,11 +32,12 @@ class Key:
     """One configuration key: its type, default and constraint."""
 
     kind: str  # "str" | "float" | "int" | "bool" | "path" | "list[str]" | "list[float]" | "list[int]" | "list[path]"
-    #            | "bbox" | "float?" | "point"
+    #            | "bbox" | "float?" | "point" | "table" | "list[table]" (their keys: ``items``)
     default: Any
     doc: str
     choices: Optional[Sequence] = None  # a tuple, or RegistryNames (read when validating)
     check: Optional[Callable[[Any], Optional[str]]] = None  # returns a message if invalid
+    items: Optional[dict] = None  # "table" / "list[table]": the keys of the (inline) table(s), Key by name
 
 
 def _positive(v):
@@ -65,6 +66,15 @@ ELEVATIONS = (-12_000.0, 9_000.0)  # plausible on Earth (m); cityseam.ingest.dem
 def _elevation(v):
     lo, hi = ELEVATIONS
     return None if lo <= v <= hi else f"must be a plausible elevation on Earth, {lo:g} .. {hi:g} m"
+
+
+def _patch_word(v):
+    """A land-cover class name: the end of its patch name terrain_<name> (OpenFOAM words, file names)."""
+    import re
+
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,40}", v or ""):
+        return "must be a word of letters, digits and _ starting with a letter (at most 41 characters)"
+    return None
 
 
 def _file_stem(v):
@@ -290,6 +300,37 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "climate": Key("path", "", "wind climate CSV (direction, frequency, c, k per sector; see cityseam.study."
                        "climate); with it `cityseam solve` ends with the comfort maps"),
     },
+    "landcover": {
+        "path": Key("path", "", "land-cover polygons (any OGR source: GeoPackage, shapefile, the Dutch BGT, OSM "
+                    "landuse areas); each class of [[landcover.classes]] becomes its own terrain patch"),
+        "crs": Key("str", "", "CRS to assign when the source has none"),
+        "default_class": Key("str", "default", "the name, in the report, of the terrain no class covers: it stays "
+                             "the patch terrain, with [case] z0"),
+        "snap": Key("float", 0.0, "class edges closer than this (m) to a building outline, the domain edge or "
+                    "another class's edge are snapped onto it, and class parts narrower than it are merged into "
+                    "their surroundings (no slivers); 0 = 0.25 x [terrain] near_edge", check=_non_negative),
+        "classes": Key("list[table]", [], "the classes, highest priority first where their polygons overlap: "
+                       "[[landcover.classes]] name, layer, where, z0, flatten, canopy", items={
+                           "name": Key("str", None, "the class's name: its patch is terrain_<name>",
+                                       check=lambda v: _patch_word(v)),
+                           "layer": Key("str", "", "layer of the source (default: its first)"),
+                           "where": Key("str", "", "OGR SQL attribute filter, e.g. \"class = 'loofbos'\""),
+                           "z0": Key("float", None, "aerodynamic roughness length (m) of the class's patch",
+                                     check=_positive),
+                           "flatten": Key("bool", False, "the class's ground is made level at its lowest point "
+                                          "(water)"),
+                           "canopy": Key("table", {}, "a tree canopy over the class: a porous zone between base "
+                                         "and height above the terrain", items={
+                                             "height": Key("float", None, "canopy top above the terrain (m)",
+                                                           check=_positive),
+                                             "base": Key("float", 0.0, "canopy bottom above the terrain (m)",
+                                                         check=_non_negative),
+                                             "leaf_area_density": Key("float", None, "leaf area density LAD "
+                                                                      "(m^2/m^3)", check=_positive),
+                                             "drag": Key("float", 0.2, "leaf drag coefficient Cd", check=_positive),
+                                         }),
+                       }),
+    },
     "output": {
         "dir": Key("path", "out", "output folder"),
         "formats": Key("list[str]", ["step", "stl", "obj"], "building export formats", choices=FORMATS_BUILDINGS),
@@ -394,6 +435,19 @@ def _check_value(section: str, name: str, key: Key, value: Any, base_dir: str, p
             problems.append(f"{where}: must be [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax")
             return None
         return value
+    elif kind in ("table", "list[table]"):
+        many = kind == "list[table]"
+        tables = value if many else [value]
+        if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+            problems.append(f"{where}: must be {'an array of tables' if many else 'a table'}")
+            return None
+        out = []
+        for i, t in enumerate(tables):
+            label = f"{section}.{name}[{i}]" if many else f"{section}.{name}"
+            out.append(_check_table(label, key.items, t, base_dir, problems))
+        if any(o is None for o in out):
+            return None
+        return out if many else out[0]
     if key.choices and value not in key.choices:
         problems.append(f"{where}: allowed values are {list(key.choices)}")
         return None
@@ -403,6 +457,27 @@ def _check_value(section: str, name: str, key: Key, value: Any, base_dir: str, p
             problems.append(f"{where}: {msg}")
             return None
     return value
+
+
+def _check_table(label: str, schema: dict, table: dict, base_dir: str, problems: list[str]) -> Optional[dict]:
+    """One (inline) table of a "table" / "list[table]" key: every key known and checked, the defaults
+    filled in, keys without a default (None) required; None when it has problems (listed)."""
+    n = len(problems)
+    out = {k: copy.deepcopy(key.default) for k, key in schema.items()}
+    if not table and all(key.default is not None for key in schema.values()):
+        return {}  # an empty optional table (canopy = {}): none
+    for k, v in table.items():
+        key = schema.get(k)
+        if key is None:
+            problems.append(f"[{label}] {k}: unknown key; allowed: {sorted(schema)}")
+            continue
+        checked = _check_value(label, k, key, v, base_dir, problems)
+        if checked is not None:
+            out[k] = checked
+    for k, key in schema.items():
+        if key.default is None and k not in table:
+            problems.append(f"[{label}] {k}: required")
+    return out if len(problems) == n else None
 
 
 def defaults() -> dict:
@@ -489,6 +564,7 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
     if m["cells"] == "poly" and m["engine"] == "snappy":
         problems.append("[mesh] cells = \"poly\": the polyhedral dual is made from tetrahedra, not from "
                         "engine = \"snappy\"'s hex-dominant mesh (use engine = \"auto\", \"gmsh\" or \"netgen\")")
+    _check_landcover(data, raw, problems)
     st = data["study"]
     if st["directions"] and st["sectors"]:
         problems.append(f"[study]: give directions or sectors, not both (directions = {st['directions']}, "
@@ -500,6 +576,28 @@ def from_dict(raw: dict, source: str = "<config>", base_dir: str = ".") -> Confi
     if problems:
         raise ConfigError(source, problems)
     return Config(data, source, base_dir)
+
+
+def _check_landcover(data: dict, raw: dict, problems: list[str]) -> None:
+    """[landcover]: the source exists when classes are given, class names distinct and not the
+    default class's, canopies with base < height."""
+    lc = data["landcover"]
+    classes = lc["classes"] or []
+    if classes and not lc["path"]:
+        problems.append("[landcover] classes: give [landcover] path (the land-cover polygons)")
+    elif lc["path"] and not os.path.exists(lc["path"]):
+        problems.append(f"[landcover] path = {raw.get('landcover', {}).get('path')!r}: file not found ({lc['path']})")
+    names = [c["name"] for c in classes]
+    for nm in sorted({n for n in names if names.count(n) > 1}):
+        problems.append(f"[[landcover.classes]] name = {nm!r}: given {names.count(nm)} times (one patch each)")
+    if lc["default_class"] in names:
+        problems.append(f"[landcover] default_class = {lc['default_class']!r}: also the name of a class in "
+                        "[[landcover.classes]] (the default is what no class covers)")
+    for i, c in enumerate(classes):
+        cp = c.get("canopy") or {}
+        if cp and cp["base"] >= cp["height"]:
+            problems.append(f"[landcover.classes[{i}]] canopy: base = {cp['base']:g} must be below height = "
+                            f"{cp['height']:g}")
 
 
 def load(path: str) -> Config:

@@ -195,8 +195,13 @@ def stage_surface(cfg: Config, fset, buildings: list, spec, tol: Tolerances, pro
 
         ground = ease_ground(ground, spec)
     _check(cancel)
+    landcover = None
+    if cfg.data.get("landcover", {}).get("classes"):
+        from cityseam.landcover import read_landcover
+
+        landcover = read_landcover(cfg["landcover"], fset.frame)
     surface, rep = build_surface(buildings, ground, boundary, cfg["terrain"], cfg["footprints"], tol,
-                                 progress, cancel)
+                                 progress, cancel, landcover=landcover)
     rep["ground"] = ground_report
     return ground, surface, rep
 
@@ -249,7 +254,9 @@ def stage_export_mesh(cfg: Config, site: Site, outdir: str) -> list[str]:
     if cfg["case"]["enabled"]:
         from cityseam.export.openfoam_case import write_case
 
-        paths.append(write_case(site.vmesh, site.spec, cfg["case"], os.path.join(outdir, "openfoam"),
+        classes = (cfg.data.get("landcover") or {}).get("classes") or []
+        cfg_case = dict(cfg["case"], patch_z0={f"terrain_{c['name']}": c["z0"] for c in classes})
+        paths.append(write_case(site.vmesh, site.spec, cfg_case, os.path.join(outdir, "openfoam"),
                                 site.footprints.frame))
     return paths
 

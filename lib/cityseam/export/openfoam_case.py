@@ -120,6 +120,7 @@ def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> Non
         vm = vm.poly
     u_ref, z_ref, z0 = float(cfg_case["u_ref"]), float(cfg_case["z_ref"]), float(cfg_case["z0"])
     iters = int(cfg_case.get("iterations", 500))
+    patch_z0 = dict(cfg_case.get("patch_z0") or {})  # {patch name: z0 (m)}: the land-cover classes
     words = patch_words(vm.patch_names)
     w = np.round(spec.wind, 12) + 0.0  # no 1e-17 components, no -0
     flow = np.array([w[0], w[1], 0.0])
@@ -141,8 +142,8 @@ def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> Non
         ptype = vm.patch_types.get(name, "patch")
         if ptype == "symmetry":
             return "        type            symmetry;\n"
-        if ptype == "wall":
-            zz = z0 if name == "terrain" else BUILDING_Z0
+        if ptype == "wall":  # [case] z0 on the terrain, a land-cover class's own on its patch (patch_z0)
+            zz = patch_z0.get(name, z0 if name == "terrain" else BUILDING_Z0)
             return {
                 "U": "        type            noSlip;\n",
                 "p": "        type            zeroGradient;\n",

@@ -79,7 +79,8 @@ from cityseam.surface.sizing import SizeField
 
 
 def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_terrain: dict,
-                  cfg_fp: dict, tol: Tolerances, progress=no_progress, cancel=None) -> tuple[Surface, dict]:
+                  cfg_fp: dict, tol: Tolerances, progress=no_progress, cancel=None,
+                  landcover=None) -> tuple[Surface, dict]:
     """The seamless surface of terrain and buildings, and the report's "surface" section.
 
     buildings: united buildings at base 0 (polyhedra + bottom outlines); ground: anything with
@@ -89,14 +90,15 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     result fails its checks: non-manifold or inconsistently oriented edges, more than one boundary
     loop (the error names the buildings and places, and carries ``surface`` and ``report``: every
     count), or degenerate triangles. Vertices that coincide on the snap grid are merged in a surface
-    that passes (the checks counted on them merged).
+    that passes (the checks counted on them merged). landcover: a :class:`cityseam.landcover.LandCover`
+    whose classes are imprinted into the terrain, each its own patch terrain_<name> (report "landcover").
     """
     # it makes a million small objects and no cycles, and large arrays by the thousand
     with paused_gc(), retained_heap():
-        return _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progress, cancel)
+        return _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progress, cancel, landcover)
 
 
-def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progress, cancel):
+def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progress, cancel, landcover=None):
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     near = float(cfg_terrain.get("near_edge", 2.0))
@@ -116,10 +118,22 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     thr = max(tol.min_edge, 0.01 * near)  # walls narrower and steps lower than this are collapsed
     prepared = prepare(buildings, tol, thr)
     excluded, gaps, hair = exclusions(buildings, prepared, tol, near)
+    lc_report = regions = None
+    if landcover is not None and landcover.classes:  # the class vertices on outlines made building vertices
+        buildings, prepared, excluded, gaps, hair, regions, lc_report = _landcover_regions(
+            landcover, buildings, prepared, excluded, boundary, near, thr, tol)
     site = place_buildings(buildings, prepared, excluded, ground, boundary, how, res, near, hmax, tol, notes,
                            check_cancel)
+    if regions is not None:
+        from cityseam.landcover.imprint import imprint
+
+        lc_report.update(imprint(site, regions, ground, tol, list(site.domains[0].loops[1])))
     # 2. make the curves
     curves, seam_curves, face_curves = make_curves(site.edges, site.points.n, site.domains, site.face_edges)
+    if regions is not None:  # the sizes grade from every seam and class edge
+        outer = {c for c, _ in site.domains[0].loops[0]}
+        seam_curves = sorted({c for dom in site.domains if dom.kind == "terrain" for loop in dom.loops
+                              for c, _ in loop} - outer)
     timings["place"] = time.perf_counter() - t_start
     # 3. the size field, and the terrain's curves discretised (the faces' when their mesh inputs are made)
     t0 = time.perf_counter()
@@ -153,6 +167,9 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
         "timings": {k: round(v, 3) for k, v in timings.items()},
     })
     report["qt"] = qt
+    if lc_report is not None:
+        lc_report["qt"] = _class_qt(surface, q, lc_report["patches"])
+        report["landcover"] = lc_report
     report["poor_triangles"] = poor_triangles(surface, q)
     if report["non_manifold_edges"] or report["inconsistent_edges"]:
         report["broken_edges"] = broken_edges(surface)
@@ -269,6 +286,39 @@ def _welded(surface: Surface, report: dict, tol: Tolerances) -> Surface:
     report["vertices"], report["triangles"] = int(len(V)), int(len(F))
     report["welded_vertices"] = int(len(surface.vertices) - len(V))
     return Surface(vertices=V, faces=F, patch=np.asarray(surface.patch)[keep], patch_names=surface.patch_names)
+
+
+def _landcover_regions(landcover, buildings, prepared, excluded, boundary, near, thr, tol) -> tuple:
+    """The land-cover classes' regions (:func:`cityseam.landcover.class_regions`, snap = [landcover]
+    snap or 0.25 near_edge) and the buildings with the regions' vertices on their outlines inserted
+    (:func:`cityseam.landcover.imprint.split_outlines`), prepared again: (buildings, prepared,
+    excluded, gaps, hair, regions, the report's "landcover" section so far)."""
+    from cityseam.landcover import class_regions
+    from cityseam.landcover.imprint import split_outlines
+
+    snap = landcover.snap or 0.25 * near
+    fps = [prepared[k][2] for k, b in enumerate(buildings) if b.bid not in excluded]
+    regions = class_regions(landcover, boundary, fps, snap, tol.precision)
+    buildings, n_ins = split_outlines(buildings, regions, 2 * tol.precision)
+    if n_ins:
+        prepared = prepare(buildings, tol, thr)
+    excluded, gaps, hair = exclusions(buildings, prepared, tol, near)
+    rep = landcover.summary()
+    rep.update(snap_m=snap, outline_vertices_inserted=n_ins,
+               areas_m2={c.patch: float(r.area) for c, r in regions})
+    return buildings, prepared, excluded, gaps, hair, regions, rep
+
+
+def _class_qt(surface: Surface, q: np.ndarray, patches: dict) -> dict:
+    """Qt statistics (mean, min, below 0.1 and 0.3) of the terrain and each class patch."""
+    out = {}
+    P = np.asarray(surface.patch)
+    for name, pid in [("terrain", 0)] + sorted(patches.items(), key=lambda kv: kv[1]):
+        qq = q[P == pid]
+        out[name] = {"triangles": int(len(qq)), "mean": float(qq.mean()) if len(qq) else None,
+                     "min": float(qq.min()) if len(qq) else None, "below_0.1": int((qq < 0.1).sum()),
+                     "below_0.3": int((qq < 0.3).sum())}
+    return out
 
 
 class _LaterCurves:
