@@ -124,3 +124,78 @@ def test_run_all_reaches_an_openfoam_case_without_freezing(gui_full):
     assert run["max_gap_s"] < 10.0, run
     for path in gui_full["screenshots"]:
         assert _image_is_not_blank(path), path
+
+
+# ---------------------------------------------------------------- the wind study and validation
+
+def _legend_pixels(path, hexes, tol=24):
+    """How many pixels of the image at ``path`` are within ``tol`` (per channel) of each colour of ``hexes``."""
+    import numpy as np
+    from PIL import Image
+    img = np.asarray(Image.open(path).convert("RGB"), dtype=int)
+    out = {}
+    for h in hexes:
+        rgb = np.array([int(h[i:i + 2], 16) for i in (1, 3, 5)])
+        out[h] = int((np.abs(img - rgb).max(axis=2) <= tol).sum())
+    return out
+
+
+@pytest.fixture(scope="module")
+def gui_study(tmp_path_factory):
+    if "stage_volume_mesh" not in library_stages() or not os.path.exists("/usr/share/openfoam/etc/bashrc"):
+        pytest.skip("needs the volume mesh stage and OpenFOAM")
+    from test_workbench_app import study_toml
+    tmp = tmp_path_factory.mktemp("gui_study")
+    shots = os.path.join(SHOTS, "study")
+    os.makedirs(shots, exist_ok=True)
+    proc, res = run_freecad(tmp, os.path.join(SCRIPTS, "gui_study.py"), {
+        "CITYSEAM_CONFIG": study_toml(tmp), "CITYSEAM_GUI_OUT": shots,
+        "CITYSEAM_VALIDATE_OUT": str(tmp / "validation")}, gui=True, timeout=900)
+    assert res is not None, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert res["ok"], "\n".join(res["errors"])
+    return res
+
+
+def test_the_study_commands_are_registered_and_the_panel_parses_directions(gui_study):
+    assert {"CitySeam_Study", "CitySeam_Solve", "CitySeam_Validate"} <= set(gui_study["commands"])
+    assert gui_study["study_made"] and gui_study["legend_before_solve"].startswith("Not solved yet")
+    assert gui_study["directions_text"] == "0, 180" and gui_study["directions_value"] == [0.0, 180.0]
+    assert gui_study["directions_bad"] == ["[study] directions: '0 , 180, x': give numbers separated by commas"]
+    assert gui_study["directions_good"] == []
+    assert gui_study["study_status"] == "ok" and gui_study["cases"] == ["dir_000", "dir_180"]
+
+
+def test_cancelling_a_solve_stops_the_solvers_and_leaves_the_study_unsolved(gui_study):
+    assert gui_study["cancel_outcome"] is False
+    assert any("Cancelled" in line for line in gui_study["cancel_log"])
+    assert gui_study["cancel_report_status"] == "cancelled"  # the library stopped the running cases
+    assert gui_study["cancel_kept"]
+    assert gui_study["cancel_s"] < 15.0
+
+
+def test_solve_shows_the_comfort_map_over_the_site_with_its_legend(gui_study):
+    assert gui_study["solve_outcome"] is True and gui_study["solve_status"] == "ok"
+    assert gui_study["map_facets"] == 2 * gui_study["map_cells"] > 1000
+    assert gui_study["legend_swatches"] == len(gui_study["legend"]) == 6
+    shown = gui_study["colors_in_map"]
+    assert len(shown) >= 3  # several comfort classes in the streets
+    on, off = (os.path.join(SHOTS, "study", n) for n in ("study_map_on.png", "study_map_off.png"))
+    assert _image_is_not_blank(on) and _image_is_not_blank(off)
+    # the map's class colours are what the 3D view shows from above, and they vanish with the map
+    px_on, px_off = _legend_pixels(on, shown), _legend_pixels(off, shown)
+    assert sum(px_on.values()) > 20_000, px_on  # of the 1000 x 800 image
+    assert sum(px_off.values()) < 0.05 * sum(px_on.values()), (px_on, px_off)
+    assert sum(1 for h in shown if px_on[h] > 200) >= 3, px_on
+
+
+def test_validate_runs_a_coarse_case_a_and_shows_its_scatter_plot(gui_study):
+    assert gui_study["validate_outcome"] is True and gui_study["validate_dialog"]
+    assert "--cells-per-side" in gui_study["validate_args"] and "4" in gui_study["validate_args"]
+    rows = gui_study["validate_rows"]
+    assert {r[1] for r in rows} >= {"U", "V", "W", "speed", "k"}
+    assert all(r[2] == "186" for r in rows)  # every measured point of case A scored
+    assert all(0.0 <= float(r[3]) <= 1.0 for r in rows)  # hit rates
+    (path, w, h), = gui_study["validate_images"]
+    assert os.path.basename(path).startswith("scatter_") and w > 500 and h > 300
+    sw, sh = gui_study["validate_shown_pixmap"]
+    assert 0 < sw <= 1000 and 0 < sh <= 560 and abs(sw / sh - w / h) < 0.02

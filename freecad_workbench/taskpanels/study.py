@@ -255,7 +255,7 @@ class SolvePanel:
         self.map_combo.blockSignals(False)
         self.legend.refresh()
         if ok:
-            self.obj.ViewObject.Visibility = True
+            show_over_site(self.obj)
 
     def getStandardButtons(self):
         return buttons("Close")
@@ -266,6 +266,16 @@ class SolvePanel:
                 r.cancel()
                 return False
         return True
+
+
+def show_over_site(study):
+    """Show the map over the site: the study and the seamless surface, not the domain's closed boundary."""
+    from freecad_workbench.objects import base
+    for o in base.chain(study):
+        if getattr(o, "ViewObject", None) is not None and o.Proxy.NOUN in ("domain", "closure", "volume_mesh",
+                                                                           "surface"):
+            o.ViewObject.Visibility = o.Proxy.NOUN == "surface"
+    study.ViewObject.Visibility = True
 
 
 class _Command:
