@@ -134,7 +134,8 @@ def _close_vertices(out: list[Footprint], ground: list[int], polys: np.ndarray, 
     # a vertex inside a lower neighbour, within snap of its outline: the strip of the neighbour's roof
     # between them (Boston c00001: 13 mm wide, tapering along a 9 m wall) is a roof-level hairline gap
     inside = (dist == 0) & (tops[vk[p_idx]] > tops[o_idx] + tol.precision)
-    dist[inside] = shapely.distance(points[p_idx[inside]], shapely.boundary(polys[o_idx[inside]]))
+    with np.errstate(invalid="ignore"):  # a degenerate neighbour's empty boundary gives NaN: never "close"
+        dist[inside] = shapely.distance(points[p_idx[inside]], shapely.boundary(polys[o_idx[inside]]))
     close = (dist > 0) & (dist < snap)
     p_idx, o_idx, dist, inside = p_idx[close], o_idx[close], dist[close], inside[close]
     # per ordered pair (k, o): k's vertices within snap of o (not touching it), outside it, and
