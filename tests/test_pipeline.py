@@ -138,7 +138,13 @@ def test_stage_export_writes_only_the_parts_asked_for(tmp_path):
     assert [os.path.basename(p) for p in paths] == ["rejected.geojson"]
     assert report.data["footprints"]["used"] == 155 and "frame" in report.data
     site.buildings, _ = pipeline.stage_buildings(cfg, site.footprints, tol)
-    names = {os.path.basename(p) for p in pipeline.stage_export(cfg, site, str(out), report, ("buildings",))}
+    calls = []
+    names = {os.path.basename(p) for p in pipeline.stage_export(cfg, site, str(out), report, ("buildings",),
+                                                                lambda m, f: calls.append((m, f)))}
     assert {"okc_buildings.step", "okc_buildings.stl", "okc_buildings.obj"} <= names, names
+    # per-file progress with each file's size, within the export's share for the buildings (0.2-0.4)
+    size = os.path.getsize(out / "okc_buildings.stl") / 1e6
+    assert any(m.startswith(f"export: okc_buildings.stl {size:,.1f} MB in ") for m, _ in calls), calls
+    assert all(0.2 <= f <= 0.4 for _, f in calls) and calls[-1][1] == 0.4
     with pytest.raises(ValueError, match="unknown parts"):
         pipeline.stage_export(cfg, site, str(out), report, ("buildings", "html"))

@@ -227,20 +227,24 @@ def stage_volume_mesh(cfg: Config, closed, workdir: Optional[str] = None, progre
     return vm
 
 
-def stage_export_buildings(cfg: Config, site: Site, outdir: str) -> list[str]:
-    """Write the building solids in the [output] formats."""
+def stage_export_buildings(cfg: Config, site: Site, outdir: str, progress=no_progress) -> list[str]:
+    """Write the building solids in the [output] formats (progress: per file, with its size)."""
     from cityseam.export.buildings import write_buildings
 
-    return write_buildings(site.buildings, outdir, cfg["output"]["formats"], site.footprints.frame, cfg.name)
+    return write_buildings(site.buildings, outdir, cfg["output"]["formats"], site.footprints.frame, cfg.name,
+                           progress=progress)
 
 
-def stage_export_surface(cfg: Config, site: Site, outdir: str, surface_report: dict, accounting: dict) -> list[str]:
-    """surface.stl/.obj/.vtu, the Qt histograms, the rendered picture and report.html."""
+def stage_export_surface(cfg: Config, site: Site, outdir: str, surface_report: dict, accounting: dict,
+                         progress=no_progress) -> list[str]:
+    """The [output] surface_formats (surface_binary.stl, surface.vtu, ...), the Qt histograms, the
+    rendered picture and report.html (progress: per file, with its size)."""
     from cityseam.export.quality_report import write_report_html
     from cityseam.export.surface import write_surface
 
     paths = write_surface(site.surface, outdir, formats=cfg["output"]["surface_formats"], stem="surface",
-                          frame=site.footprints.frame, name=cfg.name)
+                          frame=site.footprints.frame, name=cfg.name, progress=progress)
+    progress("export: report.html, the Qt histograms and the picture", 1.0)
     html = write_report_html(outdir, site.surface, surface_report, accounting, title=f"CitySeam: {cfg.name}")
     pngs = sorted(os.path.join(outdir, f) for f in os.listdir(outdir) if f.endswith(".png"))
     return paths + pngs + [html]
@@ -289,11 +293,11 @@ def stage_export(cfg: Config, site: Site, outdir: str, report: Report, parts=EXP
         paths.append(rejected)
     if "buildings" in parts and site.buildings:
         progress("export: buildings", 0.2)
-        paths += stage_export_buildings(cfg, site, outdir)
+        paths += stage_export_buildings(cfg, site, outdir, _within(progress, 0.2, 0.4))
     if "surface" in parts and site.surface is not None:
         progress("export: surface", 0.4)
         paths += stage_export_surface(cfg, site, outdir, report.data.get("surface", {}),
-                                      report.data.get("footprints", {}))
+                                      report.data.get("footprints", {}), progress)
     if "mesh" in parts and site.vmesh is not None:
         if site.spec is not None:
             report.section("domain", site.spec.report())
@@ -303,6 +307,11 @@ def stage_export(cfg: Config, site: Site, outdir: str, report: Report, parts=EXP
         progress("export: volume mesh", 0.6)
         paths += stage_export_mesh(cfg, site, outdir)
     return paths
+
+
+def _within(progress, lo: float, hi: float):
+    """progress with its fractions mapped into [lo, hi] (a part of a stage reporting 0..1)."""
+    return lambda message, fraction: progress(message, lo + (hi - lo) * fraction)
 
 
 class _Stages:
@@ -440,7 +449,8 @@ def _run_stages(cfg: Config, site: Site, outdir: str, report: Report, outputs: l
     report.section("buildings", brep)
     _check(cancel)
 
-    outputs[:] = _added(outputs, stage("export_buildings", stage_export, cfg, site, outdir, report, ("buildings",)))
+    outputs[:] = _added(outputs, stage("export_buildings", stage_export, cfg, site, outdir, report, ("buildings",),
+                                       progress))
     _check(cancel)
 
     site.spec = stage("domain", stage_domain, cfg, site.buildings, site.footprints)
@@ -448,7 +458,8 @@ def _run_stages(cfg: Config, site: Site, outdir: str, report: Report, outputs: l
     site.ground, site.surface, srep = stage("surface", stage_surface, cfg, site.footprints, site.buildings,
                                             site.spec, tol, progress, cancel)
     report.section("surface", srep)
-    outputs[:] = _added(outputs, stage("export_surface", stage_export, cfg, site, outdir, report, ("surface",)))
+    outputs[:] = _added(outputs, stage("export_surface", stage_export, cfg, site, outdir, report, ("surface",),
+                                       progress))
     _check(cancel)
 
     if site.spec is not None:

@@ -184,6 +184,18 @@ def no_progress(message: str, fraction: float) -> None:
     """The default progress callback: does nothing."""
 
 
+def count_rate(done: int, total: int, elapsed: float, noun: str) -> str:
+    """Progress text with the rate and the time left at that rate: "1,234/5,678 clusters, 410/s,
+    about 11 s left" (elapsed: seconds since the count began; no rate before anything is done)."""
+    text = f"{done:,}/{total:,} {noun}"
+    if done <= 0 or elapsed <= 0:
+        return text
+    rate = done / elapsed
+    left = max(total - done, 0) / rate
+    when = f"{left:.0f} s" if left < 90 else f"{left / 60:.1f} min" if left < 5400 else f"{left / 3600:.1f} h"
+    return f"{text}, {rate:,.0f}/s" + (f", about {when} left" if done < total else f" in {elapsed:.1f} s")
+
+
 @contextmanager
 def paused_gc():
     """Python's cyclic garbage collector paused, and restored as it was. For stages that make

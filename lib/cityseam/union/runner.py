@@ -6,9 +6,10 @@ failure containment). ``cityseam.union`` re-exports :func:`unite`.
 """
 from __future__ import annotations
 
+import time
 from typing import Optional
 
-from cityseam.core.model import Building, Cancelled, CancelToken, CitySeamError, Cluster, no_progress
+from cityseam.core.model import Building, Cancelled, CancelToken, CitySeamError, Cluster, count_rate, no_progress
 from cityseam.core.tolerances import Tolerances
 
 from .solids import prism, prism_area, prism_ground_outlines, prism_volume
@@ -60,8 +61,8 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
     failures = []
     fallbacks = []
     n = len(clusters)
-    progress(f"union ({engine}): {n} clusters", 0.0)
-    done = 0
+    progress(f"union ({engine}): {n:,} clusters", 0.0)
+    done, t0 = 0, time.perf_counter()
     for batch in _batches(clusters, eng):
         if cancel is not None:
             cancel.check()
@@ -79,7 +80,7 @@ def unite(clusters: list[Cluster], engine: str, tol: Tolerances, options: dict, 
             failures.append({"cluster": cluster.cid, "members": [fp.key for fp in cluster.footprints], "reason": why})
             buildings.extend(separate_buildings(cluster, tol, why))
         done += len(batch)
-        progress(f"union ({engine}): {done}/{n} clusters", done / max(n, 1))
+        progress(f"union ({engine}): {count_rate(done, n, time.perf_counter() - t0, 'clusters')}", done / max(n, 1))
     report = {
         "engine": engine,
         "count": len(buildings),
