@@ -297,7 +297,7 @@ def stage_export(cfg: Config, site: Site, outdir: str, report: Report, parts=EXP
     if "surface" in parts and site.surface is not None:
         progress("export: surface", 0.4)
         paths += stage_export_surface(cfg, site, outdir, report.data.get("surface", {}),
-                                      report.data.get("footprints", {}), progress)
+                                      report.data.get("footprints", {}), _within(progress, 0.4, 0.6))
     if "mesh" in parts and site.vmesh is not None:
         if site.spec is not None:
             report.section("domain", site.spec.report())
