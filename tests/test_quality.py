@@ -369,3 +369,13 @@ def test_render_surface_on_a_real_surface_both_engines_agree(small_city, outdir)
     a, b = imgs["native"], imgs["matplotlib"]
     assert (np.abs(a - b).max(axis=2) <= 24).mean() > 0.97  # the same picture, up to edges and seams
     assert not [f for f in os.listdir(outdir) if ".part" in f]
+
+
+def test_the_pictures_uint8_colours_are_the_bytes_the_rasteriser_makes_of_the_float_ones():
+    from cityseam.export.quality_report import view_projection
+
+    s = many_patch_surface()
+    *_, F, col = view_projection(s, chunk=3)
+    *_, F8, col8 = view_projection(s, chunk=3, rgb8=True)
+    assert np.array_equal(F, F8) and len(F) > 0 and col8.dtype == np.uint8
+    assert np.array_equal(col8, np.rint(np.clip(col.astype(np.float64), 0, 1) * 255).astype(np.uint8))

@@ -80,14 +80,16 @@ LIGHT = np.array([-0.4, 0.5, 0.77]) / np.linalg.norm([-0.4, 0.5, 0.77])
 EDGE_SHADE = 0.85  # the mesh lines: this times the triangle's colour
 
 
-def view_projection(surface: Surface, azimuth: float = 225.0, elevation: float = 35.0, chunk: int = 1 << 21):
+def view_projection(surface: Surface, azimuth: float = 225.0, elevation: float = 35.0, chunk: int = 1 << 21,
+                    rgb8: bool = False):
     """The picture's orthographic view: (sx, sy, depth, faces, colours).
 
     sx, sy (n,): the vertices on the screen (m, y up); depth (n,): along the looking direction (m,
     larger = farther); faces (k,3): the triangles facing the viewer (back faces culled), in the
     surface's order; colours (k,3) in [0, 1] (float32): their kind's colour (triangle_kinds) times
-    the Lambert shade 0.35 + 0.65 max(0, n . light). Computed `chunk` triangles at a time (a
-    bounded working set on a large city)."""
+    the Lambert shade 0.35 + 0.65 max(0, n . light); with rgb8, those colours as the uint8 that
+    native.raster makes of them (the same bytes, an eighth of the float64 temporaries it needs).
+    Computed `chunk` triangles at a time (a bounded working set on a large city)."""
     V = np.asarray(surface.vertices, float).reshape(-1, 3)
     F = np.asarray(surface.faces, np.int64).reshape(-1, 3)
     patch = np.asarray(surface.patch)
@@ -97,6 +99,7 @@ def view_projection(surface: Surface, azimuth: float = 225.0, elevation: float =
     up = np.cross(right, view)
     P = V - (V.mean(axis=0) if len(V) else 0.0)
     sx, sy, depth = P @ right, P @ up, P @ view
+    del P  # (n,3): not needed while the triangles are culled and shaded
     faces, cols = [], []
     for a in range(0, len(F), chunk):
         f = F[a:a + chunk]
@@ -108,9 +111,10 @@ def view_projection(surface: Surface, azimuth: float = 225.0, elevation: float =
         kind = triangle_kinds(part, np.abs(nz) / length)
         shade = 0.35 + 0.65 * np.clip((nx * LIGHT[0] + ny * LIGHT[1] + nz * LIGHT[2]) / length, 0, 1)
         faces.append(part.faces)
-        cols.append(np.clip(BASE_RGB[kind] * shade[:, None], 0, 1).astype(np.float32))
+        col = np.clip(BASE_RGB[kind] * shade[:, None], 0, 1).astype(np.float32)
+        cols.append(np.rint(np.clip(col.astype(np.float64), 0.0, 1.0) * 255.0).astype(np.uint8) if rgb8 else col)
     if not faces:
-        return sx, sy, depth, np.zeros((0, 3), np.int64), np.zeros((0, 3), np.float32)
+        return sx, sy, depth, np.zeros((0, 3), np.int64), np.zeros((0, 3), np.uint8 if rgb8 else np.float32)
     return sx, sy, depth, np.concatenate(faces), np.concatenate(cols)
 
 
@@ -130,7 +134,8 @@ def _fit(sx: np.ndarray, sy: np.ndarray, width: int, height: int, margin: int):
 def draw_triangles(px, py, depth, F, col, width: int, height: int, engine: str = "auto", dpi: float = 110,
                    ss: int = 3, edge_px: float = 0.2) -> np.ndarray:
     """(height, width, 3) uint8 RGB on white: triangles F over pixel coordinates px, py (x right,
-    y down) with per-vertex depth (larger = farther) and per-triangle colours col (floats in [0, 1]).
+    y down) with per-vertex depth (larger = farther) and per-triangle colours col (floats in [0, 1],
+    or uint8 0-255).
 
     engine "native": the compiled z-buffer (cityseam.native.raster, ss x ss samples per pixel,
     mesh lines EDGE_SHADE x the colour within edge_px of an edge); "matplotlib": a PolyCollection
@@ -146,7 +151,8 @@ def draw_triangles(px, py, depth, F, col, width: int, height: int, engine: str =
     plt = _plt()
     from matplotlib.collections import PolyCollection
 
-    col = np.asarray(col, float).reshape(-1, 3)
+    col = np.asarray(col)
+    col = (col / 255.0 if col.dtype == np.uint8 else np.asarray(col, float)).reshape(-1, 3)
 
     order = np.argsort(-np.asarray(depth)[F].mean(axis=1), kind="stable") if len(F) else np.zeros(0, np.int64)
     F, col = F[order], col[order]
@@ -178,7 +184,10 @@ def render_surface(surface: Surface, path: str, azimuth: float = 225.0, elevatio
     import matplotlib.image as mpimg
 
     width, height = int(round(size[0] * dpi)), int(round(size[1] * dpi))
-    sx, sy, depth, F, col = view_projection(surface, azimuth, elevation)
+    from cityseam import native
+
+    sx, sy, depth, F, col = view_projection(surface, azimuth, elevation,
+                                            rgb8=engine == "native" or (engine == "auto" and native.available()))
     px, py = _fit(sx, sy, width, height, margin=int(round(0.02 * max(width, height))))
     img = draw_triangles(px, py, depth, F, col, width, height, engine=engine, dpi=dpi)
     with atomic_path(path) as tmp:
