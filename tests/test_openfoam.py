@@ -5,17 +5,41 @@ import re
 
 import numpy as np
 import pytest
-
-from cityseam.domain import close_domain, size_domain
-from cityseam.core.model import CitySeamError, Frame
-from cityseam.export.openfoam_case import foam_bashrc, foam_run, log_law, write_case
-from cityseam.volume.mesh import mesh_volume
-
 from test_domain import COST, box_building, city_surface
 from test_volume_mesh import MESH, two_box_domain
 
+from cityseam.core.model import CitySeamError, Frame
+from cityseam.domain import close_domain, size_domain
+from cityseam.export.openfoam_case import foam_bashrc, foam_run, log_law, write_case
+from cityseam.volume.mesh import mesh_volume
+
 CASE = {"enabled": True, "u_ref": 2.0, "z_ref": 10.0, "z0": 0.1, "source": [], "iterations": 150}
 needs_foam = pytest.mark.skipif(foam_bashrc() is None, reason="OpenFOAM (Debian package openfoam) not installed")
+# what Debian 13's OpenFOAM v1912 (built with GCC 14) prints at the first function object (the tracer)
+FOAM_SHA1_BUG = re.compile(r'FOAM FATAL IO ERROR:\s*error in IOstream "sha1"')
+
+
+def skip_on_foam_sha1_bug(log: str) -> None:
+    """Skip, naming the cause, when simpleFoam stopped on this OpenFOAM build's broken SHA1 stream.
+
+    Debian 13's v1912 cannot hash any function object's dictionary (its osha1stream lacks overflow(),
+    which GCC 14's libstdc++ calls for single characters), so no case with a function object runs
+    there; the case itself is not at fault. Any other failure still fails the test.
+    """
+    if FOAM_SHA1_BUG.search(log):
+        pytest.skip('this OpenFOAM build stops at any function object with FOAM FATAL IO ERROR: error in IOstream '
+                    '"sha1" (Debian 13\'s v1912 built with GCC 14; workaround: LD_PRELOAD the library built from '
+                    'ci/openfoam-sha1-shim.cpp; see freecad_workbench/README.md)')
+
+
+def test_only_the_sha1_stream_failure_is_skipped():
+    debian13 = ('--> FOAM FATAL IO ERROR: \nerror in IOstream "sha1" for operation '
+                'Foam::Ostream& Foam::operator<<(Ostream&, const word&)\n\nfile: sha1 at line 0.\n')
+    with pytest.raises(pytest.skip.Exception, match='IOstream "sha1"'):
+        skip_on_foam_sha1_bug(debian13)
+    # any other fatal error is left to fail the test
+    skip_on_foam_sha1_bug('--> FOAM FATAL IO ERROR: \nkeyword Uref is undefined in dictionary "0/U.boundaryField"')
+    skip_on_foam_sha1_bug('--> FOAM FATAL ERROR: \nerror in IOstream "0/U"')
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +97,8 @@ def test_simplefoam_runs_and_residuals_fall(meshed, tmp_path):
     spec, vm = meshed
     case = write_case(vm, spec, CASE, str(tmp_path / "openfoam"))
     r = foam_run("./Allrun", case, timeout=900)
+    if r.returncode != 0:
+        skip_on_foam_sha1_bug(open(os.path.join(case, "log.simpleFoam")).read())
     assert r.returncode == 0, r.stdout + open(os.path.join(case, "log.simpleFoam")).read()[-3000:]
     check = open(os.path.join(case, "log.checkMesh")).read()
     assert "Mesh OK." in check
@@ -103,6 +129,8 @@ def test_round_domain_case_uses_freestream_sides(tmp_path):
     assert "Mesh OK." in r.stdout
     # the fields parse and two iterations run
     r = foam_run("simpleFoam", case, timeout=300)
+    if r.returncode != 0:
+        skip_on_foam_sha1_bug(r.stdout + r.stderr)
     assert r.returncode == 0 and "FOAM FATAL" not in r.stdout, r.stdout[-3000:]
 
 
@@ -148,6 +176,8 @@ def test_okc_coarse_case_runs(tmp_path):
     case = write_case(vm, spec, cfg["case"], os.path.join(out, "openfoam"), fset.frame)
     r = foam_run("./Allrun", case, timeout=1800)
     log = open(os.path.join(case, "log.simpleFoam")).read()
+    if r.returncode != 0:
+        skip_on_foam_sha1_bug(log)
     assert r.returncode == 0 and "FOAM FATAL" not in log, log[-3000:]
     for field in ("Ux", "p"):
         res = _residuals(log, field)
