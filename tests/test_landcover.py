@@ -97,6 +97,16 @@ def test_the_class_curves_are_shared_and_the_surface_has_one_loop(water_next_to_
     assert set(cnt[on_water].tolist()) == {2}
 
 
+def test_every_class_patch_is_meshed_as_well_as_the_terrain_without_t_junction_repairs(water_next_to_building):
+    _, rep = water_next_to_building
+    qt = rep["landcover"]["qt"]
+    assert set(qt) == {"terrain", "terrain_water", "terrain_paved"}
+    for name, st in qt.items():
+        assert st["triangles"] > 0, name
+        assert st["mean"] >= 0.85 and st["min"] >= 0.1 and st["below_0.1"] == 0, (name, st)
+    assert rep["seam"]["t_junctions_repaired"] == 0
+
+
 def test_a_polygon_partly_under_a_building_is_reported_clipped(water_next_to_building):
     _, rep = water_next_to_building
     feats = {f["id"]: f for f in rep["landcover"]["features"]}

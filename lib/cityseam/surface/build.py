@@ -341,11 +341,16 @@ class _LaterCurves:
 
 
 def _discretise_terrain_first(curves, X, site, ground, size, timings) -> tuple[np.ndarray, _LaterCurves]:
-    """The terrain's curves discretised: its mesh (the largest domain) starts while the faces' other
-    curves are discretised and their inputs prepared (mesh_domains); the curves come out the same.
+    """The terrain's curves discretised (those of every terrain domain: the land-cover classes' too,
+    whose edges along a building are seams no longer in the default terrain's loops; the terrain
+    domains are prepared for the mesher before the faces' curves are discretised): its mesh (the
+    largest domain) starts while the faces' other curves are discretised and their inputs prepared
+    (mesh_domains); the curves come out the same.
     Returns (the size field at X's points and then at the points added, the other curves)."""
     in_terrain = np.zeros(len(curves), dtype=bool)
-    in_terrain[curves_of(site.domains[0])] = True
+    for dom in site.domains:  # the terrain and its land-cover class domains, prepared together
+        if dom.kind == "terrain":
+            in_terrain[curves_of(dom)] = True
     h_known = np.concatenate(discretise(curves, X, site.points, ground, size, idx=np.flatnonzero(in_terrain)))
     return h_known, _LaterCurves(curves, X, site.points, ground, size, h_known, np.flatnonzero(~in_terrain), timings)
 
