@@ -103,6 +103,15 @@ def _print_accounting(summary: dict, out) -> None:
         print(f"  {count:6d}  {reason}", file=out)
 
 
+def _mesh_cells(m: dict) -> str:
+    """'389758 tetrahedra', or for a snappyHexMesh or polyhedral mesh its cells and their kinds."""
+    if m.get("tetrahedra") is not None and m.get("engine") != "snappy":
+        return f"{m['tetrahedra']} tetrahedra"
+    kinds = {k: v for k, v in (m.get("cell_types") or {}).items() if v}
+    top = ", ".join(f"{v} {k}" for k, v in sorted(kinds.items(), key=lambda kv: -kv[1])[:3])
+    return f"{m.get('cells')} cells ({top})" if top else f"{m.get('cells')} cells"
+
+
 def _print_run_summary(result, out) -> None:
     rep = result.report
     _print_accounting(rep["footprints"], out)
@@ -117,7 +126,7 @@ def _print_run_summary(result, out) -> None:
               f"Qt mean {qt.get('mean', 0):.3f} min {qt.get('min', 0):.3f}", file=out)
     m = rep.get("mesh", {})
     if m:
-        print(f"mesh:       {m.get('tetrahedra')} tetrahedra, patches {', '.join(m.get('patches', {}))}", file=out)
+        print(f"mesh:       {_mesh_cells(m)}, patches {', '.join(m.get('patches', {}))}", file=out)
     t = rep.get("timings_s", {})
     print("timings:    " + ", ".join(f"{k} {v:.2f}s" for k, v in t.items() if k not in ("total",)), file=out)
     if rep.get("peak_memory_mib") is not None:
