@@ -213,3 +213,49 @@ def test_every_den_haag_building_is_accounted_for_with_reasons():
     rejected = {r.fid for r in ms.records if r.status == "rejected"}
     assert members | rejected == {r.fid for r in ms.records}
     assert sloped_area([p for b in buildings for p in b.polyhedra]) > 0
+
+
+# three Den Haag parts (local frame, m) whose shared walls miss each other by 8 to 46 micrometres: C's corner
+# (18.833, 133.537) lies 8 um inside A's wall, A's corner (18.893, 133.484) 46 um off B's wall
+ROW_A = ([[18.157, 134.134, 0], [18.157, 134.134, 4.025], [18.893, 133.484, 0], [18.893, 133.484, 4.025],
+          [21.16, 137.599, 0], [21.16, 137.599, 4.025], [21.907, 136.944, 0], [21.907, 136.944, 4.025]],
+         [[3, 1, 0, 2], [1, 5, 4, 0], [5, 7, 6, 4], [7, 3, 2, 6], [7, 5, 1, 3], [2, 0, 4, 6]])
+ROW_B = ([[15.74, 130.02, 0], [15.74, 130.02, 7.048], [18.833, 133.537, 0], [18.833, 133.537, 7.048],
+          [19.017, 127.175, 10.229], [22.07, 130.68, 10.229], [22.293, 124.33, 0], [22.293, 124.33, 7.048],
+          [25.308, 127.824, 0], [25.308, 127.824, 7.048]],
+         [[1, 3, 2, 0], [3, 9, 8, 2], [9, 7, 6, 8], [7, 1, 0, 6], [9, 3, 5], [1, 7, 4], [3, 1, 4, 5], [7, 9, 5, 4],
+          [0, 2, 8, 6]])
+ROW_C = ([[16.494, 132.212, 0], [16.494, 132.212, 5.025], [17.149, 131.623, 0], [17.149, 131.623, 5.025],
+          [18.157, 134.134, 0], [18.157, 134.134, 5.025], [18.833, 133.537, 0], [18.833, 133.537, 5.025]],
+         [[3, 1, 0, 2], [1, 5, 4, 0], [5, 7, 6, 4], [7, 3, 2, 6], [7, 5, 1, 3], [2, 0, 4, 6]])
+
+
+def test_parts_whose_shared_walls_miss_by_micrometres_are_conformed_and_unite_into_one_shell():
+    from cityseam.core.model import Polyhedron
+    from cityseam.models.conform import conform_parts
+    from cityseam.union.walk3d_general import unite_polyhedra_detail
+
+    polys = [Polyhedron(np.array(V, float), [[np.array(f, np.int64)] for f in F]) for V, F in (ROW_A, ROW_B, ROW_C)]
+    conformed, counts = conform_parts(polys, TOL)
+    vols = [unite_polyhedra_detail([p], TOL).volume for p in conformed]
+    # conforming moves faces by at most CONFORM (1 cm) at their new vertices: the parts' volumes barely change
+    assert sum(vols) == pytest.approx(sum(unite_polyhedra_detail([p], TOL).volume for p in polys), abs=0.01)
+    assert counts["t_junctions"] >= 2 and counts["wall_cuts"] >= 2 and counts["reverted"] == 0
+    # every vertex stays where it was or lies within CONFORM of the input's edges: nothing moved
+    for p, q in zip(polys, conformed):
+        assert {tuple(v) for v in p.vertices.round(6)} <= {tuple(v) for v in q.vertices.round(6)}
+    res = unite_polyhedra_detail(conformed, TOL, "bridge", bridge_width=1.0)
+    assert len(res.polyhedra) == 1
+    # the parts meet face to face now, without overlap: the union is their sum (manifold3d's union of the
+    # conformed parts: 377.313360 m^3)
+    assert res.volume == pytest.approx(sum(vols), abs=1e-6)
+    assert res.volume == pytest.approx(377.313360, abs=1e-6)
+
+
+@pytest.mark.skipif(not os.path.exists(DENHAAG), reason="tests/data/denhaag not present")
+def test_den_haag_city_blocks_unite_whole_without_the_per_building_retry():
+    ms = load_model({"path": DENHAAG, "lod": "", "crs": "EPSG:7415"}, {"crs": ""}, TOL)
+    buildings, rep = unite(ms)
+    assert rep["failures"] == [] and rep["fallbacks"] == []
+    assert not any("united on its own" in x for r in ms.records for x in r.reasons)
+    assert sorted(len(b.members) for b in buildings) == [1, 2, 11, 26]

@@ -11,8 +11,12 @@ stage's counterpart; data flows one way: :mod:`cityseam.ingest.citymodel` -> her
    with its lowest ground point at z = 0, the ground vertices of its parts (their GroundSurface
    rings, or their lowest points) within GROUND_SNAP of the building's lowest one moved down to
    z = 0 (the surface stage puts them on the terrain, so walls reach the ground and ground
-   surfaces are replaced by the terrain), and its parts united by the general walk (planar facets
-   of any slope). A cluster the walk cannot unite is united again from its parts' LoD1 prisms.
+   surfaces are replaced by the terrain), its parts made to meet face to face (:mod:`.conform`:
+   shared walls that miss each other by up to CONFORM are cut at each other's corners) and united
+   by the general walk (planar facets of any slope). Where a bridge cannot be built along a sloped
+   contact the contacts stay separate shells; where the conformed parts fail, the parts as they
+   came are tried; a cluster the walk cannot unite is retried building by building, then from the
+   parts' LoD1 prisms.
 """
 from __future__ import annotations
 
@@ -26,6 +30,7 @@ from cityseam.core.model import REJECTED, REPAIRED, USED, Building, CitySeamErro
 from cityseam.core.tolerances import Tolerances
 from cityseam.footprints.load import FootprintSet
 
+from .conform import conform_parts
 from .repair import check_part, lod1_prism, part_footprint
 
 FELL_BACK = "fell_back"
@@ -274,10 +279,27 @@ def _unite_group(mset: ModelSet, group: list, tol: Tolerances, non_manifold: str
         polys = [pr for b in group for pr in _prisms_of(mset.solids[b], base, tol)]
     else:
         polys = [poly for b in group for poly in _placed(mset.solids[b], base, tol)]
-    try:
-        return unite_polyhedra_detail(polys, tol, non_manifold, bridge_width=width)
-    except UnionFailed as exc:
-        return str(exc)
+    conformed, counts = conform_parts(polys, tol)
+
+    def walk(ps, nm):
+        try:
+            return unite_polyhedra_detail(ps, tol, nm, bridge_width=width)
+        except UnionFailed as exc:
+            return str(exc)
+
+    res = walk(conformed, non_manifold)
+    if isinstance(res, str) and non_manifold == "bridge" and "sloped edge" in res:
+        res2 = walk(conformed, "separate")  # a bridge cannot be built along a sloped contact
+        if not isinstance(res2, str):
+            res2.notes.insert(0, f"non_manifold = 'bridge' failed ({res}): the contacts kept as separate shells")
+            res = res2
+    if isinstance(res, str) and any(counts.values()):
+        res2 = walk(polys, non_manifold)  # the parts as they came
+        res = res2 if not isinstance(res2, str) else res
+    elif not isinstance(res, str) and any(counts.values()):
+        res.notes.insert(0, "parts conformed before the union: " + ", ".join(
+            f"{v} {k.replace('_', ' ')}" for k, v in counts.items() if v))
+    return res
 
 
 def _prisms_of(parts, base: float, tol: Tolerances):
