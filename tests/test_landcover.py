@@ -147,3 +147,129 @@ def test_each_class_patch_gets_its_own_z0_in_nut(tmp_path):
     nut = open(os.path.join(case, "0", "nut")).read()
     assert re.search(r"terrain_water\s*\{\s*type\s+nutkAtmRoughWallFunction;\s*z0\s+uniform 0.0002;", nut)
     assert re.search(r"buildings\s*\{\s*type\s+nutkAtmRoughWallFunction;\s*z0\s+uniform 0.01;", nut)
+
+
+def sloped_ground(slope: float = 0.1):
+    """A DEM rising ``slope`` m per m eastwards over the whole BOUNDARY (1 m cells)."""
+    from cityseam.ingest.dem import Ground
+
+    x = np.arange(-45.0, 56.0)
+    z = np.tile(slope * x, (len(x), 1))
+    return Ground(z=z, x0=-45.0, y0=-45.0, dx=1.0, dy=1.0, report={"resolution_m": 1.0})
+
+
+@pytest.mark.parametrize("level, expected", [([], 1.0), ([0.25], 0.25)])
+def test_a_flattened_water_class_is_level_at_its_lowest_ground_or_its_given_level(level, expected):
+    lc = landcover(("water", 0.0002, [("w:1", shapely.box(10, 2, 16, 8))]))
+    lc.classes[0].flatten, lc.classes[0].level = True, level
+    surf, rep = build_surface([box_building("b1", -30, -30, -20, -20, 5.0)], sloped_ground(), BOUNDARY, TERRAIN,
+                              {}, TOL, landcover=lc)
+    assert rep["boundary_loops"] == 1 and rep["non_manifold_edges"] == 0 and rep["inconsistent_edges"] == 0
+    assert rep["landcover"]["flattened"] == {"terrain_water": pytest.approx(expected)}
+    water = surf.patch_names.index("terrain_water")
+    zw = surf.vertices[np.unique(surf.faces[surf.patch == water]), 2]
+    assert np.allclose(zw, expected, atol=1e-9)
+    # the terrain away from the water still follows the slope
+    far = surf.vertices[:, 0] > 30
+    assert np.allclose(surf.vertices[far, 2], 0.1 * surf.vertices[far, 0], atol=1e-6)
+    assert rep["landcover"]["qt"]["terrain_water"]["min"] >= 0.1
+
+
+def hill_with_landcover(folder):
+    """test_terrain_only's hill (wind from the west) with a 40 x 50 m wood on the plain north-west of
+    the hill (a canopy 0-10 m, LAD 1, Cd 0.2) and a flattened 40 x 40 m pond south-east of it."""
+    import json
+
+    from test_terrain_only import hill_config
+
+    def square(kind, x0, y0, x1, y1):  # local frame -> EPSG:32631 (the hill's origin 500000, 4000000)
+        x0, x1, y0, y1 = x0 + 5e5, x1 + 5e5, y0 + 4e6, y1 + 4e6
+        return {"type": "Feature", "properties": {"kind": kind},
+                "geometry": {"type": "Polygon", "coordinates": [[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]]}}
+
+    path = folder / "cover.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [square("wood", 10, 150, 50, 200),
+                                                                        square("pond", 150, 10, 190, 50)]}))
+    cfg = hill_config(folder)
+    raw = cfg.to_dict()
+    raw["landcover"] = {"path": str(path), "crs": "EPSG:32631", "default_class": "grass", "classes": [
+        {"name": "wood", "where": "kind = 'wood'", "z0": 0.5,
+         "canopy": {"height": 10.0, "base": 0.0, "leaf_area_density": 1.0, "drag": 0.2}},
+        {"name": "pond", "where": "kind = 'pond'", "z0": 0.0002, "flatten": True}]}
+    raw["case"]["z0"] = 0.03
+    raw = {s: {k: v for k, v in t.items() if v not in ("", [], None) or k in ("classes",)} for s, t in raw.items()}
+    return config_mod.from_dict(raw, source=str(folder / "hill.toml"), base_dir=str(folder))
+
+
+@pytest.fixture(scope="module")
+def wood_run(tmp_path_factory):
+    from cityseam.pipeline import run
+
+    return run(hill_with_landcover(tmp_path_factory.mktemp("wood")))
+
+
+def test_a_canopy_class_becomes_a_cell_zone_with_a_darcy_forchheimer_source(wood_run):
+    from cityseam.export.openfoam_case import canopy_zones
+
+    case = os.path.join(wood_run.outdir, "openfoam")
+    zones = open(os.path.join(case, "constant", "polyMesh", "cellZones")).read()
+    opts = open(os.path.join(case, "constant", "fvOptions")).read()
+    cells = canopy_zones(wood_run.site.vmesh, {"terrain_wood": {"height": 10.0, "base": 0.0}})["canopy_wood"]
+    assert len(cells) > 10 and f"List<label> {len(cells)}" in zones
+    assert re.search(r"type\s+explicitPorositySource;", opts) and re.search(r"cellZone\s+canopy_wood;", opts)
+    assert re.search(r"f\s+f \[0 -1 0 0 0 0 0\] \(0\.4 0\.4 0\.4\);", opts)  # f = 2 Cd LAD = 2 x 0.2 x 1
+    vm = wood_run.site.vmesh
+    C = vm.points[vm.tets[cells]].mean(axis=1)
+    assert np.all((C[:, 0] > 10) & (C[:, 0] < 50) & (C[:, 1] > 150) & (C[:, 1] < 200))
+    assert np.all(C[:, 2] < 10.2 + 10.0)
+
+
+def test_the_inlet_z0_is_the_log_mean_of_the_land_cover_upwind_and_nut_has_each_patch_z0(wood_run):
+    case = os.path.join(wood_run.outdir, "openfoam")
+    nut = open(os.path.join(case, "0", "nut")).read()
+    for patch, z0 in (("terrain", 0.03), ("terrain_wood", 0.5), ("terrain_pond", 0.0002)):
+        assert re.search(rf"{patch}\s*\{{\s*type\s+nutkAtmRoughWallFunction;\s*z0\s+uniform {z0:g};", nut), patch
+    U = open(os.path.join(case, "0", "U")).read()
+    z0_in = float(re.search(r"inlet\s*\{[^}]*?z0\s+uniform ([0-9.e+-]+);", U).group(1))
+    # the wood lies in the upwind third (wind from the west), the pond does not: between grass and wood
+    assert 0.03 < z0_in < 0.5 and "terrain_wood" in U
+
+
+def test_the_pond_is_level(wood_run):
+    surf = wood_run.site.surface
+    pond = surf.patch_names.index("terrain_pond")
+    z = surf.vertices[np.unique(surf.faces[surf.patch == pond]), 2]
+    level = wood_run.report["surface"]["landcover"]["flattened"]["terrain_pond"]
+    assert np.ptp(z) < 1e-9 and z[0] == pytest.approx(level)
+
+
+def foam_field(path: str, n: int) -> np.ndarray:
+    """The internalField (n,) or (n,3) of an ascii OpenFOAM field file."""
+    text = open(path).read()
+    m = re.search(r"internalField\s+nonuniform\s+List<(\w+)>\s*(\d+)\s*\(", text)
+    assert m and int(m.group(2)) == n
+    body = text[m.end():text.index(")\n;", m.end())]
+    vals = np.array(body.replace("(", " ").replace(")", " ").split(), float)
+    return vals.reshape(n, 3) if m.group(1) == "vector" else vals
+
+
+@pytest.mark.skipif(not __import__("cityseam.export.openfoam_case", fromlist=["x"]).foam_bashrc(),
+                    reason="OpenFOAM not installed")
+def test_the_canopy_case_runs_and_the_wind_in_the_wood_is_slower_than_beside_it(wood_run):
+    from cityseam.export.openfoam_case import canopy_zones, foam_run
+
+    case = os.path.join(wood_run.outdir, "openfoam")
+    r = foam_run("./Allrun", case, timeout=600)
+    log = open(os.path.join(case, "log.simpleFoam")).read()
+    assert r.returncode == 0 and "End" in log and "FOAM FATAL" not in log, log[-3000:]
+    assert "canopy_wood" in log  # the porosity source was read and selected its zone
+    vm = wood_run.site.vmesh
+    inside = canopy_zones(vm, {"terrain_wood": {"height": 10.0, "base": 0.0}})["canopy_wood"]
+    U = np.linalg.norm(foam_field(os.path.join(case, "20", "U"), len(vm.tets)), axis=1)
+    C = vm.points[vm.tets].mean(axis=1)
+    # beside it: the same heights over the plain, north of the hill, outside the wood
+    beside = np.flatnonzero((C[:, 2] > 10.0) & (C[:, 2] < 20.0) & (C[:, 1] > 150) & (C[:, 1] < 200)
+                            & (C[:, 0] > 60) & (C[:, 0] < 100))
+    beside = np.setdiff1d(beside, inside)
+    assert len(beside) > 10
+    assert U[inside].mean() < 0.8 * U[beside].mean()

@@ -285,6 +285,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "u_ref": Key("float", 2.0, "reference wind speed (m/s) at z_ref", check=_positive),
         "z_ref": Key("float", 10.0, "reference height (m)", check=_positive),
         "z0": Key("float", 0.1, "aerodynamic roughness length (m)", check=_positive),
+        "z0_from": Key("str", "landcover", "the inlet profile's z0: \"landcover\" = with [landcover] classes, the "
+                       "area-weighted logarithmic mean of the ground patches' z0 in the upwind third of the domain "
+                       "(the terrain's is [case] z0), \"config\" = [case] z0", choices=("landcover", "config")),
         "source": Key("point", [], "tracer release point [x, y, z] in the target CRS; default: upwind of the centre"),
         "iterations": Key("int", 500, "simpleFoam iterations in the case", check=_positive),
         "processors": Key("int", 1, "MPI ranks per case: > 1 writes system/decomposeParDict (scotch) and a parallel "
@@ -318,7 +321,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                            "z0": Key("float", None, "aerodynamic roughness length (m) of the class's patch",
                                      check=_positive),
                            "flatten": Key("bool", False, "the class's ground is made level at its lowest point "
-                                          "(water)"),
+                                          "(water), or at level"),
+                           "level": Key("list[float]", [], "with flatten: [z], the elevation (m, the DEM's heights) "
+                                        "of the level surface; [] = the lowest ground over the class",
+                                        check=lambda v: None if len(v) <= 1 else "must be [] or [z]"),
                            "canopy": Key("table", {}, "a tree canopy over the class: a porous zone between base "
                                          "and height above the terrain", items={
                                              "height": Key("float", None, "canopy top above the terrain (m)",

@@ -259,7 +259,8 @@ def stage_export_mesh(cfg: Config, site: Site, outdir: str) -> list[str]:
         from cityseam.export.openfoam_case import write_case
 
         classes = (cfg.data.get("landcover") or {}).get("classes") or []
-        cfg_case = dict(cfg["case"], patch_z0={f"terrain_{c['name']}": c["z0"] for c in classes})
+        cfg_case = dict(cfg["case"], patch_z0={f"terrain_{c['name']}": c["z0"] for c in classes},
+                        patch_canopy={f"terrain_{c['name']}": c["canopy"] for c in classes if c.get("canopy")})
         paths.append(write_case(site.vmesh, site.spec, cfg_case, os.path.join(outdir, "openfoam"),
                                 site.footprints.frame))
     return paths

@@ -11,6 +11,24 @@ inlet ``atmBoundaryLayerInlet{Velocity,K,Epsilon}`` with U_ref at z_ref and roug
 fixed pressure; terrain ``nutkAtmRoughWallFunction`` with z0, buildings with z0 = 0.01 m; sides
 and top symmetry; a round domain's ``sides`` patch is a freestream boundary (inflow or outflow
 depending on the local flux) carrying the log-law profile.
+
+Land cover ([landcover], :mod:`cityseam.landcover`): each class patch terrain_<name> gets its own z0
+in 0/nut (``cfg_case["patch_z0"]``). With [case] z0_from = "landcover" (the default) the inlet
+profile's z0 is the land cover's upwind of the site (:func:`inlet_z0`): the area-weighted
+logarithmic mean, exp(sum A_i ln z0_i / sum A_i), of the ground patches' z0 over their faces whose
+centres lie in the upwind third of the domain along the wind (the terrain's z0 is [case] z0). The
+log law blends roughness logarithmically (u* ~ 1 / ln(z / z0)), so the log mean is the roughness
+of the blend; an arithmetic mean would let a few trees outweigh a lake.
+
+Tree canopies (``cfg_case["patch_canopy"]``: {patch: {height, base, leaf_area_density, drag}}):
+a cellZone canopy_<name> per canopy class in constant/polyMesh/cellZones (the cells whose centres
+lie over the class's patch, between base and height above it; computed here from the tetrahedra's
+centres), and an ``explicitPorositySource`` (DarcyForchheimer) on it in constant/fvOptions. The
+canopy drag per unit volume is Cd LAD |U| U (Cd the leaf drag coefficient, LAD the leaf area
+density, m^2/m^3); OpenFOAM's DarcyForchheimer source is S = -(mu d + rho |U| f / 2) U, so d = 0
+and f = 2 Cd LAD (1/m) in all three directions. No canopy sources of k and epsilon: the
+kEpsilon model of v1912 has none built in (they would need a codedSource), so the canopy takes
+momentum only.
 """
 from __future__ import annotations
 
@@ -125,6 +143,14 @@ def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> Non
     w = np.round(spec.wind, 12) + 0.0  # no 1e-17 components, no -0
     flow = np.array([w[0], w[1], 0.0])
     pts = np.asarray(vm.points, float)
+    z0_wall = z0  # the terrain patch's, [case] z0
+    z0_note = ""
+    if patch_z0 and cfg_case.get("z0_from", "landcover") == "landcover":
+        z0, share = inlet_z0(vm, flow, z0, patch_z0)
+        z0_note = ("        // z0: the land cover's upwind (area-weighted log mean over the upwind third: "
+                   + ", ".join(f"{n} {100 * f:.0f}%" for n, f in share.items()) + ")\n")
+    canopies = dict(cfg_case.get("patch_canopy") or {})
+    zones = canopy_zones(vm, canopies) if canopies else {}
     z_ground = spec.z_flat if spec.z_flat is not None else float(
         pts[np.unique(vm.bfaces[vm.bpatch == vm.patch_names.index("terrain")]), 2].min()
         if "terrain" in vm.patch_names else pts[:, 2].min())
@@ -134,7 +160,7 @@ def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> Non
         raise CitySeamError(f"[case] source = {cfg_case.get('source')}: the release point "
                             f"{source.round(2).tolist()} (local frame) is outside the domain")
     topo = vm.face_topology() if getattr(vm, "polymesh_dir", None) else face_topology(vm)
-    abl = (f"        flowDir         ({flow[0]:.9g} {flow[1]:.9g} 0);\n        zDir            (0 0 1);\n"
+    abl = z0_note + (f"        flowDir         ({flow[0]:.9g} {flow[1]:.9g} 0);\n        zDir            (0 0 1);\n"
            f"        Uref            {u_ref:g};\n        Zref            {z_ref:g};\n"
            f"        z0              uniform {z0:g};\n        zGround         uniform {z_ground:.6g};\n")
 
@@ -143,7 +169,7 @@ def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> Non
         if ptype == "symmetry":
             return "        type            symmetry;\n"
         if ptype == "wall":  # [case] z0 on the terrain, a land-cover class's own on its patch (patch_z0)
-            zz = patch_z0.get(name, z0 if name == "terrain" else BUILDING_Z0)
+            zz = patch_z0.get(name, z0_wall if name == "terrain" else BUILDING_Z0)
             return {
                 "U": "        type            noSlip;\n",
                 "p": "        type            zeroGradient;\n",
@@ -210,6 +236,8 @@ def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> Non
                 "        C1          1.44;\n        C2          1.92;\n        sigmak      1.0;\n"
                 "        sigmaEps    1.11;\n    }\n}\n")
     _write_dict(tmp, "system", "controlDict", _control_dict(iters, source))
+    if zones:
+        _write_canopies(tmp, zones, canopies)
     _write_dict(tmp, "system", "fvSchemes", FV_SCHEMES)
     _write_dict(tmp, "system", "fvSolution", FV_SOLUTION)
     nproc = int(cfg_case.get("processors", 1))
@@ -224,6 +252,126 @@ def write_case_setup(vm, spec, cfg_case: dict, case_dir: str, frame=None) -> Non
     os.chmod(os.path.join(tmp, "Allrun"), 0o755)
     with atomic_open(os.path.join(tmp, "case.foam"), "w") as fh:
         fh.write("")
+
+
+def ground_patches(vm, z0: float, patch_z0: dict) -> dict:
+    """{patch id: z0 (m)} of the ground's wall patches: terrain ([case] z0) and the class patches."""
+    return {i: (z0 if n == "terrain" else float(patch_z0[n])) for i, n in enumerate(vm.patch_names)
+            if n == "terrain" or n in patch_z0}
+
+
+def inlet_z0(vm, flow: np.ndarray, z0: float, patch_z0: dict) -> tuple[float, dict]:
+    """The inlet profile's z0 (m) from the land cover upwind, and each ground patch's share of the
+    area it was taken over: the area-weighted logarithmic mean of the ground patches' z0 (terrain:
+    ``z0``, the classes: ``patch_z0``) over their boundary faces whose centres lie in the upwind third
+    of the domain along ``flow`` (3,) (the domain's extent along the wind from all its points).
+    Returns ``z0`` itself when no ground face lies there."""
+    pts = np.asarray(vm.points, float)
+    ground = ground_patches(vm, z0, patch_z0)
+    F, P = np.asarray(vm.bfaces), np.asarray(vm.bpatch)
+    on = np.isin(P, list(ground))
+    T = pts[F[on]]
+    c = T.mean(axis=1) @ flow
+    along = pts @ flow
+    lo = float(along.min())
+    up = c <= lo + (float(along.max()) - lo) / 3.0
+    area = 0.5 * np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)[up]
+    if not len(area) or area.sum() <= 0:
+        return z0, {}
+    zz = np.array([ground[int(p)] for p in P[on][up]])
+    total = float(area.sum())
+    share = {vm.patch_names[i]: float(area[P[on][up] == i].sum()) / total for i in ground}
+    return float(np.exp(np.sum(area * np.log(zz)) / total)), {n: f for n, f in share.items() if f > 0}
+
+
+def canopy_zones(vm, canopies: dict) -> dict:
+    """{zone name canopy_<class>: sorted cell ids (k,) int64} of the tetrahedra whose centres lie
+    over a canopy class's patch (its faces, projected on xy) between ``base`` and ``height`` (m)
+    above that patch's surface there. canopies: {patch name terrain_<class>: {height, base, ...}}.
+    Raises CitySeamError for a mesh without tetrahedra ([mesh] cells = "poly", snappyHexMesh) or a
+    canopy whose zone holds no cell (a canopy thinner or smaller than the cells)."""
+    import shapely
+
+    tets = getattr(vm, "tets", None)
+    if tets is None or getattr(vm, "polymesh_dir", None):
+        raise CitySeamError("[landcover] canopy: the canopy zones are made from tetrahedral cells; "
+                            "use [mesh] cells = \"tet\" with the Gmsh or Netgen volume mesher")
+    pts = np.asarray(vm.points, float)
+    C = pts[np.asarray(tets)].mean(axis=1)
+    F, P = np.asarray(vm.bfaces), np.asarray(vm.bpatch)
+    out = {}
+    for name, cp in canopies.items():
+        zone = "canopy_" + (name[len("terrain_"):] if name.startswith("terrain_") else name)
+        if name not in vm.patch_names:
+            raise CitySeamError(f"[landcover] canopy of {name}: the mesh has no patch {name}")
+        T = pts[F[P == vm.patch_names.index(name)]]
+        lo, hi = T.min(axis=(0, 1)), T.max(axis=(0, 1))
+        cand = np.flatnonzero(np.all((C[:, :2] >= lo[:2]) & (C[:, :2] <= hi[:2]), axis=1)
+                              & (C[:, 2] >= lo[2] + cp["base"]) & (C[:, 2] <= hi[2] + cp["height"]))
+        tree = shapely.STRtree(shapely.polygons(T[:, :, :2]))
+        pi, ti = tree.query(shapely.points(C[cand, :2]), predicate="within")
+        pi, first = np.unique(pi, return_index=True)  # a centre on an edge between two faces: once
+        ti = ti[first]
+        # the patch's height under each centre: the plane of the face it lies over
+        A, B, D = T[ti, 0], T[ti, 1], T[ti, 2]
+        n = np.cross(B - A, D - A)
+        q = C[cand[pi]]
+        zg = A[:, 2] - ((q[:, 0] - A[:, 0]) * n[:, 0] + (q[:, 1] - A[:, 1]) * n[:, 1]) / n[:, 2]
+        above = q[:, 2] - zg
+        cells = np.sort(cand[pi][(above >= cp["base"]) & (above <= cp["height"])])
+        if not len(cells):
+            raise CitySeamError(f"[landcover] canopy of {name} (base {cp['base']:g} m, height {cp['height']:g} m): "
+                                "no cell centre lies in it; make the mesh finer there or the canopy larger")
+        out[zone] = cells.astype(np.int64)
+    return out
+
+
+def _write_canopies(case: str, zones: dict, canopies: dict) -> None:
+    """constant/polyMesh/cellZones (one cellZone per canopy) and constant/fvOptions (a
+    DarcyForchheimer explicitPorositySource on each: d = 0, f = 2 Cd LAD; see the module doc)."""
+    body = [f"{len(zones)}\n(\n"]
+    for zone, cells in zones.items():
+        ids = "\n".join(" ".join(map(str, cells[i:i + 16].tolist())) for i in range(0, len(cells), 16))
+        body.append(f"{zone}\n{{\n    type cellZone;\ncellLabels      List<label> {len(cells)}\n(\n{ids}\n);\n}}\n")
+    body.append(")\n")
+    with atomic_open(os.path.join(case, "constant", "polyMesh", "cellZones"), "w") as fh:
+        fh.write(_header("regIOobject", "cellZones", "constant/polyMesh"))
+        fh.write("".join(body))
+    opts = []
+    by_zone = {"canopy_" + (n[len("terrain_"):] if n.startswith("terrain_") else n): cp for n, cp in canopies.items()}
+    for zone in zones:
+        cp = by_zone[zone]
+        f = 2.0 * float(cp["drag"]) * float(cp["leaf_area_density"])
+        opts.append(f"""{zone}_drag
+{{
+    // canopy drag Cd LAD |U| U: Cd = {cp['drag']:g}, LAD = {cp['leaf_area_density']:g} m^2/m^3, f = 2 Cd LAD
+    type            explicitPorositySource;
+    active          true;
+    explicitPorositySourceCoeffs
+    {{
+        type            DarcyForchheimer;
+        selectionMode   cellZone;
+        cellZone        {zone};
+        DarcyForchheimerCoeffs
+        {{
+            d   d [0 -2 0 0 0 0 0] (0 0 0);
+            f   f [0 -1 0 0 0 0 0] ({f:.6g} {f:.6g} {f:.6g});
+            coordinateSystem
+            {{
+                type    cartesian;
+                origin  (0 0 0);
+                rotation
+                {{
+                    type    axes;
+                    e1      (1 0 0);
+                    e2      (0 1 0);
+                }}
+            }}
+        }}
+    }}
+}}
+""")
+    _write_dict(case, "constant", "fvOptions", "\n".join(opts))
 
 
 def _write_dict(case: str, folder: str, name: str, body: str) -> None:

@@ -9,14 +9,15 @@ from cityseam.core.model import CitySeamError, Frame
 
 @dataclass
 class LandClass:
-    """One [[landcover.classes]] entry and its polygons: name, z0 (m), flatten, canopy ({} or height,
-    base, leaf_area_density, drag); polys: [(feature id, shapely (Multi)Polygon, local frame)]."""
+    """One [[landcover.classes]] entry and its polygons: name, z0 (m), flatten, level, canopy ({} or
+    height, base, leaf_area_density, drag); polys: [(feature id, shapely (Multi)Polygon, local frame)]."""
 
     name: str
     z0: float
     flatten: bool = False
     canopy: dict = field(default_factory=dict)
     polys: list = field(default_factory=list)
+    level: list = field(default_factory=list)  # with flatten: [z] (m), or [] = the lowest ground over it
 
     @property
     def patch(self) -> str:
@@ -90,7 +91,8 @@ def read_landcover(cfg_lc: dict, frame: Frame) -> LandCover:
             raise CitySeamError(f"{where}: layer {layer.GetName()!r} has no CRS; set [landcover] crs")
         src.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
         ct = None if src.IsSame(dst) else osr.CoordinateTransformation(src, dst)
-        lclass = LandClass(c["name"], float(c["z0"]), bool(c.get("flatten")), dict(c.get("canopy") or {}))
+        lclass = LandClass(c["name"], float(c["z0"]), bool(c.get("flatten")), dict(c.get("canopy") or {}),
+                           level=[float(v) for v in c.get("level") or []])
         layer.ResetReading()
         for feat in layer:
             fid = f"{layer.GetName()}:{feat.GetFID()}"

@@ -4,6 +4,13 @@ from __future__ import annotations
 import numpy as np
 
 
+def _polygonal(geom):
+    """The polygonal part of a geometry (a collection's polygons), possibly empty."""
+    from .read import _polygonal as polygonal
+
+    return polygonal(geom)
+
+
 def _opening(geom, r: float):
     """geom without its parts narrower than 2 r (mitred buffers in and out, kept inside geom)."""
     if r <= 0 or geom.is_empty:
@@ -38,8 +45,11 @@ def class_regions(lc, boundary: np.ndarray, footprints: list, snap: float, preci
             u = shapely.snap(u, outline, snap)
         if not u.is_empty and not taken.is_empty:
             u = shapely.snap(u, taken.boundary, snap)
-        u = shapely.make_valid(u) if not u.is_valid else u
-        reg = shapely.difference(shapely.intersection(u, terrain, grid_size=q), taken, grid_size=q)
+        u = _polygonal(shapely.make_valid(u) if not u.is_valid else u)
+        # (the overlays keep their polygonal parts: an edge snapped onto another leaves lines behind,
+        # which GEOS refuses as mixed-dimension input to the next overlay)
+        reg = _polygonal(shapely.difference(_polygonal(shapely.intersection(u, terrain, grid_size=q)), taken,
+                                            grid_size=q))
         reg = _opening(reg, 0.5 * snap)
         reg = shapely.set_precision(shapely.make_valid(reg), q)
         reg = shapely.union_all([g for g in getattr(reg, "geoms", [reg]) if g.geom_type == "Polygon"

@@ -91,7 +91,8 @@ def build_surface(buildings: list[Building], ground, boundary: np.ndarray, cfg_t
     loop (the error names the buildings and places, and carries ``surface`` and ``report``: every
     count), or degenerate triangles. Vertices that coincide on the snap grid are merged in a surface
     that passes (the checks counted on them merged). landcover: a :class:`cityseam.landcover.LandCover`
-    whose classes are imprinted into the terrain, each its own patch terrain_<name> (report "landcover").
+    whose classes are imprinted into the terrain, each its own patch terrain_<name> (report "landcover");
+    the classes with flatten are level (:func:`cityseam.landcover.flatten.levelled`, report "flattened").
     """
     # it makes a million small objects and no cycles, and large arrays by the thousand
     with paused_gc(), retained_heap():
@@ -122,6 +123,9 @@ def _build_surface(buildings, ground, boundary, cfg_terrain, cfg_fp, tol, progre
     if landcover is not None and landcover.classes:  # the class vertices on outlines made building vertices
         buildings, prepared, excluded, gaps, hair, regions, lc_report = _landcover_regions(
             landcover, buildings, prepared, excluded, boundary, near, thr, tol)
+        from cityseam.landcover.flatten import levelled
+
+        ground, lc_report["flattened"] = levelled(ground, regions, 2 * tol.precision, min(res, near))
     site = place_buildings(buildings, prepared, excluded, ground, boundary, how, res, near, hmax, tol, notes,
                            check_cancel)
     if regions is not None:
