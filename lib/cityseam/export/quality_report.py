@@ -32,8 +32,9 @@ def write_histograms(surface: Surface, outdir: str, title: str = "") -> list[str
     """qt_histogram.png (all triangles, by group, stacked) and qt_histogram_groups.png (one
     panel per group, share of triangles per 0.05 bin, as in the paper's Figs. 7-8)."""
     plt = _plt()
-    _, q, nz = triangle_measures(surface.vertices, surface.faces)  # one gather of the corners (compiled when built)
-    kind = triangle_kinds(surface, nz)
+    area, q, nz = triangle_measures(surface.vertices, surface.faces)  # one gather of the corners (compiled when built)
+    del area
+    kind = triangle_kinds(surface, nz).astype(np.int8)  # 0, 1, 2: an eighth of the memory
     del nz
     bins = np.linspace(0, 1, 21)
     paths = []
