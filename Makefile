@@ -61,7 +61,7 @@ demo: setup
 	$(VENV)/bin/cityseam run samples/okc/okc.toml --out out/okc
 
 test: setup
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q --durations=25 tests
 
 test-fast: setup
 	$(PY) -m pytest -q -m "not slow" tests
