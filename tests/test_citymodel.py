@@ -247,9 +247,9 @@ def test_parts_whose_shared_walls_miss_by_micrometres_are_conformed_and_unite_in
     res = unite_polyhedra_detail(conformed, TOL, "bridge", bridge_width=1.0)
     assert len(res.polyhedra) == 1
     # the parts meet face to face now, without overlap: the union is their sum (manifold3d's union of the
-    # conformed parts: 377.313360 m^3)
+    # conformed parts: 377.314516 m^3)
     assert res.volume == pytest.approx(sum(vols), abs=1e-6)
-    assert res.volume == pytest.approx(377.313360, abs=1e-6)
+    assert res.volume == pytest.approx(377.314516, abs=1e-6)
 
 
 @pytest.mark.skipif(not os.path.exists(DENHAAG), reason="tests/data/denhaag not present")

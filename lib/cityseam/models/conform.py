@@ -24,6 +24,8 @@ Vertices: (n,3) float64 metres in the local frame; loops int64 index arrays.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cityseam.core.model import Polyhedron
@@ -159,9 +161,11 @@ def conform_parts(polys: list[Polyhedron], tol: Tolerances, snap: float = CONFOR
         new_of.append(new)
     out = []
     counts["reverted"] = 0
+    counts["faces_triangulated"] = 0
     for poly, part, new in zip(polys, parts, new_of):
         if new:
             counts["wall_cuts"] += _cut_walls(part, new, tol, snap)
+            counts["faces_triangulated"] += _triangulate_bent(part, new)
         if _closed(part.faces):
             out.append(part.polyhedron())
         else:  # an edit the rules above do not cover: the part as it was
@@ -201,6 +205,7 @@ def _cut_walls(part: _Part, new: set, tol: Tolerances, snap: float) -> int:
         pieces, edge, c = got
         faces[k:k + 1] = [[p] for p in pieces]
         cuts += 1
+        new.add(c)  # the faces across the cut edge get it too: _triangulate_bent looks at them
         if edge is not None:
             a, b = edge
             for f2 in faces:
@@ -261,6 +266,89 @@ def _cut_one(part: _Part, face, new: set, tol: Tolerances, snap: float):
         if len(l1) >= 3 and len(l2) >= 3:
             return [l1, l2], edge, c
     return None
+
+
+PLANE_EPS = 1e-7
+"""A face further than this (m) from its plane is split into triangles here (the walk would split it
+too, with ears that may be needles along a row of nearly collinear points)."""
+
+
+def _triangulate_bent(part: _Part, new: set) -> int:
+    """Split the part's one-loop faces with a new vertex that are no longer planar into triangles,
+    the fattest ear first (largest smallest angle), so that a row of nearly collinear points on an
+    eaves line is fanned to the far side of the face instead of clipped into needles. Returns the
+    faces split."""
+    out, n_split = [], 0
+    for face in part.faces:
+        lp = face[0]
+        if len(face) != 1 or len(lp) < 4 or not new.intersection(lp):
+            out.append(face)
+            continue
+        P = np.array([part.V[i] for i in lp])
+        nv = np.cross(P, np.roll(P, -1, axis=0)).sum(axis=0)
+        ln = float(np.linalg.norm(nv))
+        if ln == 0:
+            out.append(face)
+            continue
+        n = nv / ln
+        d = P @ n
+        if float(np.ptp(d)) <= PLANE_EPS:
+            out.append(face)
+            continue
+        tris = _fat_ears(P, n)
+        if tris is None:
+            out.append(face)
+            continue
+        out += [[[lp[a], lp[b], lp[c]]] for a, b, c in tris]
+        n_split += 1
+    part.faces = out
+    return n_split
+
+
+def _fat_ears(P: np.ndarray, n: np.ndarray):
+    """Ear clipping of the loop P (k,3) seen along n, the ear with the largest smallest angle
+    first; index triples, or None when no ear is found (a loop too bent to project)."""
+    a = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
+    u = np.cross(n, a)
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    Q = np.stack([P @ u, P @ v], axis=1)
+    idx = list(range(len(P)))
+    tris = []
+
+    def cross(o, p, q):
+        return (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0])
+
+    def min_angle(i, j, k):
+        A, B, C = Q[i], Q[j], Q[k]
+        out = math.pi
+        for x, y, z in ((A, B, C), (B, C, A), (C, A, B)):
+            e1, e2 = y - x, z - x
+            c = float(e1 @ e2) / max(float(np.linalg.norm(e1) * np.linalg.norm(e2)), 1e-300)
+            out = min(out, math.acos(max(-1.0, min(1.0, c))))
+        return out
+
+    while len(idx) > 3:
+        best = None
+        m = len(idx)
+        for t in range(m):
+            i, j, k = idx[t - 1], idx[t], idx[(t + 1) % m]
+            if cross(Q[i], Q[j], Q[k]) <= 0:
+                continue  # reflex or flat: not an ear
+            tri = (Q[i], Q[j], Q[k])
+            if any(cross(tri[0], tri[1], Q[x]) >= 0 and cross(tri[1], tri[2], Q[x]) >= 0
+                   and cross(tri[2], tri[0], Q[x]) >= 0 for x in idx if x not in (i, j, k)):
+                continue
+            ang = min_angle(i, j, k)
+            if best is None or ang > best[0]:
+                best = (ang, t)
+        if best is None:
+            return None
+        t = best[1]
+        tris.append((idx[t - 1], idx[t], idx[(t + 1) % m]))
+        del idx[t]
+    tris.append(tuple(idx))
+    return tris
 
 
 def _closed(faces) -> bool:
