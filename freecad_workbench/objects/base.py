@@ -356,7 +356,7 @@ def build_config(obj):
 
 
 # keys only the export reads: changing them must not invalidate a mesh that took minutes
-EXPORT_ONLY_KEYS = {("output", "dir"), ("output", "formats"), ("mesh", "formats")}
+EXPORT_ONLY_KEYS = {("output", "dir"), ("output", "formats"), ("output", "surface_formats"), ("mesh", "formats")}
 
 
 def signature(obj, _raw=None) -> str:
