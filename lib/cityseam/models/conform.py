@@ -67,6 +67,7 @@ class _Part:
                 self.faces.append(loops)
             else:
                 self.dropped += 1
+        self.cleaned = [[list(lp) for lp in f] for f in self.faces]
 
     def add(self, p) -> int:
         k = _key(p, self.tol)
@@ -166,11 +167,12 @@ def conform_parts(polys: list[Polyhedron], tol: Tolerances, snap: float = CONFOR
         if new:
             counts["wall_cuts"] += _cut_walls(part, new, tol, snap)
             counts["faces_triangulated"] += _triangulate_bent(part, new)
-        if _closed(part.faces):
+        if _valid(part, tol):
             out.append(part.polyhedron())
-        else:  # an edit the rules above do not cover: the part as it was
-            counts["reverted"] += 1
-            out.append(poly)
+            continue
+        counts["reverted"] += 1  # an edit the rules above do not cover: the part without the insertions
+        part.faces = part.cleaned
+        out.append(part.polyhedron() if _valid(part, tol) else poly)
     return out, counts
 
 
@@ -351,13 +353,20 @@ def _fat_ears(P: np.ndarray, n: np.ndarray):
     return tris
 
 
-def _closed(faces) -> bool:
-    """Every directed edge used once and its reverse once (and no loop with a repeated point)."""
+def _valid(part: _Part, tol: Tolerances) -> bool:
+    """Every directed edge used once and its reverse once, no loop with a repeated point, every face
+    with an area above precision^2 (m^2)."""
     use: dict = {}
-    for face in faces:
+    for face in part.faces:
+        nv = np.zeros(3)
         for lp in face:
             if len(set(lp)) != len(lp) or len(lp) < 3:
                 return False
+            P = np.array([part.V[i] for i in lp])
+            nv += np.cross(P, np.roll(P, -1, axis=0)).sum(axis=0)
+        if 0.5 * float(np.linalg.norm(nv)) <= tol.precision ** 2:
+            return False
+        for lp in face:
             for j in range(len(lp)):
                 e = (lp[j], lp[(j + 1) % len(lp)])
                 use[e] = use.get(e, 0) + 1
