@@ -5,6 +5,9 @@ import re
 
 import numpy as np
 import pytest
+from test_openfoam import CASE, skip_on_foam_sha1_bug
+from test_pipeline import _okc_config
+from test_volume_mesh import MESH, two_box_domain
 
 from cityseam import config, pipeline
 from cityseam.core.model import CitySeamError
@@ -13,10 +16,6 @@ from cityseam.export.openfoam_case import foam_bashrc, foam_run, write_case
 from cityseam.export.polydual import attach_dual, one_line_faces
 from cityseam.volume.mesh import mesh_volume
 from cityseam.volume.snappy import parse_checkmesh, read_boundary
-
-from test_openfoam import CASE
-from test_pipeline import _okc_config
-from test_volume_mesh import MESH, two_box_domain
 
 needs_foam = pytest.mark.skipif(foam_bashrc() is None, reason="OpenFOAM (Debian package openfoam) not installed")
 WALL_CHECKS = ("Error in face pyramids", "Max skewness")
@@ -125,6 +124,8 @@ def test_simplefoam_runs_on_the_box_polyhedra(box, tmp_path):
     assert _cells_in_owner_note(os.path.join(case, "constant", "polyMesh")) == pm.check["cells"]
     r = foam_run("./Allrun", case, timeout=600)
     log = open(os.path.join(case, "log.simpleFoam")).read()
+    if r.returncode != 0:
+        skip_on_foam_sha1_bug(log)
     assert r.returncode == 0, r.stdout + log[-2000:]
     assert "End" in log and "FOAM FATAL" not in log
     assert len(re.findall(r"^Time = \d+", log, re.M)) == 5
@@ -162,4 +163,6 @@ def test_okc_poly_run_writes_polyhedra_for_openfoam_and_tetrahedra_elsewhere(tmp
         if name in got:
             assert _patch_of(str(out / "openfoam"), got[name]) <= {"buildings", "terrain"}, name
     r = foam_run("./Allrun", str(out / "openfoam"), timeout=900)
+    if r.returncode != 0:
+        skip_on_foam_sha1_bug(open(out / "openfoam" / "log.simpleFoam").read())
     assert r.returncode == 0, r.stdout
