@@ -12,7 +12,7 @@ from test_volume_mesh import MESH, two_box_domain
 from cityseam import config, pipeline
 from cityseam.core.model import CitySeamError
 from cityseam.export.mesh.openfoam import write_openfoam, write_polymesh
-from cityseam.export.openfoam_case import foam_bashrc, foam_run, write_case
+from cityseam.export.openfoam_case import foam_bashrc, foam_run, log_law, write_case
 from cityseam.export.polydual import attach_dual, one_line_faces
 from cityseam.volume.mesh import mesh_volume
 from cityseam.volume.snappy import parse_checkmesh, read_boundary
@@ -166,3 +166,37 @@ def test_okc_poly_run_writes_polyhedra_for_openfoam_and_tetrahedra_elsewhere(tmp
     if r.returncode != 0:
         skip_on_foam_sha1_bug(open(out / "openfoam" / "log.simpleFoam").read())
     assert r.returncode == 0, r.stdout
+
+
+@needs_foam
+def test_a_round_poly_study_gives_the_duals_side_faces_their_freestream_values(tmp_path):
+    text = open(_okc_config(tmp_path)).read()
+    text = text.replace("wind_from = 180.0", 'wind_from = 180.0\nshape = "round"')
+    text = text.replace('formats = ["openfoam", "gmsh", "vtu", "stl"]', 'cells = "poly"\nformats = ["openfoam"]')
+    text = text.replace("iterations = 50", "iterations = 5") + "[study]\nsectors = 2\n"
+    cfg_path = tmp_path / "okc_round_poly.toml"
+    cfg_path.write_text(text)
+    out = tmp_path / "out"
+    res = pipeline.run(config.load(str(cfg_path)), str(out))
+    sides = {p["name"]: p["nFaces"] for p in read_boundary(str(out / "openfoam" / "constant" / "polyMesh"))}["sides"]
+    assert sides == res.report["mesh"]["poly"]["patches"]["sides"] > 0
+    pm, spec = res.site.vmesh.poly, res.site.spec
+    topo, i = pm.face_topology(), pm.patch_names.index("sides")
+    centres = topo["centres"][topo["patch_start"][i]:topo["patch_start"][i] + topo["patch_count"][i]]
+    terrain = np.unique(pm.bfaces[pm.bpatch == pm.patch_names.index("terrain")])
+    z_ground = spec.z_flat if spec.z_flat is not None else float(pm.points[terrain, 2].min())
+    expected = log_law(centres[:, 2] - z_ground, 2.0, 10.0, 0.1)[0]
+    tet = res.site.vmesh
+    tet_centres = tet.points[tet.bfaces[tet.bpatch == tet.patch_names.index("sides")]].mean(axis=1)
+    assert not np.allclose(np.sort(centres[:, 2]), np.sort(tet_centres[:, 2]))  # the check below can tell them apart
+    for case in ("dir_000", "dir_180"):
+        poly = out / "study" / case / "constant" / "polyMesh"
+        assert os.path.realpath(poly) == os.path.realpath(out / "openfoam" / "constant" / "polyMesh")
+        U = (out / "study" / case / "0" / "U").read_text()
+        block = U[U.index("    sides\n"):]
+        m = re.search(r"freestreamValue nonuniform List<vector>\s*(\d+)\s*\(([^;]*)\)\s*;", block)
+        assert int(m.group(1)) == sides
+        values = np.array([v.split() for v in re.findall(r"\(([^()]+)\)", m.group(2))], float)
+        speeds = np.linalg.norm(values, axis=1)
+        # the log law at the dual's side-face centres (not at the tetrahedra's side triangles)
+        np.testing.assert_allclose(speeds, expected, rtol=1e-4, atol=1e-6)
