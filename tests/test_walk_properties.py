@@ -148,11 +148,14 @@ def test_2d_general_equals_geos(rings):
 
 # ---- 3D -----------------------------------------------------------------------------------------
 
+# the exact union, compared with the oracles: contacts kept as they are, not bridged (the engine's default)
+EXACT = {"non_manifold": "separate"}
+
 @FAST3D
 @given(RECT_PARTS)
 def test_3d_rectilinear_volume_matches_oracles(Part, fps):
     cl = Cluster("h", fps)
-    b, res = WalkEngine().unite_cluster_detail(cl, TOL, {})
+    b, res = WalkEngine().unite_cluster_detail(cl, TOL, EXACT)
     check_shells(res)
     assert res.rounded == 0
     assert b.volume == pytest.approx(manifold_volume(fps), rel=1e-9)
@@ -169,7 +172,7 @@ def test_3d_rectilinear_volume_matches_oracles(Part, fps):
 @given(STAR_PARTS)
 def test_3d_general_volume_matches_oracles(Part, fps):
     cl = Cluster("g", fps)
-    b, res = WalkEngine().unite_cluster_detail(cl, TOL, {})
+    b, res = WalkEngine().unite_cluster_detail(cl, TOL, EXACT)
     check_shells(res)
     dv, da = snap_bounds(cl, res.rounded, TOL)
     assert b.volume == pytest.approx(manifold_volume(fps), rel=1e-9, abs=dv + 1e-6)
@@ -191,6 +194,7 @@ def test_3d_deterministic_and_bridge_closes_contacts(fps):
         assert all(np.array_equal(x, y) for f, g in zip(p.faces, q.faces) for x, y in zip(f, g))
     br = unite_prisms(prisms, TOL, non_manifold="bridge")
     check_shells(br)
+    assert not br.nonmanifold  # every edge or point contact is closed
     if a.nonmanifold:
         assert len(br.polyhedra) <= len(a.polyhedra)
         assert br.volume >= a.volume - 1e-9
@@ -210,7 +214,7 @@ def test_2d_general_equals_geos_many(rings):
 @given(st.one_of(RECT_PARTS, STAR_PARTS))
 def test_3d_volume_matches_manifold3d_many(fps):
     cl = Cluster("s", fps)
-    b, res = WalkEngine().unite_cluster_detail(cl, TOL, {})
+    b, res = WalkEngine().unite_cluster_detail(cl, TOL, EXACT)
     check_shells(res)
     dv, _ = snap_bounds(cl, res.rounded, TOL)
     assert b.volume == pytest.approx(manifold_volume(fps), rel=1e-9, abs=dv + 1e-6)
