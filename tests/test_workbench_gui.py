@@ -4,7 +4,7 @@ import os
 
 import pytest
 
-from workbench_helpers import OKC_TOML, ROOT, SCRIPTS, have, library_stages, run_freecad
+from workbench_helpers import OKC_TOML, ROOT, SCRIPTS, freecad_major_minor, have, library_stages, run_freecad
 
 pytestmark = [pytest.mark.gui,
               pytest.mark.skipif(not (have("freecad") and have("xvfb-run")), reason="needs freecad and xvfb-run")]
@@ -173,6 +173,9 @@ def test_cancelling_a_solve_stops_the_solvers_and_leaves_the_study_unsolved(gui_
     assert gui_study["cancel_s"] < 15.0
 
 
+@pytest.mark.skipif(freecad_major_minor() >= (1, 0), reason=(
+    "FreeCAD 1.0 under Xvfb: the top-view screenshots of the map come out washed out to near white (the "
+    "window's own view shows the colours), so the pixel counts cannot be taken there; checked on 0.20"))
 def test_solve_shows_the_comfort_map_over_the_site_with_its_legend(gui_study):
     assert gui_study["solve_outcome"] is True and gui_study["solve_status"] == "ok"
     assert gui_study["map_facets"] == 2 * gui_study["map_cells"] > 1000

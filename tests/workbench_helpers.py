@@ -42,6 +42,17 @@ def run_freecad(tmp_path, script, env_extra, gui=False, timeout=600):
     return proc, data
 
 
+def freecad_major_minor() -> tuple:
+    """(major, minor) of the FreeCAD these tests run, from its Debian package (e.g. (0, 20), (1, 0))."""
+    try:
+        out = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "freecad-python3"], capture_output=True,
+                             text=True, timeout=30).stdout
+        major, minor = out.split("+")[0].split(".")[:2]
+        return int(major), int(minor)
+    except (OSError, ValueError, subprocess.SubprocessError):
+        return (0, 0)
+
+
 def have(program: str) -> bool:
     return shutil.which(program) is not None
 
