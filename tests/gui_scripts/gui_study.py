@@ -29,6 +29,23 @@ TIMEOUT = 600.0
 result = {"ok": False, "errors": [], "screenshots": []}
 
 
+
+def set_end_time(case_dirs, end, drop_results=False):
+    """Set each case's controlDict endTime; drop_results: remove the time folders after 0 as well."""
+    import re
+    import shutil
+
+    for case in case_dirs:
+        cd = os.path.join(case, "system", "controlDict")
+        with open(cd) as fh:
+            text = fh.read()
+        with open(cd, "w") as fh:
+            fh.write(re.sub(r"(?m)^endTime(\s+)\S+;", lambda m: f"endTime{m.group(1)}{end};", text))
+        if drop_results:
+            for name in os.listdir(case):
+                if name.replace(".", "", 1).isdigit() and float(name) > 0:
+                    shutil.rmtree(os.path.join(case, name), ignore_errors=True)
+
 def wait(predicate, timeout=TIMEOUT):
     from PySide import QtGui
     t0 = time.monotonic()
@@ -116,8 +133,12 @@ try:
     result["study_status"] = st.Status
     result["cases"] = list(st.Cases)
 
-    # a first Solve, cancelled while the solvers run: the study stays unsolved
+    # a first Solve, cancelled while the solvers run: the study stays unsolved. Its cases get a far end
+    # time first, so that the Cancel always lands while they run, however fast the machine is
     cells = st.MapCells
+    study_dir = os.path.join(os.path.dirname(st.StudyDir), "study")
+    case_dirs = [os.path.join(study_dir, c) for c in st.Cases]
+    set_end_time(case_dirs, 100000)
     sp2 = tp_study.solve_in_worker(st)
     wait(lambda: sp2.runner.running and any("iteration" in h for h in sp2.runner.history), 120)
     sp2.reject()  # the panel's Cancel while running
@@ -129,6 +150,7 @@ try:
     result["cancel_kept"] = st.MapCells == cells == 0 and st.SolveStatus == ""
     FreeCADGui.Control.closeDialog()
     pump(0.3)
+    set_end_time(case_dirs, 10, drop_results=True)
 
     # Solve: the cases in the worker, then the comfort maps, then the map over the site
     sp = tp_study.solve_in_worker(st)
