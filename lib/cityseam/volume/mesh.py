@@ -15,7 +15,9 @@ and terrain vertices; Gmsh: a background field h + grading * distance to those p
 """
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -215,6 +217,21 @@ def child_failure(label: str, exc: Exception) -> str:
         ": " + " | ".join(said[-6:]) if said else "")
 
 
+@contextlib.contextmanager
+def _work_dir(workdir: Optional[str], kind: str):
+    """The mesher child's exchange folder: ``workdir`` (made if missing, kept), or a temporary
+    cityseam-<kind>-<pid>-* folder removed afterwards."""
+    if workdir is not None:
+        os.makedirs(workdir, exist_ok=True)
+        yield workdir
+        return
+    wd = tempfile.mkdtemp(prefix=temp_prefix(kind))
+    try:
+        yield wd
+    finally:
+        shutil.rmtree(wd, ignore_errors=True)
+
+
 def _mesh_netgen(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir, progress, cancel, timeout,
                  source: str) -> VolumeMesh:
     """The "netgen" engine: Netgen in a child process (cityseam.volume.netgen_job:mesh_job)."""
@@ -236,31 +253,25 @@ def _mesh_netgen(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir,
               "patch": np.asarray(closed.patch, np.int64)}
     progress("volume mesh: starting Netgen", 0.0)
     t0 = time.perf_counter()
-    own = workdir is None
-    wd = workdir or tempfile.mkdtemp(prefix=temp_prefix("netgen"))
-    os.makedirs(wd, exist_ok=True)
     notes = []
-    try:
+    with _work_dir(workdir, "netgen") as wd:
         try:
-            out, info = run_in_child("cityseam.volume.netgen_job:mesh_job", arrays, params, progress=progress,
-                                     cancel=cancel, timeout=timeout, workdir=wd)
+            try:
+                out, info = run_in_child("cityseam.volume.netgen_job:mesh_job", arrays, params, progress=progress,
+                                         cancel=cancel, timeout=timeout, workdir=wd)
+            except CitySeamError as exc:
+                # Netgen 6.2.2608 can crash (SIGSEGV) in its multi-threaded volume meshing on large
+                # domains; the same input meshes single-threaded, so retry once that way
+                if params["threads"] <= 1 or "exit code -" not in str(exc):
+                    raise
+                notes.append(f"Netgen crashed with {params['threads']} threads ({str(exc).splitlines()[0]}); "
+                             "meshed again with 1 thread")
+                progress("volume mesh: Netgen crashed, retrying with 1 thread", 0.0)
+                params["threads"] = 1
+                out, info = run_in_child("cityseam.volume.netgen_job:mesh_job", arrays, params, progress=progress,
+                                         cancel=cancel, timeout=timeout, workdir=wd)
         except CitySeamError as exc:
-            # Netgen 6.2.2608 can crash (SIGSEGV) in its multi-threaded volume meshing on large
-            # domains; the same input meshes single-threaded, so retry once that way
-            if params["threads"] <= 1 or "exit code -" not in str(exc):
-                raise
-            notes.append(f"Netgen crashed with {params['threads']} threads ({str(exc).splitlines()[0]}); "
-                         "meshed again with 1 thread")
-            progress("volume mesh: Netgen crashed, retrying with 1 thread", 0.0)
-            params["threads"] = 1
-            out, info = run_in_child("cityseam.volume.netgen_job:mesh_job", arrays, params, progress=progress,
-                                     cancel=cancel, timeout=timeout, workdir=wd)
-    except CitySeamError as exc:
-        raise CitySeamError(f"{source}: {child_failure('Netgen', exc)}") from None
-    finally:
-        if own:
-            import shutil
-            shutil.rmtree(wd, ignore_errors=True)
+            raise CitySeamError(f"{source}: {child_failure('Netgen', exc)}") from None
     return _checked(out, info, names, notes, params["threads"], domain_volume, t0, "Netgen", source, progress)
 
 
@@ -310,16 +321,10 @@ def _mesh_gmsh(closed: Surface, cfg_mesh: dict, domain_volume: float, workdir, p
               "patch": np.asarray(closed.patch, np.int64)}
     progress("volume mesh: starting Gmsh (HXT)", 0.0)
     t0 = time.perf_counter()
-    own = workdir is None
-    wd = workdir or tempfile.mkdtemp(prefix=temp_prefix("gmsh"))
-    os.makedirs(wd, exist_ok=True)
-    try:
-        out, info = run_in_child("cityseam.volume.gmsh_job:mesh_job", arrays, params, progress=progress,
-                                 cancel=cancel, timeout=timeout, workdir=wd)
-    except CitySeamError as exc:
-        raise CitySeamError(f"{source}: {child_failure('Gmsh', exc)}") from None
-    finally:
-        if own:
-            import shutil
-            shutil.rmtree(wd, ignore_errors=True)
+    with _work_dir(workdir, "gmsh") as wd:
+        try:
+            out, info = run_in_child("cityseam.volume.gmsh_job:mesh_job", arrays, params, progress=progress,
+                                     cancel=cancel, timeout=timeout, workdir=wd)
+        except CitySeamError as exc:
+            raise CitySeamError(f"{source}: {child_failure('Gmsh', exc)}") from None
     return _checked(out, info, names, [], params["threads"], domain_volume, t0, "Gmsh", source, progress)
